@@ -1,0 +1,55 @@
+//! The `wormtouch` command line: parse, dispatch, exit codes.
+//!
+//! Exit codes (DESIGN.md, Interfaces): 0 success, 1 a failed check (e.g. `qc --strict`),
+//! 2 bad input, with a message that names the file and what is wrong. A broken pipe on
+//! stdout counts as success.
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+mod cli;
+
+/// wormtouch — companion and stimulus planner for C. elegans touch-neuron patch-clamp rigs.
+///
+/// Reads recorded sessions (MCAP, Patchmaster), protocol files and live serial streams,
+/// runs the mechanics-plus-channels model of Sanzeni et al. 2019, and shows the predicted
+/// current beside the recorded one. Every headless command prints a summary, or with
+/// `--json` one JSON document on stdout (progress goes to stderr).
+#[derive(Parser, Debug)]
+#[command(name = "wormtouch", version, about, long_about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Print a scene with all defaults filled in, and its cache keys.
+    Scene(cli::scene::SceneArgs),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Scene(args) => cli::scene::run(args),
+    };
+    match result {
+        Ok(code) => code,
+        Err(err) => {
+            if is_broken_pipe(&err) {
+                return ExitCode::SUCCESS;
+            }
+            eprintln!("wormtouch: error: {}", cli::one_line(&err));
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn is_broken_pipe(err: &anyhow::Error) -> bool {
+    err.chain().any(|cause| {
+        cause
+            .downcast_ref::<std::io::Error>()
+            .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+    })
+}
