@@ -1,0 +1,499 @@
+//! The ensemble: N realizations of the population stepped in parallel, and what is
+//! summed over channels (Eq 11, Appendix 10).
+//!
+//! Skipping what is not needed:
+//! * each channel's carried filament γ(w0) is tabulated once on a uniform depth grid
+//!   covering only the deepest depth asked for (the deformation at a channel depends on
+//!   the current depth only), so a step costs a table lookup, not a field interpolation;
+//! * channels whose γ does not change over that depth range (beyond the library's patch,
+//!   or changing by less than [`EnsembleOptions::reach_tolerance`]) are never stepped:
+//!   they stay adapted at rest, and their share of the current (and variance) is a
+//!   constant added in closed form;
+//! * the channel-noise variance is only summed when asked for.
+//!
+//! Results do not depend on the thread count or on how samples are split into blocks:
+//! each realization is stepped by one thread in a fixed channel order, and realizations
+//! are combined by the caller in index order.
+
+use nalgebra::{Matrix3, Vector3};
+use rayon::prelude::*;
+
+use super::chain::ChainState;
+use super::frame::carried_filament;
+use super::gating::GatingParams;
+use super::population::{self, Channel, PopulationError};
+use super::stepping::{ChainMode, ChannelState, StepConfig};
+use super::variants::{GateRule, keep_tangential};
+use crate::mechanics::DeformationLibrary;
+use crate::scene::{ChannelModel, Scene};
+
+/// Choices of the ensemble that are not part of the scene.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EnsembleOptions {
+    /// Number of realizations (overrides the scene's when set).
+    pub realizations: Option<usize>,
+    /// Seed (overrides the scene's when set).
+    pub seed: Option<u64>,
+    /// Deepest depth the stimulus will reach, µm; the depth tables stop there
+    /// (clamped to the library's deepest depth). `None`: the library's deepest depth.
+    pub max_depth_um: Option<f64>,
+    /// Spacing of each channel's γ(w0) table, µm.
+    pub depth_step_um: f64,
+    /// A channel whose γ changes by less than this (filament lengths, max norm) over the
+    /// depth range is treated as never reached.
+    pub reach_tolerance: f64,
+    /// Largest change of G per chain propagator (sub-steps beyond).
+    pub max_delta_g: f64,
+    /// Most sub-steps per sample.
+    pub max_substeps: usize,
+    /// How the one-step chain propagator is computed.
+    pub chain_mode: ChainMode,
+}
+
+impl Default for EnsembleOptions {
+    fn default() -> Self {
+        EnsembleOptions {
+            realizations: None,
+            seed: None,
+            max_depth_um: None,
+            depth_step_um: 0.05,
+            reach_tolerance: 1e-9,
+            max_delta_g: 0.05,
+            max_substeps: 512,
+            chain_mode: ChainMode::Exact,
+        }
+    }
+}
+
+/// Why an ensemble could not be set up.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum EnsembleError {
+    /// A population could not be drawn.
+    #[error("realization {index}: {source}")]
+    Population {
+        /// The realization.
+        index: usize,
+        /// What went wrong.
+        source: PopulationError,
+    },
+    /// An option is out of range.
+    #[error("{name} = {value}: {expected}")]
+    BadOption {
+        /// The option.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+        /// What was expected.
+        expected: &'static str,
+    },
+}
+
+/// One realization: its channels, the tables and state of those the stimulus reaches.
+#[derive(Debug, Clone)]
+pub struct Realization {
+    /// All channels, in order along the neurite.
+    pub channels: Vec<Channel>,
+    /// Indices into `channels` of the reached channels, ascending.
+    pub reached: Vec<usize>,
+    /// Weight of each reached channel (1, or the effective count of the mean-field model).
+    weights: Vec<f64>,
+    /// γ tables of the reached channels, `reached.len() × n_nodes`.
+    tables: Vec<[f64; 3]>,
+    /// Preferred directions of the reached channels.
+    dirs: Vec<[f64; 2]>,
+    /// Dynamic state of the reached channels.
+    states: Vec<ChannelState>,
+    /// Current of the channels never reached, pA (constant).
+    rest_current_pa: f64,
+    /// Current variance of the channels never reached, pA² (constant).
+    rest_variance_pa2: f64,
+    /// Number of channel-steps taken so far (chain propagators, sub-steps included).
+    pub propagators: u64,
+}
+
+/// Per-realization output of one block.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct RealizationBlock {
+    /// Mean current of the realization at each sample, pA.
+    pub current_pa: Vec<f64>,
+    /// Channel-noise variance at each sample, pA² (empty unless asked for).
+    pub variance_pa2: Vec<f64>,
+}
+
+/// The ensemble of realizations for one scene and sample rate.
+#[derive(Debug, Clone)]
+pub struct Ensemble {
+    config: StepConfig,
+    realizations: Vec<Realization>,
+    n_nodes: usize,
+    depth_step_um: f64,
+    max_depth_um: f64,
+    i_open_pa: f64,
+    i_sub_pa: f64,
+    started: bool,
+    model: ChannelModel,
+}
+
+impl Ensemble {
+    /// Draws the populations and tabulates the reached channels.
+    pub fn new(
+        scene: &Scene,
+        library: &DeformationLibrary,
+        sample_rate_hz: f64,
+        options: &EnsembleOptions,
+    ) -> Result<Ensemble, EnsembleError> {
+        let bad = |name, value, expected| {
+            Err(EnsembleError::BadOption {
+                name,
+                value,
+                expected,
+            })
+        };
+        if !(sample_rate_hz.is_finite() && sample_rate_hz > 0.0 && sample_rate_hz <= 1e7) {
+            return bad(
+                "sample_rate_hz",
+                sample_rate_hz,
+                "expected 0 < sample_rate_hz ≤ 1e7",
+            );
+        }
+        if !(options.depth_step_um.is_finite() && options.depth_step_um >= 1e-4) {
+            return bad("depth_step_um", options.depth_step_um, "expected ≥ 1e-4 µm");
+        }
+        if !(options.max_delta_g.is_finite() && options.max_delta_g > 0.0) {
+            return bad("max_delta_g", options.max_delta_g, "expected > 0");
+        }
+        let c = &scene.channels;
+        let realizations = options.realizations.unwrap_or(c.realizations);
+        if !(1..=4096).contains(&realizations) {
+            return bad(
+                "realizations",
+                realizations as f64,
+                "expected 1 ≤ realizations ≤ 4096",
+            );
+        }
+        let mut scene = scene.clone();
+        if let Some(seed) = options.seed {
+            scene.channels.seed = seed;
+        }
+        let c = &scene.channels;
+        let max_depth_um = options
+            .max_depth_um
+            .unwrap_or(f64::INFINITY)
+            .min(library.max_depth_um())
+            .max(0.0);
+        let n_nodes = ((max_depth_um / options.depth_step_um).ceil() as usize).max(1) + 1;
+        if n_nodes > 100_000 {
+            return bad(
+                "depth_step_um",
+                options.depth_step_um,
+                "too fine for the depth range",
+            );
+        }
+        let depth_step_um = if max_depth_um > 0.0 {
+            max_depth_um / (n_nodes - 1) as f64
+        } else {
+            1.0
+        };
+        let params = GatingParams::from_scene(c);
+        let rule = GateRule::from_scene(c);
+        let config = StepConfig::new(
+            1000.0 / sample_rate_hz,
+            c.tau_ms,
+            rule,
+            params,
+            options.max_delta_g,
+            options.max_substeps,
+            options.chain_mode,
+        );
+        let i_open_pa = c.i_open_pa;
+        let i_sub_pa = c.i_open_pa * c.i_sub_ratio;
+        let phi_rad = scene.neuron.angle_deg.to_radians();
+        let grid = Grid {
+            n_nodes,
+            depth_step_um,
+            phi_rad,
+            tolerance: options.reach_tolerance,
+            model: c.model,
+        };
+        let realizations: Vec<Realization> = if c.model == ChannelModel::MeanField {
+            vec![mean_field(
+                &scene, library, &grid, &config, i_open_pa, i_sub_pa,
+            )?]
+        } else {
+            (0..realizations)
+                .into_par_iter()
+                .map(|index| {
+                    let channels = population::draw(&scene, index as u64)
+                        .map_err(|source| EnsembleError::Population { index, source })?;
+                    Ok(build(
+                        channels, None, library, &grid, &config, i_open_pa, i_sub_pa,
+                    ))
+                })
+                .collect::<Result<_, EnsembleError>>()?
+        };
+        Ok(Ensemble {
+            config,
+            realizations,
+            n_nodes,
+            depth_step_um,
+            max_depth_um,
+            i_open_pa,
+            i_sub_pa,
+            started: false,
+            model: c.model,
+        })
+    }
+
+    /// The realizations (for inspection: positions, reached channels).
+    pub fn realizations(&self) -> &[Realization] {
+        &self.realizations
+    }
+
+    /// Deepest depth the tables cover, µm; deeper samples are clamped to it.
+    pub fn max_depth_um(&self) -> f64 {
+        self.max_depth_um
+    }
+
+    /// Sample interval, ms.
+    pub fn sample_interval_ms(&self) -> f64 {
+        self.config.h_ms
+    }
+
+    /// The channel model.
+    pub fn model(&self) -> ChannelModel {
+        self.model
+    }
+
+    /// Steps every realization through `depth_um` (one entry per sample) and returns each
+    /// realization's current (and variance if `variance`). The very first sample ever
+    /// pushed sets the starting state: the model starts adapted at that depth.
+    pub fn step_block(&mut self, depth_um: &[f64], variance: bool) -> Vec<RealizationBlock> {
+        let nodes: Vec<(usize, f64)> = depth_um.iter().map(|&w| self.node(w)).collect();
+        let first = !self.started && !depth_um.is_empty();
+        if !depth_um.is_empty() {
+            self.started = true;
+        }
+        let config = &self.config;
+        let n_nodes = self.n_nodes;
+        let (io, is) = (self.i_open_pa, self.i_sub_pa);
+        self.realizations
+            .par_iter_mut()
+            .map(|r| r.step_block(config, n_nodes, &nodes, first, variance, io, is))
+            .collect()
+    }
+
+    /// Table node and fraction of depth `w_um` (clamped to [0, max depth]).
+    fn node(&self, w_um: f64) -> (usize, f64) {
+        let w = if w_um.is_finite() {
+            w_um.clamp(0.0, self.max_depth_um)
+        } else {
+            0.0
+        };
+        let u = w / self.depth_step_um;
+        let i = (u.floor() as usize).min(self.n_nodes.saturating_sub(2));
+        (i, (u - i as f64).clamp(0.0, 1.0))
+    }
+
+    /// (P_s, P_o) of every channel of realization `index`, in channel order (channels
+    /// never reached report their resting state).
+    pub fn channel_states(&self, index: usize) -> Vec<ChainState> {
+        let Some(r) = self.realizations.get(index) else {
+            return Vec::new();
+        };
+        let rest = ChainState::equilibrium(&self.config.params, self.config.rule.resting());
+        let mut out = vec![rest; r.channels.len()];
+        for (k, &i) in r.reached.iter().enumerate() {
+            if let Some(slot) = out.get_mut(i) {
+                *slot = r.states[k].chain;
+            }
+        }
+        out
+    }
+}
+
+struct Grid {
+    n_nodes: usize,
+    depth_step_um: f64,
+    phi_rad: f64,
+    tolerance: f64,
+    model: ChannelModel,
+}
+
+/// γ(w) of one channel on the depth grid.
+fn table_of(ch: &Channel, library: &DeformationLibrary, grid: &Grid) -> Vec<[f64; 3]> {
+    let g0 = Vector3::from(ch.gamma0);
+    (0..grid.n_nodes)
+        .map(|j| {
+            let w = j as f64 * grid.depth_step_um;
+            let f: Matrix3<f64> = library.gradient(w, ch.y_um, grid.phi_rad);
+            let g = carried_filament(&f, grid.phi_rad, ch.theta_rad, &g0);
+            let g = [g.x, g.y, g.z];
+            if grid.model == ChannelModel::TangentialAlways {
+                keep_tangential(g)
+            } else {
+                g
+            }
+        })
+        .collect()
+}
+
+fn build(
+    channels: Vec<Channel>,
+    weight: Option<f64>,
+    library: &DeformationLibrary,
+    grid: &Grid,
+    config: &StepConfig,
+    io: f64,
+    is: f64,
+) -> Realization {
+    let rest = ChainState::equilibrium(&config.params, config.rule.resting());
+    let y_max = library.y_um.last().copied().unwrap_or(0.0);
+    let mut r = Realization {
+        channels,
+        reached: Vec::new(),
+        weights: Vec::new(),
+        tables: Vec::new(),
+        dirs: Vec::new(),
+        states: Vec::new(),
+        rest_current_pa: 0.0,
+        rest_variance_pa2: 0.0,
+        propagators: 0,
+    };
+    let w = weight.unwrap_or(1.0);
+    for (i, ch) in r.channels.iter().enumerate() {
+        let table = if ch.y_um.abs() <= y_max {
+            let t = table_of(ch, library, grid);
+            let moves = t
+                .iter()
+                .any(|g| (0..3).any(|k| (g[k] - t[0][k]).abs() > grid.tolerance));
+            moves.then_some(t)
+        } else {
+            None
+        };
+        match table {
+            Some(t) => {
+                r.reached.push(i);
+                r.weights.push(w);
+                r.dirs.push(ch.direction);
+                r.states.push(ChannelState::adapted(t[0], config));
+                r.tables.extend_from_slice(&t);
+            }
+            None => {
+                r.rest_current_pa += w * rest.current_pa(io, is);
+                r.rest_variance_pa2 += w * rest.current_variance_pa2(io, is);
+            }
+        }
+    }
+    r
+}
+
+/// The mean-field reconstruction (see [`super::variants`]): one axial filament at the
+/// bead's centre, weighted by the effective number of channels under the deformation,
+/// plus the resting share of all other channels.
+fn mean_field(
+    scene: &Scene,
+    library: &DeformationLibrary,
+    grid: &Grid,
+    config: &StepConfig,
+    io: f64,
+    is: f64,
+) -> Result<Realization, EnsembleError> {
+    // Channel density from realization 0 of the full population.
+    let all = population::draw(scene, 0)
+        .map_err(|source| EnsembleError::Population { index: 0, source })?;
+    let density_per_um = all.len() as f64 / scene.neuron.length_um;
+    // Effective length: ∫ s(y) dy / s(0), s the stretch of an axial filament at the
+    // deepest depth (trapezoid on the library's y grid, both sides of the bead).
+    let axial = |y: f64| Channel {
+        y_um: y,
+        theta_rad: 0.0,
+        gamma0: [0.0, 1.0, 0.0],
+        direction: [1.0, 0.0],
+    };
+    let w = (grid.n_nodes - 1) as f64 * grid.depth_step_um;
+    let stretch = |y: f64| {
+        let f = library.gradient(w, y, grid.phi_rad);
+        let g = carried_filament(&f, grid.phi_rad, 0.0, &Vector3::y());
+        (g - Vector3::y()).norm()
+    };
+    let ys = &library.y_um;
+    let mut integral = 0.0;
+    for p in ys.windows(2) {
+        integral += 0.5 * (stretch(p[0]) + stretch(p[1])) * (p[1] - p[0]);
+    }
+    let s0 = stretch(0.0);
+    let effective = if s0 > 0.0 {
+        (2.0 * integral / s0 * density_per_um).min(all.len() as f64)
+    } else {
+        0.0
+    };
+    let mut r = build(
+        vec![axial(0.0)],
+        Some(effective),
+        library,
+        grid,
+        config,
+        io,
+        is,
+    );
+    let rest = ChainState::equilibrium(&config.params, config.rule.resting());
+    let others = all.len() as f64 - effective;
+    r.rest_current_pa += others * rest.current_pa(io, is);
+    r.rest_variance_pa2 += others * rest.current_variance_pa2(io, is);
+    Ok(r)
+}
+
+impl Realization {
+    #[allow(clippy::too_many_arguments)]
+    fn step_block(
+        &mut self,
+        config: &StepConfig,
+        n_nodes: usize,
+        nodes: &[(usize, f64)],
+        first: bool,
+        variance: bool,
+        io: f64,
+        is: f64,
+    ) -> RealizationBlock {
+        let len = nodes.len();
+        let mut current = vec![self.rest_current_pa; len];
+        let mut var = if variance {
+            vec![self.rest_variance_pa2; len]
+        } else {
+            Vec::new()
+        };
+        let mut used = 0u64;
+        for k in 0..self.states.len() {
+            let tab = &self.tables[k * n_nodes..(k + 1) * n_nodes];
+            let lookup = |(i, f): (usize, f64)| {
+                let (a, b) = (tab[i], tab[(i + 1).min(n_nodes - 1)]);
+                [
+                    a[0] + f * (b[0] - a[0]),
+                    a[1] + f * (b[1] - a[1]),
+                    a[2] + f * (b[2] - a[2]),
+                ]
+            };
+            let mut st = self.states[k];
+            let dir = self.dirs[k];
+            let wgt = self.weights[k];
+            for (s, &node) in nodes.iter().enumerate() {
+                let g = lookup(node);
+                if first && s == 0 {
+                    st = ChannelState::adapted(g, config);
+                } else {
+                    used += config.step(&mut st, g, &dir) as u64;
+                }
+                current[s] += wgt * st.chain.current_pa(io, is);
+                if variance {
+                    var[s] += wgt * st.chain.current_variance_pa2(io, is);
+                }
+            }
+            self.states[k] = st;
+        }
+        self.propagators += used;
+        RealizationBlock {
+            current_pa: current,
+            variance_pa2: var,
+        }
+    }
+}
