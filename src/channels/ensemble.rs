@@ -42,8 +42,8 @@ pub struct EnsembleOptions {
     /// A channel whose γ changes by less than this (filament lengths, max norm) over the
     /// depth range is treated as never reached.
     pub reach_tolerance: f64,
-    /// Largest change of G per chain propagator (sub-steps beyond).
-    pub max_delta_g: f64,
+    /// Target local error per sample step once G moves fast (see [`StepConfig`]).
+    pub max_local_error: f64,
     /// Most sub-steps per sample.
     pub max_substeps: usize,
     /// How the one-step chain propagator is computed.
@@ -58,7 +58,7 @@ impl Default for EnsembleOptions {
             max_depth_um: None,
             depth_step_um: 0.05,
             reach_tolerance: 1e-9,
-            max_delta_g: 0.05,
+            max_local_error: 1e-9,
             max_substeps: 512,
             chain_mode: ChainMode::Exact,
         }
@@ -159,8 +159,8 @@ impl Ensemble {
         if !(options.depth_step_um.is_finite() && options.depth_step_um >= 1e-4) {
             return bad("depth_step_um", options.depth_step_um, "expected ≥ 1e-4 µm");
         }
-        if !(options.max_delta_g.is_finite() && options.max_delta_g > 0.0) {
-            return bad("max_delta_g", options.max_delta_g, "expected > 0");
+        if !(options.max_local_error.is_finite() && options.max_local_error > 0.0) {
+            return bad("max_local_error", options.max_local_error, "expected > 0");
         }
         let c = &scene.channels;
         let realizations = options.realizations.unwrap_or(c.realizations);
@@ -201,7 +201,7 @@ impl Ensemble {
             c.tau_ms,
             rule,
             params,
-            options.max_delta_g,
+            options.max_local_error,
             options.max_substeps,
             options.chain_mode,
         );

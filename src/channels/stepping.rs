@@ -1,20 +1,21 @@
 //! One sample step of one channel: the filament exactly (γ linear over the step), then the
 //! chain with its rates held at the free energy of the step's midpoint.
 //!
-//! Holding the rates at the midpoint makes the chain step second order in the change of G
-//! over the step (an exponential midpoint rule). Where G moves by more than
-//! [`StepConfig::max_delta_g`] within one step (the onset of a fast step, under the bead),
-//! the step is split into equal sub-steps, each propagated exactly with the rates at its
-//! own midpoint; the elongation at any instant of the step is known in closed form, so
-//! sub-steps cost only the chain's exponentials. Channels at rest or moving slowly take
-//! one propagator per step.
+//! Holding the rates at the midpoint makes the chain step second order (an exponential
+//! midpoint rule). Its local error is estimated from what the step computed anyway (the
+//! change of p, the swing of G, the size of the rates); where the estimate exceeds
+//! [`StepConfig::max_local_error`] (the onset of a fast step, under the bead), the step is
+//! split into equal sub-steps, each propagated exactly with the rates at its own midpoint.
+//! The elongation at any instant of the step is known in closed form, so sub-steps cost
+//! only the chain's exponentials. Channels at rest or moving slowly take one propagator
+//! per step.
 //!
 //! The single-step propagator is either computed exactly each time ([`ChainMode::Exact`],
 //! the default) or interpolated linearly in G from a table of exact propagators for the
 //! sample interval ([`ChainMode::Tabulated`]); a linear blend of two stochastic maps is
 //! stochastic, so tabulated probabilities stay in the simplex. Sub-steps are always exact.
 
-use super::chain::{ChainState, Propagator};
+use super::chain::{ChainState, Propagator, exp_generator};
 use super::filament::Relaxation;
 use super::gating::GatingParams;
 use super::variants::GateRule;
@@ -67,7 +68,7 @@ impl ChannelState {
 /// A table of one-step propagators indexed by G.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PropagatorTable {
-    entries: Vec<[f64; 6]>,
+    entries: Vec<[f64; 8]>,
 }
 
 impl PropagatorTable {
@@ -81,15 +82,18 @@ impl PropagatorTable {
                 let (m, y) = (p.m, p.fixed);
                 let c0 = y[0] - m[0] * y[0] - m[1] * y[1];
                 let c1 = y[1] - m[2] * y[0] - m[3] * y[1];
-                [m[0], m[1], m[2], m[3], c0, c1]
+                let r = params.rates(g);
+                let lam_h = (h_ms * (r.cs + r.sc + r.so + r.os)).min(1.0);
+                [m[0], m[1], m[2], m[3], c0, c1, lam_h, 0.0]
             })
             .collect();
         PropagatorTable { entries }
     }
 
-    /// Advances `s` by one sample step at free energy `g`.
+    /// Advances `s` by one sample step at free energy `g`; also returns min(1, λ h), with
+    /// λ the sum of the rates (for the error estimate).
     #[inline]
-    pub fn apply(&self, g: f64, s: ChainState) -> ChainState {
+    pub fn apply(&self, g: f64, s: ChainState) -> (ChainState, f64) {
         let u = ((g - TABLE_G_MIN) / TABLE_DG).clamp(0.0, (self.entries.len() - 1) as f64);
         let i = (u as usize).min(self.entries.len() - 2);
         let f = u - i as f64;
@@ -98,7 +102,7 @@ impl PropagatorTable {
         // The affine map y ↦ M y + c, with c = (I − M) y*, blended entry by entry.
         let ps = e(0) * s.p_sub + e(1) * s.p_open + e(4);
         let po = e(2) * s.p_sub + e(3) * s.p_open + e(5);
-        super::chain::simplex(ps, po)
+        (super::chain::simplex(ps, po), e(6))
     }
 }
 
@@ -113,8 +117,11 @@ pub struct StepConfig {
     pub rule: GateRule,
     /// Kinetic parameters.
     pub params: GatingParams,
-    /// Largest change of G handled by one propagator; larger changes are sub-stepped.
-    pub max_delta_g: f64,
+    /// Target local error of one sample step in the probabilities (the step is split
+    /// into sub-steps until the estimate meets it).
+    pub max_local_error: f64,
+    /// Largest |c| of the rate exponents c G.
+    max_coefficient: f64,
     /// Most sub-steps per sample step.
     pub max_substeps: usize,
     full: Relaxation,
@@ -129,7 +136,7 @@ impl StepConfig {
         tau_ms: f64,
         rule: GateRule,
         params: GatingParams,
-        max_delta_g: f64,
+        max_local_error: f64,
         max_substeps: usize,
         mode: ChainMode,
     ) -> StepConfig {
@@ -138,7 +145,11 @@ impl StepConfig {
             tau_ms,
             rule,
             params,
-            max_delta_g,
+            max_local_error,
+            max_coefficient: params
+                .exponent_coefficients()
+                .iter()
+                .fold(0.0f64, |m, c| m.max(c.abs())),
             max_substeps: max_substeps.max(1),
             full: Relaxation::new(tau_ms, h_ms),
             half: Relaxation::new(tau_ms, 0.5 * h_ms),
@@ -166,14 +177,36 @@ impl StepConfig {
         let spread = (g_end - st.g)
             .abs()
             .max(2.0 * (g_mid - 0.5 * (g_end + st.g)).abs());
-        let used = if spread <= self.max_delta_g || !spread.is_finite() {
-            st.chain = match &self.table {
-                Some(t) => t.apply(g_mid, st.chain),
-                None => Propagator::exact(&self.params, g_mid, self.h_ms).apply(st.chain),
-            };
-            1
+        let (one, lam_h) = match &self.table {
+            Some(t) => t.apply(g_mid, st.chain),
+            None => {
+                let r = self.params.rates(g_mid);
+                let lam_h = (self.h_ms * (r.cs + r.sc + r.so + r.os)).min(1.0);
+                let e = self.params.equilibrium(g_mid);
+                let prop = Propagator {
+                    m: exp_generator(&r, self.h_ms),
+                    fixed: [e[1], e[2]],
+                };
+                (prop.apply(st.chain), lam_h)
+            }
+        };
+        // Local error of the midpoint rule (rates held at the midpoint) while G moves by
+        // ΔG over the step: about |Δp| [(cΔG)²/24 + min(1, λh) cΔG/12], from the curvature
+        // of the rates and from the commutator of the generators (second Magnus term);
+        // Δp is the step's change of p, c the largest rate-exponent coefficient, λ the
+        // sum of the rates. n equal sub-steps divide it by n².
+        let dp = (one.p_sub - st.chain.p_sub)
+            .abs()
+            .max((one.p_open - st.chain.p_open).abs())
+            .max((one.p_closed() - st.chain.p_closed()).abs());
+        let cg = self.max_coefficient * spread;
+        let estimate = dp * cg * (cg / 24.0 + lam_h / 12.0);
+        let mut used = 1;
+        if estimate <= self.max_local_error || !estimate.is_finite() {
+            st.chain = one;
         } else {
-            let n = ((spread / self.max_delta_g).ceil() as usize).clamp(1, self.max_substeps);
+            let n = ((estimate / self.max_local_error).sqrt().ceil() as usize)
+                .clamp(2, self.max_substeps);
             let hs = self.h_ms / n as f64;
             for j in 0..n {
                 let s = (j as f64 + 0.5) * hs;
@@ -181,11 +214,198 @@ impl StepConfig {
                 let gs = self.rule.free_energy(&xs, dir);
                 st.chain = Propagator::exact(&self.params, gs, hs).apply(st.chain);
             }
-            n
-        };
+            used = n;
+        }
         st.x = x_end;
         st.gamma = gamma_new;
         st.g = g_end;
         used
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::channels::chain::euler_step;
+    use crate::scene::ChannelScene;
+    use proptest::prelude::*;
+
+    fn config(h_ms: f64, g0: f64, g1: f64, mode: ChainMode) -> StepConfig {
+        let c = ChannelScene::default();
+        StepConfig::new(
+            h_ms,
+            c.tau_ms,
+            GateRule::Symmetric { g0, g1 },
+            GatingParams::from_scene(&c),
+            1e-9,
+            4096,
+            mode,
+        )
+    }
+
+    /// A filtered step of tangential size `size` from t = 1 ms (rise ≈ 0.4 ms), back
+    /// at t = 21 ms: the carried filament of a channel under the bead.
+    fn stimulus(t_ms: f64, size: f64) -> [f64; 3] {
+        let edge = |t: f64| {
+            if t <= 0.0 {
+                0.0
+            } else {
+                1.0 - (-(t / 0.2).powi(2)).exp()
+            }
+        };
+        let s = edge(t_ms - 1.0) - edge(t_ms - 21.0);
+        [0.3 + 0.6 * size * s, -0.2 + 0.8 * size * s, 0.9]
+    }
+
+    /// Runs the coarse stepper at `h` and a reference at h/100 on the same piecewise-linear
+    /// input; returns the largest probability difference at the coarse sample times.
+    fn max_error(size: f64, mode: ChainMode, euler: bool) -> f64 {
+        let h = 0.1;
+        let (g0, g1) = (7.2, 500.0);
+        let coarse = config(h, g0, g1, mode);
+        let fine = config(h / 100.0, g0, g1, ChainMode::Exact);
+        let start = stimulus(0.0, size);
+        let mut a = ChannelState::adapted(start, &coarse);
+        let mut b = a;
+        let mut x_euler = [0.0; 3];
+        let mut worst: f64 = 0.0;
+        let dir = [1.0, 0.0];
+        for n in 1..400 {
+            let (g_prev, g_next) = (
+                stimulus((n - 1) as f64 * h, size),
+                stimulus(n as f64 * h, size),
+            );
+            if euler {
+                // Forward Euler for the filament and the chain, rates at the step start.
+                let gate = coarse.rule.free_energy(&x_euler, &dir);
+                a.chain = euler_step(&coarse.params, gate, h, a.chain);
+                for k in 0..3 {
+                    x_euler[k] += (g_next[k] - g_prev[k]) - h * x_euler[k] / coarse.tau_ms;
+                }
+                x_euler[2] = x_euler[2].max(0.0);
+            } else {
+                coarse.step(&mut a, g_next, &dir);
+            }
+            for m in 1..=100 {
+                let f = m as f64 / 100.0;
+                let g = [0, 1, 2].map(|k| g_prev[k] + f * (g_next[k] - g_prev[k]));
+                fine.step(&mut b, g, &dir);
+            }
+            let e = (a.chain.p_open - b.chain.p_open)
+                .abs()
+                .max((a.chain.p_sub - b.chain.p_sub).abs());
+            worst = worst.max(if e.is_finite() { e } else { f64::INFINITY });
+        }
+        worst
+    }
+
+    #[test]
+    fn exact_step_matches_fine_reference() {
+        // Sizes: a channel at the edge of the deformation (0.005, G swings by 2.5) and one
+        // under the bead (0.05, G from 7.2 down to −18).
+        for size in [0.005, 0.02, 0.05, 0.2] {
+            let exact = max_error(size, ChainMode::Exact, false);
+            let table = max_error(size, ChainMode::Tabulated, false);
+            assert!(exact < 1e-6, "size {size}: exact error {exact:e}");
+            assert!(table < 1e-6, "size {size}: tabulated error {table:e}");
+        }
+    }
+
+    /// The error table of docs/channels.md:
+    /// `cargo test --release --lib stepping::tests::error_table -- --ignored --nocapture`.
+    #[test]
+    #[ignore]
+    fn error_table() {
+        for size in [0.005, 0.02, 0.05, 0.2] {
+            eprintln!(
+                "size {size}: exact {:.2e}  tabulated {:.2e}  forward Euler {:.2e}",
+                max_error(size, ChainMode::Exact, false),
+                max_error(size, ChainMode::Tabulated, false),
+                max_error(size, ChainMode::Exact, true)
+            );
+        }
+    }
+
+    #[test]
+    fn forward_euler_is_worse() {
+        for size in [0.005, 0.05] {
+            let exact = max_error(size, ChainMode::Exact, false);
+            let euler = max_error(size, ChainMode::Exact, true);
+            assert!(
+                euler > 100.0 * exact,
+                "size {size}: euler {euler:e}, exact {exact:e}"
+            );
+        }
+    }
+
+    #[test]
+    fn chain_relaxes_to_boltzmann_ratios_with_force_held() {
+        // Eq 7 with Eq 10: P_s/P_c = e^{−(1−a)G}, P_o/P_s = e^{−aG}, whatever the start.
+        let c = ChannelScene::default();
+        let params = GatingParams::from_scene(&c);
+        for g in [-4.0, 0.0, 2.0, 7.2] {
+            let prop = Propagator::exact(&params, g, 0.1);
+            let mut s = ChainState {
+                p_sub: 0.0,
+                p_open: 0.0,
+            };
+            for _ in 0..100_000 {
+                s = prop.apply(s);
+            }
+            let ratio_sc = s.p_sub / s.p_closed();
+            let ratio_os = s.p_open / s.p_sub;
+            assert!(
+                (ratio_sc / (-(1.0 - c.a) * g).exp() - 1.0).abs() < 1e-9,
+                "g {g}"
+            );
+            assert!((ratio_os / (-c.a * g).exp() - 1.0).abs() < 1e-9, "g {g}");
+        }
+        // The printed R_os exponent relaxes elsewhere: Eq 7 fails.
+        let mut printed = params;
+        printed.printed_r_os = true;
+        let prop = Propagator::exact(&printed, 2.0, 0.1);
+        let mut s = ChainState {
+            p_sub: 0.0,
+            p_open: 0.0,
+        };
+        for _ in 0..100_000 {
+            s = prop.apply(s);
+        }
+        assert!((s.p_open / s.p_sub / (-c.a * 2.0f64).exp() - 1.0).abs() > 0.1);
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(200))]
+
+        #[test]
+        fn probabilities_stay_in_simplex(
+            r_cs in 1e-4f64..1e3, r_so in 1e-4f64..1e3,
+            b in -1.0f64..0.0, d in -1.0f64..0.0, a in 0.0f64..1.0,
+            g0 in -50.0f64..50.0, log_g1 in -2.0f64..8.0,
+            h in 1e-3f64..10.0,
+            moves in proptest::collection::vec((-1e3f64..1e3, -1e3f64..1e3, -1e3f64..1e3), 1..40),
+            mode in prop_oneof![Just(ChainMode::Exact), Just(ChainMode::Tabulated)],
+        ) {
+            let params = GatingParams { r_cs_per_ms: r_cs, b, r_so_per_ms: r_so, d, a, printed_r_os: false };
+            let cfg = StepConfig::new(h, 1.4, GateRule::Symmetric { g0, g1: 10f64.powf(log_g1) }, params, 1e-9, 64, mode);
+            let mut st = ChannelState::adapted([0.0, 1.0, 0.0], &cfg);
+            for (x, y, z) in moves {
+                cfg.step(&mut st, [x, y, z], &[1.0, 0.0]);
+                let c = st.chain;
+                prop_assert!(c.p_sub.is_finite() && c.p_open.is_finite());
+                prop_assert!((0.0..=1.0).contains(&c.p_sub) && (0.0..=1.0).contains(&c.p_open));
+                prop_assert!(c.p_closed() >= -1e-12);
+                prop_assert!((c.p_closed() + c.p_sub + c.p_open - 1.0).abs() < 1e-12);
+                prop_assert!(st.x.iter().all(|v| v.is_finite()) && st.x[2] >= 0.0);
+            }
+        }
+
+        #[test]
+        fn extreme_free_energies_give_no_nan(g in proptest::num::f64::NORMAL, h in 1e-6f64..1e6) {
+            let params = GatingParams::from_scene(&ChannelScene::default());
+            let s = Propagator::exact(&params, g, h).apply(ChainState { p_sub: 0.2, p_open: 0.3 });
+            prop_assert!(s.p_sub.is_finite() && s.p_open.is_finite());
+            prop_assert!(s.p_closed() >= -1e-12 && s.p_sub >= 0.0 && s.p_open >= 0.0);
+        }
     }
 }
