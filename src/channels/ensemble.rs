@@ -40,7 +40,7 @@ pub struct EnsembleOptions {
     /// Spacing of each channel's γ(w0) table, µm.
     pub depth_step_um: f64,
     /// A channel whose γ changes by less than this (filament lengths, max norm) over the
-    /// depth range is treated as never reached.
+    /// depth range is treated as never reached; a negative value steps every channel.
     pub reach_tolerance: f64,
     /// Target local error per sample step once G moves fast (see [`StepConfig`]).
     pub max_local_error: f64,
@@ -361,7 +361,8 @@ fn build(
     };
     let w = weight.unwrap_or(1.0);
     for (i, ch) in r.channels.iter().enumerate() {
-        let table = if ch.y_um.abs() <= y_max {
+        // A negative tolerance steps every channel (to check the skipping).
+        let table = if ch.y_um.abs() <= y_max || grid.tolerance < 0.0 {
             let t = table_of(ch, library, grid);
             let moves = t
                 .iter()

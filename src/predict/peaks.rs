@@ -1,0 +1,150 @@
+//! On and off peaks of a predicted (or recorded) current, located from the stimulus.
+//!
+//! The stimulus is cut into movements: maximal runs of samples in which the depth moves
+//! in one direction, ignoring wiggles smaller than 2 % of the largest movement (filter
+//! ringing, noise). A movement that indents is followed by an **on** response, one that
+//! withdraws by an **off** response. Each response's peak is the sample of largest
+//! |I − I_base| between the movement's start and the next movement's start, with I_base
+//! the current just before the movement; it is reported relative to I_base.
+
+use serde::Serialize;
+
+/// Whether a peak answers an indentation or a withdrawal.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PeakKind {
+    /// After the depth increased.
+    On,
+    /// After the depth decreased.
+    Off,
+}
+
+/// One response peak.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Peak {
+    /// On or off.
+    pub kind: PeakKind,
+    /// Time of the peak from the stimulus start, ms.
+    pub t_ms: f64,
+    /// Peak current relative to the current before the movement, pA.
+    pub current_pa: f64,
+    /// The current before the movement, pA.
+    pub baseline_pa: f64,
+    /// Depth change of the movement, µm.
+    pub depth_change_um: f64,
+}
+
+/// Movements of a depth trace: (first sample, last sample, depth change).
+fn movements(depth_um: &[f64]) -> Vec<(usize, usize, f64)> {
+    let mut runs: Vec<(usize, usize, f64)> = Vec::new();
+    let mut start: Option<(usize, f64)> = None;
+    for i in 1..depth_um.len() {
+        let d = depth_um[i] - depth_um[i - 1];
+        let sign = if d > 1e-9 {
+            1.0
+        } else if d < -1e-9 {
+            -1.0
+        } else {
+            0.0
+        };
+        match start {
+            Some((_, sg)) if sg == sign => {}
+            Some((s, sg)) => {
+                runs.push((s, i - 1, sg));
+                start = (sign != 0.0).then_some((i, sign));
+            }
+            None if sign != 0.0 => start = Some((i, sign)),
+            None => {}
+        }
+    }
+    if let Some((s, sg)) = start {
+        runs.push((s, depth_um.len() - 1, sg));
+    }
+    let changes: Vec<(usize, usize, f64)> = runs
+        .iter()
+        .map(|&(s, e, _)| (s, e, depth_um[e] - depth_um[s - 1]))
+        .collect();
+    let largest = changes.iter().fold(0.0f64, |m, c| m.max(c.2.abs()));
+    let mut merged: Vec<(usize, usize, f64)> = Vec::new();
+    for c in changes
+        .into_iter()
+        .filter(|c| c.2.abs() >= 0.02 * largest && c.2.abs() > 0.0)
+    {
+        match merged.last_mut() {
+            // Two movements the same way, split only by a dropped wiggle: one movement.
+            Some(last) if (last.2 > 0.0) == (c.2 > 0.0) => {
+                last.1 = c.1;
+                last.2 = depth_um[c.1] - depth_um[last.0 - 1];
+            }
+            _ => merged.push(c),
+        }
+    }
+    merged
+}
+
+/// The on and off peaks of `current_pa` for the stimulus `depth_um`, both at
+/// `sample_rate_hz`.
+pub fn find_peaks(depth_um: &[f64], current_pa: &[f64], sample_rate_hz: f64) -> Vec<Peak> {
+    let n = depth_um.len().min(current_pa.len());
+    let moves = movements(&depth_um[..n]);
+    let mut peaks = Vec::with_capacity(moves.len());
+    for (k, &(s, _, change)) in moves.iter().enumerate() {
+        let end = moves.get(k + 1).map_or(n, |m| m.0);
+        let base = current_pa[s - 1];
+        let mut best = s;
+        for i in s..end {
+            if (current_pa[i] - base).abs() > (current_pa[best] - base).abs() {
+                best = i;
+            }
+        }
+        peaks.push(Peak {
+            kind: if change > 0.0 {
+                PeakKind::On
+            } else {
+                PeakKind::Off
+            },
+            t_ms: best as f64 * 1000.0 / sample_rate_hz,
+            current_pa: current_pa[best] - base,
+            baseline_pa: base,
+            depth_change_um: change,
+        });
+    }
+    peaks
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn step_gives_one_on_and_one_off_peak() {
+        let mut depth = vec![0.0; 100];
+        let mut current = vec![-5.0; 100];
+        for i in 20..60 {
+            depth[i] = 10.0;
+        }
+        current[22] = -30.0;
+        current[63] = -25.0;
+        let peaks = find_peaks(&depth, &current, 10_000.0);
+        assert_eq!(peaks.len(), 2, "{peaks:?}");
+        assert_eq!(peaks[0].kind, PeakKind::On);
+        assert!((peaks[0].t_ms - 2.2).abs() < 1e-12);
+        assert!((peaks[0].current_pa + 25.0).abs() < 1e-12);
+        assert_eq!(peaks[1].kind, PeakKind::Off);
+        assert!((peaks[1].current_pa + 20.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn sine_gives_alternating_peaks_and_ignores_ringing() {
+        let depth: Vec<f64> = (0..1000)
+            .map(|i| (i as f64 * 0.02 * std::f64::consts::PI).sin() + 0.001 * ((i % 2) as f64))
+            .collect();
+        let current = vec![0.0; 1000];
+        let peaks = find_peaks(&depth, &current, 10_000.0);
+        // 10 cycles: about 20 half-cycle movements, alternating on/off.
+        assert!((19..=21).contains(&peaks.len()), "{}", peaks.len());
+        for p in peaks.windows(2) {
+            assert_ne!(p[0].kind, p[1].kind);
+        }
+    }
+}

@@ -1,0 +1,199 @@
+//! Predictor tests on the analytic dimple library (the real mechanics' tests are in
+//! `tests/`).
+
+use std::sync::Arc;
+
+use super::*;
+use crate::channels::ChainMode;
+use crate::channels::synthetic::Dimple;
+
+/// A 10 µm step, rising over 0.5 ms (raised cosine), held `hold_ms`, then back.
+pub(crate) fn step_stimulus(depth_um: f64, hold_ms: f64, rate_hz: f64) -> Vec<f64> {
+    let n_hold = (hold_ms * rate_hz / 1000.0) as usize;
+    let n_edge = (0.5 * rate_hz / 1000.0) as usize;
+    let edge = |i: usize| 0.5 - 0.5 * (std::f64::consts::PI * i as f64 / n_edge as f64).cos();
+    let mut w = vec![0.0; 20];
+    w.extend((0..=n_edge).map(|i| depth_um * edge(i)));
+    w.extend(std::iter::repeat_n(depth_um, n_hold));
+    w.extend((0..=n_edge).map(|i| depth_um * (1.0 - edge(i))));
+    w.extend(std::iter::repeat_n(0.0, n_hold));
+    w
+}
+
+fn small_scene(realizations: usize) -> Scene {
+    let mut scene = Scene::default();
+    scene.channels.realizations = realizations;
+    scene.channels.g0 = 7.2;
+    scene.channels.g1 = 500.0;
+    scene
+}
+
+fn library() -> Arc<DeformationLibrary> {
+    Arc::new(Dimple::default().library(12.0, 25))
+}
+
+#[test]
+fn streaming_equals_batch_bit_for_bit() {
+    let scene = small_scene(6);
+    let lib = library();
+    let w = step_stimulus(10.0, 30.0, 10_000.0);
+    let options = PredictOptions {
+        variance: true,
+        ..PredictOptions::default()
+    };
+    let mut batch = Predictor::new(&scene, lib.clone(), 10_000.0, options.clone()).unwrap();
+    let whole = batch.push(&w);
+    let mut stream = Predictor::new(&scene, lib, 10_000.0, options).unwrap();
+    let mut parts = PredictionBlock::default();
+    let mut noise = Vec::new();
+    // Blocks of uneven sizes, including empty ones and single samples.
+    let mut at = 0;
+    for (k, size) in [1usize, 0, 7, 64, 1, 333, 1000].iter().cycle().enumerate() {
+        if at >= w.len() || k > 10_000 {
+            break;
+        }
+        let end = (at + size).min(w.len());
+        let b = stream.push(&w[at..end]);
+        assert_eq!(b.first_sample, at as u64);
+        parts.current_mean_pa.extend(b.current_mean_pa);
+        parts.current_sd_pa.extend(b.current_sd_pa);
+        noise.extend(b.channel_noise_sd_pa.unwrap());
+        at = end;
+    }
+    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(&whole.current_mean_pa), bits(&parts.current_mean_pa));
+    assert_eq!(bits(&whole.current_sd_pa), bits(&parts.current_sd_pa));
+    assert_eq!(bits(&whole.channel_noise_sd_pa.unwrap()), bits(&noise));
+}
+
+#[test]
+fn thread_count_does_not_change_results() {
+    let scene = small_scene(5);
+    let lib = library();
+    let w = step_stimulus(8.0, 10.0, 10_000.0);
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            predict_sweep(
+                &scene,
+                lib.clone(),
+                &w,
+                10_000.0,
+                &PredictOptions::default(),
+            )
+            .unwrap()
+            .current_mean_pa
+        })
+    };
+    assert_eq!(run(1), run(3));
+}
+
+#[test]
+fn skipped_channels_equal_stepped_ones() {
+    // The closed-form share of unreached channels must equal stepping every channel.
+    let scene = small_scene(3);
+    let lib = library();
+    let w = step_stimulus(10.0, 10.0, 10_000.0);
+    let skip = predict_sweep(
+        &scene,
+        lib.clone(),
+        &w,
+        10_000.0,
+        &PredictOptions::default(),
+    )
+    .unwrap();
+    let mut all = PredictOptions::default();
+    all.ensemble.reach_tolerance = -1.0;
+    let full = predict_sweep(&scene, lib, &w, 10_000.0, &all).unwrap();
+    assert!(full.reached_channels > skip.reached_channels);
+    for (a, b) in skip.current_mean_pa.iter().zip(&full.current_mean_pa) {
+        assert!((a - b).abs() < 1e-9, "{a} vs {b}");
+    }
+}
+
+#[test]
+fn resting_current_is_closed_form() {
+    // Before the stimulus every channel is at the resting equilibrium: the current is the
+    // channel count times i_o P_o + i_s P_s at G = g0, from the Boltzmann weights.
+    let scene = small_scene(1);
+    let lib = library();
+    let mut p = Predictor::new(&scene, lib, 10_000.0, PredictOptions::default()).unwrap();
+    let b = p.push(&[0.0; 10]);
+    let count = p.ensemble().realizations()[0].channels.len() as f64;
+    let (g, a) = (scene.channels.g0, scene.channels.a);
+    let w = [1.0, (-(1.0 - a) * g).exp(), (-g).exp()];
+    let z: f64 = w.iter().sum();
+    let io = scene.channels.i_open_pa;
+    let expect = count * (io * w[2] / z + io * scene.channels.i_sub_ratio * w[1] / z);
+    for c in b.current_mean_pa {
+        assert!((c - expect).abs() < 1e-9, "{c} vs {expect}");
+    }
+}
+
+#[test]
+fn exact_and_tabulated_chains_agree() {
+    let scene = small_scene(2);
+    let lib = library();
+    let w = step_stimulus(10.0, 20.0, 10_000.0);
+    let exact = predict_sweep(
+        &scene,
+        lib.clone(),
+        &w,
+        10_000.0,
+        &PredictOptions::default(),
+    )
+    .unwrap();
+    let mut t = PredictOptions::default();
+    t.ensemble.chain_mode = ChainMode::Tabulated;
+    let table = predict_sweep(&scene, lib, &w, 10_000.0, &t).unwrap();
+    for (a, b) in exact.current_mean_pa.iter().zip(&table.current_mean_pa) {
+        assert!((a - b).abs() < 1e-4, "{a} vs {b}");
+    }
+}
+
+#[test]
+fn step_response_adapts_with_on_and_off_peaks() {
+    let scene = small_scene(4);
+    let lib = library();
+    let w = step_stimulus(10.0, 100.0, 10_000.0);
+    let p = predict_sweep(&scene, lib, &w, 10_000.0, &PredictOptions::default()).unwrap();
+    assert_eq!(p.peaks.len(), 2, "{:?}", p.peaks);
+    let (on, off) = (p.peaks[0], p.peaks[1]);
+    assert_eq!(on.kind, PeakKind::On);
+    assert_eq!(off.kind, PeakKind::Off);
+    // Inward (negative) currents that adapt: back near baseline after the 100 ms hold.
+    assert!(
+        on.current_pa < -1.0 && off.current_pa < -1.0,
+        "{on:?} {off:?}"
+    );
+    let end_of_hold = 20 + 5 + 1000;
+    let rest = p.current_mean_pa[0];
+    assert!((p.current_mean_pa[end_of_hold] - rest).abs() < 0.1 * on.current_pa.abs());
+}
+
+#[test]
+fn force_clamp_inverts_the_force_curve() {
+    let lib = library();
+    let forces: Vec<f64> = [0.0, 2.0, 5.0, 9.0].to_vec();
+    let depths = depth_from_force(&lib, &forces);
+    for (f, w) in forces.iter().zip(&depths) {
+        // Dimple force curve: 0.9 w (1 + w/10), tabulated on a 0.5 µm grid.
+        assert!((0.9 * w * (1.0 + w / 10.0) - f).abs() < 0.01, "{f} → {w}");
+    }
+}
+
+#[test]
+fn recruitment_profile_shows_channels_under_the_bead() {
+    let scene = small_scene(3);
+    let lib = library();
+    let mut p = Predictor::new(&scene, lib, 10_000.0, PredictOptions::default()).unwrap();
+    let w = step_stimulus(10.0, 0.0, 10_000.0);
+    p.push(&w[..30]);
+    let profile = p.recruitment_profile(-200.0, 200.0, 8);
+    // Bins 3 and 4 straddle the bead; the outer bins are at rest.
+    assert!(profile[3].max(profile[4]) > 2.0 * profile[0], "{profile:?}");
+    assert!(profile.iter().all(|v| v.is_finite()));
+}
