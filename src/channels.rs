@@ -16,6 +16,7 @@ pub mod filament;
 pub mod frame;
 pub mod gating;
 pub mod population;
+pub mod rest;
 pub mod stepping;
 pub mod synthetic;
 pub mod variants;

@@ -82,6 +82,20 @@ impl Propagator {
         }
     }
 
+    /// The exact propagator over `h_ms` for arbitrary positive rates held (the stationary
+    /// point from the rate ratios, in log space so that no ratio overflows).
+    pub fn from_rates(r: &Rates, h_ms: f64) -> Propagator {
+        let ls = r.cs.ln() - r.sc.ln();
+        let lo = ls + r.so.ln() - r.os.ln();
+        let m = 0.0f64.max(ls).max(lo);
+        let (pc, ps, po) = ((-m).exp(), (ls - m).exp(), (lo - m).exp());
+        let sum = pc + ps + po;
+        Propagator {
+            m: exp_generator(r, h_ms),
+            fixed: [ps / sum, po / sum],
+        }
+    }
+
     /// Applies the map, clamping the result into the probability simplex (rounding only).
     #[inline]
     pub fn apply(&self, s: ChainState) -> ChainState {

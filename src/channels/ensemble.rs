@@ -19,9 +19,10 @@ use nalgebra::{Matrix3, Vector3};
 use rayon::prelude::*;
 
 use super::chain::ChainState;
-use super::frame::carried_filament;
+use super::frame::{carried_filament, channel_frame, neurite_frame};
 use super::gating::GatingParams;
 use super::population::{self, Channel, PopulationError};
+use super::rest::{RestModel, outer};
 use super::stepping::{ChainMode, ChannelState, StepConfig};
 use super::variants::{GateRule, keep_tangential};
 use crate::mechanics::DeformationLibrary;
@@ -48,6 +49,9 @@ pub struct EnsembleOptions {
     pub max_substeps: usize,
     /// How the one-step chain propagator is computed.
     pub chain_mode: ChainMode,
+    /// A channel whose filament holds still and whose |G − g0| is at most this joins the
+    /// closed-form resting aggregate (see [`super::rest`]); negative: never.
+    pub dormancy_tolerance: f64,
 }
 
 impl Default for EnsembleOptions {
@@ -58,9 +62,10 @@ impl Default for EnsembleOptions {
             max_depth_um: None,
             depth_step_um: 0.05,
             reach_tolerance: 1e-9,
-            max_local_error: 1e-9,
+            max_local_error: super::stepping::DEFAULT_MAX_LOCAL_ERROR,
             max_substeps: 512,
             chain_mode: ChainMode::Exact,
+            dormancy_tolerance: 1e-10,
         }
     }
 }
@@ -107,8 +112,29 @@ pub struct Realization {
     rest_current_pa: f64,
     /// Current variance of the channels never reached, pA² (constant).
     rest_variance_pa2: f64,
+    /// Dormancy record of each reached channel (see [`super::rest`]).
+    dormant: Vec<Option<Dormant>>,
+    /// Aggregate deviation Σ w δ of the dormant channels.
+    agg_dev: [f64; 2],
+    /// Aggregate second moment Σ w δ δᵀ of the dormant channels.
+    agg_second: [f64; 3],
+    /// Summed weight of the dormant channels.
+    agg_weight: f64,
+    /// Global index of the next sample.
+    samples: u64,
     /// Number of channel-steps taken so far (chain propagators, sub-steps included).
     pub propagators: u64,
+}
+
+/// A channel handed to the resting aggregate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Dormant {
+    /// Global sample index at which it went dormant.
+    since: u64,
+    /// Its deviation from the resting equilibrium then.
+    delta: [f64; 2],
+    /// Its elongation then.
+    x: [f64; 3],
 }
 
 /// Per-realization output of one block.
@@ -132,6 +158,8 @@ pub struct Ensemble {
     i_sub_pa: f64,
     started: bool,
     model: ChannelModel,
+    rest: RestModel,
+    dormancy_tolerance: f64,
 }
 
 impl Ensemble {
@@ -241,6 +269,14 @@ impl Ensemble {
             i_sub_pa,
             started: false,
             model: c.model,
+            rest: RestModel::new(
+                &params,
+                rule.resting(),
+                1000.0 / sample_rate_hz,
+                i_open_pa,
+                i_sub_pa,
+            ),
+            dormancy_tolerance: options.dormancy_tolerance,
         })
     }
 
@@ -273,12 +309,20 @@ impl Ensemble {
         if !depth_um.is_empty() {
             self.started = true;
         }
-        let config = &self.config;
-        let n_nodes = self.n_nodes;
-        let (io, is) = (self.i_open_pa, self.i_sub_pa);
+        let ctx = BlockContext {
+            config: &self.config,
+            rest: &self.rest,
+            n_nodes: self.n_nodes,
+            nodes: &nodes,
+            first,
+            variance,
+            io: self.i_open_pa,
+            is: self.i_sub_pa,
+            tolerance: self.dormancy_tolerance,
+        };
         self.realizations
             .par_iter_mut()
-            .map(|r| r.step_block(config, n_nodes, &nodes, first, variance, io, is))
+            .map(|r| r.step_block(&ctx))
             .collect()
     }
 
@@ -303,8 +347,19 @@ impl Ensemble {
         let rest = ChainState::equilibrium(&self.config.params, self.config.rule.resting());
         let mut out = vec![rest; r.channels.len()];
         for (k, &i) in r.reached.iter().enumerate() {
+            let state = match r.dormant[k] {
+                Some(d) => {
+                    let n = r.samples.saturating_sub(1).saturating_sub(d.since);
+                    let dev = self.rest.propagate(n, d.delta);
+                    ChainState {
+                        p_sub: self.rest.pi.p_sub + dev[0],
+                        p_open: self.rest.pi.p_open + dev[1],
+                    }
+                }
+                None => r.states[k].chain,
+            };
             if let Some(slot) = out.get_mut(i) {
-                *slot = r.states[k].chain;
+                *slot = state;
             }
         }
         out
@@ -321,12 +376,17 @@ struct Grid {
 
 /// γ(w) of one channel on the depth grid.
 fn table_of(ch: &Channel, library: &DeformationLibrary, grid: &Grid) -> Vec<[f64; 3]> {
-    let g0 = Vector3::from(ch.gamma0);
+    // W(0) γ0, the filament in the lab frame at rest, once per channel.
+    let rest = channel_frame(
+        &neurite_frame(&Matrix3::identity(), grid.phi_rad),
+        ch.theta_rad,
+    ) * Vector3::from(ch.gamma0);
     (0..grid.n_nodes)
         .map(|j| {
             let w = j as f64 * grid.depth_step_um;
             let f: Matrix3<f64> = library.gradient(w, ch.y_um, grid.phi_rad);
-            let g = carried_filament(&f, grid.phi_rad, ch.theta_rad, &g0);
+            let w = channel_frame(&neurite_frame(&f, grid.phi_rad), ch.theta_rad);
+            let g = w.transpose() * (f * rest);
             let g = [g.x, g.y, g.z];
             if grid.model == ChannelModel::TangentialAlways {
                 keep_tangential(g)
@@ -357,6 +417,11 @@ fn build(
         states: Vec::new(),
         rest_current_pa: 0.0,
         rest_variance_pa2: 0.0,
+        dormant: Vec::new(),
+        agg_dev: [0.0; 2],
+        agg_second: [0.0; 3],
+        agg_weight: 0.0,
+        samples: 0,
         propagators: 0,
     };
     let w = weight.unwrap_or(1.0);
@@ -377,6 +442,7 @@ fn build(
                 r.weights.push(w);
                 r.dirs.push(ch.direction);
                 r.states.push(ChannelState::adapted(t[0], config));
+                r.dormant.push(None);
                 r.tables.extend_from_slice(&t);
             }
             None => {
@@ -444,25 +510,46 @@ fn mean_field(
     Ok(r)
 }
 
+struct BlockContext<'a> {
+    config: &'a StepConfig,
+    rest: &'a RestModel,
+    n_nodes: usize,
+    nodes: &'a [(usize, f64)],
+    first: bool,
+    variance: bool,
+    io: f64,
+    is: f64,
+    tolerance: f64,
+}
+
 impl Realization {
-    #[allow(clippy::too_many_arguments)]
-    fn step_block(
-        &mut self,
-        config: &StepConfig,
-        n_nodes: usize,
-        nodes: &[(usize, f64)],
-        first: bool,
-        variance: bool,
-        io: f64,
-        is: f64,
-    ) -> RealizationBlock {
-        let len = nodes.len();
+    /// Steps the realization through one block. Channel-major: each reached channel runs
+    /// through the block's samples; dormant channels only watch their filament, and
+    /// their entries to and exits from the resting aggregate are recorded per sample,
+    /// then the aggregate is advanced sample by sample. Per sample, contributions are
+    /// summed in channel order, so the result does not depend on how a stimulus is cut
+    /// into blocks.
+    fn step_block(&mut self, ctx: &BlockContext<'_>) -> RealizationBlock {
+        let (config, rest, n_nodes) = (ctx.config, ctx.rest, ctx.n_nodes);
+        let (io, is, variance) = (ctx.io, ctx.is, ctx.variance);
+        let len = ctx.nodes.len();
+        let s0 = self.samples;
         let mut current = vec![self.rest_current_pa; len];
         let mut var = if variance {
             vec![self.rest_variance_pa2; len]
         } else {
             Vec::new()
         };
+        // Per-sample changes of the aggregate: deviation in/out, weight, second moment.
+        let mut d_change = vec![[0.0f64; 2]; len];
+        let mut w_change = vec![0.0f64; len];
+        let mut s_change = if variance {
+            vec![[0.0f64; 3]; len]
+        } else {
+            Vec::new()
+        };
+        let g_rest = config.rule.resting();
+        let decay = |n: u64| (-(n as f64) * config.h_ms / config.tau_ms).exp();
         let mut used = 0u64;
         for k in 0..self.states.len() {
             let tab = &self.tables[k * n_nodes..(k + 1) * n_nodes];
@@ -475,22 +562,105 @@ impl Realization {
                 ]
             };
             let mut st = self.states[k];
+            let mut dorm = self.dormant[k];
             let dir = self.dirs[k];
             let wgt = self.weights[k];
-            for (s, &node) in nodes.iter().enumerate() {
+            for (s, &node) in ctx.nodes.iter().enumerate() {
                 let g = lookup(node);
-                if first && s == 0 {
+                let global = s0 + s as u64;
+                if ctx.first && s == 0 {
                     st = ChannelState::adapted(g, config);
                 } else {
+                    if let Some(d) = dorm {
+                        if g == st.gamma {
+                            continue;
+                        }
+                        // Wake: restore the state at the previous sample, take it out of
+                        // the aggregate from this sample on.
+                        let n = global - 1 - d.since;
+                        let dev = rest.propagate(n, d.delta);
+                        let f = decay(n);
+                        st.x = [d.x[0] * f, d.x[1] * f, d.x[2] * f];
+                        st.g = config.rule.free_energy(&st.x, &dir);
+                        st.chain = ChainState {
+                            p_sub: rest.pi.p_sub + dev[0],
+                            p_open: rest.pi.p_open + dev[1],
+                        };
+                        let out = rest.step(dev);
+                        d_change[s][0] -= wgt * out[0];
+                        d_change[s][1] -= wgt * out[1];
+                        w_change[s] -= wgt;
+                        if variance {
+                            let o = outer(out);
+                            for i in 0..3 {
+                                s_change[s][i] -= wgt * o[i];
+                            }
+                        }
+                        dorm = None;
+                    }
+                    let still = g == st.gamma;
                     used += config.step(&mut st, g, &dir) as u64;
+                    if !(still && (st.g - g_rest).abs() <= ctx.tolerance) {
+                        current[s] += wgt * st.chain.current_pa(io, is);
+                        if variance {
+                            var[s] += wgt * st.chain.current_variance_pa2(io, is);
+                        }
+                        continue;
+                    }
                 }
-                current[s] += wgt * st.chain.current_pa(io, is);
+                // Join the aggregate at this sample (at the first sample: all at rest).
+                if ctx.tolerance < 0.0 {
+                    current[s] += wgt * st.chain.current_pa(io, is);
+                    if variance {
+                        var[s] += wgt * st.chain.current_variance_pa2(io, is);
+                    }
+                    continue;
+                }
+                let delta = [
+                    st.chain.p_sub - rest.pi.p_sub,
+                    st.chain.p_open - rest.pi.p_open,
+                ];
+                d_change[s][0] += wgt * delta[0];
+                d_change[s][1] += wgt * delta[1];
+                w_change[s] += wgt;
                 if variance {
-                    var[s] += wgt * st.chain.current_variance_pa2(io, is);
+                    let o = outer(delta);
+                    for i in 0..3 {
+                        s_change[s][i] += wgt * o[i];
+                    }
                 }
+                dorm = Some(Dormant {
+                    since: global,
+                    delta,
+                    x: st.x,
+                });
             }
             self.states[k] = st;
+            self.dormant[k] = dorm;
         }
+        // Advance the aggregate and add its current.
+        for s in 0..len {
+            let d = rest.step(self.agg_dev);
+            self.agg_dev = [d[0] + d_change[s][0], d[1] + d_change[s][1]];
+            self.agg_weight += w_change[s];
+            let dev = self.agg_dev;
+            let g = rest.current_gradient;
+            current[s] += self.agg_weight * rest.current_pa + g[0] * dev[0] + g[1] * dev[1];
+            if variance {
+                let sm = rest.step_second(self.agg_second);
+                self.agg_second = [
+                    sm[0] + s_change[s][0],
+                    sm[1] + s_change[s][1],
+                    sm[2] + s_change[s][2],
+                ];
+                let gv = rest.variance_gradient;
+                var[s] += self.agg_weight * rest.variance_pa2
+                    + gv[0] * dev[0]
+                    + gv[1] * dev[1]
+                    + rest.variance_quadratic(&self.agg_second);
+            }
+        }
+        self.samples += len as u64;
         self.propagators += used;
         RealizationBlock {
             current_pa: current,

@@ -17,7 +17,7 @@
 
 use super::chain::{ChainState, Propagator, exp_generator};
 use super::filament::Relaxation;
-use super::gating::GatingParams;
+use super::gating::{GatingParams, Rates};
 use super::variants::GateRule;
 
 /// How the one-step chain propagator is obtained.
@@ -31,6 +31,18 @@ pub enum ChainMode {
     /// every probability is saturated to within e^−30).
     Tabulated,
 }
+
+/// Gauss points of the fourth-order commutator-free Magnus step (Blanes & Moan 2006).
+const CF4_C1: f64 = 0.5 - 0.288_675_134_594_812_9;
+const CF4_C2: f64 = 0.5 + 0.288_675_134_594_812_9;
+/// Weights of the two blended generators: 1/4 ± √3/6.
+const CF4_A1: f64 = 0.25 + 0.288_675_134_594_812_9;
+const CF4_A2: f64 = 0.25 - 0.288_675_134_594_812_9;
+
+/// Default target local error per sample step ([`StepConfig::max_local_error`]): at
+/// 0.1 ms it keeps the probabilities within 1e-6 of a 100× finer reference (see
+/// docs/channels.md for the table of error against cost).
+pub const DEFAULT_MAX_LOCAL_ERROR: f64 = 1e-8;
 
 /// Spacing of the propagator table in G.
 pub const TABLE_DG: f64 = 0.004;
@@ -205,14 +217,35 @@ impl StepConfig {
         if estimate <= self.max_local_error || !estimate.is_finite() {
             st.chain = one;
         } else {
-            let n = ((estimate / self.max_local_error).sqrt().ceil() as usize)
-                .clamp(2, self.max_substeps);
+            // Fourth-order commutator-free Magnus sub-steps (two exponentials each, the
+            // rates at the two Gauss points blended): the midpoint estimate's square
+            // root of a square root sets their number, and each sub-step's swing c ΔG is
+            // kept below 4 so the blended rates stay positive (α1 R(t1) + α2 R(t2) > 0
+            // needs R(t2)/R(t1) < α1/|α2| ≈ 13.9, i.e. c ΔG (c2 − c1) < 2.6).
+            let n = ((estimate / self.max_local_error).sqrt().sqrt().ceil() as usize)
+                .max((cg / 4.0).ceil() as usize)
+                .clamp(1, self.max_substeps);
             let hs = self.h_ms / n as f64;
-            for j in 0..n {
-                let s = (j as f64 + 0.5) * hs;
+            let rates_at = |s: f64| {
                 let xs = Relaxation::new(self.tau_ms, s).advance(st.x, v);
-                let gs = self.rule.free_energy(&xs, dir);
-                st.chain = Propagator::exact(&self.params, gs, hs).apply(st.chain);
+                self.params.rates(self.rule.free_energy(&xs, dir))
+            };
+            for j in 0..n {
+                let t0 = j as f64 * hs;
+                let r1 = rates_at(t0 + CF4_C1 * hs);
+                let r2 = rates_at(t0 + CF4_C2 * hs);
+                let blend = |a: f64, b: f64| {
+                    let r = |x: f64, y: f64| (a * x + b * y).max(f64::MIN_POSITIVE);
+                    Rates {
+                        cs: r(r1.cs, r2.cs),
+                        sc: r(r1.sc, r2.sc),
+                        so: r(r1.so, r2.so),
+                        os: r(r1.os, r2.os),
+                    }
+                };
+                let first = Propagator::from_rates(&blend(CF4_A1, CF4_A2), hs);
+                let second = Propagator::from_rates(&blend(CF4_A2, CF4_A1), hs);
+                st.chain = second.apply(first.apply(st.chain));
             }
             used = n;
         }
@@ -237,10 +270,15 @@ mod tests {
             c.tau_ms,
             GateRule::Symmetric { g0, g1 },
             GatingParams::from_scene(&c),
-            1e-9,
+            TOL.with(|t| t.get()),
             4096,
             mode,
         )
+    }
+
+    thread_local! {
+        static TOL: std::cell::Cell<f64> = const { std::cell::Cell::new(DEFAULT_MAX_LOCAL_ERROR) };
+        static USED: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
     }
 
     /// A filtered step of tangential size `size` from t = 1 ms (rise ≈ 0.4 ms), back
@@ -284,7 +322,8 @@ mod tests {
                 }
                 x_euler[2] = x_euler[2].max(0.0);
             } else {
-                coarse.step(&mut a, g_next, &dir);
+                let n = coarse.step(&mut a, g_next, &dir);
+                USED.with(|u| u.set(u.get() + n));
             }
             for m in 1..=100 {
                 let f = m as f64 / 100.0;
@@ -316,6 +355,18 @@ mod tests {
     #[test]
     #[ignore]
     fn error_table() {
+        for tol in [1e-6, 1e-7, 1e-8, 1e-9] {
+            TOL.with(|t| t.set(tol));
+            for size in [0.005, 0.05, 0.2] {
+                USED.with(|u| u.set(0));
+                let e = max_error(size, ChainMode::Exact, false);
+                eprintln!(
+                    "tol {tol:e} size {size}: error {e:.2e}, propagators per step {:.2}",
+                    USED.with(|u| u.get()) as f64 / 399.0
+                );
+            }
+        }
+        TOL.with(|t| t.set(DEFAULT_MAX_LOCAL_ERROR));
         for size in [0.005, 0.02, 0.05, 0.2] {
             eprintln!(
                 "size {size}: exact {:.2e}  tabulated {:.2e}  forward Euler {:.2e}",

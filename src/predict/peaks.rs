@@ -120,9 +120,7 @@ mod tests {
     fn step_gives_one_on_and_one_off_peak() {
         let mut depth = vec![0.0; 100];
         let mut current = vec![-5.0; 100];
-        for i in 20..60 {
-            depth[i] = 10.0;
-        }
+        depth[20..60].fill(10.0);
         current[22] = -30.0;
         current[63] = -25.0;
         let peaks = find_peaks(&depth, &current, 10_000.0);

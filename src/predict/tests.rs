@@ -197,3 +197,35 @@ fn recruitment_profile_shows_channels_under_the_bead() {
     assert!(profile[3].max(profile[4]) > 2.0 * profile[0], "{profile:?}");
     assert!(profile.iter().all(|v| v.is_finite()));
 }
+
+#[test]
+fn resting_aggregate_equals_stepping_every_channel() {
+    // Dormant channels summed in closed form vs every channel stepped at every sample.
+    let scene = small_scene(3);
+    let lib = library();
+    let w = step_stimulus(10.0, 60.0, 10_000.0);
+    let on = PredictOptions {
+        variance: true,
+        ..PredictOptions::default()
+    };
+    let mut off = on.clone();
+    off.ensemble.dormancy_tolerance = -1.0;
+    let a = predict_sweep(&scene, lib.clone(), &w, 10_000.0, &on).unwrap();
+    let b = predict_sweep(&scene, lib, &w, 10_000.0, &off).unwrap();
+    assert!(
+        4 * a.channel_steps < 3 * b.channel_steps,
+        "{} vs {}",
+        a.channel_steps,
+        b.channel_steps
+    );
+    for (x, y) in a.current_mean_pa.iter().zip(&b.current_mean_pa) {
+        assert!((x - y).abs() < 1e-8, "{x} vs {y}");
+    }
+    let (na, nb) = (
+        a.channel_noise_sd_pa.unwrap(),
+        b.channel_noise_sd_pa.unwrap(),
+    );
+    for (x, y) in na.iter().zip(&nb) {
+        assert!((x - y).abs() < 1e-8, "{x} vs {y}");
+    }
+}
