@@ -1,9 +1,60 @@
-//! Rig calibration: command volts ↔ µm, the piezo command filter, the photodiode.
+//! Rig calibration (MODEL.md §3): command volts ↔ µm, the piezo command filter, the
+//! photodiode.
 //!
-//! (The filter and photodiode calibration are filled in by the foundation work; this file
-//! starts with the settings every other stage reads.)
+//! * [`RigSettings`]: the rig's constants (0.418 V/µm, the 8-pole 2.5 kHz Bessel command
+//!   filter, 20 µm of travel, the 17° mounting angle); part of every scene.
+//! * [`CommandFilter`]: the analog command filter, discretized exactly for a held (DAC)
+//!   input, which turns a command waveform into the stack's motion (`docs/rig.md`).
+//! * [`fit_photodiode`] → [`PhotodiodeCalibration`]: µm per photodiode volt from a sweep of
+//!   known steps, with the 17° angle handled as the lab does.
+//! * [`RigCalibration`]: what a recording stores about its rig (serde, and a flat string map
+//!   for MCAP metadata records), read back with [`RigCalibration::from_metadata`].
+
+mod calibration;
+mod filter;
+mod photodiode;
 
 use serde::{Deserialize, Serialize};
+
+pub use calibration::RigCalibration;
+pub use filter::{CommandFilter, MAX_POLES, bessel_poles};
+pub use photodiode::{
+    PhotodiodeCalibration, Plateau, PlateauParams, detect_plateaus, fit_levels, fit_photodiode,
+};
+
+/// Why a rig computation or a stored calibration was refused.
+#[derive(Debug, thiserror::Error)]
+pub enum RigError {
+    /// A filter setting is out of range.
+    #[error("command filter: {what} = {value}: {expected}")]
+    Filter {
+        /// The setting, e.g. `command_filter_hz`.
+        what: &'static str,
+        /// The value found.
+        value: f64,
+        /// What was expected.
+        expected: String,
+    },
+    /// The photodiode calibration could not be fitted.
+    #[error("photodiode calibration: {0}")]
+    Calibration(String),
+    /// A stored calibration (recording metadata) is missing a key.
+    #[error("rig calibration metadata: missing key {key:?}")]
+    MissingKey {
+        /// The key.
+        key: String,
+    },
+    /// A stored calibration value does not parse or is out of range.
+    #[error("rig calibration metadata: {key} = {value:?}: {expected}")]
+    BadValue {
+        /// The key.
+        key: String,
+        /// The stored text.
+        value: String,
+        /// What was expected.
+        expected: String,
+    },
+}
 
 /// Settings of one rig (MODEL.md section 3). All have the paper's defaults.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -30,5 +81,28 @@ impl Default for RigSettings {
             travel_um: 20.0,
             mounting_angle_deg: 17.0,
         }
+    }
+}
+
+impl RigSettings {
+    /// Command volts for a depth, V.
+    pub fn um_to_volts(&self, depth_um: f64) -> f64 {
+        depth_um * self.volts_per_um
+    }
+
+    /// Depth for command volts, µm.
+    pub fn volts_to_um(&self, volts: f64) -> f64 {
+        volts / self.volts_per_um
+    }
+
+    /// A whole command trace in V converted to µm.
+    pub fn command_um(&self, volts: &[f64]) -> Vec<f64> {
+        volts.iter().map(|&v| self.volts_to_um(v)).collect()
+    }
+
+    /// The stack's motion for a command waveform (µm or V alike) sampled at
+    /// `sample_rate_hz`: the command through the rig's filter, starting at rest.
+    pub fn motion(&self, command: &[f64], sample_rate_hz: f64) -> Result<Vec<f64>, RigError> {
+        Ok(CommandFilter::for_rig(self, sample_rate_hz)?.filter(command))
     }
 }
