@@ -27,12 +27,15 @@ struct Cli {
 enum Command {
     /// Print a scene with all defaults filled in, and its cache keys.
     Scene(cli::scene::SceneArgs),
+    /// Show a protocol file: sweeps, segments, duration, deepest point; --csv the waveform.
+    Protocol(cli::protocol::ProtocolArgs),
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Scene(args) => cli::scene::run(args),
+        Command::Protocol(args) => cli::protocol::run(args),
     };
     match result {
         Ok(code) => code,
