@@ -1,0 +1,660 @@
+//! Session file → [`Recording`], streaming in file order.
+//!
+//! The file is read once, record by record ([`RecordReader`]); each sample block is decoded
+//! as it arrives, so memory holds the decoded samples plus one chunk. A file cut off
+//! mid-write (or damaged after its first samples) yields everything before the break and a
+//! warning in [`Recording::warnings`] that says how much was recovered.
+
+use std::collections::{BTreeMap, BTreeSet, HashMap};
+use std::fs::File;
+use std::io::{BufReader, Read};
+use std::path::Path;
+
+use mcap::records::Record;
+use prost::Message as _;
+
+use super::error::{SessionError, SessionErrorKind};
+use super::layout::*;
+use super::records::{DEFAULT_RECORD_LIMIT, RecordReader};
+use super::schema::{self, SampleBlock, SweepMarker};
+use crate::sources::{
+    AmplifierState, Group, Recording, Series, SourceFormat, Sweep, Trace, TraceKind,
+};
+
+/// One decoded block, placed on the device clock.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TimedBlock {
+    /// Device time of the first sample, ns.
+    pub t0_ns: u64,
+    /// Exact sample interval, s.
+    pub interval_s: f64,
+    /// The samples in the channel's unit.
+    pub samples: Vec<f64>,
+    /// The message's sequence number.
+    pub sequence: u32,
+}
+
+impl TimedBlock {
+    fn interval_ns(&self) -> f64 {
+        self.interval_s * 1e9
+    }
+    /// Device time just past the last sample, ns (as f64).
+    pub fn end_ns(&self) -> f64 {
+        self.t0_ns as f64 + self.samples.len() as f64 * self.interval_ns()
+    }
+}
+
+/// What a channel of the file is, for wormtouch.
+#[derive(Debug, Clone)]
+pub(crate) enum ChannelRole {
+    /// Sample blocks of one trace.
+    Trace(TraceSpec),
+    /// Sweep markers.
+    Markers,
+    /// Something else (kept out of the Recording, named in a warning).
+    Ignored(String),
+}
+
+/// Decides a channel's role from its schema and metadata; an error when it claims the
+/// wormtouch schema but its descriptor disagrees.
+pub(crate) fn channel_role(
+    channel: &mcap::records::Channel,
+    schema: Option<(&str, &str, &[u8])>,
+) -> Result<ChannelRole, SessionErrorKind> {
+    let Some((name, encoding, data)) = schema else {
+        return Ok(ChannelRole::Ignored(format!(
+            "{} (no schema, {})",
+            channel.topic, channel.message_encoding
+        )));
+    };
+    let ours = name == schema::SAMPLE_BLOCK_SCHEMA || name == schema::SWEEP_MARKER_SCHEMA;
+    if !ours {
+        return Ok(ChannelRole::Ignored(format!(
+            "{} ({name}, {})",
+            channel.topic, channel.message_encoding
+        )));
+    }
+    let bad = |what: String| SessionErrorKind::BadSchema {
+        topic: channel.topic.clone(),
+        what,
+    };
+    if encoding != schema::PROTOBUF || channel.message_encoding != schema::PROTOBUF {
+        return Err(bad(format!(
+            "schema encoding {encoding:?} / message encoding {:?}, expected \"protobuf\"",
+            channel.message_encoding
+        )));
+    }
+    schema::check_descriptor(data, name).map_err(bad)?;
+    if name == schema::SWEEP_MARKER_SCHEMA {
+        return Ok(ChannelRole::Markers);
+    }
+    let meta = &channel.metadata;
+    let kind = match meta.get("kind") {
+        Some(k) => parse_kind(k).ok_or_else(|| {
+            bad(format!(
+                "channel metadata kind = {k:?}, expected command, photodiode, current, voltage or other"
+            ))
+        })?,
+        None => {
+            let base = channel.topic.trim_start_matches('/');
+            let base = base.split('/').next().unwrap_or(base);
+            parse_kind(base).unwrap_or(TraceKind::Other)
+        }
+    };
+    let label = meta.get("label").cloned().unwrap_or_else(|| {
+        channel
+            .topic
+            .rsplit('/')
+            .next()
+            .unwrap_or(&channel.topic)
+            .to_string()
+    });
+    let unit = meta
+        .get("unit")
+        .cloned()
+        .unwrap_or_else(|| default_unit(kind).to_string());
+    Ok(ChannelRole::Trace(TraceSpec { kind, label, unit }))
+}
+
+/// Decodes one sample-block payload and checks it can be placed on the clock.
+pub(crate) fn decode_block(
+    topic: &str,
+    header: &mcap::records::MessageHeader,
+    data: &[u8],
+) -> Result<TimedBlock, SessionErrorKind> {
+    let block = SampleBlock::decode(data).map_err(|source| SessionErrorKind::Decode {
+        topic: topic.to_string(),
+        sequence: header.sequence,
+        log_time_ns: header.log_time,
+        schema: schema::SAMPLE_BLOCK_SCHEMA,
+        source,
+    })?;
+    let bad = |what: String| SessionErrorKind::BadBlock {
+        topic: topic.to_string(),
+        sequence: header.sequence,
+        what,
+    };
+    let interval_s = block.interval_s();
+    if !(interval_s > 0.0 && interval_s.is_finite()) {
+        return Err(bad(
+            "sample interval is 0 (dt_ns and sample_interval_s both unset)".into(),
+        ));
+    }
+    if let Some(i) = block.samples.iter().position(|v| !v.is_finite()) {
+        return Err(bad(format!("sample {i} is {}", block.samples[i])));
+    }
+    let end = block.t0_ns as f64 + block.samples.len() as f64 * interval_s * 1e9;
+    if end >= u64::MAX as f64 {
+        return Err(bad("block runs past the end of the u64 ns clock".into()));
+    }
+    Ok(TimedBlock {
+        t0_ns: block.t0_ns,
+        interval_s,
+        samples: block.samples,
+        sequence: header.sequence,
+    })
+}
+
+/// Decodes one sweep-marker payload.
+pub(crate) fn decode_marker(
+    topic: &str,
+    header: &mcap::records::MessageHeader,
+    data: &[u8],
+) -> Result<SweepMark, SessionErrorKind> {
+    let m = SweepMarker::decode(data).map_err(|source| SessionErrorKind::Decode {
+        topic: topic.to_string(),
+        sequence: header.sequence,
+        log_time_ns: header.log_time,
+        schema: schema::SWEEP_MARKER_SCHEMA,
+        source,
+    })?;
+    Ok(SweepMark {
+        group: m.group,
+        series: m.series,
+        sweep: m.sweep,
+        label: m.label,
+        start_ns: m.start_ns,
+        end_ns: m.end_ns,
+    })
+}
+
+/// Everything gathered from a session's records, before it is laid out as a Recording.
+#[derive(Default)]
+pub(crate) struct Collected {
+    pub(crate) traces: Vec<(u16, String, TraceSpec, Vec<TimedBlock>)>,
+    pub(crate) markers: Vec<SweepMark>,
+    pub(crate) session: BTreeMap<String, String>,
+    pub(crate) rig: BTreeMap<String, String>,
+    pub(crate) cells: Vec<BTreeMap<String, String>>,
+    pub(crate) series: Vec<BTreeMap<String, String>>,
+    pub(crate) attachments: Vec<String>,
+    pub(crate) warnings: Vec<String>,
+}
+
+struct Collector {
+    schemas: HashMap<u16, (String, String, Vec<u8>)>,
+    roles: HashMap<u16, (String, ChannelRole, Option<usize>)>,
+    out: Collected,
+    ignored: BTreeSet<String>,
+    unknown_channel_messages: u64,
+    blocks: u64,
+    samples: u64,
+    min_t_ns: Option<u64>,
+    max_t_ns: f64,
+}
+
+impl Collector {
+    fn new() -> Self {
+        Collector {
+            schemas: HashMap::new(),
+            roles: HashMap::new(),
+            out: Collected::default(),
+            ignored: BTreeSet::new(),
+            unknown_channel_messages: 0,
+            blocks: 0,
+            samples: 0,
+            min_t_ns: None,
+            max_t_ns: 0.0,
+        }
+    }
+
+    fn record(&mut self, record: Record<'static>) -> Result<(), SessionErrorKind> {
+        match record {
+            Record::Schema { header, data } => {
+                self.schemas.entry(header.id).or_insert((
+                    header.name,
+                    header.encoding,
+                    data.into_owned(),
+                ));
+            }
+            Record::Channel(channel) => {
+                if self.roles.contains_key(&channel.id) {
+                    return Ok(());
+                }
+                let schema = self
+                    .schemas
+                    .get(&channel.schema_id)
+                    .map(|(n, e, d)| (n.as_str(), e.as_str(), d.as_slice()));
+                let role = channel_role(&channel, schema)?;
+                let slot = match &role {
+                    ChannelRole::Trace(spec) => {
+                        self.out.traces.push((
+                            channel.id,
+                            channel.topic.clone(),
+                            spec.clone(),
+                            Vec::new(),
+                        ));
+                        Some(self.out.traces.len() - 1)
+                    }
+                    ChannelRole::Ignored(what) => {
+                        self.ignored.insert(what.clone());
+                        None
+                    }
+                    ChannelRole::Markers => None,
+                };
+                self.roles.insert(channel.id, (channel.topic, role, slot));
+            }
+            Record::Message { header, data } => {
+                let Some((topic, role, slot)) = self.roles.get(&header.channel_id) else {
+                    self.unknown_channel_messages += 1;
+                    return Ok(());
+                };
+                match role {
+                    ChannelRole::Trace(_) => {
+                        let block = decode_block(topic, &header, &data)?;
+                        self.blocks += 1;
+                        self.samples += block.samples.len() as u64;
+                        self.min_t_ns =
+                            Some(self.min_t_ns.map_or(block.t0_ns, |t| t.min(block.t0_ns)));
+                        self.max_t_ns = self.max_t_ns.max(block.end_ns());
+                        if let Some(i) = slot {
+                            self.out.traces[*i].3.push(block);
+                        }
+                    }
+                    ChannelRole::Markers => {
+                        let mark = decode_marker(topic, &header, &data)?;
+                        self.out.markers.push(mark);
+                    }
+                    ChannelRole::Ignored(_) => {}
+                }
+            }
+            Record::Metadata(m) => match m.name.as_str() {
+                SESSION_RECORD => self.out.session.extend(m.metadata),
+                RIG_RECORD => self.out.rig.extend(m.metadata),
+                CELL_RECORD => self.out.cells.push(m.metadata),
+                SERIES_RECORD => self.out.series.push(m.metadata),
+                _ => {}
+            },
+            Record::Attachment { header, .. } => self.out.attachments.push(header.name),
+            _ => {}
+        }
+        Ok(())
+    }
+}
+
+fn hex_prefix(bytes: &[u8]) -> String {
+    if bytes.is_empty() {
+        return "nothing (empty file)".into();
+    }
+    bytes
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// Reads everything from `source` (the records of one session file).
+pub(crate) fn collect<R: Read>(
+    mut source: R,
+    file_len: Option<u64>,
+) -> Result<Collected, SessionErrorKind> {
+    let mut head = Vec::with_capacity(8);
+    (&mut source)
+        .take(8)
+        .read_to_end(&mut head)
+        .map_err(|source| SessionErrorKind::Io {
+            what: "cannot read",
+            source,
+        })?;
+    if head.as_slice() != mcap::MAGIC {
+        return Err(SessionErrorKind::NotMcap {
+            found: hex_prefix(&head),
+        });
+    }
+    let limit = file_len
+        .map(|n| (n.saturating_mul(64)).clamp(16 << 20, DEFAULT_RECORD_LIMIT as u64) as usize)
+        .unwrap_or(DEFAULT_RECORD_LIMIT);
+    let mut reader = RecordReader::new(std::io::Cursor::new(head).chain(source), limit);
+    let mut c = Collector::new();
+    let mut header_seen = false;
+    for item in reader.by_ref() {
+        match item {
+            Ok(record) => {
+                if matches!(record, Record::Header(_)) {
+                    header_seen = true;
+                }
+                c.record(record)?;
+            }
+            Err(err) => {
+                let have_data = c.blocks > 0 || !c.out.markers.is_empty();
+                if !(header_seen && (err.truncated || have_data)) {
+                    return Err(SessionErrorKind::Record {
+                        offset: err.bytes_read,
+                        source: err.source,
+                    });
+                }
+                if c.out.traces.is_empty() {
+                    return Err(SessionErrorKind::Record {
+                        offset: err.bytes_read,
+                        source: err.source,
+                    });
+                }
+                let of = file_len.map(|n| format!(" of {n}")).unwrap_or_default();
+                let what = if err.truncated {
+                    "the file is cut off mid-record (a recording stopped mid-write?)"
+                } else {
+                    "the file is damaged"
+                };
+                let span = match c.min_t_ns {
+                    Some(t0) => format!(
+                        ", device time {:.6} s to {:.6} s",
+                        t0 as f64 / 1e9,
+                        c.max_t_ns / 1e9
+                    ),
+                    None => String::new(),
+                };
+                c.out.warnings.push(format!(
+                    "{what} after {}{of} bytes ({}); recovered what came before: {} sample blocks \
+                     ({} samples{span}) and {} sweep markers; the summary and index are missing",
+                    err.bytes_read,
+                    err.source,
+                    c.blocks,
+                    c.samples,
+                    c.out.markers.len()
+                ));
+                break;
+            }
+        }
+    }
+    if c.out.traces.is_empty() {
+        let channels: Vec<String> = c.ignored.iter().cloned().collect();
+        return Err(SessionErrorKind::NoSampleTopics {
+            channels: if channels.is_empty() {
+                "none".into()
+            } else {
+                channels.join(", ")
+            },
+        });
+    }
+    if !c.ignored.is_empty() {
+        let list: Vec<String> = c.ignored.iter().cloned().collect();
+        c.out.warnings.push(format!(
+            "topics not in the wormtouch layout, skipped: {}",
+            list.join(", ")
+        ));
+    }
+    if c.unknown_channel_messages > 0 {
+        c.out.warnings.push(format!(
+            "{} messages on channels never declared, skipped",
+            c.unknown_channel_messages
+        ));
+    }
+    Ok(c.out)
+}
+
+/// Reads a session file into a [`Recording`].
+pub fn read_session(path: &Path) -> Result<Recording, SessionError> {
+    let err = |kind| SessionError::new(path, kind);
+    let file = File::open(path).map_err(|source| {
+        err(SessionErrorKind::Io {
+            what: "cannot open",
+            source,
+        })
+    })?;
+    let len = file.metadata().ok().map(|m| m.len());
+    let collected = collect(BufReader::with_capacity(1 << 16, file), len).map_err(err)?;
+    assemble(path, collected).map_err(err)
+}
+
+/// Reads a session from bytes already in memory (tests, fuzzing).
+pub fn read_session_bytes(path: &Path, bytes: &[u8]) -> Result<Recording, SessionError> {
+    let err = |kind| SessionError::new(path, kind);
+    let collected = collect(bytes, Some(bytes.len() as u64)).map_err(err)?;
+    assemble(path, collected).map_err(err)
+}
+
+/// A trace piece `(first sample time ns, interval s, samples)`, why it stopped early (a
+/// gap), and how many samples it used.
+type Extracted = (Option<(f64, f64, Vec<f64>)>, Option<String>, u64);
+
+/// Samples of one trace inside `[start_ns, end_ns)`, joined across blocks; stops at the
+/// first gap (and says so).
+fn extract(blocks: &[TimedBlock], start_ns: u64, end_ns: u64) -> Extracted {
+    let hi = blocks.partition_point(|b| b.t0_ns < end_ns);
+    let lo = blocks[..hi]
+        .partition_point(|b| b.t0_ns < start_ns)
+        .saturating_sub(1);
+    let mut out: Option<(f64, f64, Vec<f64>)> = None;
+    let mut used = 0u64;
+    for b in &blocks[lo..hi] {
+        let n = b.samples.len();
+        let dt = b.interval_ns();
+        let first = if b.t0_ns >= start_ns {
+            0
+        } else {
+            (((start_ns - b.t0_ns) as f64 / dt) - 1e-6).ceil().max(0.0) as usize
+        };
+        let last = if (b.end_ns()) <= end_ns as f64 {
+            n
+        } else {
+            ((((end_ns - b.t0_ns) as f64) / dt) - 1e-6)
+                .ceil()
+                .clamp(0.0, n as f64) as usize
+        };
+        if first >= last {
+            continue;
+        }
+        let t_first = b.t0_ns as f64 + first as f64 * dt;
+        match &mut out {
+            None => out = Some((t_first, b.interval_s, b.samples[first..last].to_vec())),
+            Some((t0, interval, samples)) => {
+                let expected = *t0 + samples.len() as f64 * *interval * 1e9;
+                let same_rate = ((b.interval_s - *interval) / *interval).abs() < 1e-9;
+                if !same_rate || (t_first - expected).abs() > 0.5 * dt {
+                    let why = if same_rate {
+                        format!(
+                            "a gap of {:.0} ns at device time {:.6} s (message {})",
+                            t_first - expected,
+                            expected / 1e9,
+                            b.sequence
+                        )
+                    } else {
+                        format!(
+                            "the sample interval changes from {} s to {} s (message {})",
+                            interval, b.interval_s, b.sequence
+                        )
+                    };
+                    return (out, Some(why), used);
+                }
+                samples.extend_from_slice(&b.samples[first..last]);
+            }
+        }
+        used += (last - first) as u64;
+    }
+    (out, None, used)
+}
+
+/// Lays the collected records out as groups → series → sweeps → traces.
+pub(crate) fn assemble(path: &Path, mut c: Collected) -> Result<Recording, SessionErrorKind> {
+    let mut warnings = std::mem::take(&mut c.warnings);
+    for (_, _, _, blocks) in &mut c.traces {
+        blocks.sort_by_key(|b| b.t0_ns);
+    }
+    let mut cells: BTreeMap<u32, BTreeMap<String, String>> = BTreeMap::new();
+    for map in &c.cells {
+        let cell = CellInfo::from_map(map)?;
+        cells.insert(cell.group, map.clone());
+    }
+    let mut series_info: BTreeMap<(u32, u32), SeriesInfo> = BTreeMap::new();
+    for map in &c.series {
+        let s = SeriesInfo::from_map(map)?;
+        series_info.insert((s.group, s.series), s);
+    }
+    let mut markers = std::mem::take(&mut c.markers);
+    if markers.is_empty() {
+        let start = c
+            .traces
+            .iter()
+            .filter_map(|t| t.3.first().map(|b| b.t0_ns))
+            .min()
+            .unwrap_or(0);
+        markers.push(SweepMark {
+            group: 0,
+            series: 0,
+            sweep: 0,
+            label: "sweep 1".into(),
+            start_ns: start,
+            end_ns: 0,
+        });
+        warnings.push("no sweep markers: the whole session is read as one sweep".into());
+    }
+    markers.sort_by_key(|m| m.start_ns);
+    // Sweep windows on the device clock.
+    let mut windows = Vec::with_capacity(markers.len());
+    for (i, m) in markers.iter().enumerate() {
+        let next = markers.get(i + 1).map(|n| n.start_ns).unwrap_or(u64::MAX);
+        let end = if m.end_ns > m.start_ns {
+            m.end_ns
+        } else {
+            next
+        };
+        windows.push((m.start_ns, end));
+    }
+    // Structure: every (group, series) named anywhere.
+    let mut keys: BTreeSet<(u32, u32)> = series_info.keys().copied().collect();
+    keys.extend(markers.iter().map(|m| (m.group, m.series)));
+    let mut groups_idx: BTreeSet<u32> = cells.keys().copied().collect();
+    groups_idx.extend(keys.iter().map(|k| k.0));
+    let mut sweeps_of: BTreeMap<(u32, u32), Vec<usize>> = BTreeMap::new();
+    for (i, m) in markers.iter().enumerate() {
+        sweeps_of.entry((m.group, m.series)).or_default().push(i);
+    }
+    let mut used = vec![0u64; c.traces.len()];
+    let mut groups = Vec::new();
+    for g in groups_idx {
+        let cell_map = cells.get(&g);
+        let cell = cell_map.map(CellInfo::from_map).transpose()?;
+        let label = cell
+            .as_ref()
+            .map(|c| c.label.clone())
+            .unwrap_or_else(|| format!("group {}", g + 1));
+        let mut series_list = Vec::new();
+        for &(kg, ks) in keys.iter().filter(|k| k.0 == g) {
+            let info = series_info.get(&(kg, ks));
+            let mut metadata = info.map(|s| s.metadata.clone()).unwrap_or_default();
+            if let Some(p) = info.and_then(|s| s.protocol.clone()) {
+                metadata.insert("protocol".into(), p);
+            }
+            if let Some(map) = cell_map {
+                for (k, v) in map {
+                    if ![
+                        "group",
+                        "label",
+                        "series_resistance_mohm",
+                        "capacitance_pf",
+                        "holding_mv",
+                    ]
+                    .contains(&k.as_str())
+                    {
+                        metadata.insert(format!("{CELL_KEY_PREFIX}{k}"), v.clone());
+                    }
+                }
+            }
+            let amp = info.map(|s| s.amplifier.clone()).unwrap_or_default();
+            let amplifier = AmplifierState {
+                series_resistance_mohm: amp
+                    .series_resistance_mohm
+                    .or(cell.as_ref().and_then(|c| c.series_resistance_mohm)),
+                c_slow_pf: amp
+                    .c_slow_pf
+                    .or(cell.as_ref().and_then(|c| c.capacitance_pf)),
+                holding_mv: amp.holding_mv.or(cell.as_ref().and_then(|c| c.holding_mv)),
+            };
+            let mut order = sweeps_of.get(&(kg, ks)).cloned().unwrap_or_default();
+            order.sort_by_key(|&i| (markers[i].sweep, markers[i].start_ns));
+            let mut sweeps = Vec::new();
+            for i in order {
+                let m = &markers[i];
+                let (start, end) = windows[i];
+                let mut traces = Vec::new();
+                for (ti, (_, topic, spec, blocks)) in c.traces.iter().enumerate() {
+                    let (piece, gap, n_used) = extract(blocks, start, end);
+                    used[ti] += n_used;
+                    if let Some(why) = gap {
+                        warnings.push(format!(
+                            "topic {topic}, {} / {} / {}: {why}; the trace stops there",
+                            label,
+                            info.map(|s| s.label.as_str()).unwrap_or("series"),
+                            m.label
+                        ));
+                    }
+                    let Some((t_first, interval_s, samples)) = piece else {
+                        continue;
+                    };
+                    let t0_s = if t_first >= start as f64 && t_first.fract() == 0.0 {
+                        (t_first as u64 - start) as f64 / 1e9
+                    } else {
+                        (t_first - start as f64) / 1e9
+                    };
+                    traces.push(Trace {
+                        label: spec.label.clone(),
+                        unit: spec.unit.clone(),
+                        kind: spec.kind,
+                        sample_interval_s: interval_s,
+                        t0_s,
+                        samples,
+                    });
+                }
+                sweeps.push(Sweep {
+                    label: m.label.clone(),
+                    start_s: m.start_ns as f64 / 1e9,
+                    traces,
+                    rebuilt_command_um: None,
+                });
+            }
+            series_list.push(Series {
+                label: info
+                    .map(|s| s.label.clone())
+                    .unwrap_or_else(|| format!("series {}", ks + 1)),
+                sweeps,
+                amplifier,
+                metadata,
+            });
+        }
+        groups.push(Group {
+            label,
+            series: series_list,
+        });
+    }
+    for (ti, (_, topic, _, blocks)) in c.traces.iter().enumerate() {
+        let total: u64 = blocks.iter().map(|b| b.samples.len() as u64).sum();
+        if total > used[ti] {
+            warnings.push(format!(
+                "topic {topic}: {} of {total} samples lie outside every sweep and are not shown",
+                total - used[ti]
+            ));
+        }
+    }
+    let mut metadata = c.session;
+    metadata.remove("layout_version");
+    for (k, v) in c.rig {
+        metadata.insert(format!("{RIG_KEY_PREFIX}{k}"), v);
+    }
+    Ok(Recording {
+        path: path.display().to_string(),
+        format: SourceFormat::Mcap,
+        groups,
+        metadata,
+        warnings,
+    })
+}
