@@ -10,12 +10,14 @@
 
 pub mod contact;
 pub mod element;
+pub mod indent;
 pub mod library;
 pub mod mesh;
 pub mod pressurize;
 pub mod reference;
 pub mod solver;
 
+pub use indent::{IndentationModel, MeshInfo, MeshParams};
 pub use library::{DeformationLibrary, LibraryError};
 pub use pressurize::{ElementChoice, NoStressGeometry, RingState, TubeLoads, find_no_stress, pressurize_ring};
 pub use solver::{Control, NewtonParams, Progress, SolveError, SolveReport, StepReport, TimeSplit};

@@ -24,7 +24,8 @@ pub(crate) const FIXED: u32 = u32::MAX;
 /// Settings of the Newton solver. `Default` works for every scene in range.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct NewtonParams {
-    /// Converged when the max-norm of the force residual is below `force_tol × E t²`.
+    /// Converged when the max-norm of the force residual is below `force_tol × E t²`
+    /// (1e-6 × 4 µN for the stiff worm: seven digits below the bead force).
     pub force_tol: f64,
     /// … and the max-norm of the last correction is below `disp_tol × t`.
     pub disp_tol: f64,
@@ -39,8 +40,8 @@ pub struct NewtonParams {
 impl Default for NewtonParams {
     fn default() -> Self {
         NewtonParams {
-            force_tol: 1e-8,
-            disp_tol: 1e-7,
+            force_tol: 1e-6,
+            disp_tol: 1e-6,
             max_iters: 25,
             max_cuts: 8,
             line_search: true,

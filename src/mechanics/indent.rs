@@ -1,0 +1,521 @@
+//! The indentation model: the upper half of the pressurized body wall (quarter model with
+//! the symmetry planes x = 0 and y = 0), glued lower half, free (or plugged) ends, rigid
+//! frictionless bead under displacement control (MODEL.md section 1).
+//!
+//! Setup: the stress-free geometry comes from [`find_no_stress`]; the mesh is built in it
+//! (graded toward the bead in the pressurized arc length and axial position, mapped back
+//! through the tube's own pressurization); the pressurized state of the tube is restored
+//! node by node from the ring solution (the radial nodes coincide) and re-equilibrated
+//! with the lower half held (this is "the pressurized state", the reference of the
+//! deformation library); then the bead descends from first contact.
+//!
+//! The whole half-length L/2 is meshed (element sizes grow geometrically away from the
+//! bead, capped), so no length truncation is made.
+
+use std::f64::consts::{FRAC_PI_2, PI};
+use std::time::Instant;
+
+use nalgebra::Matrix3;
+use serde::Serialize;
+
+use super::contact::SphereContact;
+use super::element::{Svk, deformation_gradient_at};
+use super::mesh::{SectorMesh, graded_edges};
+use super::pressurize::{ElementChoice, NoStressGeometry, TubeLoads, end_load, find_no_stress};
+use super::solver::{
+    Control, FaceLoad, Model, NewtonParams, Progress, SolveError, SolveReport, State, StepReport,
+    Workspace, newton,
+};
+use crate::scene::{Ends, Gluing, MechanicsScene, MeshPreset};
+
+/// How the indentation mesh is made.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct MeshParams {
+    /// Element family and through-thickness resolution.
+    pub element: ElementChoice,
+    /// Element size at the bead (pressurized arc length and axial length), µm.
+    pub h0_um: f64,
+    /// Extent of the uniform fine zone around the bead's axis, µm.
+    pub fine_um: f64,
+    /// Growth factor of element sizes beyond the fine zone.
+    pub growth: f64,
+    /// Largest axial element size, µm.
+    pub h_max_um: f64,
+    /// Use the y = 0 symmetry plane (quarter model); false meshes −L/2…L/2 (half model).
+    pub quarter: bool,
+}
+
+impl MeshParams {
+    /// The mesh of a preset for a scene (the fine zone scales with the bead).
+    pub fn for_preset(preset: MeshPreset, scene: &MechanicsScene) -> MeshParams {
+        let (h0, growth) = match preset {
+            MeshPreset::Fast => (1.6, 1.45),
+            MeshPreset::Standard => (1.0, 1.3),
+            MeshPreset::Fine => (0.6, 1.2),
+            MeshPreset::Reference => (0.4, 1.12),
+        };
+        MeshParams {
+            element: ElementChoice::HEX27,
+            h0_um: h0,
+            fine_um: (0.7 * scene.bead_radius_um + 1.0).clamp(2.0, 8.0),
+            growth,
+            h_max_um: 60.0,
+            quarter: true,
+        }
+    }
+}
+
+/// Size of the discrete problem.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct MeshInfo {
+    /// Elements.
+    pub elements: usize,
+    /// Nodes.
+    pub nodes: usize,
+    /// Unknowns (free displacement components).
+    pub dofs: usize,
+    /// Contact candidate nodes.
+    pub contact_nodes: usize,
+    /// Non-zeros of the tangent.
+    pub nnz: usize,
+}
+
+/// The indentation problem, its state and its record.
+pub struct IndentationModel {
+    model: Model,
+    ws: Workspace,
+    state: State,
+    pressurized: State,
+    /// The stress-free geometry this model was built on.
+    pub geometry: NoStressGeometry,
+    z_top_um: f64,
+    depth_um: f64,
+    symmetry_factor: f64,
+    params: NewtonParams,
+    /// Convergence record so far (no-stress search, re-equilibration, indentation).
+    pub report: SolveReport,
+    /// Default depth increment, µm.
+    pub step_um: f64,
+    n_steps: usize,
+    /// The last converged state before the current one and its depth (for the predictor).
+    previous: Option<(State, f64)>,
+}
+
+fn check_scene(s: &MechanicsScene) -> Result<(), SolveError> {
+    let bad = |k: &str, v: f64| Err(SolveError::Invalid(format!("{k} = {v} is out of range")));
+    if !(s.youngs_modulus_mpa.is_finite() && s.youngs_modulus_mpa > 0.0) {
+        return bad("youngs_modulus_mpa", s.youngs_modulus_mpa);
+    }
+    if !(0.0..0.5).contains(&s.poisson_ratio) {
+        return bad("poisson_ratio", s.poisson_ratio);
+    }
+    if !(s.pressure_kpa.is_finite() && s.pressure_kpa >= 0.0) {
+        return bad("pressure_kpa", s.pressure_kpa);
+    }
+    if !(s.thickness_um > 0.0 && s.thickness_um < s.outer_radius_um) {
+        return bad("thickness_um", s.thickness_um);
+    }
+    if !(s.bead_radius_um > 0.0 && s.bead_radius_um.is_finite()) {
+        return bad("bead_radius_um", s.bead_radius_um);
+    }
+    if !(s.length_um > 4.0 * s.thickness_um && s.length_um.is_finite()) {
+        return bad("length_um", s.length_um);
+    }
+    if !(s.atmospheric_kpa.is_finite() && s.atmospheric_kpa >= 0.0) {
+        return bad("atmospheric_kpa", s.atmospheric_kpa);
+    }
+    Ok(())
+}
+
+/// Element boundaries along one direction: graded from the bead, mirrored for a half model.
+fn axis_edges(end: f64, mp: &MeshParams, h_max: f64, mirrored: bool) -> Vec<f64> {
+    let e = graded_edges(end, mp.h0_um, mp.fine_um, mp.growth, h_max);
+    if !mirrored {
+        return e;
+    }
+    let mut m: Vec<f64> = e.iter().rev().map(|v| -v).collect();
+    m.extend_from_slice(&e[1..]);
+    m
+}
+
+impl IndentationModel {
+    /// Builds the model of a scene: finds the stress-free geometry, meshes, restores and
+    /// re-equilibrates the pressurized state.
+    pub fn new(
+        scene: &MechanicsScene,
+        mp: &MeshParams,
+        params: &NewtonParams,
+        observer: &mut dyn FnMut(Progress) -> Control,
+    ) -> Result<IndentationModel, SolveError> {
+        check_scene(scene)?;
+        if !mp.quarter && scene.ends == Ends::Plugged {
+            return Err(SolveError::Invalid("the half model supports free ends only".into()));
+        }
+        let t_wall = Instant::now();
+        let e = scene.youngs_modulus_mpa;
+        let nu = scene.poisson_ratio;
+        let mat = Svk::from_young_poisson(e, nu);
+        let t = scene.thickness_um;
+        let r = scene.mid_radius_um();
+        let loads = TubeLoads {
+            inner_mpa: (scene.pressure_kpa + scene.atmospheric_kpa) * 1e-3,
+            outer_mpa: scene.atmospheric_kpa * 1e-3,
+            plugged: scene.ends == Ends::Plugged,
+        };
+        let geometry = find_no_stress(mat, mp.element, r, t, scene.length_um, nu, e, loads, params, observer)?;
+        let ring = &geometry.ring;
+        let stretch = ring.axial_stretch;
+        // Mesh in the stress-free configuration.
+        let r_edges: Vec<f64> = (0..=mp.element.n_thick)
+            .map(|k| geometry.r0_um - 0.5 * geometry.t0_um + geometry.t0_um * k as f64 / mp.element.n_thick as f64)
+            .collect();
+        let phi_max = match scene.gluing {
+            Gluing::LowerHalf => FRAC_PI_2,
+            Gluing::BottomLine => PI,
+        };
+        let arc_edges = axis_edges(r * phi_max, mp, mp.h_max_um.min(0.25 * r), false);
+        let phi_edges: Vec<f64> = arc_edges.iter().map(|s| s / r).collect();
+        let y_edges: Vec<f64> = axis_edges(0.5 * scene.length_um, mp, mp.h_max_um, !mp.quarter)
+            .iter()
+            .map(|y| y / stretch)
+            .collect();
+        let mesh = SectorMesh::new(mp.element.order, &r_edges, &phi_edges, &y_edges);
+        let mut model = Model::new(mesh, mat, mp.element.gauss, e * t * t, t)?;
+        let (n_r, n_phi) = (model.mesh.n_r, model.mesh.n_phi);
+        let quarter = mp.quarter;
+        let gluing = scene.gluing;
+        let grid = move |node: usize| (node % n_r, (node / n_r) % n_phi, node / (n_r * n_phi));
+        model.number_dofs(
+            |node, c| {
+                let (ir, ip, iy) = grid(node);
+                let sym_x = (ip == 0 || (gluing == Gluing::BottomLine && ip == n_phi - 1)) && c == 0;
+                let sym_y = quarter && iy == 0 && c == 1;
+                let glued = match gluing {
+                    Gluing::LowerHalf => ip == n_phi - 1,
+                    Gluing::BottomLine => ip == n_phi - 1 && ir == n_r - 1,
+                };
+                sym_x || sym_y || glued
+            },
+            |_, _| None,
+        );
+        model.loads.push(FaceLoad {
+            faces: model.mesh.radial_faces(false),
+            pressure_mpa: loads.inner_mpa,
+        });
+        if loads.outer_mpa != 0.0 {
+            model.loads.push(FaceLoad {
+                faces: model.mesh.radial_faces(true),
+                pressure_mpa: -loads.outer_mpa,
+            });
+        }
+        if loads.plugged {
+            let (ri, ro) = (r - 0.5 * t, r + 0.5 * t);
+            let force = (loads.inner_mpa * ri * ri - loads.outer_mpa * ro * ro) * phi_max / 2.0;
+            end_load(&mut model, force);
+        }
+        // Restore the pressurized tube.
+        let mut state = model.zero_state();
+        for node in 0..model.mesh.n_nodes() {
+            let (ir, ip, iy) = grid(node);
+            let ur = ring.r_nodes_um[ir] - ring.r0_nodes_um[ir];
+            let phi = model.mesh.phi_nodes[ip];
+            let y = model.mesh.y_nodes[iy];
+            state.u[node] = [ur * phi.sin(), (stretch - 1.0) * y, ur * phi.cos()];
+        }
+        // Contact candidates: outer nodes within reach of the bead.
+        let reach = scene.bead_radius_um + 1.0;
+        let nodes: Vec<usize> = (0..model.mesh.n_nodes())
+            .filter(|&node| {
+                let (ir, _, _) = grid(node);
+                let p = model.position(&state, node);
+                ir == n_r - 1 && p[2] > 0.0 && (p[0] * p[0] + p[1] * p[1]).sqrt() <= reach
+            })
+            .collect();
+        let z_guess = scene.outer_radius_um;
+        model.contact = Some(SphereContact {
+            nodes,
+            radius_um: scene.bead_radius_um,
+            centre: [0.0, 0.0, z_guess + scene.bead_radius_um + 10.0 * t],
+            ncp_scale: e * t,
+        });
+        state.lam = vec![0.0; model.n_contact()];
+        let mut ws = Workspace::new(&model)?;
+        let mut report = geometry.ring.report.clone();
+        let t_eq = Instant::now();
+        let mut prog = |it: usize, res: f64| {
+            observer(Progress { stage: "pressurize", load: scene.pressure_kpa, target: scene.pressure_kpa, iteration: it, residual_un: res })
+        };
+        let out = newton(&model, &mut ws, &mut state, params, &mut prog);
+        if out.stopped {
+            return Err(SolveError::Stopped { stage: "pressurize", load: scene.pressure_kpa });
+        }
+        if out.non_finite {
+            return Err(SolveError::NonFinite { stage: "pressurize", load: scene.pressure_kpa, step: 0, iter: out.iterations });
+        }
+        report.steps.push(StepReport {
+            stage: "pressurize",
+            load: scene.pressure_kpa,
+            iterations: out.iterations,
+            residual_un: out.residual_un,
+            converged: out.converged,
+            active_contacts: 0,
+        });
+        if !out.converged {
+            return Err(SolveError::NoConvergence {
+                stage: "pressurize",
+                load: scene.pressure_kpa,
+                step: 0,
+                increment: 0.0,
+                iters: out.iterations,
+                residual: out.residual_un,
+            });
+        }
+        let _ = t_eq;
+        let top = model.mesh.node(n_r - 1, 0, if quarter { 0 } else { model.mesh.n_y / 2 });
+        let z_top_um = model.position(&state, top)[2];
+        if let Some(ct) = model.contact.as_mut() {
+            ct.centre = [0.0, 0.0, z_top_um + scene.bead_radius_um];
+        }
+        report.wall_s = t_wall.elapsed().as_secs_f64();
+        Ok(IndentationModel {
+            pressurized: state.clone(),
+            state,
+            model,
+            ws,
+            geometry,
+            z_top_um,
+            depth_um: 0.0,
+            symmetry_factor: if quarter { 4.0 } else { 2.0 },
+            params: *params,
+            report,
+            step_um: 1.0,
+            n_steps: 0,
+            previous: None,
+        })
+    }
+
+    /// Size of the problem.
+    pub fn mesh_info(&self) -> MeshInfo {
+        MeshInfo {
+            elements: self.model.mesh.elements.len(),
+            nodes: self.model.mesh.n_nodes(),
+            dofs: self.model.n_u,
+            contact_nodes: self.model.n_contact(),
+            nnz: self.ws.nnz(),
+        }
+    }
+
+    /// Current depth w0, µm.
+    pub fn depth_um(&self) -> f64 {
+        self.depth_um
+    }
+
+    fn set_depth(&mut self, w: f64) {
+        let z = self.z_top_um;
+        if let Some(ct) = self.model.contact.as_mut() {
+            ct.centre = [0.0, 0.0, z + ct.radius_um - w];
+        }
+    }
+
+    /// Moves the bead to depth `w_um` (from the current one) in steps of at most
+    /// `step_um`, cutting steps that fail to converge.
+    pub fn indent_to(
+        &mut self,
+        w_um: f64,
+        observer: &mut dyn FnMut(Progress) -> Control,
+    ) -> Result<(), SolveError> {
+        if !(w_um.is_finite() && w_um >= 0.0) {
+            return Err(SolveError::Invalid(format!("depth {w_um} µm: expected a finite depth ≥ 0")));
+        }
+        let t0 = Instant::now();
+        let time0 = self.ws.time;
+        let mut inc = self.step_um.min((w_um - self.depth_um).abs()).max(1e-9);
+        let mut cuts = 0;
+        while (w_um - self.depth_um).abs() > 1e-12 {
+            let dir = (w_um - self.depth_um).signum();
+            let next = if (w_um - self.depth_um).abs() <= inc * (1.0 + 1e-9) {
+                w_um
+            } else {
+                self.depth_um + dir * inc
+            };
+            self.set_depth(next);
+            let saved = self.state.clone();
+            // Secant predictor from the last two converged depths (gets the contact
+            // active set nearly right before Newton starts).
+            if let Some((prev, wp)) = &self.previous {
+                let dw_old = self.depth_um - wp;
+                let dw = next - self.depth_um;
+                if dw_old.abs() > 1e-12 && dw * dw_old > 0.0 {
+                    let a = dw / dw_old;
+                    for (u, (u1, u0)) in self.state.u.iter_mut().zip(saved.u.iter().zip(&prev.u)) {
+                        for c in 0..3 {
+                            u[c] = u1[c] + a * (u1[c] - u0[c]);
+                        }
+                    }
+                    for (l, (l1, l0)) in self.state.lam.iter_mut().zip(saved.lam.iter().zip(&prev.lam)) {
+                        *l = (l1 + a * (l1 - l0)).max(0.0);
+                    }
+                }
+            }
+            let step = self.n_steps;
+            let mut prog = |it: usize, res: f64| {
+                observer(Progress { stage: "indent", load: next, target: w_um, iteration: it, residual_un: res })
+            };
+            let out = newton(&self.model, &mut self.ws, &mut self.state, &self.params, &mut prog);
+            if out.stopped {
+                return Err(SolveError::Stopped { stage: "indent", load: next });
+            }
+            let active = self.state.lam.iter().filter(|l| **l > 0.0).count();
+            self.report.steps.push(StepReport {
+                stage: "indent",
+                load: next,
+                iterations: out.iterations,
+                residual_un: out.residual_un,
+                converged: out.converged,
+                active_contacts: active,
+            });
+            if out.converged {
+                self.previous = Some((saved, self.depth_um));
+                self.depth_um = next;
+                self.n_steps += 1;
+                if cuts > 0 {
+                    inc = (inc * 2.0).min(self.step_um);
+                }
+            } else {
+                self.state = saved;
+                cuts += 1;
+                inc *= 0.5;
+                if cuts > self.params.max_cuts {
+                    if out.non_finite {
+                        return Err(SolveError::NonFinite { stage: "indent", load: next, step, iter: out.iterations });
+                    }
+                    return Err(SolveError::NoConvergence {
+                        stage: "indent",
+                        load: next,
+                        step,
+                        increment: inc * 2.0,
+                        iters: out.iterations,
+                        residual: out.residual_un,
+                    });
+                }
+            }
+        }
+        self.set_depth(self.depth_um);
+        let t = self.ws.time;
+        self.report.time.assembly_s += t.assembly_s - time0.assembly_s;
+        self.report.time.factorization_s += t.factorization_s - time0.factorization_s;
+        self.report.time.contact_s += t.contact_s - time0.contact_s;
+        self.report.wall_s += t0.elapsed().as_secs_f64();
+        Ok(())
+    }
+
+    /// Vertical bead force at the current depth (whole bead, all symmetry images), µN.
+    pub fn force_un(&self) -> f64 {
+        let Some(ct) = &self.model.contact else { return 0.0 };
+        let mut f = 0.0;
+        for (l, &node) in ct.nodes.iter().enumerate() {
+            let lam = self.state.lam[l];
+            if lam > 0.0 {
+                let ev = ct.evaluate(self.model.position(&self.state, node), lam);
+                f -= lam * ev.normal[2];
+            }
+        }
+        f * self.symmetry_factor
+    }
+
+    /// Vertical displacement of the outer top generatrix from the pressurized state:
+    /// (pressurized y ≥ 0, µm; u_z, µm).
+    pub fn profile(&self) -> (Vec<f64>, Vec<f64>) {
+        let m = &self.model.mesh;
+        let mut ys = Vec::new();
+        let mut uz = Vec::new();
+        for iy in 0..m.n_y {
+            let node = m.node(m.n_r - 1, 0, iy);
+            let p0 = self.model.position(&self.pressurized, node);
+            if p0[1] < -1e-9 {
+                continue;
+            }
+            let p = self.model.position(&self.state, node);
+            ys.push(p0[1].max(0.0));
+            uz.push(p[2] - p0[2]);
+        }
+        (ys, uz)
+    }
+
+    /// The (φ, y) grid of the inner surface in the pressurized state: angles (rad) and
+    /// axial positions (µm, y ≥ 0), plus the inner radius (µm).
+    pub fn inner_grid(&self) -> (Vec<f64>, Vec<f64>, f64) {
+        let m = &self.model.mesh;
+        let mut ys = Vec::new();
+        for iy in 0..m.n_y {
+            let y = self.model.position(&self.pressurized, m.node(0, 0, iy))[1];
+            if y >= -1e-9 {
+                ys.push(y.max(0.0));
+            }
+        }
+        let p = self.model.position(&self.pressurized, m.node(0, 0, 0));
+        (m.phi_nodes.clone(), ys, (p[0] * p[0] + p[2] * p[2]).sqrt())
+    }
+
+    /// Deformation gradient relative to the pressurized state, `F = F_now F_press⁻¹`, at
+    /// the inner-surface nodes (averaged over the elements that share a node), row-major,
+    /// index `iphi * n_y + iy` on [`IndentationModel::inner_grid`].
+    #[allow(non_snake_case)]
+    pub fn inner_gradients(&self) -> Vec<[f64; 9]> {
+        let m = &self.model.mesh;
+        let o = m.order;
+        let y_off = if self.symmetry_factor > 2.0 { 0 } else { m.n_y / 2 };
+        let ny = m.n_y - y_off;
+        let mut sum = vec![Matrix3::<f64>::zeros(); m.n_phi * ny];
+        let mut count = vec![0usize; m.n_phi * ny];
+        for ey in 0..m.n_elem[2] {
+            for ep in 0..m.n_elem[1] {
+                let e = (ey * m.n_elem[1] + ep) * m.n_elem[0];
+                let conn = &m.elements[e];
+                let x: Vec<[f64; 3]> = conn.iter().map(|&n| m.coords[n]).collect();
+                let u: Vec<[f64; 3]> = conn.iter().map(|&n| self.state.u[n]).collect();
+                let u0: Vec<[f64; 3]> = conn.iter().map(|&n| self.pressurized.u[n]).collect();
+                for c in 0..=o {
+                    let iy = ey * o + c;
+                    if iy < y_off {
+                        continue;
+                    }
+                    for b in 0..=o {
+                        let ip = ep * o + b;
+                        let xi = [-1.0, -1.0 + 2.0 * b as f64 / o as f64, -1.0 + 2.0 * c as f64 / o as f64];
+                        let (Some(F), Some(F0)) = (
+                            deformation_gradient_at(o, &x, &u, xi),
+                            deformation_gradient_at(o, &x, &u0, xi),
+                        ) else {
+                            continue;
+                        };
+                        if let Some(inv) = F0.try_inverse() {
+                            let k = ip * ny + iy - y_off;
+                            sum[k] += F * inv;
+                            count[k] += 1;
+                        }
+                    }
+                }
+            }
+        }
+        sum.iter()
+            .zip(&count)
+            .map(|(s, &c)| {
+                let f = if c > 0 { s / c as f64 } else { Matrix3::identity() };
+                let mut row = [0.0; 9];
+                for i in 0..3 {
+                    for j in 0..3 {
+                        row[3 * i + j] = f[(i, j)];
+                    }
+                }
+                row
+            })
+            .collect()
+    }
+
+    /// Enclosed volume per unit length is not needed here; the bulk modulus comes from the
+    /// ring (see `bulk_modulus_kpa`).
+    pub fn pressurized_outer_radius_um(&self) -> f64 {
+        self.z_top_um
+    }
+}
