@@ -146,3 +146,5 @@ impl Recording {
             .flat_map(|(g, group)| group.series.iter().map(move |s| (g, s)))
     }
 }
+
+pub mod serial;

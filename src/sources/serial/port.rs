@@ -1,0 +1,269 @@
+//! The thin tokio layer: open a serial port (or pseudo-terminal) and read it without
+//! blocking, then run the [`StreamDecoder`] over any `AsyncRead` and publish what it
+//! decodes on a bounded channel.
+//!
+//! `serialport` opens and configures the port (raw mode, baud rate, exclusive access;
+//! default features are off, so no libudev is needed: a path is enough). Its file
+//! descriptor is then switched to non-blocking and driven by tokio's reactor
+//! ([`tokio::io::unix::AsyncFd`]), so no thread blocks in `read`.
+
+use std::io;
+use std::os::fd::{AsRawFd, BorrowedFd};
+use std::pin::Pin;
+use std::sync::Arc;
+use std::task::{Context, Poll};
+use std::time::{Duration, Instant};
+
+use serde::Serialize;
+use tokio::io::unix::AsyncFd;
+use tokio::io::{AsyncRead, AsyncReadExt, ReadBuf};
+use tokio::sync::{mpsc, watch};
+
+use super::packet::{DeviceInfoPacket, MarkerPacket};
+use super::stream::{SampleBlock, StreamDecoder, StreamEvent, StreamStats};
+
+/// Why a port could not be opened.
+#[derive(Debug, thiserror::Error)]
+pub enum PortError {
+    /// `serialport` refused to open or configure it.
+    #[error("cannot open serial port {path} at {baud} baud: {source}")]
+    Open {
+        /// The path.
+        path: String,
+        /// The baud rate asked for.
+        baud: u32,
+        /// The cause.
+        source: serialport::Error,
+    },
+    /// The descriptor could not be made non-blocking or registered with tokio.
+    #[error("cannot set up serial port {path} for non-blocking reads: {source}")]
+    Setup {
+        /// The path.
+        path: String,
+        /// The cause.
+        source: io::Error,
+    },
+}
+
+/// An open serial port as a tokio `AsyncRead`.
+pub struct SerialPortReader {
+    fd: AsyncFd<serialport::TTYPort>,
+}
+
+impl std::fmt::Debug for SerialPortReader {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SerialPortReader")
+            .field("fd", &self.fd.get_ref().as_raw_fd())
+            .finish()
+    }
+}
+
+impl SerialPortReader {
+    /// Opens `path` at `baud` (ignored by pseudo-terminals and USB CDC boards) in raw mode.
+    /// Must be called inside a tokio runtime.
+    pub fn open(path: &str, baud: u32) -> Result<SerialPortReader, PortError> {
+        let port = serialport::new(path, baud)
+            .timeout(Duration::from_millis(100))
+            .open_native()
+            .map_err(|source| PortError::Open {
+                path: path.to_string(),
+                baud,
+                source,
+            })?;
+        let setup = |source: io::Error| PortError::Setup {
+            path: path.to_string(),
+            source,
+        };
+        // SAFETY: the descriptor belongs to `port`, which outlives this borrow.
+        let fd = unsafe { BorrowedFd::borrow_raw(port.as_raw_fd()) };
+        let flags =
+            nix::fcntl::fcntl(fd, nix::fcntl::FcntlArg::F_GETFL).map_err(|e| setup(e.into()))?;
+        let flags = nix::fcntl::OFlag::from_bits_truncate(flags) | nix::fcntl::OFlag::O_NONBLOCK;
+        nix::fcntl::fcntl(fd, nix::fcntl::FcntlArg::F_SETFL(flags)).map_err(|e| setup(e.into()))?;
+        // SAFETY: `TTYPort` owns its descriptor, keeps it open until it is dropped, and
+        // `as_raw_fd` always returns that descriptor; the `AsyncFd` owns the port.
+        let fd = unsafe { AsyncFd::register(port) }.map_err(|e| setup(e.into_parts().1))?;
+        Ok(SerialPortReader { fd })
+    }
+}
+
+impl AsyncRead for SerialPortReader {
+    fn poll_read(
+        self: Pin<&mut Self>,
+        cx: &mut Context<'_>,
+        buf: &mut ReadBuf<'_>,
+    ) -> Poll<io::Result<()>> {
+        let this = self.get_mut();
+        loop {
+            let mut guard = match this.fd.poll_read_ready(cx) {
+                Poll::Ready(Ok(guard)) => guard,
+                Poll::Ready(Err(e)) => return Poll::Ready(Err(e)),
+                Poll::Pending => return Poll::Pending,
+            };
+            let unfilled = buf.initialize_unfilled();
+            let result = guard.try_io(|inner| {
+                // SAFETY: the descriptor belongs to the port held by `inner`.
+                let fd = unsafe { BorrowedFd::borrow_raw(inner.get_ref().as_raw_fd()) };
+                nix::unistd::read(fd, unfilled).map_err(io::Error::from)
+            });
+            match result {
+                Ok(Ok(n)) => {
+                    buf.advance(n);
+                    return Poll::Ready(Ok(()));
+                }
+                Ok(Err(e)) if e.kind() == io::ErrorKind::Interrupted => continue,
+                Ok(Err(e)) => return Poll::Ready(Err(e)),
+                Err(_would_block) => continue,
+            }
+        }
+    }
+}
+
+/// Why the reader stopped.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[serde(tag = "reason", rename_all = "kebab-case")]
+pub enum ReaderEnd {
+    /// Asked to stop (duration reached, SIGINT, quit).
+    Stopped,
+    /// The port reported end of file or an I/O error: unplugged, or the device closed it.
+    PortLost {
+        /// What the operating system said.
+        message: String,
+    },
+    /// Every receiver of the channel was dropped.
+    ConsumerGone,
+}
+
+/// What the reader publishes on its channel.
+#[derive(Debug, Clone)]
+pub enum LiveMessage {
+    /// Samples, with the instant the bytes that completed them were read.
+    Block {
+        /// The samples (device-time stamped).
+        block: Arc<SampleBlock>,
+        /// When the read that completed the frame returned.
+        arrived: Instant,
+    },
+    /// A marker from the device.
+    Marker(MarkerPacket),
+    /// Device information.
+    DeviceInfo(DeviceInfoPacket),
+    /// A snapshot of the statistics (about every `stats_every`).
+    Stats(ReaderStats),
+    /// The last message: why the reader stopped, and the final statistics.
+    Ended {
+        /// Why.
+        end: ReaderEnd,
+        /// Final statistics.
+        stats: ReaderStats,
+    },
+}
+
+/// The reader's counters: the stream's plus what the channel could not take.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize)]
+pub struct ReaderStats {
+    /// Stream counters.
+    #[serde(flatten)]
+    pub stream: StreamStats,
+    /// Sample blocks dropped because the channel was full (a consumer too slow).
+    pub dropped_blocks: u64,
+    /// Samples per channel in those blocks.
+    pub dropped_samples: u64,
+}
+
+/// Settings of [`read_stream`].
+#[derive(Debug, Clone)]
+pub struct ReaderOptions {
+    /// Bytes per read.
+    pub read_buffer: usize,
+    /// Interval between [`LiveMessage::Stats`] snapshots.
+    pub stats_every: Duration,
+}
+
+impl Default for ReaderOptions {
+    fn default() -> Self {
+        ReaderOptions {
+            read_buffer: 4096,
+            stats_every: Duration::from_millis(200),
+        }
+    }
+}
+
+/// Reads `source` until it ends, fails, or `stop` turns true; decodes it and publishes the
+/// events on `tx`. Sample blocks that do not fit in the channel are dropped and counted
+/// (the reader never waits on a slow consumer, so the port's buffer never overflows);
+/// markers, device info and the final [`LiveMessage::Ended`] wait for room.
+/// Returns the reason it stopped and the final statistics (also sent as `Ended`).
+pub async fn read_stream<R: AsyncRead + Unpin>(
+    mut source: R,
+    tx: mpsc::Sender<LiveMessage>,
+    mut stop: watch::Receiver<bool>,
+    options: ReaderOptions,
+) -> (ReaderEnd, ReaderStats) {
+    let mut decoder = StreamDecoder::new();
+    let mut buf = vec![0u8; options.read_buffer.max(64)];
+    let mut events = Vec::new();
+    let mut stats = ReaderStats::default();
+    let mut last_stats = Instant::now();
+    let end = 'read: loop {
+        if *stop.borrow() {
+            break ReaderEnd::Stopped;
+        }
+        let n = tokio::select! {
+            read = source.read(&mut buf) => match read {
+                Ok(0) => break ReaderEnd::PortLost { message: "end of file (the device closed the port)".into() },
+                Ok(n) => n,
+                Err(e) => break ReaderEnd::PortLost { message: e.to_string() },
+            },
+            changed = stop.changed() => {
+                if changed.is_err() || *stop.borrow() {
+                    break ReaderEnd::Stopped;
+                }
+                continue;
+            }
+        };
+        let arrived = Instant::now();
+        decoder.feed(&buf[..n], &mut events);
+        for event in events.drain(..) {
+            let msg = match event {
+                StreamEvent::Samples(block) => {
+                    let samples = block.len() as u64;
+                    let msg = LiveMessage::Block {
+                        block: Arc::new(block),
+                        arrived,
+                    };
+                    match tx.try_send(msg) {
+                        Ok(()) => {}
+                        Err(mpsc::error::TrySendError::Full(_)) => {
+                            stats.dropped_blocks += 1;
+                            stats.dropped_samples += samples;
+                        }
+                        Err(mpsc::error::TrySendError::Closed(_)) => {
+                            break 'read ReaderEnd::ConsumerGone;
+                        }
+                    }
+                    continue;
+                }
+                StreamEvent::Marker(m) => LiveMessage::Marker(m),
+                StreamEvent::DeviceInfo(d) => LiveMessage::DeviceInfo(d),
+            };
+            if tx.send(msg).await.is_err() {
+                break 'read ReaderEnd::ConsumerGone;
+            }
+        }
+        if last_stats.elapsed() >= options.stats_every {
+            last_stats = Instant::now();
+            stats.stream = decoder.stats();
+            // A snapshot is advisory: skip it when the channel is full.
+            let _ = tx.try_send(LiveMessage::Stats(stats.clone()));
+        }
+    };
+    stats.stream = decoder.stats();
+    let _ = tx
+        .send(LiveMessage::Ended {
+            end: end.clone(),
+            stats: stats.clone(),
+        })
+        .await;
+    (end, stats)
+}

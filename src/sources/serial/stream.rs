@@ -1,0 +1,172 @@
+//! From packets to a sample stream: sequence tracking, device-time stamps, SI units.
+//!
+//! [`StreamDecoder`] wraps the [`FrameDecoder`] and follows the packets' sequence numbers
+//! and device clock. A jump in the sequence is a gap (packets lost on the line); the
+//! samples lost in it are measured on the device clock, so the count is right even when
+//! markers or device-info packets were lost too. Samples are stamped with device time,
+//! never with arrival time.
+
+use serde::Serialize;
+
+use super::decoder::{Decoded, DecoderStats, FrameDecoder};
+use super::packet::{DeviceInfoPacket, MarkerPacket, Packet, SamplesPacket};
+use crate::sources::TraceKind;
+
+/// One channel of a [`SampleBlock`], in SI units.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ChannelBlock {
+    /// What the channel measures.
+    pub kind: TraceKind,
+    /// Values in SI units (V for command and photodiode, A for current).
+    pub values: Vec<f64>,
+}
+
+/// Consecutive samples of all channels from one packet.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SampleBlock {
+    /// Sequence number of the packet.
+    pub seq: u32,
+    /// Device time of the first sample, ns.
+    pub t0_ns: u64,
+    /// Time between samples, ns.
+    pub dt_ns: u64,
+    /// The channels.
+    pub channels: Vec<ChannelBlock>,
+}
+
+impl SampleBlock {
+    /// Samples per channel.
+    pub fn len(&self) -> usize {
+        self.channels.first().map_or(0, |c| c.values.len())
+    }
+    /// True when the block holds no samples.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// The first channel of a kind.
+    pub fn channel(&self, kind: TraceKind) -> Option<&[f64]> {
+        self.channels
+            .iter()
+            .find(|c| c.kind == kind)
+            .map(|c| c.values.as_slice())
+    }
+    /// Builds a block from a samples packet.
+    pub fn from_packet(p: &SamplesPacket) -> SampleBlock {
+        SampleBlock {
+            seq: p.seq,
+            t0_ns: p.t0_ns,
+            dt_ns: u64::from(p.dt_ns),
+            channels: (0..p.channels.len())
+                .map(|c| ChannelBlock {
+                    kind: p.channels[c].kind,
+                    values: p.channel_values(c),
+                })
+                .collect(),
+        }
+    }
+}
+
+/// What the stream produced.
+#[derive(Debug, Clone, PartialEq)]
+pub enum StreamEvent {
+    /// A block of samples.
+    Samples(SampleBlock),
+    /// A marker.
+    Marker(MarkerPacket),
+    /// Device information.
+    DeviceInfo(DeviceInfoPacket),
+}
+
+/// Counters of the stream: the frame layer's plus sequence and clock tracking.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize)]
+pub struct StreamStats {
+    /// Frame-layer counters.
+    #[serde(flatten)]
+    pub frame: DecoderStats,
+    /// Sample packets decoded.
+    pub sample_packets: u64,
+    /// Samples per channel decoded.
+    pub samples: u64,
+    /// Markers decoded.
+    pub markers: u64,
+    /// Jumps in the sequence numbers.
+    pub gaps: u64,
+    /// Packets missing in those jumps.
+    pub lost_packets: u64,
+    /// Samples per channel missing on the device clock (packets lost on the line).
+    pub lost_samples: u64,
+    /// Times the sequence number repeated or went backwards (device reset).
+    pub device_resets: u64,
+}
+
+/// Sequence numbers further ahead than this count as a device reset, not a gap.
+const MAX_FORWARD_JUMP: u32 = 1 << 30;
+
+/// The stream decoder: bytes in, [`StreamEvent`]s out, [`StreamStats`] kept.
+#[derive(Debug, Default)]
+pub struct StreamDecoder {
+    frames: FrameDecoder,
+    decoded: Vec<Decoded>,
+    last_seq: Option<u32>,
+    next_t0_ns: Option<u64>,
+    stats: StreamStats,
+}
+
+impl StreamDecoder {
+    /// A decoder at the start of a stream.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// The counters so far.
+    pub fn stats(&self) -> StreamStats {
+        let mut s = self.stats.clone();
+        s.frame = self.frames.stats().clone();
+        s
+    }
+
+    /// Feeds a chunk of the stream; appends completed events to `out`.
+    pub fn feed(&mut self, chunk: &[u8], out: &mut Vec<StreamEvent>) {
+        self.decoded.clear();
+        self.frames.feed(chunk, &mut self.decoded);
+        for item in self.decoded.drain(..) {
+            let Decoded::Packet(packet) = item else {
+                continue;
+            };
+            track_seq(&mut self.stats, &mut self.last_seq, packet.seq());
+            match packet {
+                Packet::Samples(p) => {
+                    let n = p.samples_per_channel() as u64;
+                    let dt = u64::from(p.dt_ns);
+                    if let Some(expected) = self.next_t0_ns
+                        && p.t0_ns > expected
+                    {
+                        self.stats.lost_samples += (p.t0_ns - expected + dt / 2) / dt;
+                    }
+                    self.next_t0_ns = Some(p.t0_ns + n * dt);
+                    self.stats.sample_packets += 1;
+                    self.stats.samples += n;
+                    out.push(StreamEvent::Samples(SampleBlock::from_packet(&p)));
+                }
+                Packet::Marker(m) => {
+                    self.stats.markers += 1;
+                    out.push(StreamEvent::Marker(m));
+                }
+                Packet::DeviceInfo(d) => out.push(StreamEvent::DeviceInfo(d)),
+            }
+        }
+    }
+}
+
+fn track_seq(stats: &mut StreamStats, last: &mut Option<u32>, seq: u32) {
+    if let Some(prev) = *last {
+        let ahead = seq.wrapping_sub(prev);
+        if ahead == 0 || ahead > MAX_FORWARD_JUMP {
+            stats.device_resets += 1;
+        } else if ahead > 1 {
+            stats.gaps += 1;
+            stats.lost_packets += u64::from(ahead - 1);
+        }
+    }
+    *last = Some(seq);
+}

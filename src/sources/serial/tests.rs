@@ -1,0 +1,316 @@
+//! Tests of the serial layers together: captures split at every byte, random corruption,
+//! sequence tracking, and the simulator's account against the decoder's counters.
+
+use proptest::prelude::*;
+
+use super::packet::{MAX_FRAME_LEN, marker_code};
+use super::*;
+use crate::sources::TraceKind;
+
+/// A capture from the simulator: `sweeps` short sweeps with markers.
+fn capture(cfg: SimConfig, samples: usize) -> (Vec<u8>, SimReport) {
+    let mut sim = Simulator::new(cfg).unwrap();
+    let mut out = Vec::new();
+    sim.sweep_start(0, &mut out);
+    let cmd: Vec<f64> = (0..samples)
+        .map(|i| (i as f64 * 0.01).sin() * 2.0)
+        .collect();
+    let pd: Vec<f64> = cmd.iter().map(|v| v * 0.5).collect();
+    sim.push_samples(&cmd, &pd, &mut out);
+    sim.sweep_end(0, &mut out);
+    (out, sim.report().clone())
+}
+
+fn decode_all(chunks: &[&[u8]]) -> (Vec<Packet>, StreamStats) {
+    let mut dec = StreamDecoder::new();
+    let mut events = Vec::new();
+    for chunk in chunks {
+        dec.feed(chunk, &mut events);
+    }
+    let mut frames = FrameDecoder::new();
+    let mut out = Vec::new();
+    for chunk in chunks {
+        frames.feed(chunk, &mut out);
+    }
+    let packets = out
+        .into_iter()
+        .filter_map(|d| match d {
+            Decoded::Packet(p) => Some(p),
+            Decoded::Dropped { .. } => None,
+        })
+        .collect();
+    (packets, dec.stats())
+}
+
+#[test]
+fn split_at_every_byte_position_gives_the_same_packets() {
+    let (bytes, report) = capture(SimConfig::default(), 1000);
+    let (whole, whole_stats) = decode_all(&[&bytes]);
+    // 1 info + 2 markers + 10 sample packets, every one decoded, nothing counted bad.
+    assert_eq!(whole.len() as u64, report.frames_sent);
+    assert_eq!(whole.len(), 13);
+    assert_eq!(whole_stats.frame.bad_frames(), 0);
+    assert_eq!(whole_stats.samples, 1000);
+    for split in 0..=bytes.len() {
+        let (packets, stats) = decode_all(&[&bytes[..split], &bytes[split..]]);
+        assert_eq!(packets, whole, "split at {split}");
+        assert_eq!(stats, whole_stats, "split at {split}");
+    }
+    let singles: Vec<&[u8]> = bytes.chunks(1).collect();
+    assert_eq!(decode_all(&singles).0, whole);
+}
+
+#[test]
+fn samples_are_device_time_stamped_in_volts() {
+    let cfg = SimConfig {
+        clock_start_ns: 5_000_000_000,
+        ..SimConfig::default()
+    };
+    let mut sim = Simulator::new(cfg.clone()).unwrap();
+    let mut out = Vec::new();
+    let cmd: Vec<f64> = (0..250).map(|i| f64::from(i) * 0.01).collect();
+    let pd = vec![-1.0; 250];
+    sim.push_samples(&cmd, &pd, &mut out);
+    sim.flush_samples(&mut out);
+    let mut dec = StreamDecoder::new();
+    let mut events = Vec::new();
+    dec.feed(&out, &mut events);
+    let blocks: Vec<SampleBlock> = events
+        .into_iter()
+        .filter_map(|e| match e {
+            StreamEvent::Samples(b) => Some(b),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(blocks.len(), 3);
+    assert_eq!(blocks[0].t0_ns, 5_000_000_000);
+    assert_eq!(blocks[1].t0_ns, 5_000_000_000 + 100 * 100_000);
+    assert_eq!(blocks[2].len(), 50);
+    let lsb = f64::from(cfg.volts_per_count);
+    let got: Vec<f64> = blocks
+        .iter()
+        .flat_map(|b| b.channel(TraceKind::Command).unwrap_or(&[]).to_vec())
+        .collect();
+    for (g, c) in got.iter().zip(&cmd) {
+        assert!((g - c).abs() <= lsb / 2.0 + 1e-12, "{g} vs {c}");
+    }
+    let pd_got = blocks[1].channel(TraceKind::Photodiode).unwrap_or(&[]);
+    assert!(pd_got.iter().all(|v| (v + 1.0).abs() <= lsb / 2.0));
+}
+
+#[test]
+fn gaps_and_lost_samples_follow_the_sequence_and_clock() {
+    let (bytes, _) = capture(SimConfig::default(), 1000);
+    // Frames: [info, marker, s0..s9, marker]; drop s3, s4 and s7.
+    let frames: Vec<&[u8]> = bytes[1..].split_inclusive(|&b| b == 0).collect();
+    assert_eq!(frames.len(), 13);
+    let mut kept = vec![0u8];
+    for (i, f) in frames.iter().enumerate() {
+        if ![5, 6, 9].contains(&i) {
+            kept.extend_from_slice(f);
+        }
+    }
+    let (_, stats) = decode_all(&[&kept]);
+    assert_eq!(stats.gaps, 2);
+    assert_eq!(stats.lost_packets, 3);
+    assert_eq!(stats.lost_samples, 300);
+    assert_eq!(stats.samples, 700);
+    assert_eq!(stats.frame.bad_frames(), 0);
+}
+
+#[test]
+fn oversize_frames_are_dropped_and_memory_stays_bounded() {
+    let (bytes, _) = capture(SimConfig::default(), 200);
+    let mut stream = bytes.clone();
+    stream.extend(std::iter::repeat_n(0x55u8, 10 * MAX_FRAME_LEN));
+    stream.push(0);
+    stream.extend_from_slice(&bytes[1..]);
+    let (packets, stats) = decode_all(&[&stream]);
+    assert_eq!(stats.frame.oversize, 1);
+    assert_eq!(stats.frame.resyncs, 1);
+    assert_eq!(packets.len(), 2 * 5);
+}
+
+#[test]
+fn joining_mid_frame_is_not_an_error() {
+    let (bytes, _) = capture(SimConfig::default(), 300);
+    let (all, _) = decode_all(&[&bytes]);
+    let (packets, stats) = decode_all(&[&bytes[20..]]);
+    assert_eq!(stats.frame.bad_frames(), 0);
+    assert!(stats.frame.leading_bytes_skipped > 0);
+    assert_eq!(packets[..], all[1..]);
+}
+
+/// The simulator's account of what it broke equals what the decoder counts.
+#[test]
+fn simulator_report_matches_decoder_counters() {
+    for seed in 1..=5 {
+        let cfg = SimConfig {
+            corrupt_rate: 0.08,
+            garbage_rate: 0.05,
+            seed,
+            ..SimConfig::default()
+        };
+        let (bytes, report) = capture(cfg, 20_000);
+        // Gaps and resyncs are only seen when good data follows the damage.
+        let last_seq = (report.frames_sent - 1) as u32;
+        let clean_end = report.corrupted_seqs.last() != Some(&last_seq);
+        let (_, stats) = decode_all(&[&bytes]);
+        assert!(
+            report.corrupted_frames > 5,
+            "seed {seed}: too few corruptions"
+        );
+        assert_eq!(
+            stats.frame.bad_frames(),
+            report.corrupted_frames + report.garbage_bursts,
+            "seed {seed}"
+        );
+        assert_eq!(
+            stats.frame.frames,
+            report.frames_sent - report.corrupted_frames
+        );
+        if clean_end {
+            assert_eq!(stats.frame.resyncs, report.expected_resyncs, "seed {seed}");
+            assert_eq!(stats.gaps, report.expected_gaps, "seed {seed}");
+            assert_eq!(stats.lost_packets, report.corrupted_frames, "seed {seed}");
+            assert_eq!(stats.lost_samples, report.corrupted_samples, "seed {seed}");
+        }
+        assert_eq!(
+            stats.samples,
+            report.samples_sent - report.corrupted_samples
+        );
+    }
+}
+
+#[test]
+fn marker_codes_survive() {
+    let (bytes, _) = capture(SimConfig::default(), 10);
+    let (packets, _) = decode_all(&[&bytes]);
+    let markers: Vec<u16> = packets
+        .iter()
+        .filter_map(|p| match p {
+            Packet::Marker(m) => Some(m.code),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(markers, [marker_code::SWEEP_START, marker_code::SWEEP_END]);
+}
+
+/// How one frame of a capture is damaged.
+#[derive(Debug, Clone)]
+enum Damage {
+    /// Replace a byte (not the delimiter) with a different non-zero byte.
+    Byte { at: usize, value: u8 },
+    /// Replace any byte, the delimiter included, with any different byte (zero too).
+    Any { at: usize, value: u8 },
+    /// Insert junk before the frame.
+    Junk(Vec<u8>),
+}
+
+fn damage_strategy() -> impl Strategy<Value = Option<Damage>> {
+    prop_oneof![
+        6 => Just(None),
+        2 => (any::<usize>(), 1..=255u8).prop_map(|(at, value)| Some(Damage::Byte { at, value })),
+        1 => (any::<usize>(), any::<u8>()).prop_map(|(at, value)| Some(Damage::Any { at, value })),
+        1 => proptest::collection::vec(any::<u8>(), 1..40).prop_map(|v| Some(Damage::Junk(v))),
+    ]
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 128, ..ProptestConfig::default() })]
+
+    /// Every intact frame is recovered, in order; nothing is fabricated; frames damaged
+    /// without touching a delimiter are each counted once; no panic.
+    #[test]
+    fn random_corruption(
+        lens in proptest::collection::vec(1usize..120, 1..40),
+        damage in proptest::collection::vec(damage_strategy(), 40),
+        chunk in 1usize..300,
+    ) {
+        let mut sim = Simulator::new(SimConfig { samples_per_packet: 200, ..SimConfig::default() }).unwrap();
+        let mut frames: Vec<Vec<u8>> = Vec::new();
+        let mut lead = Vec::new();
+        sim.start(&mut lead);
+        let lead = lead[..1].to_vec(); // the boot delimiter; the info frame is frames[0]
+        let mut info = Vec::new();
+        let mut sim0 = Simulator::new(SimConfig::default()).unwrap();
+        sim0.start(&mut info);
+        frames.push(info[1..].to_vec());
+        for (k, &n) in lens.iter().enumerate() {
+            let mut out = Vec::new();
+            let cmd: Vec<f64> = (0..n).map(|i| (i * (k + 1)) as f64 * 1e-3).collect();
+            sim.push_samples(&cmd, &cmd, &mut out);
+            sim.flush_samples(&mut out);
+            frames.push(out);
+        }
+        // Reference packets, from intact frames.
+        let reference: Vec<Packet> = frames
+            .iter()
+            .map(|f| {
+                let mut raw = Vec::new();
+                cobs::decode(&f[..f.len() - 1], &mut raw).unwrap();
+                Packet::parse(&raw).unwrap()
+            })
+            .collect();
+        let mut stream = lead;
+        let mut intact = vec![true; frames.len()];
+        let mut clean_damage = 0u64;
+        for (i, frame) in frames.iter().enumerate() {
+            let mut f = frame.clone();
+            match &damage[i % damage.len()] {
+                None => {}
+                Some(Damage::Byte { at, value }) => {
+                    let at = at % (f.len() - 1);
+                    if f[at] != *value {
+                        f[at] = *value;
+                        intact[i] = false;
+                        clean_damage += 1;
+                    }
+                }
+                Some(Damage::Any { at, value }) => {
+                    let at = at % f.len();
+                    if f[at] != *value {
+                        f[at] = *value;
+                        intact[i] = false;
+                        if at == f.len() - 1 && i + 1 < frames.len() {
+                            intact[i + 1] = false; // lost delimiter: merged with the next
+                        }
+                    }
+                }
+                Some(Damage::Junk(junk)) => {
+                    // Junk ending in a delimiter is its own bad frame; without one it
+                    // merges into this frame.
+                    stream.extend_from_slice(junk);
+                    if junk.last() != Some(&0) {
+                        intact[i] = false;
+                    }
+                }
+            }
+            stream.extend_from_slice(&f);
+        }
+        let chunks: Vec<&[u8]> = stream.chunks(chunk).collect();
+        let (decoded, stats) = decode_all(&chunks);
+        let expected: Vec<&Packet> = reference
+            .iter()
+            .zip(&intact)
+            .filter(|(_, ok)| **ok)
+            .map(|(p, _)| p)
+            .collect();
+        // Decoded packets are the sent packets that survived, in order (CRC-32 catches
+        // every damage of these kinds, barring a 2^-32 collision).
+        let mut it = reference.iter();
+        for p in &decoded {
+            prop_assert!(it.any(|r| r == p), "fabricated or out-of-order packet {:?}", p.seq());
+        }
+        for p in expected {
+            prop_assert!(decoded.contains(p), "lost intact packet {}", p.seq());
+        }
+        prop_assert!(stats.frame.bad_frames() >= clean_damage);
+        prop_assert_eq!(stats.frame.bytes, stream.len() as u64);
+        let only_clean = damage.iter().take(frames.len()).all(|d| matches!(d, None | Some(Damage::Byte { .. })));
+        if only_clean {
+            prop_assert_eq!(stats.frame.bad_frames(), clean_damage);
+            prop_assert_eq!(decoded.len() as u64, frames.len() as u64 - clean_damage);
+        }
+    }
+}
