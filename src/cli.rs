@@ -1,5 +1,7 @@
 //! One module per subcommand: its `clap` arguments and its `run`.
 
+pub mod device_sim;
+pub mod live;
 pub mod scene;
 
 /// An error and its causes on one line: `outer: inner: innermost`.

@@ -27,12 +27,18 @@ struct Cli {
 enum Command {
     /// Print a scene with all defaults filled in, and its cache keys.
     Scene(cli::scene::SceneArgs),
+    /// Play a protocol as the rig's acquisition board would, over a pseudo-terminal or port.
+    DeviceSim(cli::device_sim::DeviceSimArgs),
+    /// Follow the rig's serial stream live: decode, predict, record.
+    Live(cli::live::LiveArgs),
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Scene(args) => cli::scene::run(args),
+        Command::DeviceSim(args) => cli::device_sim::run(args),
+        Command::Live(args) => cli::live::run(args),
     };
     match result {
         Ok(code) => code,

@@ -147,4 +147,5 @@ impl Recording {
     }
 }
 
+pub mod live;
 pub mod serial;

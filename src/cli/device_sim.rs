@@ -1,0 +1,350 @@
+//! `wormtouch device-sim`: plays a protocol as the rig's acquisition board would, over a
+//! pseudo-terminal it creates or over a given serial port, at real-time pace.
+//!
+//! The board streams two channels, the piezo command and the photodiode, in volts at the
+//! rig's gain (0.418 V/µm by default), as samples packets of `docs/serial-protocol.md`,
+//! with sweep markers and a device-info packet about once a second. It can add Gaussian
+//! noise to the photodiode, bursts of line noise between frames, and corrupt frames; what
+//! it did is written to `--report FILE` (JSON) so tests can compare the reader's counters.
+
+use std::io::Write;
+use std::os::fd::{AsFd, OwnedFd};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, bail};
+use clap::Args;
+use serde::Serialize;
+use wormtouch::rig::RigSettings;
+use wormtouch::sources::serial::{SimConfig, SimReport, Simulator};
+
+mod waveform;
+
+/// Arguments of `wormtouch device-sim`.
+#[derive(Args, Debug)]
+pub struct DeviceSimArgs {
+    /// Protocol file (TOML) to play.
+    #[arg(long)]
+    pub protocol: PathBuf,
+    /// Create a pseudo-terminal and stream on it; its path is printed on stdout.
+    #[arg(long, conflicts_with = "port", required_unless_present = "port")]
+    pub pty: bool,
+    /// Stream on this serial port instead.
+    #[arg(long)]
+    pub port: Option<String>,
+    /// Baud rate for `--port` (ignored by USB CDC boards and pseudo-terminals).
+    #[arg(long, default_value_t = 921_600)]
+    pub baud: u32,
+    /// Gaussian noise added to the photodiode, V (standard deviation).
+    #[arg(long, default_value_t = 0.0)]
+    pub noise: f64,
+    /// Probability per frame of a burst of line-noise bytes after it.
+    #[arg(long, default_value_t = 0.0)]
+    pub garbage: f64,
+    /// Probability per frame of replacing one of its bytes (the frame is then lost).
+    #[arg(long, default_value_t = 0.0)]
+    pub corrupt: f64,
+    /// Seed of noise and corruption.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Samples per channel in each samples packet.
+    #[arg(long, default_value_t = 100)]
+    pub samples_per_packet: usize,
+    /// Keep streaming the resting command (0 V) this long after the protocol, s.
+    #[arg(long, default_value_t = 1.0)]
+    pub linger: f64,
+    /// Stop after this long, s, and close the port abruptly (as an unplugged board).
+    #[arg(long)]
+    pub stop_after: Option<f64>,
+    /// With `--pty`: start at once instead of waiting for a reader to open the terminal.
+    #[arg(long)]
+    pub no_wait: bool,
+    /// Device clock at the first sample, s (boards count from their boot).
+    #[arg(long, default_value_t = 0.0)]
+    pub clock_start: f64,
+    /// Write what was sent and corrupted to this file (JSON) when done.
+    #[arg(long)]
+    pub report: Option<PathBuf>,
+}
+
+/// What `--report` holds.
+#[derive(Debug, Serialize)]
+struct Report<'a> {
+    port: &'a str,
+    protocol: String,
+    sample_rate_hz: f64,
+    sweeps: usize,
+    /// Why streaming ended: `done`, `stop-after`, `reader-closed`, `signal`.
+    ended: &'static str,
+    wall_s: f64,
+    #[serde(flatten)]
+    sim: &'a SimReport,
+}
+
+static SIGNALLED: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_signal(_: nix::libc::c_int) {
+    SIGNALLED.store(true, Ordering::SeqCst);
+}
+
+fn install_signal_handlers() -> anyhow::Result<()> {
+    use nix::sys::signal::{SaFlags, SigAction, SigHandler, SigSet, Signal, sigaction};
+    let action = SigAction::new(
+        SigHandler::Handler(on_signal),
+        SaFlags::empty(),
+        SigSet::empty(),
+    );
+    for sig in [Signal::SIGINT, Signal::SIGTERM] {
+        // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
+        unsafe { sigaction(sig, &action) }.context("installing signal handler")?;
+    }
+    Ok(())
+}
+
+/// Where the frames go.
+enum Sink {
+    Pty { master: OwnedFd },
+    Port(Box<dyn serialport::SerialPort>),
+}
+
+impl Sink {
+    fn write_all(&mut self, mut bytes: &[u8]) -> std::io::Result<()> {
+        match self {
+            Sink::Pty { master } => {
+                while !bytes.is_empty() {
+                    match nix::unistd::write(master.as_fd(), bytes) {
+                        Ok(n) => bytes = &bytes[n..],
+                        Err(nix::errno::Errno::EINTR) => {}
+                        Err(e) => return Err(e.into()),
+                    }
+                }
+                Ok(())
+            }
+            Sink::Port(port) => port.write_all(bytes),
+        }
+    }
+
+    /// For a pty: whether no process has the terminal open (poll reports a hang-up).
+    fn reader_absent(&self) -> bool {
+        use nix::poll::{PollFd, PollFlags, PollTimeout, poll};
+        match self {
+            Sink::Pty { master } => {
+                let mut fds = [PollFd::new(master.as_fd(), PollFlags::POLLOUT)];
+                poll(&mut fds, PollTimeout::ZERO).is_ok()
+                    && fds[0]
+                        .revents()
+                        .is_some_and(|r| r.contains(PollFlags::POLLHUP))
+            }
+            Sink::Port(_) => false,
+        }
+    }
+}
+
+fn open_pty() -> anyhow::Result<(OwnedFd, String)> {
+    use nix::sys::termios::{SetArg, cfmakeraw, tcgetattr, tcsetattr};
+    let pty = nix::pty::openpty(None, None).context("creating a pseudo-terminal")?;
+    let path = nix::unistd::ttyname(pty.slave.as_fd())
+        .context("naming the pseudo-terminal")?
+        .to_string_lossy()
+        .into_owned();
+    let mut termios = tcgetattr(pty.slave.as_fd()).context("reading terminal settings")?;
+    cfmakeraw(&mut termios);
+    tcsetattr(pty.slave.as_fd(), SetArg::TCSANOW, &termios).context("setting the terminal raw")?;
+    // The slave end is the reader's; closing ours lets poll tell when a reader opens it.
+    drop(pty.slave);
+    Ok((pty.master, path))
+}
+
+/// Runs `wormtouch device-sim`.
+pub fn run(args: DeviceSimArgs) -> anyhow::Result<ExitCode> {
+    let rig = RigSettings::default();
+    let plan = waveform::load(&args.protocol, &rig)?;
+    let dt_ns = (1e9 / plan.sample_rate_hz).round();
+    if !(1.0..=f64::from(u32::MAX)).contains(&dt_ns) {
+        bail!(
+            "{}: sample_rate_hz {} gives no usable sample interval",
+            args.protocol.display(),
+            plan.sample_rate_hz
+        );
+    }
+    if !(args.clock_start >= 0.0 && args.clock_start.is_finite()) {
+        bail!(
+            "--clock-start must be a non-negative number of seconds, found {}",
+            args.clock_start
+        );
+    }
+    if !(args.linger >= 0.0 && args.linger.is_finite()) {
+        bail!(
+            "--linger must be a non-negative number of seconds, found {}",
+            args.linger
+        );
+    }
+    let mut sim = Simulator::new(SimConfig {
+        dt_ns: dt_ns as u32,
+        samples_per_packet: args.samples_per_packet,
+        corrupt_rate: args.corrupt,
+        garbage_rate: args.garbage,
+        noise_v: args.noise,
+        seed: args.seed,
+        info_every: (plan.sample_rate_hz / args.samples_per_packet.max(1) as f64).ceil() as u32,
+        clock_start_ns: (args.clock_start * 1e9) as u64,
+        ..SimConfig::default()
+    })?;
+    install_signal_handlers()?;
+
+    let (mut sink, port_name) = if let Some(path) = &args.port {
+        let port = serialport::new(path, args.baud)
+            .open()
+            .with_context(|| format!("opening serial port {path} at {} baud", args.baud))?;
+        (Sink::Port(port), path.clone())
+    } else {
+        let (master, path) = open_pty()?;
+        (Sink::Pty { master }, path)
+    };
+    {
+        let mut out = std::io::stdout().lock();
+        writeln!(out, "{port_name}")?;
+        out.flush()?;
+    }
+    eprintln!(
+        "device-sim: {} sweep(s) at {} Hz on {port_name}",
+        plan.sweeps.len(),
+        plan.sample_rate_hz
+    );
+
+    if args.pty && !args.no_wait {
+        while sink.reader_absent() {
+            if SIGNALLED.load(Ordering::SeqCst) {
+                return Ok(ExitCode::SUCCESS);
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        // Give the reader time to put the terminal in raw mode, as a board boots.
+        std::thread::sleep(Duration::from_millis(100));
+    }
+
+    let started = Instant::now();
+    let stop_after = args.stop_after.map(Duration::from_secs_f64);
+    let clock0 = sim.device_time_ns();
+    let mut ended = "done";
+    let mut buf = Vec::new();
+    let spp = args.samples_per_packet;
+    let mut send =
+        |sim: &mut Simulator, buf: &mut Vec<u8>| -> anyhow::Result<Option<&'static str>> {
+            if buf.is_empty() {
+                return Ok(None);
+            }
+            // Pace: bytes leave when the last sample in them has been acquired.
+            let due = Duration::from_nanos(sim.device_time_ns() - clock0);
+            if let Some(limit) = stop_after
+                && due > limit
+            {
+                return Ok(Some("stop-after"));
+            }
+            if let Some(wait) = due.checked_sub(started.elapsed()) {
+                std::thread::sleep(wait);
+            }
+            if SIGNALLED.load(Ordering::SeqCst) {
+                return Ok(Some("signal"));
+            }
+            if args.pty && sink.reader_absent() {
+                return Ok(Some("reader-closed"));
+            }
+            if let Err(e) = sink.write_all(buf) {
+                if args.pty {
+                    return Ok(Some("reader-closed"));
+                }
+                return Err(e).context(format!("writing to {port_name}"));
+            }
+            buf.clear();
+            Ok(None)
+        };
+
+    'play: {
+        sim.start(&mut buf);
+        let mut t_next_sweep_ns = 0u64;
+        let dt = dt_ns as u64;
+        for (k, sweep) in plan.sweeps.iter().enumerate() {
+            // Rest until the sweep is due.
+            let now_ns = sim.device_time_ns() - clock0;
+            let rest = (t_next_sweep_ns.saturating_sub(now_ns) / dt) as usize;
+            if let Some(why) = play_rest(&mut sim, rest, spp, &mut buf, &mut send)? {
+                ended = why;
+                break 'play;
+            }
+            sim.sweep_start(k as u16, &mut buf);
+            for (cmd, pd) in sweep
+                .command_v
+                .chunks(spp)
+                .zip(sweep.photodiode_v.chunks(spp))
+            {
+                sim.push_samples(cmd, pd, &mut buf);
+                if let Some(why) = send(&mut sim, &mut buf)? {
+                    ended = why;
+                    break 'play;
+                }
+            }
+            sim.sweep_end(k as u16, &mut buf);
+            t_next_sweep_ns = (sim.device_time_ns() - clock0)
+                .max(((k + 1) as f64 * plan.interval_s * 1e9) as u64);
+        }
+        let linger = (args.linger * plan.sample_rate_hz).round() as usize;
+        if let Some(why) = play_rest(&mut sim, linger, spp, &mut buf, &mut send)? {
+            ended = why;
+            break 'play;
+        }
+        sim.flush_samples(&mut buf);
+        if let Some(why) = send(&mut sim, &mut buf)? {
+            ended = why;
+        }
+    }
+    let report = Report {
+        port: &port_name,
+        protocol: args.protocol.display().to_string(),
+        sample_rate_hz: plan.sample_rate_hz,
+        sweeps: plan.sweeps.len(),
+        ended,
+        wall_s: started.elapsed().as_secs_f64(),
+        sim: sim.report(),
+    };
+    eprintln!(
+        "device-sim: {ended}: {} frames, {} samples, {} corrupted, {} line-noise bursts",
+        report.sim.frames_sent,
+        report.sim.samples_sent,
+        report.sim.corrupted_frames,
+        report.sim.garbage_bursts
+    );
+    if let Some(path) = &args.report {
+        let text = serde_json::to_string_pretty(&report)?;
+        std::fs::write(path, text + "\n")
+            .with_context(|| format!("writing report {}", path.display()))?;
+    }
+    drop(sink);
+    Ok(ExitCode::SUCCESS)
+}
+
+type SendFn<'a> =
+    dyn FnMut(&mut Simulator, &mut Vec<u8>) -> anyhow::Result<Option<&'static str>> + 'a;
+
+/// Streams `samples` samples of the resting command (0 V) in packets of `spp`.
+fn play_rest(
+    sim: &mut Simulator,
+    samples: usize,
+    spp: usize,
+    buf: &mut Vec<u8>,
+    send: &mut SendFn<'_>,
+) -> anyhow::Result<Option<&'static str>> {
+    let zeros = vec![0.0; spp.max(1)];
+    let mut left = samples;
+    while left > 0 {
+        let n = left.min(zeros.len());
+        sim.push_samples(&zeros[..n], &zeros[..n], buf);
+        left -= n;
+        if let Some(why) = send(sim, buf)? {
+            return Ok(Some(why));
+        }
+    }
+    Ok(None)
+}

@@ -1,0 +1,374 @@
+//! A live session: what happens to the blocks the serial reader publishes.
+//!
+//! [`LiveSession`] takes each [`LiveMessage`] in order: it passes sample blocks through a
+//! pluggable [`BlockStage`] (the prediction, in `wormtouch live`) and measures the lag from
+//! the read that completed a block to the stage's result; it writes every channel to a
+//! [`SessionRecorder`] (the MCAP session writer) and flushes it at least every
+//! [`LiveOptions::flush_every`], so that a killed process loses at most that much; and it
+//! closes the recording when the stream ends, however it ends. It knows nothing of the
+//! prediction or of MCAP: both come in through the traits, which keeps `sources` free of
+//! later stages.
+
+use std::time::{Duration, Instant};
+
+use serde::Serialize;
+
+use super::TraceKind;
+use super::serial::{LiveMessage, ReaderEnd, ReaderStats, SampleBlock, packet::marker_code};
+
+/// An error of a stage or a recorder, with what it concerns.
+#[derive(Debug, thiserror::Error)]
+#[error("{what}: {source}")]
+pub struct LiveError {
+    /// What failed (e.g. `recording OUT.mcap`, `prediction`).
+    pub what: String,
+    /// The cause.
+    #[source]
+    pub source: Box<dyn std::error::Error + Send + Sync>,
+}
+
+/// Work done on each block as it arrives (the prediction). The lag is measured up to the
+/// return of [`BlockStage::process`].
+pub trait BlockStage {
+    /// Processes one block (blocks come in stream order; gaps are visible in `seq`/`t0_ns`).
+    fn process(&mut self, block: &SampleBlock) -> Result<(), LiveError>;
+}
+
+/// A stage that does nothing (lag of the pipeline itself).
+#[derive(Debug, Default)]
+pub struct NoStage;
+
+impl BlockStage for NoStage {
+    fn process(&mut self, _block: &SampleBlock) -> Result<(), LiveError> {
+        Ok(())
+    }
+}
+
+/// Where a live session is recorded (implemented over the MCAP session writer).
+pub trait SessionRecorder {
+    /// Writes consecutive samples of one channel: device time of the first, interval, SI
+    /// values.
+    fn write_block(
+        &mut self,
+        kind: TraceKind,
+        t0_ns: u64,
+        dt_ns: u64,
+        values: &[f64],
+    ) -> Result<(), LiveError>;
+    /// Marks the start of sweep `sweep` (from 0) at device time `t_ns`.
+    fn mark_sweep(&mut self, t_ns: u64, sweep: u32) -> Result<(), LiveError>;
+    /// Makes everything written so far durable (chunk closed, file flushed).
+    fn flush(&mut self) -> Result<(), LiveError>;
+    /// Closes the recording properly (summary, index). Called once, at the end.
+    fn finish(&mut self) -> Result<(), LiveError>;
+}
+
+/// Settings of a live session.
+#[derive(Debug, Clone)]
+pub struct LiveOptions {
+    /// Longest time between recorder flushes (what a SIGKILL can lose, plus the reader's
+    /// own latency).
+    pub flush_every: Duration,
+}
+
+impl Default for LiveOptions {
+    fn default() -> Self {
+        LiveOptions {
+            flush_every: Duration::from_millis(500),
+        }
+    }
+}
+
+/// Percentiles of the lag, from a log-spaced histogram (bounded memory, 2 % resolution).
+#[derive(Debug, Clone)]
+pub struct LagHistogram {
+    counts: Vec<u64>,
+    total: u64,
+    max: Duration,
+}
+
+/// Bins per factor of ten.
+const LAG_BINS_PER_DECADE: f64 = 115.0;
+/// Smallest lag resolved, s (smaller ones fall in the first bin).
+const LAG_MIN_S: f64 = 1e-6;
+/// Decades covered above `LAG_MIN_S`.
+const LAG_DECADES: f64 = 8.0;
+
+impl Default for LagHistogram {
+    fn default() -> Self {
+        LagHistogram {
+            counts: vec![0; (LAG_BINS_PER_DECADE * LAG_DECADES) as usize + 1],
+            total: 0,
+            max: Duration::ZERO,
+        }
+    }
+}
+
+impl LagHistogram {
+    /// Adds one lag.
+    pub fn record(&mut self, lag: Duration) {
+        let s = lag.as_secs_f64().max(LAG_MIN_S);
+        let bin = ((s / LAG_MIN_S).log10() * LAG_BINS_PER_DECADE).ceil() as usize;
+        let last = self.counts.len() - 1;
+        self.counts[bin.min(last)] += 1;
+        self.total += 1;
+        self.max = self.max.max(lag);
+    }
+
+    /// The `q` quantile (0..=1), s: the upper edge of the bin holding it (at most 2 % high),
+    /// never above the maximum seen. `None` before any lag.
+    pub fn quantile_s(&self, q: f64) -> Option<f64> {
+        if self.total == 0 {
+            return None;
+        }
+        let rank = ((q.clamp(0.0, 1.0) * self.total as f64).ceil() as u64).max(1);
+        let mut seen = 0;
+        for (bin, &count) in self.counts.iter().enumerate() {
+            seen += count;
+            if seen >= rank {
+                let edge = LAG_MIN_S * 10f64.powf(bin as f64 / LAG_BINS_PER_DECADE);
+                return Some(edge.min(self.max.as_secs_f64()));
+            }
+        }
+        Some(self.max.as_secs_f64())
+    }
+
+    /// The summary reported by `live --json`.
+    pub fn summary(&self) -> LagSummary {
+        let ms = |q: f64| self.quantile_s(q).map(|s| s * 1e3);
+        LagSummary {
+            blocks: self.total,
+            p50_ms: ms(0.5),
+            p99_ms: ms(0.99),
+            max_ms: (self.total > 0).then(|| self.max.as_secs_f64() * 1e3),
+        }
+    }
+}
+
+/// Lag from the read that completed a block to the stage's result.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LagSummary {
+    /// Blocks measured.
+    pub blocks: u64,
+    /// Median, ms.
+    pub p50_ms: Option<f64>,
+    /// 99th percentile, ms.
+    pub p99_ms: Option<f64>,
+    /// Largest, ms.
+    pub max_ms: Option<f64>,
+}
+
+/// What a live session did.
+#[derive(Debug, Clone, Serialize)]
+pub struct LiveReport {
+    /// Why the stream ended (`None` while it runs).
+    pub end: Option<ReaderEnd>,
+    /// The reader's counters (frames, samples, crc_errors, gaps, resyncs, dropped_samples…).
+    #[serde(flatten)]
+    pub stats: ReaderStats,
+    /// Prediction lag.
+    pub lag: LagSummary,
+    /// Sample blocks written to the recording.
+    pub recorded_blocks: u64,
+    /// Samples per channel written to the recording.
+    pub recorded_samples: u64,
+    /// Sweeps marked in the recording.
+    pub recorded_sweeps: u64,
+    /// Recorder flushes.
+    pub flushes: u64,
+    /// Whether the recording was closed properly.
+    pub recording_closed: bool,
+    /// The first recorder error, if any (recording stops, the session goes on).
+    pub recording_error: Option<String>,
+    /// The first stage error, if any (the stage is skipped from then on).
+    pub stage_error: Option<String>,
+    /// Device name from its device-info packets.
+    pub device: Option<String>,
+    /// Device time of the first and last sample seen, ns.
+    pub device_time_ns: Option<(u64, u64)>,
+}
+
+/// The consumer side of a live session.
+pub struct LiveSession<'a> {
+    stage: &'a mut dyn BlockStage,
+    recorder: Option<&'a mut dyn SessionRecorder>,
+    options: LiveOptions,
+    lag: LagHistogram,
+    last_flush: Instant,
+    dirty: bool,
+    report: LiveReport,
+}
+
+impl<'a> LiveSession<'a> {
+    /// A session passing blocks through `stage` and, when given, recording them.
+    pub fn new(
+        stage: &'a mut dyn BlockStage,
+        recorder: Option<&'a mut dyn SessionRecorder>,
+        options: LiveOptions,
+    ) -> LiveSession<'a> {
+        LiveSession {
+            stage,
+            recorder,
+            options,
+            lag: LagHistogram::default(),
+            last_flush: Instant::now(),
+            dirty: false,
+            report: LiveReport {
+                end: None,
+                stats: ReaderStats::default(),
+                lag: LagHistogram::default().summary(),
+                recorded_blocks: 0,
+                recorded_samples: 0,
+                recorded_sweeps: 0,
+                flushes: 0,
+                recording_closed: false,
+                recording_error: None,
+                stage_error: None,
+                device: None,
+                device_time_ns: None,
+            },
+        }
+    }
+
+    /// The report so far.
+    pub fn report(&self) -> LiveReport {
+        let mut r = self.report.clone();
+        r.lag = self.lag.summary();
+        r
+    }
+
+    /// Whether the stream has ended.
+    pub fn ended(&self) -> bool {
+        self.report.end.is_some()
+    }
+
+    /// Handles one message from the reader. After [`LiveMessage::Ended`] the recording is
+    /// closed.
+    pub fn handle(&mut self, msg: LiveMessage) {
+        match msg {
+            LiveMessage::Block { block, arrived } => {
+                if self.report.stage_error.is_none()
+                    && let Err(e) = self.stage.process(&block)
+                {
+                    self.report.stage_error = Some(e.to_string());
+                }
+                self.lag.record(arrived.elapsed());
+                let end = block.t0_ns + block.len() as u64 * block.dt_ns;
+                let first = self.report.device_time_ns.map_or(block.t0_ns, |(a, _)| a);
+                self.report.device_time_ns = Some((first, end));
+                self.record(|r| {
+                    for ch in &block.channels {
+                        r.write_block(ch.kind, block.t0_ns, block.dt_ns, &ch.values)?;
+                    }
+                    Ok(())
+                });
+                if self.report.recording_error.is_none() && self.recorder.is_some() {
+                    self.report.recorded_blocks += 1;
+                    self.report.recorded_samples += block.len() as u64;
+                }
+            }
+            LiveMessage::Marker(m) => {
+                if m.code == marker_code::SWEEP_START {
+                    self.record(|r| r.mark_sweep(m.t_ns, u32::from(m.sweep)));
+                    if self.report.recording_error.is_none() && self.recorder.is_some() {
+                        self.report.recorded_sweeps += 1;
+                    }
+                }
+            }
+            LiveMessage::DeviceInfo(d) => self.report.device = Some(d.name),
+            LiveMessage::Stats(s) => self.report.stats = s,
+            LiveMessage::Ended { end, stats } => {
+                self.report.stats = stats;
+                self.report.end = Some(end);
+                self.finish();
+            }
+        }
+        self.tick();
+    }
+
+    /// Flushes the recorder when `flush_every` has passed since the last flush; call it
+    /// also when no message came for a while.
+    pub fn tick(&mut self) {
+        if self.dirty && self.last_flush.elapsed() >= self.options.flush_every {
+            self.flush();
+        }
+    }
+
+    fn flush(&mut self) {
+        self.last_flush = Instant::now();
+        self.dirty = false;
+        self.record(|r| r.flush());
+        self.report.flushes += 1;
+    }
+
+    /// Closes the recording (idempotent). Called on `Ended`; call it yourself when the
+    /// channel closed without one.
+    pub fn finish(&mut self) {
+        if self.report.recording_closed {
+            return;
+        }
+        if let Some(r) = self.recorder.as_deref_mut() {
+            match r.finish() {
+                Ok(()) => self.report.recording_closed = true,
+                Err(e) => {
+                    self.report.recording_error.get_or_insert(e.to_string());
+                }
+            }
+        }
+        self.recorder = None;
+    }
+
+    fn record(&mut self, f: impl FnOnce(&mut dyn SessionRecorder) -> Result<(), LiveError>) {
+        if self.report.recording_error.is_some() {
+            return;
+        }
+        if let Some(r) = self.recorder.as_deref_mut() {
+            match f(r) {
+                Ok(()) => self.dirty = true,
+                Err(e) => self.report.recording_error = Some(e.to_string()),
+            }
+        }
+    }
+}
+
+/// Drives `session` from `rx` on the current (non-async) thread until the stream ends:
+/// waits for messages through `runtime`, ticking the session at least every
+/// `flush_every / 4` so that an idle stream is still flushed. Returns the final report.
+pub fn run_session(
+    session: &mut LiveSession<'_>,
+    rx: &mut tokio::sync::mpsc::Receiver<LiveMessage>,
+    runtime: &tokio::runtime::Handle,
+) -> LiveReport {
+    let tick = (session.options.flush_every / 4).max(Duration::from_millis(5));
+    while !session.ended() {
+        let next = runtime.block_on(async { tokio::time::timeout(tick, rx.recv()).await });
+        match next {
+            Ok(Some(msg)) => session.handle(msg),
+            Ok(None) => {
+                session.finish();
+                break;
+            }
+            Err(_elapsed) => session.tick(),
+        }
+    }
+    session.report()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lag_quantiles_are_within_two_percent() {
+        let mut h = LagHistogram::default();
+        for ms in 1..=1000u64 {
+            h.record(Duration::from_micros(ms * 100));
+        }
+        let p50 = h.quantile_s(0.5).unwrap();
+        let p99 = h.quantile_s(0.99).unwrap();
+        assert!((p50 / 0.050 - 1.0).abs() < 0.021, "{p50}");
+        assert!((p99 / 0.099 - 1.0).abs() < 0.021, "{p99}");
+        assert_eq!(h.quantile_s(1.0).unwrap(), 0.1);
+        assert!(LagHistogram::default().quantile_s(0.5).is_none());
+    }
+}
