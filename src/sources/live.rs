@@ -140,7 +140,7 @@ impl LagHistogram {
             blocks: self.total,
             p50_ms: ms(0.5),
             p99_ms: ms(0.99),
-            max_ms: (self.total > 0).then(|| self.max.as_secs_f64() * 1e3),
+            max_ms: (self.total > 0).then_some(self.max.as_secs_f64() * 1e3),
         }
     }
 }
