@@ -314,3 +314,110 @@ proptest! {
         }
     }
 }
+
+/// The hex bytes between `<!-- NAME:begin -->` and `<!-- NAME:end -->` in the protocol doc.
+fn doc_bytes(name: &str) -> Vec<u8> {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/docs/serial-protocol.md");
+    let doc = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{path}: {e}"));
+    let begin = format!("<!-- {name}:begin -->");
+    let end = format!("<!-- {name}:end -->");
+    let start = doc
+        .find(&begin)
+        .unwrap_or_else(|| panic!("{begin} missing"))
+        + begin.len();
+    let stop = doc[start..]
+        .find(&end)
+        .unwrap_or_else(|| panic!("{end} missing"))
+        + start;
+    doc[start..stop]
+        .lines()
+        .filter(|l| !l.starts_with("```"))
+        .flat_map(|l| l.split_whitespace())
+        .map(|h| u8::from_str_radix(h, 16).unwrap_or_else(|e| panic!("{h}: {e}")))
+        .collect()
+}
+
+/// The worked example of `docs/serial-protocol.md` (bytes computed there with Python's
+/// `struct` and `zlib.crc32`): our encoder produces exactly those bytes, and our decoder
+/// reads the documented fields back.
+#[test]
+fn worked_example_in_the_protocol_doc() {
+    let packet_doc = doc_bytes("example-packet");
+    let frame_doc = doc_bytes("example-frame");
+    assert_eq!(packet_doc.len(), 52);
+    assert_eq!(frame_doc.len(), 54);
+    let scale = 10.0f32 / 32768.0;
+    let packet = Packet::Samples(SamplesPacket {
+        seq: 1,
+        t0_ns: 1_000_000,
+        dt_ns: 100_000,
+        channels: vec![
+            ChannelDesc {
+                kind: TraceKind::Command,
+                scale_per_count: scale,
+            },
+            ChannelDesc {
+                kind: TraceKind::Photodiode,
+                scale_per_count: scale,
+            },
+        ],
+        counts: vec![0, -3, 1370, 1365],
+    });
+    let mut raw = Vec::new();
+    packet.write_raw(&mut raw).unwrap();
+    assert_eq!(raw, packet_doc);
+    assert_eq!(
+        u32::from_le_bytes([raw[48], raw[49], raw[50], raw[51]]),
+        0x756E_D06D
+    );
+    let mut frame = Vec::new();
+    packet.write_frame(&mut frame).unwrap();
+    assert_eq!(frame, frame_doc);
+    let mut dec = FrameDecoder::new();
+    let mut out = Vec::new();
+    dec.feed(&frame_doc, &mut out);
+    assert_eq!(out, vec![Decoded::Packet(packet)]);
+    let Decoded::Packet(Packet::Samples(p)) = &out[0] else {
+        unreachable!()
+    };
+    assert_eq!(p.channel_values(0), vec![0.0, 1370.0 * 10.0 / 32768.0]);
+    assert!((p.channel_values(0)[1] / 0.418 - 1.0).abs() < 1e-3);
+}
+
+/// A capture made by the C firmware sketch of the protocol doc, compiled with a host `main`
+/// (`tests/data/serial/generate.sh`): our decoder reads the three packets it sent.
+#[test]
+fn decodes_the_c_firmware_sketch() {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/data/serial/c_sketch_capture.bin"
+    );
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{path}: {e}"));
+    let mut dec = StreamDecoder::new();
+    let mut events = Vec::new();
+    dec.feed(&bytes, &mut events);
+    let stats = dec.stats();
+    assert_eq!(stats.frame.bad_frames(), 0);
+    assert_eq!(stats.gaps, 0);
+    assert_eq!(stats.samples, 300);
+    let blocks: Vec<SampleBlock> = events
+        .into_iter()
+        .filter_map(|e| match e {
+            StreamEvent::Samples(b) => Some(b),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(blocks.len(), 3);
+    let lsb = 10.0 / 32768.0;
+    for (k, b) in blocks.iter().enumerate() {
+        assert_eq!(b.seq, k as u32);
+        assert_eq!(b.t0_ns, k as u64 * 10_000_000);
+        assert_eq!(b.dt_ns, 100_000);
+        let cmd = b.channel(TraceKind::Command).unwrap_or(&[]);
+        let pd = b.channel(TraceKind::Photodiode).unwrap_or(&[]);
+        for i in 0..100 {
+            assert_eq!(cmd[i], (k * 1000 + i) as f64 * lsb);
+            assert_eq!(pd[i], -(i as f64) * lsb);
+        }
+    }
+}
