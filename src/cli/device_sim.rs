@@ -58,6 +58,10 @@ pub struct DeviceSimArgs {
     /// Stop after this long, s, and close the port abruptly (as an unplugged board).
     #[arg(long)]
     pub stop_after: Option<f64>,
+    /// After the protocol, keep the port open (sending nothing) up to this long, s, or until
+    /// the reader closes it.
+    #[arg(long, default_value_t = 0.0)]
+    pub hold_open: f64,
     /// With `--pty`: start at once instead of waiting for a reader to open the terminal.
     #[arg(long)]
     pub no_wait: bool,
@@ -298,6 +302,15 @@ pub fn run(args: DeviceSimArgs) -> anyhow::Result<ExitCode> {
         sim.flush_samples(&mut buf);
         if let Some(why) = send(&mut sim, &mut buf)? {
             ended = why;
+        }
+    }
+    if ended == "done" {
+        let hold = Instant::now();
+        while hold.elapsed().as_secs_f64() < args.hold_open
+            && !SIGNALLED.load(Ordering::SeqCst)
+            && !(args.pty && sink.reader_absent())
+        {
+            std::thread::sleep(Duration::from_millis(5));
         }
     }
     let report = Report {
