@@ -29,6 +29,10 @@ enum Command {
     Scene(cli::scene::SceneArgs),
     /// Show a protocol file: sweeps, segments, duration, deepest point; --csv the waveform.
     Protocol(cli::protocol::ProtocolArgs),
+    /// Play a protocol as the rig's acquisition board would, over a pseudo-terminal or port.
+    DeviceSim(cli::device_sim::DeviceSimArgs),
+    /// Follow the rig's serial stream live: decode, predict, record.
+    Live(cli::live::LiveArgs),
 }
 
 fn main() -> ExitCode {
@@ -36,6 +40,8 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Scene(args) => cli::scene::run(args),
         Command::Protocol(args) => cli::protocol::run(args),
+        Command::DeviceSim(args) => cli::device_sim::run(args),
+        Command::Live(args) => cli::live::run(args),
     };
     match result {
         Ok(code) => code,

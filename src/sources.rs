@@ -153,3 +153,6 @@ impl Recording {
             .flat_map(|(g, group)| group.series.iter().map(move |s| (g, s)))
     }
 }
+
+pub mod live;
+pub mod serial;
