@@ -1,1 +1,60 @@
-//! (empty until its issue lands; see docs/ARCHITECTURE.md)
+//! The terminal app: replay, preview and live views (ratatui + crossterm).
+//!
+//! Shape (STYLE.md §7, after trippy and gitui): producers — the replay clock, the model
+//! [`worker`], the live stream — send typed messages on bounded channels; the loop in
+//! [`terminal`] applies them and the keys ([`keymap`] → [`Action`]) to the [`App`], then
+//! draws. Each frame draws from data decimated to min/max per column through a
+//! [`pyramid::MinMaxPyramid`] built when the data arrived, so a frame of 10^6-sample
+//! traces costs about as much as one of 10^3. Slow work (a scene not in the cache) runs on
+//! the worker, latest request wins, with a progress bar while the view stays responsive.
+//!
+//! Entry points: [`run_replay`], [`run_preview`], [`run_live`]; [`ensure_terminal`] says
+//! what to do instead when there is no terminal.
+
+pub mod app;
+pub mod bridge;
+pub mod chart;
+pub mod data;
+pub mod keymap;
+pub mod model;
+pub mod pyramid;
+pub mod render;
+pub mod replay;
+pub mod scene_edit;
+pub mod terminal;
+pub mod worker;
+
+pub use app::{App, ModelState, SweepSource, ViewKind};
+pub use keymap::{Action, Context};
+pub use model::{Control, ModelError, ModelInput, ModelProgress, ModelResult, PredictionProvider};
+pub use replay::RecordingSource;
+pub use terminal::{TuiError, ensure_terminal, run_app};
+
+use crate::rig::RigSettings;
+use crate::scene::Scene;
+use crate::sources::Recording;
+
+/// Opens the replay view on `recording`, starting at series `series` (0-based, file
+/// order), with scene `scene`. `provider` is the model, or `None` with the reason shown.
+pub fn run_replay(
+    recording: Recording,
+    series: usize,
+    scene: Scene,
+    scene_b: Option<Scene>,
+    provider: Result<Box<dyn PredictionProvider>, String>,
+) -> Result<(), TuiError> {
+    ensure_terminal()?;
+    let rig = scene.rig.clone();
+    let source = RecordingSource::new(recording, RigSettings { ..rig }, None);
+    let start = source.series_position(series);
+    run_app(Box::new(source), start, scene, scene_b, provider)
+}
+
+/// Placeholder so the module compiles before the preview lands.
+pub fn run_preview() {}
+
+/// Placeholder so the module compiles before the live view lands.
+pub fn run_live() {}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,588 @@
+//! App state and how actions and messages change it.
+//!
+//! The app owns a [`SweepSource`] (a recording, a protocol, a live stream), the sweep on
+//! screen, the viewport and cursor, the scenes and the state of their predictions. Keys
+//! arrive as [`Action`]s, the model worker's results as [`WorkerMsg`]s, the clock as
+//! [`App::tick`]; requests for the worker queue up in [`App::outbox`] for the loop to send
+//! (gitui's internal-event queue). Nothing here draws or blocks: the render functions only
+//! read an `App`, which is what makes the views testable with a `TestBackend`.
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use super::data::{SweepData, TraceData};
+use super::keymap::{Action, Context};
+use super::model::{ModelInput, ModelProgress, ModelResult};
+use super::scene_edit::{SceneEditor, soft_worm};
+use super::worker::{ModelRequest, Slot, WorkerMsg};
+use crate::scene::Scene;
+
+/// Which of the three views the app shows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ViewKind {
+    /// A recorded session.
+    Replay,
+    /// A protocol before it is run.
+    Preview,
+    /// A live stream.
+    Live,
+}
+
+impl ViewKind {
+    /// Lower-case name.
+    pub fn name(self) -> &'static str {
+        match self {
+            ViewKind::Replay => "replay",
+            ViewKind::Preview => "preview",
+            ViewKind::Live => "live",
+        }
+    }
+}
+
+/// Where sweeps come from. Series and sweeps are indexed from 0.
+pub trait SweepSource {
+    /// Which view this source feeds.
+    fn kind(&self) -> ViewKind;
+    /// Name for the title bar (file name, protocol name, port).
+    fn name(&self) -> String;
+    /// Number of series (1 for a protocol or a stream).
+    fn series_count(&self) -> usize;
+    /// Label of a series.
+    fn series_label(&self, series: usize) -> String;
+    /// Number of sweeps in a series.
+    fn sweep_count(&self, series: usize) -> usize;
+    /// Prepares a sweep for display.
+    fn load(&mut self, series: usize, sweep: usize) -> SweepData;
+    /// Preview: handles a segment-editing action; true when the protocol changed (the
+    /// current sweep is then reloaded and re-predicted).
+    fn edit(&mut self, _action: Action) -> bool {
+        false
+    }
+    /// Preview: a line describing the selected segment.
+    fn edit_status(&self) -> Option<String> {
+        None
+    }
+    /// Live: takes in what arrived; true when the sweep on screen changed.
+    fn poll(&mut self, _sweep: &mut SweepData) -> bool {
+        false
+    }
+    /// Live: stream statistics for the status bar.
+    fn stats_line(&self) -> Option<String> {
+        None
+    }
+    /// Live: the stream's own prediction (mean, mean − SD, mean + SD), pA.
+    fn stream_prediction(&self) -> Option<[&TraceData; 3]> {
+        None
+    }
+}
+
+/// A prediction ready to draw: the result and its decimation pyramids.
+#[derive(Debug, Clone)]
+pub struct ReadyPrediction {
+    /// The model's result.
+    pub result: Arc<ModelResult>,
+    /// Mean current, pA.
+    pub mean: TraceData,
+    /// Mean − SD and mean + SD, pA (None when no SD was computed).
+    pub band: Option<(TraceData, TraceData)>,
+    /// True when it came from the cache.
+    pub cached: bool,
+    /// Time from the request to the result.
+    pub elapsed: Duration,
+}
+
+impl ReadyPrediction {
+    fn new(result: Arc<ModelResult>, cached: bool, elapsed: Duration, t0_s: f64) -> Self {
+        let dt = 1.0 / result.sample_rate_hz.max(1e-9);
+        let mean = TraceData::new("predicted", dt, t0_s, result.mean_pa.clone());
+        let band =
+            (result.sd_pa.len() == result.mean_pa.len() && !result.sd_pa.is_empty()).then(|| {
+                let lo = result
+                    .mean_pa
+                    .iter()
+                    .zip(&result.sd_pa)
+                    .map(|(m, s)| m - s)
+                    .collect();
+                let hi = result
+                    .mean_pa
+                    .iter()
+                    .zip(&result.sd_pa)
+                    .map(|(m, s)| m + s)
+                    .collect();
+                (
+                    TraceData::new("-sd", dt, t0_s, lo),
+                    TraceData::new("+sd", dt, t0_s, hi),
+                )
+            });
+        ReadyPrediction {
+            result,
+            mean,
+            band,
+            cached,
+            elapsed,
+        }
+    }
+}
+
+/// State of one slot's prediction.
+#[derive(Debug, Clone, Default)]
+pub enum ModelState {
+    /// No prediction wanted (e.g. no comparison scene).
+    #[default]
+    Idle,
+    /// No model to run, with the reason.
+    Unavailable(String),
+    /// Being computed; the last progress report.
+    Computing(Option<ModelProgress>),
+    /// Ready.
+    Ready(Box<ReadyPrediction>),
+    /// The model failed.
+    Failed(String),
+}
+
+/// One slot: the scene, its latest request and its prediction.
+#[derive(Debug, Clone)]
+pub struct ModelSlot {
+    /// The scene.
+    pub scene: Scene,
+    /// Generation of the latest request.
+    pub generation: u64,
+    /// State of the latest request.
+    pub state: ModelState,
+    /// The last ready prediction, drawn while a newer one is computed.
+    pub last_ready: Option<Box<ReadyPrediction>>,
+}
+
+impl ModelSlot {
+    fn new(scene: Scene) -> Self {
+        ModelSlot {
+            scene,
+            generation: 0,
+            state: ModelState::Idle,
+            last_ready: None,
+        }
+    }
+
+    /// The prediction to draw: the ready one, else the last one.
+    pub fn shown(&self) -> Option<&ReadyPrediction> {
+        match &self.state {
+            ModelState::Ready(r) => Some(r),
+            _ => self.last_ready.as_deref(),
+        }
+    }
+}
+
+/// Smallest span of the view, s.
+const MIN_SPAN_S: f64 = 1e-3;
+
+/// The whole app state.
+pub struct App {
+    /// Where sweeps come from.
+    pub source: Box<dyn SweepSource>,
+    /// Current series index.
+    pub series: usize,
+    /// Current sweep index.
+    pub sweep_index: usize,
+    /// The sweep on screen.
+    pub sweep: SweepData,
+    /// Start of the visible window, s from the sweep start.
+    pub view_t0_s: f64,
+    /// Width of the visible window, s.
+    pub view_span_s: f64,
+    /// Cursor time, s from the sweep start.
+    pub cursor_s: f64,
+    /// Replay clock running (live: following the stream, i.e. not frozen).
+    pub playing: bool,
+    /// Playback speed, × real time.
+    pub speed: f64,
+    /// Scene A and its prediction.
+    pub model_a: ModelSlot,
+    /// Comparison scene B and its prediction.
+    pub model_b: ModelSlot,
+    /// Comparison on.
+    pub compare: bool,
+    /// Whether a model provider exists; if not, the reason.
+    pub model_unavailable: Option<String>,
+    /// The scene editor, when open.
+    pub editor: Option<SceneEditor>,
+    /// Help overlay shown.
+    pub help: bool,
+    /// Set by [`Action::Quit`].
+    pub quit: bool,
+    /// Requests for the model worker, drained by the loop.
+    pub outbox: Vec<ModelRequest>,
+    /// Live: the time at which the view was frozen, s (trippy's freeze).
+    pub frozen_at_s: Option<f64>,
+    /// A transient message for the status bar.
+    pub message: Option<String>,
+}
+
+impl App {
+    /// An app on the first sweep of `source` with scene `scene`. `model_unavailable` is
+    /// the reason when there is no prediction provider.
+    pub fn new(
+        source: Box<dyn SweepSource>,
+        scene: Scene,
+        model_unavailable: Option<String>,
+    ) -> Self {
+        let b = soft_worm(&scene);
+        let mut app = App {
+            source,
+            series: 0,
+            sweep_index: 0,
+            sweep: SweepData::default(),
+            view_t0_s: 0.0,
+            view_span_s: 1.0,
+            cursor_s: 0.0,
+            playing: false,
+            speed: 1.0,
+            model_a: ModelSlot::new(scene),
+            model_b: ModelSlot::new(b),
+            compare: false,
+            model_unavailable,
+            editor: None,
+            help: false,
+            quit: false,
+            outbox: Vec::new(),
+            frozen_at_s: None,
+            message: None,
+        };
+        if app.source.kind() == ViewKind::Live {
+            app.playing = true;
+            app.view_span_s = 5.0;
+        }
+        app.load_sweep();
+        app
+    }
+
+    /// Sets the comparison scene B.
+    pub fn set_scene_b(&mut self, scene: Scene) {
+        self.model_b.scene = scene;
+        if self.compare {
+            self.request(Slot::B);
+        }
+    }
+
+    /// Who has the keyboard.
+    pub fn context(&self) -> Context {
+        if self.help {
+            Context::Help
+        } else if self.editor.is_some() {
+            Context::Editor
+        } else {
+            Context::Main
+        }
+    }
+
+    /// Duration of the sweep on screen, s.
+    pub fn duration_s(&self) -> f64 {
+        self.sweep.duration_s()
+    }
+
+    fn load_sweep(&mut self) {
+        self.sweep = self.source.load(self.series, self.sweep_index);
+        let d = self.duration_s();
+        if self.source.kind() != ViewKind::Live {
+            self.view_t0_s = 0.0;
+            self.view_span_s = d;
+            self.cursor_s = self.cursor_s.clamp(0.0, d);
+        }
+        self.model_a.last_ready = None;
+        self.model_b.last_ready = None;
+        self.request(Slot::A);
+        if self.compare {
+            self.request(Slot::B);
+        }
+    }
+
+    fn slot_mut(&mut self, slot: Slot) -> &mut ModelSlot {
+        match slot {
+            Slot::A => &mut self.model_a,
+            Slot::B => &mut self.model_b,
+        }
+    }
+
+    /// Queues a prediction of the current sweep under the slot's scene.
+    fn request(&mut self, slot: Slot) {
+        if self.source.kind() == ViewKind::Live {
+            return; // the stream carries its own prediction
+        }
+        let unavailable = self.model_unavailable.clone();
+        let drive = self.sweep.drive_um.clone();
+        let s = self.slot_mut(slot);
+        s.generation += 1;
+        if let Some(reason) = unavailable {
+            s.state = ModelState::Unavailable(reason);
+            return;
+        }
+        let Some((depth_um, sample_rate_hz)) = drive else {
+            s.state =
+                ModelState::Unavailable("this sweep has no stimulus to drive the model".into());
+            return;
+        };
+        if let ModelState::Ready(r) = std::mem::take(&mut s.state) {
+            s.last_ready = Some(r);
+        }
+        s.state = ModelState::Computing(None);
+        let request = ModelRequest {
+            generation: s.generation,
+            slot,
+            input: ModelInput {
+                scene: s.scene.clone(),
+                depth_um,
+                sample_rate_hz,
+            },
+        };
+        self.outbox.push(request);
+    }
+
+    /// Applies a message from the model worker; stale generations are ignored.
+    pub fn on_worker(&mut self, msg: WorkerMsg) {
+        let t0 = self
+            .sweep
+            .command_um
+            .as_ref()
+            .map(|t| t.t0_s)
+            .unwrap_or(0.0);
+        match msg {
+            WorkerMsg::Progress {
+                slot,
+                generation,
+                progress,
+            } => {
+                let s = self.slot_mut(slot);
+                if s.generation == generation && matches!(s.state, ModelState::Computing(_)) {
+                    s.state = ModelState::Computing(Some(progress));
+                }
+            }
+            WorkerMsg::Done {
+                slot,
+                generation,
+                result,
+                cached,
+                elapsed,
+            } => {
+                let s = self.slot_mut(slot);
+                if s.generation == generation {
+                    s.state = ModelState::Ready(Box::new(ReadyPrediction::new(
+                        result, cached, elapsed, t0,
+                    )));
+                    s.last_ready = None;
+                }
+            }
+            WorkerMsg::Failed {
+                slot,
+                generation,
+                error,
+            } => {
+                let s = self.slot_mut(slot);
+                if s.generation == generation {
+                    s.state = ModelState::Failed(error);
+                }
+            }
+        }
+    }
+
+    /// Advances the replay clock by `elapsed` wall time (live: takes in the stream).
+    pub fn tick(&mut self, elapsed: Duration) {
+        if self.source.kind() == ViewKind::Live {
+            if self.source.poll(&mut self.sweep) && self.frozen_at_s.is_none() {
+                let end = self.duration_s();
+                self.view_t0_s = (end - self.view_span_s).max(0.0);
+                self.cursor_s = end;
+            }
+            return;
+        }
+        if !self.playing {
+            return;
+        }
+        let d = self.duration_s();
+        self.cursor_s += elapsed.as_secs_f64() * self.speed;
+        if self.cursor_s >= d {
+            self.cursor_s = d;
+            self.playing = false;
+        }
+        self.follow_cursor();
+    }
+
+    /// Keeps the cursor in view, paging the window when it runs off.
+    fn follow_cursor(&mut self) {
+        if self.cursor_s > self.view_t0_s + self.view_span_s {
+            self.view_t0_s = self.cursor_s - 0.1 * self.view_span_s;
+        } else if self.cursor_s < self.view_t0_s {
+            self.view_t0_s = self.cursor_s - 0.9 * self.view_span_s;
+        }
+        self.clamp_view();
+    }
+
+    fn clamp_view(&mut self) {
+        let d = self.duration_s();
+        self.view_span_s = self.view_span_s.clamp(MIN_SPAN_S.min(d), d.max(MIN_SPAN_S));
+        self.view_t0_s = self.view_t0_s.clamp(0.0, (d - self.view_span_s).max(0.0));
+    }
+
+    /// Shows sweep `sweep` of series `series` (clamped to what the source has).
+    pub fn select(&mut self, series: usize, sweep: usize) {
+        let series = series.min(self.source.series_count().saturating_sub(1));
+        let sweep = sweep.min(self.source.sweep_count(series).saturating_sub(1));
+        self.set_sweep(series, sweep);
+    }
+
+    fn set_sweep(&mut self, series: usize, sweep: usize) {
+        self.series = series;
+        self.sweep_index = sweep;
+        self.load_sweep();
+    }
+
+    /// Applies one action.
+    pub fn apply(&mut self, action: Action) {
+        self.message = None;
+        let live = self.source.kind() == ViewKind::Live;
+        match action {
+            Action::Quit => self.quit = true,
+            Action::ToggleHelp => self.help = !self.help,
+            Action::Close => {
+                self.help = false;
+                self.editor = None;
+            }
+            Action::PlayPause if live => {
+                self.frozen_at_s = match self.frozen_at_s {
+                    Some(_) => None,
+                    None => Some(self.duration_s()),
+                };
+                self.playing = self.frozen_at_s.is_none();
+            }
+            Action::PlayPause => {
+                if !self.playing && self.cursor_s >= self.duration_s() {
+                    self.cursor_s = 0.0;
+                }
+                self.playing = !self.playing;
+            }
+            Action::Faster => self.speed = (self.speed * 2.0).min(64.0),
+            Action::Slower => self.speed = (self.speed / 2.0).max(1.0 / 64.0),
+            Action::SeekForward | Action::SeekBack | Action::SeekStart | Action::SeekEnd => {
+                if live && self.frozen_at_s.is_none() {
+                    self.frozen_at_s = Some(self.duration_s());
+                    self.playing = false;
+                }
+                let step = 0.1 * self.view_span_s;
+                self.cursor_s = match action {
+                    Action::SeekForward => self.cursor_s + step,
+                    Action::SeekBack => self.cursor_s - step,
+                    Action::SeekStart => 0.0,
+                    _ => self.duration_s(),
+                }
+                .clamp(0.0, self.duration_s());
+                self.follow_cursor();
+            }
+            Action::ZoomIn | Action::ZoomOut => {
+                let factor = if action == Action::ZoomIn { 0.5 } else { 2.0 };
+                let rel = if self.view_span_s > 0.0 {
+                    ((self.cursor_s - self.view_t0_s) / self.view_span_s).clamp(0.0, 1.0)
+                } else {
+                    0.5
+                };
+                self.view_span_s *= factor;
+                self.clamp_view();
+                self.view_t0_s = self.cursor_s - rel * self.view_span_s;
+                self.clamp_view();
+            }
+            Action::PanLeft | Action::PanRight => {
+                let d = 0.25 * self.view_span_s;
+                self.view_t0_s += if action == Action::PanLeft { -d } else { d };
+                self.clamp_view();
+            }
+            Action::ResetView => {
+                self.view_t0_s = 0.0;
+                self.view_span_s = self.duration_s();
+            }
+            Action::NextSweep | Action::PrevSweep => {
+                let n = self.source.sweep_count(self.series);
+                if n > 1 {
+                    let next = if action == Action::NextSweep {
+                        (self.sweep_index + 1) % n
+                    } else {
+                        (self.sweep_index + n - 1) % n
+                    };
+                    self.set_sweep(self.series, next);
+                }
+            }
+            Action::NextSeries | Action::PrevSeries => {
+                let n = self.source.series_count();
+                if n > 1 {
+                    let next = if action == Action::NextSeries {
+                        (self.series + 1) % n
+                    } else {
+                        (self.series + n - 1) % n
+                    };
+                    self.set_sweep(next, 0);
+                }
+            }
+            Action::EditScene => {
+                self.editor = Some(SceneEditor::new(&self.model_a.scene, &self.model_b.scene));
+            }
+            Action::ToggleCompare => {
+                self.compare = !self.compare;
+                if self.compare {
+                    self.request(Slot::B);
+                } else {
+                    self.model_b.state = ModelState::Idle;
+                }
+            }
+            Action::NextSegment
+            | Action::PrevSegment
+            | Action::NextSegmentField
+            | Action::SegmentUp
+            | Action::SegmentDown => {
+                if self.source.edit(action) {
+                    let cursor = self.cursor_s;
+                    self.load_sweep();
+                    self.cursor_s = cursor.clamp(0.0, self.duration_s());
+                }
+            }
+            Action::EditorUp | Action::EditorDown => {
+                if let Some(e) = &mut self.editor {
+                    e.select(action == Action::EditorDown);
+                }
+            }
+            Action::EditorIncrease | Action::EditorDecrease => {
+                if let Some(e) = &mut self.editor {
+                    e.step(action == Action::EditorIncrease);
+                }
+            }
+            Action::EditorSwitchScene => {
+                if let Some(e) = &mut self.editor {
+                    e.editing_b = !e.editing_b;
+                }
+            }
+            Action::EditorApply => self.apply_editor(),
+        }
+    }
+
+    fn apply_editor(&mut self) {
+        let Some(editor) = self.editor.take() else {
+            return;
+        };
+        for (scene, name) in [(&editor.draft_a, "scene A"), (&editor.draft_b, "scene B")] {
+            if let Err(e) = scene.validate(name) {
+                let mut editor = editor.clone();
+                editor.error = Some(e.to_string());
+                self.editor = Some(editor);
+                return;
+            }
+        }
+        if editor.draft_a != self.model_a.scene {
+            self.model_a.scene = editor.draft_a;
+            self.request(Slot::A);
+        }
+        if editor.draft_b != self.model_b.scene {
+            self.model_b.scene = editor.draft_b;
+            if editor.editing_b && !self.compare {
+                self.compare = true;
+            }
+            if self.compare {
+                self.request(Slot::B);
+            }
+        }
+    }
+}

@@ -1,0 +1,109 @@
+//! The event loop on a real terminal: snapshot, draw, handle (trippy's loop).
+//!
+//! The terminal is put into raw mode and the alternate screen by `ratatui::try_init`, which
+//! also installs a panic hook that restores it; a guard restores it on every other way out
+//! (error or quit). Keys are polled with a short timeout so the replay clock, the model
+//! worker's messages and a live stream are taken in at least every frame interval.
+
+use std::io::IsTerminal;
+use std::time::{Duration, Instant};
+
+use ratatui::crossterm::event::{self, Event};
+
+use super::app::App;
+use super::keymap::action_for;
+use super::model::PredictionProvider;
+use super::worker::Worker;
+use super::{SweepSource, render};
+use crate::scene::Scene;
+
+/// Why the interactive app could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum TuiError {
+    /// Standard output is not a terminal (piped, redirected, CI).
+    #[error(
+        "no terminal on stdout: the interactive views need one. For headless use, try \
+         `wormtouch inspect FILE`, `wormtouch qc FILE`, `wormtouch predict ... --json` or \
+         `wormtouch live --headless`"
+    )]
+    NoTerminal,
+    /// Terminal I/O failed.
+    #[error("terminal: {0}")]
+    Io(#[from] std::io::Error),
+}
+
+/// Fails with [`TuiError::NoTerminal`] unless stdin and stdout are terminals.
+pub fn ensure_terminal() -> Result<(), TuiError> {
+    if std::io::stdout().is_terminal() && std::io::stdin().is_terminal() {
+        Ok(())
+    } else {
+        Err(TuiError::NoTerminal)
+    }
+}
+
+/// Restores the terminal when dropped, however the loop ends.
+struct RestoreGuard;
+
+impl Drop for RestoreGuard {
+    fn drop(&mut self) {
+        ratatui::restore();
+    }
+}
+
+/// Time between frames when nothing happens.
+const FRAME: Duration = Duration::from_millis(33);
+
+/// Runs the app on the terminal until the user quits.
+pub fn run_app(
+    source: Box<dyn SweepSource>,
+    series: usize,
+    scene: Scene,
+    scene_b: Option<Scene>,
+    provider: Result<Box<dyn PredictionProvider>, String>,
+) -> Result<(), TuiError> {
+    ensure_terminal()?;
+    let (worker, unavailable) = match provider {
+        Ok(p) => (Some(Worker::spawn(p)?), None),
+        Err(reason) => (None, Some(reason)),
+    };
+    let mut app = App::new(source, scene, unavailable);
+    if series > 0 {
+        app.select(series, 0);
+    }
+    if let Some(b) = scene_b {
+        app.set_scene_b(b);
+    }
+    let mut terminal = ratatui::try_init()?;
+    let _guard = RestoreGuard;
+    let mut last = Instant::now();
+    while !app.quit {
+        if let Some(w) = &worker {
+            for req in app.outbox.drain(..) {
+                w.submit(req);
+            }
+            while let Ok(msg) = w.messages.try_recv() {
+                app.on_worker(msg);
+            }
+        } else {
+            app.outbox.clear();
+        }
+        let now = Instant::now();
+        app.tick(now - last);
+        last = now;
+        terminal.draw(|f| render::draw(&app, f))?;
+        if event::poll(FRAME)? {
+            // Take every pending event before the next frame.
+            loop {
+                if let Event::Key(key) = event::read()?
+                    && let Some(action) = action_for(app.context(), key)
+                {
+                    app.apply(action);
+                }
+                if !event::poll(Duration::ZERO)? {
+                    break;
+                }
+            }
+        }
+    }
+    Ok(())
+}
