@@ -151,7 +151,7 @@ impl ChartSnapshot {
 
     fn legend(&self) -> Line<'_> {
         let mut spans = vec![Span::raw(format!(" {} ", self.title)).bold()];
-        for s in &self.series {
+        for s in self.series.iter().filter(|s| !s.label.is_empty()) {
             spans.push(Span::styled("━ ", Style::new().fg(s.color)));
             spans.push(Span::raw(format!("{} ", s.label)));
         }
@@ -168,9 +168,10 @@ impl Widget for &ChartSnapshot {
         if area.width < 3 || area.height < 3 {
             return;
         }
-        let block = Block::bordered()
-            .title(self.legend())
-            .title_bottom(Line::from(format!(" {} ", self.x_label)).right_aligned());
+        let mut block = Block::bordered().title(self.legend());
+        if !self.x_label.is_empty() {
+            block = block.title_bottom(Line::from(format!(" {} ", self.x_label)).right_aligned());
+        }
         block.render(area, buf);
         let plot = plot_area(area);
         if plot.width == 0 || plot.height == 0 {

@@ -491,12 +491,13 @@ fn status_bar(app: &App) -> Paragraph<'static> {
                 .map(|m| format!("{m:.2} pA"))
         })
         .unwrap_or_else(|| "—".into());
-    let mut line1 = vec![Span::raw(format!(
-        " t {t:.4} s │ depth {depth} │ I rec {rec} │ I pred {pred} │ "
+    let line1 = vec![Span::raw(format!(
+        " t {t:.4} s │ depth {depth} │ I rec {rec} │ I pred {pred}"
     ))];
+    let mut line2 = vec![Span::raw(" ")];
     match &app.sweep.qc {
         Some(qc) => {
-            line1.push(Span::raw(format!(
+            line2.push(Span::raw(format!(
                 "QC: hold {} Rs {} ",
                 fmt(qc.holding_pa, "pA"),
                 qc.series_resistance_mohm
@@ -504,9 +505,9 @@ fn status_bar(app: &App) -> Paragraph<'static> {
                     .unwrap_or_else(|| "—".into())
             )));
             if qc.pass {
-                line1.push(Span::raw("PASS").bold().green());
+                line2.push(Span::raw("PASS").bold().green());
             } else {
-                line1.push(
+                line2.push(
                     Span::raw(format!("FAIL: {}", qc.reasons.join("; ")))
                         .bold()
                         .white()
@@ -514,9 +515,9 @@ fn status_bar(app: &App) -> Paragraph<'static> {
                 );
             }
         }
-        None => line1.push(Span::raw("QC: —").dark_gray()),
+        None => line2.push(Span::raw("QC: —").dark_gray()),
     }
-    let mut line2 = vec![Span::raw(" ")];
+    line2.push(Span::raw(" │ "));
     if let Some(s) = app.source.stats_line() {
         line2.push(Span::raw(s));
     } else if let Some(s) = app.source.edit_status() {

@@ -1,1 +1,500 @@
+//! View snapshots, key handling and the scene-edit → recompute → redraw path, on
+//! synthetic recordings and a synthetic model (so they do not depend on the model stages).
 
+use std::collections::BTreeMap;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use ratatui::Terminal;
+use ratatui::backend::TestBackend;
+
+use super::app::{App, ModelState};
+use super::keymap::Action;
+use super::model::{
+    Control, ModelError, ModelInput, ModelProgress, ModelResult, PredictionProvider, ProfileTable,
+    Recruitment,
+};
+use super::render;
+use super::replay::RecordingSource;
+use super::worker::{Slot, Worker, WorkerMsg};
+use crate::rig::RigSettings;
+use crate::scene::Scene;
+use crate::sources::{
+    AmplifierState, Group, Recording, Series, SourceFormat, Sweep, Trace, TraceKind,
+};
+
+const RATE: f64 = 10_000.0;
+
+/// A step sweep: 0 → `depth` µm from 50 to 250 ms of 300 ms, current with on/off
+/// responses decaying in 10 ms on top of `holding_pa`.
+fn step_sweep(depth: f64, holding_pa: f64) -> Sweep {
+    let n = 3000;
+    let depth_um: Vec<f64> = (0..n)
+        .map(|i| if (500..2500).contains(&i) { depth } else { 0.0 })
+        .collect();
+    let current_a: Vec<f64> = (0..n)
+        .map(|i| {
+            let t_on = (i as f64 - 500.0) / RATE;
+            let t_off = (i as f64 - 2500.0) / RATE;
+            let on = if t_on >= 0.0 {
+                -2.0 * depth * (-t_on / 0.01).exp()
+            } else {
+                0.0
+            };
+            let off = if t_off >= 0.0 {
+                -1.5 * depth * (-t_off / 0.01).exp()
+            } else {
+                0.0
+            };
+            (holding_pa + on + off) * 1e-12
+        })
+        .collect();
+    let trace = |label: &str, unit: &str, kind, samples| Trace {
+        label: label.into(),
+        unit: unit.into(),
+        kind,
+        sample_interval_s: 1.0 / RATE,
+        t0_s: 0.0,
+        samples,
+    };
+    Sweep {
+        label: format!("{depth} µm"),
+        start_s: 0.0,
+        traces: vec![
+            trace(
+                "stim",
+                "V",
+                TraceKind::Command,
+                depth_um.iter().map(|d| d * 0.418).collect(),
+            ),
+            trace("Imon", "A", TraceKind::Current, current_a),
+        ],
+        rebuilt_command_um: None,
+    }
+}
+
+fn series(label: &str, depths: &[f64], holding_pa: f64, rs_mohm: f64) -> Series {
+    Series {
+        label: label.into(),
+        sweeps: depths.iter().map(|d| step_sweep(*d, holding_pa)).collect(),
+        amplifier: AmplifierState {
+            series_resistance_mohm: Some(rs_mohm),
+            c_slow_pf: Some(1.0),
+            holding_mv: Some(-60.0),
+        },
+        metadata: BTreeMap::new(),
+    }
+}
+
+/// Two cells: one passing QC, one leaky with a high series resistance.
+pub(crate) fn recording() -> Recording {
+    Recording {
+        path: "synthetic.mcap".into(),
+        format: SourceFormat::Synthetic,
+        groups: vec![
+            Group {
+                label: "cell 1".into(),
+                series: vec![series("steps", &[3.0, 6.0, 9.0], -4.0, 150.0)],
+            },
+            Group {
+                label: "cell 2".into(),
+                series: vec![series("leaky", &[6.0], -25.0, 260.0)],
+            },
+        ],
+        metadata: BTreeMap::new(),
+        warnings: Vec::new(),
+    }
+}
+
+/// A synthetic model: current = −2 × the part of the depth that a 10 ms low-pass has not
+/// caught up with (rapidly adapting on and off responses), scaled by p/40 kPa; SD 10 %;
+/// Gaussian profile of half-width 20 µm × (40 kPa / p)^¼; channels every 5 µm.
+pub(crate) struct SyntheticModel {
+    pub delay: Duration,
+}
+
+impl PredictionProvider for SyntheticModel {
+    fn describe(&self) -> String {
+        "synthetic test model".into()
+    }
+
+    fn predict(
+        &mut self,
+        input: &ModelInput,
+        observer: &mut dyn FnMut(ModelProgress) -> Control,
+    ) -> Result<ModelResult, ModelError> {
+        let steps = 10;
+        for k in 0..steps {
+            let p = ModelProgress {
+                stage: "synthetic".into(),
+                fraction: k as f64 / steps as f64,
+            };
+            if observer(p) == Control::Stop {
+                return Err(ModelError::Cancelled);
+            }
+            std::thread::sleep(self.delay / steps);
+        }
+        let gain = input.scene.mechanics.pressure_kpa / 40.0;
+        let alpha = 1.0 / (0.01 * input.sample_rate_hz);
+        let mut lp = input.depth_um.first().copied().unwrap_or(0.0);
+        let mean_pa: Vec<f64> = input
+            .depth_um
+            .iter()
+            .map(|d| {
+                lp += alpha * (d - lp);
+                -2.0 * gain * (d - lp).abs()
+            })
+            .collect();
+        let sd_pa = mean_pa.iter().map(|m| 0.1 * m.abs()).collect();
+        let half = 20.0 * (40.0 / input.scene.mechanics.pressure_kpa).powf(0.25);
+        let y_um: Vec<f64> = (-50..=50).map(|i| i as f64 * 2.0).collect();
+        let depth_um: Vec<f64> = (0..=10).map(|i| i as f64).collect();
+        let uz_um = depth_um
+            .iter()
+            .map(|w| {
+                y_um.iter()
+                    .map(|y| -w * (-(y / half).powi(2)).exp())
+                    .collect()
+            })
+            .collect();
+        let channel_y_um: Vec<f64> = (-20..=20).map(|i| i as f64 * 5.0).collect();
+        let every = (input.sample_rate_hz * 0.001) as usize;
+        let t_s: Vec<f64> = (0..mean_pa.len())
+            .step_by(every.max(1))
+            .map(|i| i as f64 / input.sample_rate_hz)
+            .collect();
+        let p_open = t_s
+            .iter()
+            .map(|t| {
+                let i = ((t * input.sample_rate_hz) as usize).min(mean_pa.len() - 1);
+                let a = (mean_pa[i].abs() / 20.0).min(1.0);
+                channel_y_um
+                    .iter()
+                    .map(|y| (a * (-(y / half).powi(2)).exp()) as f32)
+                    .collect()
+            })
+            .collect();
+        Ok(ModelResult {
+            mean_pa,
+            sd_pa,
+            sample_rate_hz: input.sample_rate_hz,
+            profile: ProfileTable {
+                y_um,
+                depth_um,
+                uz_um,
+            },
+            recruitment: Recruitment {
+                channel_y_um,
+                t_s,
+                p_open,
+            },
+            provenance: "synthetic test model".into(),
+        })
+    }
+}
+
+fn replay_app(provider_ok: bool) -> App {
+    let src = RecordingSource::new(recording(), RigSettings::default(), None);
+    App::new(
+        Box::new(src),
+        Scene::default(),
+        (!provider_ok).then(|| "no model in this test".to_string()),
+    )
+}
+
+/// Runs every queued request through a synthetic model synchronously.
+fn settle(app: &mut App) {
+    let mut model = SyntheticModel {
+        delay: Duration::ZERO,
+    };
+    for req in std::mem::take(&mut app.outbox) {
+        let result = model
+            .predict(&req.input, &mut |_| Control::Continue)
+            .expect("synthetic model");
+        app.on_worker(WorkerMsg::Done {
+            slot: req.slot,
+            generation: req.generation,
+            result: Arc::new(result),
+            cached: false,
+            elapsed: Duration::from_millis(7),
+        });
+    }
+}
+
+fn draw(app: &App, w: u16, h: u16) -> Terminal<TestBackend> {
+    let mut t = Terminal::new(TestBackend::new(w, h)).expect("test terminal");
+    t.draw(|f| render::draw(app, f)).expect("draw");
+    t
+}
+
+fn screen(t: &Terminal<TestBackend>) -> String {
+    t.backend().to_string()
+}
+
+#[test]
+fn replay_view_snapshot() {
+    let mut app = replay_app(true);
+    settle(&mut app);
+    app.cursor_s = 0.052;
+    let t = draw(&app, 120, 36);
+    insta::assert_snapshot!("replay", t.backend());
+}
+
+#[test]
+fn qc_failure_snapshot() {
+    let mut app = replay_app(true);
+    app.apply(Action::NextSeries);
+    settle(&mut app);
+    let text = screen(&draw(&app, 120, 36));
+    assert!(
+        text.contains("FAIL: leak -25.0 pA beyond −10 pA; Rs 260 MΩ ≥ 210 MΩ"),
+        "{text}"
+    );
+    insta::assert_snapshot!("qc_failure", draw(&app, 120, 36).backend());
+}
+
+#[test]
+fn scene_being_computed_snapshot() {
+    let mut app = replay_app(true);
+    let req = app.outbox.pop().expect("a request for the first sweep");
+    app.on_worker(WorkerMsg::Progress {
+        slot: Slot::A,
+        generation: req.generation,
+        progress: ModelProgress {
+            stage: "mechanics: depth 5 of 12".into(),
+            fraction: 0.43,
+        },
+    });
+    let text = screen(&draw(&app, 120, 36));
+    assert!(
+        text.contains("computing [█████████░░░░░░░░░░░]  43% mechanics"),
+        "{text}"
+    );
+    insta::assert_snapshot!("computing", draw(&app, 120, 36).backend());
+}
+
+#[test]
+fn model_unavailable_is_said() {
+    let app = replay_app(false);
+    let text = screen(&draw(&app, 120, 36));
+    assert!(
+        text.contains("model unavailable: no model in this test"),
+        "{text}"
+    );
+}
+
+#[test]
+fn help_and_editor_snapshots() {
+    let mut app = replay_app(true);
+    settle(&mut app);
+    app.apply(Action::ToggleHelp);
+    insta::assert_snapshot!("help", draw(&app, 120, 45).backend());
+    app.apply(Action::Close);
+    app.apply(Action::EditScene);
+    app.apply(Action::EditorDecrease);
+    insta::assert_snapshot!("editor", draw(&app, 120, 36).backend());
+}
+
+#[test]
+fn seek_zoom_and_pan() {
+    let mut app = replay_app(true);
+    assert!((app.duration_s() - 0.3).abs() < 1e-12);
+    assert_eq!((app.view_t0_s, app.view_span_s), (0.0, 0.3));
+    app.apply(Action::SeekForward);
+    assert!((app.cursor_s - 0.03).abs() < 1e-12);
+    app.apply(Action::ZoomIn);
+    assert!((app.view_span_s - 0.15).abs() < 1e-12);
+    // The cursor keeps its place on screen: it was at 10 % of the view.
+    assert!((app.cursor_s - app.view_t0_s - 0.1 * app.view_span_s).abs() < 1e-12);
+    app.apply(Action::PanRight);
+    assert!((app.view_t0_s - (0.015 + 0.0375)).abs() < 1e-12);
+    for _ in 0..20 {
+        app.apply(Action::PanRight);
+    }
+    assert!(
+        (app.view_t0_s + app.view_span_s - 0.3).abs() < 1e-12,
+        "pan stops at the end"
+    );
+    for _ in 0..30 {
+        app.apply(Action::ZoomOut);
+    }
+    assert_eq!((app.view_t0_s, app.view_span_s), (0.0, 0.3));
+    app.apply(Action::SeekEnd);
+    assert_eq!(app.cursor_s, 0.3);
+    app.apply(Action::SeekForward);
+    assert_eq!(app.cursor_s, 0.3, "seek stops at the end");
+}
+
+#[test]
+fn play_advances_with_speed_and_stops_at_end() {
+    let mut app = replay_app(true);
+    app.apply(Action::PlayPause);
+    app.tick(Duration::from_millis(100));
+    assert!((app.cursor_s - 0.1).abs() < 1e-9);
+    app.apply(Action::Slower);
+    app.tick(Duration::from_millis(100));
+    assert!((app.cursor_s - 0.15).abs() < 1e-9);
+    app.apply(Action::Faster);
+    app.apply(Action::Faster);
+    app.tick(Duration::from_secs(1));
+    assert_eq!(app.cursor_s, 0.3);
+    assert!(!app.playing);
+}
+
+#[test]
+fn sweep_and_series_switching() {
+    let mut app = replay_app(true);
+    assert_eq!(app.sweep.label, "3 µm");
+    let first_gen = app.model_a.generation;
+    app.apply(Action::NextSweep);
+    assert_eq!(
+        (app.series, app.sweep_index, app.sweep.label.as_str()),
+        (0, 1, "6 µm")
+    );
+    assert!(
+        app.model_a.generation > first_gen,
+        "a new sweep is re-predicted"
+    );
+    app.apply(Action::PrevSweep);
+    app.apply(Action::PrevSweep);
+    assert_eq!(app.sweep_index, 2, "wraps around");
+    app.apply(Action::NextSeries);
+    assert_eq!((app.series, app.sweep_index), (1, 0));
+    let qc = app.sweep.qc.clone().expect("qc");
+    assert!(!qc.pass);
+    assert_eq!(qc.series_resistance_mohm, Some(260.0));
+    assert!((qc.holding_pa.unwrap_or(0.0) + 25.0).abs() < 1e-9);
+    let text = screen(&draw(&app, 120, 36));
+    assert!(text.contains("series 2/2 leaky"), "{text}");
+}
+
+#[test]
+fn stale_results_are_ignored() {
+    let mut app = replay_app(true);
+    let old = app.outbox.pop().expect("request");
+    app.apply(Action::NextSweep);
+    let result = SyntheticModel {
+        delay: Duration::ZERO,
+    }
+    .predict(&old.input, &mut |_| Control::Continue)
+    .expect("model");
+    app.on_worker(WorkerMsg::Done {
+        slot: Slot::A,
+        generation: old.generation,
+        result: Arc::new(result),
+        cached: false,
+        elapsed: Duration::ZERO,
+    });
+    assert!(matches!(app.model_a.state, ModelState::Computing(_)));
+}
+
+fn wait_ready(app: &mut App, worker: &Worker) -> bool {
+    let deadline = Instant::now() + Duration::from_secs(10);
+    for req in app.outbox.drain(..) {
+        worker.submit(req);
+    }
+    while Instant::now() < deadline {
+        if let Ok(msg) = worker.messages.recv_timeout(Duration::from_millis(50)) {
+            app.on_worker(msg);
+            if matches!(app.model_a.state, ModelState::Ready(_)) {
+                return true;
+            }
+        }
+    }
+    false
+}
+
+#[test]
+fn scene_edit_recomputes_in_background_and_redraws() {
+    let worker = Worker::spawn(Box::new(SyntheticModel {
+        delay: Duration::from_millis(30),
+    }))
+    .expect("worker");
+    let mut app = replay_app(true);
+    app.select(0, 2); // the 9 µm step
+    assert!(wait_ready(&mut app, &worker));
+    let peak = |app: &App| {
+        app.model_a
+            .shown()
+            .map(|p| p.result.mean_pa.iter().fold(0.0f64, |m, v| m.min(*v)))
+            .unwrap_or(0.0)
+    };
+    let stiff = peak(&app);
+    // Edit: halve the pressure (40 → 20 kPa) and apply.
+    app.apply(Action::EditScene);
+    app.apply(Action::EditorDecrease);
+    app.apply(Action::EditorApply);
+    assert_eq!(app.model_a.scene.mechanics.pressure_kpa, 20.0);
+    assert!(matches!(app.model_a.state, ModelState::Computing(_)));
+    // While computing, the previous prediction is still drawn.
+    assert!(app.model_a.shown().is_some());
+    assert!(wait_ready(&mut app, &worker));
+    let soft = peak(&app);
+    assert!(
+        (soft / stiff - 0.5).abs() < 1e-9,
+        "synthetic gain follows p: {soft} vs {stiff}"
+    );
+    let text = screen(&draw(&app, 160, 40));
+    assert!(text.contains("A: p 20 kPa"), "{text}");
+    assert!(text.contains("computed"), "{text}");
+    // Back to 40 kPa: served from the cache.
+    app.apply(Action::EditScene);
+    app.apply(Action::EditorIncrease);
+    app.apply(Action::EditorApply);
+    assert!(wait_ready(&mut app, &worker));
+    let ModelState::Ready(r) = &app.model_a.state else {
+        unreachable!()
+    };
+    assert!(r.cached);
+    assert_eq!(peak(&app), stiff);
+}
+
+#[test]
+fn latest_request_wins() {
+    let worker = Worker::spawn(Box::new(SyntheticModel {
+        delay: Duration::from_millis(200),
+    }))
+    .expect("worker");
+    let mut app = replay_app(true);
+    // Three edits in a row; only the last one's result may be shown.
+    for _ in 0..3 {
+        app.apply(Action::EditScene);
+        app.apply(Action::EditorDecrease);
+        app.apply(Action::EditorApply);
+        for req in app.outbox.drain(..) {
+            worker.submit(req);
+        }
+    }
+    assert_eq!(app.model_a.scene.mechanics.pressure_kpa, 5.0);
+    assert!(wait_ready(&mut app, &worker));
+    let ModelState::Ready(r) = &app.model_a.state else {
+        unreachable!()
+    };
+    // The synthetic gain is p / 40 kPa: the shown result is the 5 kPa one.
+    let min = r.result.mean_pa.iter().fold(0.0f64, |m, v| m.min(*v));
+    // Largest lag of the 3 µm step: its first sample, where the low-pass has moved by 1 %.
+    let full = -2.0 * 3.0 * (1.0 - 0.01);
+    assert!((min / full - 5.0 / 40.0).abs() < 1e-6, "{min} vs {full}");
+}
+
+#[test]
+fn compare_draws_scene_b() {
+    let mut app = replay_app(true);
+    app.apply(Action::ToggleCompare);
+    assert!(app.compare);
+    settle(&mut app);
+    assert!(app.model_b.shown().is_some());
+    let text = screen(&draw(&app, 160, 40));
+    assert!(text.contains("predicted B"), "{text}");
+    assert!(text.contains("B: p 1.6 kPa"), "{text}");
+}
+
+#[test]
+fn tiny_terminals_do_not_panic() {
+    let mut app = replay_app(true);
+    settle(&mut app);
+    app.apply(Action::ToggleHelp);
+    for (w, h) in [(1, 1), (10, 5), (40, 12), (80, 24)] {
+        draw(&app, w, h);
+    }
+}
