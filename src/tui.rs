@@ -16,6 +16,7 @@ pub mod bridge;
 pub mod chart;
 pub mod data;
 pub mod keymap;
+pub mod live;
 pub mod model;
 pub mod pyramid;
 pub mod render;
@@ -53,8 +54,25 @@ pub fn run_replay(
 /// Placeholder so the module compiles before the preview lands.
 pub fn run_preview() {}
 
-/// Placeholder so the module compiles before the live view lands.
-pub fn run_live() {}
+/// Opens the live view on a stream of [`live::LiveEvent`]s until the user quits.
+///
+/// `name` is shown in the title (e.g. the port). The live session (reader, recorder,
+/// streaming predictor) runs on other threads and sends on a bounded
+/// `std::sync::mpsc::sync_channel` with `try_send`, so the screen never slows the
+/// recording; quitting the view drops `events`, which the session sees as a closed
+/// channel. Scene edits made in the view are sent on `scene_changes` (when given) for the
+/// session's predictor to pick up. Call it on a plain (non-async) thread.
+pub fn run_live(
+    name: &str,
+    events: std::sync::mpsc::Receiver<live::LiveEvent>,
+    scene: Scene,
+    photodiode_um_per_v: Option<f64>,
+    scene_changes: Option<std::sync::mpsc::Sender<Scene>>,
+) -> Result<(), TuiError> {
+    ensure_terminal()?;
+    let source = live::LiveSource::new(name, events, scene.rig.clone(), photodiode_um_per_v);
+    terminal::run_live_app(Box::new(source), scene, scene_changes)
+}
 
 #[cfg(test)]
 mod tests;

@@ -174,6 +174,8 @@ impl ModelSlot {
 
 /// Smallest span of the view, s.
 const MIN_SPAN_S: f64 = 1e-3;
+/// Largest span of the live view, s (the live source keeps at least this much).
+const MAX_LIVE_SPAN_S: f64 = 60.0;
 
 /// The whole app state.
 pub struct App {
@@ -215,6 +217,8 @@ pub struct App {
     pub frozen_at_s: Option<f64>,
     /// A transient message for the status bar.
     pub message: Option<String>,
+    /// Live: scenes applied in the editor, for the stream's predictor (drained by the loop).
+    pub scene_updates: Vec<Scene>,
 }
 
 impl App {
@@ -246,6 +250,7 @@ impl App {
             outbox: Vec::new(),
             frozen_at_s: None,
             message: None,
+            scene_updates: Vec::new(),
         };
         if app.source.kind() == ViewKind::Live {
             app.playing = true;
@@ -417,7 +422,12 @@ impl App {
 
     fn clamp_view(&mut self) {
         let d = self.duration_s();
-        self.view_span_s = self.view_span_s.clamp(MIN_SPAN_S.min(d), d.max(MIN_SPAN_S));
+        self.view_span_s = if self.source.kind() == ViewKind::Live {
+            // A stream grows: the span is the user's, not the data's so far.
+            self.view_span_s.clamp(MIN_SPAN_S, MAX_LIVE_SPAN_S)
+        } else {
+            self.view_span_s.clamp(MIN_SPAN_S.min(d), d.max(MIN_SPAN_S))
+        };
         self.view_t0_s = self.view_t0_s.clamp(0.0, (d - self.view_span_s).max(0.0));
     }
 
@@ -573,6 +583,10 @@ impl App {
         }
         if editor.draft_a != self.model_a.scene {
             self.model_a.scene = editor.draft_a;
+            if self.source.kind() == ViewKind::Live {
+                self.scene_updates.push(self.model_a.scene.clone());
+                self.message = Some("scene sent to the live predictor".into());
+            }
             self.request(Slot::A);
         }
         if editor.draft_b != self.model_b.scene {

@@ -38,10 +38,13 @@ impl TraceData {
 
     /// The sample nearest to time `t_s`, if `t_s` lies within the trace.
     pub fn value_at(&self, t_s: f64) -> Option<f64> {
+        let n = self.pyramid.len() as f64;
         let x = ((t_s - self.t0_s) / self.dt_s).round();
-        if x.is_nan() || x < 0.0 || x >= self.pyramid.len() as f64 {
+        // The end of the trace reads its last sample (the live cursor sits there).
+        if x.is_nan() || x < 0.0 || x > n || n == 0.0 {
             return None;
         }
+        let x = x.min(n - 1.0);
         self.pyramid
             .samples()
             .get(x as usize)

@@ -369,7 +369,8 @@ fn model_note(slot: &ModelSlot) -> String {
         ModelState::Unavailable(r) => format!("model unavailable: {r}"),
         ModelState::Computing(_) => "computing…".into(),
         ModelState::Failed(e) => format!("model failed: {e}"),
-        _ => "no prediction".into(),
+        ModelState::Idle => "not part of the live stream".into(),
+        ModelState::Ready(_) => "no prediction".into(),
     }
 }
 

@@ -6,6 +6,7 @@
 //! worker's messages and a live stream are taken in at least every frame interval.
 
 use std::io::IsTerminal;
+use std::sync::mpsc::Sender;
 use std::time::{Duration, Instant};
 
 use ratatui::crossterm::event::{self, Event};
@@ -73,20 +74,30 @@ pub fn run_app(
     if let Some(b) = scene_b {
         app.set_scene_b(b);
     }
+    event_loop(app, worker, None)
+}
+
+/// Runs a live source on the terminal; scene edits go to `scene_changes`.
+pub(crate) fn run_live_app(
+    source: Box<dyn SweepSource>,
+    scene: Scene,
+    scene_changes: Option<Sender<Scene>>,
+) -> Result<(), TuiError> {
+    ensure_terminal()?;
+    let app = App::new(source, scene, None);
+    event_loop(app, None, scene_changes)
+}
+
+fn event_loop(
+    mut app: App,
+    worker: Option<Worker>,
+    scene_tx: Option<Sender<Scene>>,
+) -> Result<(), TuiError> {
     let mut terminal = ratatui::try_init()?;
     let _guard = RestoreGuard;
     let mut last = Instant::now();
     while !app.quit {
-        if let Some(w) = &worker {
-            for req in app.outbox.drain(..) {
-                w.submit(req);
-            }
-            while let Ok(msg) = w.messages.try_recv() {
-                app.on_worker(msg);
-            }
-        } else {
-            app.outbox.clear();
-        }
+        pump(&mut app, worker.as_ref(), scene_tx.as_ref());
         let now = Instant::now();
         app.tick(now - last);
         last = now;
@@ -106,4 +117,24 @@ pub fn run_app(
         }
     }
     Ok(())
+}
+
+/// Moves queued requests to the worker and the worker's messages into the app.
+pub fn pump(app: &mut App, worker: Option<&Worker>, scene_tx: Option<&Sender<Scene>>) {
+    match worker {
+        Some(w) => {
+            for req in app.outbox.drain(..) {
+                w.submit(req);
+            }
+            while let Ok(msg) = w.messages.try_recv() {
+                app.on_worker(msg);
+            }
+        }
+        None => app.outbox.clear(),
+    }
+    for scene in app.scene_updates.drain(..) {
+        if let Some(tx) = scene_tx {
+            let _ = tx.send(scene);
+        }
+    }
 }

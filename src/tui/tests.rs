@@ -498,3 +498,122 @@ fn tiny_terminals_do_not_panic() {
         draw(&app, w, h);
     }
 }
+
+mod live_view {
+    use std::sync::mpsc::sync_channel;
+
+    use super::super::live::{LiveEvent, LiveSource};
+    use super::*;
+
+    /// 100 ms blocks at 10 kHz of a 5 µm step train, current and prediction.
+    fn block(k: usize) -> Vec<LiveEvent> {
+        let dt = 1e-4;
+        let t0 = 100.0 + k as f64 * 0.1; // device clock starts at 100 s
+        let depth: Vec<f64> = (0..1000)
+            .map(|i| if (k % 2 == 1) && i < 500 { 5.0 } else { 0.0 })
+            .collect();
+        vec![
+            LiveEvent::Samples {
+                kind: TraceKind::Command,
+                t0_s: t0,
+                dt_s: dt,
+                values: depth.iter().map(|d| d * 0.418).collect(),
+            },
+            LiveEvent::Samples {
+                kind: TraceKind::Current,
+                t0_s: t0,
+                dt_s: dt,
+                values: depth.iter().map(|d| -d * 1e-12).collect(),
+            },
+            LiveEvent::Prediction {
+                t0_s: t0,
+                dt_s: dt,
+                mean_pa: depth.iter().map(|d| -0.8 * d).collect(),
+                sd_pa: vec![0.3; 1000],
+            },
+            LiveEvent::Stats(vec![
+                ("frames".into(), format!("{}", 10 * (k + 1))),
+                ("crc_errors".into(), "0".into()),
+                ("lag_p99".into(), "1.2 ms".into()),
+            ]),
+        ]
+    }
+
+    #[test]
+    fn follows_the_stream_and_freezes_without_dropping_data() {
+        let (tx, rx) = sync_channel(1024);
+        let src = LiveSource::new("/dev/pts/7", rx, RigSettings::default(), None);
+        let mut app = App::new(Box::new(src), Scene::default(), None);
+        app.view_span_s = 0.5;
+        for k in 0..10 {
+            for ev in block(k) {
+                tx.try_send(ev).expect("room in the channel");
+            }
+        }
+        app.tick(Duration::from_millis(30));
+        assert!(
+            (app.duration_s() - 1.0).abs() < 1e-9,
+            "{}",
+            app.duration_s()
+        );
+        assert!(
+            (app.view_t0_s - 0.5).abs() < 1e-9,
+            "the view follows the end"
+        );
+        insta::assert_snapshot!("live", draw(&app, 120, 36).backend());
+        // Freeze, then more data arrives: stored, but the view stays.
+        app.apply(Action::PlayPause);
+        assert!(app.frozen_at_s.is_some());
+        for k in 10..20 {
+            for ev in block(k) {
+                tx.try_send(ev).expect("room in the channel");
+            }
+        }
+        app.tick(Duration::from_millis(30));
+        assert!((app.duration_s() - 2.0).abs() < 1e-9, "recording continued");
+        assert!((app.view_t0_s - 0.5).abs() < 1e-9, "the frozen view stays");
+        // Inspect: the cursor moves within the frozen data.
+        app.apply(Action::SeekBack);
+        assert!(app.cursor_s < 2.0);
+        let text = screen(&draw(&app, 120, 36));
+        assert!(text.contains("frozen (recording continues)"), "{text}");
+        assert!(text.contains("frames 200"), "{text}");
+        // Unfreeze: follows again.
+        app.apply(Action::PlayPause);
+        for ev in block(20) {
+            tx.try_send(ev).expect("room");
+        }
+        app.tick(Duration::from_millis(30));
+        assert!((app.view_t0_s - (2.1 - 0.5)).abs() < 1e-9);
+        drop(tx);
+        app.tick(Duration::from_millis(30));
+        let text = screen(&draw(&app, 160, 36));
+        assert!(text.contains("stream ended"), "{text}");
+    }
+
+    #[test]
+    fn gaps_are_filled_and_memory_is_bounded() {
+        let (tx, rx) = sync_channel(64);
+        let mut src = LiveSource::new("sim", rx, RigSettings::default(), None);
+        src.window_s = 1.0;
+        let mut app = App::new(Box::new(src), Scene::default(), None);
+        for k in [0usize, 1, 5] {
+            tx.send(block(k).remove(1)).expect("send");
+        }
+        app.tick(Duration::ZERO);
+        let cur = app.sweep.current_pa.as_ref().expect("current");
+        assert_eq!(cur.pyramid.len(), 6000, "blocks 2–4 missing → 3000 NaN");
+        assert!(cur.value_at(0.25).is_none(), "the gap has no value");
+        for k in 6..40 {
+            tx.send(block(k).remove(1)).expect("send");
+            app.tick(Duration::ZERO);
+        }
+        let cur = app.sweep.current_pa.as_ref().expect("current");
+        assert!(
+            cur.pyramid.len() <= 20_000,
+            "at most twice the window: {}",
+            cur.pyramid.len()
+        );
+        assert!((cur.end_s() - 4.0).abs() < 1e-9);
+    }
+}

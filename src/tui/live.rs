@@ -1,0 +1,281 @@
+//! The live source: panels scrolling with a stream, with pause-and-inspect.
+//!
+//! The live session (the serial reader, the recorder, the streaming predictor) runs
+//! elsewhere and sends [`LiveEvent`]s on a bounded `std::sync::mpsc` channel; it should use
+//! `try_send`, so a slow screen never holds up the recording. The source keeps the last
+//! [`LiveSource::window_s`] seconds of each channel in growing min/max pyramids. Freezing
+//! the view (space, or any seek) only stops the view from following: events keep arriving
+//! and being stored, and the recording is not touched.
+
+use std::sync::mpsc::{Receiver, TryRecvError};
+
+use super::app::{SweepSource, ViewKind};
+use super::data::{SweepData, TraceData};
+use crate::rig::RigSettings;
+use crate::sources::TraceKind;
+
+/// What a live session tells the view.
+#[derive(Debug, Clone, PartialEq)]
+pub enum LiveEvent {
+    /// Consecutive samples of one channel, in SI units (V for command and photodiode, A for
+    /// current), stamped with device time.
+    Samples {
+        /// Which channel.
+        kind: TraceKind,
+        /// Device time of the first sample, s.
+        t0_s: f64,
+        /// Sample interval, s.
+        dt_s: f64,
+        /// The samples.
+        values: Vec<f64>,
+    },
+    /// The streaming prediction for consecutive samples, pA.
+    Prediction {
+        /// Device time of the first sample, s.
+        t0_s: f64,
+        /// Sample interval, s.
+        dt_s: f64,
+        /// Mean current, pA.
+        mean_pa: Vec<f64>,
+        /// SD across realizations, pA (empty when not computed).
+        sd_pa: Vec<f64>,
+    },
+    /// A sweep started on the device.
+    SweepStart {
+        /// Sweep number from 0.
+        sweep: u32,
+        /// Device time, s.
+        t_s: f64,
+    },
+    /// Stream statistics, as (name, value) pairs shown in order (frames, crc_errors,
+    /// gaps, resyncs, dropped_samples, lag p50/p99, recording state, ...).
+    Stats(Vec<(String, String)>),
+    /// The stream ended, with the reason.
+    Ended(String),
+}
+
+/// The most samples a gap is filled with (NaN), so a bad timestamp cannot allocate much.
+const MAX_GAP_SAMPLES: usize = 100_000;
+
+/// Appends a block to a growing trace (created on the first block), filling a gap since
+/// its last sample with NaN, which draws as a gap.
+fn append(slot: &mut Option<TraceData>, label: &str, t0_s: f64, dt_s: f64, values: &[f64]) {
+    let trace = slot.get_or_insert_with(|| TraceData::new(label, dt_s, t0_s, Vec::new()));
+    let gap = ((t0_s - trace.end_s()) / trace.dt_s).round();
+    if gap >= 1.0 {
+        let n = (gap as usize).min(MAX_GAP_SAMPLES);
+        trace.pyramid.push(&vec![f64::NAN; n]);
+    }
+    trace.pyramid.push(values);
+}
+
+/// Drops the oldest samples of a trace longer than twice `window_s`, keeping `window_s`
+/// (rebuilding its pyramid: O(n) once per window, not per block).
+fn trim(trace: &mut TraceData, window_s: f64) {
+    let keep = (window_s / trace.dt_s).max(1.0) as usize;
+    let n = trace.pyramid.len();
+    if n > 2 * keep {
+        let drop = n - keep;
+        let rest = trace.pyramid.samples()[drop..].to_vec();
+        trace.t0_s += drop as f64 * trace.dt_s;
+        trace.pyramid = super::pyramid::MinMaxPyramid::new(rest);
+    }
+}
+
+/// A live stream as the live view shows it.
+pub struct LiveSource {
+    name: String,
+    events: Receiver<LiveEvent>,
+    rig: RigSettings,
+    photodiode_um_per_v: Option<f64>,
+    /// Seconds of history kept per channel.
+    pub window_s: f64,
+    /// Device time of the first event, s (the view's zero).
+    origin_s: Option<f64>,
+    mean: Option<TraceData>,
+    lo: Option<TraceData>,
+    hi: Option<TraceData>,
+    sweep: Option<u32>,
+    stats: Vec<(String, String)>,
+    ended: Option<String>,
+    events_taken: u64,
+}
+
+/// Most events taken per poll, so a flood cannot starve the screen.
+const MAX_EVENTS_PER_POLL: usize = 4096;
+
+impl LiveSource {
+    /// A source over `events`; `name` is shown in the title (the port).
+    pub fn new(
+        name: impl Into<String>,
+        events: Receiver<LiveEvent>,
+        rig: RigSettings,
+        photodiode_um_per_v: Option<f64>,
+    ) -> Self {
+        LiveSource {
+            name: name.into(),
+            events,
+            rig,
+            photodiode_um_per_v,
+            window_s: 60.0,
+            origin_s: None,
+            mean: None,
+            lo: None,
+            hi: None,
+            sweep: None,
+            stats: Vec::new(),
+            ended: None,
+            events_taken: 0,
+        }
+    }
+
+    fn rel(&mut self, t_s: f64) -> f64 {
+        let o = *self.origin_s.get_or_insert(t_s);
+        t_s - o
+    }
+
+    fn take(&mut self, ev: LiveEvent, sweep: &mut SweepData) {
+        self.events_taken += 1;
+        match ev {
+            LiveEvent::Samples {
+                kind,
+                t0_s,
+                dt_s,
+                values,
+            } => {
+                let t = self.rel(t0_s);
+                let (slot, label, scale) = match kind {
+                    TraceKind::Command => (
+                        &mut sweep.command_um,
+                        "command",
+                        1.0 / self.rig.volts_per_um,
+                    ),
+                    TraceKind::Photodiode => match self.photodiode_um_per_v {
+                        Some(k) => (&mut sweep.photodiode_um, "photodiode", k),
+                        None => return,
+                    },
+                    TraceKind::Current => (&mut sweep.current_pa, "recorded", 1e12),
+                    _ => return,
+                };
+                let scaled: Vec<f64> = values.iter().map(|v| v * scale).collect();
+                append(slot, label, t, dt_s, &scaled);
+            }
+            LiveEvent::Prediction {
+                t0_s,
+                dt_s,
+                mean_pa,
+                sd_pa,
+            } => {
+                let t = self.rel(t0_s);
+                let sd = if sd_pa.len() == mean_pa.len() {
+                    sd_pa
+                } else {
+                    vec![0.0; mean_pa.len()]
+                };
+                let lo: Vec<f64> = mean_pa.iter().zip(&sd).map(|(m, s)| m - s).collect();
+                let hi: Vec<f64> = mean_pa.iter().zip(&sd).map(|(m, s)| m + s).collect();
+                append(&mut self.mean, "predicted", t, dt_s, &mean_pa);
+                append(&mut self.lo, "-sd", t, dt_s, &lo);
+                append(&mut self.hi, "+sd", t, dt_s, &hi);
+            }
+            LiveEvent::SweepStart { sweep: n, .. } => self.sweep = Some(n),
+            LiveEvent::Stats(s) => self.stats = s,
+            LiveEvent::Ended(reason) => self.ended = Some(reason),
+        }
+    }
+
+    fn trim_all(&mut self, sweep: &mut SweepData) {
+        let w = self.window_s;
+        for t in [
+            &mut sweep.command_um,
+            &mut sweep.photodiode_um,
+            &mut sweep.current_pa,
+            &mut self.mean,
+            &mut self.lo,
+            &mut self.hi,
+        ]
+        .into_iter()
+        .flatten()
+        {
+            trim(t, w);
+        }
+    }
+}
+
+impl SweepSource for LiveSource {
+    fn kind(&self) -> ViewKind {
+        ViewKind::Live
+    }
+
+    fn name(&self) -> String {
+        self.name.clone()
+    }
+
+    fn series_count(&self) -> usize {
+        1
+    }
+
+    fn series_label(&self, _series: usize) -> String {
+        "stream".into()
+    }
+
+    fn sweep_count(&self, _series: usize) -> usize {
+        1
+    }
+
+    fn load(&mut self, _series: usize, _sweep: usize) -> SweepData {
+        SweepData {
+            label: "live".into(),
+            ..Default::default()
+        }
+    }
+
+    fn poll(&mut self, sweep: &mut SweepData) -> bool {
+        let mut changed = false;
+        for _ in 0..MAX_EVENTS_PER_POLL {
+            match self.events.try_recv() {
+                Ok(ev) => {
+                    self.take(ev, sweep);
+                    changed = true;
+                }
+                Err(TryRecvError::Empty) => break,
+                Err(TryRecvError::Disconnected) => {
+                    if self.ended.is_none() {
+                        self.ended = Some("the live session closed its channel".into());
+                        changed = true;
+                    }
+                    break;
+                }
+            }
+        }
+        if changed {
+            self.trim_all(sweep);
+            sweep.label = self
+                .sweep
+                .map(|s| format!("device sweep {}", s + 1))
+                .unwrap_or_else(|| "live".into());
+            if self.photodiode_um_per_v.is_none() {
+                sweep.note = Some("photodiode uncalibrated, not shown".into());
+            }
+        }
+        changed
+    }
+
+    fn stats_line(&self) -> Option<String> {
+        let mut parts: Vec<String> = self.stats.iter().map(|(k, v)| format!("{k} {v}")).collect();
+        if let Some(e) = &self.ended {
+            parts.insert(0, format!("stream ended: {e}"));
+        }
+        if parts.is_empty() {
+            parts.push(format!(
+                "waiting for the stream ({} events)",
+                self.events_taken
+            ));
+        }
+        Some(parts.join(" · "))
+    }
+
+    fn stream_prediction(&self) -> Option<[&TraceData; 3]> {
+        Some([self.mean.as_ref()?, self.lo.as_ref()?, self.hi.as_ref()?])
+    }
+}
