@@ -33,7 +33,9 @@ fn main() {
     };
     for mode in modes {
         let mut scene = Scene::default();
-        scene.channels.realizations = 4;
+        scene.channels.realizations = std::env::var("NR")
+            .map(|v| v.parse().expect("NR"))
+            .unwrap_or(4);
         let mut options = PredictOptions::default();
         options.ensemble.chain_mode = mode;
         if let Ok(v) = std::env::var("TOL") {
@@ -52,7 +54,7 @@ fn main() {
             .install(|| predict_sweep(&scene, lib.clone(), &w, 10_000.0, &options))
             .expect("predict");
         let wall = t.elapsed().as_secs_f64();
-        let sample_steps = p.reached_channels * 4.0 * w.len() as f64;
+        let sample_steps = p.reached_channels * p.realizations as f64 * w.len() as f64;
         println!(
             "{mode:?}: reached {:.1}/realization, propagators {}, sample-steps {:.0}, {:.1} ns per channel-step (build included), wall {:.3} s",
             p.reached_channels,

@@ -85,14 +85,24 @@ impl Propagator {
     /// The exact propagator over `h_ms` for arbitrary positive rates held (the stationary
     /// point from the rate ratios, in log space so that no ratio overflows).
     pub fn from_rates(r: &Rates, h_ms: f64) -> Propagator {
-        let ls = r.cs.ln() - r.sc.ln();
-        let lo = ls + r.so.ln() - r.os.ln();
-        let m = 0.0f64.max(ls).max(lo);
-        let (pc, ps, po) = ((-m).exp(), (ls - m).exp(), (lo - m).exp());
-        let sum = pc + ps + po;
+        // Ratios of rates in [1e-60, 1e60] and their products stay far from overflow.
+        let moderate = |v: f64| (1e-60..=1e60).contains(&v);
+        let (ps, po) = if moderate(r.cs) && moderate(r.sc) && moderate(r.so) && moderate(r.os) {
+            let ws = r.cs / r.sc;
+            let wo = ws * (r.so / r.os);
+            let sum = 1.0 + ws + wo;
+            (ws / sum, wo / sum)
+        } else {
+            let ls = r.cs.ln() - r.sc.ln();
+            let lo = ls + r.so.ln() - r.os.ln();
+            let m = 0.0f64.max(ls).max(lo);
+            let (pc, ps, po) = ((-m).exp(), (ls - m).exp(), (lo - m).exp());
+            let sum = pc + ps + po;
+            (ps / sum, po / sum)
+        };
         Propagator {
             m: exp_generator(r, h_ms),
-            fixed: [ps / sum, po / sum],
+            fixed: [ps, po],
         }
     }
 

@@ -60,7 +60,7 @@ impl Default for EnsembleOptions {
             realizations: None,
             seed: None,
             max_depth_um: None,
-            depth_step_um: 0.05,
+            depth_step_um: 0.1,
             reach_tolerance: 1e-9,
             max_local_error: super::stepping::DEFAULT_MAX_LOCAL_ERROR,
             max_substeps: 512,
@@ -381,10 +381,28 @@ fn table_of(ch: &Channel, library: &DeformationLibrary, grid: &Grid) -> Vec<[f64
         &neurite_frame(&Matrix3::identity(), grid.phi_rad),
         ch.theta_rad,
     ) * Vector3::from(ch.gamma0);
+    // F at the library's own depths, once; the library is linear in w0 between them, so
+    // F at any table depth is the same blend of this column.
+    let column: Vec<Matrix3<f64>> = library
+        .w_um
+        .iter()
+        .map(|&w| library.gradient(w, ch.y_um, grid.phi_rad))
+        .collect();
+    let last = column.len().saturating_sub(1);
+    let mut seg = 0usize;
     (0..grid.n_nodes)
         .map(|j| {
             let w = j as f64 * grid.depth_step_um;
-            let f: Matrix3<f64> = library.gradient(w, ch.y_um, grid.phi_rad);
+            while seg + 1 < last && library.w_um[seg + 1] <= w {
+                seg += 1;
+            }
+            let f: Matrix3<f64> = if last == 0 {
+                column[0]
+            } else {
+                let (w0, w1) = (library.w_um[seg], library.w_um[seg + 1]);
+                let t = ((w - w0) / (w1 - w0)).clamp(0.0, 1.0);
+                column[seg] * (1.0 - t) + column[seg + 1] * t
+            };
             let w = channel_frame(&neurite_frame(&f, grid.phi_rad), ch.theta_rad);
             let g = w.transpose() * (f * rest);
             let g = [g.x, g.y, g.z];

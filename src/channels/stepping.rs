@@ -226,14 +226,27 @@ impl StepConfig {
                 .max((cg / 4.0).ceil() as usize)
                 .clamp(1, self.max_substeps);
             let hs = self.h_ms / n as f64;
-            let rates_at = |s: f64| {
-                let xs = Relaxation::new(self.tau_ms, s).advance(st.x, v);
-                self.params.rates(self.rule.free_energy(&xs, dir))
+            // e^{−s/τ} at the Gauss points of sub-step j: e^{−j hs/τ} e^{−c hs/τ}.
+            let tau = self.tau_ms;
+            let (d_sub, d1, d2) = (
+                (-hs / tau).exp(),
+                (-CF4_C1 * hs / tau).exp(),
+                (-CF4_C2 * hs / tau).exp(),
+            );
+            let rates_at = |decay: f64| {
+                let r = Relaxation {
+                    tau_ms: tau,
+                    decay,
+                    gain_ms: tau * (1.0 - decay),
+                };
+                self.params
+                    .rates(self.rule.free_energy(&r.advance(st.x, v), dir))
             };
-            for j in 0..n {
-                let t0 = j as f64 * hs;
-                let r1 = rates_at(t0 + CF4_C1 * hs);
-                let r2 = rates_at(t0 + CF4_C2 * hs);
+            let mut d_start = 1.0;
+            for _ in 0..n {
+                let r1 = rates_at(d_start * d1);
+                let r2 = rates_at(d_start * d2);
+                d_start *= d_sub;
                 let blend = |a: f64, b: f64| {
                     let r = |x: f64, y: f64| (a * x + b * y).max(f64::MIN_POSITIVE);
                     Rates {

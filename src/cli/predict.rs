@@ -1,0 +1,371 @@
+//! `wormtouch predict`: the predicted current for a protocol (preview) or for the sweeps
+//! of a recording (replay), per sweep: time, depth, mean current, SD across realizations
+//! and the on/off peaks.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::time::Instant;
+
+use anyhow::{Context, bail};
+use clap::{Args, ValueEnum};
+use indicatif::{ProgressBar, ProgressStyle};
+use serde::Serialize;
+use wormtouch::mechanics::{self, Control, DeformationLibrary, Progress, cache};
+use wormtouch::predict::{Peak, PredictOptions, depth_from_force, predict_sweep};
+use wormtouch::protocol::{Clamp, Protocol};
+use wormtouch::rig::{RigCalibration, RigSettings};
+use wormtouch::scene::Scene;
+use wormtouch::sources::{Recording, TraceKind, open_recording};
+
+/// What drives the model from a recording.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Drive {
+    /// The piezo command (V → µm), through the rig's command filter.
+    Command,
+    /// The calibrated photodiode: the probe's measured motion.
+    Photodiode,
+}
+
+/// Arguments of `wormtouch predict`.
+#[derive(Args, Debug)]
+pub struct PredictArgs {
+    /// Protocol file (TOML) to preview.
+    #[arg(long, required_unless_present = "recording", conflicts_with = "recording")]
+    pub protocol: Option<PathBuf>,
+    /// Recording (MCAP session or Patchmaster bundle) whose sweeps drive the model.
+    #[arg(long)]
+    pub recording: Option<PathBuf>,
+    /// Series of the recording, from 1 in file order (default 1).
+    #[arg(long, requires = "recording")]
+    pub series: Option<usize>,
+    /// Scene file (TOML); without it, the default stiff-worm scene.
+    #[arg(long)]
+    pub scene: Option<PathBuf>,
+    /// What drives the model from a recording (default: the photodiode when the recording
+    /// carries a photodiode calibration, else the command).
+    #[arg(long, value_enum, requires = "recording")]
+    pub drive: Option<Drive>,
+    /// Number of realizations of the channel population (overrides the scene's).
+    #[arg(long)]
+    pub realizations: Option<usize>,
+    /// Seed of the channel population (overrides the scene's).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Also compute the channel-noise SD within a realization.
+    #[arg(long)]
+    pub variance: bool,
+    /// Print one JSON document on stdout.
+    #[arg(long, conflicts_with = "csv")]
+    pub json: bool,
+    /// Write the traces as CSV to this file (sweep, t_ms, depth_um, current_mean_pa,
+    /// current_sd_pa).
+    #[arg(long)]
+    pub csv: Option<PathBuf>,
+    /// Cache directory for the deformation library (default: $WORMTOUCH_CACHE, else the
+    /// user's cache directory).
+    #[arg(long)]
+    pub cache: Option<PathBuf>,
+}
+
+/// One stimulus to predict: a sweep's depth (or force) at its sample rate.
+struct Stimulus {
+    label: String,
+    sample_rate_hz: f64,
+    clamp: Clamp,
+    /// µm (displacement clamp) or µN (force clamp).
+    values: Vec<f64>,
+}
+
+#[derive(Serialize)]
+struct SweepOut {
+    sweep: String,
+    clamp: Clamp,
+    sample_rate_hz: f64,
+    t_ms: Vec<f64>,
+    depth_um: Vec<f64>,
+    current_mean_pa: Vec<f64>,
+    current_sd_pa: Vec<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    channel_noise_sd_pa: Option<Vec<f64>>,
+    peaks: Vec<Peak>,
+    clamped_samples: usize,
+    reached_channels: f64,
+    wall_s: f64,
+}
+
+#[derive(Serialize)]
+struct Output {
+    source: String,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    drive: Option<Drive>,
+    scene_key: String,
+    mechanics_key: String,
+    realizations: usize,
+    seed: u64,
+    mechanics_wall_s: f64,
+    mechanics_cached: bool,
+    wall_s: f64,
+    sweeps: Vec<SweepOut>,
+}
+
+/// Runs `wormtouch predict`.
+pub fn run(args: PredictArgs) -> anyhow::Result<ExitCode> {
+    let started = Instant::now();
+    let mut scene = match &args.scene {
+        Some(path) => Scene::from_file(path)?,
+        None => Scene::default(),
+    };
+    if let Some(n) = args.realizations {
+        scene.channels.realizations = n;
+    }
+    if let Some(s) = args.seed {
+        scene.channels.seed = s;
+    }
+    scene.validate(args.scene.as_deref().map_or("<scene>", |_| "--scene"))?;
+    let (source, drive, stimuli) = match (&args.protocol, &args.recording) {
+        (Some(path), _) => (path.display().to_string(), None, from_protocol(path, &scene.rig)?),
+        (None, Some(path)) => {
+            let (drive, s) = from_recording(path, args.series.unwrap_or(1), args.drive, &scene.rig)?;
+            (path.display().to_string(), Some(drive), s)
+        }
+        (None, None) => bail!("give --protocol FILE or --recording FILE"),
+    };
+    if stimuli.is_empty() {
+        bail!("{source}: no sweeps to predict");
+    }
+    // The library only needs to reach the deepest depth any sweep asks for.
+    let w_max = stimuli
+        .iter()
+        .map(|s| match s.clamp {
+            Clamp::Displacement => s.values.iter().fold(0.0f64, |m, &v| m.max(v)),
+            Clamp::Force => depth_bound_for_force(&scene, s.values.iter().fold(0.0f64, |m, &v| m.max(v))),
+        })
+        .fold(0.0f64, f64::max)
+        .max(0.5);
+    let mech_started = Instant::now();
+    let (library, cached) = library_for(&scene, w_max, args.cache.as_deref())?;
+    let mechanics_wall_s = mech_started.elapsed().as_secs_f64();
+    let library = Arc::new(library);
+    let options = PredictOptions {
+        variance: args.variance,
+        ..PredictOptions::default()
+    };
+    let mut sweeps = Vec::with_capacity(stimuli.len());
+    for s in &stimuli {
+        let t = Instant::now();
+        let depth = match s.clamp {
+            Clamp::Displacement => s.values.clone(),
+            Clamp::Force => depth_from_force(&library, &s.values),
+        };
+        let p = predict_sweep(&scene, library.clone(), &depth, s.sample_rate_hz, &options)
+            .with_context(|| format!("{source}: {}", s.label))?;
+        sweeps.push(SweepOut {
+            sweep: s.label.clone(),
+            clamp: s.clamp,
+            sample_rate_hz: s.sample_rate_hz,
+            t_ms: p.t_ms,
+            depth_um: p.depth_um,
+            current_mean_pa: p.current_mean_pa,
+            current_sd_pa: p.current_sd_pa,
+            channel_noise_sd_pa: p.channel_noise_sd_pa,
+            peaks: p.peaks,
+            clamped_samples: p.clamped_samples,
+            reached_channels: p.reached_channels,
+            wall_s: t.elapsed().as_secs_f64(),
+        });
+    }
+    let out = Output {
+        source,
+        drive,
+        scene_key: scene.key(),
+        mechanics_key: scene.mechanics_key(),
+        realizations: scene.channels.realizations,
+        seed: scene.channels.seed,
+        mechanics_wall_s,
+        mechanics_cached: cached,
+        wall_s: started.elapsed().as_secs_f64(),
+        sweeps,
+    };
+    if let Some(path) = &args.csv {
+        write_csv(path, &out).with_context(|| format!("{}: cannot write CSV", path.display()))?;
+    }
+    if args.json {
+        super::print_json(&out)?;
+    } else {
+        print_summary(&out)?;
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// An upper bound on the depth a force needs, µm: Eq 12 of the paper inverted, with a
+/// 50 % margin, capped at 20 µm (the force curve itself comes from the library).
+fn depth_bound_for_force(scene: &Scene, force_un: f64) -> f64 {
+    let m = &scene.mechanics;
+    let r = m.mid_radius_um();
+    // F = 0.76 p R w (1 + 2.1 Rb/R)(1 + 0.66 w/R), p in kPa → 1e-3 µN/µm².
+    let k = 0.76 * m.pressure_kpa.max(0.04) * 1e-3 * r * (1.0 + 2.1 * m.bead_radius_um / r);
+    let (a, b, c) = (k * 0.66 / r, k, -force_un.max(0.0));
+    let w = if a > 0.0 { (-b + (b * b - 4.0 * a * c).sqrt()) / (2.0 * a) } else { -c / b };
+    (1.5 * w).clamp(0.5, 20.0)
+}
+
+fn library_for(scene: &Scene, w_max: f64, cache: Option<&Path>) -> anyhow::Result<(DeformationLibrary, bool)> {
+    let dir = cache::cache_dir(cache);
+    let bar = ProgressBar::new(1000);
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} mechanics {msg} [{bar:30}] {elapsed}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let mut observer = |p: Progress| {
+        let frac = if p.stage == "indent" { p.load / w_max } else { 0.0 };
+        bar.set_position((frac.clamp(0.0, 1.0) * 1000.0) as u64);
+        bar.set_message(format!("{} {:.2}", p.stage, p.load));
+        Control::Continue
+    };
+    let (library, report) = mechanics::load_or_build(&scene.mechanics, w_max, &dir, &mut observer)
+        .context("mechanics of the scene")?;
+    bar.finish_and_clear();
+    Ok((library, report.is_none()))
+}
+
+fn from_protocol(path: &Path, rig: &RigSettings) -> anyhow::Result<Vec<Stimulus>> {
+    let protocol = Protocol::from_file_with_rig(path, rig)?;
+    let mut out = Vec::new();
+    for sweep in protocol.sweeps() {
+        // The stack moves as the command through the rig's filter.
+        let values = sweep.motion(rig)?;
+        out.push(Stimulus {
+            label: format!("sweep {}", sweep.index + 1),
+            sample_rate_hz: sweep.sample_rate_hz,
+            clamp: sweep.clamp,
+            values,
+        });
+    }
+    Ok(out)
+}
+
+/// The rig calibration a recording carries (`rig.*` metadata), if any.
+fn recording_rig(rec: &Recording) -> Option<RigCalibration> {
+    let map: std::collections::BTreeMap<String, String> = rec
+        .metadata
+        .iter()
+        .filter_map(|(k, v)| k.strip_prefix("rig.").map(|k| (k.to_string(), v.clone())))
+        .collect();
+    if map.is_empty() {
+        return None;
+    }
+    RigCalibration::from_metadata(&map).ok()
+}
+
+fn from_recording(
+    path: &Path,
+    series: usize,
+    drive: Option<Drive>,
+    scene_rig: &RigSettings,
+) -> anyhow::Result<(Drive, Vec<Stimulus>)> {
+    let rec = open_recording(path)?;
+    let all: Vec<_> = rec.all_series().collect();
+    let Some((_, s)) = series.checked_sub(1).and_then(|i| all.get(i)) else {
+        bail!("{}: --series {series}: the recording has {} series (from 1)", path.display(), all.len());
+    };
+    let calibration = recording_rig(&rec);
+    let rig = calibration.as_ref().map_or(scene_rig.clone(), |c| c.settings.clone());
+    let photodiode = calibration.as_ref().and_then(|c| c.photodiode.clone());
+    let drive = drive.unwrap_or(if photodiode.is_some() { Drive::Photodiode } else { Drive::Command });
+    let mut out = Vec::new();
+    for (k, sweep) in s.sweeps.iter().enumerate() {
+        let label = format!("series {series} sweep {} ({})", k + 1, sweep.label);
+        let (values, rate) = match drive {
+            Drive::Photodiode => {
+                let Some(cal) = &photodiode else {
+                    bail!("{}: --drive photodiode: the recording has no photodiode calibration", path.display());
+                };
+                let Some(t) = sweep.trace(TraceKind::Photodiode) else {
+                    bail!("{}: {label}: no photodiode trace", path.display());
+                };
+                (cal.depths_um(&t.samples), t.sample_rate_hz())
+            }
+            Drive::Command => {
+                if let Some(t) = sweep.trace(TraceKind::Command) {
+                    let um = rig.command_um(&t.samples);
+                    (rig.motion(&um, t.sample_rate_hz())?, t.sample_rate_hz())
+                } else if let (Some(cmd), Some(t)) = (&sweep.rebuilt_command_um, sweep.traces.first()) {
+                    (rig.motion(cmd, t.sample_rate_hz())?, t.sample_rate_hz())
+                } else {
+                    bail!("{}: {label}: no command trace and no stimulus description", path.display());
+                }
+            }
+        };
+        out.push(Stimulus {
+            label,
+            sample_rate_hz: rate,
+            clamp: Clamp::Displacement,
+            values,
+        });
+    }
+    Ok((drive, out))
+}
+
+fn write_csv(path: &Path, out: &Output) -> std::io::Result<()> {
+    let mut f = std::io::BufWriter::new(std::fs::File::create(path)?);
+    writeln!(f, "sweep,t_ms,depth_um,current_mean_pa,current_sd_pa")?;
+    for s in &out.sweeps {
+        for i in 0..s.t_ms.len() {
+            writeln!(
+                f,
+                "\"{}\",{},{},{},{}",
+                s.sweep, s.t_ms[i], s.depth_um[i], s.current_mean_pa[i], s.current_sd_pa[i]
+            )?;
+        }
+    }
+    f.flush()
+}
+
+fn print_summary(out: &Output) -> std::io::Result<()> {
+    let mut o = std::io::stdout().lock();
+    writeln!(o, "source       {}", out.source)?;
+    if let Some(d) = out.drive {
+        writeln!(o, "drive        {d:?}")?;
+    }
+    writeln!(o, "scene key    {}", out.scene_key)?;
+    writeln!(
+        o,
+        "mechanics    {:.2} s{}",
+        out.mechanics_wall_s,
+        if out.mechanics_cached { " (cached)" } else { "" }
+    )?;
+    writeln!(o, "realizations {} (seed {})", out.realizations, out.seed)?;
+    for s in &out.sweeps {
+        let deepest = s.depth_um.iter().fold(0.0f64, |m, &v| m.max(v));
+        writeln!(
+            o,
+            "{}: {} samples, deepest {:.2} µm, {:.0} channels reached, {:.2} s",
+            s.sweep,
+            s.t_ms.len(),
+            deepest,
+            s.reached_channels,
+            s.wall_s
+        )?;
+        for p in &s.peaks {
+            writeln!(
+                o,
+                "  {:<3} t = {:8.2} ms  {:8.2} pA (Δdepth {:+.2} µm)",
+                match p.kind {
+                    wormtouch::predict::PeakKind::On => "on",
+                    wormtouch::predict::PeakKind::Off => "off",
+                },
+                p.t_ms,
+                p.current_pa,
+                p.depth_change_um
+            )?;
+        }
+        if s.clamped_samples > 0 {
+            writeln!(o, "  warning: {} samples clamped to the library's depth range", s.clamped_samples)?;
+        }
+    }
+    writeln!(o, "wall time    {:.2} s", out.wall_s)?;
+    Ok(())
+}
