@@ -1,6 +1,7 @@
 //! One module per subcommand: its `clap` arguments and its `run`.
 
 pub mod protocol;
+pub mod qc;
 pub mod device_sim;
 pub mod live;
 pub mod scene;

@@ -29,6 +29,8 @@ enum Command {
     Scene(cli::scene::SceneArgs),
     /// Show a protocol file: sweeps, segments, duration, deepest point; --csv the waveform.
     Protocol(cli::protocol::ProtocolArgs),
+    /// Check recordings against the inclusion criteria: holding current, Rs, holding potential.
+    Qc(cli::qc::QcArgs),
     /// Play a protocol as the rig's acquisition board would, over a pseudo-terminal or port.
     DeviceSim(cli::device_sim::DeviceSimArgs),
     /// Follow the rig's serial stream live: decode, predict, record.
@@ -40,6 +42,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Scene(args) => cli::scene::run(args),
         Command::Protocol(args) => cli::protocol::run(args),
+        Command::Qc(args) => cli::qc::run(args),
         Command::DeviceSim(args) => cli::device_sim::run(args),
         Command::Live(args) => cli::live::run(args),
     };

@@ -1,0 +1,125 @@
+//! `wormtouch qc FILE... [--json] [--strict] [--max-leak-pa 10] [--max-rs-mohm 210]
+//! [--holding-mv -60]`: holding current, holding potential and series resistance per sweep
+//! and per series, against the paper's inclusion criteria.
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::Args;
+use wormtouch::analysis::{QcRow, QcSettings, qc_recording};
+use wormtouch::sources::open_recording;
+
+/// Arguments of `wormtouch qc`.
+#[derive(Args, Debug)]
+pub struct QcArgs {
+    /// Recordings (MCAP sessions, Patchmaster bundles).
+    #[arg(required = true)]
+    pub files: Vec<PathBuf>,
+    /// Print one JSON document (a list of rows) instead of the table.
+    #[arg(long)]
+    pub json: bool,
+    /// Exit with status 1 when any sweep or series fails.
+    #[arg(long)]
+    pub strict: bool,
+    /// Largest leak allowed, pA: the holding current must lie within ±this.
+    #[arg(long, default_value_t = 10.0, value_name = "PA")]
+    pub max_leak_pa: f64,
+    /// Largest series resistance allowed (1/G-series), MΩ, inclusive.
+    #[arg(long, default_value_t = 210.0, value_name = "MOHM")]
+    pub max_rs_mohm: f64,
+    /// Holding potential the criteria assume, mV.
+    #[arg(long, default_value_t = -60.0, allow_hyphen_values = true, value_name = "MV")]
+    pub holding_mv: f64,
+    /// How far from --holding-mv a recording may be held and still be judged, mV.
+    #[arg(long, default_value_t = 5.0, value_name = "MV")]
+    pub holding_tolerance_mv: f64,
+}
+
+/// Runs `wormtouch qc`.
+pub fn run(args: QcArgs) -> anyhow::Result<ExitCode> {
+    for (name, value) in [
+        ("--max-leak-pa", args.max_leak_pa),
+        ("--max-rs-mohm", args.max_rs_mohm),
+        ("--holding-tolerance-mv", args.holding_tolerance_mv),
+    ] {
+        if !(value.is_finite() && value >= 0.0) {
+            anyhow::bail!("{name} {value}: expected a non-negative number");
+        }
+    }
+    if !args.holding_mv.is_finite() {
+        anyhow::bail!("--holding-mv {}: expected a number", args.holding_mv);
+    }
+    let settings = QcSettings {
+        max_leak_pa: args.max_leak_pa,
+        max_rs_mohm: args.max_rs_mohm,
+        holding_mv: args.holding_mv,
+        holding_tolerance_mv: args.holding_tolerance_mv,
+        ..QcSettings::default()
+    };
+    let mut rows: Vec<QcRow> = Vec::new();
+    let mut warnings = Vec::new();
+    for file in &args.files {
+        let recording = open_recording(file)?;
+        warnings.extend(
+            recording
+                .warnings
+                .iter()
+                .map(|w| format!("{}: {w}", file.display())),
+        );
+        rows.extend(qc_recording(&recording, &settings));
+    }
+    for w in &warnings {
+        eprintln!("wormtouch: warning: {w}");
+    }
+    if args.json {
+        super::print_json(&rows)?;
+    } else {
+        print_table(&rows)?;
+    }
+    let failed = rows.iter().any(|r| !r.pass);
+    Ok(if args.strict && failed {
+        ExitCode::from(1)
+    } else {
+        ExitCode::SUCCESS
+    })
+}
+
+fn opt(v: Option<f64>, digits: usize) -> String {
+    v.map_or("—".to_string(), |x| format!("{x:.digits$}"))
+}
+
+fn print_table(rows: &[QcRow]) -> anyhow::Result<()> {
+    let mut out = std::io::stdout().lock();
+    let mut file: Option<&str> = None;
+    for r in rows {
+        if file != Some(r.file.as_str()) {
+            writeln!(out, "{}", r.file)?;
+            writeln!(
+                out,
+                "  group series  sweep  I_hold (pA)  V_hold (mV)  Rs (MΩ)  result"
+            )?;
+            file = Some(r.file.as_str());
+        }
+        let sweep = r.sweep.map_or("all".to_string(), |s| s.to_string());
+        let result = if r.pass {
+            "pass".to_string()
+        } else {
+            format!("FAIL: {}", r.reasons.join("; "))
+        };
+        writeln!(
+            out,
+            "  {:>5} {:>6} {:>6} {:>12} {:>12} {:>8}  {result}",
+            r.group,
+            r.series,
+            sweep,
+            opt(r.holding_current_pa, 2),
+            opt(r.holding_potential_mv, 1),
+            opt(r.series_resistance_mohm, 1)
+        )?;
+    }
+    let series: Vec<&QcRow> = rows.iter().filter(|r| r.sweep.is_none()).collect();
+    let passing = series.iter().filter(|r| r.pass).count();
+    writeln!(out, "{passing} of {} series pass", series.len())?;
+    Ok(())
+}

@@ -1,0 +1,25 @@
+//! Public-CLI tests of the foundation commands: `protocol show` and `qc`.
+
+mod cli_protocol;
+mod cli_qc;
+
+use std::process::{Command, Output};
+
+/// Runs the built `wormtouch` binary from the repository root.
+pub fn wormtouch(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_wormtouch"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("run wormtouch")
+}
+
+/// Stdout as text.
+pub fn stdout(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+/// Stderr as text.
+pub fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
