@@ -248,6 +248,10 @@ mod tests {
         // Peak 30 pA, τ = 15 ms, 1 pA noise, 75 ms window at 10 kHz.
         let (t, y) = samples(30.0, 15.0, 0.0, 750, 0.1, 1.0, 2);
         let fit = fit_exponential(&t, &y, false, &FitParams::default()).unwrap();
+        eprintln!(
+            "noisy exponential: tau {} ms vs 15 ms, {} iterations",
+            fit.tau, fit.iterations
+        );
         assert!(fit.converged);
         assert!((fit.tau - 15.0).abs() / 15.0 < 0.01, "{}", fit.tau);
         assert!((fit.rms_residual - 1.0).abs() < 0.1, "{}", fit.rms_residual);

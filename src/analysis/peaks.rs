@@ -304,6 +304,30 @@ mod tests {
         peak_pa * shape(t) / shape(t_peak)
     }
 
+    /// (peak value, peak time, half-decay time) of the analytic current smoothed by a 1 ms
+    /// boxcar, integrated finely, on a 0.02 ms grid — independent of the sampled code path.
+    fn reference(onset: f64, peak: f64, decay: f64) -> (f64, f64, f64) {
+        let boxcar = |t: f64| -> f64 {
+            (0..1000)
+                .map(|j| mrc(t - 0.5 + (j as f64 + 0.5) * 1e-3, onset, peak, 0.3, decay))
+                .sum::<f64>()
+                / 1000.0
+        };
+        let grid: Vec<(f64, f64)> = (0..1500)
+            .map(|k| onset + k as f64 * 0.02)
+            .map(|t| (t, boxcar(t)))
+            .collect();
+        let (tp, vp) = grid
+            .iter()
+            .copied()
+            .fold((0.0, 0.0), |a, b| if b.1 < a.1 { b } else { a });
+        let th = grid
+            .iter()
+            .find(|(t, v)| *t > tp && *v >= 0.5 * vp)
+            .map_or(f64::NAN, |p| p.0);
+        (vp, tp, th - tp)
+    }
+
     fn synthetic_sweep(noise_pa: f64) -> (Vec<f64>, Vec<Stimulus>) {
         // The shipped step protocol, sweep 5: on at 100 ms, off at 400 ms, 600 ms long.
         let p = Protocol::from_file(std::path::Path::new(concat!(
@@ -346,33 +370,8 @@ mod tests {
         assert!(on.detected && off.detected);
         // The lab's 1 ms boxcar lowers a fast peak: compare with the boxcar of the analytic
         // current, integrated finely (independent of the sampled code path).
-        let boxcar = |t: f64, onset: f64, peak: f64, decay: f64| -> f64 {
-            (0..1000)
-                .map(|j| mrc(t - 0.5 + (j as f64 + 0.5) * 1e-3, onset, peak, 0.3, decay))
-                .sum::<f64>()
-                / 1000.0
-        };
-        // (peak value, peak time, half-decay time) of the boxcar-smoothed analytic current.
-        let reference = |onset: f64, peak: f64, decay: f64| -> (f64, f64, f64) {
-            let grid: Vec<(f64, f64)> = (0..3000)
-                .map(|k| onset + k as f64 * 0.01)
-                .map(|t| (t, boxcar(t, onset, peak, decay)))
-                .collect();
-            let (tp, vp) = grid
-                .iter()
-                .copied()
-                .fold((0.0, 0.0), |a, b| if b.1 < a.1 { b } else { a });
-            let th = grid
-                .iter()
-                .find(|(t, v)| *t > tp && *v >= 0.5 * vp)
-                .unwrap()
-                .0;
-            (vp, tp, th - tp)
-        };
-        let boxcar_peak =
-            |onset: f64, peak: f64, _rise: f64, decay: f64| reference(onset, peak, decay).0;
-        let want_on = boxcar_peak(101.0, -20.0, 0.3, 8.0);
-        let want_off = boxcar_peak(401.0, -12.0, 0.3, 6.0);
+        let want_on = reference(101.0, -20.0, 8.0).0;
+        let want_off = reference(401.0, -12.0, 6.0).0;
         assert!(want_on > -20.0 && want_on < -18.5, "{want_on}");
         assert!(
             (on.peak_pa - want_on).abs() < 0.5,
@@ -394,6 +393,10 @@ mod tests {
         let half = on.decay_half_ms.unwrap();
         let (_, _, want_half) = reference(101.0, -20.0, 8.0);
         assert!((half - want_half).abs() < 0.4, "half {half} vs {want_half}");
+        eprintln!(
+            "peaks: on {} pA (ref {want_on}), off {} pA (ref {want_off}), half {half} ms (ref {want_half})",
+            on.peak_pa, off.peak_pa
+        );
         let fit = on.decay_fit.as_ref().unwrap();
         assert!(fit.converged);
         assert!((fit.tau - 8.0).abs() / 8.0 < 0.08, "tau {}", fit.tau);
@@ -426,8 +429,23 @@ mod tests {
     fn noise_free_prediction_is_measured_too() {
         let (current, stimuli) = synthetic_sweep(1e-12);
         let m = measure_responses(&current, 1e4, &stimuli, &PeakParams::default()).unwrap();
-        assert!(m.on().unwrap().detected);
-        assert!((m.on().unwrap().peak_pa + 20.0).abs() < 0.5);
+        let on = m.on().unwrap();
+        assert!(on.detected);
+        let (want, want_t, want_half) = reference(101.0, -20.0, 8.0);
+        assert!((on.peak_pa - want).abs() < 0.02, "{} vs {want}", on.peak_pa);
+        let t = on.peak_time_ms.unwrap();
+        assert!((t - want_t).abs() < 0.1, "{t} vs {want_t}");
+        let half = on.decay_half_ms.unwrap();
+        assert!((half - want_half).abs() < 0.15, "{half} vs {want_half}");
+        // Charge: ∫ of the analytic on-current = peak (τd − τr) / shape(t_peak), pA·ms.
+        let t_peak = (8.0f64 / 0.3).ln() * 0.3 * 8.0 / 7.7;
+        let shape = (-t_peak / 8.0).exp() - (-t_peak / 0.3).exp();
+        let want_q = -20.0 * (8.0 - 0.3) / shape * 1e-3;
+        assert!(
+            (on.charge_pc - want_q).abs() < 0.01 * want_q.abs(),
+            "{} vs {want_q}",
+            on.charge_pc
+        );
     }
 
     #[test]

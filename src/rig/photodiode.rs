@@ -304,10 +304,15 @@ mod tests {
     fn recovers_known_factor_from_noisy_sweep() {
         let steps = [0.0, 2.5, 5.0, 7.5, 10.0];
         let gain = 0.35; // V per axial µm
-        let pd = synthetic_sweep(&steps, gain, -0.12, 0.02);
+        // 0.1 V noise: 0.29 axial µm per sample, 8 % of the smallest step.
+        let pd = synthetic_sweep(&steps, gain, -0.12, 0.1);
         let cal = fit_photodiode(&pd, 1e4, &steps, 17.0, &PlateauParams::default()).unwrap();
         let want = 1.0 / gain;
         let rel = (cal.axial_um_per_volt - want).abs() / want;
+        eprintln!(
+            "photodiode: {} µm/V vs {want} µm/V, rel {rel:.2e}",
+            cal.axial_um_per_volt
+        );
         assert!(
             rel < 0.005,
             "{} µm/V vs {want} ({rel})",
