@@ -1,5 +1,7 @@
 //! One module per subcommand: its `clap` arguments and its `run`.
 
+pub mod demo;
+pub mod inspect;
 pub mod scene;
 
 /// An error and its causes on one line: `outer: inner: innermost`.
@@ -18,7 +20,8 @@ pub fn one_line(err: &anyhow::Error) -> String {
 pub fn print_json<T: serde::Serialize>(value: &T) -> anyhow::Result<()> {
     use std::io::Write;
     let mut out = std::io::stdout().lock();
-    serde_json::to_writer_pretty(&mut out, value)?;
+    // As an io::Error, so a closed pipe is recognised (and treated as success) by main.
+    serde_json::to_writer_pretty(&mut out, value).map_err(std::io::Error::from)?;
     writeln!(out)?;
     Ok(())
 }

@@ -16,6 +16,7 @@
 
 pub mod analysis;
 pub mod channels;
+pub mod demo;
 pub mod figures;
 pub mod mechanics;
 pub mod predict;

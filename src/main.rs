@@ -27,12 +27,18 @@ struct Cli {
 enum Command {
     /// Print a scene with all defaults filled in, and its cache keys.
     Scene(cli::scene::SceneArgs),
+    /// Show the structure of a recording: groups, series, sweeps, traces, amplifier state.
+    Inspect(cli::inspect::InspectArgs),
+    /// Write the synthetic demo session (recordings/demo.mcap).
+    Demo(cli::demo::DemoArgs),
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Scene(args) => cli::scene::run(args),
+        Command::Inspect(args) => cli::inspect::run(args),
+        Command::Demo(args) => cli::demo::run(args),
     };
     match result {
         Ok(code) => code,

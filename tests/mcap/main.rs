@@ -4,6 +4,7 @@
 //! read in place; a missing file fails the test with the path it tried.
 
 mod bad_input;
+mod cli;
 mod common;
 mod conformance;
 mod python;

@@ -389,6 +389,12 @@ impl SessionWriter {
 
     /// Writes the summary, index and footer, fsyncs and closes the file.
     pub fn finish(mut self) -> Result<WriteSummary, SessionError> {
+        self.close()
+    }
+
+    /// [`Self::finish`] through a mutable reference (for owners that cannot give the
+    /// writer up, such as a recorder trait object); later writes are refused.
+    pub fn close(&mut self) -> Result<WriteSummary, SessionError> {
         let path = self.path.clone();
         let mut writer = self.writer.take().ok_or_else(|| {
             SessionError::new(
