@@ -35,6 +35,10 @@ enum Command {
     DeviceSim(cli::device_sim::DeviceSimArgs),
     /// Follow the rig's serial stream live: decode, predict, record.
     Live(cli::live::LiveArgs),
+    /// Show the structure of a recording: groups, series, sweeps, traces, amplifier state.
+    Inspect(cli::inspect::InspectArgs),
+    /// Write the synthetic demo session (recordings/demo.mcap).
+    Demo(cli::demo::DemoArgs),
 }
 
 fn main() -> ExitCode {
@@ -45,6 +49,8 @@ fn main() -> ExitCode {
         Command::Qc(args) => cli::qc::run(args),
         Command::DeviceSim(args) => cli::device_sim::run(args),
         Command::Live(args) => cli::live::run(args),
+        Command::Inspect(args) => cli::inspect::run(args),
+        Command::Demo(args) => cli::demo::run(args),
     };
     match result {
         Ok(code) => code,
