@@ -503,6 +503,94 @@ mod big_endian {
     }
 }
 
+mod record_sizes {
+    //! The `.pul` tree rewritten with the old record sizes of PatchMaster's earlier layouts
+    //! (root 544, group 128, series 1120, sweep 160, trace 296: the sizes Stimfit,
+    //! heka_reader and the lab's importer were written for) or with longer records (a
+    //! future layout) must read the same: the reader uses the sizes stored in the file.
+    use super::*;
+
+    fn rd_i32(buf: &[u8], at: usize) -> usize {
+        i32::from_le_bytes(buf[at..at + 4].try_into().unwrap()) as usize
+    }
+
+    /// Re-encodes the little-endian tree at `start` with each level's records cut or
+    /// zero-padded to `new_sizes`.
+    fn resize_tree(file: &[u8], start: usize, new_sizes: &[usize]) -> Vec<u8> {
+        let levels = rd_i32(file, start + 4);
+        assert_eq!(levels, new_sizes.len());
+        let sizes: Vec<usize> = (0..levels)
+            .map(|l| rd_i32(file, start + 8 + 4 * l))
+            .collect();
+        let mut out = Vec::new();
+        out.extend_from_slice(b"eerT");
+        out.extend_from_slice(&(levels as i32).to_le_bytes());
+        for &n in new_sizes {
+            out.extend_from_slice(&(n as i32).to_le_bytes());
+        }
+        let mut pos = start + 8 + 4 * levels;
+        let mut stack: Vec<usize> = vec![1];
+        while let Some(left) = stack.last_mut() {
+            if *left == 0 {
+                stack.pop();
+                continue;
+            }
+            *left -= 1;
+            let level = stack.len() - 1;
+            let (old, new) = (sizes[level], new_sizes[level]);
+            let keep = old.min(new);
+            out.extend_from_slice(&file[pos..pos + keep]);
+            out.resize(out.len() + (new - keep), 0);
+            pos += old;
+            let n = rd_i32(file, pos);
+            out.extend_from_slice(&file[pos..pos + 4]);
+            pos += 4;
+            stack.push(n);
+        }
+        out
+    }
+
+    /// The bundle with its `.pul` replaced by `pul`, appended at the end.
+    fn with_pul(file: &[u8], pul: &[u8]) -> Vec<u8> {
+        let mut out = file.to_vec();
+        let slot = (0..12)
+            .find(|k| &file[64 + 16 * k + 8..64 + 16 * k + 12] == b".pul")
+            .unwrap();
+        let base = 64 + 16 * slot;
+        out[base..base + 4].copy_from_slice(&(file.len() as i32).to_le_bytes());
+        out[base + 4..base + 8].copy_from_slice(&(pul.len() as i32).to_le_bytes());
+        out.extend_from_slice(pul);
+        out
+    }
+
+    fn pul_start(file: &[u8]) -> usize {
+        let slot = (0..12)
+            .find(|k| &file[64 + 16 * k + 8..64 + 16 * k + 12] == b".pul")
+            .unwrap();
+        rd_i32(file, 64 + 16 * slot)
+    }
+
+    #[test]
+    fn old_and_longer_record_sizes_read_the_same() {
+        let name = "load-heka-python__1";
+        let file = sample_bytes(name);
+        let original = heka::read_bundle(&file, name, &HekaOptions::default()).unwrap();
+        for sizes in [[544usize, 128, 1120, 160, 296], [700, 200, 1500, 400, 600]] {
+            let pul = resize_tree(&file, pul_start(&file), &sizes);
+            let bundle = with_pul(&file, &pul);
+            let mut rec = heka::read_bundle(&bundle, name, &HekaOptions::default())
+                .unwrap_or_else(|e| panic!("{sizes:?}: {e}"));
+            let stored: Vec<String> = sizes.iter().map(|s| s.to_string()).collect();
+            assert_eq!(rec.metadata["pul_level_sizes"], stored.join(","));
+            rec.metadata.insert(
+                "pul_level_sizes".into(),
+                original.metadata["pul_level_sizes"].clone(),
+            );
+            assert_eq!(rec, original, "{sizes:?}");
+        }
+    }
+}
+
 mod bad_input {
     use super::*;
     use rand::{RngExt, SeedableRng};

@@ -74,7 +74,11 @@ impl DeformationLibrary {
             ("phi_rad", &self.phi_rad),
             ("y_um", &self.y_um),
         ] {
-            if grid.windows(2).any(|p| p[1].partial_cmp(&p[0]) != Some(std::cmp::Ordering::Greater)) || grid.iter().any(|v| !v.is_finite()) {
+            if grid
+                .windows(2)
+                .any(|p| p[1].partial_cmp(&p[0]) != Some(std::cmp::Ordering::Greater))
+                || grid.iter().any(|v| !v.is_finite())
+            {
                 return Err(LibraryError::Malformed(format!(
                     "{name} is not strictly ascending"
                 )));

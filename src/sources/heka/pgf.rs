@@ -298,6 +298,18 @@ impl Stimulation {
         let data_start_segment = usize::try_from(self.data_start_segment).unwrap_or(0);
         for (s, seg) in ch.segments.iter().enumerate() {
             let segment = s + 1;
+            if !matches!(
+                seg.class,
+                SegmentClass::Constant
+                    | SegmentClass::Continuous
+                    | SegmentClass::Ramp
+                    | SegmentClass::ConstSine
+            ) {
+                return Err(RebuildError::UnsupportedClass {
+                    segment,
+                    class: seg.class,
+                });
+            }
             let level = if seg.level_is_holding {
                 ch.holding
             } else {
@@ -353,25 +365,12 @@ impl Stimulation {
                         };
                         level + ch.sine_amplitude * phase.sin()
                     }
-                    class => return Err(RebuildError::UnsupportedClass { segment, class }),
+                    // Refused before the loop.
+                    _ => level,
                 };
                 if emit && t_sweep + t >= self.data_start_time_s - 0.5 * sample_interval_s {
                     out.push(value);
                 }
-            }
-            if n == 0
-                && !matches!(
-                    seg.class,
-                    SegmentClass::Constant
-                        | SegmentClass::Continuous
-                        | SegmentClass::Ramp
-                        | SegmentClass::ConstSine
-                )
-            {
-                return Err(RebuildError::UnsupportedClass {
-                    segment,
-                    class: seg.class,
-                });
             }
             t_sweep += n as f64 * sample_interval_s;
             level_before = level;
@@ -381,6 +380,7 @@ impl Stimulation {
 }
 
 /// `1 + f + … + f^(i−1)`: how many increments sweep place `i` has accumulated.
+/// A factor of 0 (or a non-finite one) is read as 1: linear increments.
 fn geometric_sum(factor: f64, i: usize) -> f64 {
     if factor == 1.0 || !factor.is_finite() || factor == 0.0 {
         return i as f64;
