@@ -11,6 +11,11 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
+pub mod mcap_session;
+mod open;
+
+pub use open::{OpenError, open_recording};
+
 /// Which file format a recording was read from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -148,3 +153,6 @@ impl Recording {
             .flat_map(|(g, group)| group.series.iter().map(move |s| (g, s)))
     }
 }
+
+pub mod live;
+pub mod serial;
