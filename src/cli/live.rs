@@ -17,16 +17,13 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, bail};
 use clap::Args;
 use serde::Serialize;
-use tokio::sync::{mpsc, watch};
 use wormtouch::rig::RigSettings;
 use wormtouch::scene::Scene;
 use wormtouch::sources::TraceKind;
 use wormtouch::sources::live::{
     BlockStage, LiveError, LiveOptions, LiveReport, LiveSession, SessionRecorder, run_session,
 };
-use wormtouch::sources::serial::{
-    ReaderEnd, ReaderOptions, SampleBlock, SerialPortReader, read_stream,
-};
+use wormtouch::sources::serial::{LiveStream, ReaderEnd, ReaderOptions, SampleBlock};
 
 /// Arguments of `wormtouch live`.
 #[derive(Args, Debug)]
@@ -110,16 +107,16 @@ pub fn run(args: LiveArgs) -> anyhow::Result<ExitCode> {
         .enable_all()
         .build()
         .context("starting the async runtime")?;
-    let reader = runtime.block_on(async { SerialPortReader::open(&args.port, args.baud) })?;
+    let mut stream = runtime.block_on(async {
+        LiveStream::open(&args.port, args.baud, args.queue, ReaderOptions::default())
+    })?;
 
     let mut recorder = match &args.record {
         Some(path) => Some(open_recorder(path)?),
         None => None,
     };
 
-    let (tx, mut rx) = mpsc::channel(args.queue.max(1));
-    let (stop_tx, stop_rx) = watch::channel(false);
-    let reader_task = runtime.spawn(read_stream(reader, tx, stop_rx, ReaderOptions::default()));
+    let stop_tx = stream.stopper();
     let duration = args.duration.map(Duration::from_secs_f64);
     runtime.spawn(async move {
         let timer = async {
@@ -159,9 +156,9 @@ pub fn run(args: LiveArgs) -> anyhow::Result<ExitCode> {
             .as_deref_mut()
             .map(|r| r as &mut dyn SessionRecorder);
         let mut session = LiveSession::new(&mut stage, recorder_ref, options);
-        run_session(&mut session, &mut rx, runtime.handle())
+        run_session(&mut session, &mut stream.rx, runtime.handle())
     };
-    let _ = runtime.block_on(reader_task);
+    let _ = runtime.block_on(stream.task);
     runtime.shutdown_timeout(Duration::from_millis(100));
 
     let summary = Summary {

@@ -29,7 +29,8 @@ pub use packet::{
     ChannelDesc, DeviceInfoPacket, EncodeError, FrameError, MarkerPacket, Packet, SamplesPacket,
 };
 pub use port::{
-    LiveMessage, PortError, ReaderEnd, ReaderOptions, ReaderStats, SerialPortReader, read_stream,
+    LiveMessage, LiveStream, PortError, ReaderEnd, ReaderOptions, ReaderStats, SerialPortReader,
+    read_stream,
 };
 pub use sim::{MAX_LISTED_SEQS, SimConfig, SimConfigError, SimReport, Simulator};
 pub use stream::{ChannelBlock, SampleBlock, StreamDecoder, StreamEvent, StreamStats};

@@ -267,3 +267,53 @@ pub async fn read_stream<R: AsyncRead + Unpin>(
         .await;
     (end, stats)
 }
+
+/// A running reader: the receiving end of its channel, a stop switch and its task.
+///
+/// What a live view consumes: `rx` yields [`LiveMessage`]s in stream order, ending with
+/// [`LiveMessage::Ended`]; [`LiveStream::stop`] asks the reader to finish.
+#[derive(Debug)]
+pub struct LiveStream {
+    /// Decoded blocks, markers, device info and statistics, in order.
+    pub rx: mpsc::Receiver<LiveMessage>,
+    /// The reader task; yields why it stopped and the final statistics.
+    pub task: tokio::task::JoinHandle<(ReaderEnd, ReaderStats)>,
+    stop: watch::Sender<bool>,
+}
+
+impl LiveStream {
+    /// Opens the serial port at `path` and starts reading it on the current tokio runtime;
+    /// the channel holds up to `capacity` messages.
+    pub fn open(
+        path: &str,
+        baud: u32,
+        capacity: usize,
+        options: ReaderOptions,
+    ) -> Result<LiveStream, PortError> {
+        let reader = SerialPortReader::open(path, baud)?;
+        Ok(Self::spawn(reader, capacity, options))
+    }
+
+    /// Starts reading any byte source (a pty, a file, a socket) on the current runtime.
+    pub fn spawn<R: AsyncRead + Unpin + Send + 'static>(
+        source: R,
+        capacity: usize,
+        options: ReaderOptions,
+    ) -> LiveStream {
+        let (tx, rx) = mpsc::channel(capacity.max(1));
+        let (stop, stop_rx) = watch::channel(false);
+        let task = tokio::spawn(read_stream(source, tx, stop_rx, options));
+        LiveStream { rx, task, stop }
+    }
+
+    /// A handle that stops the reader when `send(true)` is called on it (for a timer or a
+    /// signal task).
+    pub fn stopper(&self) -> watch::Sender<bool> {
+        self.stop.clone()
+    }
+
+    /// Asks the reader to stop; it then sends [`LiveMessage::Ended`].
+    pub fn stop(&self) {
+        let _ = self.stop.send(true);
+    }
+}
