@@ -191,3 +191,45 @@ fn missing_port_is_bad_input() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("/dev/does-not-exist-wormtouch"), "{err}");
 }
+
+/// The board vanishing mid-session (the simulator closes the terminal abruptly) is
+/// reported: exit code 1, `end.reason` = `port-lost`, everything before it counted.
+#[test]
+fn unplugged_port_is_reported() {
+    let dir = tempfile::tempdir().unwrap();
+    let protocol = write_protocol(dir.path());
+    let report = dir.path().join("sim.json");
+    let (mut sim, port) = spawn_sim(
+        &protocol,
+        &["--stop-after", "0.35", "--report", report.to_str().unwrap()],
+    );
+    let (out, stats) = live(&["--port", &port, "--headless", "--duration", "5", "--json"]);
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("lost mid-session") && err.contains(&port),
+        "{err}"
+    );
+    assert_eq!(stats["end"]["reason"], "port-lost");
+    assert!(
+        stats["wall_s"].as_f64().unwrap() < 4.0,
+        "ended at the unplug, not the duration"
+    );
+    assert!(wait_with_timeout(&mut sim, Duration::from_secs(5)).success());
+    let sent = read_json(&report);
+    assert_eq!(sent["ended"], "stop-after");
+    // What was still in the terminal's buffer when it closed is lost, as on a real unplug:
+    // at most the last few packets.
+    let (got, total) = (u(&stats, "samples"), u(&sent, "samples_sent"));
+    assert!(
+        got <= total && got + 300 >= total,
+        "{got} of {total} samples"
+    );
+    assert!(got >= 3000, "{got} samples before the unplug at 0.35 s");
+    assert_eq!(u(&stats, "crc_errors") + u(&stats, "malformed"), 0);
+}

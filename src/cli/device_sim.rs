@@ -235,6 +235,9 @@ pub fn run(args: DeviceSimArgs) -> anyhow::Result<ExitCode> {
     let mut ended = "done";
     let mut buf = Vec::new();
     let spp = args.samples_per_packet;
+    // What has left the board: the simulator's account as of the last completed write
+    // (bytes still in the buffer when streaming stops were never sent).
+    let mut sent = SimReport::default();
     let mut send =
         |sim: &mut Simulator, buf: &mut Vec<u8>| -> anyhow::Result<Option<&'static str>> {
             if buf.is_empty() {
@@ -263,6 +266,7 @@ pub fn run(args: DeviceSimArgs) -> anyhow::Result<ExitCode> {
                 return Err(e).context(format!("writing to {port_name}"));
             }
             buf.clear();
+            sent = sim.report().clone();
             Ok(None)
         };
 
@@ -320,7 +324,7 @@ pub fn run(args: DeviceSimArgs) -> anyhow::Result<ExitCode> {
         sweeps: plan.sweeps.len(),
         ended,
         wall_s: started.elapsed().as_secs_f64(),
-        sim: sim.report(),
+        sim: &sent,
     };
     eprintln!(
         "device-sim: {ended}: {} frames, {} samples, {} corrupted, {} line-noise bursts",

@@ -368,7 +368,159 @@ mod tests {
         let p99 = h.quantile_s(0.99).unwrap();
         assert!((p50 / 0.050 - 1.0).abs() < 0.021, "{p50}");
         assert!((p99 / 0.099 - 1.0).abs() < 0.021, "{p99}");
-        assert_eq!(h.quantile_s(1.0).unwrap(), 0.1);
+        assert!((h.quantile_s(1.0).unwrap() - 0.1).abs() < 1e-12);
+        assert!(h.quantile_s(1.0).unwrap() <= 0.1);
         assert!(LagHistogram::default().quantile_s(0.5).is_none());
+    }
+}
+
+#[cfg(test)]
+mod session_tests {
+    use std::sync::Arc;
+
+    use super::*;
+    use crate::sources::serial::{ChannelBlock, MarkerPacket, ReaderEnd, ReaderStats, SampleBlock};
+
+    #[derive(Default)]
+    struct Log {
+        calls: Vec<String>,
+        fail_after: Option<usize>,
+    }
+
+    impl SessionRecorder for Log {
+        fn write_block(
+            &mut self,
+            kind: TraceKind,
+            t0_ns: u64,
+            _dt_ns: u64,
+            values: &[f64],
+        ) -> Result<(), LiveError> {
+            if self.fail_after.is_some_and(|n| self.calls.len() >= n) {
+                return Err(LiveError {
+                    what: "recording test.mcap".into(),
+                    source: "disk full".into(),
+                });
+            }
+            self.calls
+                .push(format!("{kind:?}@{t0_ns}x{}", values.len()));
+            Ok(())
+        }
+        fn mark_sweep(&mut self, t_ns: u64, sweep: u32) -> Result<(), LiveError> {
+            self.calls.push(format!("sweep{sweep}@{t_ns}"));
+            Ok(())
+        }
+        fn flush(&mut self) -> Result<(), LiveError> {
+            self.calls.push("flush".into());
+            Ok(())
+        }
+        fn finish(&mut self) -> Result<(), LiveError> {
+            self.calls.push("finish".into());
+            Ok(())
+        }
+    }
+
+    fn block(seq: u32) -> LiveMessage {
+        LiveMessage::Block {
+            block: Arc::new(SampleBlock {
+                seq,
+                t0_ns: u64::from(seq) * 1_000,
+                dt_ns: 100,
+                channels: vec![
+                    ChannelBlock {
+                        kind: TraceKind::Command,
+                        values: vec![0.1; 10],
+                    },
+                    ChannelBlock {
+                        kind: TraceKind::Photodiode,
+                        values: vec![0.2; 10],
+                    },
+                ],
+            }),
+            arrived: Instant::now(),
+        }
+    }
+
+    fn ended() -> LiveMessage {
+        LiveMessage::Ended {
+            end: ReaderEnd::PortLost {
+                message: "EIO".into(),
+            },
+            stats: ReaderStats::default(),
+        }
+    }
+
+    #[test]
+    fn records_every_channel_marks_sweeps_and_closes_on_end() {
+        let mut log = Log::default();
+        let mut stage = NoStage;
+        let mut s = LiveSession::new(&mut stage, Some(&mut log), LiveOptions::default());
+        s.handle(LiveMessage::Marker(MarkerPacket {
+            seq: 0,
+            t_ns: 0,
+            code: marker_code::SWEEP_START,
+            sweep: 2,
+            value: 0,
+        }));
+        s.handle(block(1));
+        s.handle(ended());
+        let r = s.report();
+        assert!(r.recording_closed);
+        assert_eq!(r.recorded_samples, 10);
+        assert_eq!(r.recorded_sweeps, 1);
+        assert_eq!(r.lag.blocks, 1);
+        assert_eq!(r.device_time_ns, Some((1_000, 2_000)));
+        assert_eq!(
+            log.calls,
+            [
+                "sweep2@0",
+                "Command@1000x10",
+                "Photodiode@1000x10",
+                "finish"
+            ]
+        );
+    }
+
+    #[test]
+    fn flushes_when_due_even_without_messages() {
+        let mut log = Log::default();
+        let mut stage = NoStage;
+        let opts = LiveOptions {
+            flush_every: Duration::from_millis(20),
+        };
+        let mut s = LiveSession::new(&mut stage, Some(&mut log), opts);
+        s.handle(block(1));
+        s.tick();
+        std::thread::sleep(Duration::from_millis(30));
+        s.tick();
+        s.tick(); // nothing new written: no second flush
+        s.finish();
+        assert_eq!(s.report().flushes, 1);
+        assert_eq!(
+            log.calls,
+            ["Command@1000x10", "Photodiode@1000x10", "flush", "finish"]
+        );
+    }
+
+    #[test]
+    fn a_recorder_error_stops_recording_not_the_session() {
+        let mut log = Log {
+            fail_after: Some(3),
+            ..Log::default()
+        };
+        let mut stage = NoStage;
+        let mut s = LiveSession::new(&mut stage, Some(&mut log), LiveOptions::default());
+        for seq in 1..=4 {
+            s.handle(block(seq));
+        }
+        s.handle(ended());
+        let r = s.report();
+        assert_eq!(r.lag.blocks, 4);
+        assert_eq!(r.recorded_blocks, 1);
+        let err = r.recording_error.unwrap_or_default();
+        assert!(
+            err.contains("test.mcap") && err.contains("disk full"),
+            "{err}"
+        );
+        assert!(r.recording_closed, "finish is still attempted");
     }
 }

@@ -421,3 +421,62 @@ fn decodes_the_c_firmware_sketch() {
         }
     }
 }
+
+/// The tokio reader over an in-memory pipe: blocks arrive in order, EOF ends the session
+/// as a lost port, and a full channel drops (and counts) sample blocks only.
+#[test]
+fn reader_over_any_async_read() {
+    use tokio::io::AsyncWriteExt;
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    let (bytes, report) = capture(SimConfig::default(), 2_000);
+    rt.block_on(async {
+        // A consumer that keeps up.
+        let (mut w, r) = tokio::io::duplex(256);
+        let mut stream = LiveStream::spawn(r, 64, ReaderOptions::default());
+        let data = bytes.clone();
+        tokio::spawn(async move {
+            for chunk in data.chunks(97) {
+                w.write_all(chunk).await.unwrap();
+            }
+        });
+        let mut samples = 0;
+        let mut last_seq = None;
+        let end = loop {
+            match stream.rx.recv().await.unwrap() {
+                LiveMessage::Block { block, .. } => {
+                    assert!(last_seq < Some(block.seq));
+                    last_seq = Some(block.seq);
+                    samples += block.len() as u64;
+                }
+                LiveMessage::Ended { end, stats } => {
+                    assert_eq!(stats.stream.samples, report.samples_sent);
+                    break end;
+                }
+                _ => {}
+            }
+        };
+        assert_eq!(samples, report.samples_sent);
+        assert!(matches!(end, ReaderEnd::PortLost { .. }), "{end:?}");
+
+        // A consumer that reads nothing until the end: the channel (4) fills, the rest of
+        // the sample blocks are dropped and counted; markers wait for room, so read them.
+        let (mut w, r) = tokio::io::duplex(1 << 16);
+        let mut stream = LiveStream::spawn(r, 4, ReaderOptions::default());
+        w.write_all(&bytes).await.unwrap();
+        drop(w);
+        let (end, stats) = loop {
+            tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+            if stream.task.is_finished() {
+                break stream.task.await.unwrap();
+            }
+            // Drain only non-sample messages so that the reader can progress.
+            if let Ok(LiveMessage::Marker(_)) = stream.rx.try_recv() {}
+        };
+        assert!(matches!(end, ReaderEnd::PortLost { .. }));
+        assert!(stats.dropped_blocks > 0);
+        assert_eq!(stats.dropped_samples, stats.dropped_blocks * 100);
+    });
+}
