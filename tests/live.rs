@@ -233,3 +233,92 @@ fn unplugged_port_is_reported() {
     assert!(got >= 3000, "{got} samples before the unplug at 0.35 s");
     assert_eq!(u(&stats, "crc_errors") + u(&stats, "malformed"), 0);
 }
+
+/// A protocol of `sweeps` one-second sweeps (a 0.5 s step to 5 µm) every second.
+fn write_long_protocol(dir: &Path, sweeps: u64) -> PathBuf {
+    let path = dir.join("long.toml");
+    std::fs::write(
+        &path,
+        format!(
+            r#"name = "long run"
+sample_rate_hz = 10000
+[[segment]]
+kind = "hold"
+depth_um = 0.0
+duration_ms = 250.0
+[[segment]]
+kind = "step"
+to_um = 5.0
+duration_ms = 500.0
+[[segment]]
+kind = "step"
+to_um = 0.0
+duration_ms = 250.0
+[sweeps]
+count = {sweeps}
+interval_ms = 1000.0
+"#
+        ),
+    )
+    .unwrap();
+    path
+}
+
+/// Long run at 10 kHz: no sample dropped, lag percentiles printed. Not in CI (it runs in
+/// real time): `WORMTOUCH_LONG_RUN_S=600 cargo test --release --test live -- --ignored
+/// long_run --nocapture` (default 60 s). Extra `live` arguments (e.g. the prediction's
+/// realizations) come from `WORMTOUCH_LIVE_ARGS`.
+#[test]
+#[ignore = "real-time run of a minute or more"]
+fn long_run_drops_nothing() {
+    let seconds: u64 = std::env::var("WORMTOUCH_LONG_RUN_S")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(60);
+    let extra = std::env::var("WORMTOUCH_LIVE_ARGS").unwrap_or_default();
+    let dir = tempfile::tempdir().unwrap();
+    let protocol = write_long_protocol(dir.path(), seconds);
+    let report = dir.path().join("sim.json");
+    let (mut sim, port) = spawn_sim(
+        &protocol,
+        &[
+            "--linger",
+            "0.2",
+            "--hold-open",
+            "30",
+            "--report",
+            report.to_str().unwrap(),
+        ],
+    );
+    let duration = (seconds as f64 + 1.5).to_string();
+    let mut args = vec![
+        "--port",
+        port.as_str(),
+        "--headless",
+        "--duration",
+        &duration,
+        "--json",
+    ];
+    args.extend(extra.split_whitespace());
+    let (out, stats) = live(&args);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(wait_with_timeout(&mut sim, Duration::from_secs(30)).success());
+    let sent = read_json(&report);
+    println!(
+        "{} s at 10 kHz, live {extra:?}: samples {} of {}, dropped {}, lag p50 {} ms, p99 {} ms, max {} ms",
+        seconds,
+        stats["samples"],
+        sent["samples_sent"],
+        stats["dropped_samples"],
+        stats["lag"]["p50_ms"],
+        stats["lag"]["p99_ms"],
+        stats["lag"]["max_ms"]
+    );
+    assert_eq!(u(&stats, "samples"), u(&sent, "samples_sent"));
+    assert_eq!(u(&stats, "dropped_samples"), 0);
+    assert_eq!(u(&stats, "gaps"), 0);
+}
