@@ -27,6 +27,8 @@ struct Cli {
 enum Command {
     /// Print a scene with all defaults filled in, and its cache keys.
     Scene(cli::scene::SceneArgs),
+    /// Show a protocol file: sweeps, segments, duration, deepest point; --csv the waveform.
+    Protocol(cli::protocol::ProtocolArgs),
     /// Play a protocol as the rig's acquisition board would, over a pseudo-terminal or port.
     DeviceSim(cli::device_sim::DeviceSimArgs),
     /// Follow the rig's serial stream live: decode, predict, record.
@@ -37,6 +39,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Scene(args) => cli::scene::run(args),
+        Command::Protocol(args) => cli::protocol::run(args),
         Command::DeviceSim(args) => cli::device_sim::run(args),
         Command::Live(args) => cli::live::run(args),
     };
