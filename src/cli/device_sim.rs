@@ -272,12 +272,12 @@ pub fn run(args: DeviceSimArgs) -> anyhow::Result<ExitCode> {
 
     'play: {
         sim.start(&mut buf);
-        let mut t_next_sweep_ns = 0u64;
         let dt = dt_ns as u64;
         for (k, sweep) in plan.sweeps.iter().enumerate() {
-            // Rest until the sweep is due.
+            // Rest at 0 V until the sweep is due (sweeps never overlap).
             let now_ns = sim.device_time_ns() - clock0;
-            let rest = (t_next_sweep_ns.saturating_sub(now_ns) / dt) as usize;
+            let due_ns = (sweep.t0_s * 1e9).round() as u64;
+            let rest = (due_ns.saturating_sub(now_ns) / dt) as usize;
             if let Some(why) = play_rest(&mut sim, rest, spp, &mut buf, &mut send)? {
                 ended = why;
                 break 'play;
@@ -295,8 +295,6 @@ pub fn run(args: DeviceSimArgs) -> anyhow::Result<ExitCode> {
                 }
             }
             sim.sweep_end(k as u16, &mut buf);
-            t_next_sweep_ns = (sim.device_time_ns() - clock0)
-                .max(((k + 1) as f64 * plan.interval_s * 1e9) as u64);
         }
         let linger = (args.linger * plan.sample_rate_hz).round() as usize;
         if let Some(why) = play_rest(&mut sim, linger, spp, &mut buf, &mut send)? {
