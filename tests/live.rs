@@ -7,6 +7,10 @@ use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
+use wormtouch::protocol::Protocol;
+use wormtouch::rig::RigSettings;
+use wormtouch::sources::mcap_session::read_session;
+use wormtouch::sources::{Recording, TraceKind};
 
 const BIN: &str = env!("CARGO_BIN_EXE_wormtouch");
 
@@ -199,11 +203,21 @@ fn unplugged_port_is_reported() {
     let dir = tempfile::tempdir().unwrap();
     let protocol = write_protocol(dir.path());
     let report = dir.path().join("sim.json");
+    let mcap = dir.path().join("unplugged.mcap");
     let (mut sim, port) = spawn_sim(
         &protocol,
         &["--stop-after", "0.35", "--report", report.to_str().unwrap()],
     );
-    let (out, stats) = live(&["--port", &port, "--headless", "--duration", "5", "--json"]);
+    let (out, stats) = live(&[
+        "--port",
+        &port,
+        "--headless",
+        "--duration",
+        "5",
+        "--json",
+        "--record",
+        mcap.to_str().unwrap(),
+    ]);
     assert_eq!(
         out.status.code(),
         Some(1),
@@ -232,6 +246,13 @@ fn unplugged_port_is_reported() {
     );
     assert!(got >= 3000, "{got} samples before the unplug at 0.35 s");
     assert_eq!(u(&stats, "crc_errors") + u(&stats, "malformed"), 0);
+    // The recording was closed properly: summary and index present, no warnings.
+    assert_eq!(stats["recording_closed"], true);
+    let rec = read_session(&mcap).unwrap();
+    assert!(rec.warnings.is_empty(), "{:?}", rec.warnings);
+    assert_eq!(check_recording_against_protocol(&rec, &protocol, 1), got);
+    let index = wormtouch::sources::mcap_session::IndexedSession::open(&mcap).unwrap();
+    assert!(index.is_indexed());
 }
 
 /// A protocol of `sweeps` one-second sweeps (a 0.5 s step to 5 µm) every second.
@@ -321,4 +342,148 @@ fn long_run_drops_nothing() {
     assert_eq!(u(&stats, "samples"), u(&sent, "samples_sent"));
     assert_eq!(u(&stats, "dropped_samples"), 0);
     assert_eq!(u(&stats, "gaps"), 0);
+}
+
+/// The device-sim's ADC resolution, V per count (±10 V, 16 bits).
+const LSB_V: f64 = 10.0 / 32768.0;
+
+/// Checks a recording against the protocol it was played from: sweep k's command trace
+/// starts with the protocol's sweep k at 0.418 V/µm (within half an ADC count) and rests at
+/// 0 V after it; the photodiode is the rig-filtered motion. Returns the samples checked.
+fn check_recording_against_protocol(
+    rec: &Recording,
+    protocol: &Path,
+    sweeps_expected: usize,
+) -> u64 {
+    let rig = RigSettings::default();
+    let proto = Protocol::from_file(protocol).unwrap();
+    let expected = proto.sweeps();
+    let sweeps: Vec<_> = rec
+        .all_series()
+        .flat_map(|(_, s)| s.sweeps.iter())
+        .collect();
+    assert_eq!(sweeps.len(), sweeps_expected, "sweeps in the recording");
+    let mut checked = 0;
+    for (k, sweep) in sweeps.iter().enumerate() {
+        let cmd = sweep.trace(TraceKind::Command).expect("command trace");
+        let pd = sweep
+            .trace(TraceKind::Photodiode)
+            .expect("photodiode trace");
+        assert_eq!(cmd.samples.len(), pd.samples.len());
+        assert!((cmd.sample_interval_s - 1e-4).abs() < 1e-12);
+        let want = &expected[k];
+        let motion = want.motion(&rig).unwrap();
+        for (i, &v) in cmd.samples.iter().enumerate() {
+            let (c, p) = match want.command.get(i) {
+                Some(&um) => (um * rig.volts_per_um, motion[i] * rig.volts_per_um),
+                None => (0.0, 0.0),
+            };
+            assert!(
+                (v - c).abs() <= LSB_V / 2.0 + 1e-12,
+                "sweep {k} sample {i}: {v} V, sent {c} V"
+            );
+            let q = pd.samples[i];
+            assert!(
+                (q - p).abs() <= LSB_V / 2.0 + 1e-12,
+                "sweep {k} photodiode {i}: {q} V vs {p} V"
+            );
+        }
+        checked += cmd.samples.len() as u64;
+    }
+    checked
+}
+
+/// `device-sim --pty` → `live --headless --record`: every sample recorded equals the
+/// sample sent, sweeps are marked, and the closed file has no warnings.
+#[test]
+fn recorded_samples_equal_samples_sent() {
+    let dir = tempfile::tempdir().unwrap();
+    let protocol = write_protocol(dir.path());
+    let report = dir.path().join("sim.json");
+    let mcap = dir.path().join("live.mcap");
+    let (mut sim, port) = spawn_sim(
+        &protocol,
+        &[
+            "--clock-start",
+            "3",
+            "--linger",
+            "0.1",
+            "--hold-open",
+            "20",
+            "--report",
+            report.to_str().unwrap(),
+        ],
+    );
+    let (out, stats) = live(&[
+        "--port",
+        &port,
+        "--headless",
+        "--duration",
+        "1.5",
+        "--json",
+        "--record",
+        mcap.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(wait_with_timeout(&mut sim, Duration::from_secs(10)).success());
+    let sent = read_json(&report);
+    assert_eq!(stats["recording_closed"], true);
+    assert_eq!(u(&stats, "recorded_samples"), u(&sent, "samples_sent"));
+    assert_eq!(u(&stats, "recorded_sweeps"), 2);
+    let rec = read_session(&mcap).unwrap();
+    assert!(rec.warnings.is_empty(), "{:?}", rec.warnings);
+    let checked = check_recording_against_protocol(&rec, &protocol, 2);
+    assert_eq!(checked, u(&sent, "samples_sent"));
+}
+
+/// SIGKILL mid-session: the partial file opens and holds every sample up to at most one
+/// second before the kill, each equal to the sample sent.
+#[test]
+fn killed_recorder_loses_at_most_the_last_second() {
+    let dir = tempfile::tempdir().unwrap();
+    let protocol = write_long_protocol(dir.path(), 4);
+    let report = dir.path().join("sim.json");
+    let mcap = dir.path().join("killed.mcap");
+    let (mut sim, port) = spawn_sim(
+        &protocol,
+        &["--hold-open", "20", "--report", report.to_str().unwrap()],
+    );
+    let mut recorder = Command::new(BIN)
+        .args([
+            "live",
+            "--port",
+            &port,
+            "--headless",
+            "--duration",
+            "30",
+            "--json",
+            "--record",
+        ])
+        .arg(&mcap)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(2300));
+    recorder.kill().unwrap(); // SIGKILL
+    recorder.wait().unwrap();
+    // The simulator notices the reader is gone and reports what it had sent by then.
+    assert!(wait_with_timeout(&mut sim, Duration::from_secs(10)).success());
+    let sent = read_json(&report);
+    assert_eq!(sent["ended"], "reader-closed", "{sent}");
+    let sent_until_ns = u(&sent, "end_t_ns");
+    assert!(sent_until_ns > 1_500_000_000, "{sent_until_ns}");
+    let rec = read_session(&mcap).unwrap();
+    let sweeps = rec.all_series().map(|(_, s)| s.sweeps.len()).sum::<usize>();
+    let checked = check_recording_against_protocol(&rec, &protocol, sweeps);
+    let recorded_until_ns = checked * 100_000;
+    eprintln!("killed: recorded up to {recorded_until_ns} ns of {sent_until_ns} ns sent");
+    assert!(
+        recorded_until_ns + 1_000_000_000 >= sent_until_ns,
+        "recorded up to {recorded_until_ns} ns, sent up to {sent_until_ns} ns"
+    );
 }

@@ -21,8 +21,10 @@ use wormtouch::rig::RigSettings;
 use wormtouch::scene::Scene;
 use wormtouch::sources::TraceKind;
 use wormtouch::sources::live::{
-    BlockStage, LiveError, LiveOptions, LiveReport, LiveSession, SessionRecorder, run_session,
+    BlockStage, LiveError, LiveOptions, LiveReport, LiveSession, McapRecorder, SessionRecorder,
+    run_session,
 };
+use wormtouch::sources::mcap_session::{SCENE_ATTACHMENT, SessionAttachment, SessionInfo};
 use wormtouch::sources::serial::{LiveStream, ReaderEnd, ReaderOptions, SampleBlock};
 
 /// Arguments of `wormtouch live`.
@@ -112,7 +114,7 @@ pub fn run(args: LiveArgs) -> anyhow::Result<ExitCode> {
     })?;
 
     let mut recorder = match &args.record {
-        Some(path) => Some(open_recorder(path)?),
+        Some(path) => Some(open_recorder(path, &args, &rig)?),
         None => None,
     };
 
@@ -232,9 +234,23 @@ fn print_human(s: &Summary<'_>) {
     }
 }
 
-fn open_recorder(path: &std::path::Path) -> anyhow::Result<Box<dyn SessionRecorder>> {
-    bail!(
-        "cannot record to {}: the MCAP session writer is not in this build yet",
-        path.display()
-    )
+fn open_recorder(
+    path: &std::path::Path,
+    args: &LiveArgs,
+    rig: &RigSettings,
+) -> anyhow::Result<Box<dyn SessionRecorder>> {
+    let mut info = SessionInfo::for_rig(rig);
+    info.metadata.insert("source".into(), "serial".into());
+    info.metadata.insert("port".into(), args.port.clone());
+    info.metadata.insert(
+        "recorder".into(),
+        format!("wormtouch {} live", env!("CARGO_PKG_VERSION")),
+    );
+    if let Some(scene) = &args.scene {
+        let text = std::fs::read_to_string(scene)
+            .with_context(|| format!("reading scene {}", scene.display()))?;
+        info.attachments
+            .push(SessionAttachment::toml(SCENE_ATTACHMENT, &text));
+    }
+    Ok(Box::new(McapRecorder::create(path, &info)?))
 }

@@ -11,6 +11,9 @@
 
 use std::time::{Duration, Instant};
 
+mod mcap;
+pub use mcap::McapRecorder;
+
 use serde::Serialize;
 
 use super::TraceKind;
