@@ -8,6 +8,7 @@
 //! control; [`build_library`] tabulates the deformation gradient on the inner surface and
 //! the force over a grid of depths; [`load_or_build`] caches it on disk.
 
+pub mod cache;
 pub mod contact;
 pub mod element;
 pub mod indent;
@@ -16,8 +17,47 @@ pub mod mesh;
 pub mod pressurize;
 pub mod reference;
 pub mod solver;
+pub mod study;
 
 pub use indent::{IndentationModel, MeshInfo, MeshParams};
 pub use library::{DeformationLibrary, LibraryError};
 pub use pressurize::{ElementChoice, NoStressGeometry, RingState, TubeLoads, find_no_stress, pressurize_ring};
 pub use solver::{Control, NewtonParams, Progress, SolveError, SolveReport, StepReport, TimeSplit};
+pub use study::{LibraryParams, MechanicsResult, Profile, cache_key, solve_scene};
+
+use std::path::Path;
+
+use crate::scene::MechanicsScene;
+
+/// Builds the deformation library of a scene over depths 0..=`w_max_um` (the entry point
+/// the channels call), with the convergence record of the solve.
+pub fn build_library(
+    scene: &MechanicsScene,
+    w_max_um: f64,
+    params: &LibraryParams,
+    observer: &mut dyn FnMut(Progress) -> Control,
+) -> Result<(DeformationLibrary, SolveReport), SolveError> {
+    let r = solve_scene(scene, w_max_um, params, observer)?;
+    Ok((r.library, r.report))
+}
+
+/// Loads the scene's library from `cache_dir` if present (and valid), else builds it with
+/// default [`LibraryParams`] and stores it. The report is `None` for a cache hit.
+pub fn load_or_build(
+    scene: &MechanicsScene,
+    w_max_um: f64,
+    cache_dir: &Path,
+    observer: &mut dyn FnMut(Progress) -> Control,
+) -> Result<(DeformationLibrary, Option<SolveReport>), SolveError> {
+    let params = LibraryParams::default();
+    let key = cache_key(scene, w_max_um, &params);
+    let file = cache::cache_file(cache_dir, &key);
+    if let Ok(lib) = cache::read(&file) {
+        if lib.scene_key == key {
+            return Ok((lib, None));
+        }
+    }
+    let (lib, report) = build_library(scene, w_max_um, &params, observer)?;
+    cache::write(&file, &lib).map_err(|e| SolveError::Cache(e.to_string()))?;
+    Ok((lib, Some(report)))
+}

@@ -35,7 +35,6 @@ pub(crate) struct ContactEval {
     pub ncp: f64,
     pub dncp_dx: [f64; 3],
     pub dncp_dlam: f64,
-    pub gap_um: f64,
 }
 
 impl SphereContact {
@@ -58,7 +57,6 @@ impl SphereContact {
                 ncp: c * g,
                 dncp_dx: [c * n[0], c * n[1], c * n[2]],
                 dncp_dlam: 0.0,
-                gap_um: g,
             }
         } else {
             ContactEval {
@@ -67,14 +65,8 @@ impl SphereContact {
                 ncp: lam,
                 dncp_dx: [0.0; 3],
                 dncp_dlam: 1.0,
-                gap_um: g,
             }
         }
-    }
-
-    /// Whether a node with multiplier `lam` and gap `g` counts as in contact.
-    pub fn is_active(&self, lam: f64) -> bool {
-        lam > 0.0
     }
 }
 
@@ -93,8 +85,9 @@ mod tests {
         // penetrating node: active
         let x = [0.5, 0.3, 25.2];
         let e = ct.evaluate(x, 0.0);
-        assert!(e.gap_um < 0.0);
-        assert!((e.ncp - 4.0 * e.gap_um).abs() < 1e-12);
+        let gap = ((0.25f64 + 0.09 + 9.8f64 * 9.8).sqrt()) - 10.0;
+        assert!(gap < 0.0);
+        assert!((e.ncp - 4.0 * gap).abs() < 1e-12);
         let h = 1e-7;
         for i in 0..3 {
             let mut xp = x;

@@ -130,7 +130,6 @@ pub(crate) struct ElementGeometry {
 /// Reference shape data shared by all elements of one order and rule.
 #[derive(Debug, Clone)]
 pub(crate) struct HexRule {
-    pub order: usize,
     pub npe: usize,
     /// Parametric derivatives at each point, `dref[q * npe + a]`.
     pub dref: Vec<[f64; 3]>,
@@ -152,7 +151,7 @@ impl HexRule {
                 }
             }
         }
-        HexRule { order, npe, dref, weights }
+        HexRule { npe, dref, weights }
     }
 
     pub fn n_points(&self) -> usize {

@@ -6,7 +6,7 @@
 //! contact multipliers make the system indefinite. Elements are computed in parallel
 //! (rayon), in bounded chunks, then scattered serially through precomputed positions.
 
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use faer::linalg::solvers::Solve;
 use faer::sparse::linalg::solvers::{Lu, SymbolicLu};
@@ -175,6 +175,9 @@ pub enum SolveError {
         /// Load reached.
         load: f64,
     },
+    /// The library could not be stored in the cache.
+    #[error("cache: {0}")]
+    Cache(String),
     /// The scene or the parameters are outside what the model supports.
     #[error("mechanics input: {0}")]
     Invalid(String),
@@ -836,12 +839,3 @@ fn apply(model: &Model, base: &State, dx: &[f64], alpha: f64, s: &mut State) {
     }
 }
 
-/// A wall-clock stopwatch returning seconds.
-pub(crate) fn since(t: Instant) -> f64 {
-    t.elapsed().as_secs_f64()
-}
-
-/// Formats a duration in seconds (helper for reports).
-pub(crate) fn secs(d: Duration) -> f64 {
-    d.as_secs_f64()
-}
