@@ -1,5 +1,6 @@
 //! One module per subcommand: its `clap` arguments and its `run`.
 
+pub mod mech;
 pub mod scene;
 
 /// An error and its causes on one line: `outer: inner: innermost`.

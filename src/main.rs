@@ -27,12 +27,15 @@ struct Cli {
 enum Command {
     /// Print a scene with all defaults filled in, and its cache keys.
     Scene(cli::scene::SceneArgs),
+    /// Solve the mechanics of a scene: geometry, force–indentation, profiles, library.
+    Mech(cli::mech::MechArgs),
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Scene(args) => cli::scene::run(args),
+        Command::Mech(args) => cli::mech::run(args),
     };
     match result {
         Ok(code) => code,
