@@ -1,18 +1,24 @@
-//! Rigid frictionless sphere contact, node to rigid surface, by Lagrange multipliers with
-//! a semi-smooth Newton (primal–dual active set) treatment of the complementarity
-//! conditions `λ ≥ 0, g ≥ 0, λ g = 0`.
+//! Rigid frictionless sphere contact, node to rigid surface, with an exact active set.
 //!
-//! Why this and not a penalty: a penalty lets the bead sink into the shell by F/k, which
-//! biases both the force and the depth at the accuracy asked for (< 1 %), and a stiff
-//! penalty spoils the conditioning. Augmented Lagrangian removes the bias but needs outer
-//! loops (several Newton solves per depth). The multipliers give zero penetration at
-//! convergence, and the NCP function `C(λ, g) = λ − max(0, λ − c g)` makes the active set
-//! part of Newton's iteration, so one Newton solve per depth suffices; the pattern of the
-//! tangent holds every candidate node (inactive rows read `λ = 0`), so the symbolic
-//! factorization is reused whatever the active set.
+//! Gap `g(x) = |x − c| − R_b`, bead normal `n = (x − c)/|x − c|`. For an active node the
+//! linearized constraint `n·Δx = −g` is eliminated from Newton's system: the free
+//! component with the largest |n_c| becomes dependent on the node's other components,
+//! `Δx = T Δx̃ + t`, and the tangent becomes `Tᵀ K T` (computed in place on the assembled
+//! matrix, since T only mixes the components of one node, whose rows and columns share
+//! the same pattern). The contact force is the node's reaction, `λ = r_d / n_d`
+//! (residual of the dependent equation); its Hessian term `−λ (I − n nᵀ)/|x − c|` is
+//! added to the tangent. Each iteration, inactive nodes that penetrate become active and
+//! active nodes pulled by the bead (λ < 0) are released. At convergence there is no
+//! penetration and no tension, to the solver's tolerances.
 //!
-//! Gap `g(x) = |x − c| − R_b`; the bead pushes a node with force `λ n`,
-//! `n = (x − c)/|x − c|`; the tangent of that force is `λ (I − n nᵀ)/|x − c|`.
+//! Why this and not the alternatives, by measurement: Lagrange multipliers as unknowns
+//! (tried first, with a semi-smooth Newton on the complementarity function) make the
+//! system indefinite, so it needs LU; on the `fast` mesh faer's sparse LU took 0.34 s per
+//! factorization against 0.026 s for Cholesky of the tangent without multiplier rows
+//! (13×). A stiff penalty (tried second, with augmented-Lagrangian updates) keeps the
+//! system positive definite but made the active set chatter (nodes entering and leaving
+//! contact with large force swings) and needed many more iterations. The elimination
+//! keeps the tangent symmetric positive definite and the contact exact.
 
 /// The bead and the nodes it may touch.
 #[derive(Debug, Clone)]
@@ -23,49 +29,34 @@ pub(crate) struct SphereContact {
     pub radius_um: f64,
     /// Current centre of the bead, µm.
     pub centre: [f64; 3],
-    /// The NCP constant c, µN/µm (E t: makes `c g` a force).
-    pub ncp_scale: f64,
 }
 
-/// Values and derivatives of one contact node.
+/// Gap and normal of one node.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct ContactEval {
+    /// Outward normal of the bead in the node's direction.
     pub normal: [f64; 3],
+    /// `(I − n nᵀ)/|x − c|`: derivative of the normal (Hessian of the gap).
     pub curvature: [[f64; 3]; 3],
-    pub ncp: f64,
-    pub dncp_dx: [f64; 3],
-    pub dncp_dlam: f64,
+    /// Gap, µm (negative: penetration).
+    pub gap_um: f64,
 }
 
 impl SphereContact {
-    pub fn evaluate(&self, x: [f64; 3], lam: f64) -> ContactEval {
+    pub fn evaluate(&self, x: [f64; 3]) -> ContactEval {
         let d = [x[0] - self.centre[0], x[1] - self.centre[1], x[2] - self.centre[2]];
         let dist = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt().max(1e-12);
         let n = [d[0] / dist, d[1] / dist, d[2] / dist];
-        let g = dist - self.radius_um;
         let mut curv = [[0.0; 3]; 3];
-        for i in 0..3 {
-            for k in 0..3 {
-                curv[i][k] = ((i == k) as u8 as f64 - n[i] * n[k]) / dist;
+        for (i, row) in curv.iter_mut().enumerate() {
+            for (k, v) in row.iter_mut().enumerate() {
+                *v = ((i == k) as u8 as f64 - n[i] * n[k]) / dist;
             }
         }
-        let c = self.ncp_scale;
-        if lam - c * g > 0.0 {
-            ContactEval {
-                normal: n,
-                curvature: curv,
-                ncp: c * g,
-                dncp_dx: [c * n[0], c * n[1], c * n[2]],
-                dncp_dlam: 0.0,
-            }
-        } else {
-            ContactEval {
-                normal: n,
-                curvature: curv,
-                ncp: lam,
-                dncp_dx: [0.0; 3],
-                dncp_dlam: 1.0,
-            }
+        ContactEval {
+            normal: n,
+            curvature: curv,
+            gap_um: dist - self.radius_um,
         }
     }
 }
@@ -75,36 +66,29 @@ mod tests {
     use super::*;
 
     #[test]
-    fn ncp_switches_and_derivatives_match() {
+    fn gap_and_its_derivatives_match_finite_differences() {
         let ct = SphereContact {
             nodes: vec![0],
             radius_um: 10.0,
             centre: [0.0, 0.0, 35.0],
-            ncp_scale: 4.0,
         };
-        // penetrating node: active
         let x = [0.5, 0.3, 25.2];
-        let e = ct.evaluate(x, 0.0);
-        let gap = ((0.25f64 + 0.09 + 9.8f64 * 9.8).sqrt()) - 10.0;
-        assert!(gap < 0.0);
-        assert!((e.ncp - 4.0 * gap).abs() < 1e-12);
+        let e = ct.evaluate(x);
+        let gap = (0.25f64 + 0.09 + 9.8 * 9.8).sqrt() - 10.0;
+        assert!((e.gap_um - gap).abs() < 1e-12 && gap < 0.0);
         let h = 1e-7;
         for i in 0..3 {
             let mut xp = x;
             xp[i] += h;
             let mut xm = x;
             xm[i] -= h;
-            let d = (ct.evaluate(xp, 0.0).ncp - ct.evaluate(xm, 0.0).ncp) / (2.0 * h);
-            assert!((d - e.dncp_dx[i]).abs() < 1e-6);
-            // curvature = d n / dx
+            let (ep, em) = (ct.evaluate(xp), ct.evaluate(xm));
+            let dg = (ep.gap_um - em.gap_um) / (2.0 * h);
+            assert!((dg - e.normal[i]).abs() < 1e-7);
             for k in 0..3 {
-                let dn = (ct.evaluate(xp, 0.0).normal[k] - ct.evaluate(xm, 0.0).normal[k]) / (2.0 * h);
+                let dn = (ep.normal[k] - em.normal[k]) / (2.0 * h);
                 assert!((dn - e.curvature[k][i]).abs() < 1e-6);
             }
         }
-        // separated node with zero multiplier: inactive, C = λ
-        let e = ct.evaluate([0.0, 0.0, 24.0], 0.0);
-        assert_eq!(e.ncp, 0.0);
-        assert_eq!(e.dncp_dlam, 1.0);
     }
 }

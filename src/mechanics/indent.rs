@@ -236,9 +236,9 @@ impl IndentationModel {
             nodes,
             radius_um: scene.bead_radius_um,
             centre: [0.0, 0.0, z_guess + scene.bead_radius_um + 10.0 * t],
-            ncp_scale: e * t,
         });
         state.lam = vec![0.0; model.n_contact()];
+        state.active = vec![false; model.n_contact()];
         let mut ws = Workspace::new(&model)?;
         let mut report = geometry.ring.report.clone();
         let t_eq = Instant::now();
@@ -352,9 +352,6 @@ impl IndentationModel {
                             u[c] = u1[c] + a * (u1[c] - u0[c]);
                         }
                     }
-                    for (l, (l1, l0)) in self.state.lam.iter_mut().zip(saved.lam.iter().zip(&prev.lam)) {
-                        *l = (l1 + a * (l1 - l0)).max(0.0);
-                    }
                 }
             }
             let step = self.n_steps;
@@ -365,7 +362,7 @@ impl IndentationModel {
             if out.stopped {
                 return Err(SolveError::Stopped { stage: "indent", load: next });
             }
-            let active = self.state.lam.iter().filter(|l| **l > 0.0).count();
+            let active = self.state.active.iter().filter(|a| **a).count();
             self.report.steps.push(StepReport {
                 stage: "indent",
                 load: next,
@@ -414,10 +411,9 @@ impl IndentationModel {
         let Some(ct) = &self.model.contact else { return 0.0 };
         let mut f = 0.0;
         for (l, &node) in ct.nodes.iter().enumerate() {
-            let lam = self.state.lam[l];
-            if lam > 0.0 {
-                let ev = ct.evaluate(self.model.position(&self.state, node), lam);
-                f -= lam * ev.normal[2];
+            if self.state.active[l] {
+                let ev = ct.evaluate(self.model.position(&self.state, node));
+                f -= self.state.lam[l] * ev.normal[2];
             }
         }
         f * self.symmetry_factor
@@ -517,5 +513,59 @@ impl IndentationModel {
     /// ring (see `bulk_modulus_kpa`).
     pub fn pressurized_outer_radius_um(&self) -> f64 {
         self.z_top_um
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use faer::linalg::solvers::Solve;
+    use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
+    use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
+    use faer::Side;
+
+    /// Timing probe: LU vs LLT on the displacement block of the tangent.
+    #[test]
+    #[ignore]
+    fn probe_lu_vs_llt() {
+        let scene = MechanicsScene::default();
+        let mp = MeshParams::for_preset(MeshPreset::Fast, &scene);
+        let mut m = IndentationModel::new(&scene, &mp, &NewtonParams::default(), &mut |_| Control::Continue).unwrap();
+        let n = m.model.n_u;
+        let mut r = vec![0.0; n];
+        let s = m.state.clone();
+        m.ws.assemble(&m.model, &s, &mut r, true);
+        let t = Instant::now();
+        for _ in 0..5 {
+            let mut x = r.clone();
+            m.ws.solve(&mut x).unwrap();
+        }
+        eprintln!("LU: {:.3} s per factor+solve", t.elapsed().as_secs_f64() / 5.0);
+        // upper triangle of the u-block, symmetrized
+        let nu = m.model.n_u;
+        let (cp, ri, v) = m.ws.parts();
+        let mut col_ptr = vec![0usize];
+        let mut rows = Vec::new();
+        let mut vals = Vec::new();
+        for c in 0..nu {
+            for p in cp[c]..cp[c + 1] {
+                if ri[p] <= c {
+                    rows.push(ri[p]);
+                    vals.push(v[p]);
+                }
+            }
+            col_ptr.push(rows.len());
+        }
+        let sym = SymbolicSparseColMatRef::new_checked(nu, nu, &col_ptr, None, &rows);
+        let t = Instant::now();
+        let symb = SymbolicLlt::try_new(sym, Side::Upper).unwrap();
+        eprintln!("LLT symbolic {:.3}", t.elapsed().as_secs_f64());
+        let t = Instant::now();
+        for _ in 0..5 {
+            let llt = Llt::try_new_with_symbolic(symb.clone(), SparseColMatRef::new(sym, &vals), Side::Upper).unwrap();
+            let mut x = r[..nu].to_vec();
+            llt.solve_in_place(faer::MatMut::from_column_major_slice_mut(&mut x, nu, 1));
+        }
+        eprintln!("LLT: {:.3} s per factor+solve", t.elapsed().as_secs_f64() / 5.0);
     }
 }

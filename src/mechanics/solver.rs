@@ -9,7 +9,8 @@
 use std::time::Instant;
 
 use faer::linalg::solvers::Solve;
-use faer::sparse::linalg::solvers::{Lu, SymbolicLu};
+use faer::Side;
+use faer::sparse::linalg::solvers::{Llt, Lu, SymbolicLlt, SymbolicLu};
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -239,14 +240,19 @@ pub(crate) struct Model {
     pub force_scale_un: f64,
     /// Scale of lengths for the tolerances, µm (t).
     pub length_scale_um: f64,
+    /// Factor the symmetrized tangent by Cholesky (true) or the full tangent by LU.
+    pub symmetric: bool,
 }
 
 /// The state: total displacement of every node from the stress-free configuration, and
-/// the contact multipliers (µN, ≥ 0).
+/// the contact active set with its forces.
 #[derive(Debug, Clone)]
 pub(crate) struct State {
     pub u: Vec<[f64; 3]>,
+    /// Contact force (reaction) of each candidate node, µN.
     pub lam: Vec<f64>,
+    /// Whether each candidate node is in the active set.
+    pub active: Vec<bool>,
 }
 
 impl Model {
@@ -276,6 +282,7 @@ impl Model {
             contact: None,
             force_scale_un,
             length_scale_um,
+            symmetric: true,
         })
     }
 
@@ -312,14 +319,11 @@ impl Model {
         self.contact.as_ref().map_or(0, |c| c.nodes.len())
     }
 
-    pub fn n_eq(&self) -> usize {
-        self.n_u + self.n_contact()
-    }
-
     pub fn zero_state(&self) -> State {
         State {
             u: vec![[0.0; 3]; self.mesh.n_nodes()],
             lam: vec![0.0; self.n_contact()],
+            active: vec![false; self.n_contact()],
         }
     }
 
@@ -331,26 +335,37 @@ impl Model {
     }
 }
 
-/// Sparsity pattern, scatter maps and the symbolic LU of one model: built once.
+/// Sparsity pattern, scatter maps and the symbolic factorizations of one model: built once.
+///
+/// The tangent is assembled in full (both triangles), then symmetrized into its upper
+/// triangle and factored by sparse Cholesky (faer's supernodal LLᵀ, symbolic analysis
+/// once). The only non-symmetric part is the follower pressure's boundary term at the
+/// free end, far from the bead; Newton with the symmetrized tangent still converges in a
+/// few iterations. If Cholesky meets a non-positive pivot (a tangent that is not positive
+/// definite), the step falls back to sparse LU of the full tangent, whose symbolic
+/// analysis is also made once, on first use.
 pub(crate) struct Workspace {
     n: usize,
     col_ptr: Vec<usize>,
     row_idx: Vec<usize>,
     values: Vec<f64>,
+    /// Position of the transposed entry of each entry.
+    transpose: Vec<usize>,
+    /// Upper triangle: CSC arrays and the full-pattern position of each entry.
+    up_col_ptr: Vec<usize>,
+    up_row_idx: Vec<usize>,
+    up_pos: Vec<usize>,
+    up_values: Vec<f64>,
     elem_map: Vec<Vec<u32>>,
     face_map: Vec<Vec<Vec<u32>>>,
-    /// Per contact node: positions of (u_c, u_c') block, (u_c, λ), (λ, u_c), (λ, λ).
-    contact_map: Vec<ContactSlots>,
-    symbolic: Option<SymbolicLu<usize>>,
+    /// Per contact node: positions of its 3×3 diagonal block (FIXED where a dof is fixed).
+    contact_map: Vec<[[u32; 3]; 3]>,
+    llt: Option<SymbolicLlt<usize>>,
+    symmetric: bool,
+    lu: Option<SymbolicLu<usize>>,
+    /// Factorizations that fell back to LU.
+    pub lu_fallbacks: usize,
     pub time: TimeSplit,
-}
-
-#[derive(Debug, Clone, Default)]
-struct ContactSlots {
-    uu: [[u32; 3]; 3],
-    u_lam: [u32; 3],
-    lam_u: [u32; 3],
-    lam_lam: u32,
 }
 
 const ELEMENT_CHUNK: usize = 256;
@@ -371,10 +386,8 @@ impl Workspace {
             a.sort_unstable();
             a.dedup();
         }
-        let n_u = model.n_u;
-        let n = model.n_eq();
-        // eq -> (node) list
-        let mut eq_nodes: Vec<Vec<usize>> = vec![Vec::new(); n_u];
+        let n = model.n_u;
+        let mut eq_nodes: Vec<Vec<usize>> = vec![Vec::new(); n];
         for node in 0..nn {
             for c in 0..3 {
                 let e = model.dof[3 * node + c];
@@ -383,44 +396,21 @@ impl Workspace {
                 }
             }
         }
-        let mut contact_of_node: Vec<Option<usize>> = vec![None; nn];
-        if let Some(ct) = &model.contact {
-            for (l, &node) in ct.nodes.iter().enumerate() {
-                contact_of_node[node] = Some(l);
-            }
-        }
         let mut col_ptr = Vec::with_capacity(n + 1);
         let mut row_idx: Vec<usize> = Vec::new();
         col_ptr.push(0);
         let mut rows: Vec<usize> = Vec::new();
-        for col in 0..n {
+        for nodes in &eq_nodes {
             rows.clear();
-            if col < n_u {
-                for &node in &eq_nodes[col] {
-                    for &m in &adj[node] {
-                        for c in 0..3 {
-                            let e = model.dof[3 * m + c];
-                            if e != FIXED {
-                                rows.push(e as usize);
-                            }
-                        }
-                    }
-                    if let Some(l) = contact_of_node[node] {
-                        rows.push(n_u + l);
-                    }
-                }
-            } else {
-                let l = col - n_u;
-                if let Some(ct) = &model.contact {
-                    let node = ct.nodes[l];
+            for &node in nodes {
+                for &m in &adj[node] {
                     for c in 0..3 {
-                        let e = model.dof[3 * node + c];
+                        let e = model.dof[3 * m + c];
                         if e != FIXED {
                             rows.push(e as usize);
                         }
                     }
                 }
-                rows.push(col);
             }
             rows.sort_unstable();
             rows.dedup();
@@ -464,50 +454,96 @@ impl Workspace {
             .collect();
         let mut contact_map = Vec::new();
         if let Some(ct) = &model.contact {
-            for (l, &node) in ct.nodes.iter().enumerate() {
-                let mut s = ContactSlots::default();
-                let lam = n_u + l;
-                for i in 0..3 {
+            for &node in &ct.nodes {
+                let mut s = [[FIXED; 3]; 3];
+                for (i, row) in s.iter_mut().enumerate() {
                     let ei = model.dof[3 * node + i];
-                    for k in 0..3 {
+                    for (k, slot) in row.iter_mut().enumerate() {
                         let ek = model.dof[3 * node + k];
-                        s.uu[i][k] = if ei == FIXED || ek == FIXED {
-                            FIXED
-                        } else {
-                            find(ei as usize, ek as usize)
-                        };
+                        if ei != FIXED && ek != FIXED {
+                            *slot = find(ei as usize, ek as usize);
+                        }
                     }
-                    s.u_lam[i] = if ei == FIXED { FIXED } else { find(ei as usize, lam) };
-                    s.lam_u[i] = if ei == FIXED { FIXED } else { find(lam, ei as usize) };
                 }
-                s.lam_lam = find(lam, lam);
                 contact_map.push(s);
             }
         }
+        // transpose positions and the upper triangle
+        let mut transpose = vec![0usize; row_idx.len()];
+        let mut up_col_ptr = vec![0usize];
+        let mut up_row_idx = Vec::new();
+        let mut up_pos = Vec::new();
+        for col in 0..n {
+            for p in col_ptr[col]..col_ptr[col + 1] {
+                let row = row_idx[p];
+                let t = find(col, row);
+                if t == FIXED {
+                    return Err(SolveError::Invalid("tangent pattern is not symmetric".into()));
+                }
+                transpose[p] = t as usize;
+                if row <= col {
+                    up_row_idx.push(row);
+                    up_pos.push(p);
+                }
+            }
+            up_col_ptr.push(up_row_idx.len());
+        }
         let nnz = row_idx.len();
+        let nup = up_row_idx.len();
         let mut ws = Workspace {
             n,
             col_ptr,
             row_idx,
             values: vec![0.0; nnz],
+            transpose,
+            up_col_ptr,
+            up_row_idx,
+            up_pos,
+            up_values: vec![0.0; nup],
             elem_map,
             face_map,
             contact_map,
-            symbolic: None,
+            llt: None,
+            symmetric: model.symmetric,
+            lu: None,
+            lu_fallbacks: 0,
             time: TimeSplit::default(),
         };
-        let sym = SymbolicLu::try_new(ws.symbolic_ref()).map_err(|e| SolveError::Factorization {
+        let setup_err = |e: String| SolveError::Factorization {
             stage: "setup",
             load: 0.0,
-            message: format!("{e:?}"),
-        })?;
-        ws.symbolic = Some(sym);
+            message: e,
+        };
+        if ws.symmetric {
+            ws.llt = Some(
+                SymbolicLlt::try_new(ws.upper_ref(), Side::Upper)
+                    .map_err(|e| setup_err(format!("{e:?}")))?,
+            );
+        } else {
+            ws.lu = Some(SymbolicLu::try_new(ws.full_ref()).map_err(|e| setup_err(format!("{e:?}")))?);
+        }
         ws.time.symbolic_s = t0.elapsed().as_secs_f64();
         Ok(ws)
     }
 
-    fn symbolic_ref(&self) -> SymbolicSparseColMatRef<'_, usize> {
+    fn full_ref(&self) -> SymbolicSparseColMatRef<'_, usize> {
         SymbolicSparseColMatRef::new_checked(self.n, self.n, &self.col_ptr, None, &self.row_idx)
+    }
+
+    fn upper_ref(&self) -> SymbolicSparseColMatRef<'_, usize> {
+        SymbolicSparseColMatRef::new_checked(
+            self.n,
+            self.n,
+            &self.up_col_ptr,
+            None,
+            &self.up_row_idx,
+        )
+    }
+
+    /// The CSC arrays of the tangent (column pointers, row indices, values).
+    #[cfg(test)]
+    pub fn parts(&self) -> (&[usize], &[usize], &[f64]) {
+        (&self.col_ptr, &self.row_idx, &self.values)
     }
 
     /// Non-zeros of the tangent.
@@ -515,7 +551,7 @@ impl Workspace {
         self.row_idx.len()
     }
 
-    /// Assembles the residual `r` (length n_eq) and, if `tangent`, the matrix values.
+    /// Assembles the residual `r` (length n_u) and, if `tangent`, the matrix values.
     /// Returns false on a non-finite value.
     pub fn assemble(&mut self, model: &Model, s: &State, r: &mut [f64], tangent: bool) -> bool {
         let t0 = Instant::now();
@@ -527,46 +563,32 @@ impl Workspace {
         let nd = 3 * npe;
         let ne = model.mesh.elements.len();
         let mut ok = true;
-        let mut fbuf: Vec<Vec<f64>> = vec![vec![0.0; nd]; ELEMENT_CHUNK.min(ne)];
+        let chunk = ELEMENT_CHUNK.min(ne);
+        let mut fbuf: Vec<Vec<f64>> = vec![vec![0.0; nd]; chunk];
         let mut kbuf: Vec<Vec<f64>> = if tangent {
-            vec![vec![0.0; nd * nd]; ELEMENT_CHUNK.min(ne)]
+            vec![vec![0.0; nd * nd]; chunk]
         } else {
-            Vec::new()
+            vec![Vec::new(); chunk]
         };
         let mut start = 0;
         while start < ne {
             let end = (start + ELEMENT_CHUNK).min(ne);
             let m = end - start;
-            let oks: Vec<bool> = if tangent {
-                fbuf[..m]
-                    .par_iter_mut()
-                    .zip(kbuf[..m].par_iter_mut())
-                    .enumerate()
-                    .map_init(
-                        || (Vec::with_capacity(2 * npe), Vec::with_capacity(npe)),
-                        |(scr, ue), (i, (f, k))| {
-                            let e = start + i;
-                            ue.clear();
-                            ue.extend(model.mesh.elements[e].iter().map(|&nn| s.u[nn]));
-                            element_force_tangent(&model.mat, npe, &model.geo[e], ue, f, Some(k), scr)
-                        },
-                    )
-                    .collect()
-            } else {
-                fbuf[..m]
-                    .par_iter_mut()
-                    .enumerate()
-                    .map_init(
-                        || (Vec::with_capacity(2 * npe), Vec::with_capacity(npe)),
-                        |(scr, ue), (i, f)| {
-                            let e = start + i;
-                            ue.clear();
-                            ue.extend(model.mesh.elements[e].iter().map(|&nn| s.u[nn]));
-                            element_force_tangent(&model.mat, npe, &model.geo[e], ue, f, None, scr)
-                        },
-                    )
-                    .collect()
-            };
+            let oks: Vec<bool> = fbuf[..m]
+                .par_iter_mut()
+                .zip(kbuf[..m].par_iter_mut())
+                .enumerate()
+                .map_init(
+                    || (Vec::with_capacity(2 * npe), Vec::with_capacity(npe)),
+                    |(scr, ue), (i, (f, k))| {
+                        let e = start + i;
+                        ue.clear();
+                        ue.extend(model.mesh.elements[e].iter().map(|&nn| s.u[nn]));
+                        let kk = if tangent { Some(k.as_mut_slice()) } else { None };
+                        element_force_tangent(&model.mat, npe, &model.geo[e], ue, f, kk, scr)
+                    },
+                )
+                .collect();
             ok &= oks.iter().all(|&b| b);
             for i in 0..m {
                 let e = start + i;
@@ -620,53 +642,44 @@ impl Workspace {
             }
         }
         self.time.assembly_s += t0.elapsed().as_secs_f64();
-        let t1 = Instant::now();
-        if let Some(ct) = &model.contact {
-            for (l, &node) in ct.nodes.iter().enumerate() {
-                let x = model.position(s, node);
-                let ev = ct.evaluate(x, s.lam[l]);
-                let slots = &self.contact_map[l];
-                let leq = model.n_u + l;
-                for i in 0..3 {
-                    let eq = model.dof[3 * node + i];
-                    if eq != FIXED {
-                        r[eq as usize] -= s.lam[l] * ev.normal[i];
-                    }
-                }
-                r[leq] = ev.ncp;
-                if tangent {
-                    for i in 0..3 {
-                        for k in 0..3 {
-                            let p = slots.uu[i][k];
-                            if p != FIXED {
-                                self.values[p as usize] -= s.lam[l] * ev.curvature[i][k];
-                            }
-                        }
-                        if slots.u_lam[i] != FIXED {
-                            self.values[slots.u_lam[i] as usize] -= ev.normal[i];
-                        }
-                        if slots.lam_u[i] != FIXED {
-                            self.values[slots.lam_u[i] as usize] += ev.dncp_dx[i];
-                        }
-                    }
-                    self.values[slots.lam_lam as usize] += ev.dncp_dlam;
-                }
-            }
-        }
-        self.time.contact_s += t1.elapsed().as_secs_f64();
         ok && r.iter().all(|v| v.is_finite())
             && (!tangent || self.values.iter().all(|v| v.is_finite()))
     }
 
-    /// Solves `K x = rhs` in place with the current tangent.
+    /// Solves `K x = rhs` in place with the current tangent: Cholesky of the symmetrized
+    /// tangent, or LU of the full one if Cholesky fails.
     pub fn solve(&mut self, rhs: &mut [f64]) -> Result<(), String> {
         let t0 = Instant::now();
-        let sym = self.symbolic.clone().ok_or("no symbolic factorization")?;
-        let mat = SparseColMatRef::new(self.symbolic_ref(), &self.values);
-        let lu = Lu::try_new_with_symbolic(sym, mat).map_err(|e| format!("{e:?}"))?;
         let n = rhs.len();
-        lu.solve_in_place(faer::MatMut::from_column_major_slice_mut(rhs, n, 1));
+        let mut llt = None;
+        if let Some(sym) = self.llt.clone() {
+            for (k, &p) in self.up_pos.iter().enumerate() {
+                self.up_values[k] = 0.5 * (self.values[p] + self.values[self.transpose[p]]);
+            }
+            let mat = SparseColMatRef::new(self.upper_ref(), &self.up_values);
+            llt = Llt::try_new_with_symbolic(sym, mat, Side::Upper).ok();
+        }
+        let res: Result<(), String> = match llt {
+            Some(llt) => {
+                llt.solve_in_place(faer::MatMut::from_column_major_slice_mut(rhs, n, 1));
+                Ok(())
+            }
+            None => {
+                if self.symmetric {
+                    self.lu_fallbacks += 1;
+                }
+                if self.lu.is_none() {
+                    self.lu = Some(SymbolicLu::try_new(self.full_ref()).map_err(|e| format!("{e:?}"))?);
+                }
+                let sym = self.lu.clone().ok_or("no symbolic LU")?;
+                let mat = SparseColMatRef::new(self.full_ref(), &self.values);
+                let lu = Lu::try_new_with_symbolic(sym, mat).map_err(|e| format!("{e:?}"))?;
+                lu.solve_in_place(faer::MatMut::from_column_major_slice_mut(rhs, n, 1));
+                Ok(())
+            }
+        };
         self.time.factorization_s += t0.elapsed().as_secs_f64();
+        res?;
         if rhs.iter().all(|v| v.is_finite()) {
             Ok(())
         } else {
@@ -750,7 +763,161 @@ pub(crate) struct NewtonOutcome {
     pub stopped: bool,
 }
 
-/// Newton with backtracking line search at fixed load, from `s` (updated in place).
+/// One active contact node, as eliminated from Newton's system.
+#[derive(Debug, Clone, Copy)]
+struct Eliminated {
+    node_slot: usize,
+    /// Dependent equation and the node's other free equations with their coefficients.
+    d: usize,
+    others: [(usize, f64); 2],
+    n_others: usize,
+    /// Offset of the dependent increment: −g / n_d.
+    offset: f64,
+}
+
+impl Workspace {
+    /// Adds the contact Hessian `−λ (I − n nᵀ)/|x − c|` of the active nodes to the tangent,
+    /// then eliminates their constraints: tangent `Tᵀ K T`, right-hand side
+    /// `Tᵀ (rhs − K t)`, identity rows for the dependent equations.
+    fn eliminate(&mut self, model: &Model, s: &State, elim: &[Eliminated], rhs: &mut [f64]) {
+        let t0 = Instant::now();
+        let Some(ct) = &model.contact else { return };
+        for e in elim {
+            let node = ct.nodes[e.node_slot];
+            let ev = ct.evaluate(model.position(s, node));
+            let lam = s.lam[e.node_slot];
+            let slots = &self.contact_map[e.node_slot];
+            for i in 0..3 {
+                for k in 0..3 {
+                    let p = slots[i][k];
+                    if p != FIXED {
+                        self.values[p as usize] -= lam * ev.curvature[i][k];
+                    }
+                }
+            }
+        }
+        // rhs − K t (original columns d)
+        for e in elim {
+            for p in self.col_ptr[e.d]..self.col_ptr[e.d + 1] {
+                rhs[self.row_idx[p]] -= self.values[p] * e.offset;
+            }
+        }
+        // column operations: K T
+        for e in elim {
+            let (pd, len) = (self.col_ptr[e.d], self.col_ptr[e.d + 1] - self.col_ptr[e.d]);
+            for &(eq, a) in &e.others[..e.n_others] {
+                let pe = self.col_ptr[eq];
+                for k in 0..len {
+                    self.values[pe + k] += a * self.values[pd + k];
+                }
+            }
+        }
+        // row operations: Tᵀ (K T), and Tᵀ on the right-hand side
+        for e in elim {
+            let (pd, len) = (self.col_ptr[e.d], self.col_ptr[e.d + 1] - self.col_ptr[e.d]);
+            for &(eq, a) in &e.others[..e.n_others] {
+                let pe = self.col_ptr[eq];
+                for k in 0..len {
+                    let (td, te) = (self.transpose[pd + k], self.transpose[pe + k]);
+                    self.values[te] += a * self.values[td];
+                }
+                rhs[eq] += a * rhs[e.d];
+            }
+        }
+        // identity rows and columns for the dependent equations
+        for e in elim {
+            for p in self.col_ptr[e.d]..self.col_ptr[e.d + 1] {
+                let t = self.transpose[p];
+                self.values[p] = 0.0;
+                self.values[t] = 0.0;
+                if self.row_idx[p] == e.d {
+                    self.values[p] = 1.0;
+                }
+            }
+            rhs[e.d] = 0.0;
+        }
+        self.time.contact_s += t0.elapsed().as_secs_f64();
+    }
+}
+
+/// Active-set bookkeeping for the state `s` with residual `r` (no contact forces):
+/// updates λ of active nodes, returns the eliminated constraints, the equilibrium
+/// residual with the contact forces applied (`r − Σ λ n`, dependent rows zeroed), the
+/// largest violation of the contact conditions (µm), and whether the set changed.
+fn contact_step(
+    model: &Model,
+    s: &mut State,
+    r: &[f64],
+    update_set: bool,
+    gap_tol: f64,
+    force_tol: f64,
+) -> (Vec<Eliminated>, Vec<f64>, f64, bool) {
+    let mut rc = r.to_vec();
+    let mut elim = Vec::new();
+    let mut violation: f64 = 0.0;
+    let mut changed = false;
+    let Some(ct) = &model.contact else {
+        return (elim, rc, 0.0, false);
+    };
+    for (l, &node) in ct.nodes.iter().enumerate() {
+        let ev = ct.evaluate(model.position(s, node));
+        let n = ev.normal;
+        // dependent component: the free one with the largest |n_c|
+        let mut d = None;
+        for c in 0..3 {
+            let eq = model.dof[3 * node + c];
+            if eq != FIXED && d.is_none_or(|(_, best): (usize, usize)| n[c].abs() > n[best].abs()) {
+                d = Some((eq as usize, c));
+            }
+        }
+        let Some((d_eq, dc)) = d else { continue };
+        if n[dc].abs() < 1e-3 {
+            continue;
+        }
+        let lam = r[d_eq] / n[dc];
+        if update_set {
+            if s.active[l] && lam < -force_tol {
+                s.active[l] = false;
+                changed = true;
+            } else if !s.active[l] && ev.gap_um < -gap_tol {
+                s.active[l] = true;
+                changed = true;
+            }
+        }
+        if !s.active[l] {
+            s.lam[l] = 0.0;
+            violation = violation.max(-ev.gap_um);
+            continue;
+        }
+        s.lam[l] = lam;
+        violation = violation.max(ev.gap_um.abs()).max(-lam / force_tol.max(1e-300) * gap_tol);
+        let mut others = [(0usize, 0.0f64); 2];
+        let mut k = 0;
+        for c in 0..3 {
+            let eq = model.dof[3 * node + c];
+            if eq == FIXED {
+                continue;
+            }
+            rc[eq as usize] -= lam * n[c];
+            if c != dc {
+                others[k] = (eq as usize, -n[c] / n[dc]);
+                k += 1;
+            }
+        }
+        rc[d_eq] = 0.0;
+        elim.push(Eliminated {
+            node_slot: l,
+            d: d_eq,
+            others,
+            n_others: k,
+            offset: -ev.gap_um / n[dc],
+        });
+    }
+    (elim, rc, violation, changed)
+}
+
+/// Newton with backtracking line search at fixed load, with the contact active set
+/// updated every iteration, from `s` (updated in place).
 pub(crate) fn newton(
     model: &Model,
     ws: &mut Workspace,
@@ -758,14 +925,12 @@ pub(crate) fn newton(
     params: &NewtonParams,
     progress: &mut dyn FnMut(usize, f64) -> Control,
 ) -> NewtonOutcome {
-    let n = model.n_eq();
-    let n_u = model.n_u;
+    let n = model.n_u;
     let mut r = vec![0.0; n];
     let mut dx = vec![0.0; n];
     let ftol = params.force_tol * model.force_scale_un;
     let utol = params.disp_tol * model.length_scale_um;
-    let norm_u = |r: &[f64]| r[..n_u].iter().fold(0.0f64, |m, v| m.max(v.abs()));
-    let norm_c = |r: &[f64]| r[n_u..].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let norm = |r: &[f64]| r.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     let l2 = |r: &[f64]| r.iter().map(|v| v * v).sum::<f64>().sqrt();
     let mut out = NewtonOutcome {
         iterations: 0,
@@ -775,67 +940,83 @@ pub(crate) fn newton(
         stopped: false,
     };
     let mut last_step = f64::INFINITY;
+    let mut trial = vec![0.0; n];
     for it in 0..=params.max_iters {
         if !ws.assemble(model, s, &mut r, true) {
             out.non_finite = true;
             return out;
         }
-        let ru = norm_u(&r);
-        let rc = norm_c(&r);
+        let (elim, rc, violation, changed) = contact_step(model, s, &r, true, utol, ftol);
+        let ru = norm(&rc);
         out.residual_un = ru;
         out.iterations = it;
         if progress(it, ru) == Control::Stop {
             out.stopped = true;
             return out;
         }
-        let settled = it > 0 && last_step <= utol;
-        if ru <= ftol && rc <= ftol && (settled || (ru <= 1e-3 * ftol && rc <= 1e-3 * ftol)) {
+        let quiet = violation <= utol && !changed;
+        if quiet && ru <= ftol && ((it > 0 && last_step <= utol) || ru <= 1e-3 * ftol) {
             out.converged = true;
             return out;
         }
         if it == params.max_iters {
             break;
         }
+        // right-hand side: −r with the contact forces of the active nodes
         for (d, v) in dx.iter_mut().zip(&r) {
             *d = -v;
         }
+        if let Some(ct) = &model.contact {
+            for e in &elim {
+                let node = ct.nodes[e.node_slot];
+                let ev = ct.evaluate(model.position(s, node));
+                for c in 0..3 {
+                    let eq = model.dof[3 * node + c];
+                    if eq != FIXED {
+                        dx[eq as usize] += s.lam[e.node_slot] * ev.normal[c];
+                    }
+                }
+            }
+        }
+        ws.eliminate(model, s, &elim, &mut dx);
         if ws.solve(&mut dx).is_err() {
             out.non_finite = true;
             return out;
         }
-        let base = s.clone();
-        let f0 = l2(&r);
+        for e in &elim {
+            let mut v = e.offset;
+            for &(eq, a) in &e.others[..e.n_others] {
+                v += a * dx[eq];
+            }
+            dx[e.d] = v;
+        }
+        let base = s.u.clone();
+        let f0 = l2(&rc);
         let mut alpha = 1.0;
-        let mut trial = r.clone();
-        for _ in 0..if params.line_search { 8 } else { 1 } {
+        let tries = if params.line_search && elim.is_empty() { 8 } else { 1 };
+        for _ in 0..tries {
             apply(model, &base, &dx, alpha, s);
-            if !params.line_search {
+            if tries == 1 {
                 break;
             }
-            if !ws.assemble(model, s, &mut trial, false) {
-                alpha *= 0.5;
-                continue;
-            }
-            if l2(&trial) <= (1.0 - 1e-4 * alpha) * f0 || f0 < ftol {
+            if ws.assemble(model, s, &mut trial, false)
+                && (l2(&trial) <= (1.0 - 1e-4 * alpha) * f0 || f0 < ftol)
+            {
                 break;
             }
             alpha *= 0.5;
         }
-        last_step = dx[..n_u].iter().fold(0.0f64, |m, v| m.max(v.abs())) * alpha;
+        last_step = norm(&dx) * alpha;
     }
     out
 }
 
-fn apply(model: &Model, base: &State, dx: &[f64], alpha: f64, s: &mut State) {
+fn apply(model: &Model, base: &[[f64; 3]], dx: &[f64], alpha: f64, s: &mut State) {
     for node in 0..model.mesh.n_nodes() {
         for c in 0..3 {
             let eq = model.dof[3 * node + c];
-            s.u[node][c] = base.u[node][c]
-                + if eq != FIXED { alpha * dx[eq as usize] } else { 0.0 };
+            s.u[node][c] =
+                base[node][c] + if eq != FIXED { alpha * dx[eq as usize] } else { 0.0 };
         }
     }
-    for l in 0..base.lam.len() {
-        s.lam[l] = base.lam[l] + alpha * dx[model.n_u + l];
-    }
 }
-
