@@ -6,6 +6,7 @@ pub mod device_sim;
 pub mod live;
 pub mod demo;
 pub mod inspect;
+pub mod mech;
 pub mod scene;
 
 /// An error and its causes on one line: `outer: inner: innermost`.

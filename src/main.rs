@@ -39,6 +39,8 @@ enum Command {
     Inspect(cli::inspect::InspectArgs),
     /// Write the synthetic demo session (recordings/demo.mcap).
     Demo(cli::demo::DemoArgs),
+    /// Solve the mechanics of a scene: geometry, force–indentation, profiles, library.
+    Mech(cli::mech::MechArgs),
 }
 
 fn main() -> ExitCode {
@@ -51,6 +53,7 @@ fn main() -> ExitCode {
         Command::Live(args) => cli::live::run(args),
         Command::Inspect(args) => cli::inspect::run(args),
         Command::Demo(args) => cli::demo::run(args),
+        Command::Mech(args) => cli::mech::run(args),
     };
     match result {
         Ok(code) => code,

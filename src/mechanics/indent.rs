@@ -149,9 +149,7 @@ impl IndentationModel {
     ) -> Result<IndentationModel, SolveError> {
         check_scene(scene)?;
         if !mp.quarter && scene.ends == Ends::Plugged {
-            return Err(SolveError::Invalid(
-                "the half model supports free ends only".into(),
-            ));
+            return Err(SolveError::Invalid("the half model supports free ends only".into()));
         }
         let t_wall = Instant::now();
         let e = scene.youngs_modulus_mpa;
@@ -164,26 +162,12 @@ impl IndentationModel {
             outer_mpa: scene.atmospheric_kpa * 1e-3,
             plugged: scene.ends == Ends::Plugged,
         };
-        let geometry = find_no_stress(
-            mat,
-            mp.element,
-            r,
-            t,
-            scene.length_um,
-            nu,
-            e,
-            loads,
-            params,
-            observer,
-        )?;
+        let geometry = find_no_stress(mat, mp.element, r, t, scene.length_um, nu, e, loads, params, observer)?;
         let ring = &geometry.ring;
         let stretch = ring.axial_stretch;
         // Mesh in the stress-free configuration.
         let r_edges: Vec<f64> = (0..=mp.element.n_thick)
-            .map(|k| {
-                geometry.r0_um - 0.5 * geometry.t0_um
-                    + geometry.t0_um * k as f64 / mp.element.n_thick as f64
-            })
+            .map(|k| geometry.r0_um - 0.5 * geometry.t0_um + geometry.t0_um * k as f64 / mp.element.n_thick as f64)
             .collect();
         let phi_max = match scene.gluing {
             Gluing::LowerHalf => FRAC_PI_2,
@@ -204,8 +188,7 @@ impl IndentationModel {
         model.number_dofs(
             |node, c| {
                 let (ir, ip, iy) = grid(node);
-                let sym_x =
-                    (ip == 0 || (gluing == Gluing::BottomLine && ip == n_phi - 1)) && c == 0;
+                let sym_x = (ip == 0 || (gluing == Gluing::BottomLine && ip == n_phi - 1)) && c == 0;
                 let sym_y = quarter && iy == 0 && c == 1;
                 let glued = match gluing {
                     Gluing::LowerHalf => ip == n_phi - 1,
@@ -253,35 +236,21 @@ impl IndentationModel {
             nodes,
             radius_um: scene.bead_radius_um,
             centre: [0.0, 0.0, z_guess + scene.bead_radius_um + 10.0 * t],
-            ncp_scale: e * t,
         });
         state.lam = vec![0.0; model.n_contact()];
+        state.active = vec![false; model.n_contact()];
         let mut ws = Workspace::new(&model)?;
         let mut report = geometry.ring.report.clone();
         let t_eq = Instant::now();
         let mut prog = |it: usize, res: f64| {
-            observer(Progress {
-                stage: "pressurize",
-                load: scene.pressure_kpa,
-                target: scene.pressure_kpa,
-                iteration: it,
-                residual_un: res,
-            })
+            observer(Progress { stage: "pressurize", load: scene.pressure_kpa, target: scene.pressure_kpa, iteration: it, residual_un: res })
         };
         let out = newton(&model, &mut ws, &mut state, params, &mut prog);
         if out.stopped {
-            return Err(SolveError::Stopped {
-                stage: "pressurize",
-                load: scene.pressure_kpa,
-            });
+            return Err(SolveError::Stopped { stage: "pressurize", load: scene.pressure_kpa });
         }
         if out.non_finite {
-            return Err(SolveError::NonFinite {
-                stage: "pressurize",
-                load: scene.pressure_kpa,
-                step: 0,
-                iter: out.iterations,
-            });
+            return Err(SolveError::NonFinite { stage: "pressurize", load: scene.pressure_kpa, step: 0, iter: out.iterations });
         }
         report.steps.push(StepReport {
             stage: "pressurize",
@@ -302,9 +271,7 @@ impl IndentationModel {
             });
         }
         let _ = t_eq;
-        let top = model
-            .mesh
-            .node(n_r - 1, 0, if quarter { 0 } else { model.mesh.n_y / 2 });
+        let top = model.mesh.node(n_r - 1, 0, if quarter { 0 } else { model.mesh.n_y / 2 });
         let z_top_um = model.position(&state, top)[2];
         if let Some(ct) = model.contact.as_mut() {
             ct.centre = [0.0, 0.0, z_top_um + scene.bead_radius_um];
@@ -358,9 +325,7 @@ impl IndentationModel {
         observer: &mut dyn FnMut(Progress) -> Control,
     ) -> Result<(), SolveError> {
         if !(w_um.is_finite() && w_um >= 0.0) {
-            return Err(SolveError::Invalid(format!(
-                "depth {w_um} µm: expected a finite depth ≥ 0"
-            )));
+            return Err(SolveError::Invalid(format!("depth {w_um} µm: expected a finite depth ≥ 0")));
         }
         let t0 = Instant::now();
         let time0 = self.ws.time;
@@ -387,40 +352,17 @@ impl IndentationModel {
                             u[c] = u1[c] + a * (u1[c] - u0[c]);
                         }
                     }
-                    for (l, (l1, l0)) in self
-                        .state
-                        .lam
-                        .iter_mut()
-                        .zip(saved.lam.iter().zip(&prev.lam))
-                    {
-                        *l = (l1 + a * (l1 - l0)).max(0.0);
-                    }
                 }
             }
             let step = self.n_steps;
             let mut prog = |it: usize, res: f64| {
-                observer(Progress {
-                    stage: "indent",
-                    load: next,
-                    target: w_um,
-                    iteration: it,
-                    residual_un: res,
-                })
+                observer(Progress { stage: "indent", load: next, target: w_um, iteration: it, residual_un: res })
             };
-            let out = newton(
-                &self.model,
-                &mut self.ws,
-                &mut self.state,
-                &self.params,
-                &mut prog,
-            );
+            let out = newton(&self.model, &mut self.ws, &mut self.state, &self.params, &mut prog);
             if out.stopped {
-                return Err(SolveError::Stopped {
-                    stage: "indent",
-                    load: next,
-                });
+                return Err(SolveError::Stopped { stage: "indent", load: next });
             }
-            let active = self.state.lam.iter().filter(|l| **l > 0.0).count();
+            let active = self.state.active.iter().filter(|a| **a).count();
             self.report.steps.push(StepReport {
                 stage: "indent",
                 load: next,
@@ -442,12 +384,7 @@ impl IndentationModel {
                 inc *= 0.5;
                 if cuts > self.params.max_cuts {
                     if out.non_finite {
-                        return Err(SolveError::NonFinite {
-                            stage: "indent",
-                            load: next,
-                            step,
-                            iter: out.iterations,
-                        });
+                        return Err(SolveError::NonFinite { stage: "indent", load: next, step, iter: out.iterations });
                     }
                     return Err(SolveError::NoConvergence {
                         stage: "indent",
@@ -471,15 +408,12 @@ impl IndentationModel {
 
     /// Vertical bead force at the current depth (whole bead, all symmetry images), µN.
     pub fn force_un(&self) -> f64 {
-        let Some(ct) = &self.model.contact else {
-            return 0.0;
-        };
+        let Some(ct) = &self.model.contact else { return 0.0 };
         let mut f = 0.0;
         for (l, &node) in ct.nodes.iter().enumerate() {
-            let lam = self.state.lam[l];
-            if lam > 0.0 {
-                let ev = ct.evaluate(self.model.position(&self.state, node), lam);
-                f -= lam * ev.normal[2];
+            if self.state.active[l] {
+                let ev = ct.evaluate(self.model.position(&self.state, node));
+                f -= self.state.lam[l] * ev.normal[2];
             }
         }
         f * self.symmetry_factor
@@ -526,11 +460,7 @@ impl IndentationModel {
     pub fn inner_gradients(&self) -> Vec<[f64; 9]> {
         let m = &self.model.mesh;
         let o = m.order;
-        let y_off = if self.symmetry_factor > 2.0 {
-            0
-        } else {
-            m.n_y / 2
-        };
+        let y_off = if self.symmetry_factor > 2.0 { 0 } else { m.n_y / 2 };
         let ny = m.n_y - y_off;
         let mut sum = vec![Matrix3::<f64>::zeros(); m.n_phi * ny];
         let mut count = vec![0usize; m.n_phi * ny];
@@ -548,11 +478,7 @@ impl IndentationModel {
                     }
                     for b in 0..=o {
                         let ip = ep * o + b;
-                        let xi = [
-                            -1.0,
-                            -1.0 + 2.0 * b as f64 / o as f64,
-                            -1.0 + 2.0 * c as f64 / o as f64,
-                        ];
+                        let xi = [-1.0, -1.0 + 2.0 * b as f64 / o as f64, -1.0 + 2.0 * c as f64 / o as f64];
                         let (Some(F), Some(F0)) = (
                             deformation_gradient_at(o, &x, &u, xi),
                             deformation_gradient_at(o, &x, &u0, xi),
@@ -571,11 +497,7 @@ impl IndentationModel {
         sum.iter()
             .zip(&count)
             .map(|(s, &c)| {
-                let f = if c > 0 {
-                    s / c as f64
-                } else {
-                    Matrix3::identity()
-                };
+                let f = if c > 0 { s / c as f64 } else { Matrix3::identity() };
                 let mut row = [0.0; 9];
                 for i in 0..3 {
                     for j in 0..3 {
@@ -591,5 +513,59 @@ impl IndentationModel {
     /// ring (see `bulk_modulus_kpa`).
     pub fn pressurized_outer_radius_um(&self) -> f64 {
         self.z_top_um
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use faer::linalg::solvers::Solve;
+    use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
+    use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
+    use faer::Side;
+
+    /// Timing probe: LU vs LLT on the displacement block of the tangent.
+    #[test]
+    #[ignore]
+    fn probe_lu_vs_llt() {
+        let scene = MechanicsScene::default();
+        let mp = MeshParams::for_preset(MeshPreset::Fast, &scene);
+        let mut m = IndentationModel::new(&scene, &mp, &NewtonParams::default(), &mut |_| Control::Continue).unwrap();
+        let n = m.model.n_u;
+        let mut r = vec![0.0; n];
+        let s = m.state.clone();
+        m.ws.assemble(&m.model, &s, &mut r, true);
+        let t = Instant::now();
+        for _ in 0..5 {
+            let mut x = r.clone();
+            m.ws.solve(&mut x).unwrap();
+        }
+        eprintln!("LU: {:.3} s per factor+solve", t.elapsed().as_secs_f64() / 5.0);
+        // upper triangle of the u-block, symmetrized
+        let nu = m.model.n_u;
+        let (cp, ri, v) = m.ws.parts();
+        let mut col_ptr = vec![0usize];
+        let mut rows = Vec::new();
+        let mut vals = Vec::new();
+        for c in 0..nu {
+            for p in cp[c]..cp[c + 1] {
+                if ri[p] <= c {
+                    rows.push(ri[p]);
+                    vals.push(v[p]);
+                }
+            }
+            col_ptr.push(rows.len());
+        }
+        let sym = SymbolicSparseColMatRef::new_checked(nu, nu, &col_ptr, None, &rows);
+        let t = Instant::now();
+        let symb = SymbolicLlt::try_new(sym, Side::Upper).unwrap();
+        eprintln!("LLT symbolic {:.3}", t.elapsed().as_secs_f64());
+        let t = Instant::now();
+        for _ in 0..5 {
+            let llt = Llt::try_new_with_symbolic(symb.clone(), SparseColMatRef::new(sym, &vals), Side::Upper).unwrap();
+            let mut x = r[..nu].to_vec();
+            llt.solve_in_place(faer::MatMut::from_column_major_slice_mut(&mut x, nu, 1));
+        }
+        eprintln!("LLT: {:.3} s per factor+solve", t.elapsed().as_secs_f64() / 5.0);
     }
 }
