@@ -1,12 +1,12 @@
 //! One module per subcommand: its `clap` arguments and its `run`.
 
+pub mod demo;
+pub mod device_sim;
+pub mod inspect;
+pub mod live;
+pub mod mech;
 pub mod protocol;
 pub mod qc;
-pub mod device_sim;
-pub mod live;
-pub mod demo;
-pub mod inspect;
-pub mod mech;
 pub mod scene;
 
 /// An error and its causes on one line: `outer: inner: innermost`.
