@@ -5,6 +5,7 @@ pub mod device_sim;
 pub mod inspect;
 pub mod live;
 pub mod mech;
+pub mod predict;
 pub mod protocol;
 pub mod qc;
 pub mod scene;

@@ -41,6 +41,8 @@ enum Command {
     Demo(cli::demo::DemoArgs),
     /// Solve the mechanics of a scene: geometry, force–indentation, profiles, library.
     Mech(cli::mech::MechArgs),
+    /// Predict the current for a protocol or a recording's sweeps: mean, SD, on/off peaks.
+    Predict(cli::predict::PredictArgs),
 }
 
 fn main() -> ExitCode {
@@ -54,6 +56,7 @@ fn main() -> ExitCode {
         Command::Inspect(args) => cli::inspect::run(args),
         Command::Demo(args) => cli::demo::run(args),
         Command::Mech(args) => cli::mech::run(args),
+        Command::Predict(args) => cli::predict::run(args),
     };
     match result {
         Ok(code) => code,

@@ -64,7 +64,7 @@ pub struct PredictionBlock {
     /// Channel-noise SD within a realization, pA (√ of the realization-mean of Σ σ_k²);
     /// `None` unless asked for.
     pub channel_noise_sd_pa: Option<Vec<f64>>,
-    /// Samples whose depth lay outside [0, deepest tabulated depth] and were clamped.
+    /// Samples deeper than the deepest tabulated depth (or not finite), clamped.
     pub clamped_samples: usize,
 }
 
@@ -149,7 +149,9 @@ impl Predictor {
         let depth: Vec<f64> = depth_um
             .iter()
             .map(|&w| {
-                if !(w.is_finite() && (0.0..=max).contains(&w)) {
+                // Below 0 the bead has left the worm (depth 0, not a clamp); above the
+                // deepest tabulated depth the sample is clamped and counted.
+                if !w.is_finite() || w > max * (1.0 + 1e-9) + 1e-12 {
                     clamped_samples += 1;
                 }
                 if w.is_finite() {

@@ -252,9 +252,11 @@ impl Default for ChannelScene {
             model: ChannelModel::Symmetric,
             realizations: 64,
             seed: 1,
-            g0: 4.5,
-            g1: 500.0,
-            g2: 500.0,
+            // Calibrated on the default scene (docs/channels.md): resting open fraction
+            // 1.96 %, a 10 µm step gives ≈ 25 pA, pre-indentation gain ≈ 1.4.
+            g0: 7.2,
+            g1: 1000.0,
+            g2: 1000.0,
             directional_cut: false,
             tau_ms: 1.4,
             r_cs_per_ms: 1.0 / 69.5,

@@ -33,7 +33,11 @@ pub enum Drive {
 #[derive(Args, Debug)]
 pub struct PredictArgs {
     /// Protocol file (TOML) to preview.
-    #[arg(long, required_unless_present = "recording", conflicts_with = "recording")]
+    #[arg(
+        long,
+        required_unless_present = "recording",
+        conflicts_with = "recording"
+    )]
     pub protocol: Option<PathBuf>,
     /// Recording (MCAP session or Patchmaster bundle) whose sweeps drive the model.
     #[arg(long)]
@@ -126,9 +130,14 @@ pub fn run(args: PredictArgs) -> anyhow::Result<ExitCode> {
     }
     scene.validate(args.scene.as_deref().map_or("<scene>", |_| "--scene"))?;
     let (source, drive, stimuli) = match (&args.protocol, &args.recording) {
-        (Some(path), _) => (path.display().to_string(), None, from_protocol(path, &scene.rig)?),
+        (Some(path), _) => (
+            path.display().to_string(),
+            None,
+            from_protocol(path, &scene.rig)?,
+        ),
         (None, Some(path)) => {
-            let (drive, s) = from_recording(path, args.series.unwrap_or(1), args.drive, &scene.rig)?;
+            let (drive, s) =
+                from_recording(path, args.series.unwrap_or(1), args.drive, &scene.rig)?;
             (path.display().to_string(), Some(drive), s)
         }
         (None, None) => bail!("give --protocol FILE or --recording FILE"),
@@ -141,10 +150,14 @@ pub fn run(args: PredictArgs) -> anyhow::Result<ExitCode> {
         .iter()
         .map(|s| match s.clamp {
             Clamp::Displacement => s.values.iter().fold(0.0f64, |m, &v| m.max(v)),
-            Clamp::Force => depth_bound_for_force(&scene, s.values.iter().fold(0.0f64, |m, &v| m.max(v))),
+            Clamp::Force => {
+                depth_bound_for_force(&scene, s.values.iter().fold(0.0f64, |m, &v| m.max(v)))
+            }
         })
-        .fold(0.0f64, f64::max)
-        .max(0.5);
+        .fold(0.0f64, f64::max);
+    // At least 0.5 µm of margin (filter overshoot), rounded up to whole µm so that nearby
+    // stimuli share one cached library.
+    let w_max = (w_max + 0.5).ceil().max(1.0);
     let mech_started = Instant::now();
     let (library, cached) = library_for(&scene, w_max, args.cache.as_deref())?;
     let mechanics_wall_s = mech_started.elapsed().as_secs_f64();
@@ -208,11 +221,19 @@ fn depth_bound_for_force(scene: &Scene, force_un: f64) -> f64 {
     // F = 0.76 p R w (1 + 2.1 Rb/R)(1 + 0.66 w/R), p in kPa → 1e-3 µN/µm².
     let k = 0.76 * m.pressure_kpa.max(0.04) * 1e-3 * r * (1.0 + 2.1 * m.bead_radius_um / r);
     let (a, b, c) = (k * 0.66 / r, k, -force_un.max(0.0));
-    let w = if a > 0.0 { (-b + (b * b - 4.0 * a * c).sqrt()) / (2.0 * a) } else { -c / b };
+    let w = if a > 0.0 {
+        (-b + (b * b - 4.0 * a * c).sqrt()) / (2.0 * a)
+    } else {
+        -c / b
+    };
     (1.5 * w).clamp(0.5, 20.0)
 }
 
-fn library_for(scene: &Scene, w_max: f64, cache: Option<&Path>) -> anyhow::Result<(DeformationLibrary, bool)> {
+fn library_for(
+    scene: &Scene,
+    w_max: f64,
+    cache: Option<&Path>,
+) -> anyhow::Result<(DeformationLibrary, bool)> {
     let dir = cache::cache_dir(cache);
     let bar = ProgressBar::new(1000);
     bar.set_style(
@@ -220,7 +241,11 @@ fn library_for(scene: &Scene, w_max: f64, cache: Option<&Path>) -> anyhow::Resul
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     let mut observer = |p: Progress| {
-        let frac = if p.stage == "indent" { p.load / w_max } else { 0.0 };
+        let frac = if p.stage == "indent" {
+            p.load / w_max
+        } else {
+            0.0
+        };
         bar.set_position((frac.clamp(0.0, 1.0) * 1000.0) as u64);
         bar.set_message(format!("{} {:.2}", p.stage, p.load));
         Control::Continue
@@ -269,19 +294,32 @@ fn from_recording(
     let rec = open_recording(path)?;
     let all: Vec<_> = rec.all_series().collect();
     let Some((_, s)) = series.checked_sub(1).and_then(|i| all.get(i)) else {
-        bail!("{}: --series {series}: the recording has {} series (from 1)", path.display(), all.len());
+        bail!(
+            "{}: --series {series}: the recording has {} series (from 1)",
+            path.display(),
+            all.len()
+        );
     };
     let calibration = recording_rig(&rec);
-    let rig = calibration.as_ref().map_or(scene_rig.clone(), |c| c.settings.clone());
+    let rig = calibration
+        .as_ref()
+        .map_or(scene_rig.clone(), |c| c.settings.clone());
     let photodiode = calibration.as_ref().and_then(|c| c.photodiode.clone());
-    let drive = drive.unwrap_or(if photodiode.is_some() { Drive::Photodiode } else { Drive::Command });
+    let drive = drive.unwrap_or(if photodiode.is_some() {
+        Drive::Photodiode
+    } else {
+        Drive::Command
+    });
     let mut out = Vec::new();
     for (k, sweep) in s.sweeps.iter().enumerate() {
         let label = format!("series {series} sweep {} ({})", k + 1, sweep.label);
         let (values, rate) = match drive {
             Drive::Photodiode => {
                 let Some(cal) = &photodiode else {
-                    bail!("{}: --drive photodiode: the recording has no photodiode calibration", path.display());
+                    bail!(
+                        "{}: --drive photodiode: the recording has no photodiode calibration",
+                        path.display()
+                    );
                 };
                 let Some(t) = sweep.trace(TraceKind::Photodiode) else {
                     bail!("{}: {label}: no photodiode trace", path.display());
@@ -292,10 +330,15 @@ fn from_recording(
                 if let Some(t) = sweep.trace(TraceKind::Command) {
                     let um = rig.command_um(&t.samples);
                     (rig.motion(&um, t.sample_rate_hz())?, t.sample_rate_hz())
-                } else if let (Some(cmd), Some(t)) = (&sweep.rebuilt_command_um, sweep.traces.first()) {
+                } else if let (Some(cmd), Some(t)) =
+                    (&sweep.rebuilt_command_um, sweep.traces.first())
+                {
                     (rig.motion(cmd, t.sample_rate_hz())?, t.sample_rate_hz())
                 } else {
-                    bail!("{}: {label}: no command trace and no stimulus description", path.display());
+                    bail!(
+                        "{}: {label}: no command trace and no stimulus description",
+                        path.display()
+                    );
                 }
             }
         };
@@ -335,7 +378,11 @@ fn print_summary(out: &Output) -> std::io::Result<()> {
         o,
         "mechanics    {:.2} s{}",
         out.mechanics_wall_s,
-        if out.mechanics_cached { " (cached)" } else { "" }
+        if out.mechanics_cached {
+            " (cached)"
+        } else {
+            ""
+        }
     )?;
     writeln!(o, "realizations {} (seed {})", out.realizations, out.seed)?;
     for s in &out.sweeps {
@@ -363,7 +410,11 @@ fn print_summary(out: &Output) -> std::io::Result<()> {
             )?;
         }
         if s.clamped_samples > 0 {
-            writeln!(o, "  warning: {} samples clamped to the library's depth range", s.clamped_samples)?;
+            writeln!(
+                o,
+                "  warning: {} samples clamped to the library's depth range",
+                s.clamped_samples
+            )?;
         }
     }
     writeln!(o, "wall time    {:.2} s", out.wall_s)?;

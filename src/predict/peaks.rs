@@ -34,6 +34,9 @@ pub struct Peak {
     pub depth_change_um: f64,
 }
 
+/// Same-direction movements closer than this many samples are one movement.
+const MERGE_GAP: usize = 20;
+
 /// Movements of a depth trace: (first sample, last sample, depth change).
 fn movements(depth_um: &[f64]) -> Vec<(usize, usize, f64)> {
     let mut runs: Vec<(usize, usize, f64)> = Vec::new();
@@ -71,8 +74,9 @@ fn movements(depth_um: &[f64]) -> Vec<(usize, usize, f64)> {
         .filter(|c| c.2.abs() >= 0.02 * largest && c.2.abs() > 0.0)
     {
         match merged.last_mut() {
-            // Two movements the same way, split only by a dropped wiggle: one movement.
-            Some(last) if (last.2 > 0.0) == (c.2 > 0.0) => {
+            // Two movements the same way within a few samples (split only by a dropped
+            // wiggle): one movement.
+            Some(last) if (last.2 > 0.0) == (c.2 > 0.0) && c.0 <= last.1 + MERGE_GAP => {
                 last.1 = c.1;
                 last.2 = depth_um[c.1] - depth_um[last.0 - 1];
             }
@@ -130,6 +134,20 @@ mod tests {
         assert!((peaks[0].current_pa + 25.0).abs() < 1e-12);
         assert_eq!(peaks[1].kind, PeakKind::Off);
         assert!((peaks[1].current_pa + 20.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn two_steps_the_same_way_are_two_movements() {
+        // 0 → 5 held, then 5 → 10: two on-responses, one off.
+        let mut depth = vec![0.0; 300];
+        depth[50..150].fill(5.0);
+        depth[150..250].fill(10.0);
+        let current = vec![0.0; 300];
+        let kinds: Vec<PeakKind> = find_peaks(&depth, &current, 10_000.0)
+            .iter()
+            .map(|p| p.kind)
+            .collect();
+        assert_eq!(kinds, [PeakKind::On, PeakKind::On, PeakKind::Off]);
     }
 
     #[test]
