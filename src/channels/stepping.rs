@@ -15,7 +15,7 @@
 //! sample interval ([`ChainMode::Tabulated`]); a linear blend of two stochastic maps is
 //! stochastic, so tabulated probabilities stay in the simplex. Sub-steps are always exact.
 
-use super::chain::{ChainState, Propagator, exp_generator};
+use super::chain::{ChainState, Propagator};
 use super::filament::Relaxation;
 use super::gating::{GatingParams, Rates};
 use super::variants::GateRule;
@@ -45,7 +45,7 @@ const CF4_A2: f64 = 0.25 - 0.288_675_134_594_812_9;
 pub const DEFAULT_MAX_LOCAL_ERROR: f64 = 1e-8;
 
 /// Spacing of the propagator table in G.
-pub const TABLE_DG: f64 = 0.004;
+pub const TABLE_DG: f64 = 0.01;
 /// Lowest G of the propagator table.
 pub const TABLE_G_MIN: f64 = -60.0;
 /// Highest G of the propagator table.
@@ -194,12 +194,9 @@ impl StepConfig {
             None => {
                 let r = self.params.rates(g_mid);
                 let lam_h = (self.h_ms * (r.cs + r.sc + r.so + r.os)).min(1.0);
-                let e = self.params.equilibrium(g_mid);
-                let prop = Propagator {
-                    m: exp_generator(&r, self.h_ms),
-                    fixed: [e[1], e[2]],
-                };
-                (prop.apply(st.chain), lam_h)
+                // The stationary point from the rate ratios (log space only for extreme
+                // rates), sparing three exponentials.
+                (Propagator::from_rates(&r, self.h_ms).apply(st.chain), lam_h)
             }
         };
         // Local error of the midpoint rule (rates held at the midpoint) while G moves by
