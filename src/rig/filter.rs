@@ -538,6 +538,7 @@ mod tests {
         let lag = input[4999] - out[4999];
         // The output at sample n is C x[n]: it trails the held input by one extra half sample.
         let expected = f.group_delay_s() + 0.5 / fs;
+        eprintln!("group delay {} s", f.group_delay_s());
         assert!(
             (lag - expected).abs() < 1e-3 * expected,
             "{lag} vs {expected}"
