@@ -246,7 +246,7 @@ pub struct Protocol {
 }
 
 /// Most samples one protocol may expand to (all sweeps together).
-pub const MAX_SAMPLES: usize = 50_000_000;
+pub const MAX_SAMPLES: usize = 20_000_000;
 
 impl Protocol {
     /// Reads and validates a protocol file against the default rig.

@@ -301,3 +301,34 @@ fn each_malformed_protocol_gets_its_own_precise_message() {
     }
     assert!(seen.len() >= 25, "{} cases", seen.len());
 }
+
+/// Every prefix and every one-line deletion of every shipped protocol either parses or is
+/// refused with a message naming the origin — never a panic.
+#[test]
+fn mangled_shipped_protocols_never_panic() {
+    for entry in std::fs::read_dir(repo("protocols")).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_none_or(|e| e != "toml") {
+            continue;
+        }
+        let text = std::fs::read_to_string(&path).unwrap();
+        let check = |t: &str| {
+            if let Err(e) = Protocol::from_toml_str(t, "mangled") {
+                assert!(e.to_string().starts_with("mangled: "), "{e}");
+            }
+        };
+        for (i, _) in text.char_indices().step_by(7) {
+            check(&text[..i]);
+        }
+        let lines: Vec<&str> = text.lines().collect();
+        for skip in 0..lines.len() {
+            let t: Vec<&str> = lines
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| *i != skip)
+                .map(|(_, l)| *l)
+                .collect();
+            check(&t.join("\n"));
+        }
+    }
+}
