@@ -17,16 +17,15 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, bail};
 use clap::Args;
 use serde::Serialize;
-use tokio::sync::{mpsc, watch};
 use wormtouch::rig::RigSettings;
 use wormtouch::scene::Scene;
 use wormtouch::sources::TraceKind;
 use wormtouch::sources::live::{
-    BlockStage, LiveError, LiveOptions, LiveReport, LiveSession, SessionRecorder, run_session,
+    BlockStage, LiveError, LiveOptions, LiveReport, LiveSession, McapRecorder, SessionRecorder,
+    run_session,
 };
-use wormtouch::sources::serial::{
-    ReaderEnd, ReaderOptions, SampleBlock, SerialPortReader, read_stream,
-};
+use wormtouch::sources::mcap_session::{SCENE_ATTACHMENT, SessionAttachment, SessionInfo};
+use wormtouch::sources::serial::{LiveStream, ReaderEnd, ReaderOptions, SampleBlock};
 
 /// Arguments of `wormtouch live`.
 #[derive(Args, Debug)]
@@ -110,16 +109,16 @@ pub fn run(args: LiveArgs) -> anyhow::Result<ExitCode> {
         .enable_all()
         .build()
         .context("starting the async runtime")?;
-    let reader = runtime.block_on(async { SerialPortReader::open(&args.port, args.baud) })?;
+    let mut stream = runtime.block_on(async {
+        LiveStream::open(&args.port, args.baud, args.queue, ReaderOptions::default())
+    })?;
 
     let mut recorder = match &args.record {
-        Some(path) => Some(open_recorder(path)?),
+        Some(path) => Some(open_recorder(path, &args, &rig)?),
         None => None,
     };
 
-    let (tx, mut rx) = mpsc::channel(args.queue.max(1));
-    let (stop_tx, stop_rx) = watch::channel(false);
-    let reader_task = runtime.spawn(read_stream(reader, tx, stop_rx, ReaderOptions::default()));
+    let stop_tx = stream.stopper();
     let duration = args.duration.map(Duration::from_secs_f64);
     runtime.spawn(async move {
         let timer = async {
@@ -159,9 +158,9 @@ pub fn run(args: LiveArgs) -> anyhow::Result<ExitCode> {
             .as_deref_mut()
             .map(|r| r as &mut dyn SessionRecorder);
         let mut session = LiveSession::new(&mut stage, recorder_ref, options);
-        run_session(&mut session, &mut rx, runtime.handle())
+        run_session(&mut session, &mut stream.rx, runtime.handle())
     };
-    let _ = runtime.block_on(reader_task);
+    let _ = runtime.block_on(stream.task);
     runtime.shutdown_timeout(Duration::from_millis(100));
 
     let summary = Summary {
@@ -235,9 +234,23 @@ fn print_human(s: &Summary<'_>) {
     }
 }
 
-fn open_recorder(path: &std::path::Path) -> anyhow::Result<Box<dyn SessionRecorder>> {
-    bail!(
-        "cannot record to {}: the MCAP session writer is not in this build yet",
-        path.display()
-    )
+fn open_recorder(
+    path: &std::path::Path,
+    args: &LiveArgs,
+    rig: &RigSettings,
+) -> anyhow::Result<Box<dyn SessionRecorder>> {
+    let mut info = SessionInfo::for_rig(rig);
+    info.metadata.insert("source".into(), "serial".into());
+    info.metadata.insert("port".into(), args.port.clone());
+    info.metadata.insert(
+        "recorder".into(),
+        format!("wormtouch {} live", env!("CARGO_PKG_VERSION")),
+    );
+    if let Some(scene) = &args.scene {
+        let text = std::fs::read_to_string(scene)
+            .with_context(|| format!("reading scene {}", scene.display()))?;
+        info.attachments
+            .push(SessionAttachment::toml(SCENE_ATTACHMENT, &text));
+    }
+    Ok(Box::new(McapRecorder::create(path, &info)?))
 }
