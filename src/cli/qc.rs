@@ -8,7 +8,8 @@ use std::process::ExitCode;
 
 use clap::Args;
 use wormtouch::analysis::{QcRow, QcSettings, qc_recording};
-use wormtouch::sources::open_recording;
+use wormtouch::sources::heka::{self, HekaOptions};
+use wormtouch::sources::{OpenError, Recording, open_recording};
 
 /// Arguments of `wormtouch qc`.
 #[derive(Args, Debug)]
@@ -60,7 +61,7 @@ pub fn run(args: QcArgs) -> anyhow::Result<ExitCode> {
     let mut rows: Vec<QcRow> = Vec::new();
     let mut warnings = Vec::new();
     for file in &args.files {
-        let recording = open_recording(file)?;
+        let recording = open(file)?;
         warnings.extend(
             recording
                 .warnings
@@ -83,6 +84,25 @@ pub fn run(args: QcArgs) -> anyhow::Result<ExitCode> {
     } else {
         ExitCode::SUCCESS
     })
+}
+
+/// Opens a recording by its contents; Patchmaster bundles go to the HEKA reader when the
+/// generic opener does not know them yet.
+fn open(path: &std::path::Path) -> anyhow::Result<Recording> {
+    match open_recording(path) {
+        Err(OpenError::UnsupportedFormat { .. }) if starts_like_patchmaster(path) => {
+            Ok(heka::open(path, &HekaOptions::default())?)
+        }
+        other => Ok(other?),
+    }
+}
+
+fn starts_like_patchmaster(path: &std::path::Path) -> bool {
+    use std::io::Read;
+    let mut head = [0u8; 4];
+    std::fs::File::open(path)
+        .and_then(|mut f| f.read_exact(&mut head))
+        .is_ok_and(|()| heka::looks_like_patchmaster(&head))
 }
 
 fn opt(v: Option<f64>, digits: usize) -> String {

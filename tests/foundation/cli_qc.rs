@@ -166,3 +166,48 @@ fn qc_of_a_missing_file_exits_2() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("no/such/file.mcap"), "{}", stderr(&o));
 }
+
+fn sample(name: &str) -> String {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/heka_samples/").to_string() + name;
+    assert!(
+        std::path::Path::new(&path).exists(),
+        "missing sample {path}"
+    );
+    path
+}
+
+#[test]
+fn qc_of_real_patchmaster_bundles_marks_what_it_cannot_pass() {
+    // A voltage-clamp bundle held at 0 mV (VHold = 0 in its amplifier state, heka-format.md
+    // §1.5): every row is marked as not held at −60 mV; Rs = 1/G-series = 7.30 MΩ.
+    let vc = sample("load-heka-python__1.dat");
+    let o = wormtouch(&["qc", &vc, "--json"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let rows: Vec<serde_json::Value> = serde_json::from_str(&stdout(&o)).unwrap();
+    assert!(!rows.is_empty());
+    for r in &rows {
+        assert_eq!(r["pass"], false);
+        assert!(
+            r["reasons"][0]
+                .as_str()
+                .unwrap()
+                .starts_with("held at 0.0 mV"),
+            "{r}"
+        );
+    }
+    let rs = rows[0]["series_resistance_mohm"].as_f64().unwrap();
+    assert!((rs - 7.3049).abs() < 1e-3, "{rs}");
+    // A current-clamp bundle has no current trace: no holding current, said so.
+    let cc = sample("patchview__test_singleFP.dat");
+    let o = wormtouch(&["qc", &cc, "--json", "--strict"]);
+    assert_eq!(o.status.code(), Some(1));
+    let rows: Vec<serde_json::Value> = serde_json::from_str(&stdout(&o)).unwrap();
+    assert!(rows.iter().all(|r| r["holding_current_pa"].is_null()));
+    assert!(rows.iter().all(|r| {
+        r["reasons"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|x| x.as_str().unwrap().starts_with("no holding current"))
+    }));
+}
