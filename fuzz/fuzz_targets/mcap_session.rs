@@ -1,0 +1,34 @@
+//! Fuzzes the MCAP session decoder (`read_session_bytes`): any input gives a `Recording`
+//! or an error naming the file, never a panic, a hang or a huge allocation; and a
+//! `Recording` it returns is well-formed (finite samples, positive intervals, every
+//! warning non-empty). Seed the corpus with real sessions, e.g.
+//! `mkdir -p corpus/mcap_session && cp ../recordings/demo.mcap corpus/mcap_session/`.
+#![no_main]
+
+use libfuzzer_sys::fuzz_target;
+use wormtouch::sources::mcap_session::read_session_bytes;
+
+fuzz_target!(|data: &[u8]| {
+    let path = std::path::Path::new("fuzz.mcap");
+    match read_session_bytes(path, data) {
+        Ok(rec) => {
+            for w in &rec.warnings {
+                assert!(!w.is_empty());
+            }
+            for group in &rec.groups {
+                for series in &group.series {
+                    for sweep in &series.sweeps {
+                        assert!(sweep.start_s.is_finite() && sweep.start_s >= 0.0);
+                        for t in &sweep.traces {
+                            assert!(t.sample_interval_s > 0.0 && t.sample_interval_s.is_finite());
+                            assert!(t.t0_s.is_finite());
+                            assert!(!t.samples.is_empty());
+                            assert!(t.samples.iter().all(|v| v.is_finite()));
+                        }
+                    }
+                }
+            }
+        }
+        Err(e) => assert!(e.to_string().starts_with("fuzz.mcap: ")),
+    }
+});
