@@ -27,6 +27,8 @@ struct Cli {
 enum Command {
     /// Print a scene with all defaults filled in, and its cache keys.
     Scene(cli::scene::SceneArgs),
+    /// Convert a Patchmaster bundle (or one group/series) into an MCAP session, verified bit for bit.
+    Convert(cli::convert::ConvertArgs),
     /// Show a protocol file: sweeps, segments, duration, deepest point; --csv the waveform.
     Protocol(cli::protocol::ProtocolArgs),
     /// Play a protocol as the rig's acquisition board would, over a pseudo-terminal or port.
@@ -39,6 +41,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Scene(args) => cli::scene::run(args),
+        Command::Convert(args) => cli::convert::run(args),
         Command::Protocol(args) => cli::protocol::run(args),
         Command::DeviceSim(args) => cli::device_sim::run(args),
         Command::Live(args) => cli::live::run(args),

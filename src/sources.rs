@@ -5,6 +5,7 @@
 //! SI units (A, V) and tagged with its role ([`TraceKind`]). QC, response measurement, the
 //! prediction pipeline and the TUI read only this model.
 
+pub mod convert;
 pub mod heka;
 
 use std::collections::BTreeMap;

@@ -704,3 +704,107 @@ mod bad_input {
         assert!(err.contains("TrDataFormat = 9"), "{err}");
     }
 }
+
+mod convert {
+    //! `open_recording` takes `.dat` files, and `wormtouch convert` writes sessions whose
+    //! samples, read back by the MCAP reader, equal the bundle's bit for bit.
+    use super::*;
+    use wormtouch::sources::convert::{ConvertOptions, convert_patchmaster};
+    use wormtouch::sources::{SourceFormat, open_recording};
+
+    #[test]
+    fn open_recording_reads_patchmaster_bundles() {
+        let rec = open_recording(&shared("heka_samples/patchview__test_singleFP.dat")).unwrap();
+        assert_eq!(rec.format, SourceFormat::Patchmaster);
+        assert_eq!(rec.groups[0].series[0].sweeps.len(), 50);
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("cut.dat");
+        let full = sample_bytes("patchview__test_singleFP");
+        std::fs::write(&p, &full[..300]).unwrap();
+        let err = open_recording(&p).unwrap_err().to_string();
+        assert!(
+            err.contains("cut.dat") && err.contains("bundle item"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn converted_sessions_read_back_bit_for_bit() {
+        let dir = tempfile::tempdir().unwrap();
+        for name in [
+            "load-heka-python__1",
+            "patchview__test_singleFP",
+            "patchview__190604s1c7r1",
+        ] {
+            let input = shared(&format!("heka_samples/{name}.dat"));
+            let out = dir.path().join(format!("{name}.mcap"));
+            let report = convert_patchmaster(&input, &out, &ConvertOptions::default())
+                .unwrap_or_else(|e| panic!("{e}"));
+            let original = read(name);
+            let back = open_recording(&out).unwrap();
+            assert_eq!(back.format, SourceFormat::Mcap);
+            let mut compared = 0u64;
+            for ((_, sa), (_, sb)) in original.all_series().zip(back.all_series()) {
+                assert_eq!(sa.label, sb.label);
+                assert_eq!(sa.sweeps.len(), sb.sweeps.len());
+                assert_eq!(sa.amplifier, sb.amplifier, "{name} {}", sa.label);
+                for (wa, wb) in sa.sweeps.iter().zip(&sb.sweeps) {
+                    assert_eq!(wa.traces.len(), wb.traces.len());
+                    for (ta, tb) in wa.traces.iter().zip(&wb.traces) {
+                        assert_eq!(
+                            (&ta.label, &ta.unit, ta.kind),
+                            (&tb.label, &tb.unit, tb.kind)
+                        );
+                        assert_eq!(
+                            ta.sample_interval_s.to_bits(),
+                            tb.sample_interval_s.to_bits()
+                        );
+                        let bits = |t: &wormtouch::sources::Trace| -> Vec<u64> {
+                            t.samples.iter().map(|v| v.to_bits()).collect()
+                        };
+                        assert_eq!(bits(ta), bits(tb), "{name} {}", ta.label);
+                        compared += ta.samples.len() as u64;
+                    }
+                }
+            }
+            assert_eq!(original.all_series().count(), back.all_series().count());
+            assert_eq!(compared, report.samples, "{name}");
+        }
+    }
+
+    #[test]
+    fn cli_converts_one_series_and_refuses_bad_selections() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("s4.mcap");
+        let input = shared("heka_samples/load-heka-python__1.dat");
+        let run = |extra: &[&str]| {
+            std::process::Command::new(env!("CARGO_BIN_EXE_wormtouch"))
+                .arg("convert")
+                .arg(&input)
+                .arg("--out")
+                .arg(&out)
+                .args(extra)
+                .output()
+                .unwrap()
+        };
+        let ok = run(&["--group", "1", "--series", "4", "--json"]);
+        assert_eq!(
+            ok.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&ok.stderr)
+        );
+        let doc: serde_json::Value = serde_json::from_slice(&ok.stdout).unwrap();
+        assert_eq!(doc["series"], 1);
+        assert_eq!(doc["samples"], 100_000);
+        let back = open_recording(&out).unwrap();
+        assert_eq!(back.groups[0].series[0].label, "risetime");
+        let bad = run(&["--series", "9"]);
+        assert_eq!(bad.status.code(), Some(2));
+        let msg = String::from_utf8_lossy(&bad.stderr);
+        assert!(
+            msg.contains("--series 9") && msg.contains("4 series"),
+            "{msg}"
+        );
+    }
+}

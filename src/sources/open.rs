@@ -4,6 +4,7 @@ use std::io::Read;
 use std::path::{Path, PathBuf};
 
 use super::Recording;
+use super::heka::{self, HekaOptions};
 use super::mcap_session::{self, SessionError};
 
 /// Why a file could not be opened as a recording.
@@ -33,10 +34,16 @@ pub enum OpenError {
     /// An MCAP session that failed to read.
     #[error(transparent)]
     Mcap(#[from] SessionError),
+    /// A Patchmaster bundle that failed to read.
+    #[error(transparent)]
+    Patchmaster(#[from] heka::OpenError),
 }
 
 /// Reads a recording, choosing the reader from the file's first bytes: MCAP magic →
-/// [`mcap_session::read_session`]; anything else is [`OpenError::UnsupportedFormat`].
+/// [`mcap_session::read_session`]; `DAT2` (or the unbundled `DAT1`/`DATA`, which the
+/// Patchmaster reader refuses with a message saying what to do) → [`heka::open`] with the
+/// default [`HekaOptions`] (0.418 V/µm, samples as stored); anything else is
+/// [`OpenError::UnsupportedFormat`].
 pub fn open_recording(path: &Path) -> Result<Recording, OpenError> {
     let io = |source| OpenError::Io {
         path: path.to_path_buf(),
@@ -50,6 +57,9 @@ pub fn open_recording(path: &Path) -> Result<Recording, OpenError> {
         .map_err(io)?;
     if head.as_slice() == mcap::MAGIC {
         return Ok(mcap_session::read_session(path)?);
+    }
+    if heka::looks_like_patchmaster(&head) {
+        return Ok(heka::open(path, &HekaOptions::default())?);
     }
     let found = if head.is_empty() {
         "nothing (empty file)".to_string()

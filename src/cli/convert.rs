@@ -1,0 +1,98 @@
+//! `wormtouch convert IN.dat --out OUT.mcap [--group G] [--series S] [--json]`: a
+//! Patchmaster bundle (or one group or series of it) into an MCAP session, verified by
+//! reading it back and comparing every sample bit for bit.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Args, ValueEnum};
+use wormtouch::rig::RigSettings;
+use wormtouch::sources::convert::{ConvertOptions, convert_patchmaster};
+use wormtouch::sources::heka::{HekaOptions, ZeroLevel};
+use wormtouch::sources::mcap_session::SessionCompression;
+
+/// Zero-level policy on the command line.
+#[derive(ValueEnum, Clone, Copy, Debug)]
+pub enum ZeroArg {
+    /// Samples as stored (raw × scaler), the default.
+    Keep,
+    /// Subtract TrZeroData (HEKA's zero-subtracted trace).
+    Subtract,
+    /// Add TrZeroData (as the lab's MATLAB importer does).
+    Add,
+}
+
+/// Arguments of `wormtouch convert`.
+#[derive(Args, Debug)]
+pub struct ConvertArgs {
+    /// The Patchmaster bundle (`.dat`, DAT2).
+    pub input: PathBuf,
+    /// The MCAP session to write.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Convert only this group (1-based).
+    #[arg(long)]
+    pub group: Option<usize>,
+    /// Convert only this series of the group (1-based).
+    #[arg(long)]
+    pub series: Option<usize>,
+    /// What to do with the traces' zero level (TrZeroData); default: keep samples as stored.
+    #[arg(long, value_enum, default_value = "keep")]
+    pub zero: ZeroArg,
+    /// Piezo command gain for the rebuilt stimulus, V/µm (default: the rig's 0.418).
+    #[arg(long)]
+    pub volts_per_um: Option<f64>,
+    /// Write uncompressed chunks (default: zstd).
+    #[arg(long)]
+    pub no_compression: bool,
+    /// Print one JSON document (the conversion report) instead of a summary.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Runs `wormtouch convert`.
+pub fn run(args: ConvertArgs) -> anyhow::Result<ExitCode> {
+    let volts_per_um = args
+        .volts_per_um
+        .unwrap_or_else(|| RigSettings::default().volts_per_um);
+    if !(volts_per_um.is_finite() && volts_per_um > 0.0) {
+        anyhow::bail!("--volts-per-um {volts_per_um}: expected a gain > 0 V/µm");
+    }
+    let options = ConvertOptions {
+        group: args.group,
+        series: args.series,
+        heka: HekaOptions {
+            zero: match args.zero {
+                ZeroArg::Keep => ZeroLevel::Keep,
+                ZeroArg::Subtract => ZeroLevel::Subtract,
+                ZeroArg::Add => ZeroLevel::Add,
+            },
+            volts_per_um,
+        },
+        compression: if args.no_compression {
+            SessionCompression::None
+        } else {
+            SessionCompression::Zstd
+        },
+    };
+    let report = convert_patchmaster(&args.input, &args.out, &options)?;
+    if args.json {
+        super::print_json(&report)?;
+    } else {
+        for w in &report.warnings {
+            eprintln!("wormtouch: warning: {w}");
+        }
+        println!(
+            "{} → {}: {} group(s), {} series, {} sweeps, {} traces, {} samples verified bit for bit, {} bytes",
+            report.input,
+            report.output.display(),
+            report.groups,
+            report.series,
+            report.sweeps,
+            report.traces,
+            report.samples,
+            report.bytes
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
