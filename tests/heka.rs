@@ -591,6 +591,80 @@ mod record_sizes {
     }
 }
 
+/// Interleaved storage (DataFile_v9 §3.2): the two traces of one sweep of a real bundle
+/// rewritten as alternating 200-byte blocks (TrInterleaveSize 200, TrInterleaveSkip 400)
+/// read the same samples.
+#[test]
+fn interleaved_traces_read_the_same() {
+    let name = "load-heka-python__1";
+    let mut bytes = sample_bytes(name);
+    let original = read(name);
+    // First sweep's trace records (v9 layout: tree header 28, root 640+4, group 144+4,
+    // series 1408+4, sweep 288+4; trace 424+4 each).
+    let first = 1_243_056 + 28 + 644 + 148 + 1412 + 292;
+    let second = first + 428;
+    assert_eq!(&bytes[second + 4..second + 9], b"V-mon");
+    let (a, b) = (256usize, 256 + 15_800);
+    let (ia, ib) = (bytes[a..a + 15_800].to_vec(), bytes[b..b + 15_800].to_vec());
+    for j in 0..79 {
+        let dst = 256 + 400 * j;
+        bytes[dst..dst + 200].copy_from_slice(&ia[200 * j..200 * (j + 1)]);
+        bytes[dst + 200..dst + 400].copy_from_slice(&ib[200 * j..200 * (j + 1)]);
+    }
+    for (rec, data) in [(first, 256i32), (second, 456)] {
+        bytes[rec + 40..rec + 44].copy_from_slice(&data.to_le_bytes());
+        bytes[rec + 292..rec + 296].copy_from_slice(&200i32.to_le_bytes());
+        bytes[rec + 296..rec + 300].copy_from_slice(&400i32.to_le_bytes());
+    }
+    let rec = heka::read_bundle(&bytes, name, &HekaOptions::default()).unwrap();
+    assert_eq!(rec, original);
+    // The contiguous reading of the rewritten bytes would differ: the test is not vacuous.
+    bytes[first + 292..first + 296].copy_from_slice(&0i32.to_le_bytes());
+    let wrong = heka::read_bundle(&bytes, name, &HekaOptions::default()).unwrap();
+    assert_ne!(
+        wrong.groups[0].series[0].sweeps[0].traces[0],
+        original.groups[0].series[0].sweeps[0].traces[0]
+    );
+}
+
+/// Every sample format: the first trace of a real bundle re-stored (appended at the end of
+/// the file, `TrData` pointing there) as int32 and real32 with the same scaler, and as
+/// real64 holding the scaled values with scaler 1, reads the same samples.
+#[test]
+fn every_sample_format_reads_the_same() {
+    let name = "load-heka-python__1";
+    let base = sample_bytes(name);
+    let original = read(name);
+    let expect = &original.groups[0].series[0].sweeps[0].traces[0];
+    let trace = 1_243_056 + 28 + 644 + 148 + 1412 + 292;
+    let raw: Vec<i16> = base[256..256 + 15_800]
+        .chunks_exact(2)
+        .map(|c| i16::from_le_bytes([c[0], c[1]]))
+        .collect();
+    let scaler = f64::from_le_bytes(base[trace + 72..trace + 80].try_into().unwrap());
+    for format in [1u8, 2, 3] {
+        let mut bytes = base.clone();
+        let at = bytes.len() as i32;
+        for &r in &raw {
+            match format {
+                1 => bytes.extend_from_slice(&i32::from(r).to_le_bytes()),
+                2 => bytes.extend_from_slice(&f32::from(r).to_le_bytes()),
+                _ => bytes.extend_from_slice(&(f64::from(r) * scaler).to_le_bytes()),
+            }
+        }
+        bytes[trace + 40..trace + 44].copy_from_slice(&at.to_le_bytes());
+        bytes[trace + 70] = format;
+        if format == 3 {
+            bytes[trace + 72..trace + 80].copy_from_slice(&1.0f64.to_le_bytes());
+        }
+        let rec = heka::read_bundle(&bytes, name, &HekaOptions::default()).unwrap();
+        let got = &rec.groups[0].series[0].sweeps[0].traces[0];
+        assert_eq!(got.samples.len(), 7900);
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&got.samples), bits(&expect.samples), "format {format}");
+    }
+}
+
 mod bad_input {
     use super::*;
     use rand::{RngExt, SeedableRng};
