@@ -1,6 +1,7 @@
 //! One module per subcommand: its `clap` arguments and its `run`.
 
 pub mod demo;
+pub mod convert;
 pub mod device_sim;
 pub mod inspect;
 pub mod live;
