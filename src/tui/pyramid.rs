@@ -36,10 +36,19 @@ impl MinMaxPyramid {
     /// Builds the pyramid over `samples`.
     pub fn new(samples: Vec<f64>) -> Self {
         let mut p = MinMaxPyramid {
-            raw: Vec::with_capacity(samples.len()),
+            raw: samples,
             levels: Vec::new(),
         };
-        p.push(&samples);
+        // A level exists while the one below has more than one block's worth.
+        while (if p.levels.is_empty() {
+            p.raw.len()
+        } else {
+            p.levels[p.levels.len() - 1].len()
+        }) > FANOUT
+        {
+            let built = p.build_level(p.levels.len());
+            p.levels.push(built);
+        }
         p
     }
 
@@ -234,6 +243,7 @@ mod tests {
             p.push(&samples[cut..]);
             prop_assert_eq!(&p.levels, &batch_levels(&samples));
             prop_assert_eq!(p.samples(), &samples[..]);
+            prop_assert_eq!(&MinMaxPyramid::new(samples.clone()).levels, &batch_levels(&samples));
         }
     }
 

@@ -1,0 +1,106 @@
+//! TUI benchmarks: the time to draw one frame of the replay view with 10^6-sample traces
+//! at 200×50 cells (decimation through the min/max pyramids included), against the same
+//! with 10^3 samples; and the pyramid build itself (paid once when a sweep loads).
+//!
+//! Run: `cargo bench --bench tui`.
+
+use std::collections::BTreeMap;
+use std::hint::black_box;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use ratatui::Terminal;
+use ratatui::backend::TestBackend;
+use wormtouch::rig::RigSettings;
+use wormtouch::scene::Scene;
+use wormtouch::sources::{
+    AmplifierState, Group, Recording, Series, SourceFormat, Sweep, Trace, TraceKind,
+};
+use wormtouch::tui::pyramid::MinMaxPyramid;
+use wormtouch::tui::{Action, App, RecordingSource, render};
+
+/// A recording with one sweep of `n` samples per trace: steps with noise.
+fn recording(n: usize) -> Recording {
+    let dt = 1e-4;
+    let mut x = 0x2545_f491_4f6c_dd1du64;
+    let mut noise = move || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    };
+    let depth: Vec<f64> = (0..n)
+        .map(|i| if (i / 5000) % 2 == 1 { 5.0 } else { 0.0 })
+        .collect();
+    let cmd: Vec<f64> = depth.iter().map(|d| d * 0.418).collect();
+    let cur: Vec<f64> = depth.iter().map(|d| (-2.0 * d + noise()) * 1e-12).collect();
+    let trace = |label: &str, kind, samples| Trace {
+        label: label.into(),
+        unit: "V".into(),
+        kind,
+        sample_interval_s: dt,
+        t0_s: 0.0,
+        samples,
+    };
+    Recording {
+        path: "bench.mcap".into(),
+        format: SourceFormat::Synthetic,
+        groups: vec![Group {
+            label: "cell".into(),
+            series: vec![Series {
+                label: "long".into(),
+                sweeps: vec![Sweep {
+                    label: "sweep 1".into(),
+                    start_s: 0.0,
+                    traces: vec![
+                        trace("stim", TraceKind::Command, cmd),
+                        trace("Imon", TraceKind::Current, cur),
+                    ],
+                    rebuilt_command_um: None,
+                }],
+                amplifier: AmplifierState::default(),
+                metadata: BTreeMap::new(),
+            }],
+        }],
+        metadata: BTreeMap::new(),
+        warnings: Vec::new(),
+    }
+}
+
+fn frame(c: &mut Criterion) {
+    let mut g = c.benchmark_group("tui frame 200x50");
+    for n in [1_000usize, 1_000_000] {
+        let src = RecordingSource::new(recording(n), RigSettings::default(), None);
+        let mut app = App::new(Box::new(src), Scene::default(), Some("bench".into()));
+        app.cursor_s = 0.4 * app.duration_s();
+        let mut term = Terminal::new(TestBackend::new(200, 50)).expect("terminal");
+        g.bench_function(format!("whole sweep, {n} samples"), |b| {
+            b.iter(|| term.draw(|f| render::draw(black_box(&app), f)).map(|_| ()))
+        });
+        app.apply(Action::ZoomIn);
+        app.apply(Action::ZoomIn);
+        app.apply(Action::ZoomIn);
+        g.bench_function(format!("zoomed 8x, {n} samples"), |b| {
+            b.iter(|| term.draw(|f| render::draw(black_box(&app), f)).map(|_| ()))
+        });
+    }
+    g.finish();
+}
+
+fn pyramid(c: &mut Criterion) {
+    let s: Vec<f64> = (0..1_000_000).map(|i| (i as f64 * 1e-3).sin()).collect();
+    c.bench_function("pyramid build, 10^6 samples", |b| {
+        b.iter(|| MinMaxPyramid::new(black_box(s.clone())))
+    });
+    let p = MinMaxPyramid::new(s);
+    c.bench_function("pyramid 400 columns over 10^6 samples", |b| {
+        b.iter(|| p.columns(0.0, 999_999.0, black_box(400)))
+    });
+}
+
+criterion_group! {
+    name = benches;
+    // No plots: plotters has no system fonts here.
+    config = Criterion::default().without_plots();
+    targets = frame, pyramid
+}
+criterion_main!(benches);
