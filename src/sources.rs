@@ -5,9 +5,16 @@
 //! SI units (A, V) and tagged with its role ([`TraceKind`]). QC, response measurement, the
 //! prediction pipeline and the TUI read only this model.
 
+pub mod heka;
+
 use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
+
+pub mod mcap_session;
+mod open;
+
+pub use open::{OpenError, open_recording};
 
 /// Which file format a recording was read from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -146,3 +153,6 @@ impl Recording {
             .flat_map(|(g, group)| group.series.iter().map(move |s| (g, s)))
     }
 }
+
+pub mod live;
+pub mod serial;
