@@ -1,8 +1,8 @@
 //! One module per subcommand: its `clap` arguments and its `run`.
 
-pub mod protocol;
 pub mod device_sim;
 pub mod live;
+pub mod protocol;
 pub mod scene;
 
 /// An error and its causes on one line: `outer: inner: innermost`.

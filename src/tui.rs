@@ -18,6 +18,8 @@ pub mod data;
 pub mod keymap;
 pub mod live;
 pub mod model;
+pub mod preview;
+pub mod provider;
 pub mod pyramid;
 pub mod render;
 pub mod replay;
@@ -66,11 +68,11 @@ pub fn run_live(
     name: &str,
     events: std::sync::mpsc::Receiver<live::LiveEvent>,
     scene: Scene,
-    photodiode_um_per_v: Option<f64>,
+    photodiode: Option<crate::rig::PhotodiodeCalibration>,
     scene_changes: Option<std::sync::mpsc::Sender<Scene>>,
 ) -> Result<(), TuiError> {
     ensure_terminal()?;
-    let source = live::LiveSource::new(name, events, scene.rig.clone(), photodiode_um_per_v);
+    let source = live::LiveSource::new(name, events, scene.rig.clone(), photodiode);
     terminal::run_live_app(Box::new(source), scene, scene_changes)
 }
 

@@ -314,6 +314,7 @@ impl App {
         }
         let unavailable = self.model_unavailable.clone();
         let drive = self.sweep.drive_um.clone();
+        let force_clamp = self.sweep.force_clamp;
         let s = self.slot_mut(slot);
         s.generation += 1;
         if let Some(reason) = unavailable {
@@ -336,6 +337,7 @@ impl App {
                 scene: s.scene.clone(),
                 depth_um,
                 sample_rate_hz,
+                force_clamp,
             },
         };
         self.outbox.push(request);

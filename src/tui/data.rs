@@ -95,8 +95,11 @@ pub struct SweepData {
     pub photodiode_um: Option<TraceData>,
     /// The recorded current, pA.
     pub current_pa: Option<TraceData>,
-    /// The depth stimulus the model is driven with, µm, and its sample rate, Hz.
+    /// The depth stimulus the model is driven with, µm (µN in force clamp), and its
+    /// sample rate, Hz.
     pub drive_um: Option<(Arc<Vec<f64>>, f64)>,
+    /// The drive and the command are bead forces (µN), not depths.
+    pub force_clamp: bool,
     /// Measured on/off peaks of the recorded current.
     pub recorded_peaks: Vec<PeakMark>,
     /// QC of the series.

@@ -11,7 +11,7 @@ use std::sync::mpsc::{Receiver, TryRecvError};
 
 use super::app::{SweepSource, ViewKind};
 use super::data::{SweepData, TraceData};
-use crate::rig::RigSettings;
+use crate::rig::{PhotodiodeCalibration, RigSettings};
 use crate::sources::TraceKind;
 
 /// What a live session tells the view.
@@ -87,7 +87,7 @@ pub struct LiveSource {
     name: String,
     events: Receiver<LiveEvent>,
     rig: RigSettings,
-    photodiode_um_per_v: Option<f64>,
+    photodiode: Option<PhotodiodeCalibration>,
     /// Seconds of history kept per channel.
     pub window_s: f64,
     /// Device time of the first event, s (the view's zero).
@@ -110,13 +110,13 @@ impl LiveSource {
         name: impl Into<String>,
         events: Receiver<LiveEvent>,
         rig: RigSettings,
-        photodiode_um_per_v: Option<f64>,
+        photodiode: Option<PhotodiodeCalibration>,
     ) -> Self {
         LiveSource {
             name: name.into(),
             events,
             rig,
-            photodiode_um_per_v,
+            photodiode,
             window_s: 60.0,
             origin_s: None,
             mean: None,
@@ -150,10 +150,13 @@ impl LiveSource {
                         "command",
                         1.0 / self.rig.volts_per_um,
                     ),
-                    TraceKind::Photodiode => match self.photodiode_um_per_v {
-                        Some(k) => (&mut sweep.photodiode_um, "photodiode", k),
-                        None => return,
-                    },
+                    TraceKind::Photodiode => {
+                        if let Some(pd) = &self.photodiode {
+                            let depth = pd.depths_um(&values);
+                            append(&mut sweep.photodiode_um, "photodiode", t, dt_s, &depth);
+                        }
+                        return;
+                    }
                     TraceKind::Current => (&mut sweep.current_pa, "recorded", 1e12),
                     _ => return,
                 };
@@ -254,7 +257,7 @@ impl SweepSource for LiveSource {
                 .sweep
                 .map(|s| format!("device sweep {}", s + 1))
                 .unwrap_or_else(|| "live".into());
-            if self.photodiode_um_per_v.is_none() {
+            if self.photodiode.is_none() {
                 sweep.note = Some("photodiode uncalibrated, not shown".into());
             }
         }

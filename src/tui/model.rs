@@ -39,6 +39,9 @@ pub struct ModelInput {
     pub depth_um: Arc<Vec<f64>>,
     /// Sample rate of `depth_um`, Hz.
     pub sample_rate_hz: f64,
+    /// Force clamp: `depth_um` holds bead forces, µN, to be turned into depths through
+    /// the force–indentation curve.
+    pub force_clamp: bool,
 }
 
 /// Vertical deformation of the neuron's line, tabulated against depth.
@@ -119,6 +122,9 @@ pub struct ModelResult {
     pub sd_pa: Vec<f64>,
     /// Sample rate of `mean_pa`, Hz.
     pub sample_rate_hz: f64,
+    /// The depth each sample was predicted at, µm (force clamp: through the
+    /// force–indentation curve); empty when the provider does not say.
+    pub depth_um: Vec<f64>,
     /// Deformation profile along the neuron, by depth.
     pub profile: ProfileTable,
     /// Channel open probabilities along the neuron.

@@ -175,16 +175,21 @@ pub fn indentation_chart(app: &App, area: Rect) -> ChartSnapshot {
     let w = plot_area(area).width;
     let mut s = Vec::new();
     if let Some(c) = &app.sweep.command_um {
-        s.push(series(c, "command", COMMAND, app, w));
+        s.push(series(c, &c.label, COMMAND, app, w));
     }
     if let Some(p) = &app.sweep.photodiode_um {
-        s.push(series(p, "photodiode", PHOTODIODE, app, w));
+        s.push(series(p, &p.label, PHOTODIODE, app, w));
     }
-    let mut snap = time_snapshot(app, area, "Indentation (µm)", s, None);
+    let title = if app.sweep.force_clamp {
+        "Force (µN)"
+    } else {
+        "Indentation (µm)"
+    };
+    let mut snap = time_snapshot(app, area, title, s, None);
     if snap.series.is_empty() {
         snap.note = Some("no command or photodiode trace".into());
     } else if let Some(n) = &app.sweep.note {
-        snap.title = format!("Indentation (µm) · {n}");
+        snap.title = format!("{title} · {n}");
     }
     snap
 }
@@ -272,6 +277,16 @@ pub fn current_chart(app: &App, area: Rect) -> ChartSnapshot {
 
 /// Depth at the cursor, µm, from the model's drive (else the command).
 pub fn depth_at_cursor(app: &App) -> Option<f64> {
+    if let Some(p) = app.model_a.shown() {
+        let d = &p.result.depth_um;
+        let i = (app.cursor_s * p.result.sample_rate_hz).round();
+        if i >= 0.0 && (i as usize) < d.len() {
+            return Some(d[i as usize]);
+        }
+    }
+    if app.sweep.force_clamp {
+        return None;
+    }
     if let Some((d, rate)) = &app.sweep.drive_um {
         let i = (app.cursor_s * rate).round();
         if i >= 0.0 && (i as usize) < d.len() {

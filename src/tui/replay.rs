@@ -4,7 +4,7 @@ use std::sync::Arc;
 
 use super::app::{SweepSource, ViewKind};
 use super::data::{SweepData, TraceData};
-use crate::rig::RigSettings;
+use crate::rig::{PhotodiodeCalibration, RigCalibration, RigSettings};
 use crate::sources::{Recording, Series, Sweep, TraceKind};
 
 /// A recording as the replay view walks it.
@@ -13,14 +13,18 @@ pub struct RecordingSource {
     /// (group, series) of every series, in file order.
     index: Vec<(usize, usize)>,
     rig: RigSettings,
-    /// Photodiode calibration, µm per V, when known.
-    photodiode_um_per_v: Option<f64>,
+    /// Photodiode calibration, when the rig was calibrated.
+    photodiode: Option<PhotodiodeCalibration>,
 }
 
 impl RecordingSource {
-    /// Walks `recording` with the rig calibration `rig`; the photodiode is shown in µm
-    /// when `photodiode_um_per_v` is known.
-    pub fn new(recording: Recording, rig: RigSettings, photodiode_um_per_v: Option<f64>) -> Self {
+    /// Walks `recording` with the rig settings `rig`; the photodiode is shown in µm when
+    /// its calibration is known.
+    pub fn new(
+        recording: Recording,
+        rig: RigSettings,
+        photodiode: Option<PhotodiodeCalibration>,
+    ) -> Self {
         let index = recording
             .groups
             .iter()
@@ -31,7 +35,7 @@ impl RecordingSource {
             recording,
             index,
             rig,
-            photodiode_um_per_v,
+            photodiode,
         }
     }
 
@@ -55,7 +59,7 @@ impl RecordingSource {
         let vpu = self.rig.volts_per_um;
         let command_um = sweep.trace(TraceKind::Command).map(|t| {
             TraceData::new(
-                t.label.clone(),
+                format!("command {}", t.label),
                 t.sample_interval_s,
                 t.t0_s,
                 t.samples.iter().map(|v| v / vpu).collect(),
@@ -74,12 +78,12 @@ impl RecordingSource {
         let photodiode_um =
             sweep
                 .trace(TraceKind::Photodiode)
-                .and_then(|t| match self.photodiode_um_per_v {
+                .and_then(|t| match &self.photodiode {
                     Some(k) => Some(TraceData::new(
-                        t.label.clone(),
+                        format!("photodiode {}", t.label),
                         t.sample_interval_s,
                         t.t0_s,
-                        t.samples.iter().map(|v| v * k).collect(),
+                        k.depths_um(&t.samples),
                     )),
                     None => {
                         note = Some("photodiode uncalibrated, not shown".to_string());
@@ -111,12 +115,26 @@ impl RecordingSource {
             photodiode_um,
             current_pa,
             drive_um,
+            force_clamp: false,
             recorded_peaks,
             qc: super::bridge::series_qc(series),
             edges_s,
             note,
         }
     }
+}
+
+/// The rig calibration a recording carries (its `rig.*` metadata), if any.
+pub fn recording_calibration(recording: &Recording) -> Option<RigCalibration> {
+    let map: std::collections::BTreeMap<String, String> = recording
+        .metadata
+        .iter()
+        .filter_map(|(k, v)| k.strip_prefix("rig.").map(|k| (k.to_string(), v.clone())))
+        .collect();
+    if map.is_empty() {
+        return None;
+    }
+    RigCalibration::from_metadata(&map).ok()
 }
 
 impl SweepSource for RecordingSource {

@@ -178,6 +178,7 @@ impl PredictionProvider for SyntheticModel {
             mean_pa,
             sd_pa,
             sample_rate_hz: input.sample_rate_hz,
+            depth_um: Vec::new(),
             profile: ProfileTable {
                 y_um,
                 depth_um,

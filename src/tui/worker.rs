@@ -54,6 +54,7 @@ impl ModelRequest {
         let mut h = Sha256::new();
         h.update(self.input.scene.key().as_bytes());
         h.update(self.input.sample_rate_hz.to_le_bytes());
+        h.update([u8::from(self.input.force_clamp)]);
         for v in self.input.depth_um.iter() {
             h.update(v.to_le_bytes());
         }

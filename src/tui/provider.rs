@@ -1,0 +1,302 @@
+//! The real model behind the views: mechanics library, then the channel ensemble.
+//!
+//! [`SanzeniModel`] implements [`PredictionProvider`] with the stages of the crate: a
+//! [`LibrarySource`] gives the deformation library of the scene's mechanics (the finite-
+//! element solve, cached on disk, in [`CachedMechanics`]), then a [`Predictor`] plays the
+//! stimulus through the channel ensemble in blocks, so that progress is reported and a
+//! newer request can stop it between blocks. After each block the open state of the first
+//! realization's channels is kept as a recruitment frame. The profile panel's vertical
+//! deformation along the neuron comes from the same library: u_z(y) = −∫_y^{y_max} F_zy dy
+//! at the neuron's angle, with u_z = 0 at the patch's end (where the library takes F = I).
+
+use std::collections::HashMap;
+use std::sync::Arc;
+
+use super::model::{
+    Control, ModelError, ModelInput, ModelProgress, ModelResult, PredictionProvider, ProfileTable,
+    Recruitment,
+};
+use crate::mechanics::DeformationLibrary;
+use crate::predict::{PredictOptions, Predictor};
+use crate::scene::MechanicsScene;
+
+/// Gives the deformation library of a mechanics scene up to a depth.
+pub trait LibrarySource: Send {
+    /// What it is, for the status bar.
+    fn describe(&self) -> String;
+    /// The library of `scene` covering depths 0..=`w_max_um`; `progress(fraction, stage)`
+    /// may answer [`Control::Stop`].
+    fn library(
+        &mut self,
+        scene: &MechanicsScene,
+        w_max_um: f64,
+        progress: &mut dyn FnMut(f64, &str) -> Control,
+    ) -> Result<Arc<DeformationLibrary>, ModelError>;
+}
+
+/// One library for every scene (tests and benchmarks, e.g. the analytic dimple of
+/// `channels::synthetic`).
+pub struct FixedLibrary(pub Arc<DeformationLibrary>);
+
+impl LibrarySource for FixedLibrary {
+    fn describe(&self) -> String {
+        format!("fixed library {}", self.0.scene_key)
+    }
+
+    fn library(
+        &mut self,
+        _scene: &MechanicsScene,
+        _w_max_um: f64,
+        _progress: &mut dyn FnMut(f64, &str) -> Control,
+    ) -> Result<Arc<DeformationLibrary>, ModelError> {
+        Ok(Arc::clone(&self.0))
+    }
+}
+
+/// Most recruitment frames kept per prediction.
+const MAX_FRAMES: usize = 400;
+/// Share of the progress bar given to the mechanics.
+const MECHANICS_SHARE: f64 = 0.6;
+
+/// The mechanics-plus-channels model of Sanzeni et al. 2019.
+pub struct SanzeniModel<L: LibrarySource> {
+    libraries: L,
+    /// Libraries already in memory, by mechanics key and depth range.
+    memo: HashMap<(String, u64), Arc<DeformationLibrary>>,
+}
+
+impl<L: LibrarySource> SanzeniModel<L> {
+    /// The model over a library source.
+    pub fn new(libraries: L) -> Self {
+        SanzeniModel {
+            libraries,
+            memo: HashMap::new(),
+        }
+    }
+}
+
+/// The library depth range for a stimulus: its deepest depth rounded up to a whole µm
+/// (so sweeps of one family share a library), at least 1 µm; force clamp: 12 µm, the
+/// paper's range.
+pub fn depth_range_um(input: &ModelInput) -> f64 {
+    if input.force_clamp {
+        return 12.0;
+    }
+    let deepest = input
+        .depth_um
+        .iter()
+        .copied()
+        .filter(|v| v.is_finite())
+        .fold(0.0, f64::max);
+    deepest.ceil().max(1.0)
+}
+
+/// Vertical displacement along the neuron line at angle `phi_rad`, for every tabulated
+/// depth, by integrating F_zy = ∂u_z/∂y inward from the patch's end (trapezoid rule on
+/// the library's own y grid), mirrored to y < 0.
+pub fn profile_from_library(lib: &DeformationLibrary, phi_rad: f64) -> ProfileTable {
+    let ys = &lib.y_um;
+    let n = ys.len();
+    let mut y_um: Vec<f64> = ys.iter().rev().skip(1).map(|y| -y).collect();
+    y_um.extend_from_slice(ys);
+    let uz_um = lib
+        .w_um
+        .iter()
+        .map(|&w| {
+            let slope: Vec<f64> = ys
+                .iter()
+                .map(|&y| lib.gradient(w, y, phi_rad)[(2, 1)])
+                .collect();
+            let mut uz = vec![0.0; n];
+            for i in (0..n.saturating_sub(1)).rev() {
+                uz[i] = uz[i + 1] - 0.5 * (slope[i] + slope[i + 1]) * (ys[i + 1] - ys[i]);
+            }
+            let mut full: Vec<f64> = uz.iter().rev().skip(1).copied().collect();
+            full.extend_from_slice(&uz);
+            full
+        })
+        .collect();
+    ProfileTable {
+        y_um,
+        depth_um: lib.w_um.clone(),
+        uz_um,
+    }
+}
+
+impl<L: LibrarySource> PredictionProvider for SanzeniModel<L> {
+    fn describe(&self) -> String {
+        format!("Sanzeni model ({})", self.libraries.describe())
+    }
+
+    fn predict(
+        &mut self,
+        input: &ModelInput,
+        observer: &mut dyn FnMut(ModelProgress) -> Control,
+    ) -> Result<ModelResult, ModelError> {
+        let scene = &input.scene;
+        let w_max = depth_range_um(input);
+        let key = (scene.mechanics_key(), w_max.to_bits());
+        let lib = match self.memo.get(&key) {
+            Some(lib) => Arc::clone(lib),
+            None => {
+                let mut progress = |f: f64, stage: &str| {
+                    observer(ModelProgress {
+                        stage: format!("mechanics: {stage}"),
+                        fraction: MECHANICS_SHARE * f.clamp(0.0, 1.0),
+                    })
+                };
+                let lib = self
+                    .libraries
+                    .library(&scene.mechanics, w_max, &mut progress)?;
+                self.memo.insert(key, Arc::clone(&lib));
+                lib
+            }
+        };
+        if observer(ModelProgress {
+            stage: "channels: building the ensemble".into(),
+            fraction: MECHANICS_SHARE,
+        }) == Control::Stop
+        {
+            return Err(ModelError::Cancelled);
+        }
+        let mut predictor = Predictor::new(
+            scene,
+            Arc::clone(&lib),
+            input.sample_rate_hz,
+            PredictOptions::default(),
+        )
+        .map_err(|e| ModelError::Failed(format!("channels: {e}")))?;
+        let samples = &input.depth_um;
+        let n = samples.len();
+        let block = (n / MAX_FRAMES)
+            .max((input.sample_rate_hz * 1e-3).ceil() as usize)
+            .max(1);
+        let mut result = ModelResult {
+            mean_pa: Vec::with_capacity(n),
+            sd_pa: Vec::with_capacity(n),
+            sample_rate_hz: input.sample_rate_hz,
+            depth_um: Vec::with_capacity(n),
+            ..Default::default()
+        };
+        let mut rec = Recruitment::default();
+        let mut done = 0;
+        for chunk in samples.chunks(block) {
+            let b = if input.force_clamp {
+                predictor.push_force(chunk)
+            } else {
+                predictor.push(chunk)
+            };
+            done += chunk.len();
+            result.mean_pa.extend_from_slice(&b.current_mean_pa);
+            result.sd_pa.extend_from_slice(&b.current_sd_pa);
+            result.depth_um.extend_from_slice(&b.depth_um);
+            let open = predictor.channel_open(0);
+            if rec.channel_y_um.is_empty() {
+                rec.channel_y_um = open.iter().map(|c| c.y_um).collect();
+            }
+            rec.t_s.push((done - 1) as f64 / input.sample_rate_hz);
+            rec.p_open
+                .push(open.iter().map(|c| c.open_fraction as f32).collect());
+            let fraction =
+                MECHANICS_SHARE + (1.0 - MECHANICS_SHARE) * done as f64 / n.max(1) as f64;
+            if observer(ModelProgress {
+                stage: format!("channels: {done}/{n} samples"),
+                fraction,
+            }) == Control::Stop
+            {
+                return Err(ModelError::Cancelled);
+            }
+        }
+        result.recruitment = rec;
+        result.profile = profile_from_library(&lib, scene.neuron.angle_deg.to_radians());
+        result.provenance = format!(
+            "Sanzeni model, {} realizations, {} preset",
+            predictor.ensemble().realizations().len(),
+            scene.mechanics.preset
+        );
+        Ok(result)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::channels::synthetic::Dimple;
+    use crate::scene::Scene;
+
+    #[test]
+    fn profile_integrates_the_dimple_exactly() {
+        // The dimple's vertical displacement on the top line is −w exp(−y²/2ℓ²).
+        let d = Dimple::default();
+        let lib = d.library(10.0, 11);
+        let t = profile_from_library(&lib, 0.0);
+        let uz = t.at_depth(10.0);
+        let mut worst = 0.0f64;
+        for (y, u) in t.y_um.iter().zip(&uz) {
+            let exact = -10.0 * (-(y * y) / (2.0 * d.width_um * d.width_um)).exp();
+            worst = worst.max((u - exact).abs());
+        }
+        // Trapezoid error on a 0.5 µm grid plus the tail beyond 6ℓ (e^-18): ~1e-4 µm.
+        assert!(worst < 1e-3, "worst error {worst} µm");
+        assert!((uz[t.y_um.len() / 2] + 10.0).abs() < 1e-3);
+    }
+
+    #[test]
+    fn predicts_with_a_fixed_library_in_blocks() {
+        let lib = Arc::new(Dimple::default().library(10.0, 11));
+        let mut model = SanzeniModel::new(FixedLibrary(Arc::clone(&lib)));
+        let mut scene = Scene::default();
+        scene.channels.realizations = 4;
+        let rate = 10_000.0;
+        let depth: Vec<f64> = (0..2000)
+            .map(|i| if (500..1500).contains(&i) { 8.0 } else { 0.0 })
+            .collect();
+        let input = ModelInput {
+            scene: scene.clone(),
+            depth_um: Arc::new(depth.clone()),
+            sample_rate_hz: rate,
+            force_clamp: false,
+        };
+        let mut fractions = Vec::new();
+        let r = model
+            .predict(&input, &mut |p| {
+                fractions.push(p.fraction);
+                Control::Continue
+            })
+            .expect("prediction");
+        assert_eq!(r.mean_pa.len(), 2000);
+        assert!(
+            fractions.windows(2).all(|w| w[1] >= w[0]),
+            "progress only grows"
+        );
+        // Blockwise pushing equals the whole-stimulus prediction bit for bit.
+        let whole = crate::predict::predict_sweep(
+            &scene,
+            lib,
+            &depth,
+            rate,
+            &PredictOptions {
+                ensemble: crate::channels::EnsembleOptions {
+                    max_depth_um: Some(8.0),
+                    ..Default::default()
+                },
+                ..Default::default()
+            },
+        )
+        .expect("predict_sweep");
+        assert_eq!(r.mean_pa, whole.current_mean_pa);
+        assert_eq!(r.recruitment.t_s.len(), r.recruitment.p_open.len());
+        assert!(!r.recruitment.channel_y_um.is_empty());
+        // Stop at the first channel block: cancelled.
+        let mut calls = 0;
+        let stopped = model.predict(&input, &mut |_| {
+            calls += 1;
+            if calls > 1 {
+                Control::Stop
+            } else {
+                Control::Continue
+            }
+        });
+        assert_eq!(stopped, Err(ModelError::Cancelled));
+    }
+}
