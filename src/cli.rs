@@ -2,6 +2,8 @@
 
 pub mod device_sim;
 pub mod live;
+pub mod preview;
+pub mod replay;
 pub mod protocol;
 pub mod scene;
 

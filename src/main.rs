@@ -19,8 +19,9 @@ mod cli;
 #[derive(Parser, Debug)]
 #[command(name = "wormtouch", version, about, long_about)]
 struct Cli {
+    /// Without a subcommand: the replay view of the demo session (recordings/demo.mcap).
     #[command(subcommand)]
-    command: Command,
+    command: Option<Command>,
 }
 
 #[derive(Subcommand, Debug)]
@@ -33,16 +34,30 @@ enum Command {
     DeviceSim(cli::device_sim::DeviceSimArgs),
     /// Follow the rig's serial stream live: decode, predict, record.
     Live(cli::live::LiveArgs),
+    /// Replay a recorded session in the terminal: traces, prediction, profile, QC.
+    Replay(cli::replay::ReplayArgs),
+    /// Preview a protocol's sweeps and predicted currents; edit segments and scenes.
+    Preview(cli::preview::PreviewArgs),
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let result = match cli.command {
+    let Some(command) = cli.command else {
+        return finish(cli::replay::run_demo());
+    };
+    let result = match command {
         Command::Scene(args) => cli::scene::run(args),
         Command::Protocol(args) => cli::protocol::run(args),
         Command::DeviceSim(args) => cli::device_sim::run(args),
         Command::Live(args) => cli::live::run(args),
+        Command::Replay(args) => cli::replay::run(args),
+        Command::Preview(args) => cli::preview::run(args),
     };
+    finish(result)
+}
+
+/// The exit code of a command's result: its own, or 2 with the message on stderr.
+fn finish(result: anyhow::Result<ExitCode>) -> ExitCode {
     match result {
         Ok(code) => code,
         Err(err) => {

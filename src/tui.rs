@@ -33,7 +33,6 @@ pub use model::{Control, ModelError, ModelInput, ModelProgress, ModelResult, Pre
 pub use replay::RecordingSource;
 pub use terminal::{TuiError, ensure_terminal, run_app};
 
-use crate::rig::RigSettings;
 use crate::scene::Scene;
 use crate::sources::Recording;
 
@@ -47,14 +46,27 @@ pub fn run_replay(
     provider: Result<Box<dyn PredictionProvider>, String>,
 ) -> Result<(), TuiError> {
     ensure_terminal()?;
-    let rig = scene.rig.clone();
-    let source = RecordingSource::new(recording, RigSettings { ..rig }, None);
+    let calibration = replay::recording_calibration(&recording);
+    let (rig, photodiode) = match calibration {
+        Some(c) => (c.settings, c.photodiode),
+        None => (scene.rig.clone(), None),
+    };
+    let source = RecordingSource::new(recording, rig, photodiode);
     let start = source.series_position(series);
     run_app(Box::new(source), start, scene, scene_b, provider)
 }
 
-/// Placeholder so the module compiles before the preview lands.
-pub fn run_preview() {}
+/// Opens the preview view on `protocol` with scene `scene` (and comparison `scene_b`).
+pub fn run_preview(
+    protocol: crate::protocol::Protocol,
+    scene: Scene,
+    scene_b: Option<Scene>,
+    provider: Result<Box<dyn PredictionProvider>, String>,
+) -> Result<(), TuiError> {
+    ensure_terminal()?;
+    let source = preview::ProtocolSource::new(protocol, scene.rig.clone());
+    run_app(Box::new(source), 0, scene, scene_b, provider)
+}
 
 /// Opens the live view on a stream of [`live::LiveEvent`]s until the user quits.
 ///

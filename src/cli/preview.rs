@@ -1,0 +1,38 @@
+//! `wormtouch preview PROTOCOL [--scene FILE] [--compare FILE] [--cache DIR]`: a
+//! protocol's sweeps and their predicted currents before anything is run.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::Args;
+use wormtouch::protocol::Protocol;
+use wormtouch::tui;
+
+use super::replay::load_scene;
+
+/// Arguments of `wormtouch preview`.
+#[derive(Args, Debug)]
+pub struct PreviewArgs {
+    /// The protocol (TOML, see docs/protocols.md).
+    pub protocol: PathBuf,
+    /// Scene (TOML) for the prediction; default: the paper's stiff-worm scene.
+    #[arg(long)]
+    pub scene: Option<PathBuf>,
+    /// Second scene to compare with (`c` in the view); default: the scene at 1.6 kPa.
+    #[arg(long)]
+    pub compare: Option<PathBuf>,
+    /// Cache directory of deformation libraries (default: $WORMTOUCH_CACHE, else the
+    /// user's cache directory).
+    #[arg(long)]
+    pub cache: Option<PathBuf>,
+}
+
+/// Runs `wormtouch preview`.
+pub fn run(args: PreviewArgs) -> anyhow::Result<ExitCode> {
+    let scene = load_scene(args.scene.as_deref())?;
+    let compare = args.compare.as_deref().map(|p| load_scene(Some(p))).transpose()?;
+    let protocol = Protocol::from_file_with_rig(&args.protocol, &scene.rig)?;
+    let provider = tui::provider::default_provider(args.cache.as_deref());
+    tui::run_preview(protocol, scene, compare, provider)?;
+    Ok(ExitCode::SUCCESS)
+}

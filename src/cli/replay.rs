@@ -1,0 +1,94 @@
+//! `wormtouch replay FILE [--series N] [--scene FILE] [--compare FILE] [--cache DIR]`: the
+//! replay view of a recorded session (MCAP or Patchmaster), and the no-argument
+//! `wormtouch`, which replays the bundled demo session.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::Context;
+use clap::Args;
+use wormtouch::scene::Scene;
+use wormtouch::sources::open_recording;
+use wormtouch::tui;
+
+/// Arguments of `wormtouch replay`.
+#[derive(Args, Debug)]
+pub struct ReplayArgs {
+    /// The recording: an MCAP session or a Patchmaster `.dat` bundle.
+    pub file: PathBuf,
+    /// Series to open first, counted from 1 in file order across groups.
+    #[arg(long, default_value_t = 1)]
+    pub series: usize,
+    /// Scene (TOML) for the prediction; default: the paper's stiff-worm scene.
+    #[arg(long)]
+    pub scene: Option<PathBuf>,
+    /// Second scene to compare with (`c` in the view); default: the scene at 1.6 kPa.
+    #[arg(long)]
+    pub compare: Option<PathBuf>,
+    /// Cache directory of deformation libraries (default: $WORMTOUCH_CACHE, else the
+    /// user's cache directory).
+    #[arg(long)]
+    pub cache: Option<PathBuf>,
+}
+
+/// The demo session replayed by a bare `wormtouch`: `recordings/demo.mcap` under the
+/// working directory, else beside the crate's sources.
+pub fn demo_path() -> PathBuf {
+    let local = PathBuf::from("recordings/demo.mcap");
+    if local.exists() {
+        return local;
+    }
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("recordings/demo.mcap")
+}
+
+/// Reads an optional scene file (default scene without one).
+pub fn load_scene(path: Option<&Path>) -> anyhow::Result<Scene> {
+    Ok(match path {
+        Some(p) => Scene::from_file(p)?,
+        None => Scene::default(),
+    })
+}
+
+/// Runs `wormtouch replay`.
+pub fn run(args: ReplayArgs) -> anyhow::Result<ExitCode> {
+    if args.series == 0 {
+        anyhow::bail!("--series 0: series are counted from 1");
+    }
+    let scene = load_scene(args.scene.as_deref())?;
+    let compare = args.compare.as_deref().map(|p| load_scene(Some(p))).transpose()?;
+    let recording = open_recording(&args.file)?;
+    let count = recording.all_series().count();
+    if count == 0 {
+        anyhow::bail!("{}: the recording holds no series", args.file.display());
+    }
+    if args.series > count {
+        anyhow::bail!(
+            "{}: --series {}: the recording has {count} series",
+            args.file.display(),
+            args.series
+        );
+    }
+    let provider = tui::provider::default_provider(args.cache.as_deref());
+    tui::run_replay(recording, args.series - 1, scene, compare, provider)?;
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Runs a bare `wormtouch`: the replay view of the demo session with the default scene.
+pub fn run_demo() -> anyhow::Result<ExitCode> {
+    let path = demo_path();
+    if !path.exists() {
+        anyhow::bail!(
+            "no demo recording at {} (generate it with `wormtouch demo --out recordings/demo.mcap`, \
+             or open a file with `wormtouch replay FILE`)",
+            path.display()
+        );
+    }
+    run(ReplayArgs {
+        file: path,
+        series: 1,
+        scene: None,
+        compare: None,
+        cache: None,
+    })
+    .context("replaying the demo session")
+}
