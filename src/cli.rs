@@ -3,8 +3,8 @@
 pub mod device_sim;
 pub mod live;
 pub mod preview;
-pub mod replay;
 pub mod protocol;
+pub mod replay;
 pub mod scene;
 
 /// An error and its causes on one line: `outer: inner: innermost`.

@@ -30,7 +30,11 @@ pub struct PreviewArgs {
 /// Runs `wormtouch preview`.
 pub fn run(args: PreviewArgs) -> anyhow::Result<ExitCode> {
     let scene = load_scene(args.scene.as_deref())?;
-    let compare = args.compare.as_deref().map(|p| load_scene(Some(p))).transpose()?;
+    let compare = args
+        .compare
+        .as_deref()
+        .map(|p| load_scene(Some(p)))
+        .transpose()?;
     let protocol = Protocol::from_file_with_rig(&args.protocol, &scene.rig)?;
     let provider = tui::provider::default_provider(args.cache.as_deref());
     tui::run_preview(protocol, scene, compare, provider)?;

@@ -55,7 +55,11 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<ExitCode> {
         anyhow::bail!("--series 0: series are counted from 1");
     }
     let scene = load_scene(args.scene.as_deref())?;
-    let compare = args.compare.as_deref().map(|p| load_scene(Some(p))).transpose()?;
+    let compare = args
+        .compare
+        .as_deref()
+        .map(|p| load_scene(Some(p)))
+        .transpose()?;
     let recording = open_recording(&args.file)?;
     let count = recording.all_series().count();
     if count == 0 {

@@ -218,6 +218,14 @@ impl<L: LibrarySource> PredictionProvider for SanzeniModel<L> {
     }
 }
 
+/// The provider the interactive commands use. `Err` says why there is no model (shown in
+/// the status bar; the views still work without a prediction).
+pub fn default_provider(
+    _cache_dir: Option<&std::path::Path>,
+) -> Result<Box<dyn PredictionProvider>, String> {
+    Err("the finite-element library builder (mechanics::load_or_build) is not in this build".into())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

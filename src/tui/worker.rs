@@ -158,10 +158,9 @@ impl Drop for Worker {
             mb.shutdown = true;
         }
         self.shared.wake.notify_all();
-        if let Some(t) = self.thread.take() {
-            // A computation in flight sees `shutdown` at its next progress report.
-            let _ = t.join();
-        }
+        // Not joined: a computation in flight stops at its next progress report, and
+        // quitting must not wait for a long solve between two reports.
+        drop(self.thread.take());
     }
 }
 

@@ -1,0 +1,233 @@
+//! End to end: the real binary in a pseudo-terminal (tmux), on a recording written with
+//! the MCAP session writer; keys pressed, the screen read back, and the terminal restored
+//! after quitting (alternate screen left, canonical mode and echo back on).
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use wormtouch::sources::mcap_session::{SessionCompression, write_recording};
+use wormtouch::sources::{
+    AmplifierState, Group, Recording, Series, SourceFormat, Sweep, Trace, TraceKind,
+};
+
+const RATE: f64 = 10_000.0;
+
+fn sweep(start_s: f64, depth: f64, holding_pa: f64) -> Sweep {
+    let n = 3000;
+    let d: Vec<f64> = (0..n)
+        .map(|i| if (500..2500).contains(&i) { depth } else { 0.0 })
+        .collect();
+    let trace = |label: &str, unit: &str, kind, samples| Trace {
+        label: label.into(),
+        unit: unit.into(),
+        kind,
+        sample_interval_s: 1.0 / RATE,
+        t0_s: 0.0,
+        samples,
+    };
+    Sweep {
+        label: format!("sweep at {depth} um"),
+        start_s,
+        traces: vec![
+            trace(
+                "stim",
+                "V",
+                TraceKind::Command,
+                d.iter().map(|x| x * 0.418).collect(),
+            ),
+            trace(
+                "Imon",
+                "A",
+                TraceKind::Current,
+                d.iter().map(|x| (holding_pa - 2.0 * x) * 1e-12).collect(),
+            ),
+        ],
+        rebuilt_command_um: None,
+    }
+}
+
+fn recording() -> Recording {
+    let series = |label: &str, t0: f64, depths: &[f64], hold: f64, rs: f64| Series {
+        label: label.into(),
+        sweeps: depths
+            .iter()
+            .enumerate()
+            .map(|(k, d)| sweep(t0 + k as f64, *d, hold))
+            .collect(),
+        amplifier: AmplifierState {
+            series_resistance_mohm: Some(rs),
+            c_slow_pf: Some(1.2),
+            holding_mv: Some(-60.0),
+        },
+        metadata: BTreeMap::new(),
+    };
+    Recording {
+        path: "e2e.mcap".into(),
+        format: SourceFormat::Synthetic,
+        groups: vec![
+            Group {
+                label: "cell 1".into(),
+                series: vec![series("steps", 0.0, &[3.0, 6.0, 9.0], -4.0, 150.0)],
+            },
+            Group {
+                label: "cell 2".into(),
+                series: vec![series("leaky", 10.0, &[6.0], -30.0, 150.0)],
+            },
+        ],
+        metadata: BTreeMap::new(),
+        warnings: Vec::new(),
+    }
+}
+
+struct Tmux {
+    socket: String,
+}
+
+impl Tmux {
+    fn run(&self, args: &[&str]) -> String {
+        let out = Command::new("tmux")
+            .arg("-L")
+            .arg(&self.socket)
+            .args(args)
+            .output()
+            .expect("tmux runs (install it: apt-get install tmux; .ci/setup does)");
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    }
+
+    fn screen(&self) -> String {
+        self.run(&["capture-pane", "-p", "-t", "e2e"])
+    }
+
+    fn keys(&self, keys: &[&str]) {
+        let mut args = vec!["send-keys", "-t", "e2e"];
+        args.extend_from_slice(keys);
+        self.run(&args);
+    }
+
+    /// Waits until the screen contains `text`; panics with the screen after 20 s.
+    fn wait_for(&self, text: &str) -> String {
+        let deadline = Instant::now() + Duration::from_secs(20);
+        loop {
+            let s = self.screen();
+            if s.contains(text) {
+                return s;
+            }
+            if Instant::now() > deadline {
+                panic!("screen never showed {text:?}:\n{s}");
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+}
+
+impl Tmux {
+    /// Waits until the screen no longer contains `text`.
+    fn wait_without(&self, text: &str) {
+        let deadline = Instant::now() + Duration::from_secs(20);
+        while self.screen().contains(text) {
+            assert!(Instant::now() < deadline, "screen kept showing {text:?}");
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+}
+
+impl Drop for Tmux {
+    fn drop(&mut self) {
+        let _ = Command::new("tmux")
+            .args(["-L", &self.socket, "kill-server"])
+            .output();
+    }
+}
+
+#[test]
+fn replay_in_a_pseudo_terminal() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let file = dir.path().join("e2e.mcap");
+    write_recording(&file, &recording(), &[], SessionCompression::None).expect("write session");
+    let bin = env!("CARGO_BIN_EXE_wormtouch");
+    let script = format!(
+        "{bin} replay {} --cache {}; echo EXITED $?; stty -a; sleep 60",
+        file.display(),
+        Path::new(dir.path()).join("cache").display()
+    );
+    let tmux = Tmux {
+        socket: format!("wormtouch-e2e-{}", std::process::id()),
+    };
+    tmux.run(&[
+        "new-session",
+        "-d",
+        "-s",
+        "e2e",
+        "-x",
+        "150",
+        "-y",
+        "45",
+        &script,
+    ]);
+    let s = tmux.wait_for("series 1/2 steps");
+    assert!(s.contains("sweep 1/3"), "{s}");
+    assert!(
+        s.contains("Indentation (µm)") && s.contains("Current (pA)"),
+        "{s}"
+    );
+    assert!(s.contains("QC: hold -4.00 pA Rs 150 MΩ PASS"), "{s}");
+    tmux.keys(&["n"]);
+    tmux.wait_for("sweep 2/3");
+    tmux.keys(&["Right", "Right"]);
+    tmux.wait_for("t 0.0600 s");
+    tmux.keys(&["+"]);
+    tmux.wait_for("view 0.030–0.180 s");
+    tmux.keys(&["?"]);
+    tmux.wait_for("Help (Esc to close)");
+    tmux.keys(&["Escape"]);
+    // A lone Esc is told from an escape sequence by the pause after it.
+    tmux.wait_without("Help (Esc to close)");
+    tmux.keys(&["PageDown"]);
+    tmux.wait_for("series 2/2 leaky");
+    tmux.wait_for("FAIL: leak -30.0 pA beyond −10 pA");
+    tmux.keys(&["q"]);
+    let s = tmux.wait_for("EXITED 0");
+    // The alternate screen is gone and the terminal is back in canonical mode with echo.
+    assert!(!s.contains("Current (pA)"), "{s}");
+    let words: Vec<&str> = s.split_whitespace().collect();
+    assert!(
+        words.contains(&"icanon") && words.contains(&"echo"),
+        "terminal not restored:\n{s}"
+    );
+}
+
+#[test]
+fn no_terminal_points_to_headless_commands() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let file = dir.path().join("e2e.mcap");
+    write_recording(&file, &recording(), &[], SessionCompression::None).expect("write session");
+    let out = Command::new(env!("CARGO_BIN_EXE_wormtouch"))
+        .args(["replay", &file.display().to_string()])
+        .output()
+        .expect("run");
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("no terminal on stdout") && err.contains("wormtouch qc FILE"),
+        "{err}"
+    );
+}
+
+#[test]
+fn bad_series_is_bad_input() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let file = dir.path().join("e2e.mcap");
+    write_recording(&file, &recording(), &[], SessionCompression::None).expect("write session");
+    let out = Command::new(env!("CARGO_BIN_EXE_wormtouch"))
+        .args(["replay", &file.display().to_string(), "--series", "7"])
+        .output()
+        .expect("run");
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--series 7: the recording has 2 series"),
+        "{err}"
+    );
+}
