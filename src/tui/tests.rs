@@ -618,3 +618,63 @@ mod live_view {
         assert!((cur.end_s() - 4.0).abs() < 1e-9);
     }
 }
+
+mod preview_view {
+    use super::super::preview::ProtocolSource;
+    use super::*;
+    use crate::protocol::Protocol;
+
+    fn preview_app() -> App {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/protocols/steps_1_to_10um.toml");
+        let protocol = Protocol::from_file(std::path::Path::new(path)).expect("shipped protocol");
+        let src = ProtocolSource::new(protocol, RigSettings::default());
+        App::new(Box::new(src), Scene::default(), None)
+    }
+
+    fn deepest(app: &App) -> f64 {
+        app.sweep
+            .drive_um
+            .as_ref()
+            .map(|(d, _)| d.iter().fold(0.0f64, |m, v| m.max(*v)))
+            .unwrap_or(0.0)
+    }
+
+    #[test]
+    fn preview_snapshot() {
+        let mut app = preview_app();
+        app.apply(Action::NextSweep);
+        app.apply(Action::NextSegment);
+        settle(&mut app);
+        app.cursor_s = 0.11;
+        insta::assert_snapshot!("preview", draw(&app, 120, 36).backend());
+    }
+
+    #[test]
+    fn segment_edit_resamples_and_repredicts() {
+        let mut app = preview_app();
+        settle(&mut app);
+        assert_eq!(app.source.sweep_count(0), 10);
+        // Sweep 1 steps to 1 µm; the filtered motion reaches it.
+        assert!((deepest(&app) - 1.0).abs() < 1e-3, "{}", deepest(&app));
+        let before = app.model_a.generation;
+        app.apply(Action::NextSegment); // segment 2: the on-step
+        app.apply(Action::SegmentUp); // to 1.5 µm
+        app.apply(Action::SegmentUp); // to 2.0 µm
+        assert!((deepest(&app) - 2.0).abs() < 1e-3, "{}", deepest(&app));
+        assert!(app.model_a.generation >= before + 2, "each edit re-predicts");
+        assert_eq!(app.outbox.len(), 2);
+        settle(&mut app);
+        let status = app.source.edit_status().expect("status");
+        assert!(status.contains("segment 2/3 step") && status.contains("▸level (µm) 2◂"), "{status}");
+        // Duration field: ×1.25 → 375 ms, and the sweep grows by 75 ms.
+        let d0 = app.duration_s();
+        app.apply(Action::NextSegmentField);
+        app.apply(Action::SegmentUp);
+        assert!((app.duration_s() - d0 - 0.075).abs() < 1e-3, "{} → {}", d0, app.duration_s());
+        // The family follows: sweep 2 steps 1 µm deeper than sweep 1.
+        app.apply(Action::NextSweep);
+        assert!((deepest(&app) - 3.0).abs() < 1e-3, "{}", deepest(&app));
+        let text = screen(&draw(&app, 160, 40));
+        assert!(text.contains("preview │ steps 1-10 um, 300 ms"), "{text}");
+    }
+}
