@@ -8,6 +8,8 @@ pub mod live;
 pub mod mech;
 pub mod protocol;
 pub mod qc;
+pub mod preview;
+pub mod replay;
 pub mod scene;
 
 /// An error and its causes on one line: `outer: inner: innermost`.
