@@ -1,6 +1,7 @@
 //! One module per subcommand: its `clap` arguments and its `run`.
 
 pub mod demo;
+pub mod convert;
 pub mod device_sim;
 pub mod inspect;
 pub mod live;
@@ -8,6 +9,8 @@ pub mod mech;
 pub mod predict;
 pub mod protocol;
 pub mod qc;
+pub mod preview;
+pub mod replay;
 pub mod scene;
 
 /// An error and its causes on one line: `outer: inner: innermost`.

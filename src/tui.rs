@@ -18,6 +18,8 @@ pub mod data;
 pub mod keymap;
 pub mod live;
 pub mod model;
+pub mod preview;
+pub mod provider;
 pub mod pyramid;
 pub mod render;
 pub mod replay;
@@ -31,7 +33,6 @@ pub use model::{Control, ModelError, ModelInput, ModelProgress, ModelResult, Pre
 pub use replay::RecordingSource;
 pub use terminal::{TuiError, ensure_terminal, run_app};
 
-use crate::rig::RigSettings;
 use crate::scene::Scene;
 use crate::sources::Recording;
 
@@ -45,14 +46,27 @@ pub fn run_replay(
     provider: Result<Box<dyn PredictionProvider>, String>,
 ) -> Result<(), TuiError> {
     ensure_terminal()?;
-    let rig = scene.rig.clone();
-    let source = RecordingSource::new(recording, RigSettings { ..rig }, None);
+    let calibration = replay::recording_calibration(&recording);
+    let (rig, photodiode) = match calibration {
+        Some(c) => (c.settings, c.photodiode),
+        None => (scene.rig.clone(), None),
+    };
+    let source = RecordingSource::new(recording, rig, photodiode);
     let start = source.series_position(series);
     run_app(Box::new(source), start, scene, scene_b, provider)
 }
 
-/// Placeholder so the module compiles before the preview lands.
-pub fn run_preview() {}
+/// Opens the preview view on `protocol` with scene `scene` (and comparison `scene_b`).
+pub fn run_preview(
+    protocol: crate::protocol::Protocol,
+    scene: Scene,
+    scene_b: Option<Scene>,
+    provider: Result<Box<dyn PredictionProvider>, String>,
+) -> Result<(), TuiError> {
+    ensure_terminal()?;
+    let source = preview::ProtocolSource::new(protocol, scene.rig.clone());
+    run_app(Box::new(source), 0, scene, scene_b, provider)
+}
 
 /// Opens the live view on a stream of [`live::LiveEvent`]s until the user quits.
 ///
@@ -66,11 +80,11 @@ pub fn run_live(
     name: &str,
     events: std::sync::mpsc::Receiver<live::LiveEvent>,
     scene: Scene,
-    photodiode_um_per_v: Option<f64>,
+    photodiode: Option<crate::rig::PhotodiodeCalibration>,
     scene_changes: Option<std::sync::mpsc::Sender<Scene>>,
 ) -> Result<(), TuiError> {
     ensure_terminal()?;
-    let source = live::LiveSource::new(name, events, scene.rig.clone(), photodiode_um_per_v);
+    let source = live::LiveSource::new(name, events, scene.rig.clone(), photodiode);
     terminal::run_live_app(Box::new(source), scene, scene_changes)
 }
 
