@@ -1,5 +1,6 @@
 //! One module per subcommand: its `clap` arguments and its `run`.
 
+pub mod calibrate;
 pub mod demo;
 pub mod device_sim;
 pub mod inspect;

@@ -31,6 +31,8 @@ enum Command {
     Protocol(cli::protocol::ProtocolArgs),
     /// Check recordings against the inclusion criteria: holding current, Rs, holding potential.
     Qc(cli::qc::QcArgs),
+    /// Fit the photodiode calibration (µm per volt) from a series of known steps.
+    Calibrate(cli::calibrate::CalibrateArgs),
     /// Play a protocol as the rig's acquisition board would, over a pseudo-terminal or port.
     DeviceSim(cli::device_sim::DeviceSimArgs),
     /// Follow the rig's serial stream live: decode, predict, record.
@@ -49,6 +51,7 @@ fn main() -> ExitCode {
         Command::Scene(args) => cli::scene::run(args),
         Command::Protocol(args) => cli::protocol::run(args),
         Command::Qc(args) => cli::qc::run(args),
+        Command::Calibrate(args) => cli::calibrate::run(args),
         Command::DeviceSim(args) => cli::device_sim::run(args),
         Command::Live(args) => cli::live::run(args),
         Command::Inspect(args) => cli::inspect::run(args),

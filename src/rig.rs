@@ -19,7 +19,8 @@ use serde::{Deserialize, Serialize};
 pub use calibration::RigCalibration;
 pub use filter::{CommandFilter, MAX_POLES, bessel_poles};
 pub use photodiode::{
-    PhotodiodeCalibration, Plateau, PlateauParams, detect_plateaus, fit_levels, fit_photodiode,
+    PhotodiodeCalibration, Plateau, PlateauParams, SweepCalibrationParams, detect_plateaus,
+    fit_levels, fit_photodiode, fit_photodiode_sweeps,
 };
 
 /// Why a rig computation or a stored calibration was refused.

@@ -61,7 +61,7 @@ pub fn run(args: QcArgs) -> anyhow::Result<ExitCode> {
     let mut rows: Vec<QcRow> = Vec::new();
     let mut warnings = Vec::new();
     for file in &args.files {
-        let recording = open(file)?;
+        let recording = open_any(file)?;
         warnings.extend(
             recording
                 .warnings
@@ -88,7 +88,7 @@ pub fn run(args: QcArgs) -> anyhow::Result<ExitCode> {
 
 /// Opens a recording by its contents; Patchmaster bundles go to the HEKA reader when the
 /// generic opener does not know them yet.
-fn open(path: &std::path::Path) -> anyhow::Result<Recording> {
+pub(crate) fn open_any(path: &std::path::Path) -> anyhow::Result<Recording> {
     match open_recording(path) {
         Err(OpenError::UnsupportedFormat { .. }) if starts_like_patchmaster(path) => {
             Ok(heka::open(path, &HekaOptions::default())?)

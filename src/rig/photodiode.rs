@@ -273,6 +273,85 @@ pub fn fit_levels(
     })
 }
 
+/// Settings of the lab's per-sweep calibration (`PDCalibTest.m`): one sweep per known step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SweepCalibrationParams {
+    /// Each sweep's photodiode signal is referred to its mean over the first this many ms.
+    pub baseline_ms: f64,
+    /// Start of the steady-state window, ms from the sweep start (the lab: sample 1750 at
+    /// 10 kHz).
+    pub steady_start_ms: f64,
+    /// End of the steady-state window, ms (the lab: sample 2249 at 10 kHz).
+    pub steady_end_ms: f64,
+}
+
+impl Default for SweepCalibrationParams {
+    fn default() -> Self {
+        SweepCalibrationParams {
+            baseline_ms: 30.0,
+            steady_start_ms: 175.0,
+            steady_end_ms: 225.0,
+        }
+    }
+}
+
+/// Fits a photodiode calibration the lab's way: sweep k holds the commanded depth
+/// `steps_um[k]`; its level is the median over the steady-state window minus the mean of
+/// its baseline, so drifts between sweeps cancel.
+pub fn fit_photodiode_sweeps(
+    sweeps_v: &[&[f64]],
+    sample_rate_hz: f64,
+    steps_um: &[f64],
+    mounting_angle_deg: f64,
+    params: &SweepCalibrationParams,
+) -> Result<PhotodiodeCalibration, RigError> {
+    if sweeps_v.len() != steps_um.len() {
+        return Err(RigError::Calibration(format!(
+            "{} photodiode sweeps for {} steps {:?} µm; need one sweep per step",
+            sweeps_v.len(),
+            steps_um.len(),
+            steps_um
+        )));
+    }
+    if !(sample_rate_hz.is_finite() && sample_rate_hz > 0.0) {
+        return Err(RigError::Calibration(format!(
+            "sample rate {sample_rate_hz} Hz: expected a positive number"
+        )));
+    }
+    let at = |ms: f64| (ms * 1e-3 * sample_rate_hz).round().max(0.0) as usize;
+    let (b, lo, hi) = (
+        at(params.baseline_ms).max(1),
+        at(params.steady_start_ms),
+        at(params.steady_end_ms),
+    );
+    if hi <= lo {
+        return Err(RigError::Calibration(format!(
+            "steady-state window {}–{} ms is empty",
+            params.steady_start_ms, params.steady_end_ms
+        )));
+    }
+    let mut levels = Vec::with_capacity(sweeps_v.len());
+    for (k, sweep) in sweeps_v.iter().enumerate() {
+        if sweep.len() < hi.max(b) {
+            return Err(RigError::Calibration(format!(
+                "photodiode sweep {} has {} samples; the steady-state window ends at sample {hi}",
+                k + 1,
+                sweep.len()
+            )));
+        }
+        if let Some(i) = sweep.iter().position(|v| !v.is_finite()) {
+            return Err(RigError::Calibration(format!(
+                "photodiode sweep {}: sample {i} is not a finite number",
+                k + 1
+            )));
+        }
+        let base = sweep[..b].iter().sum::<f64>() / b as f64;
+        let mut steady = sweep[lo..hi].to_vec();
+        levels.push(median(&mut steady) - base);
+    }
+    fit_levels(steps_um, &levels, mounting_angle_deg)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -393,5 +472,42 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(err.contains("missing key \"volts_per_um\""), "{err}");
+    }
+
+    #[test]
+    fn per_sweep_calibration_the_lab_way() {
+        // One 300 ms sweep per step: at rest 50 ms, then the step; each sweep with its own
+        // photodiode drift (offset) that the baseline removes.
+        let steps = [0.0, 2.5, 5.0, 7.5, 10.0];
+        let gain = 0.42;
+        let cos = 17f64.to_radians().cos();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let noise = rand_distr::Normal::new(0.0, 0.05).unwrap();
+        let sweeps: Vec<Vec<f64>> = steps
+            .iter()
+            .enumerate()
+            .map(|(k, &s)| {
+                let command: Vec<f64> = (0..3000).map(|i| if i >= 500 { s } else { 0.0 }).collect();
+                let motion = RigSettings::default().motion(&command, 1e4).unwrap();
+                motion
+                    .iter()
+                    .map(|d| 0.3 * k as f64 + gain * d / cos + noise.sample(&mut rng))
+                    .collect()
+            })
+            .collect();
+        let refs: Vec<&[f64]> = sweeps.iter().map(|v| v.as_slice()).collect();
+        let params = SweepCalibrationParams::default();
+        let cal = fit_photodiode_sweeps(&refs, 1e4, &steps, 17.0, &params).unwrap();
+        let rel = (cal.axial_um_per_volt * gain - 1.0).abs();
+        assert!(rel < 0.005, "{} ({rel})", cal.axial_um_per_volt);
+        let err = fit_photodiode_sweeps(&refs[..3], 1e4, &steps, 17.0, &params)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("3 photodiode sweeps for 5 steps"), "{err}");
+        let short = [&sweeps[0][..100], &sweeps[1][..100]];
+        let err = fit_photodiode_sweeps(&short, 1e4, &steps[..2], 17.0, &params)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("sweep 1 has 100 samples"), "{err}");
     }
 }

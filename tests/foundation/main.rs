@@ -1,5 +1,6 @@
 //! Public-CLI tests of the foundation commands: `protocol show` and `qc`.
 
+mod cli_calibrate;
 mod cli_protocol;
 mod cli_qc;
 

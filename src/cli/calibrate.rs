@@ -1,0 +1,147 @@
+//! `wormtouch calibrate FILE [--steps 0,2.5,5,7.5,10] [--group G] [--series S] [--json]`:
+//! fits the photodiode calibration (µm per volt, 17° mounting angle handled as the lab does)
+//! from a calibration series — one sweep per step (the lab's way), or one sweep holding the
+//! steps as a staircase — and prints it with the metadata keys a recording stores.
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{Context, bail};
+use clap::Args;
+use wormtouch::rig::{
+    PlateauParams, RigCalibration, RigSettings, SweepCalibrationParams, fit_photodiode,
+    fit_photodiode_sweeps,
+};
+use wormtouch::sources::TraceKind;
+
+/// Arguments of `wormtouch calibrate`.
+#[derive(Args, Debug)]
+pub struct CalibrateArgs {
+    /// Recording holding the calibration series (MCAP session or Patchmaster bundle).
+    pub file: PathBuf,
+    /// Commanded depths of the calibration steps, µm, in order.
+    #[arg(long, value_delimiter = ',', default_value = "0,2.5,5,7.5,10")]
+    pub steps: Vec<f64>,
+    /// Group of the calibration series, from 1.
+    #[arg(long, default_value_t = 1)]
+    pub group: usize,
+    /// Series within the group, from 1.
+    #[arg(long, default_value_t = 1)]
+    pub series: usize,
+    /// Mounting angle of the stimulator from vertical, degrees.
+    #[arg(long, default_value_t = 17.0)]
+    pub angle_deg: f64,
+    /// Print one JSON document instead of the summary.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Runs `wormtouch calibrate`.
+pub fn run(args: CalibrateArgs) -> anyhow::Result<ExitCode> {
+    let recording = super::qc::open_any(&args.file)?;
+    let file = args.file.display().to_string();
+    let group = args
+        .group
+        .checked_sub(1)
+        .and_then(|g| recording.groups.get(g))
+        .with_context(|| {
+            format!(
+                "{file}: no group {} (the file has {})",
+                args.group,
+                recording.groups.len()
+            )
+        })?;
+    let series = args
+        .series
+        .checked_sub(1)
+        .and_then(|s| group.series.get(s))
+        .with_context(|| {
+            format!(
+                "{file}: group {}: no series {} (the group has {})",
+                args.group,
+                args.series,
+                group.series.len()
+            )
+        })?;
+    let where_ = format!("{file}: group {} series {}", args.group, args.series);
+    let mut traces = Vec::new();
+    for (k, sweep) in series.sweeps.iter().enumerate() {
+        let t = sweep
+            .trace(TraceKind::Photodiode)
+            .with_context(|| format!("{where_}: sweep {} has no photodiode trace", k + 1))?;
+        traces.push(t);
+    }
+    let Some(first) = traces.first() else {
+        bail!("{where_}: the series has no sweeps");
+    };
+    let rate = first.sample_rate_hz();
+    let (method, calibration) = if traces.len() == args.steps.len() && traces.len() > 1 {
+        let samples: Vec<&[f64]> = traces.iter().map(|t| t.samples.as_slice()).collect();
+        let cal = fit_photodiode_sweeps(
+            &samples,
+            rate,
+            &args.steps,
+            args.angle_deg,
+            &SweepCalibrationParams::default(),
+        )
+        .with_context(|| where_.clone())?;
+        ("one sweep per step", cal)
+    } else if traces.len() == 1 {
+        let cal = fit_photodiode(
+            &first.samples,
+            rate,
+            &args.steps,
+            args.angle_deg,
+            &PlateauParams::default(),
+        )
+        .with_context(|| where_.clone())?;
+        ("staircase in one sweep", cal)
+    } else {
+        bail!(
+            "{where_}: {} sweeps for {} steps; give one sweep per step, or one sweep with all steps",
+            traces.len(),
+            args.steps.len()
+        );
+    };
+    let rig = RigCalibration {
+        settings: RigSettings {
+            mounting_angle_deg: args.angle_deg,
+            ..RigSettings::default()
+        },
+        photodiode: Some(calibration),
+    };
+    if args.json {
+        super::print_json(&serde_json::json!({
+            "file": file,
+            "group": args.group,
+            "series": args.series,
+            "method": method,
+            "calibration": rig.photodiode,
+            "metadata_name": RigCalibration::METADATA_NAME,
+            "metadata": rig.to_metadata(),
+        }))?;
+    } else if let Some(pd) = &rig.photodiode {
+        let mut out = std::io::stdout().lock();
+        writeln!(out, "{where_} ({method}, {} sweeps)", traces.len())?;
+        writeln!(
+            out,
+            "photodiode  {:.6} axial µm/V, offset {:.6} V, mounting angle {}°",
+            pd.axial_um_per_volt, pd.offset_v, pd.mounting_angle_deg
+        )?;
+        writeln!(
+            out,
+            "fit         rms residual {:.4} axial µm",
+            pd.rms_residual_um
+        )?;
+        writeln!(out, "  step (µm)  level (V)  depth from fit (µm)")?;
+        for (s, v) in pd.steps_um.iter().zip(&pd.levels_v) {
+            writeln!(out, "  {s:>9}  {v:>9.5}  {:>19.4}", pd.depth_um(*v))?;
+        }
+        writeln!(out, "metadata record {:?}:", RigCalibration::METADATA_NAME)?;
+        for (k, v) in rig.to_metadata() {
+            writeln!(out, "  {k} = {v}")?;
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
