@@ -1,16 +1,16 @@
 //! Analysis of recorded and predicted currents: recording QC, on/off peaks and decay, and
 //! exponential fits.
 //!
-//! * [`qc`]: holding current, holding potential and series resistance per sweep and series
+//! * `qc`: holding current, holding potential and series resistance per sweep and series
 //!   against the paper's inclusion criteria ([`QcSettings`], [`qc_recording`]).
-//! * [`peaks`]: response measurement as the lab's analysis does it
+//! * `peaks`: response measurement as the lab's analysis does it
 //!   ([`measure_responses`] on a plain slice of pA + sample rate + stimulus times, so
 //!   recorded and predicted currents go through the same code).
-//! * [`fit`]: single-exponential fits by variable projection ([`fit_exponential`]).
+//! * `fit`: single-exponential fits by variable projection ([`fit_exponential`]).
 
-pub mod fit;
-pub mod peaks;
-pub mod qc;
+mod fit;
+mod peaks;
+mod qc;
 
 pub use fit::{ExpFit, FitError, FitParams, fit_exponential};
 pub use peaks::{
