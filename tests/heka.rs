@@ -591,6 +591,80 @@ mod record_sizes {
     }
 }
 
+/// Interleaved storage (DataFile_v9 §3.2): the two traces of one sweep of a real bundle
+/// rewritten as alternating 200-byte blocks (TrInterleaveSize 200, TrInterleaveSkip 400)
+/// read the same samples.
+#[test]
+fn interleaved_traces_read_the_same() {
+    let name = "load-heka-python__1";
+    let mut bytes = sample_bytes(name);
+    let original = read(name);
+    // First sweep's trace records (v9 layout: tree header 28, root 640+4, group 144+4,
+    // series 1408+4, sweep 288+4; trace 424+4 each).
+    let first = 1_243_056 + 28 + 644 + 148 + 1412 + 292;
+    let second = first + 428;
+    assert_eq!(&bytes[second + 4..second + 9], b"V-mon");
+    let (a, b) = (256usize, 256 + 15_800);
+    let (ia, ib) = (bytes[a..a + 15_800].to_vec(), bytes[b..b + 15_800].to_vec());
+    for j in 0..79 {
+        let dst = 256 + 400 * j;
+        bytes[dst..dst + 200].copy_from_slice(&ia[200 * j..200 * (j + 1)]);
+        bytes[dst + 200..dst + 400].copy_from_slice(&ib[200 * j..200 * (j + 1)]);
+    }
+    for (rec, data) in [(first, 256i32), (second, 456)] {
+        bytes[rec + 40..rec + 44].copy_from_slice(&data.to_le_bytes());
+        bytes[rec + 292..rec + 296].copy_from_slice(&200i32.to_le_bytes());
+        bytes[rec + 296..rec + 300].copy_from_slice(&400i32.to_le_bytes());
+    }
+    let rec = heka::read_bundle(&bytes, name, &HekaOptions::default()).unwrap();
+    assert_eq!(rec, original);
+    // The contiguous reading of the rewritten bytes would differ: the test is not vacuous.
+    bytes[first + 292..first + 296].copy_from_slice(&0i32.to_le_bytes());
+    let wrong = heka::read_bundle(&bytes, name, &HekaOptions::default()).unwrap();
+    assert_ne!(
+        wrong.groups[0].series[0].sweeps[0].traces[0],
+        original.groups[0].series[0].sweeps[0].traces[0]
+    );
+}
+
+/// Every sample format: the first trace of a real bundle re-stored (appended at the end of
+/// the file, `TrData` pointing there) as int32 and real32 with the same scaler, and as
+/// real64 holding the scaled values with scaler 1, reads the same samples.
+#[test]
+fn every_sample_format_reads_the_same() {
+    let name = "load-heka-python__1";
+    let base = sample_bytes(name);
+    let original = read(name);
+    let expect = &original.groups[0].series[0].sweeps[0].traces[0];
+    let trace = 1_243_056 + 28 + 644 + 148 + 1412 + 292;
+    let raw: Vec<i16> = base[256..256 + 15_800]
+        .chunks_exact(2)
+        .map(|c| i16::from_le_bytes([c[0], c[1]]))
+        .collect();
+    let scaler = f64::from_le_bytes(base[trace + 72..trace + 80].try_into().unwrap());
+    for format in [1u8, 2, 3] {
+        let mut bytes = base.clone();
+        let at = bytes.len() as i32;
+        for &r in &raw {
+            match format {
+                1 => bytes.extend_from_slice(&i32::from(r).to_le_bytes()),
+                2 => bytes.extend_from_slice(&f32::from(r).to_le_bytes()),
+                _ => bytes.extend_from_slice(&(f64::from(r) * scaler).to_le_bytes()),
+            }
+        }
+        bytes[trace + 40..trace + 44].copy_from_slice(&at.to_le_bytes());
+        bytes[trace + 70] = format;
+        if format == 3 {
+            bytes[trace + 72..trace + 80].copy_from_slice(&1.0f64.to_le_bytes());
+        }
+        let rec = heka::read_bundle(&bytes, name, &HekaOptions::default()).unwrap();
+        let got = &rec.groups[0].series[0].sweeps[0].traces[0];
+        assert_eq!(got.samples.len(), 7900);
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&got.samples), bits(&expect.samples), "format {format}");
+    }
+}
+
 mod bad_input {
     use super::*;
     use rand::{RngExt, SeedableRng};
@@ -702,5 +776,109 @@ mod bad_input {
         bytes[trace + 70] = 9;
         let err = try_read(&bytes).unwrap_err();
         assert!(err.contains("TrDataFormat = 9"), "{err}");
+    }
+}
+
+mod convert {
+    //! `open_recording` takes `.dat` files, and `wormtouch convert` writes sessions whose
+    //! samples, read back by the MCAP reader, equal the bundle's bit for bit.
+    use super::*;
+    use wormtouch::sources::convert::{ConvertOptions, convert_patchmaster};
+    use wormtouch::sources::{SourceFormat, open_recording};
+
+    #[test]
+    fn open_recording_reads_patchmaster_bundles() {
+        let rec = open_recording(&shared("heka_samples/patchview__test_singleFP.dat")).unwrap();
+        assert_eq!(rec.format, SourceFormat::Patchmaster);
+        assert_eq!(rec.groups[0].series[0].sweeps.len(), 50);
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("cut.dat");
+        let full = sample_bytes("patchview__test_singleFP");
+        std::fs::write(&p, &full[..300]).unwrap();
+        let err = open_recording(&p).unwrap_err().to_string();
+        assert!(
+            err.contains("cut.dat") && err.contains("bundle item"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn converted_sessions_read_back_bit_for_bit() {
+        let dir = tempfile::tempdir().unwrap();
+        for name in [
+            "load-heka-python__1",
+            "patchview__test_singleFP",
+            "patchview__190604s1c7r1",
+        ] {
+            let input = shared(&format!("heka_samples/{name}.dat"));
+            let out = dir.path().join(format!("{name}.mcap"));
+            let report = convert_patchmaster(&input, &out, &ConvertOptions::default())
+                .unwrap_or_else(|e| panic!("{e}"));
+            let original = read(name);
+            let back = open_recording(&out).unwrap();
+            assert_eq!(back.format, SourceFormat::Mcap);
+            let mut compared = 0u64;
+            for ((_, sa), (_, sb)) in original.all_series().zip(back.all_series()) {
+                assert_eq!(sa.label, sb.label);
+                assert_eq!(sa.sweeps.len(), sb.sweeps.len());
+                assert_eq!(sa.amplifier, sb.amplifier, "{name} {}", sa.label);
+                for (wa, wb) in sa.sweeps.iter().zip(&sb.sweeps) {
+                    assert_eq!(wa.traces.len(), wb.traces.len());
+                    for (ta, tb) in wa.traces.iter().zip(&wb.traces) {
+                        assert_eq!(
+                            (&ta.label, &ta.unit, ta.kind),
+                            (&tb.label, &tb.unit, tb.kind)
+                        );
+                        assert_eq!(
+                            ta.sample_interval_s.to_bits(),
+                            tb.sample_interval_s.to_bits()
+                        );
+                        let bits = |t: &wormtouch::sources::Trace| -> Vec<u64> {
+                            t.samples.iter().map(|v| v.to_bits()).collect()
+                        };
+                        assert_eq!(bits(ta), bits(tb), "{name} {}", ta.label);
+                        compared += ta.samples.len() as u64;
+                    }
+                }
+            }
+            assert_eq!(original.all_series().count(), back.all_series().count());
+            assert_eq!(compared, report.samples, "{name}");
+        }
+    }
+
+    #[test]
+    fn cli_converts_one_series_and_refuses_bad_selections() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("s4.mcap");
+        let input = shared("heka_samples/load-heka-python__1.dat");
+        let run = |extra: &[&str]| {
+            std::process::Command::new(env!("CARGO_BIN_EXE_wormtouch"))
+                .arg("convert")
+                .arg(&input)
+                .arg("--out")
+                .arg(&out)
+                .args(extra)
+                .output()
+                .unwrap()
+        };
+        let ok = run(&["--group", "1", "--series", "4", "--json"]);
+        assert_eq!(
+            ok.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&ok.stderr)
+        );
+        let doc: serde_json::Value = serde_json::from_slice(&ok.stdout).unwrap();
+        assert_eq!(doc["series"], 1);
+        assert_eq!(doc["samples"], 100_000);
+        let back = open_recording(&out).unwrap();
+        assert_eq!(back.groups[0].series[0].label, "risetime");
+        let bad = run(&["--series", "9"]);
+        assert_eq!(bad.status.code(), Some(2));
+        let msg = String::from_utf8_lossy(&bad.stderr);
+        assert!(
+            msg.contains("--series 9") && msg.contains("4 series"),
+            "{msg}"
+        );
     }
 }
