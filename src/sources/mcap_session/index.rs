@@ -15,8 +15,9 @@ use mcap::sans_io::summary_reader::{SummaryReadEvent, SummaryReader, SummaryRead
 
 use super::error::{SessionError, SessionErrorKind};
 use super::layout::{SWEEP_TOPIC, SweepMark, TraceSpec};
-use super::reader::{ChannelRole, TimedBlock, channel_role, collect, decode_block, decode_marker};
-use super::records::DEFAULT_RECORD_LIMIT;
+use super::reader::{
+    ChannelRole, TimedBlock, channel_role, collect, decode_block, decode_marker, record_limit,
+};
 
 /// One trace topic of an indexed session.
 #[derive(Debug, Clone, PartialEq)]
@@ -194,7 +195,7 @@ impl IndexedSession {
             .starting_at(start_ns)
             .ending_before(end_ns)
             .include_topics(topics)
-            .with_record_length_limit(DEFAULT_RECORD_LIMIT);
+            .with_record_length_limit(record_limit(Some(self.len)));
         let mut reader = IndexedReader::new_with_options(summary, options).map_err(rec)?;
         let mut buffer = Vec::new();
         while let Some(event) = reader.next_event() {
@@ -263,7 +264,7 @@ fn read_summary(file: &mut File, len: u64) -> Result<Option<mcap::Summary>, mcap
     let mut reader = SummaryReader::new_with_options(
         SummaryReaderOptions::default()
             .with_file_size(len)
-            .with_record_length_limit(DEFAULT_RECORD_LIMIT),
+            .with_record_length_limit(record_limit(Some(len))),
     );
     while let Some(event) = reader.next_event() {
         match event? {

@@ -303,6 +303,14 @@ fn hex_prefix(bytes: &[u8]) -> String {
         .join(" ")
 }
 
+/// The longest record (or decompressed chunk) a file of `file_len` bytes may hold: 64×
+/// its size (zstd on quiet traces), at least 1 MiB, at most [`DEFAULT_RECORD_LIMIT`].
+pub(crate) fn record_limit(file_len: Option<u64>) -> usize {
+    file_len
+        .map(|n| (n.saturating_mul(64)).clamp(1 << 20, DEFAULT_RECORD_LIMIT as u64) as usize)
+        .unwrap_or(DEFAULT_RECORD_LIMIT)
+}
+
 /// Reads everything from `source` (the records of one session file).
 pub(crate) fn collect<R: Read>(
     mut source: R,
@@ -321,9 +329,7 @@ pub(crate) fn collect<R: Read>(
             found: hex_prefix(&head),
         });
     }
-    let limit = file_len
-        .map(|n| (n.saturating_mul(64)).clamp(16 << 20, DEFAULT_RECORD_LIMIT as u64) as usize)
-        .unwrap_or(DEFAULT_RECORD_LIMIT);
+    let limit = record_limit(file_len);
     let mut reader = RecordReader::new(std::io::Cursor::new(head).chain(source), limit);
     let mut c = Collector::new();
     let mut header_seen = false;
