@@ -1,7 +1,15 @@
 //! One module per subcommand: its `clap` arguments and its `run`.
 
 pub mod demo;
+pub mod convert;
+pub mod device_sim;
 pub mod inspect;
+pub mod live;
+pub mod mech;
+pub mod protocol;
+pub mod qc;
+pub mod preview;
+pub mod replay;
 pub mod scene;
 
 /// An error and its causes on one line: `outer: inner: innermost`.

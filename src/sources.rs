@@ -5,6 +5,9 @@
 //! SI units (A, V) and tagged with its role ([`TraceKind`]). QC, response measurement, the
 //! prediction pipeline and the TUI read only this model.
 
+pub mod convert;
+pub mod heka;
+
 use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
@@ -151,3 +154,6 @@ impl Recording {
             .flat_map(|(g, group)| group.series.iter().map(move |s| (g, s)))
     }
 }
+
+pub mod live;
+pub mod serial;

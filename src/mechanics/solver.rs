@@ -1,0 +1,1022 @@
+//! Newton's method on the assembled system: parameters in, report out (STYLE.md 5–6).
+//!
+//! The tangent is assembled into a fixed sparsity pattern (built once per mesh), the
+//! symbolic LU analysis of faer is done once, and each iteration refactors numerically.
+//! LU rather than Cholesky because the follower-pressure tangent is not symmetric and the
+//! contact multipliers make the system indefinite. Elements are computed in parallel
+//! (rayon), in bounded chunks, then scattered serially through precomputed positions.
+
+use std::time::Instant;
+
+use faer::linalg::solvers::Solve;
+use faer::Side;
+use faer::sparse::linalg::solvers::{Llt, Lu, SymbolicLlt, SymbolicLu};
+use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
+use rayon::prelude::*;
+use serde::Serialize;
+
+use super::contact::SphereContact;
+use super::element::{ElementGeometry, HexRule, Svk, element_force_tangent, quad_shape, gauss_1d};
+use super::mesh::SectorMesh;
+
+/// Marks a fixed degree of freedom in a dof map.
+pub(crate) const FIXED: u32 = u32::MAX;
+
+/// Settings of the Newton solver. `Default` works for every scene in range.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct NewtonParams {
+    /// Converged when the max-norm of the force residual is below `force_tol × E t²`
+    /// (1e-6 × 4 µN for the stiff worm: seven digits below the bead force).
+    pub force_tol: f64,
+    /// … and the max-norm of the last correction is below `disp_tol × t`.
+    pub disp_tol: f64,
+    /// Iterations allowed per load step before the step is cut.
+    pub max_iters: usize,
+    /// How many times a load step may be halved before the solve fails.
+    pub max_cuts: usize,
+    /// Backtracking line search on the residual norm.
+    pub line_search: bool,
+}
+
+impl Default for NewtonParams {
+    fn default() -> Self {
+        NewtonParams {
+            force_tol: 1e-6,
+            disp_tol: 1e-6,
+            max_iters: 25,
+            max_cuts: 8,
+            line_search: true,
+        }
+    }
+}
+
+/// One converged (or failed) load step.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StepReport {
+    /// Stage: "pressurize" or "indent".
+    pub stage: &'static str,
+    /// Load parameter reached: pressure (kPa) when pressurizing, depth (µm) when indenting.
+    pub load: f64,
+    /// Newton iterations.
+    pub iterations: usize,
+    /// Final max-norm of the force residual, µN.
+    pub residual_un: f64,
+    /// Whether the step converged.
+    pub converged: bool,
+    /// Contact nodes active at the end of the step.
+    pub active_contacts: usize,
+}
+
+/// Where the time went, summed over a solve.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct TimeSplit {
+    /// Element and face assembly, s.
+    pub assembly_s: f64,
+    /// Numeric LU factorization and solves, s.
+    pub factorization_s: f64,
+    /// Contact evaluation, s.
+    pub contact_s: f64,
+    /// Symbolic analysis (once per mesh), s.
+    pub symbolic_s: f64,
+}
+
+/// Convergence record of a whole solve: a row per load step.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct SolveReport {
+    /// Every load step, in order (cut steps included as failed rows).
+    pub steps: Vec<StepReport>,
+    /// Time split.
+    pub time: TimeSplit,
+    /// Wall time of the whole solve, s.
+    pub wall_s: f64,
+}
+
+impl SolveReport {
+    /// Total Newton iterations.
+    pub fn iterations(&self) -> usize {
+        self.steps.iter().map(|s| s.iterations).sum()
+    }
+    /// Largest final residual over converged steps, µN.
+    pub fn max_residual_un(&self) -> f64 {
+        self.steps
+            .iter()
+            .filter(|s| s.converged)
+            .map(|s| s.residual_un)
+            .fold(0.0, f64::max)
+    }
+    /// Whether the last step converged (a failed solve returns an error instead).
+    pub fn converged(&self) -> bool {
+        self.steps.last().is_some_and(|s| s.converged)
+    }
+    /// Appends another report's steps and times.
+    pub fn absorb(&mut self, other: &SolveReport) {
+        self.steps.extend(other.steps.iter().cloned());
+        self.time.assembly_s += other.time.assembly_s;
+        self.time.factorization_s += other.time.factorization_s;
+        self.time.contact_s += other.time.contact_s;
+        self.time.symbolic_s += other.time.symbolic_s;
+        self.wall_s += other.wall_s;
+    }
+}
+
+/// Why a mechanics solve failed. Each variant says where.
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum SolveError {
+    /// Newton did not converge even after cutting the load step `max_cuts` times.
+    #[error(
+        "{stage}: no convergence at load {load:.4} (step {step}, last increment {increment:.3e}): {iters} iterations, residual {residual:.3e} µN"
+    )]
+    NoConvergence {
+        /// "pressurize", "no-stress geometry" or "indent".
+        stage: &'static str,
+        /// The load (kPa or µm) the failing step aimed at.
+        load: f64,
+        /// Load step index.
+        step: usize,
+        /// Smallest increment tried.
+        increment: f64,
+        /// Iterations of the last try.
+        iters: usize,
+        /// Residual reached, µN.
+        residual: f64,
+    },
+    /// A NaN or infinity appeared in the residual or tangent.
+    #[error("{stage}: non-finite value at load {load:.4} (step {step}, iteration {iter})")]
+    NonFinite {
+        /// Stage name.
+        stage: &'static str,
+        /// Load (kPa or µm).
+        load: f64,
+        /// Load step.
+        step: usize,
+        /// Newton iteration.
+        iter: usize,
+    },
+    /// An element turned inside out (non-positive Jacobian) in the reference mesh.
+    #[error("mesh: element {element} has a non-positive Jacobian")]
+    BadElement {
+        /// Element index.
+        element: usize,
+    },
+    /// The sparse factorization failed.
+    #[error("{stage}: sparse LU failed at load {load:.4}: {message}")]
+    Factorization {
+        /// Stage name.
+        stage: &'static str,
+        /// Load (kPa or µm).
+        load: f64,
+        /// faer's message.
+        message: String,
+    },
+    /// The observer asked to stop.
+    #[error("{stage}: stopped by the caller at load {load:.4}")]
+    Stopped {
+        /// Stage name.
+        stage: &'static str,
+        /// Load reached.
+        load: f64,
+    },
+    /// The library could not be stored in the cache.
+    #[error("cache: {0}")]
+    Cache(String),
+    /// The scene or the parameters are outside what the model supports.
+    #[error("mechanics input: {0}")]
+    Invalid(String),
+}
+
+/// What a solve tells its observer after each Newton iteration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Progress {
+    /// Stage name.
+    pub stage: &'static str,
+    /// Load (kPa or µm) the current step aims at.
+    pub load: f64,
+    /// Final load of this stage.
+    pub target: f64,
+    /// Newton iteration within the step.
+    pub iteration: usize,
+    /// Force residual max-norm, µN.
+    pub residual_un: f64,
+}
+
+/// The observer's answer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Control {
+    /// Go on.
+    Continue,
+    /// Stop as soon as possible (the solve returns `SolveError::Stopped`).
+    Stop,
+}
+
+/// An observer that never stops.
+pub fn no_observer() -> impl FnMut(Progress) -> Control {
+    |_| Control::Continue
+}
+
+/// A follower pressure on a set of faces: force `pressure · (x_s × x_t)` per unit
+/// parametric area (positive pushes along the face's orientation).
+#[derive(Debug, Clone)]
+pub(crate) struct FaceLoad {
+    pub faces: Vec<Vec<usize>>,
+    pub pressure_mpa: f64,
+}
+
+/// The discrete problem: mesh, material, dof map, loads and the optional bead.
+#[derive(Debug, Clone)]
+pub(crate) struct Model {
+    pub mesh: SectorMesh,
+    pub rule: HexRule,
+    pub geo: Vec<ElementGeometry>,
+    pub mat: Svk,
+    /// Equation of each node dof (`3·node + comp`), or `FIXED`.
+    pub dof: Vec<u32>,
+    /// Number of displacement equations.
+    pub n_u: usize,
+    pub loads: Vec<FaceLoad>,
+    /// Dead nodal forces (end loads), per node dof.
+    pub dead: Vec<f64>,
+    pub contact: Option<SphereContact>,
+    /// Scale of forces for the tolerances, µN (E t²).
+    pub force_scale_un: f64,
+    /// Scale of lengths for the tolerances, µm (t).
+    pub length_scale_um: f64,
+    /// Factor the symmetrized tangent by Cholesky (true) or the full tangent by LU.
+    pub symmetric: bool,
+}
+
+/// The state: total displacement of every node from the stress-free configuration, and
+/// the contact active set with its forces.
+#[derive(Debug, Clone)]
+pub(crate) struct State {
+    pub u: Vec<[f64; 3]>,
+    /// Contact force (reaction) of each candidate node, µN.
+    pub lam: Vec<f64>,
+    /// Whether each candidate node is in the active set.
+    pub active: Vec<bool>,
+}
+
+impl Model {
+    pub fn new(
+        mesh: SectorMesh,
+        mat: Svk,
+        points_per_dir: usize,
+        force_scale_un: f64,
+        length_scale_um: f64,
+    ) -> Result<Model, SolveError> {
+        let rule = HexRule::new(mesh.order, points_per_dir);
+        let mut geo = Vec::with_capacity(mesh.elements.len());
+        for (e, conn) in mesh.elements.iter().enumerate() {
+            let x: Vec<[f64; 3]> = conn.iter().map(|&n| mesh.coords[n]).collect();
+            geo.push(rule.geometry(&x).ok_or(SolveError::BadElement { element: e })?);
+        }
+        let n = mesh.n_nodes();
+        Ok(Model {
+            dof: vec![0; 3 * n],
+            n_u: 0,
+            mesh,
+            rule,
+            geo,
+            mat,
+            loads: Vec::new(),
+            dead: vec![0.0; 3 * n],
+            contact: None,
+            force_scale_un,
+            length_scale_um,
+            symmetric: true,
+        })
+    }
+
+    /// Numbers the dofs: `fixed(node, comp)` true → fixed; `tie(node, comp)` returns a
+    /// group id for dofs that share one equation.
+    pub fn number_dofs(
+        &mut self,
+        fixed: impl Fn(usize, usize) -> bool,
+        tie: impl Fn(usize, usize) -> Option<usize>,
+    ) {
+        let mut next = 0u32;
+        let mut groups: std::collections::HashMap<usize, u32> = Default::default();
+        for node in 0..self.mesh.n_nodes() {
+            for c in 0..3 {
+                let k = 3 * node + c;
+                if fixed(node, c) {
+                    self.dof[k] = FIXED;
+                } else if let Some(g) = tie(node, c) {
+                    let e = *groups.entry(g).or_insert_with(|| {
+                        next += 1;
+                        next - 1
+                    });
+                    self.dof[k] = e;
+                } else {
+                    self.dof[k] = next;
+                    next += 1;
+                }
+            }
+        }
+        self.n_u = next as usize;
+    }
+
+    pub fn n_contact(&self) -> usize {
+        self.contact.as_ref().map_or(0, |c| c.nodes.len())
+    }
+
+    pub fn zero_state(&self) -> State {
+        State {
+            u: vec![[0.0; 3]; self.mesh.n_nodes()],
+            lam: vec![0.0; self.n_contact()],
+            active: vec![false; self.n_contact()],
+        }
+    }
+
+    /// Current position of a node.
+    pub fn position(&self, s: &State, node: usize) -> [f64; 3] {
+        let x = self.mesh.coords[node];
+        let u = s.u[node];
+        [x[0] + u[0], x[1] + u[1], x[2] + u[2]]
+    }
+}
+
+/// Sparsity pattern, scatter maps and the symbolic factorizations of one model: built once.
+///
+/// The tangent is assembled in full (both triangles), then symmetrized into its upper
+/// triangle and factored by sparse Cholesky (faer's supernodal LLᵀ, symbolic analysis
+/// once). The only non-symmetric part is the follower pressure's boundary term at the
+/// free end, far from the bead; Newton with the symmetrized tangent still converges in a
+/// few iterations. If Cholesky meets a non-positive pivot (a tangent that is not positive
+/// definite), the step falls back to sparse LU of the full tangent, whose symbolic
+/// analysis is also made once, on first use.
+pub(crate) struct Workspace {
+    n: usize,
+    col_ptr: Vec<usize>,
+    row_idx: Vec<usize>,
+    values: Vec<f64>,
+    /// Position of the transposed entry of each entry.
+    transpose: Vec<usize>,
+    /// Upper triangle: CSC arrays and the full-pattern position of each entry.
+    up_col_ptr: Vec<usize>,
+    up_row_idx: Vec<usize>,
+    up_pos: Vec<usize>,
+    up_values: Vec<f64>,
+    elem_map: Vec<Vec<u32>>,
+    face_map: Vec<Vec<Vec<u32>>>,
+    /// Per contact node: positions of its 3×3 diagonal block (FIXED where a dof is fixed).
+    contact_map: Vec<[[u32; 3]; 3]>,
+    llt: Option<SymbolicLlt<usize>>,
+    symmetric: bool,
+    lu: Option<SymbolicLu<usize>>,
+    /// Factorizations that fell back to LU.
+    pub lu_fallbacks: usize,
+    pub time: TimeSplit,
+}
+
+const ELEMENT_CHUNK: usize = 256;
+
+impl Workspace {
+    pub fn new(model: &Model) -> Result<Workspace, SolveError> {
+        let t0 = Instant::now();
+        let mesh = &model.mesh;
+        let nn = mesh.n_nodes();
+        // node adjacency
+        let mut adj: Vec<Vec<usize>> = vec![Vec::new(); nn];
+        for conn in &mesh.elements {
+            for &a in conn {
+                adj[a].extend_from_slice(conn);
+            }
+        }
+        for a in adj.iter_mut() {
+            a.sort_unstable();
+            a.dedup();
+        }
+        let n = model.n_u;
+        let mut eq_nodes: Vec<Vec<usize>> = vec![Vec::new(); n];
+        for node in 0..nn {
+            for c in 0..3 {
+                let e = model.dof[3 * node + c];
+                if e != FIXED {
+                    eq_nodes[e as usize].push(node);
+                }
+            }
+        }
+        let mut col_ptr = Vec::with_capacity(n + 1);
+        let mut row_idx: Vec<usize> = Vec::new();
+        col_ptr.push(0);
+        let mut rows: Vec<usize> = Vec::new();
+        for nodes in &eq_nodes {
+            rows.clear();
+            for &node in nodes {
+                for &m in &adj[node] {
+                    for c in 0..3 {
+                        let e = model.dof[3 * m + c];
+                        if e != FIXED {
+                            rows.push(e as usize);
+                        }
+                    }
+                }
+            }
+            rows.sort_unstable();
+            rows.dedup();
+            row_idx.extend_from_slice(&rows);
+            col_ptr.push(row_idx.len());
+        }
+        let find = |row: usize, col: usize| -> u32 {
+            let s = &row_idx[col_ptr[col]..col_ptr[col + 1]];
+            match s.binary_search(&row) {
+                Ok(p) => (col_ptr[col] + p) as u32,
+                Err(_) => FIXED,
+            }
+        };
+        let local_map = |nodes: &[usize]| -> Vec<u32> {
+            let nd = 3 * nodes.len();
+            let mut m = vec![FIXED; nd * nd];
+            for (a, &na) in nodes.iter().enumerate() {
+                for i in 0..3 {
+                    let ei = model.dof[3 * na + i];
+                    if ei == FIXED {
+                        continue;
+                    }
+                    for (b, &nb) in nodes.iter().enumerate() {
+                        for k in 0..3 {
+                            let ek = model.dof[3 * nb + k];
+                            if ek == FIXED {
+                                continue;
+                            }
+                            m[(3 * a + i) * nd + 3 * b + k] = find(ei as usize, ek as usize);
+                        }
+                    }
+                }
+            }
+            m
+        };
+        let elem_map: Vec<Vec<u32>> = mesh.elements.par_iter().map(|c| local_map(c)).collect();
+        let face_map = model
+            .loads
+            .iter()
+            .map(|l| l.faces.iter().map(|f| local_map(f)).collect())
+            .collect();
+        let mut contact_map = Vec::new();
+        if let Some(ct) = &model.contact {
+            for &node in &ct.nodes {
+                let mut s = [[FIXED; 3]; 3];
+                for (i, row) in s.iter_mut().enumerate() {
+                    let ei = model.dof[3 * node + i];
+                    for (k, slot) in row.iter_mut().enumerate() {
+                        let ek = model.dof[3 * node + k];
+                        if ei != FIXED && ek != FIXED {
+                            *slot = find(ei as usize, ek as usize);
+                        }
+                    }
+                }
+                contact_map.push(s);
+            }
+        }
+        // transpose positions and the upper triangle
+        let mut transpose = vec![0usize; row_idx.len()];
+        let mut up_col_ptr = vec![0usize];
+        let mut up_row_idx = Vec::new();
+        let mut up_pos = Vec::new();
+        for col in 0..n {
+            for p in col_ptr[col]..col_ptr[col + 1] {
+                let row = row_idx[p];
+                let t = find(col, row);
+                if t == FIXED {
+                    return Err(SolveError::Invalid("tangent pattern is not symmetric".into()));
+                }
+                transpose[p] = t as usize;
+                if row <= col {
+                    up_row_idx.push(row);
+                    up_pos.push(p);
+                }
+            }
+            up_col_ptr.push(up_row_idx.len());
+        }
+        let nnz = row_idx.len();
+        let nup = up_row_idx.len();
+        let mut ws = Workspace {
+            n,
+            col_ptr,
+            row_idx,
+            values: vec![0.0; nnz],
+            transpose,
+            up_col_ptr,
+            up_row_idx,
+            up_pos,
+            up_values: vec![0.0; nup],
+            elem_map,
+            face_map,
+            contact_map,
+            llt: None,
+            symmetric: model.symmetric,
+            lu: None,
+            lu_fallbacks: 0,
+            time: TimeSplit::default(),
+        };
+        let setup_err = |e: String| SolveError::Factorization {
+            stage: "setup",
+            load: 0.0,
+            message: e,
+        };
+        if ws.symmetric {
+            ws.llt = Some(
+                SymbolicLlt::try_new(ws.upper_ref(), Side::Upper)
+                    .map_err(|e| setup_err(format!("{e:?}")))?,
+            );
+        } else {
+            ws.lu = Some(SymbolicLu::try_new(ws.full_ref()).map_err(|e| setup_err(format!("{e:?}")))?);
+        }
+        ws.time.symbolic_s = t0.elapsed().as_secs_f64();
+        Ok(ws)
+    }
+
+    fn full_ref(&self) -> SymbolicSparseColMatRef<'_, usize> {
+        SymbolicSparseColMatRef::new_checked(self.n, self.n, &self.col_ptr, None, &self.row_idx)
+    }
+
+    fn upper_ref(&self) -> SymbolicSparseColMatRef<'_, usize> {
+        SymbolicSparseColMatRef::new_checked(
+            self.n,
+            self.n,
+            &self.up_col_ptr,
+            None,
+            &self.up_row_idx,
+        )
+    }
+
+    /// The CSC arrays of the tangent (column pointers, row indices, values).
+    #[cfg(test)]
+    pub fn parts(&self) -> (&[usize], &[usize], &[f64]) {
+        (&self.col_ptr, &self.row_idx, &self.values)
+    }
+
+    /// Non-zeros of the tangent.
+    pub fn nnz(&self) -> usize {
+        self.row_idx.len()
+    }
+
+    /// Assembles the residual `r` (length n_u) and, if `tangent`, the matrix values.
+    /// Returns false on a non-finite value.
+    pub fn assemble(&mut self, model: &Model, s: &State, r: &mut [f64], tangent: bool) -> bool {
+        let t0 = Instant::now();
+        r.iter_mut().for_each(|v| *v = 0.0);
+        if tangent {
+            self.values.iter_mut().for_each(|v| *v = 0.0);
+        }
+        let npe = model.rule.npe;
+        let nd = 3 * npe;
+        let ne = model.mesh.elements.len();
+        let mut ok = true;
+        let chunk = ELEMENT_CHUNK.min(ne);
+        let mut fbuf: Vec<Vec<f64>> = vec![vec![0.0; nd]; chunk];
+        let mut kbuf: Vec<Vec<f64>> = if tangent {
+            vec![vec![0.0; nd * nd]; chunk]
+        } else {
+            vec![Vec::new(); chunk]
+        };
+        let mut start = 0;
+        while start < ne {
+            let end = (start + ELEMENT_CHUNK).min(ne);
+            let m = end - start;
+            let oks: Vec<bool> = fbuf[..m]
+                .par_iter_mut()
+                .zip(kbuf[..m].par_iter_mut())
+                .enumerate()
+                .map_init(
+                    || (Vec::with_capacity(2 * npe), Vec::with_capacity(npe)),
+                    |(scr, ue), (i, (f, k))| {
+                        let e = start + i;
+                        ue.clear();
+                        ue.extend(model.mesh.elements[e].iter().map(|&nn| s.u[nn]));
+                        let kk = if tangent { Some(k.as_mut_slice()) } else { None };
+                        element_force_tangent(&model.mat, npe, &model.geo[e], ue, f, kk, scr)
+                    },
+                )
+                .collect();
+            ok &= oks.iter().all(|&b| b);
+            for i in 0..m {
+                let e = start + i;
+                let conn = &model.mesh.elements[e];
+                for (a, &node) in conn.iter().enumerate() {
+                    for c in 0..3 {
+                        let eq = model.dof[3 * node + c];
+                        if eq != FIXED {
+                            r[eq as usize] += fbuf[i][3 * a + c];
+                        }
+                    }
+                }
+                if tangent {
+                    let map = &self.elem_map[e];
+                    let k = &kbuf[i];
+                    for (p, &pos) in map.iter().enumerate() {
+                        if pos != FIXED {
+                            self.values[pos as usize] += k[p];
+                        }
+                    }
+                }
+            }
+            start = end;
+        }
+        // follower pressure
+        for (li, load) in model.loads.iter().enumerate() {
+            for (fi, face) in load.faces.iter().enumerate() {
+                let (f, k) = face_pressure(model, s, face, load.pressure_mpa, tangent);
+                for (a, &node) in face.iter().enumerate() {
+                    for c in 0..3 {
+                        let eq = model.dof[3 * node + c];
+                        if eq != FIXED {
+                            r[eq as usize] -= f[3 * a + c];
+                        }
+                    }
+                }
+                if tangent {
+                    let map = &self.face_map[li][fi];
+                    for (p, &pos) in map.iter().enumerate() {
+                        if pos != FIXED {
+                            self.values[pos as usize] -= k[p];
+                        }
+                    }
+                }
+            }
+        }
+        for (k, &f) in model.dead.iter().enumerate() {
+            let eq = model.dof[k];
+            if f != 0.0 && eq != FIXED {
+                r[eq as usize] -= f;
+            }
+        }
+        self.time.assembly_s += t0.elapsed().as_secs_f64();
+        ok && r.iter().all(|v| v.is_finite())
+            && (!tangent || self.values.iter().all(|v| v.is_finite()))
+    }
+
+    /// Solves `K x = rhs` in place with the current tangent: Cholesky of the symmetrized
+    /// tangent, or LU of the full one if Cholesky fails.
+    pub fn solve(&mut self, rhs: &mut [f64]) -> Result<(), String> {
+        let t0 = Instant::now();
+        let n = rhs.len();
+        let mut llt = None;
+        if let Some(sym) = self.llt.clone() {
+            for (k, &p) in self.up_pos.iter().enumerate() {
+                self.up_values[k] = 0.5 * (self.values[p] + self.values[self.transpose[p]]);
+            }
+            let mat = SparseColMatRef::new(self.upper_ref(), &self.up_values);
+            llt = Llt::try_new_with_symbolic(sym, mat, Side::Upper).ok();
+        }
+        let res: Result<(), String> = match llt {
+            Some(llt) => {
+                llt.solve_in_place(faer::MatMut::from_column_major_slice_mut(rhs, n, 1));
+                Ok(())
+            }
+            None => {
+                if self.symmetric {
+                    self.lu_fallbacks += 1;
+                }
+                if self.lu.is_none() {
+                    self.lu = Some(SymbolicLu::try_new(self.full_ref()).map_err(|e| format!("{e:?}"))?);
+                }
+                let sym = self.lu.clone().ok_or("no symbolic LU")?;
+                let mat = SparseColMatRef::new(self.full_ref(), &self.values);
+                let lu = Lu::try_new_with_symbolic(sym, mat).map_err(|e| format!("{e:?}"))?;
+                lu.solve_in_place(faer::MatMut::from_column_major_slice_mut(rhs, n, 1));
+                Ok(())
+            }
+        };
+        self.time.factorization_s += t0.elapsed().as_secs_f64();
+        res?;
+        if rhs.iter().all(|v| v.is_finite()) {
+            Ok(())
+        } else {
+            Err("singular tangent (non-finite solution)".into())
+        }
+    }
+}
+
+/// Force and tangent of the follower pressure on one face (quad of order o).
+fn face_pressure(
+    model: &Model,
+    s: &State,
+    face: &[usize],
+    p: f64,
+    tangent: bool,
+) -> (Vec<f64>, Vec<f64>) {
+    let o = model.mesh.order;
+    let nf = face.len();
+    let nd = 3 * nf;
+    let mut f = vec![0.0; nd];
+    let mut k = if tangent { vec![0.0; nd * nd] } else { Vec::new() };
+    let x: Vec<[f64; 3]> = face.iter().map(|&n| model.position(s, n)).collect();
+    let g = gauss_1d(o + 1);
+    for &(t, wt) in &g {
+        for &(sp, ws) in &g {
+            let (n, d) = quad_shape(o, [sp, t]);
+            let mut xs = [0.0; 3];
+            let mut xt = [0.0; 3];
+            for a in 0..nf {
+                for i in 0..3 {
+                    xs[i] += x[a][i] * d[a][0];
+                    xt[i] += x[a][i] * d[a][1];
+                }
+            }
+            let nrm = cross(xs, xt);
+            let w = ws * wt * p;
+            for a in 0..nf {
+                for i in 0..3 {
+                    f[3 * a + i] += w * n[a] * nrm[i];
+                }
+            }
+            if tangent {
+                let sk_s = skew(xs);
+                let sk_t = skew(xt);
+                for a in 0..nf {
+                    for b in 0..nf {
+                        let c = w * n[a];
+                        for i in 0..3 {
+                            for kk in 0..3 {
+                                k[(3 * a + i) * nd + 3 * b + kk] +=
+                                    c * (-d[b][0] * sk_t[i][kk] + d[b][1] * sk_s[i][kk]);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    (f, k)
+}
+
+pub(crate) fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+fn skew(v: [f64; 3]) -> [[f64; 3]; 3] {
+    [[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]]
+}
+
+/// Outcome of one Newton solve at fixed load.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct NewtonOutcome {
+    pub iterations: usize,
+    pub residual_un: f64,
+    pub converged: bool,
+    pub non_finite: bool,
+    pub stopped: bool,
+}
+
+/// One active contact node, as eliminated from Newton's system.
+#[derive(Debug, Clone, Copy)]
+struct Eliminated {
+    node_slot: usize,
+    /// Dependent equation and the node's other free equations with their coefficients.
+    d: usize,
+    others: [(usize, f64); 2],
+    n_others: usize,
+    /// Offset of the dependent increment: −g / n_d.
+    offset: f64,
+}
+
+impl Workspace {
+    /// Adds the contact Hessian `−λ (I − n nᵀ)/|x − c|` of the active nodes to the tangent,
+    /// then eliminates their constraints: tangent `Tᵀ K T`, right-hand side
+    /// `Tᵀ (rhs − K t)`, identity rows for the dependent equations.
+    fn eliminate(&mut self, model: &Model, s: &State, elim: &[Eliminated], rhs: &mut [f64]) {
+        let t0 = Instant::now();
+        let Some(ct) = &model.contact else { return };
+        for e in elim {
+            let node = ct.nodes[e.node_slot];
+            let ev = ct.evaluate(model.position(s, node));
+            let lam = s.lam[e.node_slot];
+            let slots = &self.contact_map[e.node_slot];
+            for i in 0..3 {
+                for k in 0..3 {
+                    let p = slots[i][k];
+                    if p != FIXED {
+                        self.values[p as usize] -= lam * ev.curvature[i][k];
+                    }
+                }
+            }
+        }
+        // rhs − K t (original columns d)
+        for e in elim {
+            for p in self.col_ptr[e.d]..self.col_ptr[e.d + 1] {
+                rhs[self.row_idx[p]] -= self.values[p] * e.offset;
+            }
+        }
+        // column operations: K T
+        for e in elim {
+            let (pd, len) = (self.col_ptr[e.d], self.col_ptr[e.d + 1] - self.col_ptr[e.d]);
+            for &(eq, a) in &e.others[..e.n_others] {
+                let pe = self.col_ptr[eq];
+                for k in 0..len {
+                    self.values[pe + k] += a * self.values[pd + k];
+                }
+            }
+        }
+        // row operations: Tᵀ (K T), and Tᵀ on the right-hand side
+        for e in elim {
+            let (pd, len) = (self.col_ptr[e.d], self.col_ptr[e.d + 1] - self.col_ptr[e.d]);
+            for &(eq, a) in &e.others[..e.n_others] {
+                let pe = self.col_ptr[eq];
+                for k in 0..len {
+                    let (td, te) = (self.transpose[pd + k], self.transpose[pe + k]);
+                    self.values[te] += a * self.values[td];
+                }
+                rhs[eq] += a * rhs[e.d];
+            }
+        }
+        // identity rows and columns for the dependent equations
+        for e in elim {
+            for p in self.col_ptr[e.d]..self.col_ptr[e.d + 1] {
+                let t = self.transpose[p];
+                self.values[p] = 0.0;
+                self.values[t] = 0.0;
+                if self.row_idx[p] == e.d {
+                    self.values[p] = 1.0;
+                }
+            }
+            rhs[e.d] = 0.0;
+        }
+        self.time.contact_s += t0.elapsed().as_secs_f64();
+    }
+}
+
+/// Active-set bookkeeping for the state `s` with residual `r` (no contact forces):
+/// updates λ of active nodes, returns the eliminated constraints, the equilibrium
+/// residual with the contact forces applied (`r − Σ λ n`, dependent rows zeroed), the
+/// largest violation of the contact conditions (µm), and whether the set changed.
+fn contact_step(
+    model: &Model,
+    s: &mut State,
+    r: &[f64],
+    update_set: bool,
+    gap_tol: f64,
+    force_tol: f64,
+) -> (Vec<Eliminated>, Vec<f64>, f64, bool) {
+    let mut rc = r.to_vec();
+    let mut elim = Vec::new();
+    let mut violation: f64 = 0.0;
+    let mut changed = false;
+    let Some(ct) = &model.contact else {
+        return (elim, rc, 0.0, false);
+    };
+    for (l, &node) in ct.nodes.iter().enumerate() {
+        let ev = ct.evaluate(model.position(s, node));
+        let n = ev.normal;
+        // dependent component: the free one with the largest |n_c|
+        let mut d = None;
+        for c in 0..3 {
+            let eq = model.dof[3 * node + c];
+            if eq != FIXED && d.is_none_or(|(_, best): (usize, usize)| n[c].abs() > n[best].abs()) {
+                d = Some((eq as usize, c));
+            }
+        }
+        let Some((d_eq, dc)) = d else { continue };
+        if n[dc].abs() < 1e-3 {
+            continue;
+        }
+        let lam = r[d_eq] / n[dc];
+        if update_set {
+            if s.active[l] && lam < -force_tol {
+                s.active[l] = false;
+                changed = true;
+            } else if !s.active[l] && ev.gap_um < -gap_tol {
+                s.active[l] = true;
+                changed = true;
+            }
+        }
+        if !s.active[l] {
+            s.lam[l] = 0.0;
+            violation = violation.max(-ev.gap_um);
+            continue;
+        }
+        s.lam[l] = lam;
+        violation = violation.max(ev.gap_um.abs()).max(-lam / force_tol.max(1e-300) * gap_tol);
+        let mut others = [(0usize, 0.0f64); 2];
+        let mut k = 0;
+        for c in 0..3 {
+            let eq = model.dof[3 * node + c];
+            if eq == FIXED {
+                continue;
+            }
+            rc[eq as usize] -= lam * n[c];
+            if c != dc {
+                others[k] = (eq as usize, -n[c] / n[dc]);
+                k += 1;
+            }
+        }
+        rc[d_eq] = 0.0;
+        elim.push(Eliminated {
+            node_slot: l,
+            d: d_eq,
+            others,
+            n_others: k,
+            offset: -ev.gap_um / n[dc],
+        });
+    }
+    (elim, rc, violation, changed)
+}
+
+/// Newton with backtracking line search at fixed load, with the contact active set
+/// updated every iteration, from `s` (updated in place).
+pub(crate) fn newton(
+    model: &Model,
+    ws: &mut Workspace,
+    s: &mut State,
+    params: &NewtonParams,
+    progress: &mut dyn FnMut(usize, f64) -> Control,
+) -> NewtonOutcome {
+    let n = model.n_u;
+    let mut r = vec![0.0; n];
+    let mut dx = vec![0.0; n];
+    let ftol = params.force_tol * model.force_scale_un;
+    let utol = params.disp_tol * model.length_scale_um;
+    let norm = |r: &[f64]| r.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let l2 = |r: &[f64]| r.iter().map(|v| v * v).sum::<f64>().sqrt();
+    let mut out = NewtonOutcome {
+        iterations: 0,
+        residual_un: f64::INFINITY,
+        converged: false,
+        non_finite: false,
+        stopped: false,
+    };
+    let mut last_step = f64::INFINITY;
+    let mut trial = vec![0.0; n];
+    for it in 0..=params.max_iters {
+        if !ws.assemble(model, s, &mut r, true) {
+            out.non_finite = true;
+            return out;
+        }
+        let (elim, rc, violation, changed) = contact_step(model, s, &r, true, utol, ftol);
+        let ru = norm(&rc);
+        out.residual_un = ru;
+        out.iterations = it;
+        if progress(it, ru) == Control::Stop {
+            out.stopped = true;
+            return out;
+        }
+        let quiet = violation <= utol && !changed;
+        if quiet && ru <= ftol && ((it > 0 && last_step <= utol) || ru <= 1e-3 * ftol) {
+            out.converged = true;
+            return out;
+        }
+        if it == params.max_iters {
+            break;
+        }
+        // right-hand side: −r with the contact forces of the active nodes
+        for (d, v) in dx.iter_mut().zip(&r) {
+            *d = -v;
+        }
+        if let Some(ct) = &model.contact {
+            for e in &elim {
+                let node = ct.nodes[e.node_slot];
+                let ev = ct.evaluate(model.position(s, node));
+                for c in 0..3 {
+                    let eq = model.dof[3 * node + c];
+                    if eq != FIXED {
+                        dx[eq as usize] += s.lam[e.node_slot] * ev.normal[c];
+                    }
+                }
+            }
+        }
+        ws.eliminate(model, s, &elim, &mut dx);
+        if ws.solve(&mut dx).is_err() {
+            out.non_finite = true;
+            return out;
+        }
+        for e in &elim {
+            let mut v = e.offset;
+            for &(eq, a) in &e.others[..e.n_others] {
+                v += a * dx[eq];
+            }
+            dx[e.d] = v;
+        }
+        let base = s.u.clone();
+        let f0 = l2(&rc);
+        let mut alpha = 1.0;
+        let tries = if params.line_search && elim.is_empty() { 8 } else { 1 };
+        for _ in 0..tries {
+            apply(model, &base, &dx, alpha, s);
+            if tries == 1 {
+                break;
+            }
+            if ws.assemble(model, s, &mut trial, false)
+                && (l2(&trial) <= (1.0 - 1e-4 * alpha) * f0 || f0 < ftol)
+            {
+                break;
+            }
+            alpha *= 0.5;
+        }
+        last_step = norm(&dx) * alpha;
+    }
+    out
+}
+
+fn apply(model: &Model, base: &[[f64; 3]], dx: &[f64], alpha: f64, s: &mut State) {
+    for node in 0..model.mesh.n_nodes() {
+        for c in 0..3 {
+            let eq = model.dof[3 * node + c];
+            s.u[node][c] =
+                base[node][c] + if eq != FIXED { alpha * dx[eq as usize] } else { 0.0 };
+        }
+    }
+}
