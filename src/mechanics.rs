@@ -19,5 +19,7 @@ pub mod solver;
 
 pub use indent::{IndentationModel, MeshInfo, MeshParams};
 pub use library::{DeformationLibrary, LibraryError};
-pub use pressurize::{ElementChoice, NoStressGeometry, RingState, TubeLoads, find_no_stress, pressurize_ring};
+pub use pressurize::{
+    ElementChoice, NoStressGeometry, RingState, TubeLoads, find_no_stress, pressurize_ring,
+};
 pub use solver::{Control, NewtonParams, Progress, SolveError, SolveReport, StepReport, TimeSplit};

@@ -750,6 +750,28 @@ mod bad_input {
     }
 
     #[test]
+    fn a_damaged_pgf_is_a_partial_read() {
+        let mut bytes = sample_bytes("load-heka-python__1");
+        // The .pgf item starts at 1 288 556 (pyheka's catalog): break its magic.
+        assert_eq!(&bytes[1_288_556..1_288_560], b"eerT");
+        bytes[1_288_556] = b'X';
+        let rec = try_read(&bytes).unwrap();
+        assert!(
+            rec.warnings
+                .iter()
+                .any(|w| w.contains(".pgf") && w.contains("partial read")),
+            "{:?}",
+            rec.warnings
+        );
+        assert!(
+            rec.groups[0].series[0].sweeps[0]
+                .rebuilt_command_um
+                .is_none()
+        );
+        assert_eq!(samples_total(&rec), 621_400);
+    }
+
+    #[test]
     fn absurd_sample_counts_are_refused_before_allocating() {
         let mut bytes = sample_bytes("load-heka-python__1");
         // First trace record of the .pul: find it by walking the known v9 layout:

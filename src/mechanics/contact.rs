@@ -40,7 +40,11 @@ pub(crate) struct ContactEval {
 
 impl SphereContact {
     pub fn evaluate(&self, x: [f64; 3], lam: f64) -> ContactEval {
-        let d = [x[0] - self.centre[0], x[1] - self.centre[1], x[2] - self.centre[2]];
+        let d = [
+            x[0] - self.centre[0],
+            x[1] - self.centre[1],
+            x[2] - self.centre[2],
+        ];
         let dist = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt().max(1e-12);
         let n = [d[0] / dist, d[1] / dist, d[2] / dist];
         let g = dist - self.radius_um;
@@ -105,7 +109,8 @@ mod tests {
             assert!((d - e.dncp_dx[i]).abs() < 1e-6);
             // curvature = d n / dx
             for k in 0..3 {
-                let dn = (ct.evaluate(xp, 0.0).normal[k] - ct.evaluate(xm, 0.0).normal[k]) / (2.0 * h);
+                let dn =
+                    (ct.evaluate(xp, 0.0).normal[k] - ct.evaluate(xm, 0.0).normal[k]) / (2.0 * h);
                 assert!((dn - e.curvature[k][i]).abs() < 1e-6);
             }
         }

@@ -95,7 +95,13 @@ mod tests {
 
     #[test]
     fn lame_satisfies_its_boundary_conditions() {
-        let l = Lame { r_in_um: 24.0, r_out_um: 25.0, p_mpa: 4e-4, e_mpa: 4.0, nu: 0.3 };
+        let l = Lame {
+            r_in_um: 24.0,
+            r_out_um: 25.0,
+            p_mpa: 4e-4,
+            e_mpa: 4.0,
+            nu: 0.3,
+        };
         assert!((l.radial_stress_mpa(24.0) + 4e-4).abs() < 1e-15);
         assert!(l.radial_stress_mpa(25.0).abs() < 1e-15);
         // hoop strain = u_r/r = (σθθ − ν σrr)/E with σyy = 0

@@ -15,7 +15,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use super::contact::SphereContact;
-use super::element::{ElementGeometry, HexRule, Svk, element_force_tangent, quad_shape, gauss_1d};
+use super::element::{ElementGeometry, HexRule, Svk, element_force_tangent, gauss_1d, quad_shape};
 use super::mesh::SectorMesh;
 
 /// Marks a fixed degree of freedom in a dof map.
@@ -258,7 +258,10 @@ impl Model {
         let mut geo = Vec::with_capacity(mesh.elements.len());
         for (e, conn) in mesh.elements.iter().enumerate() {
             let x: Vec<[f64; 3]> = conn.iter().map(|&n| mesh.coords[n]).collect();
-            geo.push(rule.geometry(&x).ok_or(SolveError::BadElement { element: e })?);
+            geo.push(
+                rule.geometry(&x)
+                    .ok_or(SolveError::BadElement { element: e })?,
+            );
         }
         let n = mesh.n_nodes();
         Ok(Model {
@@ -474,8 +477,16 @@ impl Workspace {
                             find(ei as usize, ek as usize)
                         };
                     }
-                    s.u_lam[i] = if ei == FIXED { FIXED } else { find(ei as usize, lam) };
-                    s.lam_u[i] = if ei == FIXED { FIXED } else { find(lam, ei as usize) };
+                    s.u_lam[i] = if ei == FIXED {
+                        FIXED
+                    } else {
+                        find(ei as usize, lam)
+                    };
+                    s.lam_u[i] = if ei == FIXED {
+                        FIXED
+                    } else {
+                        find(lam, ei as usize)
+                    };
                 }
                 s.lam_lam = find(lam, lam);
                 contact_map.push(s);
@@ -493,11 +504,12 @@ impl Workspace {
             symbolic: None,
             time: TimeSplit::default(),
         };
-        let sym = SymbolicLu::try_new(ws.symbolic_ref()).map_err(|e| SolveError::Factorization {
-            stage: "setup",
-            load: 0.0,
-            message: format!("{e:?}"),
-        })?;
+        let sym =
+            SymbolicLu::try_new(ws.symbolic_ref()).map_err(|e| SolveError::Factorization {
+                stage: "setup",
+                load: 0.0,
+                message: format!("{e:?}"),
+            })?;
         ws.symbolic = Some(sym);
         ws.time.symbolic_s = t0.elapsed().as_secs_f64();
         Ok(ws)
@@ -545,7 +557,15 @@ impl Workspace {
                             let e = start + i;
                             ue.clear();
                             ue.extend(model.mesh.elements[e].iter().map(|&nn| s.u[nn]));
-                            element_force_tangent(&model.mat, npe, &model.geo[e], ue, f, Some(k), scr)
+                            element_force_tangent(
+                                &model.mat,
+                                npe,
+                                &model.geo[e],
+                                ue,
+                                f,
+                                Some(k),
+                                scr,
+                            )
                         },
                     )
                     .collect()
@@ -684,7 +704,11 @@ fn face_pressure(
     let nf = face.len();
     let nd = 3 * nf;
     let mut f = vec![0.0; nd];
-    let mut k = if tangent { vec![0.0; nd * nd] } else { Vec::new() };
+    let mut k = if tangent {
+        vec![0.0; nd * nd]
+    } else {
+        Vec::new()
+    };
     let x: Vec<[f64; 3]> = face.iter().map(|&n| model.position(s, n)).collect();
     let g = gauss_1d(o + 1);
     for &(t, wt) in &g {
@@ -828,7 +852,11 @@ fn apply(model: &Model, base: &State, dx: &[f64], alpha: f64, s: &mut State) {
         for c in 0..3 {
             let eq = model.dof[3 * node + c];
             s.u[node][c] = base.u[node][c]
-                + if eq != FIXED { alpha * dx[eq as usize] } else { 0.0 };
+                + if eq != FIXED {
+                    alpha * dx[eq as usize]
+                } else {
+                    0.0
+                };
         }
     }
     for l in 0..base.lam.len() {

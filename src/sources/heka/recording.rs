@@ -73,12 +73,24 @@ fn sub_tree<'a>(
     }
 }
 
-fn parse_trees<'a>(file: &'a [u8]) -> Result<(BundleHeader, Trees<'a>), Error> {
+/// Parses the header and the trees. The `.pul` tree is required; a damaged `.pgf` or
+/// `.amp` is left out with a warning (the samples do not depend on them).
+fn parse_trees<'a>(
+    file: &'a [u8],
+    name: &str,
+    warnings: &mut Vec<String>,
+) -> Result<(BundleHeader, Trees<'a>), Error> {
     let header = BundleHeader::parse(file)?;
     let pul =
         sub_tree(file, &header, ".pul", &pul::LEVEL_NAMES)?.ok_or(Error::MissingItem(".pul"))?;
-    let pgf = sub_tree(file, &header, ".pgf", &pgf::LEVEL_NAMES)?;
-    let amp = sub_tree(file, &header, ".amp", &amp::LEVEL_NAMES)?;
+    let mut optional = |ext: &'static str, names: &[&'static str]| {
+        sub_tree(file, &header, ext, names).unwrap_or_else(|e| {
+            warnings.push(format!("{name}: {e}: {ext} ignored (partial read)"));
+            None
+        })
+    };
+    let pgf = optional(".pgf", &pgf::LEVEL_NAMES);
+    let amp = optional(".amp", &amp::LEVEL_NAMES);
     Ok((header, Trees { pul, pgf, amp }))
 }
 
@@ -121,7 +133,8 @@ pub fn read_bundle(file: &[u8], name: &str, options: &HekaOptions) -> Result<Rec
         path: name.to_string(),
         source,
     };
-    let (header, trees) = parse_trees(file).map_err(wrap)?;
+    let mut warnings = Vec::new();
+    let (header, trees) = parse_trees(file, name, &mut warnings).map_err(wrap)?;
     check_sample_budget(file.len(), &trees.pul.root).map_err(wrap)?;
 
     let stims: Vec<Stimulation> = trees
@@ -129,7 +142,6 @@ pub fn read_bundle(file: &[u8], name: &str, options: &HekaOptions) -> Result<Rec
         .as_ref()
         .map(|t| t.root.children.iter().map(Stimulation::from_node).collect())
         .unwrap_or_default();
-    let mut warnings = Vec::new();
     let n_series: usize = trees
         .pul
         .root
