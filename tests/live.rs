@@ -130,7 +130,15 @@ fn corrupted_stream_statistics_match_the_simulator_report() {
             report.to_str().unwrap(),
         ],
     );
-    let (out, stats) = live(&["--port", &port, "--headless", "--duration", "1.6", "--json"]);
+    let (out, stats) = live(&[
+        "--port",
+        &port,
+        "--headless",
+        "--duration",
+        "1.6",
+        "--json",
+        "--no-predict",
+    ]);
     assert!(
         out.status.success(),
         "{}",
@@ -188,6 +196,7 @@ fn missing_port_is_bad_input() {
             "--headless",
             "--duration",
             "1",
+            "--no-predict",
         ])
         .output()
         .unwrap();
@@ -215,6 +224,7 @@ fn unplugged_port_is_reported() {
         "--duration",
         "5",
         "--json",
+        "--no-predict",
         "--record",
         mcap.to_str().unwrap(),
     ]);
@@ -287,8 +297,8 @@ interval_ms = 1000.0
 
 /// Long run at 10 kHz: no sample dropped, lag percentiles printed. Not in CI (it runs in
 /// real time): `WORMTOUCH_LONG_RUN_S=600 cargo test --release --test live -- --ignored
-/// long_run --nocapture` (default 60 s). Extra `live` arguments (e.g. the prediction's
-/// realizations) come from `WORMTOUCH_LIVE_ARGS`.
+/// long_run --nocapture` (default 60 s). The `live` arguments after the port come from
+/// `WORMTOUCH_LIVE_ARGS` (default `--synthetic-library --realizations 16`).
 #[test]
 #[ignore = "real-time run of a minute or more"]
 fn long_run_drops_nothing() {
@@ -296,7 +306,8 @@ fn long_run_drops_nothing() {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(60);
-    let extra = std::env::var("WORMTOUCH_LIVE_ARGS").unwrap_or_default();
+    let extra = std::env::var("WORMTOUCH_LIVE_ARGS")
+        .unwrap_or_else(|_| "--synthetic-library --realizations 16".into());
     let dir = tempfile::tempdir().unwrap();
     let protocol = write_long_protocol(dir.path(), seconds);
     let report = dir.path().join("sim.json");
@@ -421,6 +432,9 @@ fn recorded_samples_equal_samples_sent() {
         "--duration",
         "1.5",
         "--json",
+        "--synthetic-library",
+        "--realizations",
+        "2",
         "--record",
         mcap.to_str().unwrap(),
     ]);
@@ -461,6 +475,9 @@ fn killed_recorder_loses_at_most_the_last_second() {
             "--duration",
             "30",
             "--json",
+            "--synthetic-library",
+            "--realizations",
+            "1",
             "--record",
         ])
         .arg(&mcap)

@@ -1,31 +1,38 @@
 //! `wormtouch live`: follow the rig's serial stream, predict, record.
 //!
-//! A tokio reader ([`read_stream`]) decodes the port and publishes sample blocks on a
-//! bounded channel; this thread takes them in order through a [`LiveSession`]: each block's
-//! command channel becomes depth (rig gain) and goes through the prediction stage, whose
-//! lag is measured; every channel is recorded. `--headless --duration SECS` runs without a
-//! terminal and prints statistics (`--json`: one document).
+//! A tokio reader ([`LiveStream`]) decodes the port and publishes sample blocks on a
+//! bounded channel; a [`LiveSession`] takes them in order: each block's command channel
+//! becomes depth (rig gain) and goes through the prediction ([`PredictStage`]), whose lag is
+//! measured; every channel is recorded ([`McapRecorder`]). `--headless --duration SECS`
+//! runs without a terminal and prints statistics (`--json`: one document); without
+//! `--headless` the terminal's live view (`tui::run_live`) shows the stream.
 //!
-//! Exit codes: 0 when the session ran to its end (duration, SIGINT/SIGTERM); 1 when the port
-//! vanished mid-session (the recording is closed cleanly and the report says so); 2 on bad
-//! input (a port that cannot be opened, a bad scene, an unwritable recording).
+//! Exit codes: 0 when the session ran to its end (duration, SIGINT/SIGTERM, quit); 1 when
+//! the port vanished mid-session (the recording is closed cleanly and the report says so);
+//! 2 on bad input (a port that cannot be opened, a bad scene, an unwritable recording).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::mpsc::SyncSender;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
 use clap::Args;
 use serde::Serialize;
+use wormtouch::channels::synthetic::Dimple;
+use wormtouch::predict::PredictOptions;
 use wormtouch::rig::RigSettings;
 use wormtouch::scene::Scene;
-use wormtouch::sources::TraceKind;
 use wormtouch::sources::live::{
-    BlockStage, LiveError, LiveOptions, LiveReport, LiveSession, McapRecorder, SessionRecorder,
-    run_session,
+    LiveOptions, LiveReport, LiveSession, McapRecorder, SessionRecorder, run_session_observed,
 };
 use wormtouch::sources::mcap_session::{SCENE_ATTACHMENT, SessionAttachment, SessionInfo};
-use wormtouch::sources::serial::{LiveStream, ReaderEnd, ReaderOptions, SampleBlock};
+use wormtouch::sources::serial::{LiveMessage, LiveStream, ReaderEnd, ReaderOptions, packet};
+use wormtouch::tui::live::LiveEvent;
+
+mod predict_stage;
+use predict_stage::{PredictSetup, PredictStage};
 
 /// Arguments of `wormtouch live`.
 #[derive(Args, Debug)]
@@ -45,36 +52,35 @@ pub struct LiveArgs {
     /// Run without the terminal view; print statistics at the end.
     #[arg(long)]
     pub headless: bool,
-    /// Stop after this long, s (headless; default: until SIGINT or the port closes).
+    /// Stop after this long, s (default: until SIGINT, quit, or the port closes).
     #[arg(long)]
     pub duration: Option<f64>,
     /// Print one JSON document (headless).
     #[arg(long)]
     pub json: bool,
+    /// Decode and record only: no prediction.
+    #[arg(long)]
+    pub no_predict: bool,
+    /// Predict on the analytic dimple library (`channels::synthetic`) instead of the
+    /// scene's mechanics: not physics, for benchmarks and tests of the live path.
+    #[arg(long)]
+    pub synthetic_library: bool,
+    /// Realizations of the channel ensemble (overrides the scene's).
+    #[arg(long)]
+    pub realizations: Option<usize>,
+    /// Deepest indentation the prediction covers, µm.
+    #[arg(long, default_value_t = 12.0)]
+    pub max_depth_um: f64,
+    /// Sample rate to build the prediction for before the stream starts, Hz (rebuilt if
+    /// the board's differs).
+    #[arg(long, default_value_t = 10_000.0)]
+    pub sample_rate_hz: f64,
     /// Sample blocks the channel between reader and prediction holds before it drops.
     #[arg(long, default_value_t = 256)]
     pub queue: usize,
     /// Longest time between flushes of the recording, ms (what a kill can lose).
     #[arg(long, default_value_t = 500)]
     pub flush_ms: u64,
-}
-
-/// The prediction stage: command volts to depth, then the model.
-struct PredictStage {
-    volts_per_um: f64,
-    depth_um: Vec<f64>,
-}
-
-impl BlockStage for PredictStage {
-    fn process(&mut self, block: &SampleBlock) -> Result<(), LiveError> {
-        let Some(command_v) = block.channel(TraceKind::Command) else {
-            return Ok(());
-        };
-        self.depth_um.clear();
-        self.depth_um
-            .extend(command_v.iter().map(|v| v / self.volts_per_um));
-        Ok(())
-    }
 }
 
 /// The JSON document of `live --headless --json`.
@@ -84,26 +90,87 @@ struct Summary<'a> {
     recording: Option<String>,
     requested_duration_s: Option<f64>,
     wall_s: f64,
-    stage: &'static str,
+    /// `none`, `synthetic-library` or `scene`.
+    prediction: &'static str,
+    realizations: Option<usize>,
+    /// Samples filled in (last depth held) for samples lost on the line.
+    prediction_filled_samples: u64,
+    /// Samples clamped to the prediction's depth range.
+    prediction_clamped_samples: u64,
     #[serde(flatten)]
     report: &'a LiveReport,
 }
 
-/// Runs `wormtouch live`.
-pub fn run(args: LiveArgs) -> anyhow::Result<ExitCode> {
-    if !args.headless {
-        bail!("the interactive live view is not available in this build; use --headless");
-    }
+fn validate(args: &LiveArgs) -> anyhow::Result<()> {
     if let Some(d) = args.duration
         && !(d > 0.0 && d.is_finite())
     {
         bail!("--duration must be a positive number of seconds, found {d}");
+    }
+    if !(args.max_depth_um > 0.0 && args.max_depth_um.is_finite()) {
+        bail!(
+            "--max-depth-um must be positive, found {}",
+            args.max_depth_um
+        );
+    }
+    if !(args.sample_rate_hz >= 1.0 && args.sample_rate_hz <= 1e9) {
+        bail!(
+            "--sample-rate-hz must be in 1..=1e9 Hz, found {}",
+            args.sample_rate_hz
+        );
+    }
+    if args.realizations == Some(0) {
+        bail!("--realizations must be at least 1");
+    }
+    if !args.headless && args.json {
+        bail!("--json needs --headless");
+    }
+    Ok(())
+}
+
+fn prediction_setup(args: &LiveArgs, scene: &Scene) -> anyhow::Result<Option<PredictSetup>> {
+    if args.no_predict {
+        return Ok(None);
+    }
+    if !args.synthetic_library {
+        bail!(
+            "the scene's deformation library is not available to `live` in this build; \
+             pass --synthetic-library (analytic dimple, for tests) or --no-predict"
+        );
+    }
+    let library = Arc::new(Dimple::default().library(args.max_depth_um, 49));
+    let mut options = PredictOptions::default();
+    options.ensemble.realizations = args.realizations;
+    options.ensemble.max_depth_um = Some(args.max_depth_um);
+    Ok(Some(PredictSetup {
+        scene: scene.clone(),
+        library,
+        options,
+    }))
+}
+
+/// Runs `wormtouch live`.
+pub fn run(args: LiveArgs) -> anyhow::Result<ExitCode> {
+    validate(&args)?;
+    if !args.headless {
+        wormtouch::tui::ensure_terminal()?;
     }
     let scene = match &args.scene {
         Some(path) => Scene::from_file(path)?,
         None => Scene::default(),
     };
     let rig: RigSettings = scene.rig.clone();
+    let setup = prediction_setup(&args, &scene)?;
+    let prediction = match (&setup, args.synthetic_library) {
+        (None, _) => "none",
+        (Some(_), true) => "synthetic-library",
+        (Some(_), false) => "scene",
+    };
+    let mut stage = PredictStage::new(rig.clone(), setup);
+    stage
+        .prepare((1e9 / args.sample_rate_hz).round() as u64)
+        .context("building the prediction")?;
+
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(1)
         .enable_all()
@@ -112,12 +179,10 @@ pub fn run(args: LiveArgs) -> anyhow::Result<ExitCode> {
     let mut stream = runtime.block_on(async {
         LiveStream::open(&args.port, args.baud, args.queue, ReaderOptions::default())
     })?;
-
     let mut recorder = match &args.record {
         Some(path) => Some(open_recorder(path, &args, &rig)?),
         None => None,
     };
-
     let stop_tx = stream.stopper();
     let duration = args.duration.map(Duration::from_secs_f64);
     runtime.spawn(async move {
@@ -146,19 +211,32 @@ pub fn run(args: LiveArgs) -> anyhow::Result<ExitCode> {
     });
 
     let started = Instant::now();
-    let mut stage = PredictStage {
-        volts_per_um: rig.volts_per_um,
-        depth_um: Vec::new(),
-    };
     let options = LiveOptions {
         flush_every: Duration::from_millis(args.flush_ms.max(1)),
     };
-    let report = {
+    let report = if args.headless {
         let recorder_ref = recorder
             .as_deref_mut()
             .map(|r| r as &mut dyn SessionRecorder);
         let mut session = LiveSession::new(&mut stage, recorder_ref, options);
-        run_session(&mut session, &mut stream.rx, runtime.handle())
+        let stopping = Some(stream.stopper().subscribe());
+        run_session_observed(
+            &mut session,
+            &mut stream.rx,
+            runtime.handle(),
+            stopping,
+            &mut |_, _| {},
+        )
+    } else {
+        run_interactive(
+            &args,
+            &scene,
+            &mut stage,
+            recorder.as_deref_mut(),
+            &mut stream,
+            options,
+            runtime.handle(),
+        )?
     };
     let _ = runtime.block_on(stream.task);
     runtime.shutdown_timeout(Duration::from_millis(100));
@@ -168,7 +246,11 @@ pub fn run(args: LiveArgs) -> anyhow::Result<ExitCode> {
         recording: args.record.as_ref().map(|p| p.display().to_string()),
         requested_duration_s: args.duration,
         wall_s: started.elapsed().as_secs_f64(),
-        stage: "depth (command V → µm)",
+        prediction,
+        realizations: (prediction != "none")
+            .then(|| args.realizations.unwrap_or(scene.channels.realizations)),
+        prediction_filled_samples: stage.filled_samples,
+        prediction_clamped_samples: stage.clamped_samples,
         report: &report,
     };
     if args.json {
@@ -178,6 +260,9 @@ pub fn run(args: LiveArgs) -> anyhow::Result<ExitCode> {
     }
     if let Some(err) = &report.recording_error {
         eprintln!("wormtouch: live: recording failed: {err}");
+    }
+    if let Some(err) = &report.stage_error {
+        eprintln!("wormtouch: live: prediction stopped: {err}");
     }
     Ok(match &report.end {
         Some(ReaderEnd::PortLost { message }) => {
@@ -194,6 +279,118 @@ pub fn run(args: LiveArgs) -> anyhow::Result<ExitCode> {
         }
         _ => ExitCode::SUCCESS,
     })
+}
+
+/// The terminal view: the session runs on a scoped thread and feeds `tui::run_live`
+/// through a bounded channel (`try_send`: a slow screen never holds up the recording);
+/// quitting the view stops the reader, and the session then closes the recording.
+fn run_interactive(
+    args: &LiveArgs,
+    scene: &Scene,
+    stage: &mut PredictStage,
+    recorder: Option<&mut (dyn SessionRecorder + Send + 'static)>,
+    stream: &mut LiveStream,
+    options: LiveOptions,
+    runtime: &tokio::runtime::Handle,
+) -> anyhow::Result<LiveReport> {
+    let (events, view_rx) = std::sync::mpsc::sync_channel::<LiveEvent>(4096);
+    let view_tx = events.clone();
+    stage.on_prediction = Some(Box::new(move |block, p| {
+        let _ = view_tx.try_send(LiveEvent::Prediction {
+            t0_s: block.t0_ns as f64 * 1e-9,
+            dt_s: block.dt_ns as f64 * 1e-9,
+            mean_pa: p.current_mean_pa.clone(),
+            sd_pa: p.current_sd_pa.clone(),
+        });
+    }));
+    let stopper = stream.stopper();
+    let stopping = Some(stopper.subscribe());
+    let rx = &mut stream.rx;
+    let name = format!("live {}", args.port);
+    let photodiode_um_per_v = Some(1.0 / scene.rig.volts_per_um);
+    std::thread::scope(|s| {
+        let session_thread = s.spawn(move || {
+            let recorder = recorder.map(|r| r as &mut dyn SessionRecorder);
+            let mut session = LiveSession::new(stage, recorder, options);
+            let mut last_stats = Instant::now();
+            run_session_observed(&mut session, rx, runtime, stopping, &mut |msg, session| {
+                forward(&events, msg);
+                if last_stats.elapsed() >= Duration::from_millis(250) {
+                    last_stats = Instant::now();
+                    let _ = events.try_send(LiveEvent::Stats(stats_lines(&session.report())));
+                }
+            })
+        });
+        let shown =
+            wormtouch::tui::run_live(&name, view_rx, scene.clone(), photodiode_um_per_v, None);
+        let _ = stopper.send(true);
+        let report = session_thread
+            .join()
+            .map_err(|_| anyhow::anyhow!("the live session thread panicked"))?;
+        shown?;
+        Ok(report)
+    })
+}
+
+/// Turns a reader message into the view's events.
+fn forward(events: &SyncSender<LiveEvent>, msg: &LiveMessage) {
+    match msg {
+        LiveMessage::Block { block, .. } => {
+            for ch in &block.channels {
+                let _ = events.try_send(LiveEvent::Samples {
+                    kind: ch.kind,
+                    t0_s: block.t0_ns as f64 * 1e-9,
+                    dt_s: block.dt_ns as f64 * 1e-9,
+                    values: ch.values.clone(),
+                });
+            }
+        }
+        LiveMessage::Marker(m) if m.code == packet::marker_code::SWEEP_START => {
+            let _ = events.try_send(LiveEvent::SweepStart {
+                sweep: u32::from(m.sweep),
+                t_s: m.t_ns as f64 * 1e-9,
+            });
+        }
+        LiveMessage::Ended { end, .. } => {
+            let text = match end {
+                ReaderEnd::Stopped => "stopped".to_string(),
+                ReaderEnd::PortLost { message } => format!("port lost: {message}"),
+                ReaderEnd::ConsumerGone => "consumer gone".to_string(),
+            };
+            let _ = events.try_send(LiveEvent::Ended(text));
+        }
+        _ => {}
+    }
+}
+
+/// The statistics panel's lines.
+fn stats_lines(r: &LiveReport) -> Vec<(String, String)> {
+    let st = &r.stats.stream;
+    let ms = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.2} ms"));
+    vec![
+        ("frames".into(), st.frame.frames.to_string()),
+        ("samples".into(), st.samples.to_string()),
+        ("crc_errors".into(), st.frame.crc_errors.to_string()),
+        ("malformed".into(), st.frame.malformed.to_string()),
+        (
+            "gaps".into(),
+            format!("{} ({} lost)", st.gaps, st.lost_samples),
+        ),
+        ("resyncs".into(), st.frame.resyncs.to_string()),
+        (
+            "dropped_samples".into(),
+            r.stats.dropped_samples.to_string(),
+        ),
+        ("lag p50".into(), ms(r.lag.p50_ms)),
+        ("lag p99".into(), ms(r.lag.p99_ms)),
+        (
+            "recording".into(),
+            match &r.recording_error {
+                Some(e) => format!("failed: {e}"),
+                None => format!("{} samples", r.recorded_samples),
+            },
+        ),
+    ]
 }
 
 fn print_human(s: &Summary<'_>) {
@@ -214,7 +411,8 @@ fn print_human(s: &Summary<'_>) {
     println!("dropped samples (queue full) {}", r.stats.dropped_samples);
     let ms = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.3} ms"));
     println!(
-        "prediction lag p50 {}  p99 {}  max {}",
+        "prediction ({}) lag p50 {}  p99 {}  max {}",
+        s.prediction,
         ms(r.lag.p50_ms),
         ms(r.lag.p99_ms),
         ms(r.lag.max_ms)
@@ -238,7 +436,7 @@ fn open_recorder(
     path: &std::path::Path,
     args: &LiveArgs,
     rig: &RigSettings,
-) -> anyhow::Result<Box<dyn SessionRecorder>> {
+) -> anyhow::Result<Box<dyn SessionRecorder + Send>> {
     let mut info = SessionInfo::for_rig(rig);
     info.metadata.insert("source".into(), "serial".into());
     info.metadata.insert("port".into(), args.port.clone());

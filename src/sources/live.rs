@@ -185,6 +185,9 @@ pub struct LiveReport {
     pub recording_error: Option<String>,
     /// The first stage error, if any (the stage is skipped from then on).
     pub stage_error: Option<String>,
+    /// Blocks not passed to the stage because the session was stopping (they are still
+    /// recorded): the backlog a slow prediction left when the stop came.
+    pub unpredicted_blocks: u64,
     /// Device name from its device-info packets.
     pub device: Option<String>,
     /// Device time of the first and last sample seen, ns.
@@ -199,6 +202,7 @@ pub struct LiveSession<'a> {
     lag: LagHistogram,
     last_flush: Instant,
     dirty: bool,
+    draining: bool,
     report: LiveReport,
 }
 
@@ -216,6 +220,7 @@ impl<'a> LiveSession<'a> {
             lag: LagHistogram::default(),
             last_flush: Instant::now(),
             dirty: false,
+            draining: false,
             report: LiveReport {
                 end: None,
                 stats: ReaderStats::default(),
@@ -227,6 +232,7 @@ impl<'a> LiveSession<'a> {
                 recording_closed: false,
                 recording_error: None,
                 stage_error: None,
+                unpredicted_blocks: 0,
                 device: None,
                 device_time_ns: None,
             },
@@ -240,6 +246,12 @@ impl<'a> LiveSession<'a> {
         r
     }
 
+    /// From now on, record the remaining blocks without passing them to the stage, so a
+    /// stop is not held up by a prediction backlog.
+    pub fn drain(&mut self) {
+        self.draining = true;
+    }
+
     /// Whether the stream has ended.
     pub fn ended(&self) -> bool {
         self.report.end.is_some()
@@ -250,12 +262,16 @@ impl<'a> LiveSession<'a> {
     pub fn handle(&mut self, msg: LiveMessage) {
         match msg {
             LiveMessage::Block { block, arrived } => {
-                if self.report.stage_error.is_none()
-                    && let Err(e) = self.stage.process(&block)
-                {
-                    self.report.stage_error = Some(e.to_string());
+                if self.draining {
+                    self.report.unpredicted_blocks += 1;
+                } else {
+                    if self.report.stage_error.is_none()
+                        && let Err(e) = self.stage.process(&block)
+                    {
+                        self.report.stage_error = Some(e.to_string());
+                    }
+                    self.lag.record(arrived.elapsed());
                 }
-                self.lag.record(arrived.elapsed());
                 let end = block.t0_ns + block.len() as u64 * block.dt_ns;
                 let first = self.report.device_time_ns.map_or(block.t0_ns, |(a, _)| a);
                 self.report.device_time_ns = Some((first, end));
@@ -342,11 +358,31 @@ pub fn run_session(
     rx: &mut tokio::sync::mpsc::Receiver<LiveMessage>,
     runtime: &tokio::runtime::Handle,
 ) -> LiveReport {
+    run_session_observed(session, rx, runtime, None, &mut |_, _| {})
+}
+
+/// [`run_session`], calling `observe` after each message is handled (a live view forwards
+/// the message and the session's report from there). Once `stopping` turns true (the
+/// reader's stop switch), the backlog is recorded without prediction ([`LiveSession::drain`]).
+pub fn run_session_observed(
+    session: &mut LiveSession<'_>,
+    rx: &mut tokio::sync::mpsc::Receiver<LiveMessage>,
+    runtime: &tokio::runtime::Handle,
+    stopping: Option<tokio::sync::watch::Receiver<bool>>,
+    observe: &mut dyn FnMut(&LiveMessage, &LiveSession<'_>),
+) -> LiveReport {
     let tick = (session.options.flush_every / 4).max(Duration::from_millis(5));
     while !session.ended() {
+        if !session.draining && stopping.as_ref().is_some_and(|s| *s.borrow()) {
+            session.drain();
+        }
         let next = runtime.block_on(async { tokio::time::timeout(tick, rx.recv()).await });
         match next {
-            Ok(Some(msg)) => session.handle(msg),
+            Ok(Some(msg)) => {
+                let copy = msg.clone();
+                session.handle(msg);
+                observe(&copy, session);
+            }
             Ok(None) => {
                 session.finish();
                 break;

@@ -1,0 +1,134 @@
+//! The prediction stage of `wormtouch live`: command volts → depth → `predict::Predictor`.
+
+use std::sync::Arc;
+
+use wormtouch::mechanics::DeformationLibrary;
+use wormtouch::predict::{PredictOptions, PredictionBlock, Predictor};
+use wormtouch::rig::RigSettings;
+use wormtouch::scene::Scene;
+use wormtouch::sources::TraceKind;
+use wormtouch::sources::live::{BlockStage, LiveError};
+use wormtouch::sources::serial::SampleBlock;
+
+/// Longest run of lost samples filled (holding the last depth) so the model's time stays
+/// aligned with the device clock; a longer gap is filled only this far.
+pub const MAX_FILL_SAMPLES: u64 = 100_000;
+
+/// Where each block's prediction goes (the live view).
+pub type PredictionSink = Box<dyn FnMut(&SampleBlock, &PredictionBlock) + Send>;
+
+/// What the stage needs to build (and rebuild) its predictor.
+pub struct PredictSetup {
+    /// The scene.
+    pub scene: Scene,
+    /// The deformation library of the scene's mechanics.
+    pub library: Arc<DeformationLibrary>,
+    /// Options (realizations override, depth range).
+    pub options: PredictOptions,
+}
+
+/// Command → depth → prediction, one block at a time.
+pub struct PredictStage {
+    rig: RigSettings,
+    setup: Option<PredictSetup>,
+    predictor: Option<(u64, Predictor)>,
+    next_t0_ns: Option<u64>,
+    last_depth_um: f64,
+    depth_um: Vec<f64>,
+    /// Samples filled in for lost ones.
+    pub filled_samples: u64,
+    /// Samples clamped to the library's depth range.
+    pub clamped_samples: u64,
+    /// Called with each block's prediction (the live view).
+    pub on_prediction: Option<PredictionSink>,
+}
+
+impl PredictStage {
+    /// A stage converting at `rig`'s gain and, with `setup`, predicting.
+    pub fn new(rig: RigSettings, setup: Option<PredictSetup>) -> PredictStage {
+        PredictStage {
+            rig,
+            setup,
+            predictor: None,
+            next_t0_ns: None,
+            last_depth_um: 0.0,
+            depth_um: Vec::new(),
+            filled_samples: 0,
+            clamped_samples: 0,
+            on_prediction: None,
+        }
+    }
+
+    /// Builds the predictor for `dt_ns` ahead of the stream (so the first block is not
+    /// slowed by it).
+    pub fn prepare(&mut self, dt_ns: u64) -> Result<(), LiveError> {
+        self.predictor_for(dt_ns).map(|_| ())
+    }
+
+    fn predictor_for(&mut self, dt_ns: u64) -> Result<Option<&mut Predictor>, LiveError> {
+        let Some(setup) = &self.setup else {
+            return Ok(None);
+        };
+        if self.predictor.as_ref().is_none_or(|(dt, _)| *dt != dt_ns) {
+            let rate = 1e9 / dt_ns as f64;
+            let p = Predictor::new(
+                &setup.scene,
+                setup.library.clone(),
+                rate,
+                setup.options.clone(),
+            )
+            .map_err(|e| LiveError {
+                what: format!("prediction at {rate} Hz"),
+                source: Box::new(e),
+            })?;
+            self.predictor = Some((dt_ns, p));
+        }
+        Ok(self.predictor.as_mut().map(|(_, p)| p))
+    }
+}
+
+impl BlockStage for PredictStage {
+    fn process(&mut self, block: &SampleBlock) -> Result<(), LiveError> {
+        let Some(command_v) = block.channel(TraceKind::Command) else {
+            return Ok(());
+        };
+        let dt = block.dt_ns.max(1);
+        self.depth_um.clear();
+        if let Some(expected) = self.next_t0_ns
+            && block.t0_ns > expected
+        {
+            let lost = ((block.t0_ns - expected) / dt).min(MAX_FILL_SAMPLES);
+            self.filled_samples += lost;
+            self.depth_um
+                .extend(std::iter::repeat_n(self.last_depth_um, lost as usize));
+        }
+        let filled = self.depth_um.len();
+        self.depth_um
+            .extend(command_v.iter().map(|&v| self.rig.volts_to_um(v)));
+        self.next_t0_ns = Some(block.t0_ns + block.len() as u64 * dt);
+        if let Some(&last) = self.depth_um.last() {
+            self.last_depth_um = last;
+        }
+        let depth = std::mem::take(&mut self.depth_um);
+        let result = self.predictor_for(dt).map(|p| p.map(|p| p.push(&depth)));
+        self.depth_um = depth;
+        let Some(mut prediction) = result? else {
+            return Ok(());
+        };
+        self.clamped_samples += prediction.clamped_samples as u64;
+        if filled > 0 {
+            // Show only the block's own samples.
+            for v in [
+                &mut prediction.depth_um,
+                &mut prediction.current_mean_pa,
+                &mut prediction.current_sd_pa,
+            ] {
+                v.drain(..filled.min(v.len()));
+            }
+        }
+        if let Some(f) = self.on_prediction.as_mut() {
+            f(block, &prediction);
+        }
+        Ok(())
+    }
+}
