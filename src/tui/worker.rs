@@ -54,6 +54,7 @@ impl ModelRequest {
         let mut h = Sha256::new();
         h.update(self.input.scene.key().as_bytes());
         h.update(self.input.sample_rate_hz.to_le_bytes());
+        h.update([u8::from(self.input.force_clamp)]);
         for v in self.input.depth_um.iter() {
             h.update(v.to_le_bytes());
         }
@@ -157,10 +158,9 @@ impl Drop for Worker {
             mb.shutdown = true;
         }
         self.shared.wake.notify_all();
-        if let Some(t) = self.thread.take() {
-            // A computation in flight sees `shutdown` at its next progress report.
-            let _ = t.join();
-        }
+        // Not joined: a computation in flight stops at its next progress report, and
+        // quitting must not wait for a long solve between two reports.
+        drop(self.thread.take());
     }
 }
 
