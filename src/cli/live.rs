@@ -19,8 +19,10 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
 use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 use wormtouch::channels::synthetic::Dimple;
+use wormtouch::mechanics::{self, Control, DeformationLibrary, Progress, cache};
 use wormtouch::predict::PredictOptions;
 use wormtouch::rig::RigSettings;
 use wormtouch::scene::Scene;
@@ -68,6 +70,9 @@ pub struct LiveArgs {
     /// Realizations of the channel ensemble (overrides the scene's).
     #[arg(long)]
     pub realizations: Option<usize>,
+    /// Cache directory of deformation libraries (default: the user's cache directory).
+    #[arg(long)]
+    pub cache: Option<PathBuf>,
     /// Deepest indentation the prediction covers, µm.
     #[arg(long, default_value_t = 12.0)]
     pub max_depth_um: f64,
@@ -132,13 +137,12 @@ fn prediction_setup(args: &LiveArgs, scene: &Scene) -> anyhow::Result<Option<Pre
     if args.no_predict {
         return Ok(None);
     }
-    if !args.synthetic_library {
-        bail!(
-            "the scene's deformation library is not available to `live` in this build; \
-             pass --synthetic-library (analytic dimple, for tests) or --no-predict"
-        );
-    }
-    let library = Arc::new(Dimple::default().library(args.max_depth_um, 49));
+    let library = if args.synthetic_library {
+        Dimple::default().library(args.max_depth_um, 49)
+    } else {
+        scene_library(scene, args.max_depth_um, args.cache.as_deref())?
+    };
+    let library = Arc::new(library);
     let mut options = PredictOptions::default();
     options.ensemble.realizations = args.realizations;
     options.ensemble.max_depth_um = Some(args.max_depth_um);
@@ -307,7 +311,6 @@ fn run_interactive(
     let stopping = Some(stopper.subscribe());
     let rx = &mut stream.rx;
     let name = format!("live {}", args.port);
-    let photodiode_um_per_v = Some(1.0 / scene.rig.volts_per_um);
     std::thread::scope(|s| {
         let session_thread = s.spawn(move || {
             let recorder = recorder.map(|r| r as &mut dyn SessionRecorder);
@@ -321,8 +324,7 @@ fn run_interactive(
                 }
             })
         });
-        let shown =
-            wormtouch::tui::run_live(&name, view_rx, scene.clone(), photodiode_um_per_v, None);
+        let shown = wormtouch::tui::run_live(&name, view_rx, scene.clone(), None, None);
         let _ = stopper.send(true);
         let report = session_thread
             .join()
@@ -430,6 +432,35 @@ fn print_human(s: &Summary<'_>) {
             }
         );
     }
+}
+
+/// The scene's deformation library from the cache, or solved now (progress on stderr).
+fn scene_library(
+    scene: &Scene,
+    w_max_um: f64,
+    cache_dir: Option<&std::path::Path>,
+) -> anyhow::Result<DeformationLibrary> {
+    let dir = cache::cache_dir(cache_dir);
+    let bar = ProgressBar::new(1000);
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} mechanics {msg} [{bar:30}] {elapsed}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let mut observer = |p: Progress| {
+        let frac = if p.stage == "indent" {
+            p.load / w_max_um
+        } else {
+            0.0
+        };
+        bar.set_position((frac.clamp(0.0, 1.0) * 1000.0) as u64);
+        bar.set_message(format!("{} {:.2}", p.stage, p.load));
+        Control::Continue
+    };
+    let (library, _report) =
+        mechanics::load_or_build(&scene.mechanics, w_max_um, &dir, &mut observer)
+            .context("mechanics of the scene")?;
+    bar.finish_and_clear();
+    Ok(library)
 }
 
 fn open_recorder(
