@@ -497,6 +497,27 @@ fn killed_recorder_loses_at_most_the_last_second() {
     let rec = read_session(&mcap).unwrap();
     let sweeps = rec.all_series().map(|(_, s)| s.sweeps.len()).sum::<usize>();
     let checked = check_recording_against_protocol(&rec, &protocol, sweeps);
+    // `wormtouch inspect` opens the partial file and counts the same samples.
+    let out = Command::new(BIN)
+        .args(["inspect", "--json", "--all"])
+        .arg(&mcap)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let doc: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let mut inspected = 0;
+    for group in doc["groups"].as_array().unwrap() {
+        for series in group["series"].as_array().unwrap() {
+            for sweep in series["sweeps"].as_array().unwrap() {
+                for trace in sweep["traces"].as_array().unwrap() {
+                    if trace["kind"] == "command" {
+                        inspected += u(trace, "sample_count");
+                    }
+                }
+            }
+        }
+    }
+    assert_eq!(inspected, checked);
     let recorded_until_ns = checked * 100_000;
     eprintln!("killed: recorded up to {recorded_until_ns} ns of {sent_until_ns} ns sent");
     assert!(
