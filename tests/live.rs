@@ -503,7 +503,11 @@ fn killed_recorder_loses_at_most_the_last_second() {
         .arg(&mcap)
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let doc: Value = serde_json::from_slice(&out.stdout).unwrap();
     let mut inspected = 0;
     for group in doc["groups"].as_array().unwrap() {

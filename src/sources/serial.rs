@@ -29,8 +29,8 @@ pub use packet::{
     ChannelDesc, DeviceInfoPacket, EncodeError, FrameError, MarkerPacket, Packet, SamplesPacket,
 };
 pub use port::{
-    LiveMessage, LiveStream, PortError, ReaderEnd, ReaderOptions, ReaderStats, SerialPortReader,
-    read_stream,
+    LiveMessage, LiveStream, MAX_PENDING_MESSAGES, PortError, ReaderEnd, ReaderOptions,
+    ReaderStats, SerialPortReader, read_stream,
 };
 pub use sim::{MAX_LISTED_SEQS, SimConfig, SimConfigError, SimReport, Simulator};
 pub use stream::{ChannelBlock, SampleBlock, StreamDecoder, StreamEvent, StreamStats};

@@ -7,6 +7,7 @@
 //! descriptor is then switched to non-blocking and driven by tokio's reactor
 //! ([`tokio::io::unix::AsyncFd`]), so no thread blocks in `read`.
 
+use std::collections::VecDeque;
 use std::io;
 use std::os::fd::{AsRawFd, BorrowedFd};
 use std::pin::Pin;
@@ -169,6 +170,8 @@ pub struct ReaderStats {
     pub dropped_blocks: u64,
     /// Samples per channel in those blocks.
     pub dropped_samples: u64,
+    /// Markers or device-info messages dropped (more than [`MAX_PENDING_MESSAGES`] waiting).
+    pub dropped_messages: u64,
 }
 
 /// Settings of [`read_stream`].
@@ -189,10 +192,70 @@ impl Default for ReaderOptions {
     }
 }
 
+/// Most markers and device-info messages held back while the channel is full.
+pub const MAX_PENDING_MESSAGES: usize = 64;
+
+/// The consumer dropped its receiver.
+struct Closed;
+
+/// Sends `msg` without waiting. Markers and device info that find the channel full wait in
+/// `pending` (bounded; the oldest is dropped and counted beyond [`MAX_PENDING_MESSAGES`]);
+/// a sample block that finds the channel full, or markers still pending (order is kept), is
+/// dropped and counted.
+fn publish(
+    tx: &mpsc::Sender<LiveMessage>,
+    pending: &mut VecDeque<LiveMessage>,
+    msg: LiveMessage,
+    stats: &mut ReaderStats,
+) -> Result<(), Closed> {
+    while let Some(front) = pending.pop_front() {
+        match tx.try_send(front) {
+            Ok(()) => {}
+            Err(mpsc::error::TrySendError::Full(front)) => {
+                pending.push_front(front);
+                break;
+            }
+            Err(mpsc::error::TrySendError::Closed(_)) => return Err(Closed),
+        }
+    }
+    if let LiveMessage::Block { block, .. } = &msg {
+        let samples = block.len() as u64;
+        if !pending.is_empty() {
+            stats.dropped_blocks += 1;
+            stats.dropped_samples += samples;
+            return Ok(());
+        }
+        return match tx.try_send(msg) {
+            Ok(()) => Ok(()),
+            Err(mpsc::error::TrySendError::Full(_)) => {
+                stats.dropped_blocks += 1;
+                stats.dropped_samples += samples;
+                Ok(())
+            }
+            Err(mpsc::error::TrySendError::Closed(_)) => Err(Closed),
+        };
+    }
+    if pending.is_empty() {
+        match tx.try_send(msg) {
+            Ok(()) => return Ok(()),
+            Err(mpsc::error::TrySendError::Full(msg)) => pending.push_back(msg),
+            Err(mpsc::error::TrySendError::Closed(_)) => return Err(Closed),
+        }
+    } else {
+        pending.push_back(msg);
+    }
+    if pending.len() > MAX_PENDING_MESSAGES {
+        pending.pop_front();
+        stats.dropped_messages += 1;
+    }
+    Ok(())
+}
+
 /// Reads `source` until it ends, fails, or `stop` turns true; decodes it and publishes the
-/// events on `tx`. Sample blocks that do not fit in the channel are dropped and counted
-/// (the reader never waits on a slow consumer, so the port's buffer never overflows);
-/// markers, device info and the final [`LiveMessage::Ended`] wait for room.
+/// events on `tx`. It never waits on a slow consumer, so the port's buffer never
+/// overflows: sample blocks that do not fit in the channel are dropped and counted;
+/// markers and device info wait in a small bounded queue; only the final
+/// [`LiveMessage::Ended`] (after the port is done) waits for room.
 /// Returns the reason it stopped and the final statistics (also sent as `Ended`).
 pub async fn read_stream<R: AsyncRead + Unpin>(
     mut source: R,
@@ -205,6 +268,7 @@ pub async fn read_stream<R: AsyncRead + Unpin>(
     let mut events = Vec::new();
     let mut stats = ReaderStats::default();
     let mut last_stats = Instant::now();
+    let mut pending = VecDeque::new();
     let end = 'read: loop {
         if *stop.borrow() {
             break ReaderEnd::Stopped;
@@ -226,28 +290,14 @@ pub async fn read_stream<R: AsyncRead + Unpin>(
         decoder.feed(&buf[..n], &mut events);
         for event in events.drain(..) {
             let msg = match event {
-                StreamEvent::Samples(block) => {
-                    let samples = block.len() as u64;
-                    let msg = LiveMessage::Block {
-                        block: Arc::new(block),
-                        arrived,
-                    };
-                    match tx.try_send(msg) {
-                        Ok(()) => {}
-                        Err(mpsc::error::TrySendError::Full(_)) => {
-                            stats.dropped_blocks += 1;
-                            stats.dropped_samples += samples;
-                        }
-                        Err(mpsc::error::TrySendError::Closed(_)) => {
-                            break 'read ReaderEnd::ConsumerGone;
-                        }
-                    }
-                    continue;
-                }
+                StreamEvent::Samples(block) => LiveMessage::Block {
+                    block: Arc::new(block),
+                    arrived,
+                },
                 StreamEvent::Marker(m) => LiveMessage::Marker(m),
                 StreamEvent::DeviceInfo(d) => LiveMessage::DeviceInfo(d),
             };
-            if tx.send(msg).await.is_err() {
+            if let Err(Closed) = publish(&tx, &mut pending, msg, &mut stats) {
                 break 'read ReaderEnd::ConsumerGone;
             }
         }
@@ -259,6 +309,12 @@ pub async fn read_stream<R: AsyncRead + Unpin>(
         }
     };
     stats.stream = decoder.stats();
+    // The reader is done: now it may wait for room.
+    for msg in pending.drain(..) {
+        if tx.send(msg).await.is_err() {
+            break;
+        }
+    }
     let _ = tx
         .send(LiveMessage::Ended {
             end: end.clone(),

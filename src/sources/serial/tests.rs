@@ -461,20 +461,31 @@ fn reader_over_any_async_read() {
         assert_eq!(samples, report.samples_sent);
         assert!(matches!(end, ReaderEnd::PortLost { .. }), "{end:?}");
 
-        // A consumer that reads nothing until the end: the channel (4) fills, the rest of
-        // the sample blocks are dropped and counted; markers wait for room, so read them.
+        // A consumer that reads nothing until the reader ends: the channel (4) fills, the
+        // rest of the sample blocks are dropped and counted, and the reader never stalls.
         let (mut w, r) = tokio::io::duplex(1 << 16);
         let mut stream = LiveStream::spawn(r, 4, ReaderOptions::default());
         w.write_all(&bytes).await.unwrap();
         drop(w);
-        let (end, stats) = loop {
-            tokio::time::sleep(std::time::Duration::from_millis(20)).await;
-            if stream.task.is_finished() {
-                break stream.task.await.unwrap();
+        let reader_done = tokio::time::timeout(std::time::Duration::from_secs(5), async {
+            // The reader finishes reading without anyone receiving; only its final
+            // `Ended` waits, so drain the channel once the port is done.
+            loop {
+                tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+                if stream.rx.len() == 4 {
+                    break;
+                }
             }
-            // Drain only non-sample messages so that the reader can progress.
-            if let Ok(LiveMessage::Marker(_)) = stream.rx.try_recv() {}
-        };
+            let mut last = None;
+            while let Some(msg) = stream.rx.recv().await {
+                last = Some(msg);
+            }
+            last
+        })
+        .await
+        .expect("the reader stalled");
+        assert!(matches!(reader_done, Some(LiveMessage::Ended { .. })));
+        let (end, stats) = stream.task.await.unwrap();
         assert!(matches!(end, ReaderEnd::PortLost { .. }));
         assert!(stats.dropped_blocks > 0);
         assert_eq!(stats.dropped_samples, stats.dropped_blocks * 100);
