@@ -3,14 +3,15 @@
 pub mod calibrate;
 pub mod demo;
 pub mod convert;
+pub mod demo;
 pub mod device_sim;
 pub mod inspect;
 pub mod live;
 pub mod mech;
 pub mod predict;
+pub mod preview;
 pub mod protocol;
 pub mod qc;
-pub mod preview;
 pub mod replay;
 pub mod scene;
 
