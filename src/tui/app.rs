@@ -10,7 +10,7 @@
 use std::sync::Arc;
 use std::time::Duration;
 
-use super::data::{SweepData, TraceData};
+use super::data::{PeakMark, SweepData, TraceData};
 use super::keymap::{Action, Context};
 use super::model::{ModelInput, ModelProgress, ModelResult};
 use super::scene_edit::{SceneEditor, soft_worm};
@@ -89,10 +89,18 @@ pub struct ReadyPrediction {
     pub cached: bool,
     /// Time from the request to the result.
     pub elapsed: Duration,
+    /// On/off peaks of the mean current, measured when the result arrived.
+    pub peaks: Vec<PeakMark>,
 }
 
 impl ReadyPrediction {
-    fn new(result: Arc<ModelResult>, cached: bool, elapsed: Duration, t0_s: f64) -> Self {
+    fn new(
+        result: Arc<ModelResult>,
+        cached: bool,
+        elapsed: Duration,
+        t0_s: f64,
+        drive: Option<&(Arc<Vec<f64>>, f64)>,
+    ) -> Self {
         let dt = 1.0 / result.sample_rate_hz.max(1e-9);
         let mean = TraceData::new("predicted", dt, t0_s, result.mean_pa.clone());
         let band =
@@ -114,12 +122,21 @@ impl ReadyPrediction {
                     TraceData::new("+sd", dt, t0_s, hi),
                 )
             });
+        let peaks = match drive {
+            // The model's own depths when it gives them (force clamp), else the drive.
+            _ if result.depth_um.len() == result.mean_pa.len() => {
+                super::bridge::measure_peaks(&mean, &result.depth_um, result.sample_rate_hz)
+            }
+            Some((d, rate)) => super::bridge::measure_peaks(&mean, d, *rate),
+            None => Vec::new(),
+        };
         ReadyPrediction {
             result,
             mean,
             band,
             cached,
             elapsed,
+            peaks,
         }
     }
 }
@@ -369,10 +386,15 @@ impl App {
                 cached,
                 elapsed,
             } => {
+                let drive = self.sweep.drive_um.clone();
                 let s = self.slot_mut(slot);
                 if s.generation == generation {
                     s.state = ModelState::Ready(Box::new(ReadyPrediction::new(
-                        result, cached, elapsed, t0,
+                        result,
+                        cached,
+                        elapsed,
+                        t0,
+                        drive.as_ref(),
                     )));
                     s.last_ready = None;
                 }

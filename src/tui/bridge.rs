@@ -4,61 +4,35 @@
 //! swapped in without touching a view.
 
 use super::data::{PeakMark, QcView, TraceData};
+use crate::predict::{PeakKind, find_peaks};
 use crate::sources::Series;
 
-/// Depth change per sample below which the stimulus counts as still, µm.
-const STILL_UM: f64 = 1e-3;
-
-/// Times (s) at which the depth stimulus starts to move after being still.
-pub fn stimulus_edges(depth_um: &[f64], sample_rate_hz: f64) -> Vec<f64> {
-    let mut edges = Vec::new();
-    let mut still = true;
-    for i in 1..depth_um.len() {
-        let moving = (depth_um[i] - depth_um[i - 1]).abs() > STILL_UM;
-        if moving && still {
-            edges.push(i as f64 / sample_rate_hz);
-        }
-        still = !moving;
-    }
-    edges
-}
-
-/// On/off peaks of a current after each stimulus edge: the largest deviation from the
-/// mean of the 5 ms before the edge, within the time to the next edge (at most 100 ms).
-/// An edge is "on" when it is the first, third, ... of the sweep.
-pub fn measure_peaks(current: &TraceData, edges_s: &[f64]) -> Vec<PeakMark> {
+/// On and off peaks of a current for its depth stimulus, through the prediction stage's
+/// peak finder ([`crate::predict::find_peaks`]), so recorded and predicted currents are
+/// measured by the same code. The stimulus (at `drive_rate_hz`) is read at the current's
+/// sample times; peaks are placed at their absolute current (baseline + peak).
+pub fn measure_peaks(current: &TraceData, drive_um: &[f64], drive_rate_hz: f64) -> Vec<PeakMark> {
     let s = current.pyramid.samples();
-    let idx = |t: f64| (((t - current.t0_s) / current.dt_s).round().max(0.0) as usize).min(s.len());
-    let mut out = Vec::new();
-    for (k, &t) in edges_s.iter().enumerate() {
-        let end_t = edges_s
-            .get(k + 1)
-            .copied()
-            .unwrap_or(f64::INFINITY)
-            .min(t + 0.1);
-        let (b0, e, e1) = (idx(t - 0.005), idx(t), idx(end_t));
-        if e <= b0 || e1 <= e {
-            continue;
-        }
-        let base: Vec<f64> = s[b0..e].iter().copied().filter(|v| v.is_finite()).collect();
-        if base.is_empty() {
-            continue;
-        }
-        let baseline = base.iter().sum::<f64>() / base.len() as f64;
-        let best = s[e..e1]
-            .iter()
-            .enumerate()
-            .filter(|(_, v)| v.is_finite())
-            .max_by(|a, b| (a.1 - baseline).abs().total_cmp(&(b.1 - baseline).abs()));
-        if let Some((i, v)) = best {
-            out.push(PeakMark {
-                t_s: current.t0_s + (e + i) as f64 * current.dt_s,
-                value_pa: *v,
-                on: k % 2 == 0,
-            });
-        }
+    if s.is_empty() || drive_um.is_empty() || s.iter().any(|v| !v.is_finite()) {
+        return Vec::new();
     }
-    out
+    let depth: Vec<f64> = (0..s.len())
+        .map(|i| {
+            let t = current.t0_s + i as f64 * current.dt_s;
+            let j = (t * drive_rate_hz)
+                .round()
+                .clamp(0.0, (drive_um.len() - 1) as f64);
+            drive_um[j as usize]
+        })
+        .collect();
+    find_peaks(&depth, s, 1.0 / current.dt_s)
+        .into_iter()
+        .map(|p| PeakMark {
+            t_s: current.t0_s + p.t_ms * 1e-3,
+            value_pa: p.baseline_pa + p.current_pa,
+            on: p.kind == PeakKind::On,
+        })
+        .collect()
 }
 
 /// Holding current of a series: mean current over the first 10 ms of its first sweep, pA.
@@ -106,15 +80,13 @@ mod tests {
     use super::*;
 
     #[test]
-    fn edges_and_peaks_of_a_step() {
-        // 10 kHz: still 0–10 ms, step to 5 µm at 10 ms, back at 60 ms.
+    fn peaks_of_a_step_on_both_edges() {
+        // 10 kHz: step to 5 µm from 10 to 60 ms; current −2 pA baseline, −20 pA 2 ms
+        // after the on edge, −12 pA 2 ms after the off edge.
         let rate = 10_000.0;
         let depth: Vec<f64> = (0..1000)
             .map(|i| if (100..600).contains(&i) { 5.0 } else { 0.0 })
             .collect();
-        let edges = stimulus_edges(&depth, rate);
-        assert_eq!(edges, vec![0.01, 0.06]);
-        // Current: −2 pA baseline, −20 pA dip 2 ms after the on edge, −12 pA after off.
         let cur: Vec<f64> = (0..1000)
             .map(|i| match i {
                 120 => -20.0,
@@ -123,8 +95,8 @@ mod tests {
             })
             .collect();
         let td = TraceData::new("I", 1.0 / rate, 0.0, cur);
-        let peaks = measure_peaks(&td, &edges);
-        assert_eq!(peaks.len(), 2);
+        let peaks = measure_peaks(&td, &depth, rate);
+        assert_eq!(peaks.len(), 2, "{peaks:?}");
         assert!((peaks[0].t_s - 0.012).abs() < 1e-12 && peaks[0].value_pa == -20.0 && peaks[0].on);
         assert!((peaks[1].t_s - 0.062).abs() < 1e-12 && peaks[1].value_pa == -12.0 && !peaks[1].on);
     }

@@ -104,8 +104,6 @@ pub struct SweepData {
     pub recorded_peaks: Vec<PeakMark>,
     /// QC of the series.
     pub qc: Option<QcView>,
-    /// Times where the stimulus steps on and off (s), for peak measurement.
-    pub edges_s: Vec<f64>,
     /// A note about the data (e.g. "photodiode uncalibrated").
     pub note: Option<String>,
 }

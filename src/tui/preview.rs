@@ -209,7 +209,6 @@ impl SweepSource for ProtocolSource {
             Err(e) => (None, Some(format!("command filter: {e}"))),
         };
         let drive = motion.clone().unwrap_or_else(|| s.command.clone());
-        let edges_s = s.stimulus_edges_ms().iter().map(|t| t * 1e-3).collect();
         SweepData {
             label: format!("{:.0} ms", s.duration_ms()),
             command_um: Some(TraceData::new(
@@ -225,7 +224,6 @@ impl SweepSource for ProtocolSource {
             force_clamp: s.clamp == Clamp::Force,
             recorded_peaks: Vec::new(),
             qc: None,
-            edges_s,
             note,
         }
     }

@@ -254,7 +254,7 @@ pub fn current_chart(app: &App, area: Rect) -> ChartSnapshot {
     } else if let Some(pred) = app.model_a.shown() {
         s.push(series(&pred.mean, "predicted A", PREDICTED_A, app, w));
         band_snap = band(pred, app, w);
-        predicted_peaks = super::bridge::measure_peaks(&pred.mean, &app.sweep.edges_s);
+        predicted_peaks.clone_from(&pred.peaks);
     }
     if app.compare
         && let Some(pred) = app.model_b.shown()

@@ -101,14 +101,10 @@ impl RecordingSource {
         let drive_um = command_um
             .as_ref()
             .map(|c| (Arc::new(c.pyramid.samples().to_vec()), 1.0 / c.dt_s));
-        let edges_s = drive_um
-            .as_ref()
-            .map(|(d, rate)| super::bridge::stimulus_edges(d, *rate))
-            .unwrap_or_default();
-        let recorded_peaks = current_pa
-            .as_ref()
-            .map(|c| super::bridge::measure_peaks(c, &edges_s))
-            .unwrap_or_default();
+        let recorded_peaks = match (&current_pa, &drive_um) {
+            (Some(c), Some((d, rate))) => super::bridge::measure_peaks(c, d, *rate),
+            _ => Vec::new(),
+        };
         SweepData {
             label: sweep.label.clone(),
             command_um,
@@ -118,7 +114,6 @@ impl RecordingSource {
             force_clamp: false,
             recorded_peaks,
             qc: super::bridge::series_qc(series),
-            edges_s,
             note,
         }
     }

@@ -625,7 +625,10 @@ mod preview_view {
     use crate::protocol::Protocol;
 
     fn preview_app() -> App {
-        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/protocols/steps_1_to_10um.toml");
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/protocols/steps_1_to_10um.toml"
+        );
         let protocol = Protocol::from_file(std::path::Path::new(path)).expect("shipped protocol");
         let src = ProtocolSource::new(protocol, RigSettings::default());
         App::new(Box::new(src), Scene::default(), None)
@@ -661,16 +664,27 @@ mod preview_view {
         app.apply(Action::SegmentUp); // to 1.5 µm
         app.apply(Action::SegmentUp); // to 2.0 µm
         assert!((deepest(&app) - 2.0).abs() < 1e-3, "{}", deepest(&app));
-        assert!(app.model_a.generation >= before + 2, "each edit re-predicts");
+        assert!(
+            app.model_a.generation >= before + 2,
+            "each edit re-predicts"
+        );
         assert_eq!(app.outbox.len(), 2);
         settle(&mut app);
         let status = app.source.edit_status().expect("status");
-        assert!(status.contains("segment 2/3 step") && status.contains("▸level (µm) 2◂"), "{status}");
+        assert!(
+            status.contains("segment 2/3 step") && status.contains("▸level (µm) 2◂"),
+            "{status}"
+        );
         // Duration field: ×1.25 → 375 ms, and the sweep grows by 75 ms.
         let d0 = app.duration_s();
         app.apply(Action::NextSegmentField);
         app.apply(Action::SegmentUp);
-        assert!((app.duration_s() - d0 - 0.075).abs() < 1e-3, "{} → {}", d0, app.duration_s());
+        assert!(
+            (app.duration_s() - d0 - 0.075).abs() < 1e-3,
+            "{} → {}",
+            d0,
+            app.duration_s()
+        );
         // The family follows: sweep 2 steps 1 µm deeper than sweep 1.
         app.apply(Action::NextSweep);
         assert!((deepest(&app) - 3.0).abs() < 1e-3, "{}", deepest(&app));
