@@ -1,9 +1,14 @@
 //! One module per subcommand: its `clap` arguments and its `run`.
 
+pub mod demo;
+pub mod convert;
 pub mod device_sim;
+pub mod inspect;
 pub mod live;
-pub mod preview;
+pub mod mech;
 pub mod protocol;
+pub mod qc;
+pub mod preview;
 pub mod replay;
 pub mod scene;
 
@@ -23,7 +28,8 @@ pub fn one_line(err: &anyhow::Error) -> String {
 pub fn print_json<T: serde::Serialize>(value: &T) -> anyhow::Result<()> {
     use std::io::Write;
     let mut out = std::io::stdout().lock();
-    serde_json::to_writer_pretty(&mut out, value)?;
+    // As an io::Error, so a closed pipe is recognised (and treated as success) by main.
+    serde_json::to_writer_pretty(&mut out, value).map_err(std::io::Error::from)?;
     writeln!(out)?;
     Ok(())
 }
