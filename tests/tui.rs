@@ -186,7 +186,7 @@ fn replay_in_a_pseudo_terminal() {
     tmux.wait_without("Help (Esc to close)");
     tmux.keys(&["PageDown"]);
     tmux.wait_for("series 2/2 leaky");
-    tmux.wait_for("FAIL: leak -30.0 pA beyond −10 pA");
+    tmux.wait_for("FAIL: holding current -30.00 pA is more negative than −10 pA");
     tmux.keys(&["q"]);
     let s = tmux.wait_for("EXITED 0");
     // The alternate screen is gone and the terminal is back in canonical mode with echo.

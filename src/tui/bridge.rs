@@ -5,7 +5,10 @@
 
 use super::data::{PeakMark, QcView, TraceData};
 use crate::predict::{PeakKind, find_peaks};
-use crate::sources::Series;
+use std::collections::HashMap;
+
+use crate::analysis::{QcSettings, qc_recording};
+use crate::sources::Recording;
 
 /// On and off peaks of a current for its depth stimulus, through the prediction stage's
 /// peak finder ([`crate::predict::find_peaks`]), so recorded and predicted currents are
@@ -35,44 +38,37 @@ pub fn measure_peaks(current: &TraceData, drive_um: &[f64], drive_rate_hz: f64) 
         .collect()
 }
 
-/// Holding current of a series: mean current over the first 10 ms of its first sweep, pA.
-fn holding_pa(series: &Series) -> Option<f64> {
-    let t = series
-        .sweeps
-        .first()?
-        .trace(crate::sources::TraceKind::Current)?;
-    let n = ((0.01 / t.sample_interval_s) as usize).clamp(1, t.samples.len().max(1));
-    let v: Vec<f64> = t
-        .samples
-        .iter()
-        .take(n)
-        .copied()
-        .filter(|v| v.is_finite())
-        .collect();
-    (!v.is_empty()).then(|| 1e12 * v.iter().sum::<f64>() / v.len() as f64)
-}
-
-/// QC of a series by the paper's inclusion criteria (MODEL.md §3): holding current no
-/// more negative than −10 pA, series resistance below 210 MΩ.
-pub fn series_qc(series: &Series) -> Option<QcView> {
-    let holding = holding_pa(series);
-    let rs = series.amplifier.series_resistance_mohm;
-    if holding.is_none() && rs.is_none() {
-        return None;
-    }
-    let mut reasons = Vec::new();
-    if let Some(h) = holding.filter(|h| *h < -10.0) {
-        reasons.push(format!("leak {h:.1} pA beyond −10 pA"));
-    }
-    if let Some(r) = rs.filter(|r| *r >= 210.0) {
-        reasons.push(format!("Rs {r:.0} MΩ ≥ 210 MΩ"));
-    }
-    Some(QcView {
-        holding_pa: holding,
-        series_resistance_mohm: rs,
-        pass: reasons.is_empty(),
-        reasons,
-    })
+/// QC of every sweep of a recording, through the analysis stage
+/// ([`crate::analysis::qc_recording`], the paper's inclusion criteria), keyed by
+/// (group, series, sweep) counted from 0.
+pub fn recording_qc(
+    recording: &Recording,
+    volts_per_um: f64,
+) -> HashMap<(usize, usize, usize), QcView> {
+    let settings = QcSettings {
+        volts_per_um,
+        ..QcSettings::default()
+    };
+    qc_recording(recording, &settings)
+        .into_iter()
+        .filter_map(|row| {
+            let sweep = row.sweep?;
+            let key = (
+                row.group.checked_sub(1)?,
+                row.series.checked_sub(1)?,
+                sweep.checked_sub(1)?,
+            );
+            Some((
+                key,
+                QcView {
+                    holding_pa: row.holding_current_pa,
+                    series_resistance_mohm: row.series_resistance_mohm,
+                    pass: row.pass,
+                    reasons: row.reasons,
+                },
+            ))
+        })
+        .collect()
 }
 
 #[cfg(test)]

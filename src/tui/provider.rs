@@ -218,12 +218,54 @@ impl<L: LibrarySource> PredictionProvider for SanzeniModel<L> {
     }
 }
 
-/// The provider the interactive commands use. `Err` says why there is no model (shown in
-/// the status bar; the views still work without a prediction).
+/// The finite-element library of [`crate::mechanics::load_or_build`], cached on disk.
+pub struct CachedMechanics {
+    /// The cache directory.
+    pub cache_dir: std::path::PathBuf,
+}
+
+impl LibrarySource for CachedMechanics {
+    fn describe(&self) -> String {
+        format!("FE mechanics, cache {}", self.cache_dir.display())
+    }
+
+    fn library(
+        &mut self,
+        scene: &MechanicsScene,
+        w_max_um: f64,
+        progress: &mut dyn FnMut(f64, &str) -> Control,
+    ) -> Result<Arc<DeformationLibrary>, ModelError> {
+        use crate::mechanics::{Control as MechControl, Progress, SolveError, load_or_build};
+        let mut observer = |p: Progress| {
+            let f = match p.stage {
+                "indent" => 0.05 + 0.95 * (p.load / w_max_um).clamp(0.0, 1.0),
+                _ => 0.02,
+            };
+            let text = match p.stage {
+                "indent" => format!("indent {:.2}/{w_max_um} µm", p.load),
+                other => other.to_string(),
+            };
+            match progress(f, &text) {
+                Control::Continue => MechControl::Continue,
+                Control::Stop => MechControl::Stop,
+            }
+        };
+        match load_or_build(scene, w_max_um, &self.cache_dir, &mut observer) {
+            Ok((lib, _report)) => Ok(Arc::new(lib)),
+            Err(SolveError::Stopped { .. }) => Err(ModelError::Cancelled),
+            Err(e) => Err(ModelError::Failed(format!("mechanics: {e}"))),
+        }
+    }
+}
+
+/// The provider the interactive commands use: the full model, libraries cached in
+/// `cache_dir` (else `$WORMTOUCH_CACHE`, else the user's cache directory). `Err` would
+/// say why there is no model (shown in the status bar; the views work without one).
 pub fn default_provider(
-    _cache_dir: Option<&std::path::Path>,
+    cache_dir: Option<&std::path::Path>,
 ) -> Result<Box<dyn PredictionProvider>, String> {
-    Err("the finite-element library builder (mechanics::load_or_build) is not in this build".into())
+    let cache_dir = crate::mechanics::cache::cache_dir(cache_dir);
+    Ok(Box::new(SanzeniModel::new(CachedMechanics { cache_dir })))
 }
 
 #[cfg(test)]

@@ -15,6 +15,8 @@ pub struct RecordingSource {
     rig: RigSettings,
     /// Photodiode calibration, when the rig was calibrated.
     photodiode: Option<PhotodiodeCalibration>,
+    /// QC of every sweep, by (group, series, sweep).
+    qc: std::collections::HashMap<(usize, usize, usize), super::data::QcView>,
 }
 
 impl RecordingSource {
@@ -31,11 +33,13 @@ impl RecordingSource {
             .enumerate()
             .flat_map(|(g, grp)| (0..grp.series.len()).map(move |s| (g, s)))
             .collect();
+        let qc = super::bridge::recording_qc(&recording, rig.volts_per_um);
         RecordingSource {
             recording,
             index,
             rig,
             photodiode,
+            qc,
         }
     }
 
@@ -55,7 +59,7 @@ impl RecordingSource {
     }
 
     /// Builds the display data of one sweep.
-    pub fn sweep_data(&self, series: &Series, sweep: &Sweep) -> SweepData {
+    pub fn sweep_data(&self, _series: &Series, sweep: &Sweep) -> SweepData {
         let vpu = self.rig.volts_per_um;
         let command_um = sweep.trace(TraceKind::Command).map(|t| {
             TraceData::new(
@@ -113,7 +117,7 @@ impl RecordingSource {
             drive_um,
             force_clamp: false,
             recorded_peaks,
-            qc: super::bridge::series_qc(series),
+            qc: None,
             note,
         }
     }
@@ -166,7 +170,13 @@ impl SweepSource for RecordingSource {
             };
         };
         match s.sweeps.get(sweep) {
-            Some(sw) => self.sweep_data(s, sw),
+            Some(sw) => {
+                let mut data = self.sweep_data(s, sw);
+                if let Some(&(g, si)) = self.index.get(series) {
+                    data.qc = self.qc.get(&(g, si, sweep)).cloned();
+                }
+                data
+            }
             None => SweepData {
                 note: Some("this series has no sweeps".into()),
                 ..Default::default()

@@ -246,9 +246,13 @@ fn qc_failure_snapshot() {
     let mut app = replay_app(true);
     app.apply(Action::NextSeries);
     settle(&mut app);
+    let qc = app.sweep.qc.clone().expect("qc");
+    assert!(!qc.pass);
+    assert_eq!(qc.reasons.len(), 2, "{:?}", qc.reasons);
+    assert!(qc.reasons[1].contains("260"), "{:?}", qc.reasons);
     let text = screen(&draw(&app, 120, 36));
     assert!(
-        text.contains("FAIL: leak -25.0 pA beyond −10 pA; Rs 260 MΩ ≥ 210 MΩ"),
+        text.contains("FAIL: holding current -25.00 pA is more negative than −10 pA"),
         "{text}"
     );
     insta::assert_snapshot!("qc_failure", draw(&app, 120, 36).backend());
