@@ -97,7 +97,8 @@ pub fn depth_range_um(input: &ModelInput) -> f64 {
 pub fn profile_from_library(lib: &DeformationLibrary, phi_rad: f64) -> ProfileTable {
     let ys = &lib.y_um;
     let n = ys.len();
-    let mut y_um: Vec<f64> = ys.iter().rev().skip(1).map(|y| -y).collect();
+    // Mirror: −y for every y > 0 (y_um[0] = 0 is not repeated).
+    let mut y_um: Vec<f64> = ys.iter().skip(1).rev().map(|y| -y).collect();
     y_um.extend_from_slice(ys);
     let uz_um = lib
         .w_um
@@ -111,7 +112,7 @@ pub fn profile_from_library(lib: &DeformationLibrary, phi_rad: f64) -> ProfileTa
             for i in (0..n.saturating_sub(1)).rev() {
                 uz[i] = uz[i + 1] - 0.5 * (slope[i] + slope[i + 1]) * (ys[i + 1] - ys[i]);
             }
-            let mut full: Vec<f64> = uz.iter().rev().skip(1).copied().collect();
+            let mut full: Vec<f64> = uz.iter().skip(1).rev().copied().collect();
             full.extend_from_slice(&uz);
             full
         })
@@ -289,6 +290,10 @@ mod tests {
         // Trapezoid error on a 0.5 µm grid plus the tail beyond 6ℓ (e^-18): ~1e-4 µm.
         assert!(worst < 1e-3, "worst error {worst} µm");
         assert!((uz[t.y_um.len() / 2] + 10.0).abs() < 1e-3);
+        // Mirrored without repeating y = 0.
+        assert_eq!(t.y_um.len(), 2 * lib.y_um.len() - 1);
+        assert_eq!(t.y_um[0], -lib.y_um[lib.y_um.len() - 1]);
+        assert!(t.y_um.windows(2).all(|w| w[1] > w[0]));
     }
 
     #[test]

@@ -318,6 +318,23 @@ fn xy_snapshot(
     }
 }
 
+/// The axial range the profile and recruitment panels show: where the deepest profile is
+/// deformed by more than 1 % of its largest displacement, padded by half, at least ±50 µm,
+/// within the table.
+pub fn profile_range(table: &super::model::ProfileTable) -> Option<(f64, f64)> {
+    let (&lo, &hi) = (table.y_um.first()?, table.y_um.last()?);
+    let deepest = table.uz_um.last()?;
+    let max = deepest.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let reach = table
+        .y_um
+        .iter()
+        .zip(deepest)
+        .filter(|(_, u)| u.abs() > 0.01 * max)
+        .fold(0.0f64, |m, (y, _)| m.max(y.abs()));
+    let half = (1.5 * reach).max(50.0);
+    Some(((-half).max(lo), half.min(hi)))
+}
+
 /// The profile panel: vertical deformation along the neuron at the cursor's depth.
 pub fn profile_chart(app: &App, area: Rect) -> ChartSnapshot {
     let w = 2 * plot_area(area).width as usize;
@@ -335,7 +352,7 @@ pub fn profile_chart(app: &App, area: Rect) -> ChartSnapshot {
     let table = &pred.result.profile;
     let depth = depth_at_cursor(app).unwrap_or(0.0);
     let uz = table.at_depth(depth);
-    let (Some(&y0), Some(&y1)) = (table.y_um.first(), table.y_um.last()) else {
+    let Some((y0, y1)) = profile_range(table) else {
         let mut s = ChartSnapshot {
             title,
             ..Default::default()
@@ -411,9 +428,8 @@ pub fn recruitment_chart(app: &App, area: Rect) -> ChartSnapshot {
         return s;
     };
     let rec = &pred.result.recruitment;
-    let profile_y = &pred.result.profile.y_um;
-    let (y0, y1) = match (profile_y.first(), profile_y.last()) {
-        (Some(a), Some(b)) if b > a => (*a, *b),
+    let (y0, y1) = match profile_range(&pred.result.profile) {
+        Some((a, b)) if b > a => (a, b),
         _ => rec
             .channel_y_um
             .iter()

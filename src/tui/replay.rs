@@ -83,12 +83,26 @@ impl RecordingSource {
             sweep
                 .trace(TraceKind::Photodiode)
                 .and_then(|t| match &self.photodiode {
-                    Some(k) => Some(TraceData::new(
-                        format!("photodiode {}", t.label),
-                        t.sample_interval_s,
-                        t.t0_s,
-                        k.depths_um(&t.samples),
-                    )),
+                    Some(k) => {
+                        let mut depth = k.depths_um(&t.samples);
+                        if k.offset_v.is_nan() {
+                            // Gain-only calibration: zero at the resting probe, the
+                            // mean of the first 5 ms.
+                            let n = ((0.005 / t.sample_interval_s) as usize)
+                                .clamp(1, depth.len().max(1));
+                            let v: Vec<f64> = t.samples.iter().take(n).copied().collect();
+                            let zero = v.iter().sum::<f64>() / v.len().max(1) as f64;
+                            let mut zeroed = k.clone();
+                            zeroed.offset_v = zero;
+                            depth = zeroed.depths_um(&t.samples);
+                        }
+                        Some(TraceData::new(
+                            format!("photodiode {}", t.label),
+                            t.sample_interval_s,
+                            t.t0_s,
+                            depth,
+                        ))
+                    }
                     None => {
                         note = Some("photodiode uncalibrated, not shown".to_string());
                         None
@@ -133,7 +147,26 @@ pub fn recording_calibration(recording: &Recording) -> Option<RigCalibration> {
     if map.is_empty() {
         return None;
     }
-    RigCalibration::from_metadata(&map).ok()
+    let mut cal = RigCalibration::from_metadata(&map).ok()?;
+    if cal.photodiode.is_none()
+        && let Some(k) = map
+            .get("photodiode_volts_per_um")
+            .and_then(|v| v.parse::<f64>().ok())
+        && k.is_finite()
+        && k != 0.0
+    {
+        // A bare gain (`rig.photodiode_volts_per_um`, as the demo writes): depth per volt
+        // along the probe axis, offset unknown (NaN: zeroed per sweep at rest).
+        cal.photodiode = Some(PhotodiodeCalibration {
+            axial_um_per_volt: 1.0 / k,
+            offset_v: f64::NAN,
+            mounting_angle_deg: 0.0,
+            steps_um: Vec::new(),
+            levels_v: Vec::new(),
+            rms_residual_um: f64::NAN,
+        });
+    }
+    Some(cal)
 }
 
 impl SweepSource for RecordingSource {
