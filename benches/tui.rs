@@ -97,10 +97,71 @@ fn pyramid(c: &mut Criterion) {
     });
 }
 
+/// Time from a scene edit to the first frame that draws its prediction: the edit is
+/// applied, the request goes to the model worker, the loop pumps messages until the result
+/// arrives, and the frame is drawn. "cached": the scene was computed before (worker cache
+/// hit). "uncached": a new seed each time, predicted by the real channel ensemble on the
+/// analytic dimple library (8 realizations; the finite-element solve of a new mechanics
+/// scene is not in this number — it takes tens of seconds, see docs/tui.md).
+fn scene_edit(c: &mut Criterion) {
+    use std::sync::Arc;
+    use wormtouch::channels::synthetic::Dimple;
+    use wormtouch::tui::provider::{FixedLibrary, SanzeniModel};
+    use wormtouch::tui::terminal::pump;
+    use wormtouch::tui::worker::Worker;
+
+    let lib = Arc::new(Dimple::default().library(10.0, 11));
+    let worker = Worker::spawn(Box::new(SanzeniModel::new(FixedLibrary(lib)))).expect("worker");
+    let src = RecordingSource::new(recording(5000), RigSettings::default(), None);
+    let mut scene = Scene::default();
+    scene.channels.realizations = 8;
+    let mut app = App::new(Box::new(src), scene, None);
+    let mut term = Terminal::new(TestBackend::new(200, 50)).expect("terminal");
+    let mut redraw_after_edit = |app: &mut App, seed: u64| {
+        app.apply(Action::EditScene);
+        if let Some(e) = app.editor.as_mut() {
+            e.draft_a.channels.seed = seed;
+        }
+        app.apply(Action::EditorApply);
+        loop {
+            pump(app, Some(&worker), None);
+            if matches!(app.model_a.state, wormtouch::tui::ModelState::Ready(_)) {
+                break;
+            }
+            std::thread::sleep(std::time::Duration::from_micros(200));
+        }
+        term.draw(|f| render::draw(app, f))
+            .map(|_| ())
+            .expect("draw");
+    };
+    redraw_after_edit(&mut app, 1);
+    redraw_after_edit(&mut app, 2);
+    let mut g = c.benchmark_group("scene edit to redrawn prediction");
+    g.sample_size(10);
+    let mut flip = 0u64;
+    g.bench_function("cached", |b| {
+        b.iter(|| {
+            flip = 1 - flip;
+            redraw_after_edit(&mut app, 1 + flip)
+        })
+    });
+    let mut seed = 100u64;
+    g.bench_function(
+        "uncached, channels only (dimple library, 8 realizations)",
+        |b| {
+            b.iter(|| {
+                seed += 1;
+                redraw_after_edit(&mut app, seed)
+            })
+        },
+    );
+    g.finish();
+}
+
 criterion_group! {
     name = benches;
     // No plots: plotters has no system fonts here.
     config = Criterion::default().without_plots();
-    targets = frame, pyramid
+    targets = frame, pyramid, scene_edit
 }
 criterion_main!(benches);
