@@ -231,3 +231,40 @@ fn bad_series_is_bad_input() {
         "{err}"
     );
 }
+
+#[test]
+fn bare_wormtouch_replays_the_demo() {
+    let demo = concat!(env!("CARGO_MANIFEST_DIR"), "/recordings/demo.mcap");
+    assert!(Path::new(demo).exists(), "missing {demo}");
+    let dir = tempfile::tempdir().expect("temp dir");
+    let bin = env!("CARGO_BIN_EXE_wormtouch");
+    let script = format!(
+        "cd {}; WORMTOUCH_CACHE={} {bin}; echo EXITED $?; sleep 60",
+        env!("CARGO_MANIFEST_DIR"),
+        dir.path().display()
+    );
+    let tmux = Tmux {
+        socket: format!("wormtouch-demo-{}", std::process::id()),
+    };
+    tmux.run(&[
+        "new-session",
+        "-d",
+        "-s",
+        "e2e",
+        "-x",
+        "200",
+        "-y",
+        "50",
+        &script,
+    ]);
+    let s = tmux.wait_for("replay │ demo.mcap │ series 1/");
+    assert!(
+        s.contains("photodiode"),
+        "the demo's photodiode is calibrated: {s}"
+    );
+    // The model starts computing in the background while the view answers keys.
+    tmux.keys(&["n"]);
+    tmux.wait_for("sweep 2/");
+    tmux.keys(&["C-c"]);
+    tmux.wait_for("EXITED 0");
+}
