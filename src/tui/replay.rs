@@ -15,6 +15,8 @@ pub struct RecordingSource {
     rig: RigSettings,
     /// Photodiode calibration, when the rig was calibrated.
     photodiode: Option<PhotodiodeCalibration>,
+    /// QC of every sweep, by (group, series, sweep).
+    qc: std::collections::HashMap<(usize, usize, usize), super::data::QcView>,
 }
 
 impl RecordingSource {
@@ -31,11 +33,13 @@ impl RecordingSource {
             .enumerate()
             .flat_map(|(g, grp)| (0..grp.series.len()).map(move |s| (g, s)))
             .collect();
+        let qc = super::bridge::recording_qc(&recording, rig.volts_per_um);
         RecordingSource {
             recording,
             index,
             rig,
             photodiode,
+            qc,
         }
     }
 
@@ -55,7 +59,7 @@ impl RecordingSource {
     }
 
     /// Builds the display data of one sweep.
-    pub fn sweep_data(&self, series: &Series, sweep: &Sweep) -> SweepData {
+    pub fn sweep_data(&self, _series: &Series, sweep: &Sweep) -> SweepData {
         let vpu = self.rig.volts_per_um;
         let command_um = sweep.trace(TraceKind::Command).map(|t| {
             TraceData::new(
@@ -79,12 +83,26 @@ impl RecordingSource {
             sweep
                 .trace(TraceKind::Photodiode)
                 .and_then(|t| match &self.photodiode {
-                    Some(k) => Some(TraceData::new(
-                        format!("photodiode {}", t.label),
-                        t.sample_interval_s,
-                        t.t0_s,
-                        k.depths_um(&t.samples),
-                    )),
+                    Some(k) => {
+                        let mut depth = k.depths_um(&t.samples);
+                        if k.offset_v.is_nan() {
+                            // Gain-only calibration: zero at the resting probe, the
+                            // mean of the first 5 ms.
+                            let n = ((0.005 / t.sample_interval_s) as usize)
+                                .clamp(1, depth.len().max(1));
+                            let v: Vec<f64> = t.samples.iter().take(n).copied().collect();
+                            let zero = v.iter().sum::<f64>() / v.len().max(1) as f64;
+                            let mut zeroed = k.clone();
+                            zeroed.offset_v = zero;
+                            depth = zeroed.depths_um(&t.samples);
+                        }
+                        Some(TraceData::new(
+                            format!("photodiode {}", t.label),
+                            t.sample_interval_s,
+                            t.t0_s,
+                            depth,
+                        ))
+                    }
                     None => {
                         note = Some("photodiode uncalibrated, not shown".to_string());
                         None
@@ -101,14 +119,10 @@ impl RecordingSource {
         let drive_um = command_um
             .as_ref()
             .map(|c| (Arc::new(c.pyramid.samples().to_vec()), 1.0 / c.dt_s));
-        let edges_s = drive_um
-            .as_ref()
-            .map(|(d, rate)| super::bridge::stimulus_edges(d, *rate))
-            .unwrap_or_default();
-        let recorded_peaks = current_pa
-            .as_ref()
-            .map(|c| super::bridge::measure_peaks(c, &edges_s))
-            .unwrap_or_default();
+        let recorded_peaks = match (&current_pa, &drive_um) {
+            (Some(c), Some((d, rate))) => super::bridge::measure_peaks(c, d, *rate),
+            _ => Vec::new(),
+        };
         SweepData {
             label: sweep.label.clone(),
             command_um,
@@ -117,8 +131,7 @@ impl RecordingSource {
             drive_um,
             force_clamp: false,
             recorded_peaks,
-            qc: super::bridge::series_qc(series),
-            edges_s,
+            qc: None,
             note,
         }
     }
@@ -134,7 +147,26 @@ pub fn recording_calibration(recording: &Recording) -> Option<RigCalibration> {
     if map.is_empty() {
         return None;
     }
-    RigCalibration::from_metadata(&map).ok()
+    let mut cal = RigCalibration::from_metadata(&map).ok()?;
+    if cal.photodiode.is_none()
+        && let Some(k) = map
+            .get("photodiode_volts_per_um")
+            .and_then(|v| v.parse::<f64>().ok())
+        && k.is_finite()
+        && k != 0.0
+    {
+        // A bare gain (`rig.photodiode_volts_per_um`, as the demo writes): depth per volt
+        // along the probe axis, offset unknown (NaN: zeroed per sweep at rest).
+        cal.photodiode = Some(PhotodiodeCalibration {
+            axial_um_per_volt: 1.0 / k,
+            offset_v: f64::NAN,
+            mounting_angle_deg: 0.0,
+            steps_um: Vec::new(),
+            levels_v: Vec::new(),
+            rms_residual_um: f64::NAN,
+        });
+    }
+    Some(cal)
 }
 
 impl SweepSource for RecordingSource {
@@ -171,7 +203,13 @@ impl SweepSource for RecordingSource {
             };
         };
         match s.sweeps.get(sweep) {
-            Some(sw) => self.sweep_data(s, sw),
+            Some(sw) => {
+                let mut data = self.sweep_data(s, sw);
+                if let Some(&(g, si)) = self.index.get(series) {
+                    data.qc = self.qc.get(&(g, si, sweep)).cloned();
+                }
+                data
+            }
             None => SweepData {
                 note: Some("this series has no sweeps".into()),
                 ..Default::default()
