@@ -1,14 +1,16 @@
 //! One module per subcommand: its `clap` arguments and its `run`.
 
-pub mod demo;
+pub mod bench;
 pub mod convert;
+pub mod demo;
 pub mod device_sim;
+pub mod figures;
 pub mod inspect;
 pub mod live;
 pub mod mech;
+pub mod preview;
 pub mod protocol;
 pub mod qc;
-pub mod preview;
 pub mod replay;
 pub mod scene;
 

@@ -1,1 +1,203 @@
-//! (empty until its issue lands; see docs/ARCHITECTURE.md)
+//! Figures: the model's side of the paper's figures, regenerated from scenes and protocols.
+//!
+//! Each figure group (`fig2`, `fig3`, `fig4`, `fig7`, `app2`) is a function of a
+//! [`FigureContext`] that computes what it plots (solving the mechanics of the scenes it
+//! needs through the context, which caches the deformation libraries on disk), and returns
+//! a [`Figure`]: panels, a caption that says what the paper shows there and how this
+//! result compares, and the numeric [`Check`]s behind that comparison. [`plot::render`]
+//! turns the panels into PNG and SVG; [`write_captions`] writes the captions next to them.
+//! Library code never prints: progress goes to the context's callback.
+
+pub mod appendix2;
+pub mod context;
+pub mod fig2;
+pub mod fig3;
+pub mod fig4;
+pub mod fig7;
+pub mod plot;
+pub mod workprecision;
+
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+pub use context::{FigureContext, FigureOptions};
+pub use plot::{Mark, Panel, Series};
+
+/// Why a figure could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum FigureError {
+    /// The mechanics of a scene failed.
+    #[error("mechanics of {scene}: {source}")]
+    Mechanics {
+        /// Which scene (e.g. "R_b = 5 µm").
+        scene: String,
+        /// The solver's error.
+        source: crate::mechanics::SolveError,
+    },
+    /// A prediction failed.
+    #[error("prediction for {what}: {source}")]
+    Predict {
+        /// Which stimulus.
+        what: String,
+        /// The predictor's error.
+        source: crate::predict::PredictError,
+    },
+    /// A built-in protocol did not parse or sample.
+    #[error("protocol {name}: {message}")]
+    Protocol {
+        /// The protocol file name.
+        name: String,
+        /// What went wrong.
+        message: String,
+    },
+    /// Drawing or writing an image failed.
+    #[error("{path}: {message}")]
+    Draw {
+        /// The image file.
+        path: String,
+        /// What went wrong.
+        message: String,
+    },
+    /// Writing a caption file failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// An unknown figure name was asked for.
+    #[error("unknown figure {0:?}: expected one of {1}")]
+    Unknown(String, String),
+}
+
+/// One number behind a figure, compared with its reference.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Check {
+    /// What is checked.
+    pub name: String,
+    /// The independent reference (an equation, a published value, a trend in the paper).
+    pub reference: String,
+    /// The tolerance, in words.
+    pub tolerance: String,
+    /// The measured value, in words.
+    pub measured: String,
+    /// Whether the measured value is within the tolerance.
+    pub passed: bool,
+}
+
+/// A computed figure, ready to draw.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Figure {
+    /// Group id, also the file stem (`fig2`, ...).
+    pub id: &'static str,
+    /// Title.
+    pub title: String,
+    /// Caption: what the paper shows and how this result compares.
+    pub caption: String,
+    /// Panels, row-major.
+    pub panels: Vec<Panel>,
+    /// Panels per row.
+    pub columns: usize,
+    /// Numbers behind the comparison.
+    pub checks: Vec<Check>,
+}
+
+/// A figure group's builder.
+pub type Builder = fn(&mut FigureContext) -> Result<Figure, FigureError>;
+
+/// Every figure group, in paper order.
+pub const FIGURES: &[(&str, Builder)] = &[
+    ("fig2", fig2::build),
+    ("fig3", fig3::build),
+    ("fig4", fig4::build),
+    ("fig7", fig7::build),
+    ("app2", appendix2::build),
+];
+
+/// The builders for `only` (comma-separated ids; `None`: all).
+pub fn select(only: Option<&str>) -> Result<Vec<(&'static str, Builder)>, FigureError> {
+    let Some(only) = only else {
+        return Ok(FIGURES.to_vec());
+    };
+    let names: Vec<&str> = FIGURES.iter().map(|f| f.0).collect();
+    only.split(',')
+        .map(|want| {
+            let want = want.trim().to_ascii_lowercase();
+            FIGURES
+                .iter()
+                .find(|f| f.0 == want)
+                .copied()
+                .ok_or_else(|| FigureError::Unknown(want, names.join(", ")))
+        })
+        .collect()
+}
+
+/// Writes `captions.md` and `captions.json` for `figures` in `dir`; returns their paths.
+pub fn write_captions(dir: &Path, figures: &[Figure]) -> Result<Vec<PathBuf>, FigureError> {
+    let mut md = String::from("# Figures\n\n");
+    for f in figures {
+        md.push_str(&format!(
+            "## {} — {}\n\n![{}]({}.png)\n\n{}\n\n",
+            f.id, f.title, f.id, f.id, f.caption
+        ));
+        if !f.checks.is_empty() {
+            md.push_str(
+                "| check | reference | tolerance | measured | pass |\n|---|---|---|---|---|\n",
+            );
+            for c in &f.checks {
+                md.push_str(&format!(
+                    "| {} | {} | {} | {} | {} |\n",
+                    c.name,
+                    c.reference,
+                    c.tolerance,
+                    c.measured,
+                    if c.passed { "yes" } else { "no" }
+                ));
+            }
+            md.push('\n');
+        }
+    }
+    let json: Vec<serde_json::Value> = figures
+        .iter()
+        .map(|f| serde_json::json!({ "id": f.id, "title": f.title, "caption": f.caption, "checks": f.checks }))
+        .collect();
+    let write = |name: &str, text: String| -> Result<PathBuf, FigureError> {
+        let path = dir.join(name);
+        std::fs::write(&path, text).map_err(|source| FigureError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Ok(path)
+    };
+    Ok(vec![
+        write("captions.md", md)?,
+        write(
+            "captions.json",
+            serde_json::to_string_pretty(&json).unwrap_or_default(),
+        )?,
+    ])
+}
+
+/// Relative difference |a − b| / |b|.
+pub(crate) fn rel(a: f64, b: f64) -> f64 {
+    (a - b).abs() / b.abs().max(f64::MIN_POSITIVE)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn select_names_and_refuses_unknown() {
+        assert_eq!(select(None).unwrap().len(), FIGURES.len());
+        let two = select(Some("fig2, APP2")).unwrap();
+        assert_eq!(
+            two.iter().map(|f| f.0).collect::<Vec<_>>(),
+            ["fig2", "app2"]
+        );
+        let e = select(Some("fig99")).unwrap_err().to_string();
+        assert!(e.contains("fig99") && e.contains("fig7"), "{e}");
+    }
+}

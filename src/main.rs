@@ -48,6 +48,10 @@ enum Command {
     Replay(cli::replay::ReplayArgs),
     /// Preview a protocol's sweeps and predicted currents; edit segments and scenes.
     Preview(cli::preview::PreviewArgs),
+    /// Regenerate the paper's figures (PNG, SVG, captions) from the model.
+    Figures(cli::figures::FiguresArgs),
+    /// Work–precision benchmarks of the mechanics and channels; writes the plots.
+    Bench(cli::bench::BenchArgs),
 }
 
 fn main() -> ExitCode {
@@ -67,6 +71,8 @@ fn main() -> ExitCode {
         Command::Mech(args) => cli::mech::run(args),
         Command::Replay(args) => cli::replay::run(args),
         Command::Preview(args) => cli::preview::run(args),
+        Command::Figures(args) => cli::figures::run(args),
+        Command::Bench(args) => cli::bench::run(args),
     };
     finish(result)
 }

@@ -1,0 +1,126 @@
+//! `wormtouch figures`: regenerate the model's side of the paper's figures as PNG and SVG,
+//! with captions (`captions.md`, `captions.json`) next to them.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::Context;
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use wormtouch::figures::{self, FigureContext, FigureOptions, plot};
+use wormtouch::mechanics::cache;
+use wormtouch::scene::MeshPreset;
+
+/// Arguments of `wormtouch figures`.
+#[derive(Args, Debug)]
+pub struct FiguresArgs {
+    /// Output directory (created if missing).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Only these figure groups, comma-separated: fig2, fig3, fig4, fig7, app2.
+    #[arg(long)]
+    pub only: Option<String>,
+    /// Mesh preset of the mechanics (fast, standard, fine, reference).
+    #[arg(long, default_value = "fast")]
+    pub preset: MeshPreset,
+    /// Realizations of the channel population per prediction.
+    #[arg(long, default_value_t = 8)]
+    pub realizations: usize,
+    /// Cache directory for deformation libraries (default: $WORMTOUCH_CACHE, else the
+    /// user's cache directory).
+    #[arg(long)]
+    pub cache: Option<PathBuf>,
+    /// Print one JSON document (files, captions, checks) on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Runs `wormtouch figures`. Exit 1 when a figure's check fails.
+pub fn run(args: FiguresArgs) -> anyhow::Result<ExitCode> {
+    if args.realizations == 0 {
+        anyhow::bail!("--realizations 0: expected at least 1");
+    }
+    let selected = figures::select(args.only.as_deref())?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let options = FigureOptions {
+        preset: args.preset,
+        realizations: args.realizations,
+        cache_dir: cache::cache_dir(args.cache.as_deref()),
+        ..FigureOptions::default()
+    };
+    let bar = ProgressBar::new(selected.len() as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} [{bar:20}] {pos}/{len} {elapsed} {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let bar2 = bar.clone();
+    let mut progress = move |m: &str| bar2.set_message(m.to_string());
+    let mut ctx = FigureContext::new(options, &mut progress);
+    let mut made = Vec::new();
+    let mut files = Vec::new();
+    let mut errors = Vec::new();
+    for (id, build) in selected {
+        bar.set_message(id.to_string());
+        // One figure that cannot be made does not stop the others; it is reported and
+        // the command exits 2 at the end.
+        match build(&mut ctx) {
+            Ok(fig) => {
+                files.extend(plot::render(&fig.panels, fig.columns, &args.out.join(id))?);
+                made.push(fig);
+            }
+            Err(e) => {
+                bar.suspend(|| eprintln!("wormtouch: error: figure {id}: {e}"));
+                errors.push(format!("{id}: {e}"));
+            }
+        }
+        bar.inc(1);
+    }
+    let solves = ctx.solves;
+    drop(ctx);
+    bar.finish_and_clear();
+    files.extend(figures::write_captions(&args.out, &made)?);
+    let failed: Vec<String> = made
+        .iter()
+        .flat_map(|f| {
+            f.checks
+                .iter()
+                .filter(|c| !c.passed)
+                .map(|c| c.name.clone())
+        })
+        .collect();
+    if args.json {
+        let doc = serde_json::json!({
+            "files": files.iter().map(|f| f.display().to_string()).collect::<Vec<_>>(),
+            "figures": made.iter().map(|f| serde_json::json!({
+                "id": f.id, "title": f.title, "caption": f.caption, "checks": f.checks,
+            })).collect::<Vec<_>>(),
+            "mechanics_solves": solves,
+            "failed_checks": failed,
+            "errors": errors,
+        });
+        super::print_json(&doc)?;
+    } else {
+        for f in &made {
+            println!("{}: {}", f.id, f.title);
+            for c in &f.checks {
+                println!(
+                    "  [{}] {}: {}",
+                    if c.passed { "ok" } else { "FAIL" },
+                    c.name,
+                    c.measured
+                );
+            }
+        }
+        println!(
+            "{} files in {} ({solves} mechanics solves)",
+            files.len(),
+            args.out.display()
+        );
+    }
+    Ok(if failed.is_empty() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
+}

@@ -1,0 +1,195 @@
+//! What the figure builders share: options, the scenes' deformation libraries (solved
+//! once, cached on disk through [`mechanics::load_or_build`]), built-in protocols and
+//! predictions.
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use super::FigureError;
+use crate::mechanics::{self, Control, DeformationLibrary, Progress};
+use crate::predict::{PredictOptions, Prediction, predict_sweep};
+use crate::protocol::Protocol;
+use crate::scene::{MechanicsScene, MeshPreset, Scene};
+
+/// Choices of a figure run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FigureOptions {
+    /// Mesh preset of every mechanics scene.
+    pub preset: MeshPreset,
+    /// Realizations of the channel population per prediction.
+    pub realizations: usize,
+    /// Where deformation libraries are cached.
+    pub cache_dir: PathBuf,
+    /// Deepest depth of every library, µm (one value, so figures share the cache).
+    pub w_max_um: f64,
+}
+
+impl Default for FigureOptions {
+    fn default() -> Self {
+        FigureOptions {
+            preset: MeshPreset::Fast,
+            realizations: 8,
+            cache_dir: mechanics::cache::cache_dir(None),
+            w_max_um: 10.0,
+        }
+    }
+}
+
+/// The built-in protocols (the files under `protocols/`, embedded).
+const PROTOCOLS: &[(&str, &str)] = &[
+    (
+        "steps_1_to_10um.toml",
+        include_str!("../../protocols/steps_1_to_10um.toml"),
+    ),
+    (
+        "ramps_8um.toml",
+        include_str!("../../protocols/ramps_8um.toml"),
+    ),
+    (
+        "sines_5um_offset.toml",
+        include_str!("../../protocols/sines_5um_offset.toml"),
+    ),
+    (
+        "pre_indent_steps.toml",
+        include_str!("../../protocols/pre_indent_steps.toml"),
+    ),
+    (
+        "no_pre_indent_steps.toml",
+        include_str!("../../protocols/no_pre_indent_steps.toml"),
+    ),
+];
+
+/// Shared state of a figure run.
+pub struct FigureContext<'a> {
+    /// The options.
+    pub options: FigureOptions,
+    libraries: HashMap<String, Arc<DeformationLibrary>>,
+    progress: &'a mut dyn FnMut(&str),
+    /// Mechanics solves done in this run (cache misses).
+    pub solves: usize,
+}
+
+impl<'a> FigureContext<'a> {
+    /// A context; `progress` receives one-line status messages.
+    pub fn new(options: FigureOptions, progress: &'a mut dyn FnMut(&str)) -> FigureContext<'a> {
+        FigureContext {
+            options,
+            libraries: HashMap::new(),
+            progress,
+            solves: 0,
+        }
+    }
+
+    /// Sends a status message.
+    pub fn say(&mut self, message: &str) {
+        (self.progress)(message);
+    }
+
+    /// The default scene with the run's preset and realizations.
+    pub fn scene(&self) -> Scene {
+        let mut s = Scene::default();
+        s.mechanics.preset = self.options.preset;
+        s.channels.realizations = self.options.realizations;
+        s
+    }
+
+    /// The deformation library of a mechanics scene (the run's preset is applied),
+    /// from memory, the disk cache, or a fresh solve. `label` names it in messages.
+    pub fn library(
+        &mut self,
+        scene: &MechanicsScene,
+        label: &str,
+    ) -> Result<Arc<DeformationLibrary>, FigureError> {
+        let mut m = scene.clone();
+        m.preset = self.options.preset;
+        let key = mechanics::cache_key(
+            &m,
+            self.options.w_max_um,
+            &mechanics::LibraryParams::default(),
+        );
+        if let Some(lib) = self.libraries.get(&key) {
+            return Ok(lib.clone());
+        }
+        let w_max = self.options.w_max_um;
+        let dir = self.options.cache_dir.clone();
+        let progress = &mut self.progress;
+        let mut observer = |p: Progress| {
+            if p.stage == "indent" {
+                progress(&format!(
+                    "mechanics {label}: indent {:.2}/{w_max} µm",
+                    p.load
+                ));
+            } else {
+                progress(&format!("mechanics {label}: {}", p.stage));
+            }
+            Control::Continue
+        };
+        let (lib, report) =
+            mechanics::load_or_build(&m, w_max, &dir, &mut observer).map_err(|source| {
+                FigureError::Mechanics {
+                    scene: label.to_string(),
+                    source,
+                }
+            })?;
+        if report.is_some() {
+            self.solves += 1;
+        }
+        let lib = Arc::new(lib);
+        self.libraries.insert(key, lib.clone());
+        Ok(lib)
+    }
+
+    /// A built-in protocol by file name.
+    pub fn protocol(&self, name: &str) -> Result<Protocol, FigureError> {
+        let text = PROTOCOLS
+            .iter()
+            .find(|p| p.0 == name)
+            .map(|p| p.1)
+            .ok_or_else(|| FigureError::Protocol {
+                name: name.to_string(),
+                message: "not a built-in protocol".into(),
+            })?;
+        Protocol::from_toml_str(text, name).map_err(|e| FigureError::Protocol {
+            name: name.to_string(),
+            message: e.to_string(),
+        })
+    }
+
+    /// The stack's motion (µm) of every sweep of a built-in protocol, through the scene's
+    /// rig filter, with the sample rate.
+    pub fn sweeps(&self, scene: &Scene, name: &str) -> Result<(Vec<Vec<f64>>, f64), FigureError> {
+        let p = self.protocol(name)?;
+        let mut out = Vec::new();
+        let mut rate = 10_000.0;
+        for s in p.sweeps() {
+            rate = s.sample_rate_hz;
+            out.push(s.motion(&scene.rig).map_err(|e| FigureError::Protocol {
+                name: name.to_string(),
+                message: e.to_string(),
+            })?);
+        }
+        Ok((out, rate))
+    }
+
+    /// Predicts the current of `scene` (its mechanics solved through [`Self::library`])
+    /// for a depth stimulus, µm at `rate_hz`.
+    pub fn predict(
+        &mut self,
+        scene: &Scene,
+        depth_um: &[f64],
+        rate_hz: f64,
+        what: &str,
+    ) -> Result<Prediction, FigureError> {
+        let lib = self.library(&scene.mechanics, what)?;
+        self.say(&format!("predict {what}"));
+        let mut opts = PredictOptions::default();
+        opts.ensemble.realizations = Some(self.options.realizations);
+        // One depth table range for all stimuli of a library, so they share channel tables.
+        opts.ensemble.max_depth_um = Some(lib.max_depth_um());
+        predict_sweep(scene, lib, depth_um, rate_hz, &opts).map_err(|source| FigureError::Predict {
+            what: what.to_string(),
+            source,
+        })
+    }
+}

@@ -1,0 +1,213 @@
+//! Work–precision studies: error against run time, for the mechanics across mesh presets
+//! and for the channel stepping across step tolerances and sample intervals. Used by
+//! `wormtouch bench` and drawn log–log into `docs/figures/`.
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use serde::Serialize;
+
+use super::{FigureError, Mark, Panel, Series, rel};
+use crate::channels::ChainMode;
+use crate::channels::synthetic::Dimple;
+use crate::mechanics::{self, Control, LibraryParams, Progress};
+use crate::predict::{PredictOptions, predict_sweep};
+use crate::scene::{MeshPreset, Scene};
+
+/// One point of a work–precision curve.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct WorkPoint {
+    /// What was run (preset, tolerance, step).
+    pub label: String,
+    /// Wall time, s.
+    pub wall_s: f64,
+    /// Error against the reference run (relative, see the study).
+    pub error: f64,
+    /// Extra numbers (e.g. force, dofs, channel-steps).
+    pub detail: String,
+}
+
+/// Mechanics: F(w_max) and the force curve of the default scene on each preset of
+/// `presets` (coarse to fine); the last preset is the reference, and a point's error is
+/// the largest relative force difference over depths ≥ 1 µm. `observer` sees progress.
+pub fn mechanics_study(
+    presets: &[MeshPreset],
+    w_max_um: f64,
+    observer: &mut dyn FnMut(&str),
+) -> Result<Vec<WorkPoint>, FigureError> {
+    let mut runs = Vec::new();
+    for &preset in presets {
+        let mut m = Scene::default().mechanics;
+        m.preset = preset;
+        let params = LibraryParams {
+            depth_step_um: 1.0,
+            ..LibraryParams::default()
+        };
+        let t = Instant::now();
+        let mut obs = |p: Progress| {
+            observer(&format!("mechanics {preset}: {} {:.2}", p.stage, p.load));
+            Control::Continue
+        };
+        let r = mechanics::solve_scene(&m, w_max_um, &params, &mut obs).map_err(|source| {
+            FigureError::Mechanics {
+                scene: format!("default, preset {preset}"),
+                source,
+            }
+        })?;
+        runs.push((preset, t.elapsed().as_secs_f64(), r));
+    }
+    let Some((_, _, reference)) = runs.last() else {
+        return Ok(Vec::new());
+    };
+    let f_ref = reference.library.force_un.clone();
+    let w = reference.library.w_um.clone();
+    Ok(runs
+        .iter()
+        .map(|(preset, wall, r)| {
+            let err = w
+                .iter()
+                .zip(r.library.force_un.iter().zip(&f_ref))
+                .filter(|(w, _)| **w >= 1.0)
+                .map(|(_, (f, g))| rel(*f, *g))
+                .fold(0.0, f64::max);
+            WorkPoint {
+                label: preset.to_string(),
+                wall_s: *wall,
+                error: err,
+                detail: format!(
+                    "{} dofs, F({w_max_um} µm) = {:.4} µN, converged {}",
+                    r.mesh.dofs,
+                    r.library.force_un.last().copied().unwrap_or(0.0),
+                    r.report.converged()
+                ),
+            }
+        })
+        .collect())
+}
+
+/// A 10 µm step with 0.5 ms raised-cosine edges, held 250 ms, 500 ms in all at `rate_hz`
+/// (the stimulus of `benches/channels.rs`).
+pub fn bench_step(rate_hz: f64) -> Vec<f64> {
+    let n = (0.5 * rate_hz).round() as usize;
+    let ms = rate_hz / 1000.0;
+    (0..n)
+        .map(|i| {
+            let t = i as f64 / ms;
+            let edge = |t: f64| {
+                let u = (t / 0.5).clamp(0.0, 1.0);
+                0.5 - 0.5 * (std::f64::consts::PI * u).cos()
+            };
+            10.0 * (edge(t - 2.0) - edge(t - 252.0))
+        })
+        .collect()
+}
+
+/// Channel stepping: the mean current of one realization on the analytic dimple library
+/// for the bench step, at 10 kHz for each local-error tolerance of `tolerances` (and the
+/// tabulated propagator at the default tolerance); error is max |I − I_ref| / max |I_ref|
+/// against a run at 1e-12 sampled at 10 kHz.
+pub fn channels_study(tolerances: &[f64]) -> Result<Vec<WorkPoint>, FigureError> {
+    let lib = Arc::new(Dimple::default().library(10.0, 21));
+    let mut scene = Scene::default();
+    scene.channels.realizations = 1;
+    let w = bench_step(10_000.0);
+    let run = |tol: f64, mode: ChainMode| -> Result<(f64, Vec<f64>, u64), FigureError> {
+        let mut o = PredictOptions::default();
+        o.ensemble.max_local_error = tol;
+        o.ensemble.chain_mode = mode;
+        o.ensemble.max_substeps = 4096;
+        let t = Instant::now();
+        let p = predict_sweep(&scene, lib.clone(), &w, 10_000.0, &o).map_err(|source| {
+            FigureError::Predict {
+                what: format!("bench step, tolerance {tol:e}"),
+                source,
+            }
+        })?;
+        Ok((
+            t.elapsed().as_secs_f64(),
+            p.current_mean_pa,
+            p.channel_steps,
+        ))
+    };
+    let (_, reference, _) = run(1e-12, ChainMode::Exact)?;
+    let scale = reference
+        .iter()
+        .fold(0.0f64, |m, v| m.max(v.abs()))
+        .max(1e-300);
+    let err = |i: &[f64]| {
+        i.iter()
+            .zip(&reference)
+            .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()))
+            / scale
+    };
+    let mut out = Vec::new();
+    for &tol in tolerances {
+        let (wall, i, steps) = run(tol, ChainMode::Exact)?;
+        out.push(WorkPoint {
+            label: format!("exact, tol {tol:.0e}"),
+            wall_s: wall,
+            error: err(&i),
+            detail: format!(
+                "{steps} channel-steps, {:.1} ns/channel-step",
+                wall * 1e9 / steps.max(1) as f64
+            ),
+        });
+    }
+    let (wall, i, steps) = run(
+        crate::channels::stepping::DEFAULT_MAX_LOCAL_ERROR,
+        ChainMode::Tabulated,
+    )?;
+    out.push(WorkPoint {
+        label: "tabulated, default tol".into(),
+        wall_s: wall,
+        error: err(&i),
+        detail: format!(
+            "{steps} channel-steps, {:.1} ns/channel-step",
+            wall * 1e9 / steps.max(1) as f64
+        ),
+    });
+    Ok(out)
+}
+
+/// A log–log error-against-time panel of one study (errors of 0 are drawn at 1e-16).
+pub fn panel(title: &str, points: &[WorkPoint]) -> Panel {
+    let x: Vec<f64> = points.iter().map(|p| p.wall_s).collect();
+    let y: Vec<f64> = points.iter().map(|p| p.error.max(1e-16)).collect();
+    Panel {
+        title: title.to_string(),
+        x_label: "wall time (s)".into(),
+        y_label: "relative error".into(),
+        series: vec![
+            Series::new("", x.clone(), y.clone(), Mark::Line, 1),
+            Series::new(
+                points
+                    .iter()
+                    .map(|p| p.label.clone())
+                    .collect::<Vec<_>>()
+                    .join(" · "),
+                x,
+                y,
+                Mark::Points,
+                2,
+            ),
+        ],
+        log_x: true,
+        log_y: true,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bench_step_has_the_documented_shape() {
+        let w = bench_step(10_000.0);
+        assert_eq!(w.len(), 5000);
+        assert_eq!(w[0], 0.0);
+        assert!((w[1000] - 10.0).abs() < 1e-12);
+        assert!(w[4999].abs() < 1e-12);
+        // Half-way up the edge at t = 2.25 ms.
+        assert!((w[22] + w[23] - 10.0).abs() < 2.0);
+    }
+}
