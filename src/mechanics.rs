@@ -21,7 +21,9 @@ pub mod study;
 
 pub use indent::{IndentationModel, MeshInfo, MeshParams};
 pub use library::{DeformationLibrary, LibraryError};
-pub use pressurize::{ElementChoice, NoStressGeometry, RingState, TubeLoads, find_no_stress, pressurize_ring};
+pub use pressurize::{
+    ElementChoice, NoStressGeometry, RingState, TubeLoads, find_no_stress, pressurize_ring,
+};
 pub use solver::{Control, NewtonParams, Progress, SolveError, SolveReport, StepReport, TimeSplit};
 pub use study::{LibraryParams, MechanicsResult, Profile, cache_key, solve_scene};
 
@@ -52,10 +54,10 @@ pub fn load_or_build(
     let params = LibraryParams::default();
     let key = cache_key(scene, w_max_um, &params);
     let file = cache::cache_file(cache_dir, &key);
-    if let Ok(lib) = cache::read(&file) {
-        if lib.scene_key == key {
-            return Ok((lib, None));
-        }
+    if let Ok(lib) = cache::read(&file)
+        && lib.scene_key == key
+    {
+        return Ok((lib, None));
     }
     let (lib, report) = build_library(scene, w_max_um, &params, observer)?;
     cache::write(&file, &lib).map_err(|e| SolveError::Cache(e.to_string()))?;

@@ -6,19 +6,31 @@
 use wormtouch::mechanics::element::Svk;
 use wormtouch::mechanics::reference::{Lame, eq23_forward};
 use wormtouch::mechanics::solver::no_observer;
-use wormtouch::mechanics::{ElementChoice, NewtonParams, TubeLoads, find_no_stress, pressurize_ring};
+use wormtouch::mechanics::{
+    ElementChoice, NewtonParams, TubeLoads, find_no_stress, pressurize_ring,
+};
 
 const E: f64 = 4.0;
 const NU: f64 = 0.3;
 
 fn free(p: f64) -> TubeLoads {
-    TubeLoads { inner_mpa: p, outer_mpa: 0.0, plugged: false }
+    TubeLoads {
+        inner_mpa: p,
+        outer_mpa: 0.0,
+        plugged: false,
+    }
 }
 
 /// Hoop-stress and displacement errors of the FE ring against Lamé at pressure `p`.
 fn lame_errors(el: ElementChoice, p: f64) -> (f64, f64) {
     let (ri, ro) = (24.0, 25.0);
-    let lame = Lame { r_in_um: ri, r_out_um: ro, p_mpa: p, e_mpa: E, nu: NU };
+    let lame = Lame {
+        r_in_um: ri,
+        r_out_um: ro,
+        p_mpa: p,
+        e_mpa: E,
+        nu: NU,
+    };
     let ring = pressurize_ring(
         Svk::from_young_poisson(E, NU),
         el,
@@ -51,13 +63,20 @@ fn lame_thick_cylinder_small_pressure() {
     for el in [ElementChoice::HEX27, ElementChoice::HEX8] {
         let (u5, s5) = lame_errors(el, 1e-5 * E);
         let (u4, s4) = lame_errors(el, 1e-4 * E);
-        eprintln!("{}: p/E=1e-5: u {u5:.2e} σθθ {s5:.2e}; p/E=1e-4: u {u4:.2e} σθθ {s4:.2e}", el.name());
+        eprintln!(
+            "{}: p/E=1e-5: u {u5:.2e} σθθ {s5:.2e}; p/E=1e-4: u {u4:.2e} σθθ {s4:.2e}",
+            el.name()
+        );
         // The model's element (HEX27) within 0.5 %; the HEX8 comparison within 1 %.
         let limit = if el.order == 2 { 5e-3 } else { 1e-2 };
         assert!(u5 < limit && s5 < limit, "{}: u {u5}, σθθ {s5}", el.name());
         if el.order == 2 {
             // the discretization error is far below the nonlinearity: error ∝ p
-            assert!(s4 / s5 > 7.0 && s4 / s5 < 13.0, "σθθ error ratio {}", s4 / s5);
+            assert!(
+                s4 / s5 > 7.0 && s4 / s5 < 13.0,
+                "σθθ error ratio {}",
+                s4 / s5
+            );
         }
     }
 }
@@ -145,7 +164,10 @@ impl SvkTube {
             let h1 = 1e-8;
             let (t0, a0, _) = self.shoot(ri, ro, p, x[0] + h0, x[1]);
             let (t1, a1, _) = self.shoot(ri, ro, p, x[0], x[1] + h1);
-            let j = [[(t0 - t) / h0, (t1 - t) / h1], [(a0 - a) / h0, (a1 - a) / h1]];
+            let j = [
+                [(t0 - t) / h0, (t1 - t) / h1],
+                [(a0 - a) / h0, (a1 - a) / h1],
+            ];
             let det = j[0][0] * j[1][1] - j[0][1] * j[1][0];
             x[0] -= (t * j[1][1] - a * j[0][1]) / det;
             x[1] -= (j[0][0] * a - j[1][0] * t) / det;
@@ -163,12 +185,24 @@ fn large_strain_pressurization_matches_exact_svk_tube() {
     let (r0, t0) = (20.6, 1.08);
     let (ri, ro) = (r0 - t0 / 2.0, r0 + t0 / 2.0);
     let mat = Svk::from_young_poisson(E, NU);
-    let exact = SvkTube { lam: mat.lambda_mpa, mu: mat.mu_mpa };
+    let exact = SvkTube {
+        lam: mat.lambda_mpa,
+        mu: mat.mu_mpa,
+    };
     let (fi, fo, ly) = exact.solve(ri, ro, p);
     let (r_ex, t_ex) = (0.5 * (fi + fo), fo - fi);
     for el in [ElementChoice::HEX27, ElementChoice::HEX8] {
-        let ring = pressurize_ring(mat, el, ri, ro, free(p), (fi, fo), &NewtonParams::default(), &mut no_observer())
-            .unwrap();
+        let ring = pressurize_ring(
+            mat,
+            el,
+            ri,
+            ro,
+            free(p),
+            (fi, fo),
+            &NewtonParams::default(),
+            &mut no_observer(),
+        )
+        .unwrap();
         let dr = (ring.mid_radius_um() - r0) / (r_ex - r0) - 1.0;
         let dt = (ring.thickness_um() - t0) / (t_ex - t0) - 1.0;
         let dl = (ring.axial_stretch - 1.0) / (ly - 1.0) - 1.0;
@@ -186,7 +220,9 @@ fn large_strain_pressurization_matches_exact_svk_tube() {
     }
     // Eq 23 fit vs the exact tube: R and t within 2 %; L reported only.
     let (r23, t23, l23) = eq23_forward(r0, t0, 1.0, p, E, NU);
-    eprintln!("Eq 23: R {r23:.4} vs exact {r_ex:.4}, t {t23:.4} vs {t_ex:.4}, L/L0 {l23:.4} vs {ly:.4}");
+    eprintln!(
+        "Eq 23: R {r23:.4} vs exact {r_ex:.4}, t {t23:.4} vs {t_ex:.4}, L/L0 {l23:.4} vs {ly:.4}"
+    );
     assert!((r23 / r_ex - 1.0).abs() < 0.02);
     assert!((t23 / t_ex - 1.0).abs() < 0.02);
 }
@@ -210,8 +246,12 @@ fn no_stress_geometry_round_trips() {
     .unwrap();
     assert!((g.ring.mid_radius_um() - 24.5).abs() < 1e-8);
     assert!((g.ring.thickness_um() - 1.0).abs() < 1e-8);
-    let (r0, t0, l0) = wormtouch::mechanics::reference::eq23_inverse(24.5, 1.0, 1000.0, 0.04, E, NU);
-    eprintln!("no-stress: R0 {:.4} t0 {:.4} L0 {:.2}; Eq 23: {r0:.4} {t0:.4} {l0:.2}", g.r0_um, g.t0_um, g.l0_um);
+    let (r0, t0, l0) =
+        wormtouch::mechanics::reference::eq23_inverse(24.5, 1.0, 1000.0, 0.04, E, NU);
+    eprintln!(
+        "no-stress: R0 {:.4} t0 {:.4} L0 {:.2}; Eq 23: {r0:.4} {t0:.4} {l0:.2}",
+        g.r0_um, g.t0_um, g.l0_um
+    );
     assert!((g.r0_um / r0 - 1.0).abs() < 0.02);
     assert!((g.t0_um / t0 - 1.0).abs() < 0.02);
     assert!(g.l0_um > 1000.0);

@@ -55,9 +55,16 @@ pub fn run(args: MechArgs) -> anyhow::Result<ExitCode> {
     );
     let w_max = args.w_max;
     let mut observer = |p: Progress| {
-        let frac = if p.stage == "indent" { p.load / w_max } else { 0.0 };
+        let frac = if p.stage == "indent" {
+            p.load / w_max
+        } else {
+            0.0
+        };
         bar.set_position((frac * 1000.0) as u64);
-        bar.set_message(format!("{} {:.2} it {} |R| {:.1e}", p.stage, p.load, p.iteration, p.residual_un));
+        bar.set_message(format!(
+            "{} {:.2} it {} |R| {:.1e}",
+            p.stage, p.load, p.iteration, p.residual_un
+        ));
         Control::Continue
     };
     let result = mechanics::solve_scene(&m, w_max, &params, &mut observer)
@@ -122,14 +129,27 @@ pub fn run(args: MechArgs) -> anyhow::Result<ExitCode> {
     if args.json {
         super::print_json(&doc)?;
     } else {
-        println!("mechanics, preset {}: {} elements, {} nodes, {} dofs", mech.preset, r.mesh.elements, r.mesh.nodes, r.mesh.dofs);
+        println!(
+            "mechanics, preset {}: {} elements, {} nodes, {} dofs",
+            mech.preset, r.mesh.elements, r.mesh.nodes, r.mesh.dofs
+        );
         println!(
             "stress-free  R0 {:.4} µm  t0 {:.4} µm  L0 {:.2} µm   (Eq 23: {:.4} {:.4} {:.2})",
-            r.no_stress_um[0], r.no_stress_um[1], r.no_stress_um[2], r.eq23_no_stress_um[0], r.eq23_no_stress_um[1], r.eq23_no_stress_um[2]
+            r.no_stress_um[0],
+            r.no_stress_um[1],
+            r.no_stress_um[2],
+            r.eq23_no_stress_um[0],
+            r.eq23_no_stress_um[1],
+            r.eq23_no_stress_um[2]
         );
         println!(
             "pressurized  R  {:.4} µm  t  {:.4} µm  L  {:.2} µm   (Eq 23 from R0,t0,L0: {:.4} {:.4} {:.2})",
-            r.pressurized_um[0], r.pressurized_um[1], r.pressurized_um[2], eq23_p.0, eq23_p.1, eq23_p.2
+            r.pressurized_um[0],
+            r.pressurized_um[1],
+            r.pressurized_um[2],
+            eq23_p.0,
+            eq23_p.1,
+            eq23_p.2
         );
         println!("bulk modulus {:.1} kPa", r.bulk_modulus_kpa);
         println!("  w0 µm   force µN   y_half µm");

@@ -59,12 +59,23 @@ pub fn cache_file(dir: &Path, key: &str) -> PathBuf {
 pub fn encode(lib: &DeformationLibrary) -> Vec<u8> {
     let mut b = Vec::with_capacity(64 + 8 * (lib.gradient.len() * 9 + lib.w_um.len() * 2));
     b.extend_from_slice(MAGIC);
-    for n in [lib.scene_key.len(), lib.w_um.len(), lib.phi_rad.len(), lib.y_um.len()] {
+    for n in [
+        lib.scene_key.len(),
+        lib.w_um.len(),
+        lib.phi_rad.len(),
+        lib.y_um.len(),
+    ] {
         b.extend_from_slice(&(n as u32).to_le_bytes());
     }
     b.extend_from_slice(lib.scene_key.as_bytes());
     b.extend_from_slice(&lib.inner_radius_um.to_le_bytes());
-    for v in lib.w_um.iter().chain(&lib.phi_rad).chain(&lib.y_um).chain(&lib.force_un) {
+    for v in lib
+        .w_um
+        .iter()
+        .chain(&lib.phi_rad)
+        .chain(&lib.y_um)
+        .chain(&lib.force_un)
+    {
         b.extend_from_slice(&v.to_le_bytes());
     }
     for g in &lib.gradient {
@@ -83,9 +94,14 @@ pub fn decode(bytes: &[u8], path: &str) -> Result<DeformationLibrary, CacheError
         message,
     };
     if bytes.len() < 24 || &bytes[..8] != MAGIC {
-        return Err(err(0, "not a wormtouch library (magic or version differs)".into()));
+        return Err(err(
+            0,
+            "not a wormtouch library (magic or version differs)".into(),
+        ));
     }
-    let u32_at = |o: usize| u32::from_le_bytes([bytes[o], bytes[o + 1], bytes[o + 2], bytes[o + 3]]) as usize;
+    let u32_at = |o: usize| {
+        u32::from_le_bytes([bytes[o], bytes[o + 1], bytes[o + 2], bytes[o + 3]]) as usize
+    };
     let (nk, nw, np, ny) = (u32_at(8), u32_at(12), u32_at(16), u32_at(20));
     let n_grad = nw
         .checked_mul(np)
@@ -100,7 +116,10 @@ pub fn decode(bytes: &[u8], path: &str) -> Result<DeformationLibrary, CacheError
     if bytes.len() != need {
         return Err(err(
             24,
-            format!("header claims {need} bytes ({nw}×{np}×{ny} grid), file has {}", bytes.len()),
+            format!(
+                "header claims {need} bytes ({nw}×{np}×{ny} grid), file has {}",
+                bytes.len()
+            ),
         ));
     }
     let key = std::str::from_utf8(&bytes[24..24 + nk])
@@ -145,14 +164,20 @@ pub fn decode(bytes: &[u8], path: &str) -> Result<DeformationLibrary, CacheError
 /// Reads a library from a file.
 pub fn read(path: &Path) -> Result<DeformationLibrary, CacheError> {
     let shown = path.display().to_string();
-    let bytes = std::fs::read(path).map_err(|source| CacheError::Io { path: shown.clone(), source })?;
+    let bytes = std::fs::read(path).map_err(|source| CacheError::Io {
+        path: shown.clone(),
+        source,
+    })?;
     decode(&bytes, &shown)
 }
 
 /// Writes a library atomically (temporary file, then rename).
 pub fn write(path: &Path, lib: &DeformationLibrary) -> Result<(), CacheError> {
     let shown = path.display().to_string();
-    let io = |source| CacheError::Io { path: shown.clone(), source };
+    let io = |source| CacheError::Io {
+        path: shown.clone(),
+        source,
+    };
     if let Some(dir) = path.parent() {
         std::fs::create_dir_all(dir).map_err(io)?;
     }
@@ -172,7 +197,21 @@ mod tests {
             w_um: vec![0.0, 1.0, 2.0],
             phi_rad: vec![0.0, 0.1],
             y_um: vec![0.0, 1.0, 2.0, 3.0],
-            gradient: (0..nw * np * ny).map(|k| [1.0 + k as f64 * 1e-3, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]).collect(),
+            gradient: (0..nw * np * ny)
+                .map(|k| {
+                    [
+                        1.0 + k as f64 * 1e-3,
+                        0.0,
+                        0.0,
+                        0.0,
+                        1.0,
+                        0.0,
+                        0.0,
+                        0.0,
+                        1.0,
+                    ]
+                })
+                .collect(),
             force_un: vec![0.0, 1.5, 3.5],
             inner_radius_um: 24.0,
         }

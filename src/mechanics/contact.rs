@@ -44,7 +44,11 @@ pub(crate) struct ContactEval {
 
 impl SphereContact {
     pub fn evaluate(&self, x: [f64; 3]) -> ContactEval {
-        let d = [x[0] - self.centre[0], x[1] - self.centre[1], x[2] - self.centre[2]];
+        let d = [
+            x[0] - self.centre[0],
+            x[1] - self.centre[1],
+            x[2] - self.centre[2],
+        ];
         let dist = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt().max(1e-12);
         let n = [d[0] / dist, d[1] / dist, d[2] / dist];
         let mut curv = [[0.0; 3]; 3];

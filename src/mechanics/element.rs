@@ -93,7 +93,11 @@ pub(crate) fn hex_shape(order: usize, xi: [f64; 3]) -> (Vec<f64>, Vec<[f64; 3]>)
         for b in 0..n1 {
             for a in 0..n1 {
                 n.push(nx[a] * ny[b] * nz[c]);
-                d.push([dx[a] * ny[b] * nz[c], nx[a] * dy[b] * nz[c], nx[a] * ny[b] * dz[c]]);
+                d.push([
+                    dx[a] * ny[b] * nz[c],
+                    nx[a] * dy[b] * nz[c],
+                    nx[a] * ny[b] * dz[c],
+                ]);
             }
         }
     }
@@ -253,7 +257,9 @@ pub(crate) fn element_force_tangent(
                     let geo_term = w * (da[0] * sg[b][0] + da[1] * sg[b][1] + da[2] * sg[b][2]);
                     for i in 0..3 {
                         for kk in 0..3 {
-                            let mut v = lam * ga[i] * gb[kk] + mu * dot * FFt[(i, kk)] + mu * gb[i] * ga[kk];
+                            let mut v = lam * ga[i] * gb[kk]
+                                + mu * dot * FFt[(i, kk)]
+                                + mu * gb[i] * ga[kk];
                             if i == kk {
                                 v += geo_term;
                             }
@@ -357,14 +363,26 @@ mod tests {
             let u: Vec<[f64; 3]> = (0..npe)
                 .map(|a| {
                     let t = a as f64;
-                    [0.05 * (t * 0.7).sin(), 0.04 * (t * 1.3).cos(), 0.03 * (t * 0.4).sin()]
+                    [
+                        0.05 * (t * 0.7).sin(),
+                        0.04 * (t * 1.3).cos(),
+                        0.03 * (t * 0.4).sin(),
+                    ]
                 })
                 .collect();
             let n = 3 * npe;
             let mut f = vec![0.0; n];
             let mut k = vec![0.0; n * n];
             let mut scr = Vec::new();
-            assert!(element_force_tangent(&mat, npe, &geo, &u, &mut f, Some(&mut k), &mut scr));
+            assert!(element_force_tangent(
+                &mat,
+                npe,
+                &geo,
+                &u,
+                &mut f,
+                Some(&mut k),
+                &mut scr
+            ));
             let h = 1e-6;
             let mut fp = vec![0.0; n];
             let mut fm = vec![0.0; n];
@@ -377,7 +395,8 @@ mod tests {
                 let mut um = u.clone();
                 up[j / 3][j % 3] += h;
                 um[j / 3][j % 3] -= h;
-                let de = (energy(&mat, &rule, &geo, &up) - energy(&mat, &rule, &geo, &um)) / (2.0 * h);
+                let de =
+                    (energy(&mat, &rule, &geo, &up) - energy(&mat, &rule, &geo, &um)) / (2.0 * h);
                 max_f_err = max_f_err.max((de - f[j]).abs());
                 element_force_tangent(&mat, npe, &geo, &up, &mut fp, None, &mut scr);
                 element_force_tangent(&mat, npe, &geo, &um, &mut fm, None, &mut scr);
@@ -386,8 +405,14 @@ mod tests {
                     max_k_err = max_k_err.max((d - k[i * n + j]).abs());
                 }
             }
-            assert!(max_f_err < 1e-6 * fscale, "order {order}: force error {max_f_err} vs {fscale}");
-            assert!(max_k_err < 1e-6 * kscale, "order {order}: tangent error {max_k_err} vs {kscale}");
+            assert!(
+                max_f_err < 1e-6 * fscale,
+                "order {order}: force error {max_f_err} vs {fscale}"
+            );
+            assert!(
+                max_k_err < 1e-6 * kscale,
+                "order {order}: tangent error {max_k_err} vs {kscale}"
+            );
         }
     }
 
@@ -405,7 +430,11 @@ mod tests {
             for c in 0..n1 {
                 for b in 0..n1 {
                     for a in 0..n1 {
-                        x.push([a as f64 * 2.0 / order as f64, b as f64 * 3.0 / order as f64, c as f64 / order as f64]);
+                        x.push([
+                            a as f64 * 2.0 / order as f64,
+                            b as f64 * 3.0 / order as f64,
+                            c as f64 / order as f64,
+                        ]);
                     }
                 }
             }

@@ -48,7 +48,7 @@ pub struct MeshParams {
 impl MeshParams {
     /// The mesh of a preset for a scene (the fine zone scales with the bead).
     pub fn for_preset(preset: MeshPreset, scene: &MechanicsScene) -> MeshParams {
-        let (h0, growth) = match preset {
+        let (h0, growth): (f64, f64) = match preset {
             MeshPreset::Fast => (1.6, 1.45),
             MeshPreset::Standard => (1.0, 1.3),
             MeshPreset::Fine => (0.6, 1.2),
@@ -56,7 +56,8 @@ impl MeshParams {
         };
         MeshParams {
             element: ElementChoice::HEX27,
-            h0_um: h0,
+            // small beads need contact nodes closer than their radius
+            h0_um: h0.min(0.4 * scene.bead_radius_um),
             fine_um: (0.7 * scene.bead_radius_um + 1.0).clamp(2.0, 8.0),
             growth,
             h_max_um: 60.0,
@@ -149,7 +150,9 @@ impl IndentationModel {
     ) -> Result<IndentationModel, SolveError> {
         check_scene(scene)?;
         if !mp.quarter && scene.ends == Ends::Plugged {
-            return Err(SolveError::Invalid("the half model supports free ends only".into()));
+            return Err(SolveError::Invalid(
+                "the half model supports free ends only".into(),
+            ));
         }
         let t_wall = Instant::now();
         let e = scene.youngs_modulus_mpa;
@@ -162,12 +165,26 @@ impl IndentationModel {
             outer_mpa: scene.atmospheric_kpa * 1e-3,
             plugged: scene.ends == Ends::Plugged,
         };
-        let geometry = find_no_stress(mat, mp.element, r, t, scene.length_um, nu, e, loads, params, observer)?;
+        let geometry = find_no_stress(
+            mat,
+            mp.element,
+            r,
+            t,
+            scene.length_um,
+            nu,
+            e,
+            loads,
+            params,
+            observer,
+        )?;
         let ring = &geometry.ring;
         let stretch = ring.axial_stretch;
         // Mesh in the stress-free configuration.
         let r_edges: Vec<f64> = (0..=mp.element.n_thick)
-            .map(|k| geometry.r0_um - 0.5 * geometry.t0_um + geometry.t0_um * k as f64 / mp.element.n_thick as f64)
+            .map(|k| {
+                geometry.r0_um - 0.5 * geometry.t0_um
+                    + geometry.t0_um * k as f64 / mp.element.n_thick as f64
+            })
             .collect();
         let phi_max = match scene.gluing {
             Gluing::LowerHalf => FRAC_PI_2,
@@ -188,7 +205,8 @@ impl IndentationModel {
         model.number_dofs(
             |node, c| {
                 let (ir, ip, iy) = grid(node);
-                let sym_x = (ip == 0 || (gluing == Gluing::BottomLine && ip == n_phi - 1)) && c == 0;
+                let sym_x =
+                    (ip == 0 || (gluing == Gluing::BottomLine && ip == n_phi - 1)) && c == 0;
                 let sym_y = quarter && iy == 0 && c == 1;
                 let glued = match gluing {
                     Gluing::LowerHalf => ip == n_phi - 1,
@@ -243,14 +261,28 @@ impl IndentationModel {
         let mut report = geometry.ring.report.clone();
         let t_eq = Instant::now();
         let mut prog = |it: usize, res: f64| {
-            observer(Progress { stage: "pressurize", load: scene.pressure_kpa, target: scene.pressure_kpa, iteration: it, residual_un: res })
+            observer(Progress {
+                stage: "pressurize",
+                load: scene.pressure_kpa,
+                target: scene.pressure_kpa,
+                iteration: it,
+                residual_un: res,
+            })
         };
         let out = newton(&model, &mut ws, &mut state, params, &mut prog);
         if out.stopped {
-            return Err(SolveError::Stopped { stage: "pressurize", load: scene.pressure_kpa });
+            return Err(SolveError::Stopped {
+                stage: "pressurize",
+                load: scene.pressure_kpa,
+            });
         }
         if out.non_finite {
-            return Err(SolveError::NonFinite { stage: "pressurize", load: scene.pressure_kpa, step: 0, iter: out.iterations });
+            return Err(SolveError::NonFinite {
+                stage: "pressurize",
+                load: scene.pressure_kpa,
+                step: 0,
+                iter: out.iterations,
+            });
         }
         report.steps.push(StepReport {
             stage: "pressurize",
@@ -271,7 +303,9 @@ impl IndentationModel {
             });
         }
         let _ = t_eq;
-        let top = model.mesh.node(n_r - 1, 0, if quarter { 0 } else { model.mesh.n_y / 2 });
+        let top = model
+            .mesh
+            .node(n_r - 1, 0, if quarter { 0 } else { model.mesh.n_y / 2 });
         let z_top_um = model.position(&state, top)[2];
         if let Some(ct) = model.contact.as_mut() {
             ct.centre = [0.0, 0.0, z_top_um + scene.bead_radius_um];
@@ -325,7 +359,9 @@ impl IndentationModel {
         observer: &mut dyn FnMut(Progress) -> Control,
     ) -> Result<(), SolveError> {
         if !(w_um.is_finite() && w_um >= 0.0) {
-            return Err(SolveError::Invalid(format!("depth {w_um} µm: expected a finite depth ≥ 0")));
+            return Err(SolveError::Invalid(format!(
+                "depth {w_um} µm: expected a finite depth ≥ 0"
+            )));
         }
         let t0 = Instant::now();
         let time0 = self.ws.time;
@@ -356,11 +392,26 @@ impl IndentationModel {
             }
             let step = self.n_steps;
             let mut prog = |it: usize, res: f64| {
-                observer(Progress { stage: "indent", load: next, target: w_um, iteration: it, residual_un: res })
+                observer(Progress {
+                    stage: "indent",
+                    load: next,
+                    target: w_um,
+                    iteration: it,
+                    residual_un: res,
+                })
             };
-            let out = newton(&self.model, &mut self.ws, &mut self.state, &self.params, &mut prog);
+            let out = newton(
+                &self.model,
+                &mut self.ws,
+                &mut self.state,
+                &self.params,
+                &mut prog,
+            );
             if out.stopped {
-                return Err(SolveError::Stopped { stage: "indent", load: next });
+                return Err(SolveError::Stopped {
+                    stage: "indent",
+                    load: next,
+                });
             }
             let active = self.state.active.iter().filter(|a| **a).count();
             self.report.steps.push(StepReport {
@@ -384,7 +435,12 @@ impl IndentationModel {
                 inc *= 0.5;
                 if cuts > self.params.max_cuts {
                     if out.non_finite {
-                        return Err(SolveError::NonFinite { stage: "indent", load: next, step, iter: out.iterations });
+                        return Err(SolveError::NonFinite {
+                            stage: "indent",
+                            load: next,
+                            step,
+                            iter: out.iterations,
+                        });
                     }
                     return Err(SolveError::NoConvergence {
                         stage: "indent",
@@ -408,7 +464,9 @@ impl IndentationModel {
 
     /// Vertical bead force at the current depth (whole bead, all symmetry images), µN.
     pub fn force_un(&self) -> f64 {
-        let Some(ct) = &self.model.contact else { return 0.0 };
+        let Some(ct) = &self.model.contact else {
+            return 0.0;
+        };
         let mut f = 0.0;
         for (l, &node) in ct.nodes.iter().enumerate() {
             if self.state.active[l] {
@@ -460,7 +518,11 @@ impl IndentationModel {
     pub fn inner_gradients(&self) -> Vec<[f64; 9]> {
         let m = &self.model.mesh;
         let o = m.order;
-        let y_off = if self.symmetry_factor > 2.0 { 0 } else { m.n_y / 2 };
+        let y_off = if self.symmetry_factor > 2.0 {
+            0
+        } else {
+            m.n_y / 2
+        };
         let ny = m.n_y - y_off;
         let mut sum = vec![Matrix3::<f64>::zeros(); m.n_phi * ny];
         let mut count = vec![0usize; m.n_phi * ny];
@@ -478,7 +540,11 @@ impl IndentationModel {
                     }
                     for b in 0..=o {
                         let ip = ep * o + b;
-                        let xi = [-1.0, -1.0 + 2.0 * b as f64 / o as f64, -1.0 + 2.0 * c as f64 / o as f64];
+                        let xi = [
+                            -1.0,
+                            -1.0 + 2.0 * b as f64 / o as f64,
+                            -1.0 + 2.0 * c as f64 / o as f64,
+                        ];
                         let (Some(F), Some(F0)) = (
                             deformation_gradient_at(o, &x, &u, xi),
                             deformation_gradient_at(o, &x, &u0, xi),
@@ -497,7 +563,11 @@ impl IndentationModel {
         sum.iter()
             .zip(&count)
             .map(|(s, &c)| {
-                let f = if c > 0 { s / c as f64 } else { Matrix3::identity() };
+                let f = if c > 0 {
+                    s / c as f64
+                } else {
+                    Matrix3::identity()
+                };
                 let mut row = [0.0; 9];
                 for i in 0..3 {
                     for j in 0..3 {
@@ -519,10 +589,10 @@ impl IndentationModel {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use faer::Side;
     use faer::linalg::solvers::Solve;
     use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
     use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
-    use faer::Side;
 
     /// Timing probe: LU vs LLT on the displacement block of the tangent.
     #[test]
@@ -530,7 +600,10 @@ mod tests {
     fn probe_lu_vs_llt() {
         let scene = MechanicsScene::default();
         let mp = MeshParams::for_preset(MeshPreset::Fast, &scene);
-        let mut m = IndentationModel::new(&scene, &mp, &NewtonParams::default(), &mut |_| Control::Continue).unwrap();
+        let mut m = IndentationModel::new(&scene, &mp, &NewtonParams::default(), &mut |_| {
+            Control::Continue
+        })
+        .unwrap();
         let n = m.model.n_u;
         let mut r = vec![0.0; n];
         let s = m.state.clone();
@@ -540,7 +613,10 @@ mod tests {
             let mut x = r.clone();
             m.ws.solve(&mut x).unwrap();
         }
-        eprintln!("LU: {:.3} s per factor+solve", t.elapsed().as_secs_f64() / 5.0);
+        eprintln!(
+            "LU: {:.3} s per factor+solve",
+            t.elapsed().as_secs_f64() / 5.0
+        );
         // upper triangle of the u-block, symmetrized
         let nu = m.model.n_u;
         let (cp, ri, v) = m.ws.parts();
@@ -562,10 +638,18 @@ mod tests {
         eprintln!("LLT symbolic {:.3}", t.elapsed().as_secs_f64());
         let t = Instant::now();
         for _ in 0..5 {
-            let llt = Llt::try_new_with_symbolic(symb.clone(), SparseColMatRef::new(sym, &vals), Side::Upper).unwrap();
+            let llt = Llt::try_new_with_symbolic(
+                symb.clone(),
+                SparseColMatRef::new(sym, &vals),
+                Side::Upper,
+            )
+            .unwrap();
             let mut x = r[..nu].to_vec();
             llt.solve_in_place(faer::MatMut::from_column_major_slice_mut(&mut x, nu, 1));
         }
-        eprintln!("LLT: {:.3} s per factor+solve", t.elapsed().as_secs_f64() / 5.0);
+        eprintln!(
+            "LLT: {:.3} s per factor+solve",
+            t.elapsed().as_secs_f64() / 5.0
+        );
     }
 }

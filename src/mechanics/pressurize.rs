@@ -38,9 +38,17 @@ pub struct ElementChoice {
 
 impl ElementChoice {
     /// Quadratic 27-node hexahedra, one through the thickness, full 3×3×3 Gauss rule.
-    pub const HEX27: ElementChoice = ElementChoice { order: 2, n_thick: 1, gauss: 3 };
+    pub const HEX27: ElementChoice = ElementChoice {
+        order: 2,
+        n_thick: 1,
+        gauss: 3,
+    };
     /// Trilinear 8-node hexahedra, two through the thickness, 2×2×2 Gauss rule.
-    pub const HEX8: ElementChoice = ElementChoice { order: 1, n_thick: 2, gauss: 2 };
+    pub const HEX8: ElementChoice = ElementChoice {
+        order: 1,
+        n_thick: 2,
+        gauss: 2,
+    };
 
     /// Short name, e.g. `HEX27×1`.
     pub fn name(&self) -> String {
@@ -100,6 +108,8 @@ const RING_PHI_ELEMENTS: usize = 8;
 
 /// Pressurizes a stress-free tube of radii `r_in0 < r_out0` with the given loads.
 /// `plug_radius_um`: (inner, outer) pressurized radii the plug force is computed from.
+// The tube, its loads and the solver settings are all independent inputs.
+#[allow(clippy::too_many_arguments)]
 pub fn pressurize_ring(
     mat: Svk,
     element: ElementChoice,
@@ -120,7 +130,11 @@ pub fn pressurize_ring(
     let r_edges: Vec<f64> = (0..=element.n_thick)
         .map(|k| r_in0_um + t0 * k as f64 / element.n_thick as f64)
         .collect();
-    let n_phi_el = if element.order >= 2 { RING_PHI_ELEMENTS } else { 6 * RING_PHI_ELEMENTS };
+    let n_phi_el = if element.order >= 2 {
+        RING_PHI_ELEMENTS
+    } else {
+        6 * RING_PHI_ELEMENTS
+    };
     let phi_edges: Vec<f64> = (0..=n_phi_el)
         .map(|k| FRAC_PI_2 * k as f64 / n_phi_el as f64)
         .collect();
@@ -177,7 +191,10 @@ pub fn pressurize_ring(
         };
         let out = newton(&model, &mut ws, &mut s, params, &mut prog);
         if out.stopped {
-            return Err(SolveError::Stopped { stage: "pressurize", load: load_kpa });
+            return Err(SolveError::Stopped {
+                stage: "pressurize",
+                load: load_kpa,
+            });
         }
         report.steps.push(StepReport {
             stage: "pressurize",
@@ -354,11 +371,21 @@ pub fn find_no_stress(
     let guess = reference::eq23_inverse(r_um, t_um, l_um, p_gauge, e_mpa, nu);
     let mut x = [guess.0, guess.1];
     let mut report = SolveReport::default();
-    let solve = |x: [f64; 2], report: &mut SolveReport, obs: &mut dyn FnMut(Progress) -> Control| {
-        let ring = pressurize_ring(mat, element, x[0] - 0.5 * x[1], x[0] + 0.5 * x[1], loads, plug, params, obs)?;
-        report.absorb(&ring.report);
-        Ok::<_, SolveError>(ring)
-    };
+    let solve =
+        |x: [f64; 2], report: &mut SolveReport, obs: &mut dyn FnMut(Progress) -> Control| {
+            let ring = pressurize_ring(
+                mat,
+                element,
+                x[0] - 0.5 * x[1],
+                x[0] + 0.5 * x[1],
+                loads,
+                plug,
+                params,
+                obs,
+            )?;
+            report.absorb(&ring.report);
+            Ok::<_, SolveError>(ring)
+        };
     let mut ring = solve(x, &mut report, observer)?;
     let mut iterations = 0;
     for it in 0..30 {

@@ -95,7 +95,13 @@ mod tests {
 
     #[test]
     fn lame_satisfies_its_boundary_conditions() {
-        let l = Lame { r_in_um: 24.0, r_out_um: 25.0, p_mpa: 4e-4, e_mpa: 4.0, nu: 0.3 };
+        let l = Lame {
+            r_in_um: 24.0,
+            r_out_um: 25.0,
+            p_mpa: 4e-4,
+            e_mpa: 4.0,
+            nu: 0.3,
+        };
         assert!((l.radial_stress_mpa(24.0) + 4e-4).abs() < 1e-15);
         assert!(l.radial_stress_mpa(25.0).abs() < 1e-15);
         // hoop strain = u_r/r = (σθθ − ν σrr)/E with σyy = 0
@@ -115,8 +121,8 @@ mod tests {
 
     #[test]
     fn eq12_matches_hand_value() {
-        // 0.76·0.04·25·10·(1+0.84)(1+0.264) = 17.68 µN
+        // 0.76·0.04·25·10·(1+0.84)(1+0.264) = 17.6758 µN
         let f = eq12_force_un(0.04, 25.0, 10.0, 10.0);
-        assert!((f - 17.6822).abs() < 1e-3, "{f}");
+        assert!((f - 17.6758).abs() < 1e-3, "{f}");
     }
 }

@@ -8,15 +8,15 @@
 
 use std::time::Instant;
 
-use faer::linalg::solvers::Solve;
 use faer::Side;
+use faer::linalg::solvers::Solve;
 use faer::sparse::linalg::solvers::{Llt, Lu, SymbolicLlt, SymbolicLu};
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
 use rayon::prelude::*;
 use serde::Serialize;
 
 use super::contact::SphereContact;
-use super::element::{ElementGeometry, HexRule, Svk, element_force_tangent, quad_shape, gauss_1d};
+use super::element::{ElementGeometry, HexRule, Svk, element_force_tangent, gauss_1d, quad_shape};
 use super::mesh::SectorMesh;
 
 /// Marks a fixed degree of freedom in a dof map.
@@ -267,7 +267,10 @@ impl Model {
         let mut geo = Vec::with_capacity(mesh.elements.len());
         for (e, conn) in mesh.elements.iter().enumerate() {
             let x: Vec<[f64; 3]> = conn.iter().map(|&n| mesh.coords[n]).collect();
-            geo.push(rule.geometry(&x).ok_or(SolveError::BadElement { element: e })?);
+            geo.push(
+                rule.geometry(&x)
+                    .ok_or(SolveError::BadElement { element: e })?,
+            );
         }
         let n = mesh.n_nodes();
         Ok(Model {
@@ -478,7 +481,9 @@ impl Workspace {
                 let row = row_idx[p];
                 let t = find(col, row);
                 if t == FIXED {
-                    return Err(SolveError::Invalid("tangent pattern is not symmetric".into()));
+                    return Err(SolveError::Invalid(
+                        "tangent pattern is not symmetric".into(),
+                    ));
                 }
                 transpose[p] = t as usize;
                 if row <= col {
@@ -520,7 +525,8 @@ impl Workspace {
                     .map_err(|e| setup_err(format!("{e:?}")))?,
             );
         } else {
-            ws.lu = Some(SymbolicLu::try_new(ws.full_ref()).map_err(|e| setup_err(format!("{e:?}")))?);
+            ws.lu =
+                Some(SymbolicLu::try_new(ws.full_ref()).map_err(|e| setup_err(format!("{e:?}")))?);
         }
         ws.time.symbolic_s = t0.elapsed().as_secs_f64();
         Ok(ws)
@@ -584,7 +590,11 @@ impl Workspace {
                         let e = start + i;
                         ue.clear();
                         ue.extend(model.mesh.elements[e].iter().map(|&nn| s.u[nn]));
-                        let kk = if tangent { Some(k.as_mut_slice()) } else { None };
+                        let kk = if tangent {
+                            Some(k.as_mut_slice())
+                        } else {
+                            None
+                        };
                         element_force_tangent(&model.mat, npe, &model.geo[e], ue, f, kk, scr)
                     },
                 )
@@ -669,7 +679,8 @@ impl Workspace {
                     self.lu_fallbacks += 1;
                 }
                 if self.lu.is_none() {
-                    self.lu = Some(SymbolicLu::try_new(self.full_ref()).map_err(|e| format!("{e:?}"))?);
+                    self.lu =
+                        Some(SymbolicLu::try_new(self.full_ref()).map_err(|e| format!("{e:?}"))?);
                 }
                 let sym = self.lu.clone().ok_or("no symbolic LU")?;
                 let mat = SparseColMatRef::new(self.full_ref(), &self.values);
@@ -700,7 +711,11 @@ fn face_pressure(
     let nf = face.len();
     let nd = 3 * nf;
     let mut f = vec![0.0; nd];
-    let mut k = if tangent { vec![0.0; nd * nd] } else { Vec::new() };
+    let mut k = if tangent {
+        vec![0.0; nd * nd]
+    } else {
+        Vec::new()
+    };
     let x: Vec<[f64; 3]> = face.iter().map(|&n| model.position(s, n)).collect();
     let g = gauss_1d(o + 1);
     for &(t, wt) in &g {
@@ -779,6 +794,8 @@ impl Workspace {
     /// Adds the contact Hessian `−λ (I − n nᵀ)/|x − c|` of the active nodes to the tangent,
     /// then eliminates their constraints: tangent `Tᵀ K T`, right-hand side
     /// `Tᵀ (rhs − K t)`, identity rows for the dependent equations.
+    // Index loops over the node's coupled components read clearer than iterators here.
+    #[allow(clippy::needless_range_loop)]
     fn eliminate(&mut self, model: &Model, s: &State, elim: &[Eliminated], rhs: &mut [f64]) {
         let t0 = Instant::now();
         let Some(ct) = &model.contact else { return };
@@ -876,7 +893,7 @@ fn contact_step(
         }
         let lam = r[d_eq] / n[dc];
         if update_set {
-            if s.active[l] && lam < -force_tol {
+            if s.active[l] && lam < -10.0 * force_tol {
                 s.active[l] = false;
                 changed = true;
             } else if !s.active[l] && ev.gap_um < -gap_tol {
@@ -890,7 +907,7 @@ fn contact_step(
             continue;
         }
         s.lam[l] = lam;
-        violation = violation.max(ev.gap_um.abs()).max(-lam / force_tol.max(1e-300) * gap_tol);
+        violation = violation.max(ev.gap_um.abs());
         let mut others = [(0usize, 0.0f64); 2];
         let mut k = 0;
         for c in 0..3 {
@@ -946,7 +963,10 @@ pub(crate) fn newton(
             out.non_finite = true;
             return out;
         }
-        let (elim, rc, violation, changed) = contact_step(model, s, &r, true, utol, ftol);
+        // After 10 iterations the active set is updated only every 4th iteration, so a
+        // node hovering at the contact edge cannot make the set cycle.
+        let update = it < 10 || it % 4 == 0;
+        let (elim, rc, violation, changed) = contact_step(model, s, &r, update, utol, ftol);
         let ru = norm(&rc);
         out.residual_un = ru;
         out.iterations = it;
@@ -954,7 +974,7 @@ pub(crate) fn newton(
             out.stopped = true;
             return out;
         }
-        let quiet = violation <= utol && !changed;
+        let quiet = violation <= utol && !changed && update;
         if quiet && ru <= ftol && ((it > 0 && last_step <= utol) || ru <= 1e-3 * ftol) {
             out.converged = true;
             return out;
@@ -990,33 +1010,45 @@ pub(crate) fn newton(
             }
             dx[e.d] = v;
         }
+        // Limit the largest nodal move to half the wall thickness per iteration (keeps a
+        // contact step that starts far from equilibrium from diverging).
+        let biggest = norm(&dx);
+        let cap = 0.5 * model.length_scale_um;
+        let scale = if biggest > cap { cap / biggest } else { 1.0 };
         let base = s.u.clone();
+        let saved_lam = s.lam.clone();
         let f0 = l2(&rc);
-        let mut alpha = 1.0;
-        let tries = if params.line_search && elim.is_empty() { 8 } else { 1 };
+        let mut alpha = scale;
+        let tries = if params.line_search { 8 } else { 1 };
         for _ in 0..tries {
             apply(model, &base, &dx, alpha, s);
             if tries == 1 {
                 break;
             }
-            if ws.assemble(model, s, &mut trial, false)
-                && (l2(&trial) <= (1.0 - 1e-4 * alpha) * f0 || f0 < ftol)
-            {
-                break;
+            if ws.assemble(model, s, &mut trial, false) {
+                let (_, rt, _, _) = contact_step(model, s, &trial, false, utol, ftol);
+                if l2(&rt) <= (1.0 - 1e-4 * alpha) * f0 || f0 < ftol {
+                    break;
+                }
             }
             alpha *= 0.5;
         }
+        s.lam = saved_lam;
         last_step = norm(&dx) * alpha;
     }
     out
 }
 
 fn apply(model: &Model, base: &[[f64; 3]], dx: &[f64], alpha: f64, s: &mut State) {
-    for node in 0..model.mesh.n_nodes() {
-        for c in 0..3 {
+    for (node, (u, b)) in s.u.iter_mut().zip(base).enumerate() {
+        for (c, (uc, bc)) in u.iter_mut().zip(b).enumerate() {
             let eq = model.dof[3 * node + c];
-            s.u[node][c] =
-                base[node][c] + if eq != FIXED { alpha * dx[eq as usize] } else { 0.0 };
+            *uc = bc
+                + if eq != FIXED {
+                    alpha * dx[eq as usize]
+                } else {
+                    0.0
+                };
         }
     }
 }

@@ -128,7 +128,11 @@ pub fn solve_scene(
         force_un.push(model.force_un());
         gradient.extend(model.inner_gradients());
         let (y, uz) = model.profile();
-        profiles.push(Profile { w_um: w, y_um: y, uz_um: uz });
+        profiles.push(Profile {
+            w_um: w,
+            y_um: y,
+            uz_um: uz,
+        });
     }
     let library = DeformationLibrary {
         scene_key: cache_key(scene, w_max_um, params),
@@ -191,7 +195,10 @@ fn bulk_modulus_kpa(
             outer_mpa: scene.atmospheric_kpa * 1e-3,
             plugged: scene.ends == Ends::Plugged,
         };
-        let plug = (scene.mid_radius_um() - 0.5 * scene.thickness_um, scene.outer_radius_um);
+        let plug = (
+            scene.mid_radius_um() - 0.5 * scene.thickness_um,
+            scene.outer_radius_um,
+        );
         let ring = pressurize_ring(
             mat,
             mp.element,
