@@ -36,6 +36,10 @@ pub struct NewtonParams {
     pub max_cuts: usize,
     /// Backtracking line search on the residual norm.
     pub line_search: bool,
+    /// Reuse the last assembled tangent while Newton converges fast (the residual drops
+    /// by at least 4× per iteration), refreshing it otherwise: element tangents are the
+    /// dominant cost, residuals and the Cholesky refactorization are cheap.
+    pub reuse_tangent: bool,
 }
 
 impl Default for NewtonParams {
@@ -46,6 +50,7 @@ impl Default for NewtonParams {
             max_iters: 25,
             max_cuts: 8,
             line_search: true,
+            reuse_tangent: true,
         }
     }
 }
@@ -368,6 +373,12 @@ pub(crate) struct Workspace {
     lu: Option<SymbolicLu<usize>>,
     /// Factorizations that fell back to LU.
     pub lu_fallbacks: usize,
+    /// The last assembled tangent (before contact elimination), for reuse.
+    saved: Vec<f64>,
+    saved_valid: bool,
+    /// Tangent assemblies and reuses so far.
+    pub tangent_assemblies: usize,
+    pub tangent_reuses: usize,
     pub time: TimeSplit,
 }
 
@@ -512,6 +523,10 @@ impl Workspace {
             symmetric: model.symmetric,
             lu: None,
             lu_fallbacks: 0,
+            saved: Vec::new(),
+            saved_valid: false,
+            tangent_assemblies: 0,
+            tangent_reuses: 0,
             time: TimeSplit::default(),
         };
         let setup_err = |e: String| SolveError::Factorization {
@@ -958,10 +973,20 @@ pub(crate) fn newton(
     };
     let mut last_step = f64::INFINITY;
     let mut trial = vec![0.0; n];
+    let mut prev_res = f64::INFINITY;
+    let mut refresh = !(params.reuse_tangent && ws.saved_valid);
     for it in 0..=params.max_iters {
-        if !ws.assemble(model, s, &mut r, true) {
+        if !ws.assemble(model, s, &mut r, refresh) {
             out.non_finite = true;
             return out;
+        }
+        if refresh {
+            ws.saved.clone_from(&ws.values);
+            ws.saved_valid = true;
+            ws.tangent_assemblies += 1;
+        } else {
+            ws.values.copy_from_slice(&ws.saved);
+            ws.tangent_reuses += 1;
         }
         // After 10 iterations the active set is updated only every 4th iteration, so a
         // node hovering at the contact edge cannot make the set cycle.
@@ -1035,6 +1060,9 @@ pub(crate) fn newton(
         }
         s.lam = saved_lam;
         last_step = norm(&dx) * alpha;
+        // Refresh the tangent for the next iteration unless convergence is fast.
+        refresh = !params.reuse_tangent || ru > 0.25 * prev_res || it % 6 == 5;
+        prev_res = ru;
     }
     out
 }
