@@ -407,3 +407,112 @@ proptest! {
         }
     }
 }
+
+/// CPU seconds of this process (Linux), for the element comparison below.
+fn cpu_s() -> f64 {
+    let s = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    let f: Vec<&str> = s
+        .rsplit(')')
+        .next()
+        .unwrap_or("")
+        .split_whitespace()
+        .collect();
+    let tick = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
+    (tick(11) + tick(12)) / 100.0
+}
+
+/// Element choice by measurement: HEX8 (2 and 4 through the thickness, node spacing of
+/// the HEX27 mesh) against HEX27, force at 5 µm vs the `fine` HEX27 value, and CPU time.
+/// Run: `cargo test --release --test mechanics_indent element_choice -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn element_choice_work_precision() {
+    let scene = MechanicsScene::default();
+    let base = MeshParams::for_preset(MeshPreset::Fast, &scene);
+    let fine = MeshParams::for_preset(MeshPreset::Fine, &scene);
+    let run = |mp: MeshParams| {
+        let c0 = cpu_s();
+        let mut m =
+            IndentationModel::new(&scene, &mp, &NewtonParams::default(), &mut no_observer())
+                .unwrap();
+        for w in [1.0, 2.0, 3.0, 4.0, 5.0] {
+            m.indent_to(w, &mut no_observer()).unwrap();
+        }
+        (m.force_un(), cpu_s() - c0, m.mesh_info().dofs)
+    };
+    let (f_ref, t_ref, n_ref) = run(fine);
+    eprintln!("fine HEX27: F(5) {f_ref:.4} µN, {t_ref:.1} s CPU, {n_ref} dofs");
+    let cases = [
+        ("HEX27×1 fast", base),
+        (
+            "HEX27×1 3×3×2 fast",
+            MeshParams {
+                element: ElementChoice::HEX27_T2,
+                ..base
+            },
+        ),
+        (
+            "HEX8×2 fast/2",
+            MeshParams {
+                element: ElementChoice::HEX8,
+                h0_um: base.h0_um / 2.0,
+                growth: base.growth.sqrt(),
+                ..base
+            },
+        ),
+        (
+            "HEX8×4 fast/2",
+            MeshParams {
+                element: ElementChoice {
+                    order: 1,
+                    n_thick: 4,
+                    gauss: 2,
+                    gauss_thick: 2,
+                },
+                h0_um: base.h0_um / 2.0,
+                growth: base.growth.sqrt(),
+                ..base
+            },
+        ),
+    ];
+    for (name, mp) in cases {
+        let (f, t, n) = run(mp);
+        eprintln!(
+            "{name}: F(5) {f:.4} µN, error {:+.3} %, {t:.1} s CPU, {n} dofs",
+            100.0 * (f / f_ref - 1.0)
+        );
+    }
+}
+
+/// Mesh probe for tuning presets: `H0`, `GROWTH`, `T2=1` (3×3×2 rule) from the
+/// environment; prints F(10) and CPU time for 0–10 µm in 1 µm steps.
+#[test]
+#[ignore]
+fn mesh_probe() {
+    let env = |k: &str, d: f64| {
+        std::env::var(k)
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(d)
+    };
+    let scene = MechanicsScene::default();
+    let mut mp = MeshParams::for_preset(MeshPreset::Fast, &scene);
+    mp.h0_um = env("H0", mp.h0_um);
+    mp.growth = env("GROWTH", mp.growth);
+    if env("T2", 0.0) > 0.0 {
+        mp.element = ElementChoice::HEX27_T2;
+    }
+    let c0 = cpu_s();
+    let r = solve(&scene, Some(mp), 10.0, 1.0);
+    eprintln!(
+        "h0 {} growth {} {}: {} elements, F(2) {:.4} F(10) {:.4} µN, {:.1} s CPU, {:?}",
+        mp.h0_um,
+        mp.growth,
+        mp.element.name(),
+        r.mesh.elements,
+        r.library.force_un[2],
+        r.library.force_un[10],
+        cpu_s() - c0,
+        r.report.time
+    );
+}

@@ -60,7 +60,11 @@ fn lame_errors(el: ElementChoice, p: f64) -> (f64, f64) {
 /// proportion to p (checked between p/E = 1e-4 and 1e-5).
 #[test]
 fn lame_thick_cylinder_small_pressure() {
-    for el in [ElementChoice::HEX27, ElementChoice::HEX8] {
+    for el in [
+        ElementChoice::HEX27,
+        ElementChoice::HEX27_T2,
+        ElementChoice::HEX8,
+    ] {
         let (u5, s5) = lame_errors(el, 1e-5 * E);
         let (u4, s4) = lame_errors(el, 1e-4 * E);
         eprintln!(
@@ -191,7 +195,11 @@ fn large_strain_pressurization_matches_exact_svk_tube() {
     };
     let (fi, fo, ly) = exact.solve(ri, ro, p);
     let (r_ex, t_ex) = (0.5 * (fi + fo), fo - fi);
-    for el in [ElementChoice::HEX27, ElementChoice::HEX8] {
+    for el in [
+        ElementChoice::HEX27,
+        ElementChoice::HEX27_T2,
+        ElementChoice::HEX8,
+    ] {
         let ring = pressurize_ring(
             mat,
             el,

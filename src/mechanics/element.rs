@@ -141,14 +141,19 @@ pub(crate) struct HexRule {
 }
 
 impl HexRule {
-    pub fn new(order: usize, points_per_dir: usize) -> HexRule {
-        let g = gauss_1d(points_per_dir);
+    /// Tensor Gauss rule with `points[d]` points along ξ, η, ζ.
+    pub fn new(order: usize, points: [usize; 3]) -> HexRule {
+        let (gx, gy, gz) = (
+            gauss_1d(points[0]),
+            gauss_1d(points[1]),
+            gauss_1d(points[2]),
+        );
         let npe = (order + 1).pow(3);
         let mut dref = Vec::new();
         let mut weights = Vec::new();
-        for &(z, wz) in &g {
-            for &(y, wy) in &g {
-                for &(x, wx) in &g {
+        for &(z, wz) in &gz {
+            for &(y, wy) in &gy {
+                for &(x, wx) in &gx {
                     let (_, d) = hex_shape(order, [x, y, z]);
                     dref.extend_from_slice(&d);
                     weights.push(wx * wy * wz);
@@ -235,36 +240,41 @@ pub(crate) fn element_force_tangent(
             f[3 * a + 2] += w * pa[2];
         }
         if let Some(k) = k.as_deref_mut() {
-            // g_a = F ∇N_a, s_a = S ∇N_a
+            // g_a = F ∇N_a (scaled by λw and μw), s_a = w S ∇N_a
+            let (lam, mu) = (mat.lambda_mpa * w, mat.mu_mpa * w);
             scratch.clear();
-            let mut sg: Vec<[f64; 3]> = Vec::with_capacity(npe);
             for ga in gr.iter() {
                 let v = Vector3::new(ga[0], ga[1], ga[2]);
                 let fg = F * v;
-                let s = S * v;
+                let sv = S * v * w;
                 scratch.push([fg[0], fg[1], fg[2]]);
-                sg.push([s[0], s[1], s[2]]);
+                scratch.push([lam * fg[0], lam * fg[1], lam * fg[2]]);
+                scratch.push([sv[0], sv[1], sv[2]]);
             }
-            let FFt = F * F.transpose();
-            let (lam, mu) = (mat.lambda_mpa * w, mat.mu_mpa * w);
+            let fft = F * F.transpose() * mu;
+            let m = [
+                [fft[(0, 0)], fft[(0, 1)], fft[(0, 2)]],
+                [fft[(1, 0)], fft[(1, 1)], fft[(1, 2)]],
+                [fft[(2, 0)], fft[(2, 1)], fft[(2, 2)]],
+            ];
             for a in 0..npe {
-                let ga = scratch[a];
+                let ga = scratch[3 * a];
+                let la = scratch[3 * a + 1];
+                let ma = [mu * ga[0], mu * ga[1], mu * ga[2]];
                 let da = gr[a];
                 for b in a..npe {
-                    let gb = scratch[b];
+                    let gb = scratch[3 * b];
+                    let sb = scratch[3 * b + 2];
                     let db = gr[b];
                     let dot = da[0] * db[0] + da[1] * db[1] + da[2] * db[2];
-                    let geo_term = w * (da[0] * sg[b][0] + da[1] * sg[b][1] + da[2] * sg[b][2]);
+                    let geo_term = da[0] * sb[0] + da[1] * sb[1] + da[2] * sb[2];
                     for i in 0..3 {
-                        for kk in 0..3 {
-                            let mut v = lam * ga[i] * gb[kk]
-                                + mu * dot * FFt[(i, kk)]
-                                + mu * gb[i] * ga[kk];
-                            if i == kk {
-                                v += geo_term;
-                            }
-                            k[(3 * a + i) * n + 3 * b + kk] += v;
+                        let base = (3 * a + i) * n + 3 * b;
+                        let row = &mut k[base..base + 3];
+                        for (kk, v) in row.iter_mut().enumerate() {
+                            *v += la[i] * gb[kk] + dot * m[i][kk] + gb[i] * ma[kk];
                         }
+                        row[i] += geo_term;
                     }
                 }
             }
@@ -356,7 +366,7 @@ mod tests {
     fn force_and_tangent_match_finite_differences() {
         let mat = Svk::from_young_poisson(4.0, 0.3);
         for order in [1, 2] {
-            let rule = HexRule::new(order, order + 1);
+            let rule = HexRule::new(order, [order + 1; 3]);
             let x = distorted_element(order);
             let geo = rule.geometry(&x).unwrap();
             let npe = rule.npe;
@@ -416,6 +426,46 @@ mod tests {
         }
     }
 
+    /// Timing probe of the HEX27 kernel (CPU time; not a timed test).
+    #[test]
+    #[ignore]
+    fn probe_kernel_speed() {
+        let mat = Svk::from_young_poisson(4.0, 0.3);
+        let rule = HexRule::new(2, [3; 3]);
+        let x = distorted_element(2);
+        let geo = rule.geometry(&x).unwrap();
+        let u = vec![[0.01, 0.02, 0.03]; 27];
+        let mut f = vec![0.0; 81];
+        let mut k = vec![0.0; 81 * 81];
+        let mut scr = Vec::new();
+        let cpu = || {
+            let s = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+            let f: Vec<String> = s
+                .rsplit(')')
+                .next()
+                .unwrap_or("")
+                .split_whitespace()
+                .map(String::from)
+                .collect();
+            f.get(11).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0) / 100.0
+        };
+        let t = cpu();
+        for _ in 0..2000 {
+            element_force_tangent(&mat, 27, &geo, &u, &mut f, Some(&mut k), &mut scr);
+        }
+        let tk = (cpu() - t) / 2000.0;
+        let t = cpu();
+        for _ in 0..100000 {
+            element_force_tangent(&mat, 27, &geo, &u, &mut f, None, &mut scr);
+        }
+        let tf = (cpu() - t) / 100000.0;
+        eprintln!(
+            "HEX27 tangent {:.1} µs, residual {:.1} µs",
+            tk * 1e6,
+            tf * 1e6
+        );
+    }
+
     #[test]
     fn partition_of_unity_and_volume() {
         for order in [1, 2] {
@@ -424,7 +474,7 @@ mod tests {
             for k in 0..3 {
                 assert!(d.iter().map(|g| g[k]).sum::<f64>().abs() < 1e-13);
             }
-            let rule = HexRule::new(order, order + 1);
+            let rule = HexRule::new(order, [order + 1; 3]);
             let n1 = order + 1;
             let mut x = Vec::new();
             for c in 0..n1 {

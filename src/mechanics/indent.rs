@@ -48,14 +48,17 @@ pub struct MeshParams {
 impl MeshParams {
     /// The mesh of a preset for a scene (the fine zone scales with the bead).
     pub fn for_preset(preset: MeshPreset, scene: &MechanicsScene) -> MeshParams {
-        let (h0, growth): (f64, f64) = match preset {
-            MeshPreset::Fast => (1.6, 1.45),
-            MeshPreset::Standard => (1.0, 1.3),
-            MeshPreset::Fine => (0.6, 1.2),
-            MeshPreset::Reference => (0.4, 1.12),
+        // (h0 µm, growth, element): measured in docs/VALIDATION.md (work-precision). The
+        // 3×3×2 rule matches the full 3×3×3 one to 1e-4 in force at a third less cost;
+        // fine and reference keep the full rule as the independent check.
+        let (h0, growth, element): (f64, f64, ElementChoice) = match preset {
+            MeshPreset::Fast => (2.5, 1.6, ElementChoice::HEX27_T2),
+            MeshPreset::Standard => (1.0, 1.3, ElementChoice::HEX27_T2),
+            MeshPreset::Fine => (0.6, 1.2, ElementChoice::HEX27),
+            MeshPreset::Reference => (0.4, 1.12, ElementChoice::HEX27),
         };
         MeshParams {
-            element: ElementChoice::HEX27,
+            element,
             // small beads need contact nodes closer than their radius
             h0_um: h0.min(0.4 * scene.bead_radius_um),
             fine_um: (0.7 * scene.bead_radius_um + 1.0).clamp(2.0, 8.0),
@@ -197,7 +200,7 @@ impl IndentationModel {
             .map(|y| y / stretch)
             .collect();
         let mesh = SectorMesh::new(mp.element.order, &r_edges, &phi_edges, &y_edges);
-        let mut model = Model::new(mesh, mat, mp.element.gauss, e * t * t, t)?;
+        let mut model = Model::new(mesh, mat, mp.element.rule(), e * t * t, t)?;
         let (n_r, n_phi) = (model.mesh.n_r, model.mesh.n_phi);
         let quarter = mp.quarter;
         let gluing = scene.gluing;
@@ -303,6 +306,8 @@ impl IndentationModel {
             });
         }
         let _ = t_eq;
+        report.time.add(&ws.time);
+        ws.time = Default::default();
         let top = model
             .mesh
             .node(n_r - 1, 0, if quarter { 0 } else { model.mesh.n_y / 2 });
@@ -454,10 +459,8 @@ impl IndentationModel {
             }
         }
         self.set_depth(self.depth_um);
-        let t = self.ws.time;
-        self.report.time.assembly_s += t.assembly_s - time0.assembly_s;
-        self.report.time.factorization_s += t.factorization_s - time0.factorization_s;
-        self.report.time.contact_s += t.contact_s - time0.contact_s;
+        let t = self.ws.time.since(&time0);
+        self.report.time.add(&t);
         self.report.wall_s += t0.elapsed().as_secs_f64();
         Ok(())
     }

@@ -32,8 +32,10 @@ pub struct ElementChoice {
     pub order: usize,
     /// Elements through the thickness.
     pub n_thick: usize,
-    /// Gauss points per direction.
+    /// Gauss points per direction along the surface.
     pub gauss: usize,
+    /// Gauss points through the thickness (per element).
+    pub gauss_thick: usize,
 }
 
 impl ElementChoice {
@@ -42,17 +44,40 @@ impl ElementChoice {
         order: 2,
         n_thick: 1,
         gauss: 3,
+        gauss_thick: 3,
+    };
+    /// HEX27 with 3×3 points along the surface and 2 through the thickness (exact for
+    /// cubic variation through the wall; a third fewer points, no spurious mode since
+    /// the quadratic through-thickness mode has a non-zero derivative at ±1/√3).
+    pub const HEX27_T2: ElementChoice = ElementChoice {
+        order: 2,
+        n_thick: 1,
+        gauss: 3,
+        gauss_thick: 2,
     };
     /// Trilinear 8-node hexahedra, two through the thickness, 2×2×2 Gauss rule.
     pub const HEX8: ElementChoice = ElementChoice {
         order: 1,
         n_thick: 2,
         gauss: 2,
+        gauss_thick: 2,
     };
 
-    /// Short name, e.g. `HEX27×1`.
+    /// Short name, e.g. `HEX27×1 (3×3×3)`.
     pub fn name(&self) -> String {
-        format!("HEX{}×{}", (self.order + 1).pow(3), self.n_thick)
+        format!(
+            "HEX{}×{} ({}×{}×{})",
+            (self.order + 1).pow(3),
+            self.n_thick,
+            self.gauss_thick,
+            self.gauss,
+            self.gauss
+        )
+    }
+
+    /// Gauss points per direction (through the thickness, around, along).
+    pub fn rule(&self) -> [usize; 3] {
+        [self.gauss_thick, self.gauss, self.gauss]
     }
 }
 
@@ -141,7 +166,7 @@ pub fn pressurize_ring(
     let y_edges = [0.0, t0];
     let mesh = SectorMesh::new(element.order, &r_edges, &phi_edges, &y_edges);
     let e_mpa = mat.mu_mpa * 2.0 * (1.0 + mat.lambda_mpa / (2.0 * (mat.lambda_mpa + mat.mu_mpa)));
-    let mut model = Model::new(mesh, mat, element.gauss, e_mpa * t0 * t0, t0)?;
+    let mut model = Model::new(mesh, mat, element.rule(), e_mpa * t0 * t0, t0)?;
     // The slice is short, so the follower pressure's non-symmetric end terms matter: LU.
     model.symmetric = false;
     let (n_r, n_phi, n_y) = (model.mesh.n_r, model.mesh.n_phi, model.mesh.n_y);

@@ -83,6 +83,12 @@ pub struct TimeSplit {
     pub contact_s: f64,
     /// Symbolic analysis (once per mesh), s.
     pub symbolic_s: f64,
+    /// Tangent assemblies.
+    pub tangents: usize,
+    /// Iterations that reused the last tangent.
+    pub reuses: usize,
+    /// Factorizations (Cholesky or LU).
+    pub factorizations: usize,
 }
 
 /// Convergence record of a whole solve: a row per load step.
@@ -94,6 +100,32 @@ pub struct SolveReport {
     pub time: TimeSplit,
     /// Wall time of the whole solve, s.
     pub wall_s: f64,
+}
+
+impl TimeSplit {
+    /// Adds another split to this one.
+    pub fn add(&mut self, o: &TimeSplit) {
+        self.assembly_s += o.assembly_s;
+        self.factorization_s += o.factorization_s;
+        self.contact_s += o.contact_s;
+        self.symbolic_s += o.symbolic_s;
+        self.tangents += o.tangents;
+        self.reuses += o.reuses;
+        self.factorizations += o.factorizations;
+    }
+
+    /// This split minus an earlier snapshot of the same counters.
+    pub fn since(&self, earlier: &TimeSplit) -> TimeSplit {
+        TimeSplit {
+            assembly_s: self.assembly_s - earlier.assembly_s,
+            factorization_s: self.factorization_s - earlier.factorization_s,
+            contact_s: self.contact_s - earlier.contact_s,
+            symbolic_s: self.symbolic_s - earlier.symbolic_s,
+            tangents: self.tangents - earlier.tangents,
+            reuses: self.reuses - earlier.reuses,
+            factorizations: self.factorizations - earlier.factorizations,
+        }
+    }
 }
 
 impl SolveReport {
@@ -116,10 +148,7 @@ impl SolveReport {
     /// Appends another report's steps and times.
     pub fn absorb(&mut self, other: &SolveReport) {
         self.steps.extend(other.steps.iter().cloned());
-        self.time.assembly_s += other.time.assembly_s;
-        self.time.factorization_s += other.time.factorization_s;
-        self.time.contact_s += other.time.contact_s;
-        self.time.symbolic_s += other.time.symbolic_s;
+        self.time.add(&other.time);
         self.wall_s += other.wall_s;
     }
 }
@@ -264,7 +293,7 @@ impl Model {
     pub fn new(
         mesh: SectorMesh,
         mat: Svk,
-        points_per_dir: usize,
+        points_per_dir: [usize; 3],
         force_scale_un: f64,
         length_scale_um: f64,
     ) -> Result<Model, SolveError> {
@@ -376,9 +405,7 @@ pub(crate) struct Workspace {
     /// The last assembled tangent (before contact elimination), for reuse.
     saved: Vec<f64>,
     saved_valid: bool,
-    /// Tangent assemblies and reuses so far.
-    pub tangent_assemblies: usize,
-    pub tangent_reuses: usize,
+
     pub time: TimeSplit,
 }
 
@@ -525,8 +552,6 @@ impl Workspace {
             lu_fallbacks: 0,
             saved: Vec::new(),
             saved_valid: false,
-            tangent_assemblies: 0,
-            tangent_reuses: 0,
             time: TimeSplit::default(),
         };
         let setup_err = |e: String| SolveError::Factorization {
@@ -675,6 +700,7 @@ impl Workspace {
     /// tangent, or LU of the full one if Cholesky fails.
     pub fn solve(&mut self, rhs: &mut [f64]) -> Result<(), String> {
         let t0 = Instant::now();
+        self.time.factorizations += 1;
         let n = rhs.len();
         let mut llt = None;
         if let Some(sym) = self.llt.clone() {
@@ -983,10 +1009,10 @@ pub(crate) fn newton(
         if refresh {
             ws.saved.clone_from(&ws.values);
             ws.saved_valid = true;
-            ws.tangent_assemblies += 1;
+            ws.time.tangents += 1;
         } else {
             ws.values.copy_from_slice(&ws.saved);
-            ws.tangent_reuses += 1;
+            ws.time.reuses += 1;
         }
         // After 10 iterations the active set is updated only every 4th iteration, so a
         // node hovering at the contact edge cannot make the set cycle.
