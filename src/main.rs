@@ -19,24 +19,63 @@ mod cli;
 #[derive(Parser, Debug)]
 #[command(name = "wormtouch", version, about, long_about)]
 struct Cli {
+    /// Without a subcommand: the replay view of the demo session (recordings/demo.mcap).
     #[command(subcommand)]
-    command: Command,
+    command: Option<Command>,
 }
 
 #[derive(Subcommand, Debug)]
 enum Command {
     /// Print a scene with all defaults filled in, and its cache keys.
     Scene(cli::scene::SceneArgs),
+    /// Convert a Patchmaster bundle (or one group/series) into an MCAP session, verified bit for bit.
+    Convert(cli::convert::ConvertArgs),
+    /// Show a protocol file: sweeps, segments, duration, deepest point; --csv the waveform.
+    Protocol(cli::protocol::ProtocolArgs),
+    /// Check recordings against the inclusion criteria: holding current, Rs, holding potential.
+    Qc(cli::qc::QcArgs),
+    /// Fit the photodiode calibration (µm per volt) from a series of known steps.
+    Calibrate(cli::calibrate::CalibrateArgs),
+    /// Play a protocol as the rig's acquisition board would, over a pseudo-terminal or port.
+    DeviceSim(cli::device_sim::DeviceSimArgs),
+    /// Follow the rig's serial stream live: decode, predict, record.
+    Live(cli::live::LiveArgs),
+    /// Show the structure of a recording: groups, series, sweeps, traces, amplifier state.
+    Inspect(cli::inspect::InspectArgs),
+    /// Write the synthetic demo session (recordings/demo.mcap).
+    Demo(cli::demo::DemoArgs),
     /// Solve the mechanics of a scene: geometry, force–indentation, profiles, library.
     Mech(cli::mech::MechArgs),
+    /// Replay a recorded session in the terminal: traces, prediction, profile, QC.
+    Replay(cli::replay::ReplayArgs),
+    /// Preview a protocol's sweeps and predicted currents; edit segments and scenes.
+    Preview(cli::preview::PreviewArgs),
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let result = match cli.command {
-        Command::Scene(args) => cli::scene::run(args),
-        Command::Mech(args) => cli::mech::run(args),
+    let Some(command) = cli.command else {
+        return finish(cli::replay::run_demo());
     };
+    let result = match command {
+        Command::Scene(args) => cli::scene::run(args),
+        Command::Convert(args) => cli::convert::run(args),
+        Command::Protocol(args) => cli::protocol::run(args),
+        Command::Qc(args) => cli::qc::run(args),
+        Command::Calibrate(args) => cli::calibrate::run(args),
+        Command::DeviceSim(args) => cli::device_sim::run(args),
+        Command::Live(args) => cli::live::run(args),
+        Command::Inspect(args) => cli::inspect::run(args),
+        Command::Demo(args) => cli::demo::run(args),
+        Command::Mech(args) => cli::mech::run(args),
+        Command::Replay(args) => cli::replay::run(args),
+        Command::Preview(args) => cli::preview::run(args),
+    };
+    finish(result)
+}
+
+/// The exit code of a command's result: its own, or 2 with the message on stderr.
+fn finish(result: anyhow::Result<ExitCode>) -> ExitCode {
     match result {
         Ok(code) => code,
         Err(err) => {

@@ -1,1 +1,92 @@
-//! (empty until its issue lands; see docs/ARCHITECTURE.md)
+//! The terminal app: replay, preview and live views (ratatui + crossterm).
+//!
+//! Shape (STYLE.md §7, after trippy and gitui): producers — the replay clock, the model
+//! [`worker`], the live stream — send typed messages on bounded channels; the loop in
+//! [`terminal`] applies them and the keys ([`keymap`] → [`Action`]) to the [`App`], then
+//! draws. Each frame draws from data decimated to min/max per column through a
+//! [`pyramid::MinMaxPyramid`] built when the data arrived, so a frame of 10^6-sample
+//! traces costs about as much as one of 10^3. Slow work (a scene not in the cache) runs on
+//! the worker, latest request wins, with a progress bar while the view stays responsive.
+//!
+//! Entry points: [`run_replay`], [`run_preview`], [`run_live`]; [`ensure_terminal`] says
+//! what to do instead when there is no terminal.
+
+pub mod app;
+pub mod bridge;
+pub mod chart;
+pub mod data;
+pub mod keymap;
+pub mod live;
+pub mod model;
+pub mod preview;
+pub mod provider;
+pub mod pyramid;
+pub mod render;
+pub mod replay;
+pub mod scene_edit;
+pub mod terminal;
+pub mod worker;
+
+pub use app::{App, ModelState, SweepSource, ViewKind};
+pub use keymap::{Action, Context};
+pub use model::{Control, ModelError, ModelInput, ModelProgress, ModelResult, PredictionProvider};
+pub use replay::RecordingSource;
+pub use terminal::{TuiError, ensure_terminal, run_app};
+
+use crate::scene::Scene;
+use crate::sources::Recording;
+
+/// Opens the replay view on `recording`, starting at series `series` (0-based, file
+/// order), with scene `scene`. `provider` is the model, or `None` with the reason shown.
+pub fn run_replay(
+    recording: Recording,
+    series: usize,
+    scene: Scene,
+    scene_b: Option<Scene>,
+    provider: Result<Box<dyn PredictionProvider>, String>,
+) -> Result<(), TuiError> {
+    ensure_terminal()?;
+    let calibration = replay::recording_calibration(&recording);
+    let (rig, photodiode) = match calibration {
+        Some(c) => (c.settings, c.photodiode),
+        None => (scene.rig.clone(), None),
+    };
+    let source = RecordingSource::new(recording, rig, photodiode);
+    let start = source.series_position(series);
+    run_app(Box::new(source), start, scene, scene_b, provider)
+}
+
+/// Opens the preview view on `protocol` with scene `scene` (and comparison `scene_b`).
+pub fn run_preview(
+    protocol: crate::protocol::Protocol,
+    scene: Scene,
+    scene_b: Option<Scene>,
+    provider: Result<Box<dyn PredictionProvider>, String>,
+) -> Result<(), TuiError> {
+    ensure_terminal()?;
+    let source = preview::ProtocolSource::new(protocol, scene.rig.clone());
+    run_app(Box::new(source), 0, scene, scene_b, provider)
+}
+
+/// Opens the live view on a stream of [`live::LiveEvent`]s until the user quits.
+///
+/// `name` is shown in the title (e.g. the port). The live session (reader, recorder,
+/// streaming predictor) runs on other threads and sends on a bounded
+/// `std::sync::mpsc::sync_channel` with `try_send`, so the screen never slows the
+/// recording; quitting the view drops `events`, which the session sees as a closed
+/// channel. Scene edits made in the view are sent on `scene_changes` (when given) for the
+/// session's predictor to pick up. Call it on a plain (non-async) thread.
+pub fn run_live(
+    name: &str,
+    events: std::sync::mpsc::Receiver<live::LiveEvent>,
+    scene: Scene,
+    photodiode: Option<crate::rig::PhotodiodeCalibration>,
+    scene_changes: Option<std::sync::mpsc::Sender<Scene>>,
+) -> Result<(), TuiError> {
+    ensure_terminal()?;
+    let source = live::LiveSource::new(name, events, scene.rig.clone(), photodiode);
+    terminal::run_live_app(Box::new(source), scene, scene_changes)
+}
+
+#[cfg(test)]
+mod tests;
