@@ -54,10 +54,10 @@ pub fn load_or_build(
     let params = LibraryParams::default();
     let key = cache_key(scene, w_max_um, &params);
     let file = cache::cache_file(cache_dir, &key);
-    if let Ok(lib) = cache::read(&file) {
-        if lib.scene_key == key {
-            return Ok((lib, None));
-        }
+    if let Ok(lib) = cache::read(&file)
+        && lib.scene_key == key
+    {
+        return Ok((lib, None));
     }
     let (lib, report) = build_library(scene, w_max_um, &params, observer)?;
     cache::write(&file, &lib).map_err(|e| SolveError::Cache(e.to_string()))?;

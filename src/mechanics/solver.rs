@@ -36,6 +36,10 @@ pub struct NewtonParams {
     pub max_cuts: usize,
     /// Backtracking line search on the residual norm.
     pub line_search: bool,
+    /// Reuse the last assembled tangent while Newton converges fast (the residual drops
+    /// by at least 4× per iteration), refreshing it otherwise: element tangents are the
+    /// dominant cost, residuals and the Cholesky refactorization are cheap.
+    pub reuse_tangent: bool,
 }
 
 impl Default for NewtonParams {
@@ -46,6 +50,7 @@ impl Default for NewtonParams {
             max_iters: 25,
             max_cuts: 8,
             line_search: true,
+            reuse_tangent: true,
         }
     }
 }
@@ -78,6 +83,12 @@ pub struct TimeSplit {
     pub contact_s: f64,
     /// Symbolic analysis (once per mesh), s.
     pub symbolic_s: f64,
+    /// Tangent assemblies.
+    pub tangents: usize,
+    /// Iterations that reused the last tangent.
+    pub reuses: usize,
+    /// Factorizations (Cholesky or LU).
+    pub factorizations: usize,
 }
 
 /// Convergence record of a whole solve: a row per load step.
@@ -89,6 +100,32 @@ pub struct SolveReport {
     pub time: TimeSplit,
     /// Wall time of the whole solve, s.
     pub wall_s: f64,
+}
+
+impl TimeSplit {
+    /// Adds another split to this one.
+    pub fn add(&mut self, o: &TimeSplit) {
+        self.assembly_s += o.assembly_s;
+        self.factorization_s += o.factorization_s;
+        self.contact_s += o.contact_s;
+        self.symbolic_s += o.symbolic_s;
+        self.tangents += o.tangents;
+        self.reuses += o.reuses;
+        self.factorizations += o.factorizations;
+    }
+
+    /// This split minus an earlier snapshot of the same counters.
+    pub fn since(&self, earlier: &TimeSplit) -> TimeSplit {
+        TimeSplit {
+            assembly_s: self.assembly_s - earlier.assembly_s,
+            factorization_s: self.factorization_s - earlier.factorization_s,
+            contact_s: self.contact_s - earlier.contact_s,
+            symbolic_s: self.symbolic_s - earlier.symbolic_s,
+            tangents: self.tangents - earlier.tangents,
+            reuses: self.reuses - earlier.reuses,
+            factorizations: self.factorizations - earlier.factorizations,
+        }
+    }
 }
 
 impl SolveReport {
@@ -111,10 +148,7 @@ impl SolveReport {
     /// Appends another report's steps and times.
     pub fn absorb(&mut self, other: &SolveReport) {
         self.steps.extend(other.steps.iter().cloned());
-        self.time.assembly_s += other.time.assembly_s;
-        self.time.factorization_s += other.time.factorization_s;
-        self.time.contact_s += other.time.contact_s;
-        self.time.symbolic_s += other.time.symbolic_s;
+        self.time.add(&other.time);
         self.wall_s += other.wall_s;
     }
 }
@@ -259,7 +293,7 @@ impl Model {
     pub fn new(
         mesh: SectorMesh,
         mat: Svk,
-        points_per_dir: usize,
+        points_per_dir: [usize; 3],
         force_scale_un: f64,
         length_scale_um: f64,
     ) -> Result<Model, SolveError> {
@@ -368,6 +402,10 @@ pub(crate) struct Workspace {
     lu: Option<SymbolicLu<usize>>,
     /// Factorizations that fell back to LU.
     pub lu_fallbacks: usize,
+    /// The last assembled tangent (before contact elimination), for reuse.
+    saved: Vec<f64>,
+    saved_valid: bool,
+
     pub time: TimeSplit,
 }
 
@@ -512,6 +550,8 @@ impl Workspace {
             symmetric: model.symmetric,
             lu: None,
             lu_fallbacks: 0,
+            saved: Vec::new(),
+            saved_valid: false,
             time: TimeSplit::default(),
         };
         let setup_err = |e: String| SolveError::Factorization {
@@ -660,6 +700,7 @@ impl Workspace {
     /// tangent, or LU of the full one if Cholesky fails.
     pub fn solve(&mut self, rhs: &mut [f64]) -> Result<(), String> {
         let t0 = Instant::now();
+        self.time.factorizations += 1;
         let n = rhs.len();
         let mut llt = None;
         if let Some(sym) = self.llt.clone() {
@@ -794,6 +835,8 @@ impl Workspace {
     /// Adds the contact Hessian `−λ (I − n nᵀ)/|x − c|` of the active nodes to the tangent,
     /// then eliminates their constraints: tangent `Tᵀ K T`, right-hand side
     /// `Tᵀ (rhs − K t)`, identity rows for the dependent equations.
+    // Index loops over the node's coupled components read clearer than iterators here.
+    #[allow(clippy::needless_range_loop)]
     fn eliminate(&mut self, model: &Model, s: &State, elim: &[Eliminated], rhs: &mut [f64]) {
         let t0 = Instant::now();
         let Some(ct) = &model.contact else { return };
@@ -891,7 +934,7 @@ fn contact_step(
         }
         let lam = r[d_eq] / n[dc];
         if update_set {
-            if s.active[l] && lam < -force_tol {
+            if s.active[l] && lam < -10.0 * force_tol {
                 s.active[l] = false;
                 changed = true;
             } else if !s.active[l] && ev.gap_um < -gap_tol {
@@ -905,9 +948,7 @@ fn contact_step(
             continue;
         }
         s.lam[l] = lam;
-        violation = violation
-            .max(ev.gap_um.abs())
-            .max(-lam / force_tol.max(1e-300) * gap_tol);
+        violation = violation.max(ev.gap_um.abs());
         let mut others = [(0usize, 0.0f64); 2];
         let mut k = 0;
         for c in 0..3 {
@@ -958,12 +999,25 @@ pub(crate) fn newton(
     };
     let mut last_step = f64::INFINITY;
     let mut trial = vec![0.0; n];
+    let mut prev_res = f64::INFINITY;
+    let mut refresh = !(params.reuse_tangent && ws.saved_valid);
     for it in 0..=params.max_iters {
-        if !ws.assemble(model, s, &mut r, true) {
+        if !ws.assemble(model, s, &mut r, refresh) {
             out.non_finite = true;
             return out;
         }
-        let (elim, rc, violation, changed) = contact_step(model, s, &r, true, utol, ftol);
+        if refresh {
+            ws.saved.clone_from(&ws.values);
+            ws.saved_valid = true;
+            ws.time.tangents += 1;
+        } else {
+            ws.values.copy_from_slice(&ws.saved);
+            ws.time.reuses += 1;
+        }
+        // After 10 iterations the active set is updated only every 4th iteration, so a
+        // node hovering at the contact edge cannot make the set cycle.
+        let update = it < 10 || it % 4 == 0;
+        let (elim, rc, violation, changed) = contact_step(model, s, &r, update, utol, ftol);
         let ru = norm(&rc);
         out.residual_un = ru;
         out.iterations = it;
@@ -971,7 +1025,7 @@ pub(crate) fn newton(
             out.stopped = true;
             return out;
         }
-        let quiet = violation <= utol && !changed;
+        let quiet = violation <= utol && !changed && update;
         if quiet && ru <= ftol && ((it > 0 && last_step <= utol) || ru <= 1e-3 * ftol) {
             out.converged = true;
             return out;
@@ -1007,36 +1061,43 @@ pub(crate) fn newton(
             }
             dx[e.d] = v;
         }
+        // Limit the largest nodal move to half the wall thickness per iteration (keeps a
+        // contact step that starts far from equilibrium from diverging).
+        let biggest = norm(&dx);
+        let cap = 0.5 * model.length_scale_um;
+        let scale = if biggest > cap { cap / biggest } else { 1.0 };
         let base = s.u.clone();
+        let saved_lam = s.lam.clone();
         let f0 = l2(&rc);
-        let mut alpha = 1.0;
-        let tries = if params.line_search && elim.is_empty() {
-            8
-        } else {
-            1
-        };
+        let mut alpha = scale;
+        let tries = if params.line_search { 8 } else { 1 };
         for _ in 0..tries {
             apply(model, &base, &dx, alpha, s);
             if tries == 1 {
                 break;
             }
-            if ws.assemble(model, s, &mut trial, false)
-                && (l2(&trial) <= (1.0 - 1e-4 * alpha) * f0 || f0 < ftol)
-            {
-                break;
+            if ws.assemble(model, s, &mut trial, false) {
+                let (_, rt, _, _) = contact_step(model, s, &trial, false, utol, ftol);
+                if l2(&rt) <= (1.0 - 1e-4 * alpha) * f0 || f0 < ftol {
+                    break;
+                }
             }
             alpha *= 0.5;
         }
+        s.lam = saved_lam;
         last_step = norm(&dx) * alpha;
+        // Refresh the tangent for the next iteration unless convergence is fast.
+        refresh = !params.reuse_tangent || ru > 0.25 * prev_res || it % 6 == 5;
+        prev_res = ru;
     }
     out
 }
 
 fn apply(model: &Model, base: &[[f64; 3]], dx: &[f64], alpha: f64, s: &mut State) {
-    for node in 0..model.mesh.n_nodes() {
-        for c in 0..3 {
+    for (node, (u, b)) in s.u.iter_mut().zip(base).enumerate() {
+        for (c, (uc, bc)) in u.iter_mut().zip(b).enumerate() {
             let eq = model.dof[3 * node + c];
-            s.u[node][c] = base[node][c]
+            *uc = bc
                 + if eq != FIXED {
                     alpha * dx[eq as usize]
                 } else {
