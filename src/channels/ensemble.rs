@@ -65,7 +65,7 @@ impl Default for EnsembleOptions {
             max_local_error: super::stepping::DEFAULT_MAX_LOCAL_ERROR,
             max_substeps: 512,
             chain_mode: ChainMode::Exact,
-            dormancy_tolerance: 1e-10,
+            dormancy_tolerance: 1e-8,
         }
     }
 }

@@ -88,3 +88,45 @@ fn predict_writes_csv_and_refuses_bad_input() {
     assert!(text.starts_with("sweep,t_ms,depth_um,current_mean_pa,current_sd_pa\n"));
     assert_eq!(text.lines().count(), 1401);
 }
+
+#[test]
+fn predict_replays_the_demo_recording_from_its_command() {
+    let _ = library();
+    let dir = tempfile::tempdir().unwrap();
+    let demo = concat!(env!("CARGO_MANIFEST_DIR"), "/recordings/demo.mcap");
+    let out = Command::new(BIN)
+        .args([
+            "predict",
+            "--recording",
+            demo,
+            "--series",
+            "1",
+            "--drive",
+            "command",
+        ])
+        .arg("--scene")
+        .arg(scene_file(dir.path()))
+        .args(["--realizations", "1", "--json", "--cache"])
+        .arg(cache_dir())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let doc: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(doc["drive"], "command");
+    let sweeps = doc["sweeps"].as_array().unwrap();
+    assert!(!sweeps.is_empty());
+    // Deeper sweeps answer with larger on-currents.
+    let on = |s: &serde_json::Value| s["peaks"][0]["current_pa"].as_f64().unwrap();
+    assert!(on(sweeps.last().unwrap()) < on(&sweeps[0]));
+    // A series that does not exist is bad input, named.
+    let out = Command::new(BIN)
+        .args(["predict", "--recording", demo, "--series", "99"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--series 99"));
+}
