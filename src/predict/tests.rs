@@ -229,3 +229,32 @@ fn resting_aggregate_equals_stepping_every_channel() {
         assert!((x - y).abs() < 1e-8, "{x} vs {y}");
     }
 }
+
+#[test]
+fn bad_options_and_libraries_are_typed_errors() {
+    let scene = small_scene(1);
+    let lib = library();
+    for rate in [0.0, -1.0, f64::NAN, 1e9] {
+        let err = Predictor::new(&scene, lib.clone(), rate, PredictOptions::default()).unwrap_err();
+        assert!(err.to_string().contains("sample_rate_hz"), "{err}");
+    }
+    let mut broken = (*lib).clone();
+    broken.force_un.pop();
+    let err = Predictor::new(
+        &scene,
+        Arc::new(broken),
+        10_000.0,
+        PredictOptions::default(),
+    )
+    .unwrap_err();
+    assert!(matches!(err, PredictError::Library(_)), "{err}");
+    let err = predict_sweep(
+        &scene,
+        lib,
+        &[0.0, f64::NAN],
+        10_000.0,
+        &PredictOptions::default(),
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("non-finite"), "{err}");
+}
