@@ -1,16 +1,18 @@
 //! One module per subcommand: its `clap` arguments and its `run`.
 
+pub mod bench;
 pub mod calibrate;
-pub mod demo;
 pub mod convert;
+pub mod demo;
 pub mod device_sim;
+pub mod figures;
 pub mod inspect;
 pub mod live;
 pub mod mech;
 pub mod predict;
+pub mod preview;
 pub mod protocol;
 pub mod qc;
-pub mod preview;
 pub mod replay;
 pub mod scene;
 
