@@ -41,18 +41,18 @@ fn inspect_json_reports_the_structure() {
     assert_eq!(s["series_resistance_mohm"], 240.0);
     assert_eq!(s["holding_mv"], -60.0);
     assert_eq!(s["c_slow_pf"], 1.2);
-    assert_eq!(s["sweep_count"], 5);
+    assert_eq!(s["sweep_count"], 10);
     let t = &s["sweeps"][0]["traces"][2];
     assert_eq!(t["kind"], "current");
     assert_eq!(t["unit"], "A");
     assert_eq!(t["sample_rate_hz"], 10000.0);
-    assert_eq!(t["sample_count"], 5000);
+    assert_eq!(t["sample_count"], 6000);
     // The numbers agree with the library's own read of the file.
     let rec = open_recording(std::path::Path::new(DEMO)).unwrap();
     let cur = rec.groups[1].series[0].sweeps[0]
         .trace(TraceKind::Current)
         .unwrap();
-    assert_eq!(cur.samples.len(), 5000);
+    assert_eq!(cur.samples.len(), 6000);
 }
 
 #[test]
@@ -84,8 +84,27 @@ fn demo_command_writes_a_readable_session() {
         String::from_utf8_lossy(&out.stderr)
     );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    assert_eq!(v["sweeps"], 18);
+    assert_eq!(v["sweeps"], 33);
     let rec = open_recording(&p).unwrap();
     assert_eq!(rec.groups.len(), 2);
     assert_eq!(rec.metadata["synthetic"], "true");
+}
+
+#[test]
+fn qc_passes_cell_1_and_fails_cell_2_of_the_demo() {
+    let out = Command::new(BIN)
+        .args(["qc", "--json", DEMO])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let rows: Vec<serde_json::Value> = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(rows.len() >= 33, "{} rows", rows.len());
+    for row in rows {
+        let want = row["group"] == 1;
+        assert_eq!(row["pass"], want, "{row}");
+    }
 }
