@@ -37,5 +37,10 @@ fn bench_decode(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench_decode);
+criterion_group! {
+    name = benches;
+    // No plots: criterion's SVG plotting needs system fonts this machine lacks.
+    config = Criterion::default().without_plots();
+    targets = bench_decode
+}
 criterion_main!(benches);

@@ -150,13 +150,36 @@ impl SampleLayout {
         while done < total {
             let n = block.min(total - done);
             let bytes = &file[block_start..block_start + n];
-            for chunk in bytes.chunks_exact(width) {
-                out.push(self.format.decode(self.order, chunk) * self.scaler);
-            }
+            self.decode_block(bytes, &mut out);
             done += n;
             block_start += self.interleave_skip;
         }
         Ok(out)
+    }
+}
+
+impl SampleLayout {
+    /// Appends the scaled samples of one contiguous block; the format and byte order are
+    /// matched once per block, not per sample (the inner loops are what the bench measures).
+    fn decode_block(&self, bytes: &[u8], out: &mut Vec<f64>) {
+        let (order, scaler) = (self.order, self.scaler);
+        match self.format {
+            DataFormat::Int16 => out.extend(
+                bytes
+                    .chunks_exact(2)
+                    .map(|b| f64::from(order.i16([b[0], b[1]])) * scaler),
+            ),
+            DataFormat::Int32 => out.extend(
+                bytes
+                    .chunks_exact(4)
+                    .map(|b| f64::from(order.i32([b[0], b[1], b[2], b[3]])) * scaler),
+            ),
+            format => out.extend(
+                bytes
+                    .chunks_exact(format.width())
+                    .map(|b| format.decode(order, b) * scaler),
+            ),
+        }
     }
 }
 
