@@ -95,14 +95,15 @@ pub struct SweepData {
     pub photodiode_um: Option<TraceData>,
     /// The recorded current, pA.
     pub current_pa: Option<TraceData>,
-    /// The depth stimulus the model is driven with, µm, and its sample rate, Hz.
+    /// The depth stimulus the model is driven with, µm (µN in force clamp), and its
+    /// sample rate, Hz.
     pub drive_um: Option<(Arc<Vec<f64>>, f64)>,
+    /// The drive and the command are bead forces (µN), not depths.
+    pub force_clamp: bool,
     /// Measured on/off peaks of the recorded current.
     pub recorded_peaks: Vec<PeakMark>,
     /// QC of the series.
     pub qc: Option<QcView>,
-    /// Times where the stimulus steps on and off (s), for peak measurement.
-    pub edges_s: Vec<f64>,
     /// A note about the data (e.g. "photodiode uncalibrated").
     pub note: Option<String>,
 }

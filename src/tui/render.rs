@@ -175,16 +175,21 @@ pub fn indentation_chart(app: &App, area: Rect) -> ChartSnapshot {
     let w = plot_area(area).width;
     let mut s = Vec::new();
     if let Some(c) = &app.sweep.command_um {
-        s.push(series(c, "command", COMMAND, app, w));
+        s.push(series(c, &c.label, COMMAND, app, w));
     }
     if let Some(p) = &app.sweep.photodiode_um {
-        s.push(series(p, "photodiode", PHOTODIODE, app, w));
+        s.push(series(p, &p.label, PHOTODIODE, app, w));
     }
-    let mut snap = time_snapshot(app, area, "Indentation (µm)", s, None);
+    let title = if app.sweep.force_clamp {
+        "Force (µN)"
+    } else {
+        "Indentation (µm)"
+    };
+    let mut snap = time_snapshot(app, area, title, s, None);
     if snap.series.is_empty() {
         snap.note = Some("no command or photodiode trace".into());
     } else if let Some(n) = &app.sweep.note {
-        snap.title = format!("Indentation (µm) · {n}");
+        snap.title = format!("{title} · {n}");
     }
     snap
 }
@@ -249,7 +254,7 @@ pub fn current_chart(app: &App, area: Rect) -> ChartSnapshot {
     } else if let Some(pred) = app.model_a.shown() {
         s.push(series(&pred.mean, "predicted A", PREDICTED_A, app, w));
         band_snap = band(pred, app, w);
-        predicted_peaks = super::bridge::measure_peaks(&pred.mean, &app.sweep.edges_s);
+        predicted_peaks.clone_from(&pred.peaks);
     }
     if app.compare
         && let Some(pred) = app.model_b.shown()
@@ -272,6 +277,16 @@ pub fn current_chart(app: &App, area: Rect) -> ChartSnapshot {
 
 /// Depth at the cursor, µm, from the model's drive (else the command).
 pub fn depth_at_cursor(app: &App) -> Option<f64> {
+    if let Some(p) = app.model_a.shown() {
+        let d = &p.result.depth_um;
+        let i = (app.cursor_s * p.result.sample_rate_hz).round();
+        if i >= 0.0 && (i as usize) < d.len() {
+            return Some(d[i as usize]);
+        }
+    }
+    if app.sweep.force_clamp {
+        return None;
+    }
     if let Some((d, rate)) = &app.sweep.drive_um {
         let i = (app.cursor_s * rate).round();
         if i >= 0.0 && (i as usize) < d.len() {
@@ -303,6 +318,23 @@ fn xy_snapshot(
     }
 }
 
+/// The axial range the profile and recruitment panels show: where the deepest profile is
+/// deformed by more than 1 % of its largest displacement, padded by half, at least ±50 µm,
+/// within the table.
+pub fn profile_range(table: &super::model::ProfileTable) -> Option<(f64, f64)> {
+    let (&lo, &hi) = (table.y_um.first()?, table.y_um.last()?);
+    let deepest = table.uz_um.last()?;
+    let max = deepest.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let reach = table
+        .y_um
+        .iter()
+        .zip(deepest)
+        .filter(|(_, u)| u.abs() > 0.01 * max)
+        .fold(0.0f64, |m, (y, _)| m.max(y.abs()));
+    let half = (1.5 * reach).max(50.0);
+    Some(((-half).max(lo), half.min(hi)))
+}
+
 /// The profile panel: vertical deformation along the neuron at the cursor's depth.
 pub fn profile_chart(app: &App, area: Rect) -> ChartSnapshot {
     let w = 2 * plot_area(area).width as usize;
@@ -320,7 +352,7 @@ pub fn profile_chart(app: &App, area: Rect) -> ChartSnapshot {
     let table = &pred.result.profile;
     let depth = depth_at_cursor(app).unwrap_or(0.0);
     let uz = table.at_depth(depth);
-    let (Some(&y0), Some(&y1)) = (table.y_um.first(), table.y_um.last()) else {
+    let Some((y0, y1)) = profile_range(table) else {
         let mut s = ChartSnapshot {
             title,
             ..Default::default()
@@ -396,9 +428,8 @@ pub fn recruitment_chart(app: &App, area: Rect) -> ChartSnapshot {
         return s;
     };
     let rec = &pred.result.recruitment;
-    let profile_y = &pred.result.profile.y_um;
-    let (y0, y1) = match (profile_y.first(), profile_y.last()) {
-        (Some(a), Some(b)) if b > a => (*a, *b),
+    let (y0, y1) = match profile_range(&pred.result.profile) {
+        Some((a, b)) if b > a => (a, b),
         _ => rec
             .channel_y_um
             .iter()

@@ -4,7 +4,7 @@ use std::sync::Arc;
 
 use super::app::{SweepSource, ViewKind};
 use super::data::{SweepData, TraceData};
-use crate::rig::RigSettings;
+use crate::rig::{PhotodiodeCalibration, RigCalibration, RigSettings};
 use crate::sources::{Recording, Series, Sweep, TraceKind};
 
 /// A recording as the replay view walks it.
@@ -13,25 +13,33 @@ pub struct RecordingSource {
     /// (group, series) of every series, in file order.
     index: Vec<(usize, usize)>,
     rig: RigSettings,
-    /// Photodiode calibration, µm per V, when known.
-    photodiode_um_per_v: Option<f64>,
+    /// Photodiode calibration, when the rig was calibrated.
+    photodiode: Option<PhotodiodeCalibration>,
+    /// QC of every sweep, by (group, series, sweep).
+    qc: std::collections::HashMap<(usize, usize, usize), super::data::QcView>,
 }
 
 impl RecordingSource {
-    /// Walks `recording` with the rig calibration `rig`; the photodiode is shown in µm
-    /// when `photodiode_um_per_v` is known.
-    pub fn new(recording: Recording, rig: RigSettings, photodiode_um_per_v: Option<f64>) -> Self {
+    /// Walks `recording` with the rig settings `rig`; the photodiode is shown in µm when
+    /// its calibration is known.
+    pub fn new(
+        recording: Recording,
+        rig: RigSettings,
+        photodiode: Option<PhotodiodeCalibration>,
+    ) -> Self {
         let index = recording
             .groups
             .iter()
             .enumerate()
             .flat_map(|(g, grp)| (0..grp.series.len()).map(move |s| (g, s)))
             .collect();
+        let qc = super::bridge::recording_qc(&recording, rig.volts_per_um);
         RecordingSource {
             recording,
             index,
             rig,
-            photodiode_um_per_v,
+            photodiode,
+            qc,
         }
     }
 
@@ -51,11 +59,11 @@ impl RecordingSource {
     }
 
     /// Builds the display data of one sweep.
-    pub fn sweep_data(&self, series: &Series, sweep: &Sweep) -> SweepData {
+    pub fn sweep_data(&self, _series: &Series, sweep: &Sweep) -> SweepData {
         let vpu = self.rig.volts_per_um;
         let command_um = sweep.trace(TraceKind::Command).map(|t| {
             TraceData::new(
-                t.label.clone(),
+                format!("command {}", t.label),
                 t.sample_interval_s,
                 t.t0_s,
                 t.samples.iter().map(|v| v / vpu).collect(),
@@ -74,13 +82,27 @@ impl RecordingSource {
         let photodiode_um =
             sweep
                 .trace(TraceKind::Photodiode)
-                .and_then(|t| match self.photodiode_um_per_v {
-                    Some(k) => Some(TraceData::new(
-                        t.label.clone(),
-                        t.sample_interval_s,
-                        t.t0_s,
-                        t.samples.iter().map(|v| v * k).collect(),
-                    )),
+                .and_then(|t| match &self.photodiode {
+                    Some(k) => {
+                        let mut depth = k.depths_um(&t.samples);
+                        if k.offset_v.is_nan() {
+                            // Gain-only calibration: zero at the resting probe, the
+                            // mean of the first 5 ms.
+                            let n = ((0.005 / t.sample_interval_s) as usize)
+                                .clamp(1, depth.len().max(1));
+                            let v: Vec<f64> = t.samples.iter().take(n).copied().collect();
+                            let zero = v.iter().sum::<f64>() / v.len().max(1) as f64;
+                            let mut zeroed = k.clone();
+                            zeroed.offset_v = zero;
+                            depth = zeroed.depths_um(&t.samples);
+                        }
+                        Some(TraceData::new(
+                            format!("photodiode {}", t.label),
+                            t.sample_interval_s,
+                            t.t0_s,
+                            depth,
+                        ))
+                    }
                     None => {
                         note = Some("photodiode uncalibrated, not shown".to_string());
                         None
@@ -97,26 +119,54 @@ impl RecordingSource {
         let drive_um = command_um
             .as_ref()
             .map(|c| (Arc::new(c.pyramid.samples().to_vec()), 1.0 / c.dt_s));
-        let edges_s = drive_um
-            .as_ref()
-            .map(|(d, rate)| super::bridge::stimulus_edges(d, *rate))
-            .unwrap_or_default();
-        let recorded_peaks = current_pa
-            .as_ref()
-            .map(|c| super::bridge::measure_peaks(c, &edges_s))
-            .unwrap_or_default();
+        let recorded_peaks = match (&current_pa, &drive_um) {
+            (Some(c), Some((d, rate))) => super::bridge::measure_peaks(c, d, *rate),
+            _ => Vec::new(),
+        };
         SweepData {
             label: sweep.label.clone(),
             command_um,
             photodiode_um,
             current_pa,
             drive_um,
+            force_clamp: false,
             recorded_peaks,
-            qc: super::bridge::series_qc(series),
-            edges_s,
+            qc: None,
             note,
         }
     }
+}
+
+/// The rig calibration a recording carries (its `rig.*` metadata), if any.
+pub fn recording_calibration(recording: &Recording) -> Option<RigCalibration> {
+    let map: std::collections::BTreeMap<String, String> = recording
+        .metadata
+        .iter()
+        .filter_map(|(k, v)| k.strip_prefix("rig.").map(|k| (k.to_string(), v.clone())))
+        .collect();
+    if map.is_empty() {
+        return None;
+    }
+    let mut cal = RigCalibration::from_metadata(&map).ok()?;
+    if cal.photodiode.is_none()
+        && let Some(k) = map
+            .get("photodiode_volts_per_um")
+            .and_then(|v| v.parse::<f64>().ok())
+        && k.is_finite()
+        && k != 0.0
+    {
+        // A bare gain (`rig.photodiode_volts_per_um`, as the demo writes): depth per volt
+        // along the probe axis, offset unknown (NaN: zeroed per sweep at rest).
+        cal.photodiode = Some(PhotodiodeCalibration {
+            axial_um_per_volt: 1.0 / k,
+            offset_v: f64::NAN,
+            mounting_angle_deg: 0.0,
+            steps_um: Vec::new(),
+            levels_v: Vec::new(),
+            rms_residual_um: f64::NAN,
+        });
+    }
+    Some(cal)
 }
 
 impl SweepSource for RecordingSource {
@@ -153,7 +203,13 @@ impl SweepSource for RecordingSource {
             };
         };
         match s.sweeps.get(sweep) {
-            Some(sw) => self.sweep_data(s, sw),
+            Some(sw) => {
+                let mut data = self.sweep_data(s, sw);
+                if let Some(&(g, si)) = self.index.get(series) {
+                    data.qc = self.qc.get(&(g, si, sweep)).cloned();
+                }
+                data
+            }
             None => SweepData {
                 note: Some("this series has no sweeps".into()),
                 ..Default::default()

@@ -421,3 +421,73 @@ fn decodes_the_c_firmware_sketch() {
         }
     }
 }
+
+/// The tokio reader over an in-memory pipe: blocks arrive in order, EOF ends the session
+/// as a lost port, and a full channel drops (and counts) sample blocks only.
+#[test]
+fn reader_over_any_async_read() {
+    use tokio::io::AsyncWriteExt;
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    let (bytes, report) = capture(SimConfig::default(), 2_000);
+    rt.block_on(async {
+        // A consumer that keeps up.
+        let (mut w, r) = tokio::io::duplex(256);
+        let mut stream = LiveStream::spawn(r, 64, ReaderOptions::default());
+        let data = bytes.clone();
+        tokio::spawn(async move {
+            for chunk in data.chunks(97) {
+                w.write_all(chunk).await.unwrap();
+            }
+        });
+        let mut samples = 0;
+        let mut last_seq = None;
+        let end = loop {
+            match stream.rx.recv().await.unwrap() {
+                LiveMessage::Block { block, .. } => {
+                    assert!(last_seq < Some(block.seq));
+                    last_seq = Some(block.seq);
+                    samples += block.len() as u64;
+                }
+                LiveMessage::Ended { end, stats } => {
+                    assert_eq!(stats.stream.samples, report.samples_sent);
+                    break end;
+                }
+                _ => {}
+            }
+        };
+        assert_eq!(samples, report.samples_sent);
+        assert!(matches!(end, ReaderEnd::PortLost { .. }), "{end:?}");
+
+        // A consumer that reads nothing until the reader ends: the channel (4) fills, the
+        // rest of the sample blocks are dropped and counted, and the reader never stalls.
+        let (mut w, r) = tokio::io::duplex(1 << 16);
+        let mut stream = LiveStream::spawn(r, 4, ReaderOptions::default());
+        w.write_all(&bytes).await.unwrap();
+        drop(w);
+        let reader_done = tokio::time::timeout(std::time::Duration::from_secs(5), async {
+            // The reader finishes reading without anyone receiving; only its final
+            // `Ended` waits, so drain the channel once the port is done.
+            loop {
+                tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+                if stream.rx.len() == 4 {
+                    break;
+                }
+            }
+            let mut last = None;
+            while let Some(msg) = stream.rx.recv().await {
+                last = Some(msg);
+            }
+            last
+        })
+        .await
+        .expect("the reader stalled");
+        assert!(matches!(reader_done, Some(LiveMessage::Ended { .. })));
+        let (end, stats) = stream.task.await.unwrap();
+        assert!(matches!(end, ReaderEnd::PortLost { .. }));
+        assert!(stats.dropped_blocks > 0);
+        assert_eq!(stats.dropped_samples, stats.dropped_blocks * 100);
+    });
+}
