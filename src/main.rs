@@ -46,10 +46,16 @@ enum Command {
     Demo(cli::demo::DemoArgs),
     /// Solve the mechanics of a scene: geometry, force–indentation, profiles, library.
     Mech(cli::mech::MechArgs),
+    /// Predict the current for a protocol or a recording's sweeps: mean, SD, on/off peaks.
+    Predict(cli::predict::PredictArgs),
     /// Replay a recorded session in the terminal: traces, prediction, profile, QC.
     Replay(cli::replay::ReplayArgs),
     /// Preview a protocol's sweeps and predicted currents; edit segments and scenes.
     Preview(cli::preview::PreviewArgs),
+    /// Regenerate the paper's figures (PNG, SVG, captions) from the model.
+    Figures(cli::figures::FiguresArgs),
+    /// Work–precision benchmarks of the mechanics and channels; writes the plots.
+    Bench(cli::bench::BenchArgs),
 }
 
 fn main() -> ExitCode {
@@ -68,8 +74,11 @@ fn main() -> ExitCode {
         Command::Inspect(args) => cli::inspect::run(args),
         Command::Demo(args) => cli::demo::run(args),
         Command::Mech(args) => cli::mech::run(args),
+        Command::Predict(args) => cli::predict::run(args),
         Command::Replay(args) => cli::replay::run(args),
         Command::Preview(args) => cli::preview::run(args),
+        Command::Figures(args) => cli::figures::run(args),
+        Command::Bench(args) => cli::bench::run(args),
     };
     finish(result)
 }
