@@ -50,10 +50,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
     if matches!(args.which, Which::Channels | Which::All) {
         bar.set_message("channels work–precision");
         let pts = workprecision::channels_study(&[1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10])?;
-        let p = workprecision::panel(
-            "channel stepping: error against time (10 µm step, 1 realization)",
-            &pts,
-        );
+        let p = workprecision::panel("channel stepping (10 µm step, 1 realization)", &pts);
         files.extend(plot::render(
             &[p],
             1,
@@ -66,7 +63,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
         let pts = workprecision::mechanics_study(&args.presets, args.w_max, &mut |m| {
             b.set_message(m.to_string())
         })?;
-        let p = workprecision::panel("mechanics: force error against time across presets", &pts);
+        let p = workprecision::panel("mechanics: force error across presets", &pts);
         files.extend(plot::render(
             &[p],
             1,

@@ -2,19 +2,29 @@
 //! speed.
 
 use super::{Check, Figure, FigureContext, FigureError, Mark, Panel, Series};
-use crate::predict::{Peak, PeakKind, Prediction};
+use crate::predict::Prediction;
 
-/// The first peak of `kind` at or after `t_ms`.
-pub fn peak_after(p: &Prediction, kind: PeakKind, t_ms: f64) -> Option<Peak> {
-    p.peaks
+/// Inward peak of the response in the window [`from_ms`, `to_ms`) of a prediction, pA
+/// (positive for an inward current, negative for an outward one): the extreme of I − I_base, with I_base the mean
+/// current over the 5 ms before `from_ms`. The windows come from the protocol's segment
+/// times, so movements that the trace-based peak finder would merge (a pre-step and the
+/// step from it) are kept apart.
+pub fn window_peak(p: &Prediction, from_ms: f64, to_ms: f64) -> f64 {
+    let per_ms = p.sample_rate_hz * 1e-3;
+    let n = p.current_mean_pa.len();
+    let idx = |ms: f64| ((ms * per_ms).round().max(0.0) as usize).min(n);
+    let (a, b) = (idx(from_ms), idx(to_ms));
+    let base_from = idx(from_ms - 5.0);
+    let base = if a > base_from {
+        p.current_mean_pa[base_from..a].iter().sum::<f64>() / (a - base_from) as f64
+    } else {
+        p.current_mean_pa.first().copied().unwrap_or(0.0)
+    };
+    let extreme = p.current_mean_pa[a..b.max(a)]
         .iter()
-        .copied()
-        .find(|q| q.kind == kind && q.t_ms >= t_ms)
-}
-
-/// Inward peak amplitude, pA (positive for an inward, i.e. negative, current).
-pub fn inward_pa(p: Option<Peak>) -> f64 {
-    p.map_or(0.0, |q| -q.current_pa)
+        .map(|i| i - base)
+        .fold(0.0f64, |m, d| if d.abs() > m.abs() { d } else { m });
+    -extreme
 }
 
 /// Every k-th sample of a trace as (t_ms, value) series data.
@@ -35,7 +45,8 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
     for (c, k) in [1usize, 3, 5, 7, 9].into_iter().enumerate() {
         let Some(w) = steps.get(k) else { continue };
         let p = ctx.predict(&scene, w, rate, &format!("fig3 step {} µm", k + 1))?;
-        step_peaks.push((k as f64 + 1.0, inward_pa(peak_after(&p, PeakKind::On, 0.0))));
+        // steps_1_to_10um: on at 100 ms, off at 400 ms.
+        step_peaks.push((k as f64 + 1.0, window_peak(&p, 100.0, 400.0)));
         let (t, i) = decimate(&p.t_ms, &p.current_mean_pa, 5);
         step_series.push(Series::new(
             format!("{} µm", k + 1),
@@ -52,7 +63,9 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
     for (k, w) in ramps.iter().enumerate() {
         let speed = speeds.get(k).copied().unwrap_or(0.0);
         let p = ctx.predict(&scene, w, rate_r, &format!("fig3 ramp {speed} µm/s"))?;
-        ramp_peaks.push(inward_pa(peak_after(&p, PeakKind::On, 0.0)));
+        // ramps_8um: ramp in from 100 ms, hold 300 ms, then ramp out.
+        let ramp_out_ms = 100.0 + 8.0 / speed * 1e3 + 300.0;
+        ramp_peaks.push(window_peak(&p, 100.0, ramp_out_ms));
         if k == 0 || k + 1 == ramps.len() {
             let (t, i) = decimate(&p.t_ms, &p.current_mean_pa, 5);
             ramp_series.push(Series::new(

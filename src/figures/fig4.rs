@@ -3,9 +3,8 @@
 //! of the deformation profile that explains the difference.
 
 use super::fig2::{PROFILE_HALF_WIDTH_UM, depth_index, inner_profile};
-use super::fig3::{inward_pa, peak_after};
+use super::fig3::window_peak;
 use super::{Check, Figure, FigureContext, FigureError, Mark, Panel, Series};
-use crate::predict::PeakKind;
 use crate::scene::{ChannelModel, Scene};
 
 /// On- and off-peaks (inward, pA) of the relative steps Δ = 1..5 µm, pre-indented by 5 µm
@@ -55,14 +54,10 @@ pub fn pre_indent_peaks(
             &format!("fig4 {tag} standard Δ = {d} µm"),
         )?;
         out.relative_um.push(d);
-        out.pre_on_pa
-            .push(inward_pa(peak_after(&p, PeakKind::On, 590.0)));
-        out.std_on_pa
-            .push(inward_pa(peak_after(&s, PeakKind::On, 590.0)));
-        out.pre_off_pa
-            .push(inward_pa(peak_after(&p, PeakKind::Off, 890.0)));
-        out.std_off_pa
-            .push(inward_pa(peak_after(&s, PeakKind::Off, 890.0)));
+        out.pre_on_pa.push(window_peak(&p, 600.0, 900.0));
+        out.std_on_pa.push(window_peak(&s, 600.0, 900.0));
+        out.pre_off_pa.push(window_peak(&p, 900.0, 1200.0));
+        out.std_off_pa.push(window_peak(&s, 900.0, 1200.0));
     }
     Ok(out)
 }

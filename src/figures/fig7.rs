@@ -2,10 +2,9 @@
 //! curves, normalized force, and the peak current.
 
 use super::fig2::{PROFILE_HALF_WIDTH_UM, depth_index, eq12_deviation, inner_profile, mirrored};
-use super::fig3::{inward_pa, peak_after};
+use super::fig3::window_peak;
 use super::{Check, Figure, FigureContext, FigureError, Mark, Panel, Series};
 use crate::mechanics::reference::eq12_force_un;
-use crate::predict::PeakKind;
 
 /// Bead radii of the figure, µm (the paper's 3–10 µm range).
 pub const BEAD_RADII_UM: [f64; 3] = [3.0, 5.0, 10.0];
@@ -48,7 +47,7 @@ pub fn peak_vs_bead(
         let mut scene = base.clone();
         scene.mechanics.bead_radius_um = rb;
         let p = ctx.predict(&scene, &w, 10_000.0, &format!("fig7 R_b = {rb} µm"))?;
-        out.push(inward_pa(peak_after(&p, PeakKind::On, 0.0)));
+        out.push(window_peak(&p, 100.0, 400.0));
     }
     Ok(out)
 }

@@ -192,7 +192,11 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> R
             .label_font(("sans-serif", 12))
             .background_style(WHITE.mix(0.85))
             .border_style(RGBColor(200, 200, 200))
-            .position(SeriesLabelPosition::UpperLeft)
+            .position(if p.log_y {
+                SeriesLabelPosition::UpperRight
+            } else {
+                SeriesLabelPosition::UpperLeft
+            })
             .draw()
             .map_err(e)?;
     }
@@ -216,6 +220,9 @@ fn draw_all<DB: DrawingBackend>(
 
 /// Size in pixels of a figure of `n` panels in `cols` columns.
 fn size(n: usize, cols: usize) -> (u32, u32) {
+    if n <= 1 {
+        return (760, 500);
+    }
     let cols = cols.clamp(1, n.max(1));
     let rows = n.div_ceil(cols).max(1);
     (440 * cols as u32, 340 * rows as u32)

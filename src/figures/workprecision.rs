@@ -116,18 +116,25 @@ pub fn channels_study(tolerances: &[f64]) -> Result<Vec<WorkPoint>, FigureError>
         o.ensemble.max_local_error = tol;
         o.ensemble.chain_mode = mode;
         o.ensemble.max_substeps = 4096;
-        let t = Instant::now();
-        let p = predict_sweep(&scene, lib.clone(), &w, 10_000.0, &o).map_err(|source| {
-            FigureError::Predict {
-                what: format!("bench step, tolerance {tol:e}"),
-                source,
-            }
+        // Best of three: wall time on a shared machine is noisy.
+        let mut best = f64::INFINITY;
+        let mut last = None;
+        for _ in 0..3 {
+            let t = Instant::now();
+            let p = predict_sweep(&scene, lib.clone(), &w, 10_000.0, &o).map_err(|source| {
+                FigureError::Predict {
+                    what: format!("bench step, tolerance {tol:e}"),
+                    source,
+                }
+            })?;
+            best = best.min(t.elapsed().as_secs_f64());
+            last = Some(p);
+        }
+        let p = last.ok_or_else(|| FigureError::Protocol {
+            name: "bench step".into(),
+            message: "no run".into(),
         })?;
-        Ok((
-            t.elapsed().as_secs_f64(),
-            p.current_mean_pa,
-            p.channel_steps,
-        ))
+        Ok((best, p.current_mean_pa, p.channel_steps))
     };
     let (_, reference, _) = run(1e-12, ChainMode::Exact)?;
     let scale = reference
@@ -169,28 +176,35 @@ pub fn channels_study(tolerances: &[f64]) -> Result<Vec<WorkPoint>, FigureError>
     Ok(out)
 }
 
-/// A log–log error-against-time panel of one study (errors of 0 are drawn at 1e-16).
+/// A log–log error-against-time panel of one study (errors of 0 are drawn at 1e-16):
+/// a line through the points of the main family (labels not starting with "tabulated"),
+/// and each point in the legend.
 pub fn panel(title: &str, points: &[WorkPoint]) -> Panel {
-    let x: Vec<f64> = points.iter().map(|p| p.wall_s).collect();
-    let y: Vec<f64> = points.iter().map(|p| p.error.max(1e-16)).collect();
+    let main: Vec<&WorkPoint> = points
+        .iter()
+        .filter(|p| !p.label.starts_with("tabulated"))
+        .collect();
+    let mut series = vec![Series::new(
+        "",
+        main.iter().map(|p| p.wall_s).collect(),
+        main.iter().map(|p| p.error.max(1e-16)).collect(),
+        Mark::Line,
+        0,
+    )];
+    for (k, p) in points.iter().enumerate() {
+        series.push(Series::new(
+            p.label.clone(),
+            vec![p.wall_s],
+            vec![p.error.max(1e-16)],
+            Mark::Points,
+            k + 1,
+        ));
+    }
     Panel {
         title: title.to_string(),
         x_label: "wall time (s)".into(),
         y_label: "relative error".into(),
-        series: vec![
-            Series::new("", x.clone(), y.clone(), Mark::Line, 1),
-            Series::new(
-                points
-                    .iter()
-                    .map(|p| p.label.clone())
-                    .collect::<Vec<_>>()
-                    .join(" · "),
-                x,
-                y,
-                Mark::Points,
-                2,
-            ),
-        ],
+        series,
         log_x: true,
         log_y: true,
     }
