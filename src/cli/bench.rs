@@ -63,7 +63,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
         let pts = workprecision::mechanics_study(&args.presets, args.w_max, &mut |m| {
             b.set_message(m.to_string())
         })?;
-        let p = workprecision::panel("mechanics: force error across presets", &pts);
+        let p = workprecision::panel("mechanics: force error against the finest preset run", &pts);
         files.extend(plot::render(
             &[p],
             1,

@@ -176,18 +176,21 @@ pub fn channels_study(tolerances: &[f64]) -> Result<Vec<WorkPoint>, FigureError>
     Ok(out)
 }
 
-/// A log–log error-against-time panel of one study (errors of 0 are drawn at 1e-16):
-/// a line through the points of the main family (labels not starting with "tabulated"),
-/// and each point in the legend.
+/// A log–log error-against-time panel of one study: a line through the points of the
+/// main family (labels not starting with "tabulated"), and each point in the legend. A
+/// point of error 0 (the reference run itself) cannot be drawn on a log axis and is left
+/// out.
 pub fn panel(title: &str, points: &[WorkPoint]) -> Panel {
+    let points: Vec<&WorkPoint> = points.iter().filter(|p| p.error > 0.0).collect();
     let main: Vec<&WorkPoint> = points
         .iter()
+        .copied()
         .filter(|p| !p.label.starts_with("tabulated"))
         .collect();
     let mut series = vec![Series::new(
         "",
         main.iter().map(|p| p.wall_s).collect(),
-        main.iter().map(|p| p.error.max(1e-16)).collect(),
+        main.iter().map(|p| p.error).collect(),
         Mark::Line,
         0,
     )];
@@ -195,7 +198,7 @@ pub fn panel(title: &str, points: &[WorkPoint]) -> Panel {
         series.push(Series::new(
             p.label.clone(),
             vec![p.wall_s],
-            vec![p.error.max(1e-16)],
+            vec![p.error],
             Mark::Points,
             k + 1,
         ));
