@@ -34,6 +34,8 @@ enum Command {
     Protocol(cli::protocol::ProtocolArgs),
     /// Check recordings against the inclusion criteria: holding current, Rs, holding potential.
     Qc(cli::qc::QcArgs),
+    /// Fit the photodiode calibration (µm per volt) from a series of known steps.
+    Calibrate(cli::calibrate::CalibrateArgs),
     /// Play a protocol as the rig's acquisition board would, over a pseudo-terminal or port.
     DeviceSim(cli::device_sim::DeviceSimArgs),
     /// Follow the rig's serial stream live: decode, predict, record.
@@ -44,6 +46,8 @@ enum Command {
     Demo(cli::demo::DemoArgs),
     /// Solve the mechanics of a scene: geometry, force–indentation, profiles, library.
     Mech(cli::mech::MechArgs),
+    /// Predict the current for a protocol or a recording's sweeps: mean, SD, on/off peaks.
+    Predict(cli::predict::PredictArgs),
     /// Replay a recorded session in the terminal: traces, prediction, profile, QC.
     Replay(cli::replay::ReplayArgs),
     /// Preview a protocol's sweeps and predicted currents; edit segments and scenes.
@@ -64,11 +68,13 @@ fn main() -> ExitCode {
         Command::Convert(args) => cli::convert::run(args),
         Command::Protocol(args) => cli::protocol::run(args),
         Command::Qc(args) => cli::qc::run(args),
+        Command::Calibrate(args) => cli::calibrate::run(args),
         Command::DeviceSim(args) => cli::device_sim::run(args),
         Command::Live(args) => cli::live::run(args),
         Command::Inspect(args) => cli::inspect::run(args),
         Command::Demo(args) => cli::demo::run(args),
         Command::Mech(args) => cli::mech::run(args),
+        Command::Predict(args) => cli::predict::run(args),
         Command::Replay(args) => cli::replay::run(args),
         Command::Preview(args) => cli::preview::run(args),
         Command::Figures(args) => cli::figures::run(args),

@@ -186,7 +186,7 @@ fn replay_in_a_pseudo_terminal() {
     tmux.wait_without("Help (Esc to close)");
     tmux.keys(&["PageDown"]);
     tmux.wait_for("series 2/2 leaky");
-    tmux.wait_for("FAIL: leak -30.0 pA beyond −10 pA");
+    tmux.wait_for("FAIL: holding current -30.00 pA is more negative than −10 pA");
     tmux.keys(&["q"]);
     let s = tmux.wait_for("EXITED 0");
     // The alternate screen is gone and the terminal is back in canonical mode with echo.
@@ -230,4 +230,41 @@ fn bad_series_is_bad_input() {
         err.contains("--series 7: the recording has 2 series"),
         "{err}"
     );
+}
+
+#[test]
+fn bare_wormtouch_replays_the_demo() {
+    let demo = concat!(env!("CARGO_MANIFEST_DIR"), "/recordings/demo.mcap");
+    assert!(Path::new(demo).exists(), "missing {demo}");
+    let dir = tempfile::tempdir().expect("temp dir");
+    let bin = env!("CARGO_BIN_EXE_wormtouch");
+    let script = format!(
+        "cd {}; WORMTOUCH_CACHE={} {bin}; echo EXITED $?; sleep 60",
+        env!("CARGO_MANIFEST_DIR"),
+        dir.path().display()
+    );
+    let tmux = Tmux {
+        socket: format!("wormtouch-demo-{}", std::process::id()),
+    };
+    tmux.run(&[
+        "new-session",
+        "-d",
+        "-s",
+        "e2e",
+        "-x",
+        "200",
+        "-y",
+        "50",
+        &script,
+    ]);
+    let s = tmux.wait_for("replay │ demo.mcap │ series 1/");
+    assert!(
+        s.contains("photodiode"),
+        "the demo's photodiode is calibrated: {s}"
+    );
+    // The model starts computing in the background while the view answers keys.
+    tmux.keys(&["n"]);
+    tmux.wait_for("sweep 2/");
+    tmux.keys(&["C-c"]);
+    tmux.wait_for("EXITED 0");
 }
