@@ -11,7 +11,11 @@ use wormtouch::mechanics::{
 use wormtouch::scene::{MechanicsScene, MeshPreset};
 
 fn no_stress(c: &mut Criterion) {
-    let loads = TubeLoads { inner_mpa: 0.04, outer_mpa: 0.0, plugged: false };
+    let loads = TubeLoads {
+        inner_mpa: 0.04,
+        outer_mpa: 0.0,
+        plugged: false,
+    };
     c.bench_function("no-stress geometry (HEX27 ring)", |b| {
         b.iter(|| {
             find_no_stress(
@@ -32,8 +36,14 @@ fn no_stress(c: &mut Criterion) {
 }
 
 fn library_fast(c: &mut Criterion) {
-    let scene = MechanicsScene { preset: MeshPreset::Fast, ..MechanicsScene::default() };
-    let params = LibraryParams { depth_step_um: 1.0, ..LibraryParams::default() };
+    let scene = MechanicsScene {
+        preset: MeshPreset::Fast,
+        ..MechanicsScene::default()
+    };
+    let params = LibraryParams {
+        depth_step_um: 1.0,
+        ..LibraryParams::default()
+    };
     let mut g = c.benchmark_group("library");
     g.sample_size(10);
     g.bench_function("fast, 0-2 um, 1 um steps", |b| {
