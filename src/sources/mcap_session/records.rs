@@ -105,6 +105,9 @@ impl<R: Read> Iterator for RecordReader<R> {
                     self.reader.notify_read(got);
                 }
                 LinearReadEvent::Record { opcode, data } => {
+                    if let Err(len) = check_lengths(opcode, data) {
+                        return self.fail(mcap::McapError::RecordTooLarge { opcode, len });
+                    }
                     return match mcap::parse_record(opcode, data) {
                         Ok(record) => Some(Ok(record.into_owned())),
                         Err(err) => self.fail(err),
@@ -112,5 +115,125 @@ impl<R: Read> Iterator for RecordReader<R> {
                 }
             }
         }
+    }
+}
+
+/// A field of a record body, for [`check_lengths`].
+#[derive(Clone, Copy)]
+enum Field {
+    /// Fixed-size field of this many bytes.
+    Fixed(usize),
+    /// String: u32 length + bytes.
+    Str,
+    /// Byte array: u32 length + bytes.
+    Bytes32,
+    /// Byte array: u64 length + bytes.
+    Bytes64,
+    /// Map of strings: u32 byte length, then (string, string) entries.
+    StrMap,
+    /// Array or map of fixed-size entries: u32 byte length + bytes.
+    FixedMap,
+}
+
+/// Checks every length prefix of a record body against the bytes that follow it, before
+/// the record is parsed: the parser reserves a string's claimed length up front, so a
+/// corrupt prefix would otherwise ask for gigabytes. Returns the offending length.
+fn check_lengths(opcode: u8, body: &[u8]) -> Result<(), u64> {
+    use Field::*;
+    let layout: &[Field] = match opcode {
+        0x01 => &[Str, Str],                           // Header
+        0x03 => &[Fixed(2), Str, Str, Bytes32],        // Schema
+        0x04 => &[Fixed(4), Str, Str, StrMap],         // Channel
+        0x07 => &[Fixed(2), FixedMap],                 // MessageIndex
+        0x08 => &[Fixed(32), FixedMap, Fixed(8), Str], // ChunkIndex
+        0x09 => &[Fixed(16), Str, Str, Bytes64],       // Attachment
+        0x0A => &[Fixed(40), Str, Str],                // AttachmentIndex
+        0x0B => &[Fixed(8 + 2 + 16 + 16), FixedMap],   // Statistics
+        0x0C => &[Str, StrMap],                        // Metadata
+        0x0D => &[Fixed(16), Str],                     // MetadataIndex
+        _ => return Ok(()),
+    };
+    let mut rest = body;
+    let take = |rest: &mut &[u8], n: u64| -> Result<(), u64> {
+        if n > rest.len() as u64 {
+            return Err(n);
+        }
+        *rest = &rest[n as usize..];
+        Ok(())
+    };
+    let prefix32 = |rest: &mut &[u8]| -> Result<u64, u64> {
+        let Some((head, tail)) = rest.split_first_chunk::<4>() else {
+            return Err(4);
+        };
+        *rest = tail;
+        Ok(u64::from(u32::from_le_bytes(*head)))
+    };
+    for field in layout {
+        match *field {
+            Fixed(n) => take(&mut rest, n as u64)?,
+            Str | Bytes32 | FixedMap => {
+                let n = prefix32(&mut rest)?;
+                take(&mut rest, n)?;
+            }
+            Bytes64 => {
+                let Some((head, tail)) = rest.split_first_chunk::<8>() else {
+                    return Err(8);
+                };
+                rest = tail;
+                take(&mut rest, u64::from_le_bytes(*head))?;
+            }
+            StrMap => {
+                let n = prefix32(&mut rest)?;
+                if n > rest.len() as u64 {
+                    return Err(n);
+                }
+                let mut map = &rest[..n as usize];
+                while !map.is_empty() {
+                    for _ in 0..2 {
+                        let len = prefix32(&mut map)?;
+                        take(&mut map, len)?;
+                    }
+                }
+                take(&mut rest, n)?;
+            }
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Found by `cargo fuzz run mcap_session`: a Header whose profile string claims
+    /// 0xFF000000 bytes made the parser reserve 4 GiB.
+    #[test]
+    fn absurd_string_lengths_are_refused_before_parsing() {
+        let mut file = mcap::MAGIC.to_vec();
+        file.push(0x01);
+        file.extend_from_slice(&8u64.to_le_bytes());
+        file.extend_from_slice(&0xFF00_0000u32.to_le_bytes());
+        file.extend_from_slice(&[0, 0, 0, 0]);
+        let first = RecordReader::new(&file[..], DEFAULT_RECORD_LIMIT).next();
+        match first {
+            Some(Err(RecordError {
+                source: mcap::McapError::RecordTooLarge { opcode: 1, len },
+                ..
+            })) => assert_eq!(len, 0xFF00_0000),
+            other => panic!("{other:?}"),
+        }
+        // A map entry inside a metadata record is checked too.
+        let mut body = Vec::new();
+        body.extend_from_slice(&1u32.to_le_bytes());
+        body.push(b'm');
+        body.extend_from_slice(&8u32.to_le_bytes());
+        body.extend_from_slice(&0x7FFF_FFFFu32.to_le_bytes());
+        body.extend_from_slice(b"abcd");
+        assert_eq!(check_lengths(0x0C, &body), Err(0x7FFF_FFFF));
+        // Well-formed records pass.
+        let mut ok = Vec::new();
+        ok.extend_from_slice(&0u32.to_le_bytes());
+        ok.extend_from_slice(&0u32.to_le_bytes());
+        assert_eq!(check_lengths(0x01, &ok), Ok(()));
     }
 }
