@@ -144,8 +144,7 @@ fn main() -> anyhow::Result<()> {
         let pre_off = p
             .peaks
             .iter()
-            .filter(|q| q.kind == PeakKind::Off)
-            .nth(0)
+            .find(|q| q.kind == PeakKind::Off)
             .map_or(f64::NAN, |q| q.current_pa);
         let sn = run(&sine);
         let f = dominant_hz(&sn.current_mean_pa[start + 500..]);
