@@ -37,3 +37,38 @@ pub fn print_json<T: serde::Serialize>(value: &T) -> anyhow::Result<()> {
     writeln!(out)?;
     Ok(())
 }
+
+/// The scene's deformation library up to `w_max_um`, from the cache (`--cache`, else
+/// `WORMTOUCH_CACHE`, else the user's cache directory) or solved now with a progress bar on
+/// stderr. Returns the library and whether it came from the cache.
+pub fn library_with_progress(
+    scene: &wormtouch::scene::Scene,
+    w_max_um: f64,
+    cache_dir: Option<&std::path::Path>,
+) -> anyhow::Result<(wormtouch::mechanics::DeformationLibrary, bool)> {
+    use anyhow::Context as _;
+    use indicatif::{ProgressBar, ProgressStyle};
+    use wormtouch::mechanics::{self, Control, Progress, cache};
+
+    let dir = cache::cache_dir(cache_dir);
+    let bar = ProgressBar::new(1000);
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} mechanics {msg} [{bar:30}] {elapsed}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let mut observer = |p: Progress| {
+        let frac = if p.stage == "indent" {
+            p.load / w_max_um
+        } else {
+            0.0
+        };
+        bar.set_position((frac.clamp(0.0, 1.0) * 1000.0) as u64);
+        bar.set_message(format!("{} {:.2}", p.stage, p.load));
+        Control::Continue
+    };
+    let (library, report) =
+        mechanics::load_or_build(&scene.mechanics, w_max_um, &dir, &mut observer)
+            .context("mechanics of the scene")?;
+    bar.finish_and_clear();
+    Ok((library, report.is_none()))
+}

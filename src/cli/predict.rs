@@ -10,9 +10,7 @@ use std::time::Instant;
 
 use anyhow::{Context, bail};
 use clap::{Args, ValueEnum};
-use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
-use wormtouch::mechanics::{self, Control, DeformationLibrary, Progress, cache};
 use wormtouch::predict::{Peak, PredictOptions, depth_from_force, predict_sweep};
 use wormtouch::protocol::{Clamp, Protocol};
 use wormtouch::rig::{RigCalibration, RigSettings};
@@ -159,7 +157,7 @@ pub fn run(args: PredictArgs) -> anyhow::Result<ExitCode> {
     // stimuli share one cached library.
     let w_max = (w_max + 0.5).ceil().max(1.0);
     let mech_started = Instant::now();
-    let (library, cached) = library_for(&scene, w_max, args.cache.as_deref())?;
+    let (library, cached) = super::library_with_progress(&scene, w_max, args.cache.as_deref())?;
     let mechanics_wall_s = mech_started.elapsed().as_secs_f64();
     let library = Arc::new(library);
     let options = PredictOptions {
@@ -227,33 +225,6 @@ fn depth_bound_for_force(scene: &Scene, force_un: f64) -> f64 {
         -c / b
     };
     (1.5 * w).clamp(0.5, 20.0)
-}
-
-fn library_for(
-    scene: &Scene,
-    w_max: f64,
-    cache: Option<&Path>,
-) -> anyhow::Result<(DeformationLibrary, bool)> {
-    let dir = cache::cache_dir(cache);
-    let bar = ProgressBar::new(1000);
-    bar.set_style(
-        ProgressStyle::with_template("{spinner} mechanics {msg} [{bar:30}] {elapsed}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
-    let mut observer = |p: Progress| {
-        let frac = if p.stage == "indent" {
-            p.load / w_max
-        } else {
-            0.0
-        };
-        bar.set_position((frac.clamp(0.0, 1.0) * 1000.0) as u64);
-        bar.set_message(format!("{} {:.2}", p.stage, p.load));
-        Control::Continue
-    };
-    let (library, report) = mechanics::load_or_build(&scene.mechanics, w_max, &dir, &mut observer)
-        .context("mechanics of the scene")?;
-    bar.finish_and_clear();
-    Ok((library, report.is_none()))
 }
 
 fn from_protocol(path: &Path, rig: &RigSettings) -> anyhow::Result<Vec<Stimulus>> {
