@@ -141,16 +141,16 @@ enum Field {
 fn check_lengths(opcode: u8, body: &[u8]) -> Result<(), u64> {
     use Field::*;
     let layout: &[Field] = match opcode {
-        0x01 => &[Str, Str],                           // Header
-        0x03 => &[Fixed(2), Str, Str, Bytes32],        // Schema
-        0x04 => &[Fixed(4), Str, Str, StrMap],         // Channel
-        0x07 => &[Fixed(2), FixedMap],                 // MessageIndex
-        0x08 => &[Fixed(32), FixedMap, Fixed(8), Str], // ChunkIndex
-        0x09 => &[Fixed(16), Str, Str, Bytes64],       // Attachment
-        0x0A => &[Fixed(40), Str, Str],                // AttachmentIndex
-        0x0B => &[Fixed(8 + 2 + 16 + 16), FixedMap],   // Statistics
-        0x0C => &[Str, StrMap],                        // Metadata
-        0x0D => &[Fixed(16), Str],                     // MetadataIndex
+        0x01 => &[Str, Str],                               // Header
+        0x03 => &[Fixed(2), Str, Str, Bytes32],            // Schema
+        0x04 => &[Fixed(4), Str, Str, StrMap],             // Channel
+        0x07 => &[Fixed(2), FixedMap],                     // MessageIndex
+        0x08 => &[Fixed(32), FixedMap, Fixed(8), Str],     // ChunkIndex
+        0x09 => &[Fixed(16), Str, Str, Bytes64, Fixed(4)], // Attachment
+        0x0A => &[Fixed(40), Str, Str],                    // AttachmentIndex
+        0x0B => &[Fixed(8 + 2 + 16 + 16), FixedMap],       // Statistics
+        0x0C => &[Str, StrMap],                            // Metadata
+        0x0D => &[Fixed(16), Str],                         // MetadataIndex
         _ => return Ok(()),
     };
     let mut rest = body;
@@ -222,6 +222,15 @@ mod tests {
             })) => assert_eq!(len, 0xFF00_0000),
             other => panic!("{other:?}"),
         }
+        // Found by the fuzzer next: an attachment without room for its CRC made the
+        // parser slice past the body.
+        let mut att = vec![0u8; 16];
+        att.extend_from_slice(&0u32.to_le_bytes());
+        att.extend_from_slice(&0u32.to_le_bytes());
+        att.extend_from_slice(&0u64.to_le_bytes());
+        assert_eq!(check_lengths(0x09, &att), Err(4));
+        att.extend_from_slice(&[0; 4]);
+        assert_eq!(check_lengths(0x09, &att), Ok(()));
         // A map entry inside a metadata record is checked too.
         let mut body = Vec::new();
         body.extend_from_slice(&1u32.to_le_bytes());
