@@ -13,7 +13,8 @@ use wormtouch::rig::{
     PlateauParams, RigCalibration, RigSettings, SweepCalibrationParams, fit_photodiode,
     fit_photodiode_sweeps,
 };
-use wormtouch::sources::TraceKind;
+use wormtouch::sources::mcap_session::{SessionCompression, write_recording};
+use wormtouch::sources::{TraceKind, open_recording};
 
 /// Arguments of `wormtouch calibrate`.
 #[derive(Args, Debug)]
@@ -35,6 +36,15 @@ pub struct CalibrateArgs {
     /// Print one JSON document instead of the summary.
     #[arg(long)]
     pub json: bool,
+    /// Save the calibration with a recording: write a copy of this recording (MCAP or
+    /// Patchmaster) to `--out` as an MCAP session whose `rig.*` metadata holds it, so that
+    /// `predict`, `replay` and `live` reuse it (samples are copied bit for bit; attachments
+    /// of an MCAP source are not carried over).
+    #[arg(long, requires = "out", value_name = "RECORDING")]
+    pub apply_to: Option<PathBuf>,
+    /// Where `--apply-to` writes the calibrated copy (MCAP).
+    #[arg(long, requires = "apply_to", value_name = "OUT.mcap")]
+    pub out: Option<PathBuf>,
 }
 
 /// Runs `wormtouch calibrate`.
@@ -111,6 +121,24 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<ExitCode> {
         },
         photodiode: Some(calibration),
     };
+    if let (Some(source), Some(out)) = (&args.apply_to, &args.out) {
+        let mut recording = open_recording(source).with_context(|| {
+            format!(
+                "{}: cannot open the recording to calibrate",
+                source.display()
+            )
+        })?;
+        for (key, value) in rig.to_metadata() {
+            recording.metadata.insert(format!("rig.{key}"), value);
+        }
+        write_recording(out, &recording, &[], SessionCompression::default())
+            .with_context(|| format!("{}: cannot write the calibrated copy", out.display()))?;
+        eprintln!(
+            "calibration saved with {} in {}",
+            source.display(),
+            out.display()
+        );
+    }
     if args.json {
         super::print_json(&serde_json::json!({
             "file": file,

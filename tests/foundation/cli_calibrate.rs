@@ -113,3 +113,45 @@ fn calibrate_one_sweep_per_step_and_staircase() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("no series 3"), "{}", stderr(&o));
 }
+
+#[test]
+fn calibration_is_saved_with_a_recording_and_read_back() {
+    let dir = tempfile::tempdir().unwrap();
+    let steps = [0.0, 2.5, 5.0, 7.5, 10.0];
+    let stair: Vec<f64> = steps
+        .iter()
+        .flat_map(|&s| std::iter::repeat_n(s, 2000))
+        .collect();
+    let file = write(
+        dir.path(),
+        "stair.mcap",
+        vec![pd_sweep(0, photodiode(&stair, 0.1))],
+    );
+    let out = dir.path().join("calibrated.mcap");
+    let out_s = out.to_str().unwrap().to_string();
+    let o = wormtouch(&[
+        "calibrate",
+        &file,
+        "--json",
+        "--apply-to",
+        &file,
+        "--out",
+        &out_s,
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let fitted = factor(&o);
+    // The copy carries the calibration in its `rig.*` metadata, and reads back exactly.
+    let copy = wormtouch::sources::open_recording(&out).unwrap();
+    let map: BTreeMap<String, String> = copy
+        .metadata
+        .iter()
+        .filter_map(|(k, v)| k.strip_prefix("rig.").map(|k| (k.to_string(), v.clone())))
+        .collect();
+    let rig = wormtouch::rig::RigCalibration::from_metadata(&map).unwrap();
+    let pd = rig.photodiode.expect("photodiode calibration saved");
+    assert_eq!(pd.axial_um_per_volt, fitted);
+    assert!((pd.axial_um_per_volt * GAIN_V_PER_AXIAL_UM - 1.0).abs() < 0.005);
+    // Samples are copied unchanged.
+    let original = wormtouch::sources::open_recording(std::path::Path::new(&file)).unwrap();
+    assert_eq!(copy.groups, original.groups);
+}
