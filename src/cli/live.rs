@@ -31,7 +31,8 @@ use wormtouch::sources::live::{
 };
 use wormtouch::sources::mcap_session::{SCENE_ATTACHMENT, SessionAttachment, SessionInfo};
 use wormtouch::sources::serial::{LiveMessage, LiveStream, ReaderEnd, ReaderOptions, packet};
-use wormtouch::tui::live::LiveEvent;
+use wormtouch::tui::live::{LiveEvent, RecruitmentSnapshot};
+use wormtouch::tui::provider::profile_from_library;
 
 mod predict_stage;
 use predict_stage::{PredictSetup, PredictStage};
@@ -307,6 +308,20 @@ fn run_interactive(
             sd_pa: p.current_sd_pa.clone(),
         });
     }));
+    if let Some(library) = stage.library() {
+        // Once, before the stream: the profile panel reads it at each snapshot's depth.
+        let table = profile_from_library(library, scene.neuron.angle_deg.to_radians());
+        let _ = events.try_send(LiveEvent::Profile(Arc::new(table)));
+        let snap_tx = events.clone();
+        stage.on_snapshot = Some(Box::new(move |t_s, depth_um, channels| {
+            let _ = snap_tx.try_send(LiveEvent::Snapshot(RecruitmentSnapshot {
+                t_s,
+                depth_um,
+                channel_y_um: channels.iter().map(|c| c.y_um).collect(),
+                open_fraction: channels.iter().map(|c| c.open_fraction as f32).collect(),
+            }));
+        }));
+    }
     let stopper = stream.stopper();
     let stopping = Some(stopper.subscribe());
     let rx = &mut stream.rx;

@@ -74,6 +74,14 @@ pub trait SweepSource {
     fn stream_prediction(&self) -> Option<[&TraceData; 3]> {
         None
     }
+    /// Live: the stream's deformation profile table.
+    fn stream_profile(&self) -> Option<&super::model::ProfileTable> {
+        None
+    }
+    /// Live: the channel snapshot nearest to view time `t_s`, s.
+    fn stream_snapshot(&self, _t_s: f64) -> Option<&super::live::RecruitmentSnapshot> {
+        None
+    }
 }
 
 /// A prediction ready to draw: the result and its decimation pyramids.

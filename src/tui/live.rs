@@ -7,10 +7,13 @@
 //! the view (space, or any seek) only stops the view from following: events keep arriving
 //! and being stored, and the recording is not touched.
 
+use std::collections::VecDeque;
+use std::sync::Arc;
 use std::sync::mpsc::{Receiver, TryRecvError};
 
 use super::app::{SweepSource, ViewKind};
 use super::data::{SweepData, TraceData};
+use super::model::ProfileTable;
 use crate::rig::{PhotodiodeCalibration, RigSettings};
 use crate::sources::TraceKind;
 
@@ -50,9 +53,30 @@ pub enum LiveEvent {
     /// Stream statistics, as (name, value) pairs shown in order (frames, crc_errors,
     /// gaps, resyncs, dropped_samples, lag p50/p99, recording state, ...).
     Stats(Vec<(String, String)>),
+    /// The deformation profile table of the stream's scene (sent once, when the predictor
+    /// is built): the profile panel reads it at each snapshot's depth.
+    Profile(Arc<ProfileTable>),
+    /// The channels' state at one instant (sent at a bounded rate, e.g. ≤ 20 Hz).
+    Snapshot(RecruitmentSnapshot),
     /// The stream ended, with the reason.
     Ended(String),
 }
+
+/// The channels along the neuron at one instant of the stream, for the recruitment panel.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct RecruitmentSnapshot {
+    /// Device time, s.
+    pub t_s: f64,
+    /// Indentation depth the predictor was driven at, µm.
+    pub depth_um: f64,
+    /// Axial position of each channel of the first realization, µm from the bead's axis.
+    pub channel_y_um: Vec<f64>,
+    /// Conducting fraction P_o + (i_s/i_o) P_s of each channel, same order.
+    pub open_fraction: Vec<f32>,
+}
+
+/// Most snapshots kept (about 60 s at 20 Hz); older ones are dropped first.
+pub const MAX_SNAPSHOTS: usize = 1200;
 
 /// The most samples a gap is filled with (NaN), so a bad timestamp cannot allocate much.
 const MAX_GAP_SAMPLES: usize = 100_000;
@@ -99,6 +123,9 @@ pub struct LiveSource {
     stats: Vec<(String, String)>,
     ended: Option<String>,
     events_taken: u64,
+    profile: Option<Arc<ProfileTable>>,
+    /// Snapshots, times relative to the view's zero, ascending.
+    snapshots: VecDeque<RecruitmentSnapshot>,
 }
 
 /// Most events taken per poll, so a flood cannot starve the screen.
@@ -126,6 +153,8 @@ impl LiveSource {
             stats: Vec::new(),
             ended: None,
             events_taken: 0,
+            profile: None,
+            snapshots: VecDeque::new(),
         }
     }
 
@@ -183,6 +212,22 @@ impl LiveSource {
             }
             LiveEvent::SweepStart { sweep: n, .. } => self.sweep = Some(n),
             LiveEvent::Stats(s) => self.stats = s,
+            LiveEvent::Profile(table) => self.profile = Some(table),
+            LiveEvent::Snapshot(mut snap) => {
+                if !(snap.t_s.is_finite() && snap.depth_um.is_finite()) {
+                    return;
+                }
+                snap.t_s = self.rel(snap.t_s);
+                // Keep the history ascending: a snapshot from before the last one (a
+                // restarted clock) replaces the history.
+                if self.snapshots.back().is_some_and(|b| b.t_s > snap.t_s) {
+                    self.snapshots.clear();
+                }
+                if self.snapshots.len() >= MAX_SNAPSHOTS {
+                    self.snapshots.pop_front();
+                }
+                self.snapshots.push_back(snap);
+            }
             LiveEvent::Ended(reason) => self.ended = Some(reason),
         }
     }
@@ -202,6 +247,28 @@ impl LiveSource {
         {
             trim(t, w);
         }
+        let newest = self.snapshots.back().map_or(0.0, |s| s.t_s);
+        while self.snapshots.front().is_some_and(|s| s.t_s < newest - w) {
+            self.snapshots.pop_front();
+        }
+    }
+
+    /// The snapshot nearest to view time `t_s` (None before the first one).
+    pub fn snapshot_at(&self, t_s: f64) -> Option<&RecruitmentSnapshot> {
+        let s = &self.snapshots;
+        let i = s.partition_point(|x| x.t_s < t_s);
+        let i = match i {
+            0 => 0,
+            i if i >= s.len() => s.len().checked_sub(1)?,
+            i if s[i].t_s - t_s < t_s - s[i - 1].t_s => i,
+            i => i - 1,
+        };
+        s.get(i)
+    }
+
+    /// Snapshots held (bounded by [`MAX_SNAPSHOTS`] and the window).
+    pub fn snapshot_count(&self) -> usize {
+        self.snapshots.len()
     }
 }
 
@@ -280,5 +347,13 @@ impl SweepSource for LiveSource {
 
     fn stream_prediction(&self) -> Option<[&TraceData; 3]> {
         Some([self.mean.as_ref()?, self.lo.as_ref()?, self.hi.as_ref()?])
+    }
+
+    fn stream_profile(&self) -> Option<&ProfileTable> {
+        self.profile.as_deref()
+    }
+
+    fn stream_snapshot(&self, t_s: f64) -> Option<&RecruitmentSnapshot> {
+        self.snapshot_at(t_s)
     }
 }

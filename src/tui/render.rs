@@ -335,10 +335,19 @@ pub fn profile_range(table: &super::model::ProfileTable) -> Option<(f64, f64)> {
     Some(((-half).max(lo), half.min(hi)))
 }
 
-/// The profile panel: vertical deformation along the neuron at the cursor's depth.
+/// The profile panel: vertical deformation along the neuron at the cursor's depth (live:
+/// at the depth of the stream's snapshot nearest the cursor).
 pub fn profile_chart(app: &App, area: Rect) -> ChartSnapshot {
-    let w = 2 * plot_area(area).width as usize;
     let title = "Profile u_z (µm)".to_string();
+    if let Some(table) = app.source.stream_profile() {
+        let depth = app
+            .source
+            .stream_snapshot(app.cursor_s)
+            .map(|s| s.depth_um)
+            .or_else(|| depth_at_cursor(app))
+            .unwrap_or(0.0);
+        return profile_snapshot(table, depth, area, title);
+    }
     let Some(pred) = app.model_a.shown() else {
         let mut s = ChartSnapshot {
             title,
@@ -349,8 +358,17 @@ pub fn profile_chart(app: &App, area: Rect) -> ChartSnapshot {
         s.note = Some(model_note(&app.model_a));
         return s;
     };
-    let table = &pred.result.profile;
     let depth = depth_at_cursor(app).unwrap_or(0.0);
+    profile_snapshot(&pred.result.profile, depth, area, title)
+}
+
+fn profile_snapshot(
+    table: &super::model::ProfileTable,
+    depth: f64,
+    area: Rect,
+    title: String,
+) -> ChartSnapshot {
+    let w = 2 * plot_area(area).width as usize;
     let uz = table.at_depth(depth);
     let Some((y0, y1)) = profile_range(table) else {
         let mut s = ChartSnapshot {
@@ -406,10 +424,20 @@ fn model_note(slot: &ModelSlot) -> String {
     }
 }
 
-/// The recruitment panel: open probability of the channels along the neuron at the cursor.
+/// The recruitment panel: open probability of the channels along the neuron at the cursor
+/// (live: the stream's snapshot nearest the cursor).
 pub fn recruitment_chart(app: &App, area: Rect) -> ChartSnapshot {
-    let w = 2 * plot_area(area).width as usize;
     let title = "Recruitment P_open".to_string();
+    if let Some(snap) = app.source.stream_snapshot(app.cursor_s) {
+        return recruitment_snapshot(
+            &snap.channel_y_um,
+            &snap.open_fraction,
+            app.source.stream_profile(),
+            snap.t_s,
+            area,
+            title,
+        );
+    }
     let frame = app
         .model_a
         .shown()
@@ -423,15 +451,36 @@ pub fn recruitment_chart(app: &App, area: Rect) -> ChartSnapshot {
         };
         s.note = Some(match app.model_a.shown() {
             Some(_) => "no open probabilities in this prediction".into(),
+            None if app.source.stream_profile().is_some() => {
+                "waiting for the stream's channel snapshots".into()
+            }
             None => model_note(&app.model_a),
         });
         return s;
     };
-    let rec = &pred.result.recruitment;
-    let (y0, y1) = match profile_range(&pred.result.profile) {
+    recruitment_snapshot(
+        &pred.result.recruitment.channel_y_um,
+        frame,
+        Some(&pred.result.profile),
+        app.cursor_s,
+        area,
+        title,
+    )
+}
+
+/// Bars of `frame` (one per channel) at `channel_y_um`, over the profile's range.
+fn recruitment_snapshot(
+    channel_y_um: &[f64],
+    frame: &[f32],
+    profile: Option<&super::model::ProfileTable>,
+    t_s: f64,
+    area: Rect,
+    title: String,
+) -> ChartSnapshot {
+    let w = 2 * plot_area(area).width as usize;
+    let (y0, y1) = match profile.and_then(profile_range) {
         Some((a, b)) if b > a => (a, b),
-        _ => rec
-            .channel_y_um
+        _ => channel_y_um
             .iter()
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), y| {
                 (lo.min(*y), hi.max(*y))
@@ -440,7 +489,7 @@ pub fn recruitment_chart(app: &App, area: Rect) -> ChartSnapshot {
     let mut cols: Vec<Option<(f64, f64)>> = vec![None; w];
     let span = (y1 - y0).max(1e-9);
     let mut open = 0.0;
-    for (y, p) in rec.channel_y_um.iter().zip(frame) {
+    for (y, p) in channel_y_um.iter().zip(frame) {
         open += *p as f64;
         let c = ((y - y0) / span * w as f64).floor();
         if c >= 0.0 && (c as usize) < w {
@@ -449,7 +498,7 @@ pub fn recruitment_chart(app: &App, area: Rect) -> ChartSnapshot {
         }
     }
     xy_snapshot(
-        format!("{title} at t {:.4} s · {:.1} open", app.cursor_s, open),
+        format!("{title} at t {t_s:.4} s · {open:.1} open"),
         format!("y {y0:.0}…{y1:.0} µm"),
         cols,
         (0.0, 1.0),

@@ -596,6 +596,144 @@ mod live_view {
         assert!(text.contains("stream ended"), "{text}");
     }
 
+    /// The channels of the first realization as a live session snapshots them.
+    fn snapshot_of(
+        p: &crate::predict::Predictor,
+        t_s: f64,
+        depth_um: f64,
+    ) -> super::super::live::RecruitmentSnapshot {
+        let open = p.channel_open(0);
+        super::super::live::RecruitmentSnapshot {
+            t_s,
+            depth_um,
+            channel_y_um: open.iter().map(|c| c.y_um).collect(),
+            open_fraction: open.iter().map(|c| c.open_fraction as f32).collect(),
+        }
+    }
+
+    #[test]
+    fn profile_and_recruitment_panels_follow_the_stream_and_inspect_when_frozen() {
+        use crate::channels::synthetic::Dimple;
+        use crate::predict::{PredictOptions, Predictor};
+        let scene = Scene::default();
+        let lib = Arc::new(Dimple::default().library(10.0, 21));
+        let mut options = PredictOptions::default();
+        options.ensemble.realizations = Some(2);
+        options.ensemble.max_depth_um = Some(10.0);
+        let mut predictor =
+            Predictor::new(&scene, lib.clone(), 10_000.0, options).expect("dimple predictor");
+        let (tx, rx) = sync_channel(1024);
+        let src = LiveSource::new("/dev/pts/7", rx, RigSettings::default(), None);
+        let mut app = App::new(Box::new(src), Scene::default(), None);
+        app.view_span_s = 0.5;
+        let table = super::super::provider::profile_from_library(&lib, 0.0);
+        tx.try_send(LiveEvent::Profile(Arc::new(table)))
+            .expect("room");
+        // Before any snapshot: the profile is drawn at the command's depth, the recruitment
+        // panel says what it waits for.
+        app.tick(Duration::ZERO);
+        let text = screen(&draw(&app, 120, 36));
+        assert!(
+            text.contains("waiting for the stream's channel snapshots"),
+            "{text}"
+        );
+        for k in 0..10 {
+            for ev in block(k) {
+                tx.try_send(ev).expect("room in the channel");
+            }
+            // The session's rate: one snapshot per 50 ms of device time (20 Hz), at the
+            // end of each half block (odd blocks: 5 µm for the first half).
+            let t0 = 100.0 + k as f64 * 0.1;
+            for half in 0..2 {
+                let depth = if k % 2 == 1 && half == 0 { 5.0 } else { 0.0 };
+                predictor.push(&[depth; 500]);
+                let t = t0 + (500 * half + 499) as f64 * 1e-4;
+                tx.try_send(LiveEvent::Snapshot(snapshot_of(&predictor, t, depth)))
+                    .expect("room");
+            }
+        }
+        app.tick(Duration::from_millis(30));
+        // Following: the newest snapshot (t 0.9999 s, at rest).
+        let rec = render::recruitment_chart(&app, ratatui::layout::Rect::new(0, 0, 60, 12));
+        assert!(rec.title.contains("at t 0.9999 s"), "{}", rec.title);
+        // Freeze and inspect: the cursor 50 ms back is in the last 5 µm step.
+        app.apply(Action::PlayPause);
+        app.apply(Action::SeekBack);
+        assert!((app.cursor_s - 0.95).abs() < 1e-9, "{}", app.cursor_s);
+        let area = ratatui::layout::Rect::new(0, 0, 60, 12);
+        let prof = render::profile_chart(&app, area);
+        assert!(prof.title.contains("at depth 5.00 µm"), "{}", prof.title);
+        // The analytic dimple: u_z(y = 0) = −w0 at φ = 0 (trapezoid profile within 1 %).
+        let deepest = prof.series[0]
+            .cols
+            .iter()
+            .flatten()
+            .fold(0.0f64, |m, c| m.min(c.0));
+        assert!((deepest + 5.0).abs() < 0.05, "u_z min {deepest}");
+        let rec = render::recruitment_chart(&app, area);
+        assert!(rec.title.contains("at t 0.9499 s"), "{}", rec.title);
+        let open = |t: f64| -> f64 {
+            let s = app.source.stream_snapshot(t).expect("snapshot");
+            s.open_fraction.iter().map(|p| *p as f64).sum()
+        };
+        assert!(
+            open(0.9499) > open(0.8999) + 1.0,
+            "a 5 µm step opens channels: {} vs {}",
+            open(0.9499),
+            open(0.8999)
+        );
+        insta::assert_snapshot!("live_panels", draw(&app, 120, 36).backend());
+        // Recording continues while frozen: newer snapshots are stored, the view stays.
+        predictor.push(&[0.0; 500]);
+        tx.try_send(LiveEvent::Snapshot(snapshot_of(&predictor, 101.0499, 0.0)))
+            .expect("room");
+        app.tick(Duration::from_millis(30));
+        assert!(
+            app.source
+                .stream_snapshot(2.0)
+                .is_some_and(|s| (s.t_s - 1.0499).abs() < 1e-9)
+        );
+        let rec = render::recruitment_chart(&app, area);
+        assert!(rec.title.contains("at t 0.9499 s"), "{}", rec.title);
+    }
+
+    #[test]
+    fn snapshot_history_is_bounded() {
+        use super::super::app::SweepSource;
+        use super::super::live::{MAX_SNAPSHOTS, RecruitmentSnapshot};
+        let (tx, rx) = sync_channel(8192);
+        let mut src = LiveSource::new("sim", rx, RigSettings::default(), None);
+        for i in 0..5000 {
+            let snap = RecruitmentSnapshot {
+                t_s: i as f64 * 0.05,
+                depth_um: 1.0,
+                channel_y_um: vec![0.0],
+                open_fraction: vec![0.5],
+            };
+            tx.try_send(LiveEvent::Snapshot(snap)).expect("room");
+        }
+        // Non-finite times are ignored, not stored.
+        tx.try_send(LiveEvent::Snapshot(RecruitmentSnapshot {
+            t_s: f64::NAN,
+            ..Default::default()
+        }))
+        .expect("room");
+        let mut sweep = super::super::data::SweepData::default();
+        while src.poll(&mut sweep) {}
+        assert!(
+            src.snapshot_count() <= MAX_SNAPSHOTS,
+            "{}",
+            src.snapshot_count()
+        );
+        let newest = src.snapshot_at(1e9).expect("newest");
+        assert!((newest.t_s - 4999.0 * 0.05).abs() < 1e-9);
+        let oldest = src.snapshot_at(-1.0).expect("oldest");
+        assert!(newest.t_s - oldest.t_s <= src.window_s + 1e-9);
+        // Nearest, not the next one.
+        let near = src.snapshot_at(4000.0 * 0.05 + 0.02).expect("near");
+        assert!((near.t_s - 200.0).abs() < 1e-9, "{}", near.t_s);
+    }
+
     #[test]
     fn gaps_are_filled_and_memory_is_bounded() {
         let (tx, rx) = sync_channel(64);

@@ -3,7 +3,7 @@
 use std::sync::Arc;
 
 use wormtouch::mechanics::DeformationLibrary;
-use wormtouch::predict::{PredictOptions, PredictionBlock, Predictor};
+use wormtouch::predict::{ChannelOpen, PredictOptions, PredictionBlock, Predictor};
 use wormtouch::rig::RigSettings;
 use wormtouch::scene::Scene;
 use wormtouch::sources::TraceKind;
@@ -16,6 +16,14 @@ pub const MAX_FILL_SAMPLES: u64 = 100_000;
 
 /// Where each block's prediction goes (the live view).
 pub type PredictionSink = Box<dyn FnMut(&SampleBlock, &PredictionBlock) + Send>;
+
+/// Where the channel snapshots go (the live view's recruitment and profile panels):
+/// called with the device time of a block's last sample, s, the depth there, µm, and the
+/// first realization's channels.
+pub type SnapshotSink = Box<dyn FnMut(f64, f64, Vec<ChannelOpen>) + Send>;
+
+/// Shortest device time between two snapshots (20 Hz).
+pub const SNAPSHOT_EVERY_NS: u64 = 50_000_000;
 
 /// What the stage needs to build (and rebuild) its predictor.
 pub struct PredictSetup {
@@ -41,6 +49,9 @@ pub struct PredictStage {
     pub clamped_samples: u64,
     /// Called with each block's prediction (the live view).
     pub on_prediction: Option<PredictionSink>,
+    /// Called at most every [`SNAPSHOT_EVERY_NS`] of device time with the channels' state.
+    pub on_snapshot: Option<SnapshotSink>,
+    last_snapshot_ns: Option<u64>,
 }
 
 impl PredictStage {
@@ -56,7 +67,14 @@ impl PredictStage {
             filled_samples: 0,
             clamped_samples: 0,
             on_prediction: None,
+            on_snapshot: None,
+            last_snapshot_ns: None,
         }
+    }
+
+    /// The deformation library predictions use (None without prediction).
+    pub fn library(&self) -> Option<&Arc<DeformationLibrary>> {
+        self.setup.as_ref().map(|s| &s.library)
     }
 
     /// Builds the predictor for `dt_ns` ahead of the stream (so the first block is not
@@ -128,6 +146,20 @@ impl BlockStage for PredictStage {
         }
         if let Some(f) = self.on_prediction.as_mut() {
             f(block, &prediction);
+        }
+        let end_ns = block.t0_ns + (block.len() as u64).saturating_sub(1) * dt;
+        let due = self
+            .last_snapshot_ns
+            .is_none_or(|t| end_ns < t || end_ns - t >= SNAPSHOT_EVERY_NS);
+        if due
+            && let (Some(sink), Some((_, predictor)), Some(&depth)) = (
+                self.on_snapshot.as_mut(),
+                self.predictor.as_ref(),
+                prediction.depth_um.last(),
+            )
+        {
+            self.last_snapshot_ns = Some(end_ns);
+            sink(end_ns as f64 * 1e-9, depth, predictor.channel_open(0));
         }
         Ok(())
     }
