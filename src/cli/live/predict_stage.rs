@@ -164,3 +164,56 @@ impl BlockStage for PredictStage {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use std::sync::{Arc, Mutex};
+
+    use wormtouch::channels::synthetic::Dimple;
+    use wormtouch::sources::serial::ChannelBlock;
+
+    use super::*;
+
+    /// 1 s of 10 ms blocks at 10 kHz, 5 µm from 0.5 s: 20 snapshots (one per 50 ms of device
+    /// time), each at its block's last sample and depth, with every channel.
+    #[test]
+    fn snapshots_at_twenty_hz_of_device_time() {
+        let scene = Scene::default();
+        let mut options = PredictOptions::default();
+        options.ensemble.realizations = Some(1);
+        let setup = PredictSetup {
+            scene: scene.clone(),
+            library: Arc::new(Dimple::default().library(10.0, 21)),
+            options,
+        };
+        let rig = scene.rig.clone();
+        let mut stage = PredictStage::new(rig.clone(), Some(setup));
+        let got = Arc::new(Mutex::new(Vec::new()));
+        let sink = got.clone();
+        stage.on_snapshot = Some(Box::new(move |t, d, ch| {
+            sink.lock().expect("lock").push((t, d, ch.len()))
+        }));
+        for k in 0..100u64 {
+            let depth = if k >= 50 { 5.0 } else { 0.0 };
+            let block = SampleBlock {
+                seq: k as u32,
+                t0_ns: 2_000_000_000 + k * 10_000_000,
+                dt_ns: 100_000,
+                channels: vec![ChannelBlock {
+                    kind: TraceKind::Command,
+                    values: vec![depth * rig.volts_per_um; 100],
+                }],
+            };
+            stage.process(&block).expect("block");
+        }
+        let got = got.lock().expect("lock");
+        assert_eq!(got.len(), 20, "{got:?}");
+        for (i, (t, d, n)) in got.iter().enumerate() {
+            let expect_t = 2.0 + 0.05 * i as f64 + 0.0099;
+            assert!((t - expect_t).abs() < 1e-9, "snapshot {i} at {t}");
+            let expect_d = if i >= 10 { 5.0 } else { 0.0 };
+            assert!((d - expect_d).abs() < 1e-9, "snapshot {i} depth {d}");
+            assert!(*n > 0);
+        }
+    }
+}
