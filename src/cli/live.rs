@@ -19,10 +19,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
 use clap::Args;
-use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 use wormtouch::channels::synthetic::Dimple;
-use wormtouch::mechanics::{self, Control, DeformationLibrary, Progress, cache};
 use wormtouch::predict::PredictOptions;
 use wormtouch::rig::RigSettings;
 use wormtouch::scene::Scene;
@@ -141,7 +139,7 @@ fn prediction_setup(args: &LiveArgs, scene: &Scene) -> anyhow::Result<Option<Pre
     let library = if args.synthetic_library {
         Dimple::default().library(args.max_depth_um, 49)
     } else {
-        scene_library(scene, args.max_depth_um, args.cache.as_deref())?
+        super::library_with_progress(scene, args.max_depth_um, args.cache.as_deref())?.0
     };
     let library = Arc::new(library);
     let mut options = PredictOptions::default();
@@ -447,35 +445,6 @@ fn print_human(s: &Summary<'_>) {
             }
         );
     }
-}
-
-/// The scene's deformation library from the cache, or solved now (progress on stderr).
-fn scene_library(
-    scene: &Scene,
-    w_max_um: f64,
-    cache_dir: Option<&std::path::Path>,
-) -> anyhow::Result<DeformationLibrary> {
-    let dir = cache::cache_dir(cache_dir);
-    let bar = ProgressBar::new(1000);
-    bar.set_style(
-        ProgressStyle::with_template("{spinner} mechanics {msg} [{bar:30}] {elapsed}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
-    let mut observer = |p: Progress| {
-        let frac = if p.stage == "indent" {
-            p.load / w_max_um
-        } else {
-            0.0
-        };
-        bar.set_position((frac.clamp(0.0, 1.0) * 1000.0) as u64);
-        bar.set_message(format!("{} {:.2}", p.stage, p.load));
-        Control::Continue
-    };
-    let (library, _report) =
-        mechanics::load_or_build(&scene.mechanics, w_max_um, &dir, &mut observer)
-            .context("mechanics of the scene")?;
-    bar.finish_and_clear();
-    Ok(library)
 }
 
 fn open_recorder(
