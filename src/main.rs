@@ -26,36 +26,36 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
-    /// Print a scene with all defaults filled in, and its cache keys.
-    Scene(cli::scene::SceneArgs),
-    /// Convert a Patchmaster bundle (or one group/series) into an MCAP session, verified bit for bit.
-    Convert(cli::convert::ConvertArgs),
-    /// Show a protocol file: sweeps, segments, duration, deepest point; --csv the waveform.
-    Protocol(cli::protocol::ProtocolArgs),
-    /// Check recordings against the inclusion criteria: holding current, Rs, holding potential.
-    Qc(cli::qc::QcArgs),
-    /// Fit the photodiode calibration (µm per volt) from a series of known steps.
-    Calibrate(cli::calibrate::CalibrateArgs),
-    /// Play a protocol as the rig's acquisition board would, over a pseudo-terminal or port.
-    DeviceSim(cli::device_sim::DeviceSimArgs),
-    /// Follow the rig's serial stream live: decode, predict, record.
-    Live(cli::live::LiveArgs),
-    /// Show the structure of a recording: groups, series, sweeps, traces, amplifier state.
-    Inspect(cli::inspect::InspectArgs),
-    /// Write the synthetic demo session (recordings/demo.mcap).
-    Demo(cli::demo::DemoArgs),
-    /// Solve the mechanics of a scene: geometry, force–indentation, profiles, library.
-    Mech(cli::mech::MechArgs),
-    /// Predict the current for a protocol or a recording's sweeps: mean, SD, on/off peaks.
-    Predict(cli::predict::PredictArgs),
     /// Replay a recorded session in the terminal: traces, prediction, profile, QC.
     Replay(cli::replay::ReplayArgs),
     /// Preview a protocol's sweeps and predicted currents; edit segments and scenes.
     Preview(cli::preview::PreviewArgs),
+    /// Follow the rig's serial stream live: decode, predict, record.
+    Live(cli::live::LiveArgs),
+    /// Predict the current for a protocol or a recording's sweeps: mean, SD, on/off peaks.
+    Predict(cli::predict::PredictArgs),
+    /// Solve the mechanics of a scene: geometry, force–indentation, profiles, library.
+    Mech(cli::mech::MechArgs),
+    /// Show a protocol file: sweeps, segments, duration, deepest point; --csv the waveform.
+    Protocol(cli::protocol::ProtocolArgs),
+    /// Show the structure of a recording: groups, series, sweeps, traces, amplifier state.
+    Inspect(cli::inspect::InspectArgs),
+    /// Check recordings against the inclusion criteria: holding current, Rs, holding potential.
+    Qc(cli::qc::QcArgs),
+    /// Convert a Patchmaster bundle (or one group/series) into an MCAP session, verified bit for bit.
+    Convert(cli::convert::ConvertArgs),
+    /// Fit the photodiode calibration (µm per volt) from a series of known steps.
+    Calibrate(cli::calibrate::CalibrateArgs),
+    /// Play a protocol as the rig's acquisition board would, over a pseudo-terminal or port.
+    DeviceSim(cli::device_sim::DeviceSimArgs),
+    /// Write the synthetic demo session (recordings/demo.mcap).
+    Demo(cli::demo::DemoArgs),
     /// Regenerate the paper's figures (PNG, SVG, captions) from the model.
     Figures(cli::figures::FiguresArgs),
     /// Work–precision benchmarks of the mechanics and channels; writes the plots.
     Bench(cli::bench::BenchArgs),
+    /// Print a scene with all defaults filled in, and its cache keys.
+    Scene(cli::scene::SceneArgs),
 }
 
 fn main() -> ExitCode {
