@@ -148,7 +148,7 @@ fn replay_in_a_pseudo_terminal() {
     write_recording(&file, &recording(), &[], SessionCompression::None).expect("write session");
     let bin = env!("CARGO_BIN_EXE_wormtouch");
     let script = format!(
-        "{bin} replay {} --cache {}; echo EXITED $?; stty -a; sleep 60",
+        "{bin} replay {} --cache {}; echo EXITED $?; stty -a; echo STTY-DONE; sleep 60",
         file.display(),
         Path::new(dir.path()).join("cache").display()
     );
@@ -166,7 +166,10 @@ fn replay_in_a_pseudo_terminal() {
         "45",
         &script,
     ]);
-    let s = tmux.wait_for("series 1/2 steps");
+    // Wait for the last line of the first frame (the QC status), so the whole frame is on
+    // screen before it is checked.
+    let s = tmux.wait_for("QC: hold -4.00 pA Rs 150 MΩ PASS");
+    assert!(s.contains("series 1/2 steps"), "{s}");
     assert!(s.contains("sweep 1/3"), "{s}");
     assert!(
         s.contains("Indentation (µm)") && s.contains("Current (pA)"),
@@ -188,7 +191,10 @@ fn replay_in_a_pseudo_terminal() {
     tmux.wait_for("series 2/2 leaky");
     tmux.wait_for("FAIL: holding current -30.00 pA is more negative than −10 pA");
     tmux.keys(&["q"]);
-    let s = tmux.wait_for("EXITED 0");
+    // Wait for the end of `stty -a`'s output, not just the exit line, so the check below
+    // never races the shell.
+    let s = tmux.wait_for("STTY-DONE");
+    assert!(s.contains("EXITED 0"), "{s}");
     // The alternate screen is gone and the terminal is back in canonical mode with echo.
     assert!(!s.contains("Current (pA)"), "{s}");
     let words: Vec<&str> = s.split_whitespace().collect();
@@ -257,11 +263,10 @@ fn bare_wormtouch_replays_the_demo() {
         "50",
         &script,
     ]);
-    let s = tmux.wait_for("replay │ demo.mcap │ series 1/");
-    assert!(
-        s.contains("photodiode"),
-        "the demo's photodiode is calibrated: {s}"
-    );
+    tmux.wait_for("replay │ demo.mcap │ series 1/");
+    // The demo's photodiode is calibrated, so the indentation panel shows it (waited for,
+    // not asserted at once: the first frame may still be reaching the terminal).
+    tmux.wait_for("photodiode");
     // The model starts computing in the background while the view answers keys.
     tmux.keys(&["n"]);
     tmux.wait_for("sweep 2/");
