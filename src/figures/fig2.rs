@@ -13,14 +13,7 @@ pub const EQ12_TOLERANCE: f64 = 0.15;
 /// F_zy dy', since F = I + ∇u and the tissue beyond the tabulated patch is undeformed.
 /// Returns (y_um, uz_um), y ascending from the bead's axis.
 pub fn inner_profile(lib: &DeformationLibrary, iw: usize) -> (Vec<f64>, Vec<f64>) {
-    let (np, ny) = (lib.phi_rad.len(), lib.y_um.len());
-    let fzy = |iy: usize| lib.gradient[(iw * np) * ny + iy][7];
-    let mut uz = vec![0.0; ny];
-    for iy in (0..ny.saturating_sub(1)).rev() {
-        let dy = lib.y_um[iy + 1] - lib.y_um[iy];
-        uz[iy] = uz[iy + 1] - 0.5 * dy * (fzy(iy) + fzy(iy + 1));
-    }
-    (lib.y_um.clone(), uz)
+    (lib.y_um.clone(), lib.vertical_profile_um(lib.w_um[iw], 0.0))
 }
 
 /// Half width of the profile plots around the bead's axis, µm.

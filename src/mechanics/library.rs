@@ -145,6 +145,24 @@ impl DeformationLibrary {
         if sx || sy { s * f * s } else { f }
     }
 
+    /// Vertical displacement u_z of the inner surface along the line at angle `phi_rad`,
+    /// µm, at each tabulated `y_um` (y ≥ 0), at depth `w_um`: F_zy = ∂u_z/∂y integrated
+    /// inward from the patch's end (trapezoid rule on the library's own y grid), where the
+    /// tissue is taken as undeformed. What the profile views and figures draw.
+    pub fn vertical_profile_um(&self, w_um: f64, phi_rad: f64) -> Vec<f64> {
+        let ys = &self.y_um;
+        let n = ys.len();
+        let slope: Vec<f64> = ys
+            .iter()
+            .map(|&y| self.gradient(w_um, y, phi_rad)[(2, 1)])
+            .collect();
+        let mut uz = vec![0.0; n];
+        for i in (0..n.saturating_sub(1)).rev() {
+            uz[i] = uz[i + 1] - 0.5 * (slope[i] + slope[i + 1]) * (ys[i + 1] - ys[i]);
+        }
+        uz
+    }
+
     /// Bead force at depth `w_um`, µN (linear between grid depths).
     pub fn force_at(&self, w_um: f64) -> f64 {
         let (i, f) = bracket(&self.w_um, w_um);

@@ -96,7 +96,6 @@ pub fn depth_range_um(input: &ModelInput) -> f64 {
 /// the library's own y grid), mirrored to y < 0.
 pub fn profile_from_library(lib: &DeformationLibrary, phi_rad: f64) -> ProfileTable {
     let ys = &lib.y_um;
-    let n = ys.len();
     // Mirror: −y for every y > 0 (y_um[0] = 0 is not repeated).
     let mut y_um: Vec<f64> = ys.iter().skip(1).rev().map(|y| -y).collect();
     y_um.extend_from_slice(ys);
@@ -104,14 +103,7 @@ pub fn profile_from_library(lib: &DeformationLibrary, phi_rad: f64) -> ProfileTa
         .w_um
         .iter()
         .map(|&w| {
-            let slope: Vec<f64> = ys
-                .iter()
-                .map(|&y| lib.gradient(w, y, phi_rad)[(2, 1)])
-                .collect();
-            let mut uz = vec![0.0; n];
-            for i in (0..n.saturating_sub(1)).rev() {
-                uz[i] = uz[i + 1] - 0.5 * (slope[i] + slope[i + 1]) * (ys[i + 1] - ys[i]);
-            }
+            let uz = lib.vertical_profile_um(w, phi_rad);
             let mut full: Vec<f64> = uz.iter().skip(1).rev().copied().collect();
             full.extend_from_slice(&uz);
             full
