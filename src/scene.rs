@@ -253,10 +253,11 @@ impl Default for ChannelScene {
             realizations: 64,
             seed: 1,
             // Calibrated on the default scene (docs/channels.md): resting open fraction
-            // 1.96 %, a 10 µm step gives ≈ 25 pA, pre-indentation gain ≈ 1.4.
+            // 1.96 %, a 10 µm step gives ≈ 39 pA, pre-indentation gain ≈ 1.7, and the
+            // pre-indented step above the matched one from Δ = 1 µm (Fig 4D).
             g0: 7.2,
-            g1: 1000.0,
-            g2: 1000.0,
+            g1: 1500.0,
+            g2: 1500.0,
             directional_cut: false,
             tau_ms: 1.4,
             r_cs_per_ms: 1.0 / 69.5,

@@ -3,7 +3,7 @@
 //! - Fig 2C: the finite-element force follows Eq 12 (written out here by hand) within the
 //!   mechanics' tolerance (15 %) for w₀ = 2–10 µm;
 //! - Fig 4D: a relative step from a 5 µm pre-indentation gives a larger on-current than
-//!   the same step from rest for Δ = 3–5 µm, and in sum over Δ = 1–5 µm;
+//!   the same step from rest for every Δ = 1–5 µm;
 //! - Fig 7D: the on-peak of an 8 µm step rises with the bead radius (5 → 10 µm);
 //! - the figure group renders PNG + SVG and its captions.
 
@@ -52,31 +52,17 @@ fn figure_numbers_fig2c_fig4d_fig7d() {
     assert!(md.contains("Eq 12") && md.contains("fig2.png"), "{md}");
     assert_eq!(ctx.solves, 1, "one mechanics solve for fig2");
 
-    // Fig 4D: pre-indented above matched. The model gives the paper's ordering from
-    // Δ = 3 µm on; at Δ = 1–2 µm (current channel calibration) the pre-indented step is
-    // slightly below (docs/VALIDATION.md, Figures), so those are only required inward.
+    // Fig 4D: pre-indented above matched, at every relative step Δ = 1–5 µm.
     let peaks = fig4::pre_indent_peaks(&mut ctx, &scene, "test").expect("fig4 peaks");
     assert_eq!(peaks.relative_um, vec![1.0, 2.0, 3.0, 4.0, 5.0]);
     for k in 0..5 {
         let (pre, std) = (peaks.pre_on_pa[k], peaks.std_on_pa[k]);
         assert!(
-            std > 0.0 && pre > 0.0,
-            "Δ {}: on-currents {pre}, {std} pA should be inward",
+            std > 0.0 && pre > std,
+            "Δ {}: pre-indented {pre} pA vs standard {std} pA",
             k + 1
         );
-        if k >= 2 {
-            assert!(
-                pre > std,
-                "Δ {}: pre-indented {pre} pA vs standard {std} pA",
-                k + 1
-            );
-        }
     }
-    let (sp, ss): (f64, f64) = (peaks.pre_on_pa.iter().sum(), peaks.std_on_pa.iter().sum());
-    assert!(
-        sp > ss,
-        "summed on-currents: pre {sp} pA vs standard {ss} pA"
-    );
     assert_eq!(ctx.solves, 1, "fig4 reuses the stiff worm's library");
 
     // Fig 7D: rise with bead radius.

@@ -1,9 +1,9 @@
 //! The paper's behaviours (MODEL.md section 4) on the default scene with the real
 //! finite-element mechanics (`fast` preset), and `wormtouch predict` end to end.
 //!
-//! The deformation library is built once per test run (cached under Cargo's per-target
-//! temp dir, so reruns reuse it). Scenes that need other libraries (pressure, bead radius)
-//! are `#[ignore]`d: `cargo test --release --test channels -- --ignored`.
+//! The deformation libraries (the default scene, p = 1.6 kPa, R_b = 5 µm; fast preset,
+//! about 12 s each on one core) are built once and cached under Cargo's per-target temp
+//! dir, so reruns reuse them.
 
 use std::path::PathBuf;
 use std::sync::{Arc, OnceLock};
