@@ -146,7 +146,10 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
          the neuron (E); off-currents are alike (C), and the mean-field model of Eastwood et al. \
          2015 (dotted) misses the difference since it has no spatial integration. Here ({n} \
          realizations, preset {preset}): on-peaks pre-indented {pre} pA against standard {std} pA \
-         ({above}/5 above); off-peak ratio pre/standard {lo:.2}–{hi:.2}; half width of Δz for a 3 µm \
+         ({above}/5 above); off-peak ratio pre/standard {lo:.2}–{hi:.2} (the shipped protocol's \
+         off-step returns to the 5 µm pre-indentation, 5 + Δ → 5, where the paper's returns to \
+         rest, so C compares different off-steps; identical off-steps, 10 → 0 µm after 0 → 5 → 10 \
+         and after 0 → 10, give the same off-current: tests/channels); half width of Δz for a 3 µm \
          relative step {hw_pre:.1} µm pre-indented vs {hw_std:.1} µm from rest. Mean-field on-peaks: \
          pre {mfp} pA, standard {mfs} pA (the reconstruction in channels, not the paper's code).",
         n = ctx.options.realizations,
