@@ -34,6 +34,7 @@ fn main() -> anyhow::Result<()> {
             _ => anyhow::bail!("unknown parameter {k}"),
         }
     }
+    let nr = scene.channels.realizations;
     let t = std::time::Instant::now();
     let lib = ctx.library(&scene.mechanics, "stiff")?;
     eprintln!(
@@ -61,8 +62,8 @@ fn main() -> anyhow::Result<()> {
         use wormtouch::channels::{frame::carried_filament, population::draw};
         let phi = scene.neuron.angle_deg.to_radians();
         for d in [1.0, 2.0, 3.0, 5.0] {
-            let mut acc = [[0.0f64; 4]; 2];
-            for r in 0..8u64 {
+            let mut acc = [[0.0f64; 3]; 2];
+            for r in 0..nr as u64 {
                 for c in draw(&scene, r)? {
                     let g0 = nalgebra::Vector3::new(c.gamma0[0], c.gamma0[1], c.gamma0[2]);
                     let g = |w: f64| {
@@ -78,20 +79,12 @@ fn main() -> anyhow::Result<()> {
                         } else {
                             0.0
                         };
-                        acc[k][3] += ((0.375 * scene.channels.g1 * s).exp() - 1.0);
                     }
                 }
             }
             println!(
-                "Δ {d}: std Σs {:.4} max {:.4} n>s_h/2 {} Σ(e^(.375 g1 s)-1) {:.2} | pre Σs {:.4} max {:.4} n>s_h/2 {} Σe {:.2}",
-                acc[0][0],
-                acc[0][1],
-                acc[0][2],
-                acc[0][3],
-                acc[1][0],
-                acc[1][1],
-                acc[1][2],
-                acc[1][3]
+                "Δ {d}: std Σs {:.4} max {:.4} n>s_h/2 {} | pre Σs {:.4} max {:.4} n>s_h/2 {}",
+                acc[0][0], acc[0][1], acc[0][2], acc[1][0], acc[1][1], acc[1][2]
             );
         }
     }
@@ -115,13 +108,13 @@ fn main() -> anyhow::Result<()> {
                 .unwrap();
             let mut pr = Predictor::new(&scene, lib.clone(), 1e4, PredictOptions::default())?;
             pr.push(&w[..5990]);
-            let mut best: Vec<Vec<f64>> = (0..8)
+            let mut best: Vec<Vec<f64>> = (0..nr)
                 .map(|r| vec![0.0; pr.channel_open(r).len()])
                 .collect();
             for i in 5990..6100 {
                 pr.push(&w[i..i + 1]);
-                for r in 0..8 {
-                    for (b, o) in best[r].iter_mut().zip(pr.channel_open(r)) {
+                for (r, row) in best.iter_mut().enumerate() {
+                    for (b, o) in row.iter_mut().zip(pr.channel_open(r)) {
                         *b = b.max(o.open_fraction);
                     }
                 }
@@ -130,7 +123,7 @@ fn main() -> anyhow::Result<()> {
             pr.push(&w[..=i_peak]);
             let mut rows = Vec::new();
             let mut tot = 0.0;
-            for r in 0..8usize {
+            for r in 0..nr {
                 let chans = draw(&scene, r as u64)?;
                 for (c, o) in chans.iter().zip(pr.channel_open(r)) {
                     let g0 = nalgebra::Vector3::new(c.gamma0[0], c.gamma0[1], c.gamma0[2]);
