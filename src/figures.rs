@@ -1,6 +1,7 @@
 //! Figures: the model's side of the paper's figures, regenerated from scenes and protocols.
 //!
-//! Each figure group (`fig2`, `fig3`, `fig4`, `fig7`, `app2`) is a function of a
+//! Each figure group (`fig2`, `fig3`, `fig4`, `fig5`, `fig6`, `fig7`, `fig8`, `fig9`,
+//! `app2`, `app13`) is a function of a
 //! [`FigureContext`] that computes what it plots (solving the mechanics of the scenes it
 //! needs through the context, which caches the deformation libraries on disk), and returns
 //! a [`Figure`]: panels, a caption that says what the paper shows there and how this
@@ -8,11 +9,13 @@
 //! turns the panels into PNG and SVG; [`write_captions`] writes the captions next to them.
 //! Library code never prints: progress goes to the context's callback.
 
+pub mod appendix13;
 pub mod appendix2;
 pub mod context;
 pub mod fig2;
 pub mod fig3;
 pub mod fig4;
+pub mod fig5;
 pub mod fig7;
 pub mod plot;
 pub mod workprecision;
@@ -112,8 +115,10 @@ pub const FIGURES: &[(&str, Builder)] = &[
     ("fig2", fig2::build),
     ("fig3", fig3::build),
     ("fig4", fig4::build),
+    ("fig5", fig5::build),
     ("fig7", fig7::build),
     ("app2", appendix2::build),
+    ("app13", appendix13::build),
 ];
 
 /// The builders for `only` (comma-separated ids; `None`: all).
