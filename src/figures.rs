@@ -17,6 +17,8 @@ pub mod fig3;
 pub mod fig4;
 pub mod fig5;
 pub mod fig7;
+pub mod fig8;
+pub mod fig9;
 pub mod plot;
 pub mod workprecision;
 
@@ -117,6 +119,8 @@ pub const FIGURES: &[(&str, Builder)] = &[
     ("fig4", fig4::build),
     ("fig5", fig5::build),
     ("fig7", fig7::build),
+    ("fig8", fig8::build),
+    ("fig9", fig9::build),
     ("app2", appendix2::build),
     ("app13", appendix13::build),
 ];

@@ -181,15 +181,42 @@ impl<'a> FigureContext<'a> {
         rate_hz: f64,
         what: &str,
     ) -> Result<Prediction, FigureError> {
+        self.predict_with(scene, depth_um, rate_hz, what, None, false)
+    }
+
+    /// [`Self::predict`] with the realizations overridden (`None`: the run's) and, when
+    /// `variance`, the channel-noise SD within a realization.
+    pub fn predict_with(
+        &mut self,
+        scene: &Scene,
+        depth_um: &[f64],
+        rate_hz: f64,
+        what: &str,
+        realizations: Option<usize>,
+        variance: bool,
+    ) -> Result<Prediction, FigureError> {
         let lib = self.library(&scene.mechanics, what)?;
         self.say(&format!("predict {what}"));
-        let mut opts = PredictOptions::default();
-        opts.ensemble.realizations = Some(self.options.realizations);
-        // One depth table range for all stimuli of a library, so they share channel tables.
-        opts.ensemble.max_depth_um = Some(lib.max_depth_um());
+        let opts = self.predict_options(&lib, realizations, variance);
         predict_sweep(scene, lib, depth_um, rate_hz, &opts).map_err(|source| FigureError::Predict {
             what: what.to_string(),
             source,
         })
+    }
+
+    /// The prediction options of this run for a stimulus on `lib`: one depth table range
+    /// for all stimuli of a library (so they share channel tables), the run's realizations
+    /// unless overridden, the channel noise when `variance`.
+    pub fn predict_options(
+        &self,
+        lib: &DeformationLibrary,
+        realizations: Option<usize>,
+        variance: bool,
+    ) -> PredictOptions {
+        let mut opts = PredictOptions::default();
+        opts.ensemble.realizations = Some(realizations.unwrap_or(self.options.realizations));
+        opts.ensemble.max_depth_um = Some(lib.max_depth_um());
+        opts.variance = variance;
+        opts
     }
 }

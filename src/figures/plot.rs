@@ -82,6 +82,9 @@ pub struct Panel {
     pub log_x: bool,
     /// Plot log₁₀ y.
     pub log_y: bool,
+    /// Put the legend in the lower right corner (default: upper left, upper right on
+    /// log y axes), where it would hide curves that start at the top.
+    pub legend_lower_right: bool,
 }
 
 const PALETTE: [RGBColor; 8] = [
@@ -168,7 +171,14 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> R
         let c = color(s.color);
         let style = ShapeStyle::from(&c).stroke_width(2);
         let anno = match s.mark {
-            Mark::Line => chart.draw_series(LineSeries::new(q, style)).map_err(e)?,
+            // Segment by segment: a joined thick polyline draws miter spikes far off the
+            // axes at sharp turns (narrow transients), separate segments have no joins.
+            Mark::Line => chart
+                .draw_series(
+                    q.windows(2)
+                        .map(|w| PathElement::new(vec![w[0], w[1]], style)),
+                )
+                .map_err(e)?,
             Mark::Dashed => chart
                 .draw_series(DashedLineSeries::new(q, 6, 4, style))
                 .map_err(e)?,
@@ -192,7 +202,9 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> R
             .label_font(("sans-serif", 12))
             .background_style(WHITE.mix(0.85))
             .border_style(RGBColor(200, 200, 200))
-            .position(if p.log_y {
+            .position(if p.legend_lower_right {
+                SeriesLabelPosition::LowerRight
+            } else if p.log_y {
                 SeriesLabelPosition::UpperRight
             } else {
                 SeriesLabelPosition::UpperLeft

@@ -210,6 +210,7 @@ pub fn panel(title: &str, points: &[WorkPoint]) -> Panel {
         series,
         log_x: true,
         log_y: true,
+        ..Panel::default()
     }
 }
 

@@ -1,0 +1,324 @@
+//! Fig 8A–D: what a step does to one channel — the step, the strain components along the
+//! neuron, the tangential force on a channel for three filament directions, and the
+//! gating of a symmetric and a directional channel.
+//!
+//! Panel C integrates the filament equation dx/dt + x/τ = dγ/dt (MODEL.md section 2) for
+//! one channel at y = 1 µm, θ = 0, with the library's F(w₀(t), y) carried into the
+//! channel's co-rotating frame ([`crate::channels::frame::carried_filament`]); panel D
+//! propagates the three-state chain exactly ([`crate::channels::Propagator::exact`]) at the
+//! free energy of each rule ([`crate::channels::GateRule`]).
+
+use nalgebra::{Matrix3, Vector3};
+
+use super::{Check, Figure, FigureContext, FigureError, Mark, Panel, Series};
+use crate::channels::filament::{Relaxation, tangential_force};
+use crate::channels::frame::carried_filament;
+use crate::channels::{ChainState, GateRule, GatingParams, Propagator};
+use crate::mechanics::DeformationLibrary;
+use crate::scene::Scene;
+
+/// Depth of the step, µm.
+pub const STEP_DEPTH_UM: f64 = 8.0;
+/// Axial position of the channel of panels C–D, µm from the bead's axis (the paper's).
+pub const CHANNEL_Y_UM: f64 = 1.0;
+/// Sample rate of the step, Hz.
+const RATE_HZ: f64 = 10_000.0;
+/// Step onset and offset, ms.
+const ON_MS: f64 = 10.0;
+const OFF_MS: f64 = 60.0;
+const END_MS: f64 = 140.0;
+
+/// The step 0 → [`STEP_DEPTH_UM`] at 10 ms → 0 at 60 ms, through the rig filter, µm.
+pub fn short_step(scene: &Scene) -> Result<Vec<f64>, FigureError> {
+    let n = (END_MS * 1e-3 * RATE_HZ) as usize;
+    let per_ms = RATE_HZ * 1e-3;
+    let cmd: Vec<f64> = (0..n)
+        .map(|i| {
+            let t = i as f64 / per_ms;
+            if (ON_MS..OFF_MS).contains(&t) {
+                STEP_DEPTH_UM
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    scene
+        .rig
+        .motion(&cmd, RATE_HZ)
+        .map_err(|e| FigureError::Protocol {
+            name: "fig8 step".into(),
+            message: e.to_string(),
+        })
+}
+
+/// Green–Lagrange strain ½(FᵀF − I) of the inner surface on the top generatrix at depth
+/// `w_um`, at each tabulated y: (y_um, diagonal [ε_xx, ε_yy, ε_zz], eigenvalues ascending,
+/// largest off-diagonal magnitude).
+pub fn strain_along_neuron(
+    lib: &DeformationLibrary,
+    w_um: f64,
+) -> Vec<(f64, [f64; 3], [f64; 3], f64)> {
+    lib.y_um
+        .iter()
+        .map(|&y| {
+            let f = lib.gradient(w_um, y, 0.0);
+            let e = (f.transpose() * f - Matrix3::identity()) * 0.5;
+            let mut ev: Vec<f64> = e.symmetric_eigen().eigenvalues.iter().copied().collect();
+            ev.sort_by(f64::total_cmp);
+            let off = [e[(0, 1)], e[(0, 2)], e[(1, 2)]]
+                .iter()
+                .fold(0.0f64, |m, v| m.max(v.abs()));
+            (y, [e[(0, 0)], e[(1, 1)], e[(2, 2)]], [ev[0], ev[1], ev[2]], off)
+        })
+        .collect()
+}
+
+/// The filament elongation x(t) (co-rotating components on ŵ1, ŵ2, ŵ3) of a channel at
+/// `y_um`, θ = `theta_rad`, on the top generatrix, with initial filament `gamma0`, for the
+/// depth trace `depth_um` sampled at `rate_hz`, relaxation time `tau_ms`.
+pub fn filament_response(
+    lib: &DeformationLibrary,
+    depth_um: &[f64],
+    rate_hz: f64,
+    y_um: f64,
+    theta_rad: f64,
+    gamma0: Vector3<f64>,
+    tau_ms: f64,
+) -> Vec<[f64; 3]> {
+    let h = 1000.0 / rate_hz;
+    let relax = Relaxation::new(tau_ms, h);
+    let gamma = |w: f64| carried_filament(&lib.gradient(w, y_um, 0.0), 0.0, theta_rad, &gamma0);
+    let mut x = [0.0; 3];
+    let mut prev = gamma(depth_um.first().copied().unwrap_or(0.0));
+    let mut out = Vec::with_capacity(depth_um.len());
+    for &w in depth_um {
+        let g = gamma(w);
+        let v = (g - prev) / h;
+        x = relax.advance(x, [v[0], v[1], v[2]]);
+        prev = g;
+        out.push(x);
+    }
+    out
+}
+
+/// Conducting fraction P_o + (i_s/i_o) P_s of one channel driven by `x(t)` under `rule`
+/// with preferred direction `v` (directional rule only), starting at rest.
+pub fn gating_response(
+    scene: &Scene,
+    rule: GateRule,
+    x: &[[f64; 3]],
+    v: [f64; 2],
+    rate_hz: f64,
+) -> Vec<f64> {
+    let params = GatingParams::from_scene(&scene.channels);
+    let h = 1000.0 / rate_hz;
+    let mut s = ChainState::equilibrium(&params, rule.resting());
+    x.iter()
+        .map(|xi| {
+            s = Propagator::exact(&params, rule.free_energy(xi, &v), h).apply(s);
+            s.p_open + scene.channels.i_sub_ratio * s.p_sub
+        })
+        .collect()
+}
+
+fn extreme(v: &[f64]) -> f64 {
+    v.iter().copied().fold(0.0f64, |m, x| if x.abs() > m.abs() { x } else { m })
+}
+
+/// Builds Fig 8.
+pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
+    let scene = ctx.scene();
+    let lib = ctx.library(&scene.mechanics, "stiff worm")?;
+    let w = short_step(&scene)?;
+    let per_ms = RATE_HZ * 1e-3;
+    let t: Vec<f64> = (0..w.len()).map(|i| i as f64 / per_ms).collect();
+    let i_off = (OFF_MS * per_ms) as usize;
+    let held = w[i_off - 1];
+
+    // B: strains.
+    let strains = strain_along_neuron(&lib, held);
+    let ys: Vec<f64> = strains.iter().map(|s| s.0).filter(|y| *y <= 60.0).collect();
+    let ny = ys.len();
+    let mut b = Vec::new();
+    for (k, name) in ["ε_xx", "ε_yy", "ε_zz"].iter().enumerate() {
+        b.push(Series::new(
+            *name,
+            ys.clone(),
+            strains[..ny].iter().map(|s| s.1[k]).collect(),
+            Mark::Line,
+            k + 1,
+        ));
+    }
+    for k in 0..3 {
+        b.push(Series::new(
+            if k == 0 { "eigenvalues" } else { "" },
+            ys.clone(),
+            strains[..ny].iter().map(|s| s.2[k]).collect(),
+            Mark::Dashed,
+            0,
+        ));
+    }
+    let diag_max = strains
+        .iter()
+        .flat_map(|s| s.1)
+        .fold(0.0f64, |m, v| m.max(v.abs()));
+    let (off_y, off_max) = strains
+        .iter()
+        .fold((0.0, 0.0f64), |m, s| if s.3 > m.1 { (s.0, s.3) } else { m });
+    let eig_gap = strains
+        .iter()
+        .map(|s| {
+            let mut d = s.1;
+            d.sort_by(f64::total_cmp);
+            (0..3).map(|k| (d[k] - s.2[k]).abs()).fold(0.0f64, f64::max)
+        })
+        .fold(0.0f64, f64::max);
+
+    // C: tangential forces for filaments along ŵ1, ŵ2 (tangential) and ŵ3 (orthogonal).
+    let tau = scene.channels.tau_ms;
+    let dirs = [
+        ("Γ(0) = ŵ1 (tangential, around)", Vector3::x()),
+        ("Γ(0) = ŵ2 (tangential, axial)", Vector3::y()),
+        ("Γ(0) = ŵ3 (orthogonal)", Vector3::z()),
+    ];
+    let mut c_panels = Vec::new();
+    let mut xs = Vec::new();
+    let mut fmax = Vec::new();
+    for (k, (name, g0)) in dirs.iter().enumerate() {
+        let x = filament_response(&lib, &w, RATE_HZ, CHANNEL_Y_UM, 0.0, *g0, tau);
+        fmax.push(x.iter().map(tangential_force).fold(0.0f64, f64::max));
+        c_panels.push(Panel {
+            title: format!("C{}  {name}", k + 1),
+            x_label: "t (ms)".into(),
+            y_label: "force (k × filament length)".into(),
+            series: vec![
+                Series::new("x·ŵ1", t.clone(), x.iter().map(|v| v[0]).collect(), Mark::Line, 3),
+                Series::new("x·ŵ2", t.clone(), x.iter().map(|v| v[1]).collect(), Mark::Line, 1),
+            ],
+            ..Panel::default()
+        });
+        xs.push(x);
+    }
+    // Onset/offset of the tangential components of the two tangential filaments.
+    let on_off = |x: &[[f64; 3]], comp: usize| {
+        let on: Vec<f64> = x[..i_off].iter().map(|v| v[comp]).collect();
+        let off: Vec<f64> = x[i_off..].iter().map(|v| v[comp]).collect();
+        (extreme(&on), extreme(&off))
+    };
+    let (on_ax, off_ax) = on_off(&xs[1], 1);
+    let (on_ci, off_ci) = on_off(&xs[0], 0);
+
+    // D: gating of a symmetric and a directional channel driven by the axial filament.
+    let (g0, g1, g2) = (scene.channels.g0, scene.channels.g1, scene.channels.g2);
+    let sym = GateRule::Symmetric { g0, g1 };
+    let dir = GateRule::Directional { g0, g2, cut: false };
+    let third = std::f64::consts::FRAC_PI_3;
+    let v = [third.cos(), -third.sin()];
+    let x_d = &xs[1];
+    let p_sym = gating_response(&scene, sym, x_d, v, RATE_HZ);
+    let p_dir = gating_response(&scene, dir, x_d, v, RATE_HZ);
+    let rest = p_sym[0];
+    let rise = |p: &[f64], a: usize, b: usize| {
+        p[a..b].iter().fold(0.0f64, |m, &q| m.max(q - rest))
+    };
+    let (sym_on, sym_off) = (rise(&p_sym, 0, i_off), rise(&p_sym, i_off, p_sym.len()));
+    let (dir_on, dir_off) = (rise(&p_dir, 0, i_off), rise(&p_dir, i_off, p_dir.len()));
+    let asym = |a: f64, b: f64| a.min(b) / a.max(b).max(1e-15);
+
+    let checks = vec![
+        Check {
+            name: format!("Fig 8B: strain tensor on the neuron essentially diagonal (w₀ = {held:.1} µm)"),
+            reference: "Fig 8B (diagonal components and eigenvalues overlap)".into(),
+            tolerance: "sorted eigenvalues within 10 % of the largest diagonal component of the sorted diagonal".into(),
+            measured: format!(
+                "eigenvalues within {eig_gap:.4} of the diagonal ({:.1} % of {diag_max:.4}); largest off-diagonal {off_max:.4} ({:.1} %)",
+                100.0 * eig_gap / diag_max.max(1e-15),
+                100.0 * off_max / diag_max.max(1e-15)
+            ),
+            passed: eig_gap < 0.1 * diag_max,
+        },
+        Check {
+            name: "Fig 8C: axial filament, onset and offset forces opposite and similar".into(),
+            reference: "Fig 8C (opposite signs, very similar amplitudes)".into(),
+            tolerance: "opposite signs, |off|/|on| within 0.5–2".into(),
+            measured: format!("x·ŵ2 on {on_ax:.4}, off {off_ax:.4}"),
+            passed: on_ax * off_ax < 0.0 && (0.5..=2.0).contains(&(off_ax.abs() / on_ax.abs().max(1e-15))),
+        },
+        Check {
+            name: "Fig 8C: orthogonal filament's tangential force small".into(),
+            reference: "Fig 8C (orthogonal filaments generate negligible forces)".into(),
+            tolerance: "max 𝓕 below that of both tangential filaments".into(),
+            measured: format!(
+                "max 𝓕: ŵ1 {:.4}, ŵ2 {:.4}, ŵ3 {:.4}",
+                fmax[0], fmax[1], fmax[2]
+            ),
+            passed: fmax[2] < fmax[0].min(fmax[1]),
+        },
+        Check {
+            name: "Fig 8D: symmetric channel gates at onset and offset; directional mostly at one".into(),
+            reference: "Fig 8D".into(),
+            tolerance: "symmetric min/max of on, off rises > 0.5; directional < symmetric".into(),
+            measured: format!(
+                "rise of conducting fraction on/off: symmetric {sym_on:.3}/{sym_off:.3}, directional {dir_on:.3}/{dir_off:.3}"
+            ),
+            passed: asym(sym_on, sym_off) > 0.5 && asym(dir_on, dir_off) < asym(sym_on, sym_off),
+        },
+    ];
+    let caption = format!(
+        "Paper Fig 8: for a step (A), the diagonal strain components along the neuron overlap the \
+         eigenvalues of ε_ij, so the tensor is essentially diagonal (B); the tangential components \
+         of the force on a channel (Eqs 5, 9) are largest for filaments initially in the tangent \
+         plane and negligible for orthogonal ones, with opposite signs and similar amplitude at \
+         onset and offset (C); a symmetric channel opens at both, a directional one (Eq 13, v = \
+         cos(π/3) ŵ1 − sin(π/3) ŵ2) only for the properly aligned one (D). Here (preset {preset}, \
+         stiff worm, a {STEP_DEPTH_UM} µm step from {ON_MS} to {OFF_MS} ms through the rig \
+         filter, channel at y = {CHANNEL_Y_UM} µm, θ = 0, τ = {tau} ms): the sorted diagonal \
+         strains are within {eig_gap:.4} of the eigenvalues (largest diagonal {diag_max:.4}); the \
+         largest off-diagonal component, {off_max:.4}, is at y = {off_y:.1} µm; onset/offset x·ŵ2 of the axial \
+         filament {on_ax:.4}/{off_ax:.4} and x·ŵ1 of the circumferential one {on_ci:.4}/{off_ci:.4}; \
+         largest tangential force ŵ1 {f1:.4}, ŵ2 {f2:.4}, ŵ3 {f3:.4}; D is driven by the axial \
+         filament of C2: rise of the conducting fraction at onset/offset symmetric \
+         {sym_on:.3}/{sym_off:.3}, directional {dir_on:.3}/{dir_off:.3} (g2 = {g2}). The fast \
+         preset keeps the point (the strain field's shape, not its last digit). Strains are \
+         Green–Lagrange in the lab frame (x around, y along, z up) on the inner surface.",
+        preset = ctx.options.preset,
+        f1 = fmax[0],
+        f2 = fmax[1],
+        f3 = fmax[2],
+    );
+    let mut panels = vec![
+        Panel {
+            title: "A  step".into(),
+            x_label: "t (ms)".into(),
+            y_label: "w₀ (µm)".into(),
+            series: vec![Series::new("", t.clone(), w.clone(), Mark::Line, 0)],
+            ..Panel::default()
+        },
+        Panel {
+            title: format!("B  strain along the neuron, w₀ = {held:.1} µm"),
+            x_label: "y (µm)".into(),
+            y_label: "ε".into(),
+            series: b,
+            ..Panel::default()
+        },
+    ];
+    panels.extend(c_panels);
+    panels.push(Panel {
+        title: "D  gating (axial filament of C2)".into(),
+        x_label: "t (ms)".into(),
+        y_label: "P_o + (i_s/i_o) P_s".into(),
+        series: vec![
+            Series::new("symmetric", t.clone(), p_sym, Mark::Line, 0),
+            Series::new("directional", t, p_dir, Mark::Line, 2),
+        ],
+        ..Panel::default()
+    });
+    Ok(Figure {
+        id: "fig8",
+        title: "Stimuli on one channel (Fig 8A–D)".into(),
+        caption,
+        panels,
+        columns: 3,
+        checks,
+    })
+}
