@@ -16,6 +16,7 @@ pub mod fig2;
 pub mod fig3;
 pub mod fig4;
 pub mod fig5;
+pub mod fig6;
 pub mod fig7;
 pub mod fig8;
 pub mod fig9;
@@ -27,7 +28,7 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 
 pub use context::{FigureContext, FigureOptions};
-pub use plot::{Mark, Panel, Series};
+pub use plot::{Legend, Mark, Panel, Series};
 
 /// Why a figure could not be made.
 #[derive(Debug, thiserror::Error)]
@@ -118,6 +119,7 @@ pub const FIGURES: &[(&str, Builder)] = &[
     ("fig3", fig3::build),
     ("fig4", fig4::build),
     ("fig5", fig5::build),
+    ("fig6", fig6::build),
     ("fig7", fig7::build),
     ("fig8", fig8::build),
     ("fig9", fig9::build),

@@ -1,5 +1,6 @@
 //! Appendix 2 figure 1: pressurization of a free tube — relative change of R, t and L
-//! against pR/Et for several t/R, with the linear Eq 21 and the empirical Eq 23.
+//! against p/E and pR/Et for several t/R, with the linear Eq 21 and the empirical Eq 23;
+//! the volume and bulk modulus with Eq 22 and Eq 23.
 
 use super::{Check, Figure, FigureContext, FigureError, Mark, Panel, Series, rel};
 use crate::mechanics::element::Svk;
@@ -46,7 +47,16 @@ pub fn pressurized_changes(
     ])
 }
 
-/// Builds Appendix 2 figure 1 (panels D–F, the collapse against pR/Et).
+/// ΔV/V₀ of a tube with V = π L (R + t/2)², from its relative changes (ΔR/R₀, Δt/t₀,
+/// ΔL/L₀), mid radius `r0_um`, thickness `t0_um`.
+pub fn volume_change(r0_um: f64, t0_um: f64, d: [f64; 3]) -> f64 {
+    let outer0 = r0_um + 0.5 * t0_um;
+    let outer = r0_um * (1.0 + d[0]) + 0.5 * t0_um * (1.0 + d[1]);
+    (1.0 + d[2]) * (outer / outer0).powi(2) - 1.0
+}
+
+/// Builds Appendix 2 figure 1 (panels A–H: the changes against p/E and against pR/Et,
+/// the volume and the bulk modulus).
 pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
     let scene = ctx.scene();
     let (e, nu) = (
@@ -66,6 +76,18 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
             ..Panel::default()
         })
         .collect();
+    let mut raw: Vec<Panel> = ["ΔR/R", "Δt/t", "ΔL/L"]
+        .iter()
+        .zip(["A", "B", "C"])
+        .map(|(q, letter)| Panel {
+            title: format!("{letter}  {q} against p/E"),
+            x_label: "p/E".into(),
+            y_label: (*q).into(),
+            ..Panel::default()
+        })
+        .collect();
+    let mut vol: (Vec<f64>, Vec<f64>) = (Vec::new(), Vec::new());
+    let mut bulk: Vec<f64> = Vec::new();
     let mut worst = [0.0f64; 3];
     let mut lame_axial = 0.0f64;
     let mut lame_line: (Vec<f64>, Vec<f64>) = (Vec::new(), Vec::new());
@@ -119,6 +141,24 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
                 Mark::Points,
                 c + 1,
             ));
+            // Against p/E (panels A–C): p/E = (pR₀/Et₀)(t₀/R₀).
+            raw[q].series.push(Series::new(
+                format!("FEM t/R = {tr}"),
+                xs.iter().map(|x| x * tr).collect(),
+                cols[q].clone(),
+                Mark::Line,
+                c + 1,
+            ));
+        }
+        if tr == 0.04 {
+            // Volume V = π L (R + t/2)² of the pressurized tube (G) and its secant bulk
+            // modulus p V₀/ΔV (H).
+            for (k, &x) in xs.iter().enumerate() {
+                let dv = volume_change(r0, t0, [cols[0][k], cols[1][k], cols[2][k]]);
+                vol.0.push(x * tr);
+                vol.1.push(dv);
+                bulk.push(x * tr * e / dv);
+            }
         }
     }
     let tr = 0.04;
@@ -162,6 +202,50 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
         Mark::Dashed,
         5,
     ));
+    // G–H: volume and bulk modulus at t/R = 0.04: FEM, Eq 23 and the linear Eq 22.
+    let (t0, tr) = (0.04 * r0, 0.04);
+    let eq23_dv: Vec<f64> = xs
+        .iter()
+        .map(|&x| {
+            volume_change(
+                r0,
+                t0,
+                [
+                    x * (1.0 + EQ23_ALPHA_R * x),
+                    x * (-nu + EQ23_ALPHA_T * x),
+                    x * (-nu / 2.0 + EQ23_ALPHA_L * x),
+                ],
+            )
+        })
+        .collect();
+    let pe: Vec<f64> = xs.iter().map(|x| x * tr).collect();
+    let eq22_dv: Vec<f64> = xs.iter().map(|x| (2.0 - nu / 2.0) * x).collect();
+    let k_lin = e * tr / (2.0 - nu / 2.0);
+    let eq23_k: Vec<f64> = pe.iter().zip(&eq23_dv).map(|(p, dv)| p * e / dv).collect();
+    // Linear slope of the FEM volume at the smallest load, against Eq 22's 2 − ν/2.
+    let fem_slope = vol.1.first().copied().unwrap_or(f64::NAN) / xs[0];
+    let g_panel = Panel {
+        title: "G  ΔV/V against p/E (t/R = 0.04)".into(),
+        x_label: "p/E".into(),
+        y_label: "ΔV/V₀".into(),
+        series: vec![
+            Series::new("FEM", vol.0.clone(), vol.1.clone(), Mark::Points, 2),
+            Series::new("Eq 23", pe.clone(), eq23_dv, Mark::Line, 0),
+            Series::new("Eq 22 (linear)", pe.clone(), eq22_dv, Mark::Dashed, 0),
+        ],
+        ..Panel::default()
+    };
+    let h_panel = Panel {
+        title: "H  bulk modulus p V₀/ΔV (t/R = 0.04)".into(),
+        x_label: "p/E".into(),
+        y_label: "k (MPa)".into(),
+        series: vec![
+            Series::new("FEM", vol.0.clone(), bulk.clone(), Mark::Points, 2),
+            Series::new("Eq 23", pe.clone(), eq23_k, Mark::Line, 0),
+            Series::new("Eq 22 (linear)", pe.clone(), vec![k_lin; pe.len()], Mark::Dashed, 0),
+        ],
+        ..Panel::default()
+    };
     let names = ["ΔR/R", "Δt/t"];
     let mut checks: Vec<Check> = (0..2)
         .map(|q| Check {
@@ -197,15 +281,26 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
          ≈ ν pR/Et (worst {:.3} from Eq 23), which is what linear elasticity with free ends gives \
          (ε_y = −2νk/E, within {:.1} % below pR/Et = 0.05); Eq 19/21 print u_y with half that \
          coefficient and Eq 23 inherits it, so either the paper's ends were not free or its Eq 19 \
-         dropped a factor 2. Panels A–C (against p/E) and G–H (volume, bulk modulus) are not drawn.",
+         dropped a factor 2. Panels A–C plot the same FEM points against p/E, where the t/R curves \
+         separate. G–H: the volume V = πL(R + t/2)² and the secant bulk modulus pV₀/ΔV of the \
+         t/R = 0.04 tube, with Eq 23 and the linear Eq 22 (ΔV/V = (2 − ν/2) pR/Et): the FEM's \
+         small-load slope is {fem_slope:.3} against Eq 22's {eq22:.3}, the difference being the \
+         ΔL/L factor above (2 − ν with free ends); its modulus is {k0:.3} MPa at the smallest load \
+         against Eq 22's {k_lin:.3} MPa (E t/R/(2 − ν/2)).",
         worst[0],
         worst[1],
         worst[2],
         lame_axial * 100.0,
+        eq22 = 2.0 - nu / 2.0,
+        k0 = bulk.first().copied().unwrap_or(f64::NAN),
     );
+    raw.extend(panels);
+    raw.push(g_panel);
+    raw.push(h_panel);
+    let panels = raw;
     Ok(Figure {
         id: "app2",
-        title: "Pressurization against Eq 21 and Eq 23 (Appendix 2 figure 1)".into(),
+        title: "Pressurization against Eq 21, 22 and 23 (Appendix 2 figure 1A–H)".into(),
         caption,
         panels,
         columns: 3,

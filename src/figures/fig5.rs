@@ -11,7 +11,7 @@ use std::sync::Arc;
 use super::fig2::{PROFILE_HALF_WIDTH_UM, mirrored};
 use super::fig3::window_peak;
 use super::fig7::step_stimulus;
-use super::{Check, Figure, FigureContext, FigureError, Mark, Panel, Series};
+use super::{Check, Figure, FigureContext, FigureError, Legend, Mark, Panel, Series};
 use crate::mechanics::DeformationLibrary;
 use crate::predict::depth_from_force;
 use crate::scene::Scene;
@@ -131,7 +131,7 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
     // B: profiles under displacement clamp (same w₀) and force clamp (same F).
     let profile = |lib: &DeformationLibrary, w: f64| {
         let uz = lib.vertical_profile_um(w, 0.0);
-        mirrored(&lib.y_um, &uz, 1.5 * PROFILE_HALF_WIDTH_UM)
+        mirrored(&lib.y_um, &uz, 2.0 * PROFILE_HALF_WIDTH_UM)
     };
     let (ys, zs) = profile(&soft, CLAMP_DEPTH_UM);
     let (yh, zh) = profile(&stiff, CLAMP_DEPTH_UM);
@@ -287,7 +287,7 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
                 x_label: "y (µm)".into(),
                 y_label: "u_z (µm)".into(),
                 series: b,
-                legend_lower_right: true,
+                legend: Legend::MiddleRight,
                 ..Panel::default()
             },
             Panel {

@@ -10,7 +10,7 @@
 
 use super::fig3::window_peak;
 use super::fig7::step_stimulus;
-use super::{Check, Figure, FigureContext, FigureError, Mark, Panel, Series};
+use super::{Check, Figure, FigureContext, FigureError, Legend, Mark, Panel, Series};
 use crate::predict::{Prediction, Predictor};
 use crate::scene::{ChannelModel, Scene};
 
@@ -316,7 +316,7 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
                 x_label: "t (ms)".into(),
                 y_label: "I (pA)".into(),
                 series: a,
-                legend_lower_right: true,
+                legend: Legend::LowerRight,
                 ..Panel::default()
             },
             Panel {
@@ -345,7 +345,7 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
                 x_label: "t (ms)".into(),
                 y_label: "I (pA)".into(),
                 series: g,
-                legend_lower_right: true,
+                legend: Legend::LowerRight,
                 ..Panel::default()
             },
         ],

@@ -82,9 +82,20 @@ pub struct Panel {
     pub log_x: bool,
     /// Plot log₁₀ y.
     pub log_y: bool,
-    /// Put the legend in the lower right corner (default: upper left, upper right on
-    /// log y axes), where it would hide curves that start at the top.
-    pub legend_lower_right: bool,
+    /// Where the legend goes.
+    pub legend: Legend,
+}
+
+/// Where a panel's legend goes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Legend {
+    /// Upper left (upper right on log y axes).
+    #[default]
+    Auto,
+    /// Lower right, for curves that start at the top.
+    LowerRight,
+    /// Middle right, for curves that dip in the middle.
+    MiddleRight,
 }
 
 const PALETTE: [RGBColor; 8] = [
@@ -202,8 +213,10 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> R
             .label_font(("sans-serif", 12))
             .background_style(WHITE.mix(0.85))
             .border_style(RGBColor(200, 200, 200))
-            .position(if p.legend_lower_right {
+            .position(if p.legend == Legend::LowerRight {
                 SeriesLabelPosition::LowerRight
+            } else if p.legend == Legend::MiddleRight {
+                SeriesLabelPosition::MiddleRight
             } else if p.log_y {
                 SeriesLabelPosition::UpperRight
             } else {

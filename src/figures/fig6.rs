@@ -1,0 +1,180 @@
+//! Fig 6A–B: the longitudinal extension y_h of the dimple (where the vertical deformation
+//! falls to half its value under the bead) against p/E for several shell thicknesses t,
+//! and against p/(Et), where the curves should collapse (stretching and pressure
+//! dominate bending).
+//!
+//! Each (p, t) is its own mechanics scene (E fixed), solved on the run's preset and cached.
+//! Panel C (the elastic energy against the indenter's work) needs the shell's strain
+//! energy, which the mechanics does not report; it is not drawn.
+
+use super::{Check, Figure, FigureContext, FigureError, Mark, Panel, Series};
+use crate::mechanics::study::Profile;
+
+/// Shell thicknesses of the figure, µm (the worm's is 1 µm).
+pub const THICKNESSES_UM: [f64; 3] = [0.5, 1.0, 2.0];
+/// Internal pressures, kPa (p/E from 2.5·10⁻⁴ to 10⁻² at E = 4 MPa).
+pub const PRESSURES_KPA: [f64; 4] = [1.0, 4.0, 10.0, 40.0];
+/// Depth at which y_h is measured, µm.
+pub const DEPTH_UM: f64 = 5.0;
+
+/// y_h (µm) of the inner surface's profile at [`DEPTH_UM`] of the scene with pressure
+/// `p_kpa` and thickness `t_um` (everything else the run's scene).
+pub fn half_width_um(ctx: &mut FigureContext, p_kpa: f64, t_um: f64) -> Result<f64, FigureError> {
+    let mut m = ctx.scene().mechanics;
+    m.pressure_kpa = p_kpa;
+    m.thickness_um = t_um;
+    let lib = ctx.library(&m, &format!("p = {p_kpa} kPa, t = {t_um} µm"))?;
+    let profile = Profile {
+        w_um: DEPTH_UM,
+        y_um: lib.y_um.clone(),
+        uz_um: lib.vertical_profile_um(DEPTH_UM, 0.0),
+    };
+    profile.y_half_um().ok_or_else(|| FigureError::Protocol {
+        name: "fig6".into(),
+        message: format!("p = {p_kpa} kPa, t = {t_um} µm: the profile does not fall to half"),
+    })
+}
+
+/// Builds Fig 6.
+pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
+    let e_mpa = ctx.scene().mechanics.youngs_modulus_mpa;
+    let mut a = Vec::new();
+    let mut b = Vec::new();
+    let mut table: Vec<(f64, Vec<(f64, f64)>)> = Vec::new();
+    let mut failures = String::new();
+    for (k, &t) in THICKNESSES_UM.iter().enumerate() {
+        let mut pts = Vec::new();
+        for &p in &PRESSURES_KPA {
+            match half_width_um(ctx, p, t) {
+                Ok(yh) => pts.push((p, yh)),
+                Err(e) => failures.push_str(&format!(" p = {p} kPa, t = {t} µm: {e}.")),
+            }
+        }
+        let pe: Vec<f64> = pts.iter().map(|q| q.0 * 1e-3 / e_mpa).collect();
+        let yh: Vec<f64> = pts.iter().map(|q| q.1).collect();
+        a.push(Series::new(format!("t = {t} µm"), pe.clone(), yh.clone(), Mark::Line, k + 1));
+        a.push(Series::new("", pe.clone(), yh.clone(), Mark::Points, k + 1));
+        let pet: Vec<f64> = pe.iter().map(|x| x / t).collect();
+        b.push(Series::new(format!("t = {t} µm"), pet.clone(), yh.clone(), Mark::Line, k + 1));
+        b.push(Series::new("", pet, yh, Mark::Points, k + 1));
+        table.push((t, pts));
+    }
+    let falls = table
+        .iter()
+        .all(|(_, pts)| pts.len() >= 2 && pts.windows(2).all(|q| q[1].1 < q[0].1));
+    // Collapse: at the stiff end the thicknesses agree better at matching p/(Et) than at
+    // matching p/E; both measured on curves interpolated linearly in log abscissa.
+    let interp = |pts: &[(f64, f64)], t: f64, x: f64| -> Option<f64> {
+        let xs: Vec<f64> = pts.iter().map(|q| (q.0 * 1e-3 / e_mpa / t).ln()).collect();
+        let lx = x.ln();
+        (1..xs.len()).find_map(|i| {
+            (xs[i - 1] <= lx && lx <= xs[i]).then(|| {
+                let f = (lx - xs[i - 1]) / (xs[i] - xs[i - 1]);
+                pts[i - 1].1 * (1.0 - f) + pts[i].1 * f
+            })
+        })
+    };
+    // Common abscissae inside every curve's range.
+    let range = |scale: &dyn Fn(f64) -> f64| {
+        let lo = table
+            .iter()
+            .map(|(t, pts)| pts.first().map(|q| scale(q.0 * 1e-3 / e_mpa / t)).unwrap_or(f64::INFINITY))
+            .fold(f64::NEG_INFINITY, f64::max);
+        let hi = table
+            .iter()
+            .map(|(t, pts)| pts.last().map(|q| scale(q.0 * 1e-3 / e_mpa / t)).unwrap_or(f64::NEG_INFINITY))
+            .fold(f64::INFINITY, f64::min);
+        (lo, hi)
+    };
+    let spread = |vals: Vec<Option<f64>>| -> Option<f64> {
+        let v: Option<Vec<f64>> = vals.into_iter().collect();
+        let v = v?;
+        let (lo, hi) = v.iter().fold((f64::INFINITY, 0.0f64), |m, &x| (m.0.min(x), m.1.max(x)));
+        Some(hi / lo - 1.0)
+    };
+    // Against p/(Et): spread at the top of the common range.
+    let (_, hi_et) = range(&|x| x);
+    let spread_et = spread(table.iter().map(|(t, pts)| interp(pts, *t, hi_et * 0.999)).collect());
+    // Against p/E at the same p/E the thicknesses differ.
+    let pe_common = PRESSURES_KPA[PRESSURES_KPA.len() - 1] * 1e-3 / e_mpa;
+    let spread_e = spread(
+        table
+            .iter()
+            .map(|(_, pts)| interp(pts, 1.0, pe_common * 0.999))
+            .collect(),
+    );
+    let fmt_pts = |pts: &[(f64, f64)]| {
+        pts.iter()
+            .map(|q| format!("{:.2}", q.1))
+            .collect::<Vec<_>>()
+            .join(" / ")
+    };
+    let per_t = table
+        .iter()
+        .map(|(t, pts)| format!("t = {t} µm: {}", fmt_pts(pts)))
+        .collect::<Vec<_>>()
+        .join("; ");
+    let s_et = spread_et.map(|s| format!("{:.0} %", s * 100.0)).unwrap_or("n/a".into());
+    let s_e = spread_e.map(|s| format!("{:.0} %", s * 100.0)).unwrap_or("n/a".into());
+    let collapse = matches!((spread_et, spread_e), (Some(a), Some(b)) if a < b);
+    let pp = PRESSURES_KPA
+        .iter()
+        .map(|p| format!("{p}"))
+        .collect::<Vec<_>>()
+        .join(" / ");
+    let checks = vec![
+        Check {
+            name: format!("Fig 6A: y_h falls as p/E rises (w₀ = {DEPTH_UM} µm, p = {pp} kPa)"),
+            reference: "Fig 6A".into(),
+            tolerance: "strictly decreasing for every t".into(),
+            measured: format!("y_h (µm) {per_t}"),
+            passed: falls,
+        },
+        Check {
+            name: "Fig 6B: curves for different t closer against p/(Et) than against p/E".into(),
+            reference: "Fig 6B (collapse at large p/(Et))".into(),
+            tolerance: "relative spread at the largest common p/(Et) below that at p/E = 0.01".into(),
+            measured: format!(
+                "spread {s_et} at p/(Et) = {:.4} µm⁻¹, {s_e} at p/E = {pe_common}",
+                hi_et
+            ),
+            passed: collapse,
+        },
+    ];
+    let caption = format!(
+        "Paper Fig 6: the half-width y_h of the dimple falls as p/E rises, with different trends \
+         at small and large p/E as bending gives way to stretching (A); plotted against p/(Et) the \
+         curves for different t collapse at the right end, where the experiments lie (B); C (elastic \
+         energy against the indenter's work) is not drawn: the mechanics does not report the strain \
+         energy. Here (preset {preset}, E = {e_mpa} MPa, w₀ = {DEPTH_UM} µm, inner surface): y_h \
+         (µm) at p = {pp} kPa, {per_t}. Relative spread between thicknesses {s_et} at the largest \
+         common p/(Et) against {s_e} at p/E = {pe_common}.{failures} The fast preset keeps the trend \
+         (a coarse-mesh test in tests/mechanics_indent.rs shows the same fall).",
+        preset = ctx.options.preset,
+    );
+    Ok(Figure {
+        id: "fig6",
+        title: "Half-width of the dimple against p/E and p/(Et) (Fig 6A–B)".into(),
+        caption,
+        panels: vec![
+            Panel {
+                title: format!("A  y_h against p/E (w₀ = {DEPTH_UM} µm)"),
+                x_label: "p/E".into(),
+                y_label: "y_h (µm)".into(),
+                series: a,
+                log_x: true,
+                ..Panel::default()
+            },
+            Panel {
+                title: "B  y_h against p/(Et)".into(),
+                x_label: "p/(E t) (µm⁻¹)".into(),
+                y_label: "y_h (µm)".into(),
+                series: b,
+                log_x: true,
+                ..Panel::default()
+            },
+        ],
+        columns: 2,
+        checks,
+    })
+}
