@@ -5,9 +5,21 @@
 //! - Fig 4D: a relative step from a 5 µm pre-indentation gives a larger on-current than
 //!   the same step from rest for Δ = 3–5 µm, and in sum over Δ = 1–5 µm;
 //! - Fig 7D: the on-peak of an 8 µm step rises with the bead radius (5 → 10 µm);
+//! - Appendix 13: the on-peak and its half-decay time rise with τ (0.7, 1.4, 5.6 ms);
+//! - Fig 5C: displacement-clamped peaks of soft (1.6 kPa) and stiff (40 kPa) worms are
+//!   similar, force-clamped ones differ by more than 1.5×, and the stiff worm is > 5×
+//!   stiffer at 8 µm;
+//! - Fig 6A: y_h at w₀ = 5 µm falls from p = 1.6 to 40 kPa (the libraries of Fig 5);
+//! - Fig 8B–C: the sorted diagonal strain matches the eigenvalues within 10 %; the axial
+//!   filament's force reverses between onset and offset with a similar size;
+//! - Fig 9A: directional channels give a smaller mean on-peak than symmetric ones;
 //! - the figure group renders PNG + SVG and its captions.
 
-use wormtouch::figures::{self, FigureContext, FigureOptions, fig2, fig4, fig7, plot};
+use nalgebra::Vector3;
+use wormtouch::figures::{
+    self, FigureContext, FigureOptions, appendix13, fig2, fig4, fig5, fig6, fig7, fig8, fig9, plot,
+};
+use wormtouch::scene::ChannelModel;
 use wormtouch::scene::MeshPreset;
 
 fn options(dir: &std::path::Path) -> FigureOptions {
@@ -83,4 +95,93 @@ fn figure_numbers_fig2c_fig4d_fig7d() {
     let p = fig7::peak_vs_bead(&mut ctx, &[5.0, 10.0], 8.0).expect("fig7 peaks");
     assert!(p[1] > p[0] && p[0] > 0.0, "peaks {p:?}");
     assert_eq!(ctx.solves, 2);
+
+    // Appendix 13: peak and half-decay rise with τ (shares the stiff worm's library).
+    let pd = appendix13::peak_and_decay_vs_tau(&mut ctx, &[0.7, 1.4, 5.6], 8.0).expect("app13");
+    eprintln!("app13 (peak pA, t½ ms): {pd:?}");
+    for k in 1..pd.len() {
+        assert!(pd[k].0 > pd[k - 1].0, "peak not rising with τ: {pd:?}");
+        assert!(
+            pd[k].1 > pd[k - 1].1,
+            "half-decay not rising with τ: {pd:?}"
+        );
+    }
+    assert_eq!(ctx.solves, 2);
+
+    // Fig 5C: soft against stiff, displacement and force clamp.
+    let soft_scene = fig5::scene_at(&ctx, fig5::SOFT_KPA);
+    let stiff_scene = fig5::scene_at(&ctx, fig5::STIFF_KPA);
+    let soft = ctx.library(&soft_scene.mechanics, "soft").unwrap();
+    let stiff = ctx.library(&stiff_scene.mechanics, "stiff").unwrap();
+    assert_eq!(ctx.solves, 3, "one more solve, the soft worm");
+    let stiffer = stiff.force_at(8.0) / soft.force_at(8.0);
+    assert!(stiffer > 5.0, "F(8 µm) stiff/soft = {stiffer}");
+    let f = fig5::clamp_force_un(&soft);
+    let d_soft = fig5::displacement_peak(&mut ctx, &soft_scene, 8.0).unwrap();
+    let d_stiff = fig5::displacement_peak(&mut ctx, &stiff_scene, 8.0).unwrap();
+    let f_soft = fig5::force_peak(&mut ctx, &soft_scene, &soft, f).unwrap();
+    let f_stiff = fig5::force_peak(&mut ctx, &stiff_scene, &stiff, f).unwrap();
+    eprintln!(
+        "fig5: displacement soft {d_soft} stiff {d_stiff}; force soft {f_soft} stiff {f_stiff}"
+    );
+    let disp_ratio = d_stiff / d_soft;
+    assert!(
+        (0.5..=2.0).contains(&disp_ratio),
+        "displacement clamp stiff/soft {disp_ratio}"
+    );
+    assert!(
+        f_soft / f_stiff > 1.5,
+        "force clamp soft/stiff {}",
+        f_soft / f_stiff
+    );
+
+    // Fig 6A: y_h falls with p (t = 1 µm: the same scenes as Fig 5).
+    let yh_soft = fig6::half_width_um(&mut ctx, fig5::SOFT_KPA, 1.0).unwrap();
+    let yh_stiff = fig6::half_width_um(&mut ctx, fig5::STIFF_KPA, 1.0).unwrap();
+    assert!(
+        yh_soft > yh_stiff,
+        "y_h {yh_soft} µm at 1.6 kPa, {yh_stiff} µm at 40 kPa"
+    );
+    assert_eq!(ctx.solves, 3);
+
+    // Fig 8B: strain diagonal; 8C: onset and offset forces opposite.
+    let strains = fig8::strain_along_neuron(&stiff, 8.0);
+    let diag_max = strains
+        .iter()
+        .flat_map(|s| s.1)
+        .fold(0.0f64, |m, v| m.max(v.abs()));
+    for (y, d, ev, _) in &strains {
+        let mut d = *d;
+        d.sort_by(f64::total_cmp);
+        for k in 0..3 {
+            assert!(
+                (d[k] - ev[k]).abs() < 0.1 * diag_max,
+                "y {y}: diagonal {d:?}, eigenvalues {ev:?}"
+            );
+        }
+    }
+    let w = fig8::short_step(&scene).unwrap();
+    let x = fig8::filament_response(&stiff, &w, 10_000.0, 1.0, 0.0, Vector3::y(), 1.4);
+    let half = 600; // 60 ms at 10 kHz: the offset
+    let ext = |v: &[[f64; 3]]| {
+        v.iter()
+            .map(|q| q[1])
+            .fold(0.0f64, |m, q| if q.abs() > m.abs() { q } else { m })
+    };
+    let (on, off) = (ext(&x[..half]), ext(&x[half..]));
+    assert!(
+        on * off < 0.0 && (0.5..=2.0).contains(&(off.abs() / on.abs())),
+        "on {on}, off {off}"
+    );
+
+    // Fig 9A: directional below symmetric.
+    let (s_on, _, _) =
+        fig9::on_off_at(&mut ctx, ChannelModel::Symmetric, 108.0, None, None).unwrap();
+    let (d_on, _, _) =
+        fig9::on_off_at(&mut ctx, ChannelModel::Directional, 108.0, None, None).unwrap();
+    assert!(
+        d_on < s_on && d_on > 0.0,
+        "on-peaks symmetric {s_on}, directional {d_on}"
+    );
+    assert_eq!(ctx.solves, 3);
 }

@@ -17,7 +17,8 @@ pub struct FiguresArgs {
     /// Output directory (created if missing).
     #[arg(long)]
     pub out: PathBuf,
-    /// Only these figure groups, comma-separated: fig2, fig3, fig4, fig7, app2.
+    /// Only these figure groups, comma-separated: fig2, fig3, fig4, fig5, fig6, fig7, fig8,
+    /// fig9, app2, app13.
     #[arg(long)]
     pub only: Option<String>,
     /// Mesh preset of the mechanics (fast, standard, fine, reference).

@@ -31,7 +31,10 @@ pub fn half_decay_ms(p: &Prediction, from_ms: f64, to_ms: f64) -> Option<f64> {
         .iter()
         .copied()
         .enumerate()
-        .fold((0, 0.0f64), |m, (k, v)| if v.abs() > m.1.abs() { (k, v) } else { m });
+        .fold(
+            (0, 0.0f64),
+            |m, (k, v)| if v.abs() > m.1.abs() { (k, v) } else { m },
+        );
     if peak == 0.0 {
         return None;
     }
@@ -82,7 +85,9 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
     let taus = listed(&TAU_MS, 2);
     let checks = vec![
         Check {
-            name: format!("App 13 fig 1A: on-peak of an {STEP_DEPTH_UM} µm step rises with τ ({taus} ms)"),
+            name: format!(
+                "App 13 fig 1A: on-peak of an {STEP_DEPTH_UM} µm step rises with τ ({taus} ms)"
+            ),
             reference: "Appendix 13 figure 1A (peak increases with τ)".into(),
             tolerance: "monotone rise".into(),
             measured: format!("{} pA", listed(&peaks, 1)),
@@ -118,7 +123,13 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
                 title: "A  peak current".into(),
                 x_label: "τ (ms)".into(),
                 y_label: "I_peak (pA)".into(),
-                series: vec![Series::new("model", TAU_MS.to_vec(), peaks, Mark::Points, 0)],
+                series: vec![Series::new(
+                    "model",
+                    TAU_MS.to_vec(),
+                    peaks,
+                    Mark::Points,
+                    0,
+                )],
                 log_x: true,
                 ..Panel::default()
             },
@@ -126,7 +137,13 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
                 title: "B  decay time (to half the peak)".into(),
                 x_label: "τ (ms)".into(),
                 y_label: "t½ (ms)".into(),
-                series: vec![Series::new("model", TAU_MS.to_vec(), decays, Mark::Points, 0)],
+                series: vec![Series::new(
+                    "model",
+                    TAU_MS.to_vec(),
+                    decays,
+                    Mark::Points,
+                    0,
+                )],
                 log_x: true,
                 ..Panel::default()
             },

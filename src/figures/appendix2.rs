@@ -242,7 +242,13 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
         series: vec![
             Series::new("FEM", vol.0.clone(), bulk.clone(), Mark::Points, 2),
             Series::new("Eq 23", pe.clone(), eq23_k, Mark::Line, 0),
-            Series::new("Eq 22 (linear)", pe.clone(), vec![k_lin; pe.len()], Mark::Dashed, 0),
+            Series::new(
+                "Eq 22 (linear)",
+                pe.clone(),
+                vec![k_lin; pe.len()],
+                Mark::Dashed,
+                0,
+            ),
         ],
         ..Panel::default()
     };

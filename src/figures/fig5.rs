@@ -53,7 +53,10 @@ pub fn displacement_peak(
         scene,
         &w,
         10_000.0,
-        &format!("fig5 p = {} kPa, w₀ = {depth_um} µm", scene.mechanics.pressure_kpa),
+        &format!(
+            "fig5 p = {} kPa, w₀ = {depth_um} µm",
+            scene.mechanics.pressure_kpa
+        ),
     )?;
     Ok(window_peak(&p, 100.0, 400.0))
 }
@@ -74,7 +77,10 @@ pub fn force_peak(
         scene,
         &w,
         10_000.0,
-        &format!("fig5 p = {} kPa, F = {force_un:.2} µN", scene.mechanics.pressure_kpa),
+        &format!(
+            "fig5 p = {} kPa, F = {force_un:.2} µN",
+            scene.mechanics.pressure_kpa
+        ),
     )?;
     Ok(window_peak(&p, 100.0, 400.0))
 }
@@ -121,7 +127,10 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
         ));
         libs.push(lib);
     }
-    let soft_i = PRESSURES_KPA.iter().position(|&p| p == SOFT_KPA).unwrap_or(0);
+    let soft_i = PRESSURES_KPA
+        .iter()
+        .position(|&p| p == SOFT_KPA)
+        .unwrap_or(0);
     let stiff_i = PRESSURES_KPA.len() - 1;
     let (soft, stiff) = (libs[soft_i].clone(), libs[stiff_i].clone());
     let f_clamp = clamp_force_un(&soft);
@@ -167,7 +176,10 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
     let mut c_force = Vec::new();
     let mut cd: Vec<Vec<f64>> = Vec::new();
     let mut cf: Vec<Vec<f64>> = Vec::new();
-    for (k, (lib, p)) in [(&soft, SOFT_KPA), (&stiff, STIFF_KPA)].into_iter().enumerate() {
+    for (k, (lib, p)) in [(&soft, SOFT_KPA), (&stiff, STIFF_KPA)]
+        .into_iter()
+        .enumerate()
+    {
         let scene = scene_at(ctx, p);
         let name = if k == 0 { "soft" } else { "stiff" };
         let mut d = Vec::new();

@@ -7,7 +7,7 @@
 //! Panel C (the elastic energy against the indenter's work) needs the shell's strain
 //! energy, which the mechanics does not report; it is not drawn.
 
-use super::{Check, Figure, FigureContext, FigureError, Mark, Panel, Series};
+use super::{Check, Figure, FigureContext, FigureError, Legend, Mark, Panel, Series};
 use crate::mechanics::study::Profile;
 
 /// Shell thicknesses of the figure, µm (the worm's is 1 µm).
@@ -52,10 +52,22 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
         }
         let pe: Vec<f64> = pts.iter().map(|q| q.0 * 1e-3 / e_mpa).collect();
         let yh: Vec<f64> = pts.iter().map(|q| q.1).collect();
-        a.push(Series::new(format!("t = {t} µm"), pe.clone(), yh.clone(), Mark::Line, k + 1));
+        a.push(Series::new(
+            format!("t = {t} µm"),
+            pe.clone(),
+            yh.clone(),
+            Mark::Line,
+            k + 1,
+        ));
         a.push(Series::new("", pe.clone(), yh.clone(), Mark::Points, k + 1));
         let pet: Vec<f64> = pe.iter().map(|x| x / t).collect();
-        b.push(Series::new(format!("t = {t} µm"), pet.clone(), yh.clone(), Mark::Line, k + 1));
+        b.push(Series::new(
+            format!("t = {t} µm"),
+            pet.clone(),
+            yh.clone(),
+            Mark::Line,
+            k + 1,
+        ));
         b.push(Series::new("", pet, yh, Mark::Points, k + 1));
         table.push((t, pts));
     }
@@ -78,23 +90,38 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
     let range = |scale: &dyn Fn(f64) -> f64| {
         let lo = table
             .iter()
-            .map(|(t, pts)| pts.first().map(|q| scale(q.0 * 1e-3 / e_mpa / t)).unwrap_or(f64::INFINITY))
+            .map(|(t, pts)| {
+                pts.first()
+                    .map(|q| scale(q.0 * 1e-3 / e_mpa / t))
+                    .unwrap_or(f64::INFINITY)
+            })
             .fold(f64::NEG_INFINITY, f64::max);
         let hi = table
             .iter()
-            .map(|(t, pts)| pts.last().map(|q| scale(q.0 * 1e-3 / e_mpa / t)).unwrap_or(f64::NEG_INFINITY))
+            .map(|(t, pts)| {
+                pts.last()
+                    .map(|q| scale(q.0 * 1e-3 / e_mpa / t))
+                    .unwrap_or(f64::NEG_INFINITY)
+            })
             .fold(f64::INFINITY, f64::min);
         (lo, hi)
     };
     let spread = |vals: Vec<Option<f64>>| -> Option<f64> {
         let v: Option<Vec<f64>> = vals.into_iter().collect();
         let v = v?;
-        let (lo, hi) = v.iter().fold((f64::INFINITY, 0.0f64), |m, &x| (m.0.min(x), m.1.max(x)));
+        let (lo, hi) = v
+            .iter()
+            .fold((f64::INFINITY, 0.0f64), |m, &x| (m.0.min(x), m.1.max(x)));
         Some(hi / lo - 1.0)
     };
     // Against p/(Et): spread at the top of the common range.
     let (_, hi_et) = range(&|x| x);
-    let spread_et = spread(table.iter().map(|(t, pts)| interp(pts, *t, hi_et * 0.999)).collect());
+    let spread_et = spread(
+        table
+            .iter()
+            .map(|(t, pts)| interp(pts, *t, hi_et * 0.999))
+            .collect(),
+    );
     // Against p/E at the same p/E the thicknesses differ.
     let pe_common = PRESSURES_KPA[PRESSURES_KPA.len() - 1] * 1e-3 / e_mpa;
     let spread_e = spread(
@@ -114,8 +141,12 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
         .map(|(t, pts)| format!("t = {t} µm: {}", fmt_pts(pts)))
         .collect::<Vec<_>>()
         .join("; ");
-    let s_et = spread_et.map(|s| format!("{:.0} %", s * 100.0)).unwrap_or("n/a".into());
-    let s_e = spread_e.map(|s| format!("{:.0} %", s * 100.0)).unwrap_or("n/a".into());
+    let s_et = spread_et
+        .map(|s| format!("{:.0} %", s * 100.0))
+        .unwrap_or("n/a".into());
+    let s_e = spread_e
+        .map(|s| format!("{:.0} %", s * 100.0))
+        .unwrap_or("n/a".into());
     let collapse = matches!((spread_et, spread_e), (Some(a), Some(b)) if a < b);
     let pp = PRESSURES_KPA
         .iter()
@@ -133,7 +164,8 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
         Check {
             name: "Fig 6B: curves for different t closer against p/(Et) than against p/E".into(),
             reference: "Fig 6B (collapse at large p/(Et))".into(),
-            tolerance: "relative spread at the largest common p/(Et) below that at p/E = 0.01".into(),
+            tolerance: "relative spread at the largest common p/(Et) below that at p/E = 0.01"
+                .into(),
             measured: format!(
                 "spread {s_et} at p/(Et) = {:.4} µm⁻¹, {s_e} at p/E = {pe_common}",
                 hi_et
@@ -163,6 +195,7 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
                 y_label: "y_h (µm)".into(),
                 series: a,
                 log_x: true,
+                legend: Legend::MiddleRight,
                 ..Panel::default()
             },
             Panel {
@@ -171,6 +204,7 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
                 y_label: "y_h (µm)".into(),
                 series: b,
                 log_x: true,
+                legend: Legend::MiddleRight,
                 ..Panel::default()
             },
         ],

@@ -68,7 +68,12 @@ pub fn strain_along_neuron(
             let off = [e[(0, 1)], e[(0, 2)], e[(1, 2)]]
                 .iter()
                 .fold(0.0f64, |m, v| m.max(v.abs()));
-            (y, [e[(0, 0)], e[(1, 1)], e[(2, 2)]], [ev[0], ev[1], ev[2]], off)
+            (
+                y,
+                [e[(0, 0)], e[(1, 1)], e[(2, 2)]],
+                [ev[0], ev[1], ev[2]],
+                off,
+            )
         })
         .collect()
 }
@@ -122,7 +127,9 @@ pub fn gating_response(
 }
 
 fn extreme(v: &[f64]) -> f64 {
-    v.iter().copied().fold(0.0f64, |m, x| if x.abs() > m.abs() { x } else { m })
+    v.iter()
+        .copied()
+        .fold(0.0f64, |m, x| if x.abs() > m.abs() { x } else { m })
 }
 
 /// Builds Fig 8.
@@ -192,8 +199,20 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
             x_label: "t (ms)".into(),
             y_label: "force (k × filament length)".into(),
             series: vec![
-                Series::new("x·ŵ1", t.clone(), x.iter().map(|v| v[0]).collect(), Mark::Line, 3),
-                Series::new("x·ŵ2", t.clone(), x.iter().map(|v| v[1]).collect(), Mark::Line, 1),
+                Series::new(
+                    "x·ŵ1",
+                    t.clone(),
+                    x.iter().map(|v| v[0]).collect(),
+                    Mark::Line,
+                    3,
+                ),
+                Series::new(
+                    "x·ŵ2",
+                    t.clone(),
+                    x.iter().map(|v| v[1]).collect(),
+                    Mark::Line,
+                    1,
+                ),
             ],
             ..Panel::default()
         });
@@ -218,9 +237,7 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
     let p_sym = gating_response(&scene, sym, x_d, v, RATE_HZ);
     let p_dir = gating_response(&scene, dir, x_d, v, RATE_HZ);
     let rest = p_sym[0];
-    let rise = |p: &[f64], a: usize, b: usize| {
-        p[a..b].iter().fold(0.0f64, |m, &q| m.max(q - rest))
-    };
+    let rise = |p: &[f64], a: usize, b: usize| p[a..b].iter().fold(0.0f64, |m, &q| m.max(q - rest));
     let (sym_on, sym_off) = (rise(&p_sym, 0, i_off), rise(&p_sym, i_off, p_sym.len()));
     let (dir_on, dir_off) = (rise(&p_dir, 0, i_off), rise(&p_dir, i_off, p_dir.len()));
     let asym = |a: f64, b: f64| a.min(b) / a.max(b).max(1e-15);

@@ -73,7 +73,11 @@ pub fn peak_cv(
         true,
     )?;
     let (k, peak, _) = peak_index(&p, 100.0, 400.0);
-    let sd = p.channel_noise_sd_pa.as_ref().map(|v| v[k]).unwrap_or(f64::NAN);
+    let sd = p
+        .channel_noise_sd_pa
+        .as_ref()
+        .map(|v| v[k])
+        .unwrap_or(f64::NAN);
     Ok(sd / peak.abs().max(1e-12))
 }
 
@@ -121,12 +125,11 @@ pub fn recruitment(
     let w = step_stimulus(&scene, STEP_DEPTH_UM)?;
     ctx.say(&format!("fig9 {model:?} recruitment"));
     let opts = ctx.predict_options(&lib, None, false);
-    let mut pr = Predictor::new(&scene, lib, 10_000.0, opts).map_err(|source| {
-        FigureError::Predict {
+    let mut pr =
+        Predictor::new(&scene, lib, 10_000.0, opts).map_err(|source| FigureError::Predict {
             what: format!("fig9 {model:?} recruitment"),
             source,
-        }
-    })?;
+        })?;
     pr.push(&w[..(peak_sample + 1).min(w.len())]);
     let bins = (2.0 * max_um / bin_um).round() as usize;
     let prof = pr.recruitment_profile(-max_um, max_um, bins);
@@ -180,7 +183,13 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
         for &depth in &CV_DEPTHS_UM {
             cv.push(peak_cv(ctx, model, depth)?);
         }
-        d.push(Series::new(name, CV_DEPTHS_UM.to_vec(), cv.clone(), Mark::Line, color));
+        d.push(Series::new(
+            name,
+            CV_DEPTHS_UM.to_vec(),
+            cv.clone(),
+            Mark::Line,
+            color,
+        ));
         cvs.push(cv);
     }
     // E: conducting fraction against distance.
@@ -209,7 +218,13 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
         for &s in &BEAD_POSITIONS_UM {
             v.push(on_off_at(ctx, model, s, None, None)?.0);
         }
-        f.push(Series::new(name, BEAD_POSITIONS_UM.to_vec(), v.clone(), Mark::Line, color));
+        f.push(Series::new(
+            name,
+            BEAD_POSITIONS_UM.to_vec(),
+            v.clone(),
+            Mark::Line,
+            color,
+        ));
         f_peaks.push(v);
     }
     // G: single populations with few channels stimulated.
@@ -219,7 +234,8 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
         let mut sum = 0.0;
         let mut used = 0usize;
         for seed in 1..=SINGLE_POPULATIONS {
-            let (on, off, p) = on_off_at(ctx, *model, FEW_CHANNELS_POSITION_UM, Some(1), Some(seed))?;
+            let (on, off, p) =
+                on_off_at(ctx, *model, FEW_CHANNELS_POSITION_UM, Some(1), Some(seed))?;
             if on.abs() + off.abs() > 1e-6 {
                 sum += (on.abs() - off.abs()).abs() / (on.abs() + off.abs());
                 used += 1;
@@ -232,14 +248,22 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
                     .step_by(5)
                     .map(|(&t, &i)| (t, i))
                     .unzip();
-                g.push(Series::new(format!("{name} (one population)"), t, i, Mark::Line, *color));
+                g.push(Series::new(
+                    format!("{name} (one population)"),
+                    t,
+                    i,
+                    Mark::Line,
+                    *color,
+                ));
             }
         }
         asym[m] = sum / used.max(1) as f64;
     }
     let checks = vec![
         Check {
-            name: format!("Fig 9A: directional mean on-peak below symmetric ({STEP_DEPTH_UM} µm step, same i_o)"),
+            name: format!(
+                "Fig 9A: directional mean on-peak below symmetric ({STEP_DEPTH_UM} µm step, same i_o)"
+            ),
             reference: "Fig 9A (Eq 13 underestimates the mean current)".into(),
             tolerance: "directional < symmetric".into(),
             measured: format!("symmetric {:.1} pA, directional {:.1} pA", on_a[0], on_a[1]),
@@ -260,8 +284,10 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
             name: format!(
                 "Fig 9G: on/off asymmetry of single populations, bead {FEW_CHANNELS_POSITION_UM} µm from the end"
             ),
-            reference: "Fig 9G (larger asymmetry for directional channels when few are stimulated)".into(),
-            tolerance: "directional > symmetric (mean |on − off|/(on + off) over populations)".into(),
+            reference: "Fig 9G (larger asymmetry for directional channels when few are stimulated)"
+                .into(),
+            tolerance: "directional > symmetric (mean |on − off|/(on + off) over populations)"
+                .into(),
             measured: format!(
                 "symmetric {:.3}, directional {:.3} ({SINGLE_POPULATIONS} populations)",
                 asym[0], asym[1]
@@ -341,7 +367,9 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
                 ..Panel::default()
             },
             Panel {
-                title: format!("G  one population, bead {FEW_CHANNELS_POSITION_UM} µm beyond the end"),
+                title: format!(
+                    "G  one population, bead {FEW_CHANNELS_POSITION_UM} µm beyond the end"
+                ),
                 x_label: "t (ms)".into(),
                 y_label: "I (pA)".into(),
                 series: g,
