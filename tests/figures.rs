@@ -37,7 +37,7 @@ fn eq12(p: f64, r: f64, rb: f64, w: f64) -> f64 {
 }
 
 #[test]
-fn figure_numbers_fig2c_fig4d_fig7d() {
+fn figure_numbers_behind_figs_2_to_9_and_app13() {
     let cache = tempfile::tempdir().unwrap();
     let out = tempfile::tempdir().unwrap();
     let mut quiet = |_: &str| {};
