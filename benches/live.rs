@@ -58,7 +58,11 @@ fn predict(c: &mut Criterion) {
     let mut group = c.benchmark_group("predict_10ms_block");
     group.sample_size(10);
     for realizations in [1usize, 16, 64] {
-        let mut options = PredictOptions::default();
+        // What `wormtouch live` runs: the fast settings.
+        let mut options = PredictOptions {
+            ensemble: wormtouch::channels::EnsembleOptions::fast(),
+            ..PredictOptions::default()
+        };
         options.ensemble.realizations = Some(realizations);
         options.ensemble.max_depth_um = Some(12.0);
         let mut p = Predictor::new(&scene, library.clone(), 10_000.0, options).expect("predictor");

@@ -23,6 +23,7 @@ use crate::mechanics::{DeformationLibrary, LibraryError};
 use crate::scene::Scene;
 
 pub mod peaks;
+pub mod speed;
 
 pub use peaks::{Peak, PeakKind, find_peaks};
 

@@ -22,7 +22,7 @@ use super::chain::ChainState;
 use super::frame::{carried_filament, channel_frame, neurite_frame};
 use super::gating::GatingParams;
 use super::population::{self, Channel, PopulationError};
-use super::rest::{RestModel, outer};
+use super::rest::{RestModel, RestSensitivity, outer};
 use super::stepping::{ChainMode, ChannelState, StepConfig};
 use super::variants::{GateRule, keep_tangential};
 use crate::mechanics::DeformationLibrary;
@@ -52,7 +52,35 @@ pub struct EnsembleOptions {
     /// A channel whose filament holds still and whose |G − g0| is at most this joins the
     /// closed-form resting aggregate (see [`super::rest`]); negative: never.
     pub dormancy_tolerance: f64,
+    /// Error budget of the skipping rules, pA of one realization's mean current; 0 (the
+    /// default) keeps them exact to the tolerances above. When positive, half of it goes
+    /// to channels the stimulus barely reaches (never stepped when their |G − g0| can
+    /// never exceed what their share allows) and half to dormancy (a still channel joins
+    /// the resting aggregate once its relaxing |G − g0| is within its share); the shares
+    /// come from the first-order bounds of [`super::rest::RestSensitivity`]. See
+    /// docs/channels.md for the errors measured.
+    pub error_budget_pa: f64,
 }
+
+impl EnsembleOptions {
+    /// The fast settings used by live mode and the benchmarks: an error budget of
+    /// [`FAST_ERROR_BUDGET_PA`], the tabulated chain propagator, and a local error target
+    /// of [`FAST_MAX_LOCAL_ERROR`] (fewer sub-steps at fast edges).
+    pub fn fast() -> EnsembleOptions {
+        EnsembleOptions {
+            error_budget_pa: FAST_ERROR_BUDGET_PA,
+            chain_mode: ChainMode::Tabulated,
+            max_local_error: FAST_MAX_LOCAL_ERROR,
+            ..EnsembleOptions::default()
+        }
+    }
+}
+
+/// Error budget of [`EnsembleOptions::fast`], pA per realization.
+pub const FAST_ERROR_BUDGET_PA: f64 = 0.01;
+
+/// Local error target per sample step of [`EnsembleOptions::fast`] (probabilities).
+pub const FAST_MAX_LOCAL_ERROR: f64 = 1e-6;
 
 impl Default for EnsembleOptions {
     fn default() -> Self {
@@ -66,6 +94,7 @@ impl Default for EnsembleOptions {
             max_substeps: 512,
             chain_mode: ChainMode::Exact,
             dormancy_tolerance: 1e-8,
+            error_budget_pa: 0.0,
         }
     }
 }
@@ -124,6 +153,8 @@ pub struct Realization {
     samples: u64,
     /// Number of channel-steps taken so far (chain propagators, sub-steps included).
     pub propagators: u64,
+    /// Dormancy tolerance on |G − g0| from the error budget (0 without one).
+    budget_dormancy_g: f64,
 }
 
 /// A channel handed to the resting aggregate.
@@ -160,6 +191,8 @@ pub struct Ensemble {
     model: ChannelModel,
     rest: RestModel,
     dormancy_tolerance: f64,
+    /// Table node of the last sample pushed (a sample at the same node moves no filament).
+    last_node: Option<(usize, f64)>,
 }
 
 impl Ensemble {
@@ -186,6 +219,13 @@ impl Ensemble {
         }
         if !(options.depth_step_um.is_finite() && options.depth_step_um >= 1e-4) {
             return bad("depth_step_um", options.depth_step_um, "expected ≥ 1e-4 µm");
+        }
+        if !(options.error_budget_pa.is_finite() && options.error_budget_pa >= 0.0) {
+            return bad(
+                "error_budget_pa",
+                options.error_budget_pa,
+                "expected a finite budget ≥ 0 pA",
+            );
         }
         if !(options.max_local_error.is_finite() && options.max_local_error > 0.0) {
             return bad("max_local_error", options.max_local_error, "expected > 0");
@@ -236,12 +276,21 @@ impl Ensemble {
         let i_open_pa = c.i_open_pa;
         let i_sub_pa = c.i_open_pa * c.i_sub_ratio;
         let phi_rad = scene.neuron.angle_deg.to_radians();
+        let rest = RestModel::new(
+            &params,
+            rule.resting(),
+            1000.0 / sample_rate_hz,
+            i_open_pa,
+            i_sub_pa,
+        );
         let grid = Grid {
             n_nodes,
             depth_step_um,
             phi_rad,
             tolerance: options.reach_tolerance,
             model: c.model,
+            budget_pa: options.error_budget_pa,
+            sensitivity: rest.sensitivity(&params, c.tau_ms),
         };
         let realizations: Vec<Realization> = if c.model == ChannelModel::MeanField {
             vec![mean_field(
@@ -269,14 +318,9 @@ impl Ensemble {
             i_sub_pa,
             started: false,
             model: c.model,
-            rest: RestModel::new(
-                &params,
-                rule.resting(),
-                1000.0 / sample_rate_hz,
-                i_open_pa,
-                i_sub_pa,
-            ),
+            rest,
             dormancy_tolerance: options.dormancy_tolerance,
+            last_node: None,
         })
     }
 
@@ -305,6 +349,25 @@ impl Ensemble {
     /// pushed sets the starting state: the model starts adapted at that depth.
     pub fn step_block(&mut self, depth_um: &[f64], variance: bool) -> Vec<RealizationBlock> {
         let nodes: Vec<(usize, f64)> = depth_um.iter().map(|&w| self.node(w)).collect();
+        // next_move[s]: the first sample at or after s whose depth node differs from the
+        // sample before it (len if none). Between them every γ holds still, so a dormant
+        // channel skips straight there: exact, since its γ is a function of the node.
+        let mut next_move = vec![nodes.len(); nodes.len()];
+        for s in (0..nodes.len()).rev() {
+            let prev = if s == 0 {
+                self.last_node
+            } else {
+                Some(nodes[s - 1])
+            };
+            next_move[s] = if prev == Some(nodes[s]) {
+                next_move.get(s + 1).copied().unwrap_or(nodes.len())
+            } else {
+                s
+            };
+        }
+        if let Some(&last) = nodes.last() {
+            self.last_node = Some(last);
+        }
         let first = !self.started && !depth_um.is_empty();
         if !depth_um.is_empty() {
             self.started = true;
@@ -314,6 +377,7 @@ impl Ensemble {
             rest: &self.rest,
             n_nodes: self.n_nodes,
             nodes: &nodes,
+            next_move: &next_move,
             first,
             variance,
             io: self.i_open_pa,
@@ -372,6 +436,26 @@ struct Grid {
     phi_rad: f64,
     tolerance: f64,
     model: ChannelModel,
+    budget_pa: f64,
+    sensitivity: RestSensitivity,
+}
+
+/// The largest |G − g0| a channel can see while its carried filament stays within the
+/// table's range: every elongation component is γ_k now minus a weighted mean of its past
+/// values (Eq 5), so |x_k| ≤ max γ_k − min γ_k over the table.
+fn max_free_energy_swing(rule: &GateRule, table: &[[f64; 3]], dir: &[f64; 2]) -> f64 {
+    let range = |k: usize| {
+        let (lo, hi) = table.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), g| {
+            (l.min(g[k]), h.max(g[k]))
+        });
+        (hi - lo).max(0.0)
+    };
+    let (r0, r1) = (range(0), range(1));
+    match *rule {
+        GateRule::Symmetric { g1, .. } => g1.abs() * r0.hypot(r1),
+        GateRule::Directional { g2, .. } => g2.abs() * (dir[0].abs() * r0 + dir[1].abs() * r1),
+        GateRule::Quadratic { g2, .. } => g2.abs() * (r0 * r0 + r1 * r1),
+    }
 }
 
 /// γ(w) of one channel on the depth grid.
@@ -441,19 +525,47 @@ fn build(
         agg_weight: 0.0,
         samples: 0,
         propagators: 0,
+        budget_dormancy_g: 0.0,
     };
     let w = weight.unwrap_or(1.0);
-    for (i, ch) in r.channels.iter().enumerate() {
-        // A negative tolerance steps every channel (to check the skipping).
-        let table = if ch.y_um.abs() <= y_max || grid.tolerance < 0.0 {
-            let t = table_of(ch, library, grid);
-            let moves = t
-                .iter()
-                .any(|g| (0..3).any(|k| (g[k] - t[0][k]).abs() > grid.tolerance));
-            moves.then_some(t)
-        } else {
-            None
-        };
+    let tables: Vec<Option<Vec<[f64; 3]>>> = r
+        .channels
+        .iter()
+        .map(|ch| {
+            // A negative tolerance steps every channel (to check the skipping).
+            if ch.y_um.abs() <= y_max || grid.tolerance < 0.0 {
+                let t = table_of(ch, library, grid);
+                let moves = t
+                    .iter()
+                    .any(|g| (0..3).any(|k| (g[k] - t[0][k]).abs() > grid.tolerance));
+                moves.then_some(t)
+            } else {
+                None
+            }
+        })
+        .collect();
+    // The error budget: split over the candidates, half to reach, half to dormancy; each
+    // share in G from the first-order sensitivities, and small enough (c ε ≤ 0.01) for
+    // the first order to hold within 1 %.
+    let candidates = tables.iter().filter(|t| t.is_some()).count().max(1) as f64;
+    let share_g = |per_unit_pa: f64| {
+        let cap = 0.01 / grid.sensitivity.max_coefficient.max(1e-300);
+        (0.5 * grid.budget_pa / (candidates * w.abs().max(1e-300) * per_unit_pa.max(1e-300)))
+            .min(cap)
+            / 1.01
+    };
+    let (reach_g, dormancy_g) = if grid.budget_pa > 0.0 && grid.tolerance >= 0.0 {
+        (
+            share_g(grid.sensitivity.held_pa),
+            share_g(grid.sensitivity.decaying_pa),
+        )
+    } else {
+        (0.0, 0.0)
+    };
+    r.budget_dormancy_g = dormancy_g;
+    for ((i, ch), table) in r.channels.iter().enumerate().zip(tables) {
+        let table = table
+            .filter(|t| reach_g <= 0.0 || max_free_energy_swing(&config.rule, t, &ch.direction) > reach_g);
         match table {
             Some(t) => {
                 r.reached.push(i);
@@ -533,6 +645,7 @@ struct BlockContext<'a> {
     rest: &'a RestModel,
     n_nodes: usize,
     nodes: &'a [(usize, f64)],
+    next_move: &'a [usize],
     first: bool,
     variance: bool,
     io: f64,
@@ -569,6 +682,12 @@ impl Realization {
         let g_rest = config.rule.resting();
         let decay = |n: u64| (-(n as f64) * config.h_ms / config.tau_ms).exp();
         let mut used = 0u64;
+        // The dormancy tolerance: the option's, or the budget's share when larger.
+        let tolerance = if ctx.tolerance < 0.0 {
+            ctx.tolerance
+        } else {
+            ctx.tolerance.max(self.budget_dormancy_g)
+        };
         for k in 0..self.states.len() {
             let tab = &self.tables[k * n_nodes..(k + 1) * n_nodes];
             let lookup = |(i, f): (usize, f64)| {
@@ -583,8 +702,19 @@ impl Realization {
             let mut dorm = self.dormant[k];
             let dir = self.dirs[k];
             let wgt = self.weights[k];
-            for (s, &node) in ctx.nodes.iter().enumerate() {
-                let g = lookup(node);
+            let mut next = 0usize;
+            while next < len {
+                // A dormant channel only looks at samples where the depth moved.
+                let s = if dorm.is_some() {
+                    ctx.next_move[next]
+                } else {
+                    next
+                };
+                if s >= len {
+                    break;
+                }
+                next = s + 1;
+                let g = lookup(ctx.nodes[s]);
                 let global = s0 + s as u64;
                 if ctx.first && s == 0 {
                     st = ChannelState::adapted(g, config);
@@ -618,7 +748,7 @@ impl Realization {
                     }
                     let still = g == st.gamma;
                     used += config.step(&mut st, g, &dir) as u64;
-                    if !(still && (st.g - g_rest).abs() <= ctx.tolerance) {
+                    if !(still && (st.g - g_rest).abs() <= tolerance) {
                         current[s] += wgt * st.chain.current_pa(io, is);
                         if variance {
                             var[s] += wgt * st.chain.current_variance_pa2(io, is);
@@ -627,7 +757,7 @@ impl Realization {
                     }
                 }
                 // Join the aggregate at this sample (at the first sample: all at rest).
-                if ctx.tolerance < 0.0 {
+                if tolerance < 0.0 {
                     current[s] += wgt * st.chain.current_pa(io, is);
                     if variance {
                         var[s] += wgt * st.chain.current_variance_pa2(io, is);

@@ -97,12 +97,82 @@ impl RestModel {
         ]
     }
 
+    /// First-order bounds on how far a channel's mean current can drift from what the
+    /// resting model gives it, per unit of |G − g0| (see [`RestSensitivity`]).
+    pub fn sensitivity(&self, params: &GatingParams, tau_ms: f64) -> RestSensitivity {
+        let c = params.exponent_coefficients();
+        let r = &self.rates;
+        // ‖ΔQ p‖₁ ≤ 2 Σ_k |ΔR_k| ≤ 2 Σ_k r_k |c_k| ε (to first order in ε): every changed
+        // rate moves probability from one state to another.
+        let dq = 2.0
+            * (r.cs * c[0].abs() + r.sc * c[1].abs() + r.so * c[2].abs() + r.os * c[3].abs());
+        let k_ms = self.mixing_integral_ms();
+        let i_max = self.i_open_pa.abs().max(self.i_sub_pa.abs());
+        RestSensitivity {
+            held_pa: i_max * dq * k_ms,
+            decaying_pa: i_max * dq * k_ms.min(tau_ms),
+            mixing_ms: k_ms,
+            max_coefficient: c.iter().fold(0.0f64, |m, v| m.max(v.abs())),
+        }
+    }
+
+    /// K = ∫₀^∞ ‖e^{Q₀ s}‖ ds, the l1 operator norm on differences of distributions
+    /// (≤ 1, non-increasing in s), bounded above by a left Riemann sum on a geometric
+    /// grid plus the tail; ms.
+    fn mixing_integral_ms(&self) -> f64 {
+        let norm = |s_ms: f64| {
+            let m = exp_generator(&self.rates, s_ms);
+            // Extreme points of the unit ball of sum-zero vectors: (e_i − e_j)/2, in the
+            // reduced (P_s, P_o) coordinates (1, 0), (0, 1), (1, −1), each of l1 norm 2.
+            [[1.0, 0.0], [0.0, 1.0], [1.0, -1.0]]
+                .iter()
+                .map(|d: &[f64; 2]| {
+                    let (a, b) = (m[0] * d[0] + m[1] * d[1], m[2] * d[0] + m[3] * d[1]);
+                    0.5 * (a.abs() + b.abs() + (a + b).abs())
+                })
+                .fold(0.0f64, f64::max)
+                .min(1.0)
+        };
+        let lam = self.rates.cs + self.rates.sc + self.rates.so + self.rates.os;
+        let mut s = 1e-3 / lam.max(1e-300);
+        let mut integral = s; // ∫₀^s ≤ s (norm ≤ 1)
+        for _ in 0..4000 {
+            let next = s * 1.01;
+            let n = norm(s);
+            integral += (next - s) * n;
+            s = next;
+            if n < 1e-14 {
+                break;
+            }
+        }
+        // The tail beyond s: ≤ ‖e^{Q₀ s}‖ ∫ decay; ‖e^{Q₀ (s+t)}‖ ≤ ‖e^{Q₀ s}‖ ‖e^{Q₀ t}‖.
+        integral + norm(s) * s
+    }
+
     /// Variance reduction of the quadratic part, −Σ w (i·δ)², from S.
     #[inline]
     pub fn variance_quadratic(&self, s: &[f64; 3]) -> f64 {
         let (io, is) = (self.i_open_pa, self.i_sub_pa);
         -(is * is * s[0] + 2.0 * io * is * s[1] + io * io * s[2])
     }
+}
+
+/// How a channel's mean current responds, to first order, when its G differs from g0 by
+/// ε while the resting model assumes g0. The error e of the probabilities obeys
+/// e' = Q₀ e + ΔQ(t) p, so ‖e(t)‖₁ ≤ ∫ ‖e^{Q₀ (t−s)}‖ ‖ΔQ(s)‖ ds, with
+/// ‖ΔQ p‖₁ ≤ 2 Σ_k r_k |c_k| ε and the current error ≤ max(|i_o|, |i_s|) ‖e‖₁.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RestSensitivity {
+    /// pA per unit ε held for any time (a channel the stimulus barely reaches): uses
+    /// K = ∫₀^∞ ‖e^{Q₀ s}‖ ds.
+    pub held_pa: f64,
+    /// pA per unit ε at entry when ε then decays as e^{−t/τ} (a dormant channel whose
+    /// filament relaxes): uses min(τ, K).
+    pub decaying_pa: f64,
+    /// K, ms.
+    pub mixing_ms: f64,
+    /// Largest |c_k| (the bounds are first order: valid while c ε ≪ 1).
+    pub max_coefficient: f64,
 }
 
 #[inline]

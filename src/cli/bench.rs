@@ -39,6 +39,145 @@ pub struct BenchArgs {
     /// Print one JSON document on stdout.
     #[arg(long)]
     pub json: bool,
+    /// Library of the channel throughput: the default scene's (finite elements, cached;
+    /// `--channels-preset` picks its mesh) or the analytic dimple.
+    #[arg(long, default_value = "scene")]
+    pub channels_library: String,
+    /// Mesh preset of the channel throughput's scene library.
+    #[arg(long, default_value = "standard")]
+    pub channels_preset: MeshPreset,
+    /// Threads of the channel throughput (0: all cores).
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
+    /// Skip the channel work–precision study (throughput and error tables only).
+    #[arg(long)]
+    pub no_workprecision: bool,
+}
+
+/// The channel throughput (1, 16, 64 realizations; exact default and fast settings) and
+/// the fast settings' error on the shipped protocols; printed, and returned as JSON.
+fn channels_speed(args: &BenchArgs) -> anyhow::Result<serde_json::Value> {
+    use std::sync::Arc;
+    use wormtouch::channels::EnsembleOptions;
+    use wormtouch::channels::synthetic::Dimple;
+    use wormtouch::predict::PredictOptions;
+    use wormtouch::predict::speed::{bench_step, error_against, throughput};
+    use wormtouch::protocol::{Clamp, Protocol};
+    use wormtouch::scene::Scene;
+
+    let mut scene = Scene::default();
+    scene.mechanics.preset = args.channels_preset;
+    let w_max = 10.0;
+    let library = Arc::new(match args.channels_library.as_str() {
+        "dimple" => Dimple::default().library(w_max + 1.0, 23),
+        "scene" => super::library_with_progress(&scene, w_max + 1.0, None)?.0,
+        other => anyhow::bail!("--channels-library {other:?}: expected scene or dimple"),
+    });
+    let threads = if args.threads == 0 {
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    } else {
+        args.threads
+    };
+    let exact = PredictOptions {
+        ensemble: EnsembleOptions {
+            max_depth_um: Some(w_max),
+            ..EnsembleOptions::default()
+        },
+        variance: false,
+    };
+    let fast = PredictOptions {
+        ensemble: EnsembleOptions {
+            max_depth_um: Some(w_max),
+            ..EnsembleOptions::fast()
+        },
+        variance: false,
+    };
+    let w = bench_step();
+    let mut rows = Vec::new();
+    println!(
+        "channel throughput, 10 µm step, 500 ms at 10 kHz, {} library ({:?}):",
+        args.channels_library, args.channels_preset
+    );
+    println!(
+        "  {:<6} {:>4} {:>8}  {:>8} {:>8}  {:>8} {:>8}  {:>9} {:>9}  {:>7}",
+        "mode", "real", "threads", "wall s", "CPU s", "RTF wall", "RTF CPU", "ns/ch-st", "ns/reach", "reached"
+    );
+    for (label, o) in [("exact", &exact), ("fast", &fast)] {
+        for (n, t) in [(1usize, 1usize), (16, threads), (64, threads), (64, 1)] {
+            let mut sc = scene.clone();
+            sc.channels.realizations = n;
+            let r = throughput(label, &sc, library.clone(), &w, 10_000.0, o, t)?;
+            println!(
+                "  {:<6} {:>4} {:>8}  {:>8.3} {:>8.3}  {:>8.2} {:>8.2}  {:>9.2} {:>9.2}  {:>7.1}",
+                label,
+                n,
+                t,
+                r.wall_s,
+                r.cpu_s,
+                r.rtf_wall,
+                r.rtf_cpu,
+                r.ns_per_channel_step,
+                r.ns_per_reached_step,
+                r.reached
+            );
+            rows.push(r);
+        }
+    }
+    // The fast settings' error against the exact default, every sweep of the shipped
+    // displacement protocols (and the bench step), 16 realizations.
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("protocols");
+    let mut errors = Vec::new();
+    let mut sc = scene.clone();
+    sc.channels.realizations = 16;
+    errors.push(error_against(
+        "bench step 10 µm",
+        &sc,
+        library.clone(),
+        &w,
+        10_000.0,
+        &exact,
+        &fast,
+    )?);
+    for name in [
+        "steps_1_to_10um",
+        "ramps_8um",
+        "sines_5um_offset",
+        "pre_indent_steps",
+        "no_pre_indent_steps",
+    ] {
+        let path = dir.join(format!("{name}.toml"));
+        let Ok(protocol) = Protocol::from_file(&path) else {
+            eprintln!("bench: {} not readable, skipped", path.display());
+            continue;
+        };
+        for sweep in protocol.sweeps() {
+            if sweep.clamp != Clamp::Displacement {
+                continue;
+            }
+            errors.push(error_against(
+                &format!("{name} sweep {}", sweep.index + 1),
+                &sc,
+                library.clone(),
+                &sweep.command,
+                sweep.sample_rate_hz,
+                &exact,
+                &fast,
+            )?);
+        }
+    }
+    println!(
+        "fast settings (budget {} pA/realization, tabulated) vs exact default, 16 realizations:",
+        EnsembleOptions::fast().error_budget_pa
+    );
+    for e in &errors {
+        println!(
+            "  {:<28} max |ΔI| {:>9.2e} pA of response {:>7.2} pA; CPU {:>6.3} → {:>6.3} s",
+            e.stimulus, e.max_abs_error_pa, e.max_response_pa, e.reference_cpu_s, e.fast_cpu_s
+        );
+    }
+    let worst = errors.iter().fold(0.0f64, |m, e| m.max(e.max_abs_error_pa));
+    println!("  worst max |ΔI| {worst:.2e} pA");
+    Ok(serde_json::json!({ "throughput": rows, "fast_error": errors, "worst_error_pa": worst }))
 }
 
 /// Runs `wormtouch bench`.
@@ -48,6 +187,9 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
     let mut doc = serde_json::Map::new();
     let mut files = Vec::new();
     if matches!(args.which, Which::Channels | Which::All) {
+        doc.insert("channels_speed".into(), channels_speed(&args)?);
+    }
+    if matches!(args.which, Which::Channels | Which::All) && !args.no_workprecision {
         bar.set_message("channels work–precision");
         let pts = workprecision::channels_study(&[1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10])?;
         let p = workprecision::panel("channel stepping (10 µm step, 1 realization)", &pts);
@@ -85,7 +227,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
         super::print_json(&serde_json::Value::Object(doc))?;
     } else {
         for (name, v) in &doc {
-            if name == "files" {
+            if name == "files" || name == "channels_speed" {
                 continue;
             }
             println!("{name}:");

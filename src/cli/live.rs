@@ -33,7 +33,7 @@ use wormtouch::tui::live::{LiveEvent, RecruitmentSnapshot};
 use wormtouch::tui::provider::profile_from_library;
 
 mod predict_stage;
-use predict_stage::{PredictSetup, PredictStage};
+use predict_stage::{PredictSetup, PredictStage, ThreadedStage};
 
 /// Arguments of `wormtouch live`.
 #[derive(Args, Debug)]
@@ -142,7 +142,11 @@ fn prediction_setup(args: &LiveArgs, scene: &Scene) -> anyhow::Result<Option<Pre
         super::library_with_progress(scene, args.max_depth_um, args.cache.as_deref())?.0
     };
     let library = Arc::new(library);
-    let mut options = PredictOptions::default();
+    // The fast settings (error budget, tabulated chain): see docs/channels.md.
+    let mut options = PredictOptions {
+        ensemble: wormtouch::channels::EnsembleOptions::fast(),
+        ..PredictOptions::default()
+    };
     options.ensemble.realizations = args.realizations;
     options.ensemble.max_depth_um = Some(args.max_depth_um);
     Ok(Some(PredictSetup {
@@ -221,15 +225,23 @@ pub fn run(args: LiveArgs) -> anyhow::Result<ExitCode> {
         let recorder_ref = recorder
             .as_deref_mut()
             .map(|r| r as &mut dyn SessionRecorder);
-        let mut session = LiveSession::new(&mut stage, recorder_ref, options);
+        // The prediction on its own thread: it never holds up the recording.
+        let placeholder = PredictStage::new(rig.clone(), None);
+        let mut threaded = ThreadedStage::spawn(std::mem::replace(&mut stage, placeholder));
+        let mut session = LiveSession::new(&mut threaded, recorder_ref, options);
         let stopping = Some(stream.stopper().subscribe());
-        run_session_observed(
+        let report = run_session_observed(
             &mut session,
             &mut stream.rx,
             runtime.handle(),
             stopping,
             &mut |_, _| {},
-        )
+        );
+        drop(session);
+        if let Some(back) = threaded.into_inner() {
+            stage = back;
+        }
+        report
     } else {
         run_interactive(
             &args,
@@ -327,15 +339,22 @@ fn run_interactive(
     std::thread::scope(|s| {
         let session_thread = s.spawn(move || {
             let recorder = recorder.map(|r| r as &mut dyn SessionRecorder);
-            let mut session = LiveSession::new(stage, recorder, options);
+            let placeholder = PredictStage::new(stage.rig().clone(), None);
+            let mut threaded = ThreadedStage::spawn(std::mem::replace(stage, placeholder));
+            let mut session = LiveSession::new(&mut threaded, recorder, options);
             let mut last_stats = Instant::now();
-            run_session_observed(&mut session, rx, runtime, stopping, &mut |msg, session| {
+            let report = run_session_observed(&mut session, rx, runtime, stopping, &mut |msg, session| {
                 forward(&events, msg);
                 if last_stats.elapsed() >= Duration::from_millis(250) {
                     last_stats = Instant::now();
                     let _ = events.try_send(LiveEvent::Stats(stats_lines(&session.report())));
                 }
-            })
+            });
+            drop(session);
+            if let Some(back) = threaded.into_inner() {
+                *stage = back;
+            }
+            report
         });
         let shown = wormtouch::tui::run_live(&name, view_rx, scene.clone(), None, None);
         let _ = stopper.send(true);

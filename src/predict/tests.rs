@@ -258,3 +258,65 @@ fn bad_options_and_libraries_are_typed_errors() {
     .unwrap_err();
     assert!(err.to_string().contains("non-finite"), "{err}");
 }
+
+#[test]
+fn error_budget_bounds_the_mean_current_error() {
+    // The fast settings against the exact default on a step and a fast sine: the measured
+    // error of the mean current stays within the budget, the work falls, and streaming in
+    // uneven blocks still equals the whole stimulus bit for bit.
+    let scene = small_scene(3);
+    let lib = library();
+    let mut sine = step_stimulus(10.0, 20.0, 10_000.0);
+    sine.extend((0..1500).map(|i| 5.0 + 2.0 * (i as f64 * 0.0628).sin()));
+    for w in [step_stimulus(10.0, 40.0, 10_000.0), sine] {
+        let exact = predict_sweep(
+            &scene,
+            lib.clone(),
+            &w,
+            10_000.0,
+            &PredictOptions::default(),
+        )
+        .unwrap();
+        let fast_options = PredictOptions {
+            ensemble: EnsembleOptions::fast(),
+            variance: false,
+        };
+        let fast = predict_sweep(&scene, lib.clone(), &w, 10_000.0, &fast_options).unwrap();
+        let budget = fast_options.ensemble.error_budget_pa;
+        let worst = exact
+            .current_mean_pa
+            .iter()
+            .zip(&fast.current_mean_pa)
+            .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+        assert!(worst <= budget, "max |ΔI| {worst:e} pA over budget {budget}");
+        assert!(worst > 0.0, "the shortcuts changed nothing");
+        assert!(
+            fast.channel_steps < exact.channel_steps,
+            "{} vs {}",
+            fast.channel_steps,
+            exact.channel_steps
+        );
+        let mut o = fast_options.clone();
+        o.ensemble.max_depth_um = Some(w.iter().fold(0.0f64, |m, &v| m.max(v)));
+        let mut p = Predictor::new(&scene, lib.clone(), 10_000.0, o).unwrap();
+        let mut streamed = Vec::new();
+        let mut at = 0;
+        for (k, len) in [1usize, 7, 100, 333, 5].iter().cycle().enumerate() {
+            if at >= w.len() || k > 10_000 {
+                break;
+            }
+            let end = (at + len).min(w.len());
+            streamed.extend(p.push(&w[at..end]).current_mean_pa);
+            at = end;
+        }
+        assert_eq!(streamed, fast.current_mean_pa);
+    }
+}
+
+#[test]
+fn bad_error_budget_is_refused() {
+    let mut o = PredictOptions::default();
+    o.ensemble.error_budget_pa = f64::NAN;
+    let err = Predictor::new(&small_scene(1), library(), 10_000.0, o).unwrap_err();
+    assert!(err.to_string().contains("error_budget_pa"), "{err}");
+}

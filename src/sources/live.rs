@@ -35,6 +35,28 @@ pub struct LiveError {
 pub trait BlockStage {
     /// Processes one block (blocks come in stream order; gaps are visible in `seq`/`t0_ns`).
     fn process(&mut self, block: &SampleBlock) -> Result<(), LiveError>;
+
+    /// Takes one block that arrived at `arrived`. A synchronous stage processes it and
+    /// returns its lag; a stage that works on another thread (so that it never holds up
+    /// the recording) queues it, returns `None`, and reports the lag later through
+    /// [`BlockStage::take_completed`].
+    fn submit(
+        &mut self,
+        block: &std::sync::Arc<SampleBlock>,
+        arrived: Instant,
+    ) -> Result<Option<Duration>, LiveError> {
+        self.process(block)?;
+        Ok(Some(arrived.elapsed()))
+    }
+
+    /// Lags of the blocks finished since the last call (appended to `lags`), and the
+    /// first error, if any. Synchronous stages have nothing to report.
+    fn take_completed(&mut self, _lags: &mut Vec<Duration>) -> Option<LiveError> {
+        None
+    }
+
+    /// Waits until every submitted block is done (the stream ended).
+    fn finish(&mut self) {}
 }
 
 /// A stage that does nothing (lag of the pipeline itself).
@@ -265,12 +287,15 @@ impl<'a> LiveSession<'a> {
                 if self.draining {
                     self.report.unpredicted_blocks += 1;
                 } else {
-                    if self.report.stage_error.is_none()
-                        && let Err(e) = self.stage.process(&block)
-                    {
-                        self.report.stage_error = Some(e.to_string());
+                    if self.report.stage_error.is_none() {
+                        match self.stage.submit(&block, arrived) {
+                            Ok(Some(lag)) => self.lag.record(lag),
+                            Ok(None) => {}
+                            Err(e) => self.report.stage_error = Some(e.to_string()),
+                        }
+                    } else {
+                        self.lag.record(arrived.elapsed());
                     }
-                    self.lag.record(arrived.elapsed());
                 }
                 let end = block.t0_ns + block.len() as u64 * block.dt_ns;
                 let first = self.report.device_time_ns.map_or(block.t0_ns, |(a, _)| a);
@@ -300,9 +325,31 @@ impl<'a> LiveSession<'a> {
                 self.report.stats = stats;
                 self.report.end = Some(end);
                 self.finish();
+                self.stage.finish();
             }
         }
+        self.collect();
         self.tick();
+    }
+
+    /// Records the lags (and the first error) of blocks a threaded stage finished.
+    fn collect(&mut self) {
+        let mut lags = Vec::new();
+        if let Some(e) = self.stage.take_completed(&mut lags)
+            && self.report.stage_error.is_none()
+        {
+            self.report.stage_error = Some(e.to_string());
+        }
+        for l in lags {
+            self.lag.record(l);
+        }
+    }
+
+    /// Waits for the stage to finish what it was given and records its lags (for a
+    /// consumer whose channel closed without [`LiveMessage::Ended`]).
+    pub fn finish_stage(&mut self) {
+        self.stage.finish();
+        self.collect();
     }
 
     /// Flushes the recorder when `flush_every` has passed since the last flush; call it
@@ -385,9 +432,13 @@ pub fn run_session_observed(
             }
             Ok(None) => {
                 session.finish();
+                session.finish_stage();
                 break;
             }
-            Err(_elapsed) => session.tick(),
+            Err(_elapsed) => {
+                session.collect();
+                session.tick();
+            }
         }
     }
     session.report()

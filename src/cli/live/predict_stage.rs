@@ -1,6 +1,15 @@
 //! The prediction stage of `wormtouch live`: command volts → depth → `predict::Predictor`.
+//!
+//! [`ThreadedStage`] runs it on its own thread so that the prediction never holds up the
+//! session (recording) or the reader (decoding): blocks are queued, and whatever queued
+//! up while a prediction ran is pushed as one batch (one ensemble step for many blocks,
+//! which is where the time goes at small blocks). Batching does not change the numbers:
+//! the predictor gives the same samples however the stimulus is cut.
 
 use std::sync::Arc;
+use std::sync::mpsc::{Receiver, Sender, TryRecvError};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
 
 use wormtouch::mechanics::DeformationLibrary;
 use wormtouch::predict::{ChannelOpen, PredictOptions, PredictionBlock, Predictor};
@@ -72,6 +81,11 @@ impl PredictStage {
         }
     }
 
+    /// The rig settings converting command volts to depth.
+    pub fn rig(&self) -> &RigSettings {
+        &self.rig
+    }
+
     /// The deformation library predictions use (None without prediction).
     pub fn library(&self) -> Option<&Arc<DeformationLibrary>> {
         self.setup.as_ref().map(|s| &s.library)
@@ -105,49 +119,81 @@ impl PredictStage {
     }
 }
 
-impl BlockStage for PredictStage {
-    fn process(&mut self, block: &SampleBlock) -> Result<(), LiveError> {
-        let Some(command_v) = block.channel(TraceKind::Command) else {
+impl PredictStage {
+    /// Predicts consecutive blocks with one push per run of blocks at the same sample
+    /// interval. Each block's own samples go to the prediction sink (lost samples before
+    /// it are filled with the last depth, predicted, and not shown); the snapshot is
+    /// taken at the end of the run.
+    pub fn process_batch(&mut self, blocks: &[&SampleBlock]) -> Result<(), LiveError> {
+        let mut start = 0;
+        while start < blocks.len() {
+            let dt = blocks[start].dt_ns.max(1);
+            let mut end = start + 1;
+            while end < blocks.len() && blocks[end].dt_ns.max(1) == dt {
+                end += 1;
+            }
+            self.process_run(&blocks[start..end], dt)?;
+            start = end;
+        }
+        Ok(())
+    }
+
+    fn process_run(&mut self, blocks: &[&SampleBlock], dt: u64) -> Result<(), LiveError> {
+        self.depth_um.clear();
+        // (block, first own sample, own samples) within the pushed depth.
+        let mut spans = Vec::with_capacity(blocks.len());
+        for &block in blocks {
+            let Some(command_v) = block.channel(TraceKind::Command) else {
+                continue;
+            };
+            if let Some(expected) = self.next_t0_ns
+                && block.t0_ns > expected
+            {
+                let lost = ((block.t0_ns - expected) / dt).min(MAX_FILL_SAMPLES);
+                self.filled_samples += lost;
+                self.depth_um
+                    .extend(std::iter::repeat_n(self.last_depth_um, lost as usize));
+            }
+            let own = self.depth_um.len();
+            self.depth_um
+                .extend(command_v.iter().map(|&v| self.rig.volts_to_um(v)));
+            spans.push((block, own, command_v.len()));
+            self.next_t0_ns = Some(block.t0_ns + block.len() as u64 * dt);
+            if let Some(&last) = self.depth_um.last() {
+                self.last_depth_um = last;
+            }
+        }
+        let Some(&(last_block, _, _)) = spans.last() else {
             return Ok(());
         };
-        let dt = block.dt_ns.max(1);
-        self.depth_um.clear();
-        if let Some(expected) = self.next_t0_ns
-            && block.t0_ns > expected
-        {
-            let lost = ((block.t0_ns - expected) / dt).min(MAX_FILL_SAMPLES);
-            self.filled_samples += lost;
-            self.depth_um
-                .extend(std::iter::repeat_n(self.last_depth_um, lost as usize));
-        }
-        let filled = self.depth_um.len();
-        self.depth_um
-            .extend(command_v.iter().map(|&v| self.rig.volts_to_um(v)));
-        self.next_t0_ns = Some(block.t0_ns + block.len() as u64 * dt);
-        if let Some(&last) = self.depth_um.last() {
-            self.last_depth_um = last;
-        }
         let depth = std::mem::take(&mut self.depth_um);
         let result = self.predictor_for(dt).map(|p| p.map(|p| p.push(&depth)));
         self.depth_um = depth;
-        let Some(mut prediction) = result? else {
+        let Some(prediction) = result? else {
             return Ok(());
         };
         self.clamped_samples += prediction.clamped_samples as u64;
-        if filled > 0 {
-            // Show only the block's own samples.
-            for v in [
-                &mut prediction.depth_um,
-                &mut prediction.current_mean_pa,
-                &mut prediction.current_sd_pa,
-            ] {
-                v.drain(..filled.min(v.len()));
+        if let Some(f) = self.on_prediction.as_mut() {
+            let n = spans.len();
+            for (k, &(block, own, len)) in spans.iter().enumerate() {
+                let cut = |v: &[f64]| v.get(own..own + len).unwrap_or_default().to_vec();
+                let piece = PredictionBlock {
+                    first_sample: prediction.first_sample + own as u64,
+                    depth_um: cut(&prediction.depth_um),
+                    current_mean_pa: cut(&prediction.current_mean_pa),
+                    current_sd_pa: cut(&prediction.current_sd_pa),
+                    channel_noise_sd_pa: prediction.channel_noise_sd_pa.as_deref().map(cut),
+                    // The run's count, on its last block.
+                    clamped_samples: if k + 1 == n {
+                        prediction.clamped_samples
+                    } else {
+                        0
+                    },
+                };
+                f(block, &piece);
             }
         }
-        if let Some(f) = self.on_prediction.as_mut() {
-            f(block, &prediction);
-        }
-        let end_ns = block.t0_ns + (block.len() as u64).saturating_sub(1) * dt;
+        let end_ns = last_block.t0_ns + (last_block.len() as u64).saturating_sub(1) * dt;
         let due = self
             .last_snapshot_ns
             .is_none_or(|t| end_ns < t || end_ns - t >= SNAPSHOT_EVERY_NS);
@@ -162,6 +208,127 @@ impl BlockStage for PredictStage {
             sink(end_ns as f64 * 1e-9, depth, predictor.channel_open(0));
         }
         Ok(())
+    }
+}
+
+impl BlockStage for PredictStage {
+    fn process(&mut self, block: &SampleBlock) -> Result<(), LiveError> {
+        self.process_batch(&[block])
+    }
+}
+
+/// Most blocks pushed as one batch.
+pub const MAX_BATCH_BLOCKS: usize = 256;
+
+enum Done {
+    Lags(Vec<Duration>),
+    Error(LiveError),
+}
+
+/// A [`PredictStage`] on its own thread: [`BlockStage::submit`] only queues the block, the
+/// worker predicts whatever has queued up as one batch, and the lags (arrival to the end
+/// of the block's prediction) come back through [`BlockStage::take_completed`].
+pub struct ThreadedStage {
+    jobs: Option<Sender<(Arc<SampleBlock>, Instant)>>,
+    done: Receiver<Done>,
+    worker: Option<JoinHandle<PredictStage>>,
+    inner: Option<PredictStage>,
+}
+
+impl ThreadedStage {
+    /// Moves `stage` (with its sinks) onto a worker thread.
+    pub fn spawn(mut stage: PredictStage) -> ThreadedStage {
+        let (jobs, queue) = std::sync::mpsc::channel::<(Arc<SampleBlock>, Instant)>();
+        let (report, done) = std::sync::mpsc::channel();
+        let worker = std::thread::Builder::new()
+            .name("wormtouch-predict".into())
+            .spawn(move || {
+                let mut failed = false;
+                let mut batch = Vec::new();
+                while let Ok(first) = queue.recv() {
+                    batch.clear();
+                    batch.push(first);
+                    while batch.len() < MAX_BATCH_BLOCKS {
+                        match queue.try_recv() {
+                            Ok(job) => batch.push(job),
+                            Err(TryRecvError::Empty | TryRecvError::Disconnected) => break,
+                        }
+                    }
+                    if !failed {
+                        let blocks: Vec<&SampleBlock> = batch.iter().map(|(b, _)| &**b).collect();
+                        if let Err(e) = stage.process_batch(&blocks) {
+                            failed = true;
+                            let _ = report.send(Done::Error(e));
+                        }
+                    }
+                    let lags = batch.iter().map(|(_, t)| t.elapsed()).collect();
+                    let _ = report.send(Done::Lags(lags));
+                }
+                stage
+            })
+            .ok();
+        ThreadedStage {
+            jobs: worker.is_some().then_some(jobs),
+            done,
+            worker,
+            inner: None,
+        }
+    }
+
+    /// The stage back, once [`BlockStage::finish`] has run (joins the worker if not).
+    pub fn into_inner(mut self) -> Option<PredictStage> {
+        self.finish();
+        self.inner.take()
+    }
+}
+
+impl BlockStage for ThreadedStage {
+    fn process(&mut self, block: &SampleBlock) -> Result<(), LiveError> {
+        match self.inner.as_mut() {
+            Some(s) => s.process(block),
+            None => self.submit(&Arc::new(block.clone()), Instant::now()).map(|_| ()),
+        }
+    }
+
+    fn submit(
+        &mut self,
+        block: &Arc<SampleBlock>,
+        arrived: Instant,
+    ) -> Result<Option<Duration>, LiveError> {
+        if let Some(jobs) = &self.jobs
+            && jobs.send((block.clone(), arrived)).is_ok()
+        {
+            return Ok(None);
+        }
+        match self.inner.as_mut() {
+            Some(s) => s.submit(block, arrived),
+            None => Err(LiveError {
+                what: "prediction".into(),
+                source: "the prediction thread is gone".into(),
+            }),
+        }
+    }
+
+    fn take_completed(&mut self, lags: &mut Vec<Duration>) -> Option<LiveError> {
+        let mut error = None;
+        while let Ok(d) = self.done.try_recv() {
+            match d {
+                Done::Lags(l) => lags.extend(l),
+                Done::Error(e) => {
+                    error.get_or_insert(e);
+                }
+            }
+        }
+        error
+    }
+
+    fn finish(&mut self) {
+        self.jobs = None;
+        if let Some(w) = self.worker.take()
+            && let Ok(stage) = w.join()
+        {
+            self.inner = Some(stage);
+        }
     }
 }
 
@@ -215,5 +382,76 @@ mod tests {
             assert!((d - expect_d).abs() < 1e-9, "snapshot {i} depth {d}");
             assert!(*n > 0);
         }
+    }
+
+    /// The threaded stage (batches of whatever queued up) gives the same prediction,
+    /// block for block, as the synchronous one, reports one lag per block, and hands the
+    /// stage back with its counters.
+    #[test]
+    fn threaded_batches_equal_block_by_block() {
+        let scene = Scene::default();
+        let mut options = PredictOptions::default();
+        options.ensemble.realizations = Some(2);
+        let lib = Arc::new(Dimple::default().library(10.0, 21));
+        let rig = scene.rig.clone();
+        let blocks: Vec<Arc<SampleBlock>> = (0..60u64)
+            // A lost block (k = 30) is filled and predicted, not shown.
+            .filter(|&k| k != 30)
+            .map(|k| {
+                let values = (0..100)
+                    .map(|i| {
+                        let t = (k * 100 + i) as f64;
+                        (5.0 + 3.0 * (t * 0.01).sin()) * rig.volts_per_um
+                    })
+                    .collect();
+                Arc::new(SampleBlock {
+                    seq: k as u32,
+                    t0_ns: k * 10_000_000,
+                    dt_ns: 100_000,
+                    channels: vec![ChannelBlock {
+                        kind: TraceKind::Command,
+                        values,
+                    }],
+                })
+            })
+            .collect();
+        let run = |threaded: bool| {
+            let setup = PredictSetup {
+                scene: scene.clone(),
+                library: lib.clone(),
+                options: options.clone(),
+            };
+            let mut stage = PredictStage::new(rig.clone(), Some(setup));
+            let got = Arc::new(Mutex::new(Vec::new()));
+            let sink = got.clone();
+            stage.on_prediction = Some(Box::new(move |b, p| {
+                sink.lock()
+                    .expect("lock")
+                    .push((b.seq, p.current_mean_pa.clone()))
+            }));
+            let mut lags = Vec::new();
+            let filled = if threaded {
+                let mut t = ThreadedStage::spawn(stage);
+                for b in &blocks {
+                    assert!(t.submit(b, Instant::now()).expect("submit").is_none());
+                }
+                t.finish();
+                assert!(t.take_completed(&mut lags).is_none());
+                t.into_inner().expect("stage back").filled_samples
+            } else {
+                for b in &blocks {
+                    lags.extend(stage.submit(b, Instant::now()).expect("block"));
+                }
+                stage.filled_samples
+            };
+            assert_eq!(lags.len(), blocks.len());
+            assert_eq!(filled, 100);
+            let got = got.lock().expect("lock").clone();
+            got
+        };
+        let (a, b) = (run(false), run(true));
+        assert_eq!(a.len(), blocks.len());
+        assert!(a.iter().all(|(_, v)| v.len() == 100));
+        assert_eq!(a, b);
     }
 }
