@@ -445,9 +445,11 @@ struct Grid {
 /// values (Eq 5), so |x_k| ≤ max γ_k − min γ_k over the table.
 fn max_free_energy_swing(rule: &GateRule, table: &[[f64; 3]], dir: &[f64; 2]) -> f64 {
     let range = |k: usize| {
-        let (lo, hi) = table.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), g| {
-            (l.min(g[k]), h.max(g[k]))
-        });
+        let (lo, hi) = table
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), g| {
+                (l.min(g[k]), h.max(g[k]))
+            });
         (hi - lo).max(0.0)
     };
     let (r0, r1) = (range(0), range(1));
@@ -564,8 +566,9 @@ fn build(
     };
     r.budget_dormancy_g = dormancy_g;
     for ((i, ch), table) in r.channels.iter().enumerate().zip(tables) {
-        let table = table
-            .filter(|t| reach_g <= 0.0 || max_free_energy_swing(&config.rule, t, &ch.direction) > reach_g);
+        let table = table.filter(|t| {
+            reach_g <= 0.0 || max_free_energy_swing(&config.rule, t, &ch.direction) > reach_g
+        });
         match table {
             Some(t) => {
                 r.reached.push(i);

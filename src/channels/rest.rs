@@ -104,8 +104,8 @@ impl RestModel {
         let r = &self.rates;
         // ‖ΔQ p‖₁ ≤ 2 Σ_k |ΔR_k| ≤ 2 Σ_k r_k |c_k| ε (to first order in ε): every changed
         // rate moves probability from one state to another.
-        let dq = 2.0
-            * (r.cs * c[0].abs() + r.sc * c[1].abs() + r.so * c[2].abs() + r.os * c[3].abs());
+        let dq =
+            2.0 * (r.cs * c[0].abs() + r.sc * c[1].abs() + r.so * c[2].abs() + r.os * c[3].abs());
         let k_ms = self.mixing_integral_ms();
         let i_max = self.i_open_pa.abs().max(self.i_sub_pa.abs());
         RestSensitivity {

@@ -100,7 +100,16 @@ fn channels_speed(args: &BenchArgs) -> anyhow::Result<serde_json::Value> {
     );
     println!(
         "  {:<6} {:>4} {:>8}  {:>8} {:>8}  {:>8} {:>8}  {:>9} {:>9}  {:>7}",
-        "mode", "real", "threads", "wall s", "CPU s", "RTF wall", "RTF CPU", "ns/ch-st", "ns/reach", "reached"
+        "mode",
+        "real",
+        "threads",
+        "wall s",
+        "CPU s",
+        "RTF wall",
+        "RTF CPU",
+        "ns/ch-st",
+        "ns/reach",
+        "reached"
     );
     for (label, o) in [("exact", &exact), ("fast", &fast)] {
         for (n, t) in [(1usize, 1usize), (16, threads), (64, threads), (64, 1)] {

@@ -343,13 +343,14 @@ fn run_interactive(
             let mut threaded = ThreadedStage::spawn(std::mem::replace(stage, placeholder));
             let mut session = LiveSession::new(&mut threaded, recorder, options);
             let mut last_stats = Instant::now();
-            let report = run_session_observed(&mut session, rx, runtime, stopping, &mut |msg, session| {
-                forward(&events, msg);
-                if last_stats.elapsed() >= Duration::from_millis(250) {
-                    last_stats = Instant::now();
-                    let _ = events.try_send(LiveEvent::Stats(stats_lines(&session.report())));
-                }
-            });
+            let report =
+                run_session_observed(&mut session, rx, runtime, stopping, &mut |msg, session| {
+                    forward(&events, msg);
+                    if last_stats.elapsed() >= Duration::from_millis(250) {
+                        last_stats = Instant::now();
+                        let _ = events.try_send(LiveEvent::Stats(stats_lines(&session.report())));
+                    }
+                });
             drop(session);
             if let Some(back) = threaded.into_inner() {
                 *stage = back;

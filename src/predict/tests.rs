@@ -288,7 +288,10 @@ fn error_budget_bounds_the_mean_current_error() {
             .iter()
             .zip(&fast.current_mean_pa)
             .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
-        assert!(worst <= budget, "max |ΔI| {worst:e} pA over budget {budget}");
+        assert!(
+            worst <= budget,
+            "max |ΔI| {worst:e} pA over budget {budget}"
+        );
         assert!(worst > 0.0, "the shortcuts changed nothing");
         assert!(
             fast.channel_steps < exact.channel_steps,

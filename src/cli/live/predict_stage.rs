@@ -286,7 +286,9 @@ impl BlockStage for ThreadedStage {
     fn process(&mut self, block: &SampleBlock) -> Result<(), LiveError> {
         match self.inner.as_mut() {
             Some(s) => s.process(block),
-            None => self.submit(&Arc::new(block.clone()), Instant::now()).map(|_| ()),
+            None => self
+                .submit(&Arc::new(block.clone()), Instant::now())
+                .map(|_| ()),
         }
     }
 
@@ -446,8 +448,7 @@ mod tests {
             };
             assert_eq!(lags.len(), blocks.len());
             assert_eq!(filled, 100);
-            let got = got.lock().expect("lock").clone();
-            got
+            got.lock().expect("lock").clone()
         };
         let (a, b) = (run(false), run(true));
         assert_eq!(a.len(), blocks.len());
