@@ -9,7 +9,12 @@
 //!   or changing by less than [`EnsembleOptions::reach_tolerance`]) are never stepped:
 //!   they stay adapted at rest, and their share of the current (and variance) is a
 //!   constant added in closed form;
-//! * the channel-noise variance is only summed when asked for.
+//! * the channel-noise variance is only summed when asked for;
+//! * a dormant channel (see [`super::rest`]) skips every sample whose depth node equals
+//!   the previous sample's (its γ cannot have moved): exact, and free during holds;
+//! * with [`EnsembleOptions::error_budget_pa`] > 0, the reach and dormancy criteria are
+//!   tied to the error of the mean current in pA instead of fixed tolerances in γ and G
+//!   (docs/channels.md, "Skipping rules").
 //!
 //! Results do not depend on the thread count or on how samples are split into blocks:
 //! each realization is stepped by one thread in a fixed channel order, and realizations
