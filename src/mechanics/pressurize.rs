@@ -145,6 +145,37 @@ pub fn pressurize_ring(
     params: &NewtonParams,
     observer: &mut dyn FnMut(Progress) -> Control,
 ) -> Result<RingState, SolveError> {
+    pressurize_ring_from(
+        mat,
+        element,
+        r_in0_um,
+        r_out0_um,
+        loads,
+        plug_radius_um,
+        params,
+        None,
+        observer,
+    )
+}
+
+/// [`pressurize_ring`] started from the stretches of a nearby solution `start` (same
+/// element choice; another stress-free geometry or pressure): each radial node keeps its
+/// radial stretch, the axial stretch is kept, and the full load is tried in one step
+/// (halved on failure as usual). The find of the stress-free geometry and the bulk
+/// modulus solve a dozen nearby rings; started this way each needs 2–4 Newton iterations
+/// instead of two load steps of 6–7.
+#[allow(clippy::too_many_arguments)]
+pub fn pressurize_ring_from(
+    mat: Svk,
+    element: ElementChoice,
+    r_in0_um: f64,
+    r_out0_um: f64,
+    loads: TubeLoads,
+    plug_radius_um: (f64, f64),
+    params: &NewtonParams,
+    start: Option<&RingState>,
+    observer: &mut dyn FnMut(Progress) -> Control,
+) -> Result<RingState, SolveError> {
     let t_wall = Instant::now();
     if !(r_in0_um > 0.0 && r_out0_um > r_in0_um && r_out0_um.is_finite()) {
         return Err(SolveError::Invalid(format!(
@@ -193,11 +224,32 @@ pub fn pressurize_ring(
     }
     let mut ws = Workspace::new(&model)?;
     let mut s = model.zero_state();
+    let start = start.filter(|st| {
+        st.r_nodes_um.len() == n_r
+            && st.r0_nodes_um.len() == n_r
+            && st.r0_nodes_um.iter().all(|r| *r > 0.0)
+            && st.axial_stretch.is_finite()
+    });
+    if let Some(st) = start {
+        for node in 0..model.mesh.n_nodes() {
+            let (ir, ip, iy) = grid(node);
+            let r0 = model.mesh.r_nodes[ir];
+            let ur = r0 * (st.r_nodes_um[ir] / st.r0_nodes_um[ir] - 1.0);
+            let phi = model.mesh.phi_nodes[ip];
+            let y = model.mesh.y_nodes[iy];
+            let u = [ur * phi.sin(), (st.axial_stretch - 1.0) * y, ur * phi.cos()];
+            for c in 0..3 {
+                if model.dof[3 * node + c] != super::solver::FIXED {
+                    s.u[node][c] = u[c];
+                }
+            }
+        }
+    }
     let mut report = SolveReport::default();
     // Load stepping in the pressure, with cuts on failure.
     let target = 1.0f64;
     let mut done = 0.0f64;
-    let mut inc = 0.5f64;
+    let mut inc = if start.is_some() { 1.0 } else { 0.5f64 };
     let mut cuts = 0;
     let mut step = 0;
     while done < target - 1e-12 {
@@ -396,22 +448,25 @@ pub fn find_no_stress(
     let guess = reference::eq23_inverse(r_um, t_um, l_um, p_gauge, e_mpa, nu);
     let mut x = [guess.0, guess.1];
     let mut report = SolveReport::default();
-    let solve =
-        |x: [f64; 2], report: &mut SolveReport, obs: &mut dyn FnMut(Progress) -> Control| {
-            let ring = pressurize_ring(
-                mat,
-                element,
-                x[0] - 0.5 * x[1],
-                x[0] + 0.5 * x[1],
-                loads,
-                plug,
-                params,
-                obs,
-            )?;
-            report.absorb(&ring.report);
-            Ok::<_, SolveError>(ring)
-        };
-    let mut ring = solve(x, &mut report, observer)?;
+    let solve = |x: [f64; 2],
+                 start: Option<&RingState>,
+                 report: &mut SolveReport,
+                 obs: &mut dyn FnMut(Progress) -> Control| {
+        let ring = pressurize_ring_from(
+            mat,
+            element,
+            x[0] - 0.5 * x[1],
+            x[0] + 0.5 * x[1],
+            loads,
+            plug,
+            params,
+            start,
+            obs,
+        )?;
+        report.absorb(&ring.report);
+        Ok::<_, SolveError>(ring)
+    };
+    let mut ring = solve(x, None, &mut report, observer)?;
     let mut iterations = 0;
     for it in 0..30 {
         let f = [ring.mid_radius_um() - r_um, ring.thickness_um() - t_um];
@@ -435,7 +490,7 @@ pub fn find_no_stress(
             let h = 1e-6 * x[k].abs().max(1e-3);
             let mut xp = x;
             xp[k] += h;
-            let rp = solve(xp, &mut report, observer)?;
+            let rp = solve(xp, Some(&ring), &mut report, observer)?;
             jac[0][k] = (rp.mid_radius_um() - r_um - f[0]) / h;
             jac[1][k] = (rp.thickness_um() - t_um - f[1]) / h;
         }
@@ -459,7 +514,7 @@ pub fn find_no_stress(
                 x[0], x[1]
             )));
         }
-        ring = solve(x, &mut report, observer)?;
+        ring = solve(x, Some(&ring), &mut report, observer)?;
     }
     ring.report = report;
     Ok(NoStressGeometry {

@@ -89,6 +89,9 @@ pub struct TimeSplit {
     pub reuses: usize,
     /// Factorizations (Cholesky or LU).
     pub factorizations: usize,
+    /// Iterations solved with the last numeric factorization (same tangent, same contact
+    /// elimination pattern): a residual and two triangular solves, no factorization.
+    pub factor_reuses: usize,
 }
 
 /// Convergence record of a whole solve: a row per load step.
@@ -112,6 +115,7 @@ impl TimeSplit {
         self.tangents += o.tangents;
         self.reuses += o.reuses;
         self.factorizations += o.factorizations;
+        self.factor_reuses += o.factor_reuses;
     }
 
     /// This split minus an earlier snapshot of the same counters.
@@ -124,6 +128,7 @@ impl TimeSplit {
             tangents: self.tangents - earlier.tangents,
             reuses: self.reuses - earlier.reuses,
             factorizations: self.factorizations - earlier.factorizations,
+            factor_reuses: self.factor_reuses - earlier.factor_reuses,
         }
     }
 }
@@ -405,11 +410,21 @@ pub(crate) struct Workspace {
     /// The last assembled tangent (before contact elimination), for reuse.
     saved: Vec<f64>,
     saved_valid: bool,
+    /// The last numeric factorization, of `saved` with the contact elimination `factor_key`
+    /// (node slot, dependent equation) applied; `None` after a new tangent is assembled.
+    factor: Option<NumericFactor>,
+    factor_key: Vec<(usize, usize)>,
 
     pub time: TimeSplit,
 }
 
 const ELEMENT_CHUNK: usize = 256;
+
+/// A numeric factorization kept for reuse (modified Newton).
+enum NumericFactor {
+    Llt(Llt<usize, f64>),
+    Lu(Lu<usize, f64>),
+}
 
 impl Workspace {
     pub fn new(model: &Model) -> Result<Workspace, SolveError> {
@@ -552,6 +567,8 @@ impl Workspace {
             lu_fallbacks: 0,
             saved: Vec::new(),
             saved_valid: false,
+            factor: None,
+            factor_key: Vec::new(),
             time: TimeSplit::default(),
         };
         let setup_err = |e: String| SolveError::Factorization {
@@ -710,9 +727,11 @@ impl Workspace {
             let mat = SparseColMatRef::new(self.upper_ref(), &self.up_values);
             llt = Llt::try_new_with_symbolic(sym, mat, Side::Upper).ok();
         }
+        self.factor = None;
         let res: Result<(), String> = match llt {
             Some(llt) => {
                 llt.solve_in_place(faer::MatMut::from_column_major_slice_mut(rhs, n, 1));
+                self.factor = Some(NumericFactor::Llt(llt));
                 Ok(())
             }
             None => {
@@ -727,6 +746,7 @@ impl Workspace {
                 let mat = SparseColMatRef::new(self.full_ref(), &self.values);
                 let lu = Lu::try_new_with_symbolic(sym, mat).map_err(|e| format!("{e:?}"))?;
                 lu.solve_in_place(faer::MatMut::from_column_major_slice_mut(rhs, n, 1));
+                self.factor = Some(NumericFactor::Lu(lu));
                 Ok(())
             }
         };
@@ -737,6 +757,44 @@ impl Workspace {
         } else {
             Err("singular tangent (non-finite solution)".into())
         }
+    }
+}
+
+impl Workspace {
+    /// Solves with the kept factorization (no refactorization). Returns false when there
+    /// is none or the solution is not finite.
+    fn solve_with_kept_factor(&mut self, rhs: &mut [f64]) -> bool {
+        let t0 = Instant::now();
+        let n = rhs.len();
+        let m = faer::MatMut::from_column_major_slice_mut(rhs, n, 1);
+        match &self.factor {
+            Some(NumericFactor::Llt(f)) => f.solve_in_place(m),
+            Some(NumericFactor::Lu(f)) => f.solve_in_place(m),
+            None => return false,
+        }
+        self.time.factor_reuses += 1;
+        self.time.factorization_s += t0.elapsed().as_secs_f64();
+        rhs.iter().all(|v| v.is_finite())
+    }
+
+    /// The right-hand side part of [`Workspace::eliminate`] with the kept (pre-elimination)
+    /// tangent `saved`: `Tᵀ (rhs − K t)`, zero for the dependent equations.
+    fn eliminate_rhs_only(&mut self, elim: &[Eliminated], rhs: &mut [f64]) {
+        let t0 = Instant::now();
+        for e in elim {
+            for p in self.col_ptr[e.d]..self.col_ptr[e.d + 1] {
+                rhs[self.row_idx[p]] -= self.saved[p] * e.offset;
+            }
+        }
+        for e in elim {
+            for &(eq, a) in &e.others[..e.n_others] {
+                rhs[eq] += a * rhs[e.d];
+            }
+        }
+        for e in elim {
+            rhs[e.d] = 0.0;
+        }
+        self.time.contact_s += t0.elapsed().as_secs_f64();
     }
 }
 
@@ -1009,9 +1067,9 @@ pub(crate) fn newton(
         if refresh {
             ws.saved.clone_from(&ws.values);
             ws.saved_valid = true;
+            ws.factor = None;
             ws.time.tangents += 1;
         } else {
-            ws.values.copy_from_slice(&ws.saved);
             ws.time.reuses += 1;
         }
         // After 10 iterations the active set is updated only every 4th iteration, so a
@@ -1049,10 +1107,26 @@ pub(crate) fn newton(
                 }
             }
         }
-        ws.eliminate(model, s, &elim, &mut dx);
-        if ws.solve(&mut dx).is_err() {
-            out.non_finite = true;
-            return out;
+        // Modified Newton: with the tangent kept and the same contact pattern, the last
+        // numeric factorization is reused (only the right-hand side is transformed).
+        let key: Vec<(usize, usize)> = elim.iter().map(|e| (e.node_slot, e.d)).collect();
+        let kept = !refresh && ws.factor.is_some() && key == ws.factor_key;
+        if kept {
+            ws.eliminate_rhs_only(&elim, &mut dx);
+            if !ws.solve_with_kept_factor(&mut dx) {
+                out.non_finite = true;
+                return out;
+            }
+        } else {
+            if !refresh {
+                ws.values.copy_from_slice(&ws.saved);
+            }
+            ws.eliminate(model, s, &elim, &mut dx);
+            if ws.solve(&mut dx).is_err() {
+                out.non_finite = true;
+                return out;
+            }
+            ws.factor_key = key;
         }
         for e in &elim {
             let mut v = e.offset;

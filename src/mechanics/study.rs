@@ -9,7 +9,7 @@ use serde::Serialize;
 use super::element::Svk;
 use super::indent::{IndentationModel, MeshInfo, MeshParams};
 use super::library::DeformationLibrary;
-use super::pressurize::{TubeLoads, pressurize_ring};
+use super::pressurize::{RingState, TubeLoads, pressurize_ring_from};
 use super::reference;
 use super::solver::{Control, NewtonParams, Progress, SolveError, SolveReport};
 use crate::scene::{Ends, MechanicsScene};
@@ -157,7 +157,7 @@ pub fn solve_scene(
         e,
         nu,
     );
-    let bulk_modulus_kpa = bulk_modulus_kpa(scene, &mp, g.r0_um, g.t0_um, &params.newton)?;
+    let bulk_modulus_kpa = bulk_modulus_kpa(scene, &mp, g.r0_um, g.t0_um, &g.ring, &params.newton)?;
     let mut report = model.report.clone();
     report.wall_s = t0.elapsed().as_secs_f64();
     Ok(MechanicsResult {
@@ -178,12 +178,14 @@ pub fn solve_scene(
 }
 
 /// κ = V dp/dV at the scene's pressure, by a central difference of the tube's volume
-/// `V = π L r_out²` (Eq 22's convention) over ±2 % of p on the same stress-free tube.
+/// `V = π L r_out²` (Eq 22's convention) over ±2 % of p on the same stress-free tube
+/// (each ring solve starts from `ring`, the tube at the scene's pressure).
 fn bulk_modulus_kpa(
     scene: &MechanicsScene,
     mp: &MeshParams,
     r0: f64,
     t0: f64,
+    ring: &RingState,
     newton: &NewtonParams,
 ) -> Result<f64, SolveError> {
     let mat = Svk::from_young_poisson(scene.youngs_modulus_mpa, scene.poisson_ratio);
@@ -199,7 +201,7 @@ fn bulk_modulus_kpa(
             scene.mid_radius_um() - 0.5 * scene.thickness_um,
             scene.outer_radius_um,
         );
-        let ring = pressurize_ring(
+        let ring = pressurize_ring_from(
             mat,
             mp.element,
             r0 - 0.5 * t0,
@@ -207,6 +209,7 @@ fn bulk_modulus_kpa(
             loads,
             plug,
             newton,
+            Some(ring),
             &mut |_| Control::Continue,
         )?;
         Ok(ring.axial_stretch * ring.r_out_um() * ring.r_out_um())

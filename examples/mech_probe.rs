@@ -1,0 +1,89 @@
+//! Probe of one mechanics library solve: per-step Newton iterations, the time split and
+//! the process CPU time (getrusage). `cargo run --release --example mech_probe -- fast 1.0`
+use wormtouch::mechanics::solver::no_observer;
+use wormtouch::mechanics::{LibraryParams, solve_scene};
+use wormtouch::scene::{MechanicsScene, MeshPreset};
+
+fn cpu_s() -> f64 {
+    let mut u: nix::libc::rusage = unsafe { std::mem::zeroed() };
+    unsafe { nix::libc::getrusage(nix::libc::RUSAGE_SELF, &mut u) };
+    let t = |v: nix::libc::timeval| v.tv_sec as f64 + v.tv_usec as f64 * 1e-6;
+    t(u.ru_utime) + t(u.ru_stime)
+}
+
+fn main() {
+    let a: Vec<String> = std::env::args().collect();
+    let preset: MeshPreset = a.get(1).map_or("fast", |s| s).parse().unwrap();
+    let step: f64 = a.get(2).map_or(1.0, |s| s.parse().unwrap());
+    let scene = MechanicsScene {
+        preset,
+        ..MechanicsScene::default()
+    };
+    let params = LibraryParams {
+        depth_step_um: step,
+        ..LibraryParams::default()
+    };
+    if std::env::var("PHASES").is_ok() {
+        use wormtouch::mechanics::{IndentationModel, MeshParams, NewtonParams};
+        let mp = MeshParams::for_preset(preset, &scene);
+        let c = cpu_s();
+        let mut m =
+            IndentationModel::new(&scene, &mp, &NewtonParams::default(), &mut no_observer())
+                .unwrap();
+        println!(
+            "phase new (no-stress + mesh + re-equilibrate): cpu {:.3}",
+            cpu_s() - c
+        );
+        println!("  ring time split {:?}", m.geometry.ring.report.time);
+        m.step_um = step;
+        let mut w = 0.0;
+        while w < 10.0 - 1e-9 {
+            w += step;
+            let c = cpu_s();
+            let mut trace = String::new();
+            m.indent_to(w, &mut |p: wormtouch::mechanics::Progress| {
+                trace += &format!(" {:.1e}", p.residual_un);
+                wormtouch::mechanics::Control::Continue
+            })
+            .unwrap();
+            if std::env::var("TRACE").is_ok() {
+                println!("w {w}: {trace}");
+            }
+            print!("{w}:{:.3} ", cpu_s() - c);
+        }
+        println!();
+        println!("  total split {:?}", m.report.time);
+    }
+    let c0 = cpu_s();
+    let t0 = std::time::Instant::now();
+    let r = solve_scene(&scene, 10.0, &params, &mut no_observer()).unwrap();
+    let (cpu, wall) = (cpu_s() - c0, t0.elapsed().as_secs_f64());
+    for s in &r.report.steps {
+        println!(
+            "{:<12} {:8.3} it {:3} res {:.2e} conv {} act {}",
+            s.stage, s.load, s.iterations, s.residual_un, s.converged, s.active_contacts
+        );
+    }
+    println!("{:?}", r.mesh);
+    println!("{:?}", r.report.time);
+    println!("cpu {cpu:.3} s wall {wall:.3} s");
+    if let Ok(path) = std::env::var("OUT_JSON") {
+        let doc = serde_json::json!({
+            "preset": preset.to_string(),
+            "mesh": r.mesh,
+            "cpu_s": cpu,
+            "wall_s": wall,
+            "time": r.report.time,
+            "w_um": r.library.w_um,
+            "force_un": r.library.force_un,
+            "profiles": r.profiles,
+            "iterations": r.report.iterations(),
+            "converged": r.report.converged(),
+        });
+        std::fs::write(path, serde_json::to_string(&doc).unwrap()).unwrap();
+    }
+    for (w, f) in r.library.w_um.iter().zip(&r.library.force_un) {
+        print!("{w}:{f:.5} ");
+    }
+    println!();
+}
