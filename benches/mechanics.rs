@@ -1,6 +1,8 @@
 //! Mechanics benchmarks: the tube pressurization (stress-free geometry search) and a short
-//! deformation library on the `fast` preset. The work-precision table over all presets
-//! comes from `wormtouch mech --preset P --json` (see docs/VALIDATION.md).
+//! deformation library on the `fast` preset, after the work-precision table (library
+//! 0–10 µm on each preset of `$WORMTOUCH_BENCH_PRESETS`, default `fast,standard,fine`, the
+//! last one the reference; `fast,standard,reference` is the table of docs/VALIDATION.md,
+//! also printed by `wormtouch bench mech --presets fast,standard,reference`).
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use wormtouch::mechanics::element::Svk;
@@ -52,5 +54,25 @@ fn library_fast(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, no_stress, library_fast);
+fn work_precision_table(_: &mut Criterion) {
+    let presets: Vec<MeshPreset> = std::env::var("WORMTOUCH_BENCH_PRESETS")
+        .unwrap_or_else(|_| "fast,standard,fine".into())
+        .split(',')
+        .filter_map(|p| p.trim().parse().ok())
+        .collect();
+    match wormtouch::figures::workprecision::mechanics_study(&presets, 10.0, &mut |_| {}) {
+        Ok(points) => {
+            println!("mechanics work-precision (library 0-10 um, 1 um steps):");
+            for p in points {
+                println!(
+                    "  {:<10} wall {:>7.2} s  max force error {:.2e}  {}",
+                    p.label, p.wall_s, p.error, p.detail
+                );
+            }
+        }
+        Err(e) => println!("mechanics work-precision failed: {e}"),
+    }
+}
+
+criterion_group!(benches, work_precision_table, no_stress, library_fast);
 criterion_main!(benches);

@@ -15,14 +15,31 @@ fn main() {
     let a: Vec<String> = std::env::args().collect();
     let preset: MeshPreset = a.get(1).map_or("fast", |s| s).parse().unwrap();
     let step: f64 = a.get(2).map_or(1.0, |s| s.parse().unwrap());
-    let scene = MechanicsScene {
+    let mut scene = MechanicsScene {
         preset,
         ..MechanicsScene::default()
     };
-    let params = LibraryParams {
+    if let Ok(p) = std::env::var("PRESSURE_KPA") {
+        scene.pressure_kpa = p.parse().unwrap();
+    }
+    if let Ok(b) = std::env::var("BEAD_UM") {
+        scene.bead_radius_um = b.parse().unwrap();
+    }
+    let mut params = LibraryParams {
         depth_step_um: step,
         ..LibraryParams::default()
     };
+    if let (Ok(h0), Ok(g)) = (std::env::var("H0"), std::env::var("GROWTH")) {
+        let mut mp = wormtouch::mechanics::MeshParams::for_preset(preset, &scene);
+        mp.h0_um = h0.parse().unwrap();
+        mp.growth = g.parse().unwrap();
+        params.mesh = Some(mp);
+    }
+    if let Ok(h) = std::env::var("HALF_LENGTH") {
+        let mut mp = wormtouch::mechanics::MeshParams::for_preset(preset, &scene);
+        mp.half_length_um = Some(h.parse().unwrap());
+        params.mesh = Some(mp);
+    }
     if std::env::var("PHASES").is_ok() {
         use wormtouch::mechanics::{IndentationModel, MeshParams, NewtonParams};
         let mp = MeshParams::for_preset(preset, &scene);

@@ -27,6 +27,7 @@ fn coarse(scene: &MechanicsScene) -> MeshParams {
         growth: 1.6,
         h_max_um: 80.0,
         quarter: true,
+        half_length_um: None,
     }
 }
 

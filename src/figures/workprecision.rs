@@ -44,6 +44,7 @@ pub fn mechanics_study(
             ..LibraryParams::default()
         };
         let t = Instant::now();
+        let c0 = process_cpu_s();
         let mut obs = |p: Progress| {
             observer(&format!("mechanics {preset}: {} {:.2}", p.stage, p.load));
             Control::Continue
@@ -54,35 +55,86 @@ pub fn mechanics_study(
                 source,
             }
         })?;
-        runs.push((preset, t.elapsed().as_secs_f64(), r));
+        runs.push((preset, t.elapsed().as_secs_f64(), process_cpu_s() - c0, r));
     }
-    let Some((_, _, reference)) = runs.last() else {
+    let Some((_, _, _, reference)) = runs.last() else {
         return Ok(Vec::new());
     };
     let f_ref = reference.library.force_un.clone();
     let w = reference.library.w_um.clone();
     Ok(runs
         .iter()
-        .map(|(preset, wall, r)| {
+        .map(|(preset, wall, cpu, r)| {
             let err = w
                 .iter()
                 .zip(r.library.force_un.iter().zip(&f_ref))
                 .filter(|(w, _)| **w >= 1.0)
                 .map(|(_, (f, g))| rel(*f, *g))
                 .fold(0.0, f64::max);
+            let f_last = r.library.force_un.last().copied().unwrap_or(0.0);
+            let f_ref_last = f_ref.last().copied().unwrap_or(f64::NAN);
+            // profile error: max |Δu_z| / w0 on the reference's y grid (linear interpolation)
+            let profile_err = r
+                .profiles
+                .iter()
+                .zip(&reference.profiles)
+                .filter(|(p, _)| p.w_um >= 1.0)
+                .map(|(p, q)| {
+                    q.y_um
+                        .iter()
+                        .zip(&q.uz_um)
+                        .filter(|(y, _)| **y <= *p.y_um.last().unwrap_or(&0.0))
+                        .map(|(y, uz)| (interp(&p.y_um, &p.uz_um, *y) - uz).abs())
+                        .fold(0.0, f64::max)
+                        / p.w_um
+                })
+                .fold(0.0, f64::max);
+            let ts = &r.report.time;
             WorkPoint {
                 label: preset.to_string(),
                 wall_s: *wall,
                 error: err,
                 detail: format!(
-                    "{} dofs, F({w_max_um} µm) = {:.4} µN, converged {}",
+                    "{} elements, {} dofs, CPU {cpu:.2} s, F({w_max_um} µm) = {f_last:.4} µN \
+                     (error {:+.2e}), profile max|Δu_z|/w0 {profile_err:.2e}; assembly {:.2} s, \
+                     factorization {:.2} s, contact {:.3} s; {} iterations, {} factorizations, \
+                     converged {}",
+                    r.mesh.elements,
                     r.mesh.dofs,
-                    r.library.force_un.last().copied().unwrap_or(0.0),
+                    f_last / f_ref_last - 1.0,
+                    ts.assembly_s,
+                    ts.factorization_s,
+                    ts.contact_s,
+                    r.report.iterations(),
+                    ts.factorizations,
                     r.report.converged()
                 ),
             }
         })
         .collect())
+}
+
+/// CPU time of this process (all threads, user + system), s; 0 if unavailable.
+pub fn process_cpu_s() -> f64 {
+    // SAFETY: getrusage only writes the struct it is given.
+    let mut u: nix::libc::rusage = unsafe { std::mem::zeroed() };
+    if unsafe { nix::libc::getrusage(nix::libc::RUSAGE_SELF, &mut u) } != 0 {
+        return 0.0;
+    }
+    let t = |v: nix::libc::timeval| v.tv_sec as f64 + v.tv_usec as f64 * 1e-6;
+    t(u.ru_utime) + t(u.ru_stime)
+}
+
+/// Linear interpolation of `v(x)` at `x0` (`x` ascending; clamped at the ends).
+fn interp(x: &[f64], v: &[f64], x0: f64) -> f64 {
+    match x.iter().position(|&xi| xi >= x0) {
+        None => v.last().copied().unwrap_or(0.0),
+        Some(0) => v.first().copied().unwrap_or(0.0),
+        Some(k) => {
+            let f = (x0 - x[k - 1]) / (x[k] - x[k - 1]);
+            v[k - 1] + f * (v[k] - v[k - 1])
+        }
+    }
 }
 
 /// A 10 µm step with 0.5 ms raised-cosine edges, held 250 ms, 500 ms in all at `rate_hz`

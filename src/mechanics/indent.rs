@@ -43,6 +43,11 @@ pub struct MeshParams {
     pub h_max_um: f64,
     /// Use the y = 0 symmetry plane (quarter model); false meshes −L/2…L/2 (half model).
     pub quarter: bool,
+    /// Meshed (pressurized) half-length from the bead's axis, µm, with a free (or plugged)
+    /// end there; `None` meshes the whole L/2. The pressurized tube is uniform along its
+    /// axis, so a truncated tube has exactly the same pressurized state; only the
+    /// indentation response can change (docs/mechanics.md, truncation study).
+    pub half_length_um: Option<f64>,
 }
 
 impl MeshParams {
@@ -65,9 +70,29 @@ impl MeshParams {
             growth,
             h_max_um: 60.0,
             quarter: true,
+            half_length_um: truncation_um(preset, scene),
         }
     }
 }
+
+/// Meshed half-length of a preset: `TRUNCATION_RADII × R_out` when the pressure is at
+/// least `TRUNCATION_MIN_P_OVER_E × E`, else the whole L/2; `reference` never truncates.
+/// Measured on the `fast` mesh, R_out = 25 µm, 0–10 µm (docs/mechanics.md): truncating
+/// at 150 µm changes F by 8e-6 (p = 40 kPa), 6e-5 (16 kPa), 3.6e-4 (4 kPa, p/E = 1e-3)
+/// and 7e-3 at p = 0, where the bending-dominated deformation reaches far along the tube.
+pub fn truncation_um(preset: MeshPreset, scene: &MechanicsScene) -> Option<f64> {
+    let p_over_e = scene.pressure_kpa * 1e-3 / scene.youngs_modulus_mpa;
+    let half = TRUNCATION_RADII * scene.outer_radius_um;
+    (preset != MeshPreset::Reference
+        && p_over_e >= TRUNCATION_MIN_P_OVER_E
+        && half < 0.5 * scene.length_um)
+        .then_some(half)
+}
+
+/// Truncated half-length in outer radii (150 µm for the default worm).
+pub const TRUNCATION_RADII: f64 = 6.0;
+/// Smallest p/E at which the presets truncate.
+pub const TRUNCATION_MIN_P_OVER_E: f64 = 1e-3;
 
 /// Size of the discrete problem.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -195,7 +220,16 @@ impl IndentationModel {
         };
         let arc_edges = axis_edges(r * phi_max, mp, mp.h_max_um.min(0.25 * r), false);
         let phi_edges: Vec<f64> = arc_edges.iter().map(|s| s / r).collect();
-        let y_edges: Vec<f64> = axis_edges(0.5 * scene.length_um, mp, mp.h_max_um, !mp.quarter)
+        let half_length = mp
+            .half_length_um
+            .map_or(0.5 * scene.length_um, |h| h.min(0.5 * scene.length_um));
+        if !(half_length.is_finite() && half_length > 4.0 * t) {
+            return Err(SolveError::Invalid(format!(
+                "meshed half-length {half_length} µm: expected > 4 t = {} µm",
+                4.0 * t
+            )));
+        }
+        let y_edges: Vec<f64> = axis_edges(half_length, mp, mp.h_max_um, !mp.quarter)
             .iter()
             .map(|y| y / stretch)
             .collect();

@@ -1059,19 +1059,17 @@ pub(crate) fn newton(
     let mut trial = vec![0.0; n];
     let mut prev_res = f64::INFINITY;
     let mut refresh = !(params.reuse_tangent && ws.saved_valid);
+    // The residual at the current state is already in `r` when the line search accepted
+    // its last trial.
+    let mut r_ready = false;
     for it in 0..=params.max_iters {
-        if !ws.assemble(model, s, &mut r, refresh) {
+        // Residual first; the tangent (30× the cost) only once the state is known not to
+        // have converged.
+        if !r_ready && !ws.assemble(model, s, &mut r, false) {
             out.non_finite = true;
             return out;
         }
-        if refresh {
-            ws.saved.clone_from(&ws.values);
-            ws.saved_valid = true;
-            ws.factor = None;
-            ws.time.tangents += 1;
-        } else {
-            ws.time.reuses += 1;
-        }
+        r_ready = false;
         // After 10 iterations the active set is updated only every 4th iteration, so a
         // node hovering at the contact edge cannot make the set cycle.
         let update = it < 10 || it % 4 == 0;
@@ -1090,6 +1088,18 @@ pub(crate) fn newton(
         }
         if it == params.max_iters {
             break;
+        }
+        if refresh {
+            if !ws.assemble(model, s, &mut r, true) {
+                out.non_finite = true;
+                return out;
+            }
+            ws.saved.clone_from(&ws.values);
+            ws.saved_valid = true;
+            ws.factor = None;
+            ws.time.tangents += 1;
+        } else {
+            ws.time.reuses += 1;
         }
         // right-hand side: −r with the contact forces of the active nodes
         for (d, v) in dx.iter_mut().zip(&r) {
@@ -1153,6 +1163,8 @@ pub(crate) fn newton(
             if ws.assemble(model, s, &mut trial, false) {
                 let (_, rt, _, _) = contact_step(model, s, &trial, false, utol, ftol);
                 if l2(&rt) <= (1.0 - 1e-4 * alpha) * f0 || f0 < ftol {
+                    std::mem::swap(&mut r, &mut trial);
+                    r_ready = true;
                     break;
                 }
             }
