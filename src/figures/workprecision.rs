@@ -73,18 +73,18 @@ pub fn mechanics_study(
                 .fold(0.0, f64::max);
             let f_last = r.library.force_un.last().copied().unwrap_or(0.0);
             let f_ref_last = f_ref.last().copied().unwrap_or(f64::NAN);
-            // profile error: max |Δu_z| / w0 on the reference's y grid (linear interpolation)
+            // profile error: max |Δu_z| / w0 over depths ≥ 1 µm, at this run's nodes (the
+            // reference's finer profile interpolated linearly there)
             let profile_err = r
                 .profiles
                 .iter()
                 .zip(&reference.profiles)
                 .filter(|(p, _)| p.w_um >= 1.0)
                 .map(|(p, q)| {
-                    q.y_um
+                    p.y_um
                         .iter()
-                        .zip(&q.uz_um)
-                        .filter(|(y, _)| **y <= *p.y_um.last().unwrap_or(&0.0))
-                        .map(|(y, uz)| (interp(&p.y_um, &p.uz_um, *y) - uz).abs())
+                        .zip(&p.uz_um)
+                        .map(|(y, uz)| (interp(&q.y_um, &q.uz_um, *y) - uz).abs())
                         .fold(0.0, f64::max)
                         / p.w_um
                 })

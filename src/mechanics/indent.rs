@@ -53,12 +53,13 @@ pub struct MeshParams {
 impl MeshParams {
     /// The mesh of a preset for a scene (the fine zone scales with the bead).
     pub fn for_preset(preset: MeshPreset, scene: &MechanicsScene) -> MeshParams {
-        // (h0 µm, growth, element): measured in docs/VALIDATION.md (work-precision). The
+        // (h0 µm, growth, element): chosen by the sweep in docs/mechanics.md (the coarsest
+        // meshes within 3 % / 1 % of `reference`), table in docs/VALIDATION.md. The
         // 3×3×2 rule matches the full 3×3×3 one to 1e-4 in force at a third less cost;
         // fine and reference keep the full rule as the independent check.
         let (h0, growth, element): (f64, f64, ElementChoice) = match preset {
-            MeshPreset::Fast => (2.5, 1.6, ElementChoice::HEX27_T2),
-            MeshPreset::Standard => (1.0, 1.3, ElementChoice::HEX27_T2),
+            MeshPreset::Fast => (3.0, 1.6, ElementChoice::HEX27_T2),
+            MeshPreset::Standard => (1.5, 1.4, ElementChoice::HEX27_T2),
             MeshPreset::Fine => (0.6, 1.2, ElementChoice::HEX27),
             MeshPreset::Reference => (0.4, 1.12, ElementChoice::HEX27),
         };
