@@ -238,9 +238,9 @@ pub fn pressurize_ring_from(
             let phi = model.mesh.phi_nodes[ip];
             let y = model.mesh.y_nodes[iy];
             let u = [ur * phi.sin(), (st.axial_stretch - 1.0) * y, ur * phi.cos()];
-            for c in 0..3 {
+            for (c, uc) in u.iter().enumerate() {
                 if model.dof[3 * node + c] != super::solver::FIXED {
-                    s.u[node][c] = u[c];
+                    s.u[node][c] = *uc;
                 }
             }
         }

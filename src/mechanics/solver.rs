@@ -423,7 +423,7 @@ const ELEMENT_CHUNK: usize = 256;
 /// A numeric factorization kept for reuse (modified Newton).
 enum NumericFactor {
     Llt(Llt<usize, f64>),
-    Lu(Lu<usize, f64>),
+    Lu(Box<Lu<usize, f64>>),
 }
 
 impl Workspace {
@@ -746,7 +746,7 @@ impl Workspace {
                 let mat = SparseColMatRef::new(self.full_ref(), &self.values);
                 let lu = Lu::try_new_with_symbolic(sym, mat).map_err(|e| format!("{e:?}"))?;
                 lu.solve_in_place(faer::MatMut::from_column_major_slice_mut(rhs, n, 1));
-                self.factor = Some(NumericFactor::Lu(lu));
+                self.factor = Some(NumericFactor::Lu(Box::new(lu)));
                 Ok(())
             }
         };
