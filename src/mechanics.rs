@@ -9,6 +9,7 @@
 //! the force over a grid of depths; [`load_or_build`] caches it on disk.
 
 pub mod cache;
+pub mod ccx;
 pub mod contact;
 pub mod element;
 pub mod indent;

@@ -516,3 +516,69 @@ fn mesh_probe() {
         r.report.time
     );
 }
+
+/// Convergence probe for one scene: `RB` (µm), `P` (kPa), `PRESET` (fast|standard|fine),
+/// `WMAX` (µm) from the environment; prints every load step of the indentation and the
+/// error, if any. Run: `RB=3 PRESET=fine cargo test --release --test mechanics_indent
+/// indent_probe -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn indent_probe() {
+    let env = |k: &str, d: f64| {
+        std::env::var(k)
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(d)
+    };
+    let preset = match std::env::var("PRESET").as_deref() {
+        Ok("fast") => MeshPreset::Fast,
+        Ok("standard") => MeshPreset::Standard,
+        Ok("reference") => MeshPreset::Reference,
+        _ => MeshPreset::Fine,
+    };
+    let scene = MechanicsScene {
+        bead_radius_um: env("RB", 3.0),
+        pressure_kpa: env("P", 40.0),
+        preset,
+        ..MechanicsScene::default()
+    };
+    let mp = MeshParams::for_preset(preset, &scene);
+    let c0 = cpu_s();
+    let mut m = IndentationModel::new(&scene, &mp, &NewtonParams::default(), &mut no_observer())
+        .unwrap();
+    eprintln!("{:?} {:?}", mp, m.mesh_info());
+    let w_max = env("WMAX", 10.0);
+    let mut w = 0.0;
+    let mut shown = 0;
+    while w < w_max - 1e-9 {
+        w += 1.0;
+        let verbose = std::env::var("VERBOSE").is_ok();
+        let res = m.indent_to(w, &mut |pr| {
+            if verbose {
+                eprintln!("    {} w {:.5} it {} res {:.3e}", pr.stage, pr.load, pr.iteration, pr.residual_un);
+            }
+            wormtouch::mechanics::Control::Continue
+        });
+        for s in &m.report.steps[shown..] {
+            eprintln!(
+                "  {} {:.5} it {} res {:.2e} conv {} active {}",
+                s.stage, s.load, s.iterations, s.residual_un, s.converged, s.active_contacts
+            );
+        }
+        shown = m.report.steps.len();
+        match res {
+            Ok(()) => eprintln!(
+                "w0 {w}: contact {:?}, LU fallbacks {}, F {:.5} µN, Eq12 ratio {:.4}, CPU {:.1} s",
+                m.contact_extent(),
+                m.lu_fallbacks(),
+                m.force_un(),
+                m.force_un() / eq12_force_un(scene.pressure_kpa * 1e-3, 25.0, scene.bead_radius_um, w),
+                cpu_s() - c0
+            ),
+            Err(e) => {
+                eprintln!("w0 {w}: {e}; LU fallbacks {}", m.lu_fallbacks());
+                break;
+            }
+        }
+    }
+}

@@ -465,6 +465,48 @@ impl IndentationModel {
         Ok(())
     }
 
+    /// Where the contact is: (active nodes, largest polar angle of an active node on the
+    /// bead measured from its bottom pole in degrees (90° = the bead's equator), largest
+    /// horizontal distance of an active node from the bead's axis, µm, and of any
+    /// candidate node, µm). For diagnosing deep indentations by small beads.
+    pub fn contact_extent(&self) -> (usize, f64, f64, f64) {
+        let Some(ct) = &self.model.contact else {
+            return (0, 0.0, 0.0, 0.0);
+        };
+        let (mut n, mut polar, mut r_act, mut r_cand) = (0, 0.0f64, 0.0f64, 0.0f64);
+        for (l, &node) in ct.nodes.iter().enumerate() {
+            let x = self.model.position(&self.state, node);
+            let rh = (x[0] * x[0] + x[1] * x[1]).sqrt();
+            r_cand = r_cand.max(rh);
+            if self.state.active[l] {
+                let ev = ct.evaluate(x);
+                n += 1;
+                polar = polar.max((-ev.normal[2]).clamp(-1.0, 1.0).acos().to_degrees());
+                r_act = r_act.max(rh);
+            }
+        }
+        (n, polar, r_act, r_cand)
+    }
+
+    /// How many times the Cholesky factorization of the tangent failed (not positive
+    /// definite) and the solver fell back to LU, since the model was built.
+    pub fn lu_fallbacks(&self) -> usize {
+        self.ws.lu_fallbacks
+    }
+
+    /// What the CalculiX export needs: the model, the pressurized state, the pressurized
+    /// top of the shell (µm), the bead radius (µm) and the symmetry factor.
+    pub(crate) fn ccx_parts(&self) -> (&Model, &State, f64, f64, f64) {
+        let rb = self.model.contact.as_ref().map_or(0.0, |c| c.radius_um);
+        (
+            &self.model,
+            &self.pressurized,
+            self.z_top_um,
+            rb,
+            self.symmetry_factor,
+        )
+    }
+
     /// Vertical bead force at the current depth (whole bead, all symmetry images), µN.
     pub fn force_un(&self) -> f64 {
         let Some(ct) = &self.model.contact else {
