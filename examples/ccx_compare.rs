@@ -83,9 +83,11 @@ fn run() -> Result<(), String> {
             .map_err(|e| format!("our model: {e}"))?;
     let mut ours = Vec::new();
     for &w in &depths {
-        model
-            .indent_to(w, &mut no_observer())
-            .map_err(|e| format!("our solve: {e}"))?;
+        // on failure, report it and still run CalculiX on all depths (does it pass?)
+        if let Err(e) = model.indent_to(w, &mut no_observer()) {
+            println!("our solve: {e}");
+            break;
+        }
         ours.push(model.force_un());
     }
     let (c1, _) = cpu_s();
@@ -149,8 +151,11 @@ fn run() -> Result<(), String> {
             ));
         }
     };
-    for ((w, f), g) in depths.iter().zip(&ours).zip(&theirs) {
-        println!("{w:5.1}  {f:8.4}  {g:8.4}  {:.4}", f / g);
+    for (k, (w, g)) in depths.iter().zip(&theirs).enumerate() {
+        match ours.get(k) {
+            Some(f) => println!("{w:5.1}  {f:8.4}  {g:8.4}  {:.4}", f / g),
+            None => println!("{w:5.1}  (none)  {g:8.4}"),
+        }
     }
     println!(
         "CPU: ours {our_cpu:.2} s (wall {our_wall:.2} s), ccx {ccx_cpu:.2} s (wall {ccx_wall:.2} s), ratio {:.1}×",

@@ -341,7 +341,10 @@ fn eq12_on_fine_preset_all_beads() {
             }
             let ratio = r.library.force_un[k] / eq12_force_un(0.04, 25.0, rb, w);
             eprintln!("R_b {rb} w0 {w}: F/Eq12 = {ratio:.4}");
-            assert!((ratio - 1.0).abs() < 0.15);
+            assert!(
+                (ratio - 1.0).abs() < 0.15,
+                "R_b {rb} w0 {w}: F/Eq12 = {ratio}"
+            );
         }
     }
 }
@@ -544,8 +547,8 @@ fn indent_probe() {
     };
     let mp = MeshParams::for_preset(preset, &scene);
     let c0 = cpu_s();
-    let mut m = IndentationModel::new(&scene, &mp, &NewtonParams::default(), &mut no_observer())
-        .unwrap();
+    let mut m =
+        IndentationModel::new(&scene, &mp, &NewtonParams::default(), &mut no_observer()).unwrap();
     eprintln!("{:?} {:?}", mp, m.mesh_info());
     let w_max = env("WMAX", 10.0);
     let mut w = 0.0;
@@ -555,7 +558,10 @@ fn indent_probe() {
         let verbose = std::env::var("VERBOSE").is_ok();
         let res = m.indent_to(w, &mut |pr| {
             if verbose {
-                eprintln!("    {} w {:.5} it {} res {:.3e}", pr.stage, pr.load, pr.iteration, pr.residual_un);
+                eprintln!(
+                    "    {} w {:.5} it {} res {:.3e}",
+                    pr.stage, pr.load, pr.iteration, pr.residual_un
+                );
             }
             wormtouch::mechanics::Control::Continue
         });
@@ -572,13 +578,76 @@ fn indent_probe() {
                 m.contact_extent(),
                 m.lu_fallbacks(),
                 m.force_un(),
-                m.force_un() / eq12_force_un(scene.pressure_kpa * 1e-3, 25.0, scene.bead_radius_um, w),
+                m.force_un()
+                    / eq12_force_un(scene.pressure_kpa * 1e-3, 25.0, scene.bead_radius_um, w),
                 cpu_s() - c0
             ),
             Err(e) => {
                 eprintln!("w0 {w}: {e}; LU fallbacks {}", m.lu_fallbacks());
                 break;
             }
+        }
+    }
+}
+
+/// CalculiX side by side on our own `fast` mesh (same nodes, C3D20 elements, rigid
+/// meshed bead, penalty contact), stiff worm, w0 = 1–3 µm: F(w0) within 2 % for
+/// w0 ≥ 2 µm. Needs `ccx` (`apt-get install calculix-ccx`); fails, not skips, without
+/// it. About a minute of CPU for ccx. The 10 µm comparison with CPU times is
+/// `cargo run --release --example ccx_compare -- --preset fast`.
+#[test]
+#[ignore]
+fn ccx_matches_our_force_indentation() {
+    use wormtouch::mechanics::ccx::{CcxOptions, forces_at_depths, parse_dat, write_deck};
+    assert!(
+        std::process::Command::new("ccx").arg("-v").output().is_ok(),
+        "`ccx` not found on PATH: apt-get install calculix-ccx"
+    );
+    let scene = MechanicsScene {
+        preset: MeshPreset::Fast,
+        ..MechanicsScene::default()
+    };
+    let mp = MeshParams::for_preset(MeshPreset::Fast, &scene);
+    let mut m =
+        IndentationModel::new(&scene, &mp, &NewtonParams::default(), &mut no_observer()).unwrap();
+    let depths = [1.0, 2.0, 3.0];
+    let mut ours = Vec::new();
+    for w in depths {
+        m.indent_to(w, &mut no_observer()).unwrap();
+        ours.push(m.force_un());
+    }
+    let deck = write_deck(&m, 4.0, 0.3, &depths, &CcxOptions::default()).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("indent.inp"), &deck.inp).unwrap();
+    let out = std::process::Command::new("ccx")
+        .args(["-i", "indent"])
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    let dat = std::fs::read_to_string(dir.path().join("indent.dat")).unwrap_or_default();
+    let theirs = forces_at_depths(&deck, &parse_dat(&dat).unwrap()).unwrap_or_else(|e| {
+        panic!(
+            "{e}; ccx said: {}",
+            String::from_utf8_lossy(&out.stdout)
+                .lines()
+                .rev()
+                .take(20)
+                .collect::<Vec<_>>()
+                .join(" | ")
+        )
+    });
+    for k in 0..depths.len() {
+        let ratio = ours[k] / theirs[k];
+        eprintln!(
+            "w0 {}: ours {:.4} µN, ccx {:.4} µN, ratio {ratio:.4}",
+            depths[k], ours[k], theirs[k]
+        );
+        if depths[k] >= 2.0 {
+            assert!(
+                (ratio - 1.0).abs() < 0.02,
+                "w0 {}: ours/ccx = {ratio}",
+                depths[k]
+            );
         }
     }
 }

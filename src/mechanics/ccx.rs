@@ -134,7 +134,6 @@ pub fn write_deck(
     let centre = [0.0, 0.0, z_top_um + rb];
     let n_cells = opts.bead_cells.max(2);
     let mut node_id = mesh.n_nodes() + 1;
-    let first_bead_node = node_id;
     let mut bead_nodes = String::new();
     let mut bead_elems = String::new();
     let mut master = String::new();
@@ -301,10 +300,7 @@ pub fn write_deck(
         }
     }
     let _ = writeln!(w, "*BOUNDARY");
-    for n in 0..mesh.n_nodes() {
-        if !used[n] {
-            continue;
-        }
+    for (n, _) in used.iter().enumerate().filter(|(_, u)| **u) {
         for c in 0..3 {
             if m.dof[3 * n + c] == FIXED {
                 let _ = writeln!(
@@ -327,7 +323,6 @@ pub fn write_deck(
             -d
         );
     }
-    let _ = first_bead_node;
     Ok(CcxDeck {
         inp,
         depths_um: depths_um.to_vec(),
