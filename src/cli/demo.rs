@@ -1,4 +1,5 @@
-//! `wormtouch demo --out FILE`: writes the synthetic demo session.
+//! `wormtouch demo --out FILE`: writes the synthetic demo session, its current predicted by
+//! the model (`wormtouch::demo`).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -18,11 +19,16 @@ pub struct DemoArgs {
     /// Print one JSON document.
     #[arg(long)]
     pub json: bool,
+    /// Mechanics cache directory for the demo scene's deformation library (default:
+    /// `$WORMTOUCH_CACHE`, else the user's cache directory); solved there if missing.
+    #[arg(long)]
+    pub cache: Option<PathBuf>,
 }
 
 /// Runs `wormtouch demo`.
 pub fn run(args: DemoArgs) -> anyhow::Result<ExitCode> {
-    let summary = write_demo(&args.out, args.seed)?;
+    let cache = wormtouch::mechanics::cache::cache_dir(args.cache.as_deref());
+    let summary = write_demo(&args.out, args.seed, &cache)?;
     if args.json {
         super::print_json(&serde_json::json!({
             "file": summary.path,
@@ -32,10 +38,11 @@ pub fn run(args: DemoArgs) -> anyhow::Result<ExitCode> {
             "samples": summary.samples,
             "chunks": summary.chunks,
             "seed": args.seed,
+            "current_source": "model (fast preset, 8 realizations)",
         }))?;
     } else {
         println!(
-            "wrote {}: {} sweeps, {} samples in {} blocks, {} chunks, {} bytes (synthetic, seed {})",
+            "wrote {}: {} sweeps, {} samples in {} blocks, {} chunks, {} bytes (synthetic, current from the model, seed {})",
             summary.path.display(),
             summary.sweeps,
             summary.samples,

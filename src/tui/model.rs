@@ -131,6 +131,11 @@ pub struct ModelResult {
     pub recruitment: Recruitment,
     /// Where the prediction came from (model, preset, realizations), shown in the status.
     pub provenance: String,
+    /// The model's resting current, pA: the mean current of the scene's ensemble adapted
+    /// at depth 0 (the resting channel current, e.g. ≈ −7 pA for the demo scene). The
+    /// views subtract it and add the recording's holding current to draw the prediction
+    /// on the recording's baseline. `None` when the provider does not say.
+    pub resting_pa: Option<f64>,
 }
 
 /// Why a provider could not predict.

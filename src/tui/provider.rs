@@ -159,6 +159,8 @@ impl<L: LibrarySource> PredictionProvider for SanzeniModel<L> {
             PredictOptions::default(),
         )
         .map_err(|e| ModelError::Failed(format!("channels: {e}")))?;
+        // The resting current: a copy of the fresh ensemble started (adapted) at depth 0.
+        let resting_pa = predictor.clone().push(&[0.0]).current_mean_pa.first().copied();
         let samples = &input.depth_um;
         let n = samples.len();
         let block = (n / MAX_FRAMES)
@@ -169,6 +171,7 @@ impl<L: LibrarySource> PredictionProvider for SanzeniModel<L> {
             sd_pa: Vec::with_capacity(n),
             sample_rate_hz: input.sample_rate_hz,
             depth_um: Vec::with_capacity(n),
+            resting_pa,
             ..Default::default()
         };
         let mut rec = Recruitment::default();

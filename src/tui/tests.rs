@@ -190,6 +190,7 @@ impl PredictionProvider for SyntheticModel {
                 p_open,
             },
             provenance: "synthetic test model".into(),
+            resting_pa: Some(-2.0),
         })
     }
 }

@@ -2,22 +2,62 @@
 
 use std::process::Command;
 
-use wormtouch::demo::{DEMO_SEED, demo_recording};
+use wormtouch::demo::{DEMO_SEED, demo_library, demo_recording};
 use wormtouch::sources::{TraceKind, open_recording};
 
 const BIN: &str = env!("CARGO_BIN_EXE_wormtouch");
 const DEMO: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/recordings/demo.mcap");
 
+/// The committed demo equals what the generator makes now: structure, metadata, command,
+/// photodiode and voltage bit for bit; the model's current to 0.25 pA (the noise comes
+/// from the same seed; the tolerance absorbs last-bit changes of the channel stepping,
+/// which flip a 0.1 pA quantization step, but not a changed model, whose currents move
+/// by picoamps).
 #[test]
-fn committed_demo_matches_the_generator_bit_for_bit() {
+fn committed_demo_matches_the_generator() {
     let read = open_recording(std::path::Path::new(DEMO)).unwrap();
-    let made = demo_recording(DEMO_SEED);
+    let cache = wormtouch::mechanics::cache::cache_dir(None);
+    let library = demo_library(&cache).unwrap();
+    let made = demo_recording(DEMO_SEED, &library).unwrap();
+    let again = "regenerate with: wormtouch demo --out recordings/demo.mcap";
     assert!(read.warnings.is_empty(), "{:?}", read.warnings);
-    assert_eq!(
-        read.groups, made.groups,
-        "regenerate with: wormtouch demo --out recordings/demo.mcap"
-    );
-    assert_eq!(read.metadata, made.metadata);
+    let mut keys_read = read.metadata.clone();
+    let mut keys_made = made.metadata.clone();
+    for m in [&mut keys_read, &mut keys_made] {
+        m.remove("model.resting_current_pa");
+    }
+    assert_eq!(keys_read, keys_made, "{again}");
+    let rest = |r: &wormtouch::sources::Recording| -> f64 {
+        r.metadata["model.resting_current_pa"].parse().unwrap()
+    };
+    assert!((rest(&read) - rest(&made)).abs() < 0.01, "{again}");
+    assert_eq!(read.groups.len(), made.groups.len());
+    let mut worst_pa = 0.0f64;
+    for (gr, gm) in read.groups.iter().zip(&made.groups) {
+        assert_eq!(gr.label, gm.label);
+        assert_eq!(gr.series.len(), gm.series.len());
+        for (sr, sm) in gr.series.iter().zip(&gm.series) {
+            assert_eq!(
+                (&sr.label, &sr.amplifier, &sr.metadata),
+                (&sm.label, &sm.amplifier, &sm.metadata)
+            );
+            assert_eq!(sr.sweeps.len(), sm.sweeps.len());
+            for (wr, wm) in sr.sweeps.iter().zip(&sm.sweeps) {
+                assert_eq!((&wr.label, wr.start_s), (&wm.label, wm.start_s));
+                for (tr, tm) in wr.traces.iter().zip(&wm.traces) {
+                    if tr.kind == TraceKind::Current {
+                        assert_eq!(tr.samples.len(), tm.samples.len());
+                        for (a, b) in tr.samples.iter().zip(&tm.samples) {
+                            worst_pa = worst_pa.max((a - b).abs() * 1e12);
+                        }
+                    } else {
+                        assert_eq!(tr, tm, "{again}");
+                    }
+                }
+            }
+        }
+    }
+    assert!(worst_pa <= 0.25, "current differs by {worst_pa} pA: {again}");
     let bytes = std::fs::metadata(DEMO).unwrap().len();
     assert!(bytes < 4 << 20, "demo is {bytes} bytes");
 }

@@ -5,6 +5,13 @@
 //! whose time span meets the requested window, so seeking to the middle of a long session
 //! costs one or two chunk reads, not a scan. A file without a summary (cut off mid-write)
 //! still opens: the range read falls back to one streaming pass.
+//!
+//! The summary section and each chunk are checked before the `mcap` crate parses them,
+//! as the streaming reader checks every record ([`super::records`]): every record must
+//! fit the section, every length prefix its record, and a chunk's claimed decompressed
+//! size the record limit. A summary that fails is not used (the file is read as one
+//! without an index, and [`IndexedSession::summary_problem`] says why); a chunk that
+//! fails is an error naming its offset.
 
 use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
@@ -18,6 +25,7 @@ use super::layout::{SWEEP_TOPIC, SweepMark, TraceSpec};
 use super::reader::{
     ChannelRole, TimedBlock, channel_role, collect, decode_block, decode_marker, record_limit,
 };
+use super::records::check_lengths;
 
 /// One trace topic of an indexed session.
 #[derive(Debug, Clone, PartialEq)]
@@ -37,6 +45,7 @@ pub struct IndexedSession {
     summary: Option<mcap::Summary>,
     traces: Vec<IndexedTrace>,
     marker_channel: Option<u16>,
+    summary_problem: Option<String>,
 }
 
 fn io_err<'a>(
@@ -65,7 +74,10 @@ impl IndexedSession {
                 },
             ));
         }
-        let summary = read_summary(&mut file, len).ok().flatten();
+        let (summary, summary_problem) = match check_summary_section(&mut file, len) {
+            Ok(()) => (read_summary(&mut file, len).ok().flatten(), None),
+            Err(why) => (None, Some(why)),
+        };
         let mut this = IndexedSession {
             path: path.to_path_buf(),
             file,
@@ -73,6 +85,7 @@ impl IndexedSession {
             summary,
             traces: Vec::new(),
             marker_channel: None,
+            summary_problem,
         };
         if let Some(summary) = &this.summary {
             let mut ids: Vec<&u16> = summary.channels.keys().collect();
@@ -109,6 +122,12 @@ impl IndexedSession {
         self.summary
             .as_ref()
             .is_some_and(|s| !s.chunk_indexes.is_empty())
+    }
+
+    /// Why the file's summary section was not used (it failed the checks before
+    /// parsing); `None` when it was used or there is none.
+    pub fn summary_problem(&self) -> Option<&str> {
+        self.summary_problem.as_deref()
     }
 
     /// First and last message log times, ns, from the statistics record.
@@ -260,6 +279,69 @@ impl IndexedSession {
     }
 }
 
+/// Bytes of the footer record (opcode, length, two offsets, CRC) before the end magic.
+const FOOTER_RECORD_LEN: u64 = 1 + 8 + 8 + 8 + 4;
+
+/// Checks the summary section the footer points at, record by record, before it is
+/// parsed: each record must fit the section and pass [`check_lengths`]. `Ok` also for a
+/// file without a footer or summary (nothing to parse; the summary reader then finds
+/// none), `Err` saying what is wrong otherwise.
+fn check_summary_section(file: &mut File, len: u64) -> Result<(), String> {
+    let magic = mcap::MAGIC.len() as u64;
+    let Some(footer_at) = len.checked_sub(magic + FOOTER_RECORD_LEN) else {
+        return Ok(());
+    };
+    let mut footer = [0u8; FOOTER_RECORD_LEN as usize];
+    let read = file
+        .seek(SeekFrom::Start(footer_at))
+        .and_then(|_| file.read_exact(&mut footer));
+    if read.is_err() || footer[0] != 0x02 {
+        return Ok(()); // no footer: cut off, read without the summary
+    }
+    let word = |at: usize| u64::from_le_bytes(footer[at..at + 8].try_into().unwrap_or([0; 8]));
+    let summary_start = word(9);
+    if summary_start == 0 {
+        return Ok(());
+    }
+    if summary_start < magic || summary_start > footer_at {
+        return Err(format!(
+            "the footer's summary start {summary_start} is outside the file's records \
+             (8..{footer_at})"
+        ));
+    }
+    let mut section = vec![0u8; (footer_at - summary_start) as usize];
+    file.seek(SeekFrom::Start(summary_start))
+        .and_then(|_| file.read_exact(&mut section))
+        .map_err(|e| format!("cannot read the summary section: {e}"))?;
+    let mut pos = 0usize;
+    while pos < section.len() {
+        let at = summary_start + pos as u64;
+        let Some(head) = section.get(pos..pos + 9) else {
+            return Err(format!(
+                "a cut-off record header at byte {at} of the summary"
+            ));
+        };
+        let opcode = head[0];
+        let body_len = u64::from_le_bytes(head[1..9].try_into().unwrap_or([0; 8]));
+        let rest = (section.len() - pos - 9) as u64;
+        if body_len > rest {
+            return Err(format!(
+                "summary record 0x{opcode:02x} at byte {at} claims {body_len} bytes, \
+                 {rest} remain"
+            ));
+        }
+        let body = &section[pos + 9..pos + 9 + body_len as usize];
+        if let Err(claim) = check_lengths(opcode, body) {
+            return Err(format!(
+                "summary record 0x{opcode:02x} at byte {at} has a field claiming {claim} \
+                 bytes in a {body_len}-byte record"
+            ));
+        }
+        pos += 9 + body_len as usize;
+    }
+    Ok(())
+}
+
 fn read_summary(file: &mut File, len: u64) -> Result<Option<mcap::Summary>, mcap::McapError> {
     let mut reader = SummaryReader::new_with_options(
         SummaryReaderOptions::default()
@@ -279,4 +361,154 @@ fn read_summary(file: &mut File, len: u64) -> Result<Option<mcap::Summary>, mcap
         }
     }
     Ok(reader.finish())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sources::mcap_session::{SessionCompression, write_recording};
+    use crate::sources::{
+        AmplifierState, Group, Recording, Series, SourceFormat, Sweep, Trace, TraceKind,
+    };
+
+    /// A one-sweep session (1000 current samples at 10 kHz) with a summary, as bytes.
+    fn session(dir: &Path) -> (PathBuf, Vec<u8>) {
+        let trace = Trace {
+            label: "Imon".into(),
+            unit: "A".into(),
+            kind: TraceKind::Current,
+            sample_interval_s: 1e-4,
+            t0_s: 0.0,
+            samples: (0..1000).map(|i| i as f64 * 1e-12).collect(),
+        };
+        let rec = Recording {
+            path: String::new(),
+            format: SourceFormat::Synthetic,
+            groups: vec![Group {
+                label: "cell".into(),
+                series: vec![Series {
+                    label: "s".into(),
+                    sweeps: vec![Sweep {
+                        label: "sweep 1".into(),
+                        start_s: 0.0,
+                        traces: vec![trace],
+                        rebuilt_command_um: None,
+                    }],
+                    amplifier: AmplifierState::default(),
+                    metadata: Default::default(),
+                }],
+            }],
+            metadata: Default::default(),
+            warnings: Vec::new(),
+        };
+        let path = dir.join("ok.mcap");
+        write_recording(&path, &rec, &[], SessionCompression::None).expect("write");
+        let bytes = std::fs::read(&path).expect("read");
+        (path, bytes)
+    }
+
+    /// (summary start, footer start) of a well-formed file.
+    fn summary_bounds(bytes: &[u8]) -> (usize, usize) {
+        let footer_at = bytes.len() - 8 - FOOTER_RECORD_LEN as usize;
+        assert_eq!(bytes[footer_at], 0x02);
+        let start = u64::from_le_bytes(bytes[footer_at + 9..footer_at + 17].try_into().unwrap());
+        (start as usize, footer_at)
+    }
+
+    /// Offset of the first summary record with `opcode` (its opcode byte).
+    fn find_summary_record(bytes: &[u8], opcode: u8) -> usize {
+        let (mut pos, end) = summary_bounds(bytes);
+        while pos < end {
+            let len = u64::from_le_bytes(bytes[pos + 1..pos + 9].try_into().unwrap()) as usize;
+            if bytes[pos] == opcode {
+                return pos;
+            }
+            pos += 9 + len;
+        }
+        panic!("no record 0x{opcode:02x} in the summary");
+    }
+
+    fn write(dir: &Path, name: &str, bytes: &[u8]) -> PathBuf {
+        let p = dir.join(name);
+        std::fs::write(&p, bytes).expect("write");
+        p
+    }
+
+    #[test]
+    fn a_good_file_is_indexed() {
+        let dir = tempfile::tempdir().unwrap();
+        let (path, _) = session(dir.path());
+        let mut s = IndexedSession::open(&path).unwrap();
+        assert!(s.is_indexed());
+        assert_eq!(s.summary_problem(), None);
+        let blocks = s.read_range(0, u64::MAX).unwrap();
+        assert_eq!(
+            blocks.iter().map(|(_, b)| b.samples.len()).sum::<usize>(),
+            1000
+        );
+    }
+
+    #[test]
+    fn corrupt_summary_offsets_and_lengths_fall_back_to_a_scan() {
+        let dir = tempfile::tempdir().unwrap();
+        let (_, good) = session(dir.path());
+        let (_, footer_at) = summary_bounds(&good);
+        let mut cases: Vec<(&str, Vec<u8>)> = Vec::new();
+        // The footer's summary start past the footer, and before the magic.
+        for (name, at) in [("past.mcap", good.len() as u64 * 4), ("early.mcap", 3)] {
+            let mut b = good.clone();
+            b[footer_at + 9..footer_at + 17].copy_from_slice(&at.to_le_bytes());
+            cases.push((name, b));
+        }
+        // A channel record whose topic claims 0xFF000000 bytes (the crate would reserve
+        // 4 GiB); a summary record whose length runs past the section.
+        let ch = find_summary_record(&good, 0x04);
+        let mut b = good.clone();
+        b[ch + 9 + 4..ch + 9 + 8].copy_from_slice(&0xFF00_0000u32.to_le_bytes());
+        cases.push(("topic.mcap", b));
+        let mut b = good.clone();
+        b[ch + 1..ch + 9].copy_from_slice(&(u64::MAX / 2).to_le_bytes());
+        cases.push(("record.mcap", b));
+        for (name, bytes) in cases {
+            let p = write(dir.path(), name, &bytes);
+            let mut s = IndexedSession::open(&p).unwrap_or_else(|e| panic!("{name}: {e}"));
+            assert!(!s.is_indexed(), "{name}");
+            assert!(s.summary_problem().is_some(), "{name}");
+            // Still readable, by one pass over the records.
+            let blocks = s.read_range(0, u64::MAX).unwrap();
+            let n: usize = blocks.iter().map(|(_, b)| b.samples.len()).sum();
+            assert_eq!(n, 1000, "{name}");
+        }
+    }
+
+    #[test]
+    fn corrupt_chunk_indexes_are_errors_naming_the_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let (_, good) = session(dir.path());
+        let body = find_summary_record(&good, 0x08) + 9;
+        let u32_at = |b: &[u8], at: usize| u32::from_le_bytes(b[at..at + 4].try_into().unwrap());
+        // ChunkIndex: start, end, chunk offset, chunk length, message index offsets (map),
+        // message index length, compression (string), compressed size, uncompressed size.
+        let after_map = body + 36 + u32_at(&good, body + 32) as usize;
+        let compression = after_map + 8;
+        let sizes = compression + 4 + u32_at(&good, compression) as usize;
+        let set = |at: usize, v: u64| {
+            let mut b = good.clone();
+            b[at..at + 8].copy_from_slice(&v.to_le_bytes());
+            b
+        };
+        let cases = [
+            // A decompressed size of 1 TiB, a compressed size past the file, the chunk
+            // past the end of the file.
+            ("huge.mcap", set(sizes + 8, 1 << 40)),
+            ("long.mcap", set(sizes, 1 << 40)),
+            ("past.mcap", set(body + 16, good.len() as u64)),
+        ];
+        for (file, bytes) in cases {
+            let p = write(dir.path(), file, &bytes);
+            let mut s = IndexedSession::open(&p).unwrap();
+            let e = s.read_range(0, u64::MAX).expect_err(file).to_string();
+            assert!(e.contains(file), "{e}");
+        }
+    }
 }

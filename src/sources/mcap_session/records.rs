@@ -138,7 +138,7 @@ enum Field {
 /// Checks every length prefix of a record body against the bytes that follow it, before
 /// the record is parsed: the parser reserves a string's claimed length up front, so a
 /// corrupt prefix would otherwise ask for gigabytes. Returns the offending length.
-fn check_lengths(opcode: u8, body: &[u8]) -> Result<(), u64> {
+pub(crate) fn check_lengths(opcode: u8, body: &[u8]) -> Result<(), u64> {
     use Field::*;
     let layout: &[Field] = match opcode {
         0x01 => &[Str, Str],                               // Header
