@@ -298,14 +298,37 @@ fn run_interactive(
 ) -> anyhow::Result<LiveReport> {
     let (events, view_rx) = std::sync::mpsc::sync_channel::<LiveEvent>(4096);
     let view_tx = events.clone();
-    stage.on_prediction = Some(Box::new(move |block, p| {
+    stage.on_prediction = Some(Box::new(move |block, p, resting_pa| {
         let _ = view_tx.try_send(LiveEvent::Prediction {
             t0_s: block.t0_ns as f64 * 1e-9,
             dt_s: block.dt_ns as f64 * 1e-9,
             mean_pa: p.current_mean_pa.clone(),
             sd_pa: p.current_sd_pa.clone(),
+            resting_pa,
         });
     }));
+    // Scene edits in the view reach the predictor: prepared in the background, swapped in.
+    let (scene_tx, scene_rx) = std::sync::mpsc::channel::<Scene>();
+    let scene_changes = stage.library().is_some().then(|| {
+        let status_tx = events.clone();
+        let status: predict_stage::SceneSink = Arc::new(move |ev| {
+            let _ = status_tx.try_send(ev);
+        });
+        let synthetic = args
+            .synthetic_library
+            .then(|| stage.library().cloned())
+            .flatten();
+        let (max_depth_um, cache) = (args.max_depth_um, args.cache.clone());
+        let library: predict_stage::LibraryFn = Arc::new(move |scene, progress| {
+            if let Some(lib) = &synthetic {
+                return Ok(lib.clone()); // --synthetic-library: one library for every scene
+            }
+            scene_library(scene, max_depth_um, cache.as_deref(), progress)
+        });
+        predict_stage::SceneChanges::new(scene_rx, library, status)
+    });
+    let scene_tx = scene_changes.is_some().then_some(scene_tx);
+    stage.scene_changes = scene_changes;
     if let Some(library) = stage.library() {
         // Once, before the stream: the profile panel reads it at each snapshot's depth.
         let table = profile_from_library(library, scene.neuron.angle_deg.to_radians());
@@ -337,7 +360,7 @@ fn run_interactive(
                 }
             })
         });
-        let shown = wormtouch::tui::run_live(&name, view_rx, scene.clone(), None, None);
+        let shown = wormtouch::tui::run_live(&name, view_rx, scene.clone(), None, scene_tx);
         let _ = stopper.send(true);
         let report = session_thread
             .join()
@@ -345,6 +368,30 @@ fn run_interactive(
         shown?;
         Ok(report)
     })
+}
+
+/// The library of `scene` from the mechanics cache (solved there if missing), with
+/// progress as (fraction, stage): the background half of a scene edit in the live view.
+fn scene_library(
+    scene: &Scene,
+    max_depth_um: f64,
+    cache: Option<&std::path::Path>,
+    progress: &mut dyn FnMut(f64, &str),
+) -> Result<Arc<wormtouch::mechanics::DeformationLibrary>, String> {
+    use wormtouch::mechanics::{Control, Progress, cache::cache_dir, load_or_build};
+    let dir = cache_dir(cache);
+    let mut observer = |p: Progress| {
+        let f = if p.stage == "indent" {
+            (p.load / max_depth_um).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        progress(f, p.stage);
+        Control::Continue
+    };
+    load_or_build(&scene.mechanics, max_depth_um, &dir, &mut observer)
+        .map(|(lib, _)| Arc::new(lib))
+        .map_err(|e| format!("mechanics: {e}"))
 }
 
 /// Turns a reader message into the view's events.

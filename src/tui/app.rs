@@ -82,6 +82,16 @@ pub trait SweepSource {
     fn stream_snapshot(&self, _t_s: f64) -> Option<&super::live::RecruitmentSnapshot> {
         None
     }
+    /// Live: the stream prediction's baseline (resting current of the stream's predictor,
+    /// holding current of the stream), once both are known.
+    fn stream_baseline(&self) -> Option<Baseline> {
+        None
+    }
+    /// Live: the state of a scene sent to the stream's predictor (computing with
+    /// progress, failed), `None` when nothing is pending.
+    fn stream_scene_state(&self) -> Option<ModelState> {
+        None
+    }
 }
 
 /// A prediction ready to draw: the result and its decimation pyramids.
@@ -197,6 +207,39 @@ impl ModelSlot {
     }
 }
 
+/// Where a prediction is drawn against the recording: the model's current minus its
+/// resting current plus the recording's holding current, i.e. the prediction on the
+/// recording's baseline (the model's resting channel current, e.g. −7 pA, is part of what
+/// a recording's holding current holds, so the absolute model current would sit off the
+/// recorded trace by the difference).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Baseline {
+    /// The model's resting current, pA.
+    pub resting_pa: f64,
+    /// The recording's holding current, pA (replay: the QC holding current of the sweep,
+    /// the mean over the baseline before the first stimulus; live: the mean recorded
+    /// current over the stream's first [`super::live::BASELINE_S`] s).
+    pub holding_pa: f64,
+}
+
+impl Baseline {
+    /// What is added to the model's current to draw it, pA.
+    pub fn offset_pa(&self) -> f64 {
+        self.holding_pa - self.resting_pa
+    }
+
+    /// The status-bar note saying how the prediction is drawn.
+    pub fn describe(b: Option<Baseline>) -> String {
+        match b {
+            Some(b) => format!(
+                "on the recording's baseline: model rest {:.2} pA → hold {:.2} pA",
+                b.resting_pa, b.holding_pa
+            ),
+            None => "model's absolute current".into(),
+        }
+    }
+}
+
 /// Smallest span of the view, s.
 const MIN_SPAN_S: f64 = 1e-3;
 /// Largest span of the live view, s (the live source keeps at least this much).
@@ -291,6 +334,16 @@ impl App {
         if self.compare {
             self.request(Slot::B);
         }
+    }
+
+    /// How `pred` (a prediction of the sweep on screen) is drawn: on the recording's
+    /// baseline when the sweep has a holding current and the model a resting current,
+    /// else (`None`) as the model's absolute current (preview: nothing was recorded).
+    pub fn baseline(&self, pred: &ReadyPrediction) -> Option<Baseline> {
+        Some(Baseline {
+            resting_pa: pred.result.resting_pa?,
+            holding_pa: self.sweep.qc.as_ref()?.holding_pa?,
+        })
     }
 
     /// Who has the keyboard.
@@ -423,7 +476,10 @@ impl App {
     /// Advances the replay clock by `elapsed` wall time (live: takes in the stream).
     pub fn tick(&mut self, elapsed: Duration) {
         if self.source.kind() == ViewKind::Live {
-            if self.source.poll(&mut self.sweep) && self.frozen_at_s.is_none() {
+            let changed = self.source.poll(&mut self.sweep);
+            // A scene sent to the stream's predictor: its progress is slot A's state.
+            self.model_a.state = self.source.stream_scene_state().unwrap_or_default();
+            if changed && self.frozen_at_s.is_none() {
                 let end = self.duration_s();
                 self.view_t0_s = (end - self.view_span_s).max(0.0);
                 self.cursor_s = end;

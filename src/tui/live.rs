@@ -42,7 +42,22 @@ pub enum LiveEvent {
         mean_pa: Vec<f64>,
         /// SD across realizations, pA (empty when not computed).
         sd_pa: Vec<f64>,
+        /// The resting current of the predictor that made it, pA (its ensemble adapted
+        /// at depth 0), for drawing it on the recording's baseline; `None` if unknown.
+        resting_pa: Option<f64>,
     },
+    /// A scene sent from the view (see [`crate::tui::run_live`]) is being prepared for
+    /// the stream's predictor in the background (mechanics, ensemble).
+    SceneProgress {
+        /// What is being computed.
+        stage: String,
+        /// Fraction done, 0–1.
+        fraction: f64,
+    },
+    /// The stream's predictor now runs the scene sent from the view (a description).
+    SceneApplied(String),
+    /// The scene sent from the view could not be prepared; the predictor keeps the old one.
+    SceneFailed(String),
     /// A sweep started on the device.
     SweepStart {
         /// Sweep number from 0.
@@ -74,6 +89,10 @@ pub struct RecruitmentSnapshot {
     /// Conducting fraction P_o + (i_s/i_o) P_s of each channel, same order.
     pub open_fraction: Vec<f32>,
 }
+
+/// Length of the stretch at the start of the stream whose mean recorded current is taken
+/// as the holding current (the stream is assumed to start at rest), s.
+pub const BASELINE_S: f64 = 0.1;
 
 /// Most snapshots kept (about 60 s at 20 Hz); older ones are dropped first.
 pub const MAX_SNAPSHOTS: usize = 1200;
@@ -126,6 +145,16 @@ pub struct LiveSource {
     profile: Option<Arc<ProfileTable>>,
     /// Snapshots, times relative to the view's zero, ascending.
     snapshots: VecDeque<RecruitmentSnapshot>,
+    /// Sum and count of the recorded current (pA) over the first [`BASELINE_S`] s.
+    holding_sum: (f64, usize),
+    /// Holding current, pA, once the first [`BASELINE_S`] s have arrived.
+    holding_pa: Option<f64>,
+    /// Resting current of the stream's latest predictor, pA.
+    resting_pa: Option<f64>,
+    /// State of a scene sent to the stream's predictor.
+    scene_state: Option<super::app::ModelState>,
+    /// What happened to the last scene sent (applied, failed).
+    scene_note: Option<String>,
 }
 
 /// Most events taken per poll, so a flood cannot starve the screen.
@@ -155,6 +184,31 @@ impl LiveSource {
             events_taken: 0,
             profile: None,
             snapshots: VecDeque::new(),
+            holding_sum: (0.0, 0),
+            holding_pa: None,
+            resting_pa: None,
+            scene_state: None,
+            scene_note: None,
+        }
+    }
+
+    /// Takes the recorded current (pA, starting at view time `t_s`) into the holding
+    /// current until [`BASELINE_S`] s of it have arrived.
+    fn take_holding(&mut self, t_s: f64, dt_s: f64, current_pa: &[f64]) {
+        if self.holding_pa.is_some() || !(dt_s > 0.0) {
+            return;
+        }
+        for (i, v) in current_pa.iter().enumerate() {
+            // Half a sample of slack: stream times are differences of large clock values.
+            if t_s + (i as f64 + 0.5) * dt_s >= BASELINE_S {
+                let (sum, n) = self.holding_sum;
+                self.holding_pa = (n > 0).then(|| sum / n as f64);
+                return;
+            }
+            if v.is_finite() {
+                self.holding_sum.0 += v;
+                self.holding_sum.1 += 1;
+            }
         }
     }
 
@@ -191,13 +245,20 @@ impl LiveSource {
                 };
                 let scaled: Vec<f64> = values.iter().map(|v| v * scale).collect();
                 append(slot, label, t, dt_s, &scaled);
+                if kind == TraceKind::Current {
+                    self.take_holding(t, dt_s, &scaled);
+                }
             }
             LiveEvent::Prediction {
                 t0_s,
                 dt_s,
                 mean_pa,
                 sd_pa,
+                resting_pa,
             } => {
+                if resting_pa.is_some() {
+                    self.resting_pa = resting_pa;
+                }
                 let t = self.rel(t0_s);
                 let sd = if sd_pa.len() == mean_pa.len() {
                     sd_pa
@@ -229,6 +290,19 @@ impl LiveSource {
                 self.snapshots.push_back(snap);
             }
             LiveEvent::Ended(reason) => self.ended = Some(reason),
+            LiveEvent::SceneProgress { stage, fraction } => {
+                self.scene_state = Some(super::app::ModelState::Computing(Some(
+                    super::model::ModelProgress { stage, fraction },
+                )));
+            }
+            LiveEvent::SceneApplied(what) => {
+                self.scene_state = None;
+                self.scene_note = Some(format!("predictor: {what}"));
+            }
+            LiveEvent::SceneFailed(why) => {
+                self.scene_state = Some(super::app::ModelState::Failed(why.clone()));
+                self.scene_note = Some(format!("scene not applied: {why}"));
+            }
         }
     }
 
@@ -333,6 +407,9 @@ impl SweepSource for LiveSource {
 
     fn stats_line(&self) -> Option<String> {
         let mut parts: Vec<String> = self.stats.iter().map(|(k, v)| format!("{k} {v}")).collect();
+        if let Some(n) = &self.scene_note {
+            parts.insert(0, n.clone());
+        }
         if let Some(e) = &self.ended {
             parts.insert(0, format!("stream ended: {e}"));
         }
@@ -355,5 +432,16 @@ impl SweepSource for LiveSource {
 
     fn stream_snapshot(&self, t_s: f64) -> Option<&RecruitmentSnapshot> {
         self.snapshot_at(t_s)
+    }
+
+    fn stream_baseline(&self) -> Option<super::app::Baseline> {
+        Some(super::app::Baseline {
+            resting_pa: self.resting_pa?,
+            holding_pa: self.holding_pa?,
+        })
+    }
+
+    fn stream_scene_state(&self) -> Option<super::app::ModelState> {
+        self.scene_state.clone()
     }
 }

@@ -160,7 +160,12 @@ impl<L: LibrarySource> PredictionProvider for SanzeniModel<L> {
         )
         .map_err(|e| ModelError::Failed(format!("channels: {e}")))?;
         // The resting current: a copy of the fresh ensemble started (adapted) at depth 0.
-        let resting_pa = predictor.clone().push(&[0.0]).current_mean_pa.first().copied();
+        let resting_pa = predictor
+            .clone()
+            .push(&[0.0])
+            .current_mean_pa
+            .first()
+            .copied();
         let samples = &input.depth_um;
         let n = samples.len();
         let block = (n / MAX_FRAMES)

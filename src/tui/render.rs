@@ -10,7 +10,7 @@ use ratatui::style::{Color, Modifier, Style, Stylize};
 use ratatui::text::{Line, Span};
 use ratatui::widgets::{Block, Clear, Paragraph};
 
-use super::app::{App, ModelSlot, ModelState, ReadyPrediction, ViewKind};
+use super::app::{App, Baseline, ModelSlot, ModelState, ReadyPrediction, ViewKind};
 use super::chart::{BandSnapshot, ChartSnapshot, Marker, SeriesSnapshot, auto_range, plot_area};
 use super::data::{PeakMark, TraceData};
 use super::keymap::{Context, help_rows};
@@ -228,7 +228,19 @@ fn band(pred: &ReadyPrediction, app: &App, width: u16) -> Option<BandSnapshot> {
     })
 }
 
-/// The current panel: recorded, predicted mean ± SD (and scene B), with peaks.
+fn shift(cols: Vec<Option<(f64, f64)>>, by: f64) -> Vec<Option<(f64, f64)>> {
+    cols.into_iter()
+        .map(|c| c.map(|(a, b)| (a + by, b + by)))
+        .collect()
+}
+
+/// What is added to a slot's prediction to draw it (see [`super::app::Baseline`]).
+fn offset_of(app: &App, pred: &ReadyPrediction) -> f64 {
+    app.baseline(pred).map_or(0.0, |b| b.offset_pa())
+}
+
+/// The current panel: recorded, predicted mean ± SD (and scene B), with peaks; the
+/// predictions on the recording's baseline where there is one.
 pub fn current_chart(app: &App, area: Rect) -> ChartSnapshot {
     let w = plot_area(area).width;
     let mut s = Vec::new();
@@ -238,13 +250,16 @@ pub fn current_chart(app: &App, area: Rect) -> ChartSnapshot {
     let mut band_snap = None;
     let mut predicted_peaks: Vec<PeakMark> = Vec::new();
     if let Some([mean, lo, hi]) = app.source.stream_prediction() {
-        s.push(series(mean, "predicted", PREDICTED_A, app, w));
+        let off = app.source.stream_baseline().map_or(0.0, |b| b.offset_pa());
+        let mut m = series(mean, "predicted", PREDICTED_A, app, w);
+        m.cols = shift(m.cols, off);
+        s.push(m);
         let (t0, t1) = view_range(app);
         let cols = lo
             .columns(t0, t1, w as usize)
             .into_iter()
             .zip(hi.columns(t0, t1, w as usize))
-            .map(|(l, h)| l.zip(h).map(|(l, h)| (l.0, h.1)))
+            .map(|(l, h)| l.zip(h).map(|(l, h)| (l.0 + off, h.1 + off)))
             .collect();
         band_snap = Some(BandSnapshot {
             label: "±1 SD".into(),
@@ -252,14 +267,29 @@ pub fn current_chart(app: &App, area: Rect) -> ChartSnapshot {
             cols,
         });
     } else if let Some(pred) = app.model_a.shown() {
-        s.push(series(&pred.mean, "predicted A", PREDICTED_A, app, w));
-        band_snap = band(pred, app, w);
-        predicted_peaks.clone_from(&pred.peaks);
+        let off = offset_of(app, pred);
+        let mut m = series(&pred.mean, "predicted A", PREDICTED_A, app, w);
+        m.cols = shift(m.cols, off);
+        s.push(m);
+        band_snap = band(pred, app, w).map(|mut b| {
+            b.cols = shift(b.cols, off);
+            b
+        });
+        predicted_peaks = pred
+            .peaks
+            .iter()
+            .map(|p| PeakMark {
+                value_pa: p.value_pa + off,
+                ..*p
+            })
+            .collect();
     }
     if app.compare
         && let Some(pred) = app.model_b.shown()
     {
-        s.push(series(&pred.mean, "predicted B", PREDICTED_B, app, w));
+        let mut m = series(&pred.mean, "predicted B", PREDICTED_B, app, w);
+        m.cols = shift(m.cols, offset_of(app, pred));
+        s.push(m);
     }
     let mut snap = time_snapshot(app, area, "Current (pA)", s, band_snap);
     snap.markers = peak_markers(&app.sweep.recorded_peaks, RECORDED, app, w);
@@ -553,7 +583,7 @@ fn status_bar(app: &App) -> Paragraph<'static> {
         "pA",
     );
     let pred = app.model_a.shown().and_then(|p| {
-        let m = p.mean.value_at(t)?;
+        let m = p.mean.value_at(t)? + offset_of(app, p);
         let sd = p
             .band
             .as_ref()
@@ -569,12 +599,25 @@ fn status_bar(app: &App) -> Paragraph<'static> {
             app.source
                 .stream_prediction()
                 .and_then(|[m, _, _]| m.value_at(t))
-                .map(|m| format!("{m:.2} pA"))
+                .map(|m| {
+                    let off = app.source.stream_baseline().map_or(0.0, |b| b.offset_pa());
+                    format!("{:.2} pA", m + off)
+                })
         })
         .unwrap_or_else(|| "—".into());
-    let line1 = vec![Span::raw(format!(
+    let baseline = if app.source.stream_prediction().is_some() {
+        Some(Baseline::describe(app.source.stream_baseline()))
+    } else {
+        app.model_a
+            .shown()
+            .map(|p| Baseline::describe(app.baseline(p)))
+    };
+    let mut line1 = vec![Span::raw(format!(
         " t {t:.4} s │ depth {depth} │ I rec {rec} │ I pred {pred}"
     ))];
+    if let Some(b) = baseline {
+        line1.push(Span::raw(format!(" ({b})")).dark_gray());
+    }
     let mut line2 = vec![Span::raw(" ")];
     match &app.sweep.qc {
         Some(qc) => {

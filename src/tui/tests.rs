@@ -505,6 +505,49 @@ fn tiny_terminals_do_not_panic() {
     }
 }
 
+#[test]
+fn prediction_is_drawn_on_the_recordings_baseline() {
+    let mut app = replay_app(true);
+    settle(&mut app);
+    let pred = app.model_a.shown().expect("ready").clone();
+    let hold = app
+        .sweep
+        .qc
+        .as_ref()
+        .and_then(|q| q.holding_pa)
+        .expect("hold");
+    let b = app.baseline(&pred).expect("baseline");
+    assert_eq!(b.resting_pa, -2.0);
+    assert_eq!(b.holding_pa, hold);
+    assert!((b.offset_pa() - (hold + 2.0)).abs() < 1e-12);
+    // The drawn series is the model's current shifted by holding − resting.
+    let chart = render::current_chart(&app, ratatui::layout::Rect::new(0, 0, 120, 12));
+    let drawn = chart
+        .series
+        .iter()
+        .find(|s| s.label == "predicted A")
+        .expect("predicted A");
+    let raw = pred.mean.columns(
+        app.view_t0_s,
+        app.view_t0_s + app.view_span_s,
+        drawn.cols.len(),
+    );
+    let mut compared = 0;
+    for (d, r) in drawn.cols.iter().zip(raw) {
+        if let (Some(d), Some(r)) = (d, r) {
+            assert!((d.0 - (r.0 + hold + 2.0)).abs() < 1e-9, "{d:?} vs {r:?}");
+            compared += 1;
+        }
+    }
+    assert!(compared > 100);
+    // The readout says which.
+    let text = screen(&draw(&app, 200, 50));
+    assert!(
+        text.contains("on the recording's baseline: model rest -2.00 pA → hold"),
+        "{text}"
+    );
+}
+
 mod live_view {
     use std::sync::mpsc::sync_channel;
 
@@ -512,6 +555,54 @@ mod live_view {
     use super::*;
 
     /// 100 ms blocks at 10 kHz of a 5 µm step train, current and prediction.
+    #[test]
+    fn stream_prediction_sits_on_the_streams_holding_current_and_scene_progress_shows() {
+        let (tx, rx) = sync_channel(64);
+        let src = LiveSource::new("test", rx, RigSettings::default(), None);
+        let mut app = App::new(Box::new(src), Scene::default(), None);
+        for k in 0..3 {
+            for ev in block(k) {
+                tx.send(ev).expect("send");
+            }
+        }
+        app.tick(Duration::from_millis(10));
+        // Holding: the first 100 ms of the recorded current (0 pA); resting: −2 pA.
+        let b = app.source.stream_baseline().expect("baseline");
+        assert_eq!((b.resting_pa, b.holding_pa), (-2.0, 0.0));
+        let text = screen(&draw(&app, 200, 50));
+        assert!(
+            text.contains("on the recording's baseline: model rest -2.00 pA → hold 0.00 pA"),
+            "{text}"
+        );
+        // A scene edit goes out; its background preparation shows as a progress bar
+        // while the stream keeps being drawn; then it is applied.
+        app.apply(Action::EditScene);
+        app.apply(Action::EditorIncrease);
+        app.apply(Action::EditorApply);
+        assert_eq!(app.scene_updates.len(), 1);
+        tx.send(LiveEvent::SceneProgress {
+            stage: "mechanics: indent 4.00/12 µm".into(),
+            fraction: 0.3,
+        })
+        .expect("send");
+        for ev in block(3) {
+            tx.send(ev).expect("send");
+        }
+        app.tick(Duration::from_millis(10));
+        assert!(matches!(app.model_a.state, ModelState::Computing(Some(_))));
+        let text = screen(&draw(&app, 200, 50));
+        assert!(
+            text.contains("computing") && text.contains(" 30%"),
+            "{text}"
+        );
+        assert!((app.duration_s() - 0.4).abs() < 1e-9, "the stream went on");
+        tx.send(LiveEvent::SceneApplied("scene applied".into()))
+            .expect("send");
+        app.tick(Duration::from_millis(10));
+        assert!(matches!(app.model_a.state, ModelState::Idle));
+        assert!(screen(&draw(&app, 200, 50)).contains("predictor: scene applied"));
+    }
+
     fn block(k: usize) -> Vec<LiveEvent> {
         let dt = 1e-4;
         let t0 = 100.0 + k as f64 * 0.1; // device clock starts at 100 s
@@ -534,8 +625,9 @@ mod live_view {
             LiveEvent::Prediction {
                 t0_s: t0,
                 dt_s: dt,
-                mean_pa: depth.iter().map(|d| -0.8 * d).collect(),
+                mean_pa: depth.iter().map(|d| -2.0 - 0.8 * d).collect(),
                 sd_pa: vec![0.3; 1000],
+                resting_pa: Some(-2.0),
             },
             LiveEvent::Stats(vec![
                 ("frames".into(), format!("{}", 10 * (k + 1))),

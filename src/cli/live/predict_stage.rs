@@ -1,6 +1,7 @@
 //! The prediction stage of `wormtouch live`: command volts → depth → `predict::Predictor`.
 
 use std::sync::Arc;
+use std::sync::mpsc::{Receiver, TryRecvError};
 
 use wormtouch::mechanics::DeformationLibrary;
 use wormtouch::predict::{ChannelOpen, PredictOptions, PredictionBlock, Predictor};
@@ -9,13 +10,67 @@ use wormtouch::scene::Scene;
 use wormtouch::sources::TraceKind;
 use wormtouch::sources::live::{BlockStage, LiveError};
 use wormtouch::sources::serial::SampleBlock;
+use wormtouch::tui::live::LiveEvent;
 
 /// Longest run of lost samples filled (holding the last depth) so the model's time stays
 /// aligned with the device clock; a longer gap is filled only this far.
 pub const MAX_FILL_SAMPLES: u64 = 100_000;
 
-/// Where each block's prediction goes (the live view).
-pub type PredictionSink = Box<dyn FnMut(&SampleBlock, &PredictionBlock) + Send>;
+/// Where each block's prediction goes (the live view), with the resting current of the
+/// predictor that made it (pA: its ensemble adapted at depth 0).
+pub type PredictionSink = Box<dyn FnMut(&SampleBlock, &PredictionBlock, Option<f64>) + Send>;
+
+/// Where the progress of a scene change goes (the live view's status bar).
+pub type SceneSink = Arc<dyn Fn(LiveEvent) + Send + Sync>;
+
+/// Gives the deformation library of a scene (the FE mechanics, cached), reporting
+/// progress as (fraction, stage).
+pub type LibraryFn = Arc<
+    dyn Fn(&Scene, &mut dyn FnMut(f64, &str)) -> Result<Arc<DeformationLibrary>, String>
+        + Send
+        + Sync,
+>;
+
+/// Scene changes from the live view: each new scene is prepared (library if its
+/// mechanics differ, then the ensemble) on a background thread while the stage keeps
+/// predicting with the old one, and swapped in between two blocks when ready. A newer
+/// scene supersedes one still being prepared.
+pub struct SceneChanges {
+    /// Scenes sent by the view.
+    pub requests: Receiver<Scene>,
+    /// The library of a scene whose mechanics differ from the current one.
+    pub library: LibraryFn,
+    /// Progress, applied and failed messages.
+    pub status: SceneSink,
+    generation: u64,
+    pending: Option<Receiver<(u64, Result<Prepared, String>)>>,
+}
+
+impl SceneChanges {
+    /// Scene changes from `requests`.
+    pub fn new(requests: Receiver<Scene>, library: LibraryFn, status: SceneSink) -> Self {
+        SceneChanges {
+            requests,
+            library,
+            status,
+            generation: 0,
+            pending: None,
+        }
+    }
+}
+
+/// A scene prepared in the background.
+pub struct Prepared {
+    setup: PredictSetup,
+    dt_ns: u64,
+    predictor: Predictor,
+    resting_pa: Option<f64>,
+}
+
+/// The resting current of a fresh predictor, pA: a copy started (adapted) at depth 0.
+fn resting_current_pa(p: &Predictor) -> Option<f64> {
+    p.clone().push(&[0.0]).current_mean_pa.first().copied()
+}
 
 /// Where the channel snapshots go (the live view's recruitment and profile panels):
 /// called with the device time of a block's last sample, s, the depth there, µm, and the
@@ -52,6 +107,9 @@ pub struct PredictStage {
     /// Called at most every [`SNAPSHOT_EVERY_NS`] of device time with the channels' state.
     pub on_snapshot: Option<SnapshotSink>,
     last_snapshot_ns: Option<u64>,
+    /// Scene changes from the live view, if any.
+    pub scene_changes: Option<SceneChanges>,
+    resting_pa: Option<f64>,
 }
 
 impl PredictStage {
@@ -69,6 +127,103 @@ impl PredictStage {
             on_prediction: None,
             on_snapshot: None,
             last_snapshot_ns: None,
+            scene_changes: None,
+            resting_pa: None,
+        }
+    }
+
+    /// Starts preparing the newest scene sent by the view, and swaps in a prepared one.
+    fn take_scene_changes(&mut self) {
+        let Some(changes) = self.scene_changes.as_mut() else {
+            return;
+        };
+        let mut newest = None;
+        loop {
+            match changes.requests.try_recv() {
+                Ok(scene) => newest = Some(scene),
+                Err(TryRecvError::Empty | TryRecvError::Disconnected) => break,
+            }
+        }
+        if let (Some(scene), Some(setup)) = (newest, self.setup.as_ref()) {
+            changes.generation += 1;
+            let generation = changes.generation;
+            let (tx, rx) = std::sync::mpsc::channel();
+            changes.pending = Some(rx);
+            let same_mechanics = scene.mechanics_key() == setup.scene.mechanics_key();
+            let old_library = setup.library.clone();
+            let options = setup.options.clone();
+            let dt_ns = self.predictor.as_ref().map_or(100_000, |(dt, _)| *dt);
+            let library = changes.library.clone();
+            let status = changes.status.clone();
+            std::thread::spawn(move || {
+                let report = |stage: &str, fraction: f64| {
+                    status(LiveEvent::SceneProgress {
+                        stage: stage.to_string(),
+                        fraction,
+                    })
+                };
+                report("queued", 0.0);
+                let prepared = (|| {
+                    let lib = if same_mechanics {
+                        old_library
+                    } else {
+                        library(&scene, &mut |f, stage| {
+                            report(&format!("mechanics: {stage}"), 0.9 * f)
+                        })?
+                    };
+                    report("channels: building the ensemble", 0.9);
+                    let rate = 1e9 / dt_ns as f64;
+                    let predictor = Predictor::new(&scene, lib.clone(), rate, options.clone())
+                        .map_err(|e| format!("channels: {e}"))?;
+                    let resting_pa = resting_current_pa(&predictor);
+                    Ok(Prepared {
+                        setup: PredictSetup {
+                            scene,
+                            library: lib,
+                            options,
+                        },
+                        dt_ns,
+                        predictor,
+                        resting_pa,
+                    })
+                })();
+                let _ = tx.send((generation, prepared));
+            });
+        }
+        let Some(rx) = changes.pending.as_ref() else {
+            return;
+        };
+        match rx.try_recv() {
+            Ok((generation, result)) if generation == changes.generation => {
+                changes.pending = None;
+                match result {
+                    Ok(p) => {
+                        (changes.status)(LiveEvent::SceneApplied(format!(
+                            "scene applied ({} realizations, {} preset)",
+                            p.predictor.ensemble().realizations().len(),
+                            p.setup.scene.mechanics.preset
+                        )));
+                        // The profile panel follows the new scene's mechanics.
+                        let table = wormtouch::tui::provider::profile_from_library(
+                            &p.setup.library,
+                            p.setup.scene.neuron.angle_deg.to_radians(),
+                        );
+                        (changes.status)(LiveEvent::Profile(Arc::new(table)));
+                        self.setup = Some(p.setup);
+                        self.predictor = Some((p.dt_ns, p.predictor));
+                        self.resting_pa = p.resting_pa;
+                    }
+                    Err(e) => (changes.status)(LiveEvent::SceneFailed(e)),
+                }
+            }
+            Ok(_) => {} // superseded
+            Err(TryRecvError::Empty) => {}
+            Err(TryRecvError::Disconnected) => {
+                changes.pending = None;
+                (changes.status)(LiveEvent::SceneFailed(
+                    "the scene's preparation stopped".into(),
+                ));
+            }
         }
     }
 
@@ -99,6 +254,7 @@ impl PredictStage {
                 what: format!("prediction at {rate} Hz"),
                 source: Box::new(e),
             })?;
+            self.resting_pa = resting_current_pa(&p);
             self.predictor = Some((dt_ns, p));
         }
         Ok(self.predictor.as_mut().map(|(_, p)| p))
@@ -107,6 +263,7 @@ impl PredictStage {
 
 impl BlockStage for PredictStage {
     fn process(&mut self, block: &SampleBlock) -> Result<(), LiveError> {
+        self.take_scene_changes();
         let Some(command_v) = block.channel(TraceKind::Command) else {
             return Ok(());
         };
@@ -145,7 +302,7 @@ impl BlockStage for PredictStage {
             }
         }
         if let Some(f) = self.on_prediction.as_mut() {
-            f(block, &prediction);
+            f(block, &prediction, self.resting_pa);
         }
         let end_ns = block.t0_ns + (block.len() as u64).saturating_sub(1) * dt;
         let due = self
