@@ -195,7 +195,7 @@ impl LiveSource {
     /// Takes the recorded current (pA, starting at view time `t_s`) into the holding
     /// current until [`BASELINE_S`] s of it have arrived.
     fn take_holding(&mut self, t_s: f64, dt_s: f64, current_pa: &[f64]) {
-        if self.holding_pa.is_some() || !(dt_s > 0.0) {
+        if self.holding_pa.is_some() || dt_s.is_nan() || dt_s <= 0.0 {
             return;
         }
         for (i, v) in current_pa.iter().enumerate() {

@@ -138,11 +138,8 @@ impl PredictStage {
             return;
         };
         let mut newest = None;
-        loop {
-            match changes.requests.try_recv() {
-                Ok(scene) => newest = Some(scene),
-                Err(TryRecvError::Empty | TryRecvError::Disconnected) => break,
-            }
+        while let Ok(scene) = changes.requests.try_recv() {
+            newest = Some(scene);
         }
         if let (Some(scene), Some(setup)) = (newest, self.setup.as_ref()) {
             changes.generation += 1;
