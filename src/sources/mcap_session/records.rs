@@ -80,7 +80,21 @@ impl<R: Read> Iterator for RecordReader<R> {
             return None;
         }
         loop {
-            let event = match self.reader.next_event() {
+            // The mcap crate's own arithmetic can overflow on a crafted chunk (an inner
+            // record longer than its chunk: a subtraction that panics with overflow checks
+            // and wraps without them). A panic inside the decoder becomes an error here.
+            let reader = &mut self.reader;
+            let next = std::panic::catch_unwind(std::panic::AssertUnwindSafe(move || {
+                let reader = reader;
+                reader.next_event()
+            }));
+            let Ok(next) = next else {
+                return self.fail(mcap::McapError::Io(std::io::Error::new(
+                    std::io::ErrorKind::InvalidData,
+                    "malformed chunk: the MCAP decoder rejected its records",
+                )));
+            };
+            let event = match next {
                 None => {
                     self.done = true;
                     return None;
@@ -244,5 +258,35 @@ mod tests {
         ok.extend_from_slice(&0u32.to_le_bytes());
         ok.extend_from_slice(&0u32.to_le_bytes());
         assert_eq!(check_lengths(0x01, &ok), Ok(()));
+    }
+
+    /// Found by `cargo fuzz run mcap_session` (session 2): an uncompressed chunk whose inner
+    /// record runs past the chunk's end overflowed a subtraction inside the `mcap` crate
+    /// (a panic in debug and fuzz builds, a wrap in release). Either way the reader must end
+    /// with an error or a partial read, never a panic or a hang.
+    #[test]
+    fn chunk_record_past_the_chunk_end_is_an_error_not_a_panic() {
+        let file = include_bytes!("../../../tests/data/fuzz/mcap_chunk_record_past_chunk_end.mcap");
+        let mut records = 0;
+        let mut error = None;
+        for item in RecordReader::new(&file[..], DEFAULT_RECORD_LIMIT) {
+            match item {
+                Ok(_) => records += 1,
+                Err(e) => {
+                    error = Some(e);
+                    break;
+                }
+            }
+            assert!(records < 10_000, "the reader must not loop");
+        }
+        assert!(
+            error.is_some(),
+            "a malformed chunk is reported ({records} records read)"
+        );
+        // And the session reader on top of it gives an error or a partial read.
+        let _ = crate::sources::mcap_session::read_session_bytes(
+            std::path::Path::new("fuzz.mcap"),
+            file,
+        );
     }
 }
