@@ -11,6 +11,7 @@
 pub mod cache;
 pub mod contact;
 pub mod element;
+pub mod energy;
 pub mod indent;
 pub mod library;
 pub mod mesh;

@@ -103,6 +103,24 @@ pub fn run(args: MechArgs) -> anyhow::Result<ExitCode> {
         .iter()
         .map(|p| serde_json::json!({ "w_um": p.w_um, "y_half_um": p.y_half_um() }))
         .collect();
+    let energy_err = mechanics::study::trapezoid_error_pj(&r.energy);
+    let energy: Vec<serde_json::Value> = r
+        .energy
+        .iter()
+        .zip(&energy_err)
+        .map(|(e, err)| {
+            serde_json::json!({
+                "w_um": e.w_um,
+                "indenter_work_pj": e.indenter_work_pj,
+                "strain_energy_pj": e.strain_energy_pj,
+                "incremental_energy_pj": e.incremental_energy_pj,
+                "pressure_work_pj": e.pressure_work_pj,
+                "volume_change_um3": e.volume_change_um3,
+                "balance_work_pj": e.balance_work_pj(),
+                "trapezoid_error_pj": err,
+            })
+        })
+        .collect();
     let doc = serde_json::json!({
         "preset": mech.preset.to_string(),
         "mesh": { "elements": r.mesh.elements, "nodes": r.mesh.nodes, "dofs": r.mesh.dofs },
@@ -116,6 +134,7 @@ pub fn run(args: MechArgs) -> anyhow::Result<ExitCode> {
         "profiles": profiles,
         "y_half_um": y_half,
         "bulk_modulus_kpa": r.bulk_modulus_kpa,
+        "energy": energy,
         "newton": {
             "steps": r.report.steps.len(),
             "iterations": r.report.iterations(),

@@ -19,6 +19,7 @@ use nalgebra::Matrix3;
 use serde::Serialize;
 
 use super::contact::SphereContact;
+use super::energy;
 use super::element::{Svk, deformation_gradient_at};
 use super::mesh::{SectorMesh, graded_edges};
 use super::pressurize::{ElementChoice, NoStressGeometry, TubeLoads, end_load, find_no_stress};
@@ -580,6 +581,35 @@ impl IndentationModel {
                 row
             })
             .collect()
+    }
+
+    /// Strain energy of the whole shell (all symmetry images) relative to the pressurized
+    /// state, pJ (= µN·µm): the element integrals of the SVK energy density, with the
+    /// quadrature the internal forces use.
+    pub fn strain_energy_pj(&self) -> f64 {
+        self.strain_energy_parts_pj().0
+    }
+
+    /// (strain energy relative to the pressurized state, energy of the strain increment
+    /// alone `∫ ψ(E − E_press) dV`), pJ, all symmetry images (see
+    /// [`energy::strain_energy_change_pj`]).
+    pub fn strain_energy_parts_pj(&self) -> (f64, f64) {
+        let (d, inc) =
+            energy::strain_energy_change_pj(&self.model, &self.pressurized, &self.state);
+        (self.symmetry_factor * d, self.symmetry_factor * inc)
+    }
+
+    /// Work done on the shell by the pressure (and any dead end load) since the pressurized
+    /// state, pJ: `p ΔV` summed over the loaded surfaces (negative when the bead pushes in).
+    pub fn pressure_work_pj(&self) -> f64 {
+        self.symmetry_factor * energy::load_work_pj(&self.model, &self.pressurized, &self.state)
+    }
+
+    /// Change of the volume enclosed by the inner surface since the pressurized state, µm³
+    /// (all symmetry images).
+    pub fn volume_change_um3(&self) -> f64 {
+        self.symmetry_factor
+            * energy::inner_volume_change_um3(&self.model, &self.pressurized, &self.state)
     }
 
     /// Enclosed volume per unit length is not needed here; the bulk modulus comes from the

@@ -80,6 +80,8 @@ pub struct MechanicsResult {
     pub bulk_modulus_kpa: f64,
     /// Profiles at each library depth.
     pub profiles: Vec<Profile>,
+    /// Energy balance at each library depth (Fig 6C).
+    pub energy: Vec<EnergyPoint>,
     /// The deformation library.
     #[serde(skip)]
     pub library: DeformationLibrary,
@@ -123,10 +125,12 @@ pub fn solve_scene(
     let mut gradient = Vec::with_capacity(w_um.len() * phi_rad.len() * y_um.len());
     let mut force_un = Vec::with_capacity(w_um.len());
     let mut profiles = Vec::with_capacity(w_um.len());
+    let mut energy: Vec<EnergyPoint> = Vec::with_capacity(w_um.len());
     for &w in &w_um {
         model.indent_to(w, observer)?;
         force_un.push(model.force_un());
         gradient.extend(model.inner_gradients());
+        energy.push(EnergyPoint::at(&model, energy.last()));
         let (y, uz) = model.profile();
         profiles.push(Profile {
             w_um: w,
@@ -171,6 +175,7 @@ pub fn solve_scene(
         eq23_no_stress_um: [r0, t0g, l0],
         bulk_modulus_kpa,
         profiles,
+        energy,
         library,
         report,
         wall_s: t0.elapsed().as_secs_f64(),
@@ -228,4 +233,75 @@ pub fn cache_key(scene: &MechanicsScene, w_max_um: f64, params: &LibraryParams) 
         serde_json::to_string(params).unwrap_or_default()
     );
     hex::encode(Sha256::digest(text.as_bytes()))
+}
+
+/// The energy balance of an indentation at one depth, all relative to the pressurized
+/// state (pJ = µN·µm). At equilibrium `indenter_work_pj ≈ strain_energy_pj −
+/// pressure_work_pj`, up to the trapezoid's error (see [`EnergyPoint::trapezoid_error_pj`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
+pub struct EnergyPoint {
+    /// Depth w0, µm.
+    pub w_um: f64,
+    /// Bead force at this depth, µN.
+    pub force_un: f64,
+    /// Work of the bead `∫ F dw0` from 0 to `w_um` by the trapezoid on the depth grid, pJ.
+    pub indenter_work_pj: f64,
+    /// Strain energy of the shell minus its value in the pressurized state, pJ.
+    pub strain_energy_pj: f64,
+    /// Energy of the strain increment alone, `∫ ψ(E − E_press) dV` (≥ 0; the rest of
+    /// `strain_energy_pj` is the pre-stress working through the increment), pJ.
+    pub incremental_energy_pj: f64,
+    /// Work of the pressure on the shell, `p ΔV` (negative: the bead reduces the volume), pJ.
+    pub pressure_work_pj: f64,
+    /// Change of the volume inside the inner surface, µm³.
+    pub volume_change_um3: f64,
+}
+
+impl EnergyPoint {
+    /// The energies of the model's current state; `previous` is the point of the previous
+    /// depth, from which the trapezoid continues `∫ F dw0`.
+    fn at(model: &IndentationModel, previous: Option<&EnergyPoint>) -> EnergyPoint {
+        let (w_um, force_un) = (model.depth_um(), model.force_un());
+        let (strain_energy_pj, incremental_energy_pj) = model.strain_energy_parts_pj();
+        EnergyPoint {
+            w_um,
+            force_un,
+            indenter_work_pj: previous.map_or(0.0, |p| {
+                p.indenter_work_pj + 0.5 * (force_un + p.force_un) * (w_um - p.w_um)
+            }),
+            strain_energy_pj,
+            incremental_energy_pj,
+            pressure_work_pj: model.pressure_work_pj(),
+            volume_change_um3: model.volume_change_um3(),
+        }
+    }
+
+    /// What the energies say the bead's work is, `ΔE_el − p ΔV`, pJ.
+    pub fn balance_work_pj(&self) -> f64 {
+        self.strain_energy_pj - self.pressure_work_pj
+    }
+}
+
+/// Estimated error of the cumulative trapezoid `∫ F dw0` at each point of `points`, pJ:
+/// the composite rule's error on a uniform grid is `−(h²/12) Σ F''(ξ_i) h`, estimated with
+/// the second differences of the force, `(h/12) Σ |F_{i+1} − 2F_i + F_{i−1}|` (absolute
+/// values: contact nodes entering one by one make F'' change sign). The first interval
+/// gets the neighbouring second difference.
+pub fn trapezoid_error_pj(points: &[EnergyPoint]) -> Vec<f64> {
+    let n = points.len();
+    let f: Vec<f64> = points.iter().map(|p| p.force_un).collect();
+    let mut out = vec![0.0; n];
+    if n < 3 {
+        return out;
+    }
+    let d2 = |i: usize| (f[i + 1] - 2.0 * f[i] + f[i - 1]).abs();
+    let mut acc = 0.0;
+    for k in 1..n {
+        let h = points[k].w_um - points[k - 1].w_um;
+        // the interval [k−1, k] takes the second difference centred on its nearest interior node
+        let c = if k == 1 { 1 } else { (k - 1).min(n - 2) };
+        acc += h / 12.0 * d2(c).max(if k < n - 1 { d2(k.min(n - 2)) } else { 0.0 });
+        out[k] = acc;
+    }
+    out
 }
