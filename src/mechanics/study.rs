@@ -282,11 +282,13 @@ impl EnergyPoint {
     }
 }
 
-/// Estimated error of the cumulative trapezoid `∫ F dw0` at each point of `points`, pJ:
-/// the composite rule's error on a uniform grid is `−(h²/12) Σ F''(ξ_i) h`, estimated with
-/// the second differences of the force, `(h/12) Σ |F_{i+1} − 2F_i + F_{i−1}|` (absolute
-/// values: contact nodes entering one by one make F'' change sign). The first interval
-/// gets the neighbouring second difference.
+/// Estimated error of the cumulative trapezoid `∫ F dw0` at each point of `points`, pJ.
+/// On an interval of width h the rule's error is `(h³/12) F''(ξ)`, estimated with the
+/// second difference of the force, `(h/12) |F_{i+1} − 2F_i + F_{i−1}|` (the larger of the
+/// two centred on the interval's ends; absolute values, since contact nodes entering one by
+/// one make F'' change sign). The first interval starts at first contact, where F'' is
+/// not smooth: there F ≈ c w0^α with α = log₂(F(2h)/F(h)), whose exact integral gives the
+/// error `F(h) h (1/2 − 1/(α+1))`. An estimate, not a bound.
 pub fn trapezoid_error_pj(points: &[EnergyPoint]) -> Vec<f64> {
     let n = points.len();
     let f: Vec<f64> = points.iter().map(|p| p.force_un).collect();
@@ -298,9 +300,15 @@ pub fn trapezoid_error_pj(points: &[EnergyPoint]) -> Vec<f64> {
     let mut acc = 0.0;
     for k in 1..n {
         let h = points[k].w_um - points[k - 1].w_um;
-        // the interval [k−1, k] takes the second difference centred on its nearest interior node
-        let c = if k == 1 { 1 } else { (k - 1).min(n - 2) };
-        acc += h / 12.0 * d2(c).max(if k < n - 1 { d2(k.min(n - 2)) } else { 0.0 });
+        let e = if k == 1 && f[1] > 0.0 && f[2] > f[1] {
+            let alpha = (f[2] / f[1]).log2();
+            (f[1] * h * (0.5 - 1.0 / (alpha + 1.0))).abs()
+        } else {
+            let left = if k >= 2 { d2(k - 1) } else { 0.0 };
+            let right = if k < n - 1 { d2(k) } else { 0.0 };
+            h / 12.0 * left.max(right)
+        };
+        acc += e;
         out[k] = acc;
     }
     out
