@@ -140,6 +140,54 @@ impl<'a> FigureContext<'a> {
         Ok(lib)
     }
 
+    /// The energy balance of a mechanics scene over the run's depth grid (the run's preset
+    /// is applied): from the disk cache (`<key>.energy.json` beside the library), or a
+    /// fresh solve, which also caches the library.
+    pub fn energy(
+        &mut self,
+        scene: &MechanicsScene,
+        label: &str,
+    ) -> Result<Vec<mechanics::study::EnergyPoint>, FigureError> {
+        let mut m = scene.clone();
+        m.preset = self.options.preset;
+        let params = mechanics::LibraryParams::default();
+        let key = mechanics::cache_key(&m, self.options.w_max_um, &params);
+        let lib_file = mechanics::cache::cache_file(&self.options.cache_dir, &key);
+        let file = lib_file.with_extension("energy.json");
+        if let Ok(text) = std::fs::read_to_string(&file)
+            && let Ok(points) = serde_json::from_str::<Vec<mechanics::study::EnergyPoint>>(&text)
+        {
+            return Ok(points);
+        }
+        let w_max = self.options.w_max_um;
+        let progress = &mut self.progress;
+        let mut observer = |p: Progress| {
+            progress(&format!(
+                "mechanics {label} (energy): {} {:.2}/{w_max}",
+                p.stage, p.load
+            ));
+            Control::Continue
+        };
+        let r = mechanics::solve_scene(&m, w_max, &params, &mut observer).map_err(|source| {
+            FigureError::Mechanics {
+                scene: label.to_string(),
+                source,
+            }
+        })?;
+        self.solves += 1;
+        let cache_err = |e: String| FigureError::Mechanics {
+            scene: label.to_string(),
+            source: mechanics::SolveError::Cache(e),
+        };
+        if !lib_file.exists() {
+            mechanics::cache::write(&lib_file, &r.library).map_err(|e| cache_err(e.to_string()))?;
+        }
+        let text = serde_json::to_string(&r.energy).map_err(|e| cache_err(e.to_string()))?;
+        std::fs::write(&file, text)
+            .map_err(|e| cache_err(format!("writing {}: {e}", file.display())))?;
+        Ok(r.energy)
+    }
+
     /// A built-in protocol by file name.
     pub fn protocol(&self, name: &str) -> Result<Protocol, FigureError> {
         let text = PROTOCOLS

@@ -3,12 +3,14 @@
 //! and against p/(Et), where the curves should collapse (stretching and pressure
 //! dominate bending).
 //!
+//! Panel C: the energy balance at w0 = [`DEPTH_UM`] against p/E (t = 1 µm): the elastic
+//! energy ΔE_el, the pressure's share p|ΔV| and the energy of the strain increment alone,
+//! each over the bead's work W = ∫F dw0 (W = ΔE_el + p|ΔV|, checked).
+//!
 //! Each (p, t) is its own mechanics scene (E fixed), solved on the run's preset and cached.
-//! Panel C (the elastic energy against the indenter's work) needs the shell's strain
-//! energy, which the mechanics does not report; it is not drawn.
 
 use super::{Check, Figure, FigureContext, FigureError, Legend, Mark, Panel, Series};
-use crate::mechanics::study::Profile;
+use crate::mechanics::study::{Profile, trapezoid_error_pj};
 
 /// Shell thicknesses of the figure, µm (the worm's is 1 µm).
 pub const THICKNESSES_UM: [f64; 3] = [0.5, 1.0, 2.0];
@@ -16,6 +18,61 @@ pub const THICKNESSES_UM: [f64; 3] = [0.5, 1.0, 2.0];
 pub const PRESSURES_KPA: [f64; 4] = [1.0, 4.0, 10.0, 40.0];
 /// Depth at which y_h is measured, µm.
 pub const DEPTH_UM: f64 = 5.0;
+
+/// Shell thickness of panel C, µm.
+pub const ENERGY_THICKNESS_UM: f64 = 1.0;
+
+/// The energy balance of one scene at [`DEPTH_UM`], each over the bead's work W.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EnergyShares {
+    /// Pressure, kPa.
+    pub p_kpa: f64,
+    /// The bead's work W = ∫F dw0 (trapezoid on the library's depth grid), pJ.
+    pub work_pj: f64,
+    /// ΔE_el / W (relative to the pressurized state; negative where the bead relaxes the
+    /// pre-stretched wall more than it strains it).
+    pub elastic: f64,
+    /// p|ΔV| / W.
+    pub pressure: f64,
+    /// ψ(ΔE) / W: the energy of the strain increment alone.
+    pub incremental: f64,
+    /// |W − (ΔE_el − pΔV)| / W.
+    pub gap: f64,
+    /// The trapezoid's error estimate over W.
+    pub gap_estimate: f64,
+}
+
+/// The energy shares of the scene with pressure `p_kpa` and thickness `t_um` at
+/// [`DEPTH_UM`].
+pub fn energy_shares(
+    ctx: &mut FigureContext,
+    p_kpa: f64,
+    t_um: f64,
+) -> Result<EnergyShares, FigureError> {
+    let mut m = ctx.scene().mechanics;
+    m.pressure_kpa = p_kpa;
+    m.thickness_um = t_um;
+    let points = ctx.energy(&m, &format!("p = {p_kpa} kPa, t = {t_um} µm"))?;
+    let est = trapezoid_error_pj(&points);
+    let k = points
+        .iter()
+        .position(|e| (e.w_um - DEPTH_UM).abs() < 1e-9)
+        .ok_or_else(|| FigureError::Protocol {
+            name: "fig6".into(),
+            message: format!("no energy at w0 = {DEPTH_UM} µm on the depth grid"),
+        })?;
+    let e = points[k];
+    let w = e.indenter_work_pj;
+    Ok(EnergyShares {
+        p_kpa,
+        work_pj: w,
+        elastic: e.strain_energy_pj / w,
+        pressure: -e.pressure_work_pj / w,
+        incremental: e.incremental_energy_pj / w,
+        gap: (w - e.balance_work_pj()).abs() / w,
+        gap_estimate: est[k] / w,
+    })
+}
 
 /// y_h (µm) of the inner surface's profile at [`DEPTH_UM`] of the scene with pressure
 /// `p_kpa` and thickness `t_um` (everything else the run's scene).
@@ -153,7 +210,7 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
         .map(|p| format!("{p}"))
         .collect::<Vec<_>>()
         .join(" / ");
-    let checks = vec![
+    let mut checks = vec![
         Check {
             name: format!("Fig 6A: y_h falls as p/E rises (w₀ = {DEPTH_UM} µm, p = {pp} kPa)"),
             reference: "Fig 6A".into(),
@@ -173,20 +230,98 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
             passed: collapse,
         },
     ];
+    let mut shares = Vec::new();
+    for &p in &PRESSURES_KPA {
+        match energy_shares(ctx, p, ENERGY_THICKNESS_UM) {
+            Ok(s) => shares.push(s),
+            Err(e) => failures.push_str(&format!(" energy at p = {p} kPa: {e}.")),
+        }
+    }
+    let pe_c: Vec<f64> = shares.iter().map(|s| s.p_kpa * 1e-3 / e_mpa).collect();
+    let col = |f: fn(&EnergyShares) -> f64| shares.iter().map(f).collect::<Vec<f64>>();
+    let mut c = Vec::new();
+    for (k, (name, ys)) in [
+        ("ΔE_el / W", col(|s| s.elastic)),
+        ("p|ΔV| / W", col(|s| s.pressure)),
+        ("ψ(ΔE) / W", col(|s| s.incremental)),
+        ("(ΔE_el + p|ΔV|) / W", col(|s| s.elastic + s.pressure)),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        c.push(Series::new(
+            name,
+            pe_c.clone(),
+            ys.clone(),
+            Mark::Line,
+            k + 1,
+        ));
+        c.push(Series::new("", pe_c.clone(), ys, Mark::Points, k + 1));
+    }
+    let fmt_col = |f: fn(&EnergyShares) -> f64| {
+        shares
+            .iter()
+            .map(|s| format!("{:.2}", f(s)))
+            .collect::<Vec<_>>()
+            .join(" / ")
+    };
+    let el_s = fmt_col(|s| s.elastic);
+    let pr_s = fmt_col(|s| s.pressure);
+    let inc_s = fmt_col(|s| s.incremental);
+    let w_s = fmt_col(|s| s.work_pj);
+    let el_falls = shares.len() == PRESSURES_KPA.len()
+        && shares.windows(2).all(|q| q[1].elastic < q[0].elastic);
+    let closes = !shares.is_empty() && shares.iter().all(|s| s.gap <= 2.0 * s.gap_estimate + 1e-9);
+    let gaps = shares
+        .iter()
+        .map(|s| format!("{:.1e} ({:.1e})", s.gap, s.gap_estimate))
+        .collect::<Vec<_>>()
+        .join(" / ");
+    checks.push(Check {
+        name: format!(
+            "Fig 6C: ΔE_el/W falls as p/E rises (w₀ = {DEPTH_UM} µm, t = {ENERGY_THICKNESS_UM} \
+             µm, p = {pp} kPa)"
+        ),
+        reference: "Fig 6C and text: the ratio of elastic energy to the work reduces as p/E rises"
+            .into(),
+        tolerance: "strictly decreasing".into(),
+        measured: format!("ΔE_el/W {el_s}; ψ(ΔE)/W {inc_s}; p|ΔV|/W {pr_s}"),
+        passed: el_falls,
+    });
+    checks.push(Check {
+        name: "Fig 6C: energy balance W = ΔE_el − pΔV".into(),
+        reference: "virtual work: contact force (∫F dw₀, trapezoid) against element energies and \
+                    enclosed volume"
+            .into(),
+        tolerance: "|W − (ΔE_el − pΔV)| ≤ 2 × the trapezoid's error estimate".into(),
+        measured: format!("relative gap (estimate) {gaps}"),
+        passed: closes,
+    });
     let caption = format!(
         "Paper Fig 6: the half-width y_h of the dimple falls as p/E rises, with different trends \
          at small and large p/E as bending gives way to stretching (A); plotted against p/(Et) the \
-         curves for different t collapse at the right end, where the experiments lie (B); C (elastic \
-         energy against the indenter's work) is not drawn: the mechanics does not report the strain \
-         energy. Here (preset {preset}, E = {e_mpa} MPa, w₀ = {DEPTH_UM} µm, inner surface): y_h \
+         curves for different t collapse at the right end, where the experiments lie (B); the ratio of \
+         the elastic energy to the indenter's work falls as p/E rises and the elastic energy becomes \
+         marginal (C). Here (preset {preset}, E = {e_mpa} MPa, w₀ = {DEPTH_UM} µm, inner surface): y_h \
          (µm) at p = {pp} kPa, {per_t}. Relative spread between thicknesses {s_et} at the largest \
-         common p/(Et) against {s_e} at p/E = {pe_common}.{failures} The fast preset keeps the trend \
-         (a coarse-mesh test in tests/mechanics_indent.rs shows the same fall).",
+         common p/(Et) against {s_e} at p/E = {pe_common}.{failures} C (t = {ENERGY_THICKNESS_UM} µm, w₀ = \
+         {DEPTH_UM} µm, p = {pp} kPa; W = {w_s} pJ): ΔE_el/W = {el_s}, p|ΔV|/W = {pr_s}, ψ(ΔE)/W \
+         = {inc_s}, where ΔE_el is the strain energy relative to the pressurized state and ψ(ΔE) \
+         the energy of the strain increment alone (ΔE_el = S₀:ΔE + ψ(ΔE)). ΔE_el/W falls as in the \
+         paper, but it does not become marginal: from p/E ≈ 10⁻³ on it is negative, because the \
+         bead relaxes the pre-stretched wall (the pre-stress term S₀:ΔE < 0) and the work goes, \
+         with the released stretch, into p|ΔV|, which then exceeds W. The increment's own energy \
+         ψ(ΔE)/W falls from p/E = 2.5·10⁻⁴ to 2.5·10⁻³ and then levels off near a third: this \
+         model does not reproduce the paper's \"elastic energy tends to become marginal\" for \
+         any of the three measures (the paper does not say which energy it plots). W = ΔE_el + p|ΔV| closes within the trapezoid's error \
+         (gap/W {gaps}). The fast preset keeps the trend (a coarse-mesh test in \
+         tests/mechanics_indent.rs shows the same fall; tests/mechanics_energy.rs checks the \
+         balance).",
         preset = ctx.options.preset,
     );
     Ok(Figure {
         id: "fig6",
-        title: "Half-width of the dimple against p/E and p/(Et) (Fig 6A–B)".into(),
+        title: "Half-width of the dimple against p/E and p/(Et); energy balance (Fig 6A–C)".into(),
         caption,
         panels: vec![
             Panel {
@@ -207,8 +342,17 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
                 legend: Legend::MiddleRight,
                 ..Panel::default()
             },
+            Panel {
+                title: format!("C  energy over the bead's work (w₀ = {DEPTH_UM} µm, t = 1 µm)"),
+                x_label: "p/E".into(),
+                y_label: "energy / W".into(),
+                series: c,
+                log_x: true,
+                legend: Legend::MiddleRight,
+                ..Panel::default()
+            },
         ],
-        columns: 2,
+        columns: 3,
         checks,
     })
 }

@@ -9,8 +9,80 @@ use crate::mechanics::reference::eq12_force_un;
 /// Bead radii of the figure, µm (the paper's 3–10 µm range).
 pub const BEAD_RADII_UM: [f64; 3] = [3.0, 5.0, 10.0];
 
-/// Depth of the step whose on-peak Fig 7D plots, µm.
+/// Depth of the profiles of panel A, µm (and the deeper step of panel D).
 pub const STEP_DEPTH_UM: f64 = 8.0;
+
+/// Step depths of panel D, µm: 4 µm, below the saturation of the channels under the bead,
+/// and 8 µm, where they saturate with the calibration g1 = 1500.
+pub const PEAK_DEPTHS_UM: [f64; 2] = [4.0, 8.0];
+/// Pressures of panel D, kPa (soft and stiff worm).
+pub const PEAK_PRESSURES_KPA: [f64; 2] = [1.6, 40.0];
+
+/// Panel D's peak currents for one (pressure, step depth) against the bead radius.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PeakCurve {
+    /// Pressure, kPa.
+    pub p_kpa: f64,
+    /// Step depth, µm.
+    pub depth_um: f64,
+    /// Bead radii whose mechanics solved, µm.
+    pub radii_um: Vec<f64>,
+    /// On-peak (inward, pA) at each of `radii_um`.
+    pub peaks_pa: Vec<f64>,
+    /// Bead radii left out because the mechanics did not converge, µm.
+    pub left_out_um: Vec<f64>,
+}
+
+impl PeakCurve {
+    /// The peaks over the peak at R_b = 5 µm (`None` if 5 µm is not among the radii).
+    pub fn normalized(&self) -> Option<Vec<f64>> {
+        let k = self.radii_um.iter().position(|&r| r == 5.0)?;
+        let p5 = self.peaks_pa[k];
+        (p5 > 0.0).then(|| self.peaks_pa.iter().map(|p| p / p5).collect())
+    }
+
+    /// Whether the peak strictly rises with R_b over the radii that solved (two at least).
+    pub fn rises(&self) -> bool {
+        self.peaks_pa.len() >= 2 && self.peaks_pa.windows(2).all(|q| q[1] > q[0])
+    }
+}
+
+/// On-peak of a step to `depth_um` at pressure `p_kpa` for each of `radii_um`; a radius
+/// whose mechanics does not converge is left out (and listed), other errors are returned.
+pub fn peak_curve(
+    ctx: &mut FigureContext,
+    radii_um: &[f64],
+    depth_um: f64,
+    p_kpa: f64,
+) -> Result<PeakCurve, FigureError> {
+    let base = ctx.scene();
+    let w = step_stimulus(&base, depth_um)?;
+    let mut curve = PeakCurve {
+        p_kpa,
+        depth_um,
+        radii_um: Vec::new(),
+        peaks_pa: Vec::new(),
+        left_out_um: Vec::new(),
+    };
+    for &rb in radii_um {
+        let mut scene = base.clone();
+        scene.mechanics.bead_radius_um = rb;
+        scene.mechanics.pressure_kpa = p_kpa;
+        let label = format!("fig7 R_b = {rb} µm, p = {p_kpa} kPa");
+        match ctx.predict(&scene, &w, 10_000.0, &label) {
+            Ok(p) => {
+                curve.radii_um.push(rb);
+                curve.peaks_pa.push(window_peak(&p, 100.0, 400.0));
+            }
+            Err(FigureError::Mechanics {
+                source: crate::mechanics::SolveError::NoConvergence { .. },
+                ..
+            }) => curve.left_out_um.push(rb),
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(curve)
+}
 
 /// A step 0 → `depth_um` → 0 (100 ms rest, 300 ms held, 200 ms after), through the
 /// scene's rig filter, at 10 kHz.
@@ -141,15 +213,105 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
         }
         Err(e) => format!(" The p = 0 scene did not solve ({e}); its curves are missing."),
     };
-    let peaks = peak_vs_bead(ctx, &radii, STEP_DEPTH_UM)?;
-    let at5 = radii.iter().position(|&r| r == 5.0).unwrap_or(0);
-    let norm_at = peaks.get(at5).copied().unwrap_or(1.0).max(1e-12);
-    let peaks_norm: Vec<f64> = peaks.iter().map(|p| p / norm_at).collect();
-    let (first, last) = (
-        peaks.first().copied().unwrap_or(0.0),
-        peaks.last().copied().unwrap_or(0.0),
-    );
-    let rise = last / first.max(1e-12) - 1.0;
+    let mut curves = Vec::new();
+    for &p in &PEAK_PRESSURES_KPA {
+        for &d in &PEAK_DEPTHS_UM {
+            curves.push(peak_curve(ctx, &BEAD_RADII_UM, d, p)?);
+        }
+    }
+    let mut d_series = Vec::new();
+    let mut d_notes = Vec::new();
+    for cv in &curves {
+        let label = format!("p = {} kPa, {} µm", cv.p_kpa, cv.depth_um);
+        let pk = cv
+            .peaks_pa
+            .iter()
+            .map(|x| format!("{x:.1}"))
+            .collect::<Vec<_>>()
+            .join(" / ");
+        let rr = cv
+            .radii_um
+            .iter()
+            .map(|x| format!("{x}"))
+            .collect::<Vec<_>>()
+            .join(" / ");
+        let mut note = format!("{label}: {pk} pA at R_b = {rr} µm");
+        if let Some(norm) = cv.normalized() {
+            let nn = norm
+                .iter()
+                .map(|x| format!("{x:.3}"))
+                .collect::<Vec<_>>()
+                .join(" / ");
+            note.push_str(&format!(" (normalized {nn})"));
+            let mark = if cv.depth_um < STEP_DEPTH_UM {
+                Mark::Line
+            } else {
+                Mark::Dashed
+            };
+            let colour = if cv.p_kpa < 10.0 { 1 } else { 2 };
+            d_series.push(Series::new(
+                label,
+                cv.radii_um.clone(),
+                norm.clone(),
+                mark,
+                colour,
+            ));
+            d_series.push(Series::new(
+                "",
+                cv.radii_um.clone(),
+                norm,
+                Mark::Points,
+                colour,
+            ));
+        }
+        note.push_str(if cv.rises() {
+            ", rises"
+        } else {
+            ", does not rise"
+        });
+        if !cv.left_out_um.is_empty() {
+            note.push_str(&format!(
+                "; R_b = {:?} µm left out (mechanics did not converge)",
+                cv.left_out_um
+            ));
+        }
+        d_notes.push(note);
+    }
+    let d_text = d_notes.join("; ");
+    let shallow_rises = curves
+        .iter()
+        .filter(|c| c.depth_um < STEP_DEPTH_UM)
+        .all(|c| c.rises());
+    // p-dependence: the relative rise from 5 µm to the largest bead at the shallow depth
+    // differs between the pressures.
+    let rise_10 = |c: &PeakCurve| {
+        c.normalized()
+            .and_then(|n| n.last().copied())
+            .map(|x| x - 1.0)
+    };
+    let shallow: Vec<Option<f64>> = curves
+        .iter()
+        .filter(|c| c.depth_um < STEP_DEPTH_UM)
+        .map(rise_10)
+        .collect();
+    let p_dependent = match shallow.as_slice() {
+        [Some(a), Some(b)] => (a - b).abs() > 0.02,
+        _ => false,
+    };
+    let rises_text = curves
+        .iter()
+        .map(|c| {
+            format!(
+                "p {} kPa, {} µm: {}",
+                c.p_kpa,
+                c.depth_um,
+                rise_10(c)
+                    .map(|r| format!("{:+.1} %", r * 100.0))
+                    .unwrap_or("n/a".into())
+            )
+        })
+        .collect::<Vec<_>>()
+        .join("; ");
     let listed = |v: &[f64], unit: &str| {
         v.iter()
             .map(|x| format!("{x:.1}{unit}"))
@@ -182,31 +344,45 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
         },
         Check {
             name: format!(
-                "Fig 7D: on-peak of an {STEP_DEPTH_UM} µm step rises with R_b ({} µm)",
-                listed(&radii, "")
+                "Fig 7D: on-peak of a {} µm step rises with R_b at p = {} kPa",
+                PEAK_DEPTHS_UM[0],
+                listed(&PEAK_PRESSURES_KPA, "")
             ),
             reference: "Fig 7D, text: ~20 % from 3 to 10 µm".into(),
-            tolerance: "monotone rise".into(),
-            measured: format!("{} pA: +{:.0} %", listed(&peaks, ""), rise * 100.0),
-            passed: peaks.len() >= 2 && peaks.windows(2).all(|q| q[1] > q[0]),
+            tolerance: "strictly rising over the radii that solved, at both pressures".into(),
+            measured: d_text.clone(),
+            passed: shallow_rises,
+        },
+        Check {
+            name: format!(
+                "Fig 7D: the rise depends on p ({} µm step, R_b 5 → 10 µm)",
+                PEAK_DEPTHS_UM[0]
+            ),
+            reference: "Fig 7D caption: \"in a p-dependent manner\"".into(),
+            tolerance: "relative rises differ by more than 2 points".into(),
+            measured: rises_text.clone(),
+            passed: p_dependent,
         },
     ];
     let caption = format!(
         "Paper Fig 7 shows that in a pressurized shell a larger bead widens the dimple (A) and \
          stiffens the force–indentation curve, which follows Eq 12 (B); the normalized force \
-         F/F_max barely depends on R_b (C); and the peak current rises by ~20 % from R_b = 3 to \
-         10 µm (D, normalized at 5 µm). Here (preset {preset}, {n} realizations): worst deviation from \
-         Eq 12 {wd:.1} % ({dl}); spread of F/F_max {sp:.3}; on-peak of an {STEP_DEPTH_UM} µm step \
-         {pk} pA for R_b = {rr} µm, a rise of {rise:.0} % over that range \
-         (paper ≈ 20 % from 3 to 10 µm).{unpressurized}{failures} Profiles are of the inner surface.",
+         F/F_max barely depends on R_b (C); and the peak current rises with R_b in a p-dependent \
+         manner, by ~20 % from R_b = 3 to 10 µm (D, normalized at 5 µm). Here (preset {preset}, {n} realizations): worst deviation from \
+         Eq 12 {wd:.1} % ({dl}); spread of F/F_max {sp:.3}; D, on-peak of steps to \
+         {d1} and {d2} µm at p = {p1} and {p2} kPa: {d_text}. Rise from R_b = 5 to 10 µm: \
+         {rises_text} (paper ≈ 20 % from 3 to 10 µm). Solid lines {d1} µm, dashed {d2} µm, where \
+         the channels under the bead saturate (g1 = 1500) and the rise shrinks.\
+         {unpressurized}{failures} Profiles are of the inner surface.",
         preset = ctx.options.preset,
         n = ctx.options.realizations,
         wd = worst_dev * 100.0,
         dl = checks[0].measured,
         sp = fmax_ratio_spread,
-        pk = listed(&peaks, ""),
-        rr = listed(&radii, ""),
-        rise = rise * 100.0,
+        d1 = PEAK_DEPTHS_UM[0],
+        d2 = PEAK_DEPTHS_UM[1],
+        p1 = PEAK_PRESSURES_KPA[0],
+        p2 = PEAK_PRESSURES_KPA[1],
     );
     Ok(Figure {
         id: "fig7",
@@ -238,13 +414,7 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
                 title: "D  peak current (normalized at R_b = 5 µm)".into(),
                 x_label: "R_b (µm)".into(),
                 y_label: "I_peak / I_peak(5 µm)".into(),
-                series: vec![Series::new(
-                    "model",
-                    radii.clone(),
-                    peaks_norm,
-                    Mark::Points,
-                    0,
-                )],
+                series: d_series,
                 ..Panel::default()
             },
         ],
