@@ -348,7 +348,7 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
                 y_label: "energy / W".into(),
                 series: c,
                 log_x: true,
-                legend: Legend::MiddleRight,
+                legend: Legend::Auto,
                 ..Panel::default()
             },
         ],

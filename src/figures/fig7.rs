@@ -372,7 +372,9 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
          Eq 12 {wd:.1} % ({dl}); spread of F/F_max {sp:.3}; D, on-peak of steps to \
          {d1} and {d2} µm at p = {p1} and {p2} kPa: {d_text}. Rise from R_b = 5 to 10 µm: \
          {rises_text} (paper ≈ 20 % from 3 to 10 µm). Solid lines {d1} µm, dashed {d2} µm, where \
-         the channels under the bead saturate (g1 = 1500) and the rise shrinks.\
+         the channels under the bead saturate (g1 = 1500): the rise shrinks at the low pressure \
+         and reverses at 40 kPa (the wider dimple adds few channels to those already open; \
+         why the peak falls is not analysed here). R_b = 3 µm is left out where its mechanics did not converge.\
          {unpressurized}{failures} Profiles are of the inner surface.",
         preset = ctx.options.preset,
         n = ctx.options.realizations,

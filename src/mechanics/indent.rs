@@ -19,8 +19,8 @@ use nalgebra::Matrix3;
 use serde::Serialize;
 
 use super::contact::SphereContact;
-use super::energy;
 use super::element::{Svk, deformation_gradient_at};
+use super::energy;
 use super::mesh::{SectorMesh, graded_edges};
 use super::pressurize::{ElementChoice, NoStressGeometry, TubeLoads, end_load, find_no_stress};
 use super::solver::{
@@ -592,10 +592,9 @@ impl IndentationModel {
 
     /// (strain energy relative to the pressurized state, energy of the strain increment
     /// alone `∫ ψ(E − E_press) dV`), pJ, all symmetry images (see
-    /// [`energy::strain_energy_change_pj`]).
+    /// `energy::strain_energy_change_pj`).
     pub fn strain_energy_parts_pj(&self) -> (f64, f64) {
-        let (d, inc) =
-            energy::strain_energy_change_pj(&self.model, &self.pressurized, &self.state);
+        let (d, inc) = energy::strain_energy_change_pj(&self.model, &self.pressurized, &self.state);
         (self.symmetry_factor * d, self.symmetry_factor * inc)
     }
 
