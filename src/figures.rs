@@ -146,34 +146,58 @@ pub fn select(only: Option<&str>) -> Result<Vec<(&'static str, Builder)>, Figure
 }
 
 /// Writes `captions.md` and `captions.json` for `figures` in `dir`; returns their paths.
+///
+/// Figures made earlier into the same folder keep their entries (so `--only fig6` updates
+/// fig6's caption and leaves the others): the files hold every figure group found, in
+/// paper order.
 pub fn write_captions(dir: &Path, figures: &[Figure]) -> Result<Vec<PathBuf>, FigureError> {
-    let mut md = String::from("# Figures\n\n");
+    let mut entries: Vec<serde_json::Value> = std::fs::read(dir.join("captions.json"))
+        .ok()
+        .and_then(|bytes| serde_json::from_slice(&bytes).ok())
+        .unwrap_or_default();
     for f in figures {
+        let entry = serde_json::json!({ "id": f.id, "title": f.title, "caption": f.caption, "checks": f.checks });
+        entries.retain(|e| e["id"] != f.id);
+        entries.push(entry);
+    }
+    let order = |e: &serde_json::Value| {
+        FIGURES
+            .iter()
+            .position(|(id, _)| e["id"] == *id)
+            .unwrap_or(FIGURES.len())
+    };
+    entries.sort_by_key(order);
+    let text = |v: &serde_json::Value| v.as_str().unwrap_or_default().to_string();
+    let mut md = String::from("# Figures\n\n");
+    for e in &entries {
+        let id = text(&e["id"]);
         md.push_str(&format!(
-            "## {} — {}\n\n![{}]({}.png)\n\n{}\n\n",
-            f.id, f.title, f.id, f.id, f.caption
+            "## {id} — {}\n\n![{id}]({id}.png)\n\n{}\n\n",
+            text(&e["title"]),
+            text(&e["caption"])
         ));
-        if !f.checks.is_empty() {
+        let checks = e["checks"].as_array().cloned().unwrap_or_default();
+        if !checks.is_empty() {
             md.push_str(
                 "| check | reference | tolerance | measured | pass |\n|---|---|---|---|---|\n",
             );
-            for c in &f.checks {
+            for c in &checks {
                 md.push_str(&format!(
                     "| {} | {} | {} | {} | {} |\n",
-                    c.name,
-                    c.reference,
-                    c.tolerance,
-                    c.measured,
-                    if c.passed { "yes" } else { "no" }
+                    text(&c["name"]),
+                    text(&c["reference"]),
+                    text(&c["tolerance"]),
+                    text(&c["measured"]),
+                    if c["passed"].as_bool() == Some(true) {
+                        "yes"
+                    } else {
+                        "no"
+                    }
                 ));
             }
             md.push('\n');
         }
     }
-    let json: Vec<serde_json::Value> = figures
-        .iter()
-        .map(|f| serde_json::json!({ "id": f.id, "title": f.title, "caption": f.caption, "checks": f.checks }))
-        .collect();
     let write = |name: &str, text: String| -> Result<PathBuf, FigureError> {
         let path = dir.join(name);
         std::fs::write(&path, text).map_err(|source| FigureError::Io {
@@ -186,7 +210,7 @@ pub fn write_captions(dir: &Path, figures: &[Figure]) -> Result<Vec<PathBuf>, Fi
         write("captions.md", md)?,
         write(
             "captions.json",
-            serde_json::to_string_pretty(&json).unwrap_or_default(),
+            serde_json::to_string_pretty(&entries).unwrap_or_default(),
         )?,
     ])
 }
@@ -210,5 +234,38 @@ mod tests {
         );
         let e = select(Some("fig99")).unwrap_err().to_string();
         assert!(e.contains("fig99") && e.contains("fig7"), "{e}");
+    }
+
+    #[test]
+    fn captions_of_a_partial_run_keep_the_other_figures() {
+        let dir = std::env::temp_dir().join(format!("wt-captions-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let fig = |id: &'static str, caption: &str| Figure {
+            id,
+            title: format!("{id} title"),
+            caption: caption.into(),
+            panels: Vec::new(),
+            columns: 1,
+            checks: vec![Check {
+                name: format!("{id} check"),
+                reference: "r".into(),
+                tolerance: "t".into(),
+                measured: "m".into(),
+                passed: true,
+            }],
+        };
+        write_captions(&dir, &[fig("fig7", "old seven"), fig("fig2", "two")]).unwrap();
+        write_captions(&dir, &[fig("fig7", "new seven")]).unwrap();
+        let md = std::fs::read_to_string(dir.join("captions.md")).unwrap();
+        assert!(md.contains("two") && md.contains("new seven") && !md.contains("old seven"));
+        assert!(
+            md.find("## fig2").unwrap() < md.find("## fig7").unwrap(),
+            "paper order"
+        );
+        let json: Vec<serde_json::Value> =
+            serde_json::from_slice(&std::fs::read(dir.join("captions.json")).unwrap()).unwrap();
+        assert_eq!(json.len(), 2);
+        assert_eq!(json[1]["checks"][0]["name"], "fig7 check");
+        std::fs::remove_dir_all(&dir).ok();
     }
 }

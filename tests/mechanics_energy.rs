@@ -15,6 +15,7 @@ fn energy(scene: &MechanicsScene, w_max: f64, step: f64) -> Vec<EnergyPoint> {
         growth: 1.6,
         h_max_um: 80.0,
         quarter: true,
+        half_length_um: None,
     };
     let params = LibraryParams {
         mesh: Some(mesh),

@@ -57,7 +57,10 @@ fn committed_demo_matches_the_generator() {
             }
         }
     }
-    assert!(worst_pa <= 0.25, "current differs by {worst_pa} pA: {again}");
+    assert!(
+        worst_pa <= 0.25,
+        "current differs by {worst_pa} pA: {again}"
+    );
     let bytes = std::fs::metadata(DEMO).unwrap().len();
     assert!(bytes < 4 << 20, "demo is {bytes} bytes");
 }
