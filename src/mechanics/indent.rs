@@ -127,6 +127,8 @@ pub struct IndentationModel {
     /// Default depth increment, µm.
     pub step_um: f64,
     n_steps: usize,
+    /// Turgor pressure of the scene, kPa (for error messages).
+    pressure_kpa: f64,
     /// The last converged state before the current one and its depth (for the predictor).
     previous: Option<(State, f64)>,
 }
@@ -364,6 +366,7 @@ impl IndentationModel {
             report,
             step_um: 1.0,
             n_steps: 0,
+            pressure_kpa: scene.pressure_kpa,
             previous: None,
         })
     }
@@ -482,13 +485,26 @@ impl IndentationModel {
                             iter: out.iterations,
                         });
                     }
-                    return Err(SolveError::NoConvergence {
-                        stage: "indent",
-                        load: next,
+                    let reason = if out.indefinite {
+                        format!(
+                            "the tangent stiffness is not positive definite there even with the \
+                             bead held: the indentation stiffness vanishes (the equilibrium \
+                             path loses stability) between w0 = {:.4} and {next:.4} µm",
+                            self.depth_um
+                        )
+                    } else {
+                        "Newton's residual stalls with a positive definite tangent".to_string()
+                    };
+                    return Err(SolveError::NoEquilibrium {
+                        pressure_kpa: self.pressure_kpa,
+                        bead_radius_um: self.model.contact.as_ref().map_or(0.0, |c| c.radius_um),
+                        depth_um: next,
+                        converged_um: self.depth_um,
                         step,
                         increment: inc * 2.0,
                         iters: out.iterations,
                         residual: out.residual_un,
+                        reason,
                     });
                 }
             }
@@ -527,6 +543,12 @@ impl IndentationModel {
     /// definite) and the solver fell back to LU, since the model was built.
     pub fn lu_fallbacks(&self) -> usize {
         self.ws.lu_fallbacks
+    }
+
+    /// Of [`IndentationModel::lu_fallbacks`], how many were solved with the shifted
+    /// (regularized) tangent `K + μ D` instead of LU.
+    pub fn regularized_solves(&self) -> usize {
+        self.ws.regularized
     }
 
     /// What the CalculiX export needs: the model, the pressurized state, the pressurized

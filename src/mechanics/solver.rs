@@ -40,6 +40,13 @@ pub struct NewtonParams {
     /// by at least 4× per iteration), refreshing it otherwise: element tangents are the
     /// dominant cost, residuals and the Cholesky refactorization are cheap.
     pub reuse_tangent: bool,
+    /// Where the tangent is not positive definite (Cholesky fails), solve with the
+    /// shifted tangent `K + μ D` (D = |diag K|, μ raised until Cholesky succeeds and
+    /// adapted by the line search) and accept steps that lower the total potential
+    /// energy, instead of handing the indefinite tangent to LU with a residual-norm line
+    /// search (which stalls at the small-bead stiffness collapse, docs/mechanics.md).
+    /// Positive definite tangents take exactly the plain Newton path either way.
+    pub regularize: bool,
 }
 
 impl Default for NewtonParams {
@@ -51,6 +58,7 @@ impl Default for NewtonParams {
             max_cuts: 8,
             line_search: true,
             reuse_tangent: true,
+            regularize: true,
         }
     }
 }
@@ -178,6 +186,31 @@ pub enum SolveError {
         iters: usize,
         /// Residual reached, µN.
         residual: f64,
+    },
+    /// The indentation found no equilibrium at a depth even with the step cut
+    /// `max_cuts` times: says the scene, the depth, the step and why.
+    #[error(
+        "indent: no equilibrium at w0 = {depth_um:.4} µm (p = {pressure_kpa} kPa, R_b = {bead_radius_um} µm, step {step}, last converged w0 = {converged_um:.4} µm, smallest increment {increment:.3e} µm, residual {residual:.3e} µN after {iters} iterations): {reason}"
+    )]
+    NoEquilibrium {
+        /// Turgor pressure of the scene, kPa.
+        pressure_kpa: f64,
+        /// Bead radius, µm.
+        bead_radius_um: f64,
+        /// Depth the failing step aimed at, µm.
+        depth_um: f64,
+        /// Last converged depth, µm.
+        converged_um: f64,
+        /// Load step index.
+        step: usize,
+        /// Smallest increment tried, µm.
+        increment: f64,
+        /// Iterations of the last try.
+        iters: usize,
+        /// Residual reached, µN.
+        residual: f64,
+        /// Why, in words.
+        reason: String,
     },
     /// A NaN or infinity appeared in the residual or tangent.
     #[error("{stage}: non-finite value at load {load:.4} (step {step}, iteration {iter})")]
@@ -405,8 +438,11 @@ pub(crate) struct Workspace {
     llt: Option<SymbolicLlt<usize>>,
     symmetric: bool,
     lu: Option<SymbolicLu<usize>>,
-    /// Factorizations that fell back to LU.
+    /// Factorizations whose tangent was not positive definite (Cholesky failed): solved
+    /// by LU, or by Cholesky of a shifted tangent ([`Workspace::solve_shifted`]).
     pub lu_fallbacks: usize,
+    /// Of those, how many were solved with a shifted (regularized) tangent.
+    pub regularized: usize,
     /// The last assembled tangent (before contact elimination), for reuse.
     saved: Vec<f64>,
     saved_valid: bool,
@@ -565,6 +601,7 @@ impl Workspace {
             symmetric: model.symmetric,
             lu: None,
             lu_fallbacks: 0,
+            regularized: 0,
             saved: Vec::new(),
             saved_valid: false,
             factor: None,
@@ -716,16 +753,66 @@ impl Workspace {
     /// Solves `K x = rhs` in place with the current tangent: Cholesky of the symmetrized
     /// tangent, or LU of the full one if Cholesky fails.
     pub fn solve(&mut self, rhs: &mut [f64]) -> Result<(), String> {
+        self.solve_shifted(rhs, None)
+    }
+
+    /// Cholesky of the symmetrized tangent shifted by `μ · |diag|`, `K + μ D`: `Some` with
+    /// the shift tried, `None` where the model does not use Cholesky. A positive definite
+    /// `K + μ D` gives a descent direction of the total potential energy even where `K`
+    /// itself is indefinite (Levenberg–Marquardt-like regularized Newton).
+    fn try_shifted_llt(&mut self, mu: f64) -> Option<Llt<usize, f64>> {
+        let sym = self.llt.clone()?;
+        for (k, &p) in self.up_pos.iter().enumerate() {
+            self.up_values[k] = 0.5 * (self.values[p] + self.values[self.transpose[p]]);
+        }
+        if mu > 0.0 {
+            for c in 0..self.n {
+                for k in self.up_col_ptr[c]..self.up_col_ptr[c + 1] {
+                    if self.up_row_idx[k] == c {
+                        self.up_values[k] += mu * self.up_values[k].abs();
+                    }
+                }
+            }
+        }
+        let mat = SparseColMatRef::new(self.upper_ref(), &self.up_values);
+        Llt::try_new_with_symbolic(sym, mat, Side::Upper).ok()
+    }
+
+    /// Solves the tangent system in place. With `shift = Some(μ)`, a non-positive-definite
+    /// tangent is not handed to LU: the shift `μ` (dimensionless, relative to the
+    /// diagonal) is raised ×10 from its given value until `K + μ D` factors by Cholesky,
+    /// and the shift used is written back (0 where the plain tangent factored).
+    pub fn solve_shifted(
+        &mut self,
+        rhs: &mut [f64],
+        shift: Option<&mut f64>,
+    ) -> Result<(), String> {
         let t0 = Instant::now();
         self.time.factorizations += 1;
         let n = rhs.len();
         let mut llt = None;
-        if let Some(sym) = self.llt.clone() {
-            for (k, &p) in self.up_pos.iter().enumerate() {
-                self.up_values[k] = 0.5 * (self.values[p] + self.values[self.transpose[p]]);
+        if self.llt.is_some() {
+            llt = self.try_shifted_llt(0.0);
+        }
+        if let Some(mu) = shift {
+            let mut m = mu.max(1e-8);
+            let plain = llt.is_some();
+            if !plain && self.llt.is_some() {
+                self.lu_fallbacks += 1;
+                self.regularized += 1;
+                for _ in 0..40 {
+                    llt = self.try_shifted_llt(m);
+                    if llt.is_some() {
+                        break;
+                    }
+                    m *= 10.0;
+                }
             }
-            let mat = SparseColMatRef::new(self.upper_ref(), &self.up_values);
-            llt = Llt::try_new_with_symbolic(sym, mat, Side::Upper).ok();
+            *mu = if plain { 0.0 } else { m };
+            if llt.is_none() && self.llt.is_some() {
+                self.time.factorization_s += t0.elapsed().as_secs_f64();
+                return Err("no positive definite shift of the tangent found".into());
+            }
         }
         self.factor = None;
         let res: Result<(), String> = match llt {
@@ -875,6 +962,8 @@ pub(crate) struct NewtonOutcome {
     pub converged: bool,
     pub non_finite: bool,
     pub stopped: bool,
+    /// The last iteration's tangent was not positive definite (it needed a shift).
+    pub indefinite: bool,
 }
 
 /// One active contact node, as eliminated from Newton's system.
@@ -1054,7 +1143,11 @@ pub(crate) fn newton(
         converged: false,
         non_finite: false,
         stopped: false,
+        indefinite: false,
     };
+    // Shift to try first where the tangent is indefinite, and the one of the kept factor.
+    let mut mu_next = 0.0f64;
+    let mut kept_shift = 0.0f64;
     let mut last_step = f64::INFINITY;
     let mut trial = vec![0.0; n];
     let mut prev_res = f64::INFINITY;
@@ -1132,12 +1225,22 @@ pub(crate) fn newton(
                 ws.values.copy_from_slice(&ws.saved);
             }
             ws.eliminate(model, s, &elim, &mut dx);
-            if ws.solve(&mut dx).is_err() {
+            let solved = if params.regularize {
+                let mut m = mu_next;
+                let r = ws.solve_shifted(&mut dx, Some(&mut m));
+                kept_shift = m;
+                r
+            } else {
+                ws.solve(&mut dx)
+            };
+            if solved.is_err() {
                 out.non_finite = true;
                 return out;
             }
             ws.factor_key = key;
         }
+        let shift = kept_shift;
+        out.indefinite = shift > 0.0;
         for e in &elim {
             let mut v = e.offset;
             for &(eq, a) in &e.others[..e.n_others] {
@@ -1153,7 +1256,13 @@ pub(crate) fn newton(
         let base = s.u.clone();
         let saved_lam = s.lam.clone();
         let f0 = l2(&rc);
+        // Slope of the total potential energy (with the contact constraints) along the
+        // step: the reduced residual `rc` is its gradient, so `s0 < 0` on a descent step.
+        let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+        let s0 = dot(&dx, &rc);
+        let energy_merit = shift > 0.0 && s0 < 0.0;
         let mut alpha = scale;
+        let mut first_try = true;
         let tries = if params.line_search { 8 } else { 1 };
         for _ in 0..tries {
             apply(model, &base, &dx, alpha, s);
@@ -1162,13 +1271,22 @@ pub(crate) fn newton(
             }
             if ws.assemble(model, s, &mut trial, false) {
                 let (_, rt, _, _) = contact_step(model, s, &trial, false, utol, ftol);
-                if l2(&rt) <= (1.0 - 1e-4 * alpha) * f0 || f0 < ftol {
+                // Energy change by the trapezoid rule on the slope (exact for a quadratic
+                // energy): α (s0 + s(α)) / 2 ≤ 1e-4 α s0.
+                let energy_ok = energy_merit && dot(&dx, &rt) <= -(1.0 - 2e-4) * s0;
+                if l2(&rt) <= (1.0 - 1e-4 * alpha) * f0 || f0 < ftol || energy_ok {
                     std::mem::swap(&mut r, &mut trial);
                     r_ready = true;
                     break;
                 }
             }
             alpha *= 0.5;
+            first_try = false;
+        }
+        // Levenberg–Marquardt-like adaptation: a full step accepted lowers the next shift,
+        // a cut step raises it.
+        if shift > 0.0 {
+            mu_next = if first_try { 0.1 * shift } else { 10.0 * shift };
         }
         s.lam = saved_lam;
         last_step = norm(&dx) * alpha;
