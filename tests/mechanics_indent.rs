@@ -652,3 +652,60 @@ fn ccx_matches_our_force_indentation() {
         }
     }
 }
+
+/// Issue 3, the small-bead stall: with R_b = 3 µm the stiff worm's tangent turns
+/// indefinite past w0 ≈ 8.22 µm (`fast`); the regularized Newton step (shifted Cholesky
+/// with the energy line search) gets through to the next stable equilibrium, with the
+/// residual tolerance unchanged, and the force stays within Eq 12's 15 % and monotone.
+#[test]
+fn small_bead_passes_the_stiffness_collapse() {
+    let scene = MechanicsScene {
+        bead_radius_um: 3.0,
+        preset: MeshPreset::Fast,
+        ..MechanicsScene::default()
+    };
+    let params = NewtonParams::default();
+    let mp = MeshParams::for_preset(MeshPreset::Fast, &scene);
+    let mut m = IndentationModel::new(&scene, &mp, &params, &mut no_observer()).unwrap();
+    let mut last = 0.0;
+    for w in [2.0, 4.0, 6.0, 8.0, 9.0] {
+        m.indent_to(w, &mut no_observer())
+            .unwrap_or_else(|e| panic!("w0 {w}: {e}"));
+        let f = m.force_un();
+        let ratio = f / eq12_force_un(0.04, 25.0, 3.0, w);
+        assert!((ratio - 1.0).abs() < 0.15, "w0 {w}: F/Eq12 = {ratio}");
+        assert!(f > last, "w0 {w}: F = {f} µN not above {last}");
+        last = f;
+    }
+    // the collapse was met (the tangent was indefinite) and every step converged
+    assert!(m.regularized_solves() > 0);
+    let ftol = params.force_tol * scene.youngs_modulus_mpa * scene.thickness_um.powi(2);
+    assert!(
+        m.report.max_residual_un() <= ftol,
+        "{}",
+        m.report.max_residual_un()
+    );
+}
+
+/// The regularization only acts where Cholesky fails: on the default scene (positive
+/// definite tangents throughout) the path is the plain Newton one, bit for bit.
+#[test]
+fn regularization_leaves_positive_definite_paths_unchanged() {
+    let scene = MechanicsScene {
+        preset: MeshPreset::Fast,
+        ..MechanicsScene::default()
+    };
+    let mp = MeshParams::for_preset(MeshPreset::Fast, &scene);
+    let run = |params: NewtonParams| {
+        let mut m = IndentationModel::new(&scene, &mp, &params, &mut no_observer()).unwrap();
+        m.indent_to(10.0, &mut no_observer()).unwrap();
+        (m.force_un(), m.report.iterations(), m.lu_fallbacks())
+    };
+    let plain = run(NewtonParams {
+        regularize: false,
+        ..NewtonParams::default()
+    });
+    let reg = run(NewtonParams::default());
+    assert_eq!(reg.2, 0, "the default scene met an indefinite tangent");
+    assert_eq!(plain, reg);
+}

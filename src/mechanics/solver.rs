@@ -47,6 +47,9 @@ pub struct NewtonParams {
     /// search (which stalls at the small-bead stiffness collapse, docs/mechanics.md).
     /// Positive definite tangents take exactly the plain Newton path either way.
     pub regularize: bool,
+    /// Iterations allowed per load step once a shifted (indefinite) tangent has been met
+    /// in it (with `regularize`): the energy descent to the next stable state takes tens.
+    pub max_iters_indefinite: usize,
 }
 
 impl Default for NewtonParams {
@@ -59,6 +62,7 @@ impl Default for NewtonParams {
             line_search: true,
             reuse_tangent: true,
             regularize: true,
+            max_iters_indefinite: 100,
         }
     }
 }
@@ -1155,7 +1159,10 @@ pub(crate) fn newton(
     // The residual at the current state is already in `r` when the line search accepted
     // its last trial.
     let mut r_ready = false;
-    for it in 0..=params.max_iters {
+    // Past an indefinite tangent the energy descent slides the wall to the next stable
+    // equilibrium in many short steps: it gets the larger budget.
+    let mut max_iters = params.max_iters;
+    for it in 0.. {
         // Residual first; the tangent (30× the cost) only once the state is known not to
         // have converged.
         if !r_ready && !ws.assemble(model, s, &mut r, false) {
@@ -1179,7 +1186,7 @@ pub(crate) fn newton(
             out.converged = true;
             return out;
         }
-        if it == params.max_iters {
+        if it == max_iters {
             break;
         }
         if refresh {
@@ -1241,6 +1248,9 @@ pub(crate) fn newton(
         }
         let shift = kept_shift;
         out.indefinite = shift > 0.0;
+        if out.indefinite {
+            max_iters = max_iters.max(params.max_iters_indefinite);
+        }
         for e in &elim {
             let mut v = e.offset;
             for &(eq, a) in &e.others[..e.n_others] {
