@@ -812,7 +812,8 @@ impl Workspace {
                     m *= 10.0;
                 }
             }
-            *mu = if plain { 0.0 } else { m };
+            // no shift where the plain tangent factored or the model uses LU anyway
+            *mu = if plain || self.llt.is_none() { 0.0 } else { m };
             if llt.is_none() && self.llt.is_some() {
                 self.time.factorization_s += t0.elapsed().as_secs_f64();
                 return Err("no positive definite shift of the tangent found".into());
