@@ -548,8 +548,12 @@ fn indent_probe() {
     };
     let mp = MeshParams::for_preset(preset, &scene);
     let c0 = cpu_s();
-    let mut m =
-        IndentationModel::new(&scene, &mp, &NewtonParams::default(), &mut no_observer()).unwrap();
+    // REG=0: the plain Newton (LU where the tangent is indefinite), for comparison
+    let params = NewtonParams {
+        regularize: std::env::var("REG").as_deref() != Ok("0"),
+        ..NewtonParams::default()
+    };
+    let mut m = IndentationModel::new(&scene, &mp, &params, &mut no_observer()).unwrap();
     eprintln!("{:?} {:?}", mp, m.mesh_info());
     let w_max = env("WMAX", 10.0);
     let mut w = 0.0;
