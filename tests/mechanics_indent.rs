@@ -554,6 +554,8 @@ fn indent_probe() {
         ..NewtonParams::default()
     };
     let mut m = IndentationModel::new(&scene, &mp, &params, &mut no_observer()).unwrap();
+    // STEP: the largest depth increment, µm (path dependence past an instability)
+    m.step_um = env("STEP", 1.0);
     eprintln!("{:?} {:?}", mp, m.mesh_info());
     let w_max = env("WMAX", 10.0);
     let mut w = 0.0;
