@@ -294,7 +294,9 @@ fn robustness_case(p: f64, rb: f64, w_max: f64, mesh: Option<MeshParams>) {
             let msg = e.to_string();
             eprintln!("p {p:5} kPa R_b {rb:4}: {msg}");
             assert!(
-                msg.contains("load") || msg.contains("input"),
+                msg.contains("load")
+                    || msg.contains("input")
+                    || msg.contains("no equilibrium at w0"),
                 "unclear error: {msg}"
             );
         }
@@ -714,4 +716,37 @@ fn regularization_leaves_positive_definite_paths_unchanged() {
     let reg = run(NewtonParams::default());
     assert_eq!(reg.2, 0, "the default scene met an indefinite tangent");
     assert_eq!(plain, reg);
+}
+
+/// Where no equilibrium is found (here: the budget past the collapse cut to the plain
+/// 25 iterations and 2 step cuts), the error names p, R_b, the depth, the step and why.
+#[test]
+fn small_bead_failure_names_scene_depth_and_reason() {
+    let scene = MechanicsScene {
+        bead_radius_um: 3.0,
+        preset: MeshPreset::Fast,
+        ..MechanicsScene::default()
+    };
+    let params = NewtonParams {
+        max_iters_indefinite: 25,
+        max_cuts: 2,
+        ..NewtonParams::default()
+    };
+    let mp = MeshParams::for_preset(MeshPreset::Fast, &scene);
+    let mut m = IndentationModel::new(&scene, &mp, &params, &mut no_observer()).unwrap();
+    m.indent_to(8.0, &mut no_observer()).unwrap();
+    let msg = m
+        .indent_to(9.0, &mut no_observer())
+        .unwrap_err()
+        .to_string();
+    for part in [
+        "no equilibrium at w0 = 8.",
+        "p = 40 kPa",
+        "R_b = 3 µm",
+        "step ",
+        "last converged w0 = 8.",
+        "indentation stiffness vanishes",
+    ] {
+        assert!(msg.contains(part), "{part:?} missing from: {msg}");
+    }
 }
