@@ -563,7 +563,7 @@ fn indent_probe() {
     let mut w = 0.0;
     let mut shown = 0;
     while w < w_max - 1e-9 {
-        w += 1.0;
+        w += env("WSTEP", 1.0); // depths reported, µm
         let verbose = std::env::var("VERBOSE").is_ok();
         let res = m.indent_to(w, &mut |pr| {
             if verbose {
