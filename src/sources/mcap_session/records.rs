@@ -82,7 +82,8 @@ impl<R: Read> Iterator for RecordReader<R> {
         loop {
             // The mcap crate's own arithmetic can overflow on a crafted chunk (an inner
             // record longer than its chunk: a subtraction that panics with overflow checks
-            // and wraps without them). A panic inside the decoder becomes an error here.
+            // and wraps without them). A panic inside the decoder becomes an error here
+            // (libFuzzer's hook still aborts on it, so the fuzz target reports it).
             let reader = &mut self.reader;
             let next = std::panic::catch_unwind(std::panic::AssertUnwindSafe(move || {
                 let reader = reader;
