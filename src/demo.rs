@@ -435,7 +435,10 @@ mod tests {
         let protocol = STEPS.protocol();
         let sampled = &protocol.sweeps()[9];
         let motion = sampled.motion(&RigSettings::default()).unwrap();
-        let mut options = PredictOptions::default();
+        let mut options = PredictOptions {
+            variance: true,
+            ..Default::default()
+        };
         options.ensemble.seed = Some(1);
         options.ensemble.max_depth_um = Some(DEMO_DEPTH_UM);
         let p = predict_sweep(&demo_scene(), lib, &motion, 1e4, &options).unwrap();
@@ -454,7 +457,17 @@ mod tests {
             .collect();
         assert!(mean(&resid).abs() < 0.1, "mean residual {}", mean(&resid));
         let rms = (resid.iter().map(|r| r * r).sum::<f64>() / resid.len() as f64).sqrt();
-        assert!(rms > 1.4 && rms < 3.0, "noise RMS {rms} pA");
+        // Expected: the model's channel-noise SD and the amplifier's, independent, plus
+        // the 0.1 pA quantization (uniform, variance q²/12).
+        let sd = p.channel_noise_sd_pa.as_ref().expect("variance asked for");
+        let expected = (sd.iter().map(|s| s * s).sum::<f64>() / sd.len() as f64
+            + AMPLIFIER_NOISE_PA * AMPLIFIER_NOISE_PA
+            + 0.01 / 12.0)
+            .sqrt();
+        assert!(
+            (rms / expected - 1.0).abs() < 0.1,
+            "noise RMS {rms} pA, expected {expected} pA"
+        );
         // The model's on-current is there: the 10 ms after the step are well inward of
         // the holding current (the noise alone cannot do that).
         let on = mean(&rec_pa[1005..1105]);
