@@ -4,12 +4,7 @@ use wormtouch::mechanics::solver::no_observer;
 use wormtouch::mechanics::{LibraryParams, solve_scene};
 use wormtouch::scene::{MechanicsScene, MeshPreset};
 
-fn cpu_s() -> f64 {
-    let mut u: nix::libc::rusage = unsafe { std::mem::zeroed() };
-    unsafe { nix::libc::getrusage(nix::libc::RUSAGE_SELF, &mut u) };
-    let t = |v: nix::libc::timeval| v.tv_sec as f64 + v.tv_usec as f64 * 1e-6;
-    t(u.ru_utime) + t(u.ru_stime)
-}
+use wormtouch::predict::speed::cpu_time_s as cpu_s;
 
 fn main() {
     let a: Vec<String> = std::env::args().collect();

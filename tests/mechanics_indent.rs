@@ -414,18 +414,8 @@ proptest! {
     }
 }
 
-/// CPU seconds of this process (Linux), for the element comparison below.
-fn cpu_s() -> f64 {
-    let s = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
-    let f: Vec<&str> = s
-        .rsplit(')')
-        .next()
-        .unwrap_or("")
-        .split_whitespace()
-        .collect();
-    let tick = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
-    (tick(11) + tick(12)) / 100.0
-}
+/// CPU seconds of this process, for the element comparison below.
+use wormtouch::predict::speed::cpu_time_s as cpu_s;
 
 /// Element choice by measurement: HEX8 (2 and 4 through the thickness, node spacing of
 /// the HEX27 mesh) against HEX27, force at 5 µm vs the `fine` HEX27 value, and CPU time.

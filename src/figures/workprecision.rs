@@ -44,7 +44,7 @@ pub fn mechanics_study(
             ..LibraryParams::default()
         };
         let t = Instant::now();
-        let c0 = process_cpu_s();
+        let c0 = crate::predict::speed::cpu_time_s();
         let mut obs = |p: Progress| {
             observer(&format!("mechanics {preset}: {} {:.2}", p.stage, p.load));
             Control::Continue
@@ -55,7 +55,12 @@ pub fn mechanics_study(
                 source,
             }
         })?;
-        runs.push((preset, t.elapsed().as_secs_f64(), process_cpu_s() - c0, r));
+        runs.push((
+            preset,
+            t.elapsed().as_secs_f64(),
+            crate::predict::speed::cpu_time_s() - c0,
+            r,
+        ));
     }
     let Some((_, _, _, reference)) = runs.last() else {
         return Ok(Vec::new());
@@ -112,17 +117,6 @@ pub fn mechanics_study(
             }
         })
         .collect())
-}
-
-/// CPU time of this process (all threads, user + system), s; 0 if unavailable.
-pub fn process_cpu_s() -> f64 {
-    // SAFETY: getrusage only writes the struct it is given.
-    let mut u: nix::libc::rusage = unsafe { std::mem::zeroed() };
-    if unsafe { nix::libc::getrusage(nix::libc::RUSAGE_SELF, &mut u) } != 0 {
-        return 0.0;
-    }
-    let t = |v: nix::libc::timeval| v.tv_sec as f64 + v.tv_usec as f64 * 1e-6;
-    t(u.ru_utime) + t(u.ru_stime)
 }
 
 /// Linear interpolation of `v(x)` at `x0` (`x` ascending; clamped at the ends).
