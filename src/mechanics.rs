@@ -11,6 +11,7 @@
 pub mod cache;
 pub mod ccx;
 pub mod contact;
+mod duo;
 pub mod element;
 pub mod energy;
 pub mod indent;
@@ -21,6 +22,7 @@ pub mod pressurize;
 pub mod reference;
 pub mod solver;
 pub mod study;
+mod tree_llt;
 
 pub use indent::{IndentationModel, MeshInfo, MeshParams};
 pub use library::{DeformationLibrary, LibraryError};

@@ -123,7 +123,7 @@ pub fn run(args: MechArgs) -> anyhow::Result<ExitCode> {
         .collect();
     let doc = serde_json::json!({
         "preset": mech.preset.to_string(),
-        "mesh": { "elements": r.mesh.elements, "nodes": r.mesh.nodes, "dofs": r.mesh.dofs },
+        "mesh": r.mesh,
         "no_stress": { "R0_um": r.no_stress_um[0], "t0_um": r.no_stress_um[1], "L0_um": r.no_stress_um[2] },
         "pressurized": { "R_um": r.pressurized_um[0], "t_um": r.pressurized_um[1], "L_um": r.pressurized_um[2] },
         "eq23_fit": {

@@ -113,6 +113,9 @@ pub struct MeshInfo {
     pub factor_nnz: usize,
     /// Flops of one numeric factorization (Σ column count²), millions.
     pub factor_mflops: u64,
+    /// Of those, the ones one thread does on the two-thread schedule (the top of the
+    /// elimination tree and the larger of its two halves), millions.
+    pub factor_mflops_per_thread: u64,
     /// Fill-reducing ordering kept for the factorization ("amd" or "nested dissection").
     pub ordering: &'static str,
 }
@@ -391,6 +394,10 @@ impl IndentationModel {
                 .ws
                 .factor_info()
                 .map_or(0, |f| (f.2 * 1e-6).round() as u64),
+            factor_mflops_per_thread: self
+                .ws
+                .factor_flops_per_thread()
+                .map_or(0, |f| (f * 1e-6).round() as u64),
             ordering: self.ws.factor_info().map_or("lu", |f| f.0),
         }
     }

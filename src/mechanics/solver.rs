@@ -26,6 +26,7 @@ use serde::Serialize;
 use super::contact::SphereContact;
 use super::element::{ElementGeometry, HexRule, Svk, element_force_tangent, gauss_1d, quad_shape};
 use super::mesh::SectorMesh;
+use super::tree_llt::{LowerCsc, TreeLlt};
 
 /// Marks a fixed degree of freedom in a dof map.
 pub(crate) const FIXED: u32 = u32::MAX;
@@ -517,6 +518,9 @@ struct CholeskyPlan {
     flops: f64,
     /// Which fill-reducing ordering was kept ("amd" or "nested dissection").
     ordering: &'static str,
+    /// The two-thread schedule of the supernodal factorization (None: faer's own
+    /// numeric factorization with `par`).
+    tree: Option<TreeLlt>,
 }
 
 /// The lower (or, with `upper`, the upper) triangle of `P K Pᵀ` for the forward
@@ -611,7 +615,9 @@ impl CholeskyPlan {
         if let Some(nd) = super::ordering::nested_dissection(&model.mesh, &model.dof, n) {
             candidates.push((nd, "nested dissection"));
         }
+        let mode = factor_mode();
         let mut best: Option<(f64, SymbolicCholesky<usize>, Vec<usize>, &'static str)> = None;
+        let mut best_tree: Option<TreeLlt> = None;
         for (perm, name) in candidates {
             // faer's symbolic analysis with the identity ordering reads the upper triangle
             let (cp, ri, _, _) = permuted_triangle(true, &perm, col_ptr, row_idx, transpose);
@@ -623,12 +629,23 @@ impl CholeskyPlan {
                 CholeskySymbolicParams::default(),
             )
             .map_err(err)?;
-            let f = cholesky_flops(&sym);
+            // the time of one factorization: flops of one thread on the two-thread
+            // schedule, else all flops
+            let tree = match (mode, sym.raw()) {
+                (FactorMode::Tree, SymbolicCholeskyRaw::Supernodal(sn)) => Some(TreeLlt::new(sn)?),
+                _ => None,
+            };
+            let f = tree
+                .as_ref()
+                .map_or_else(|| cholesky_flops(&sym), |t| t.parallel_flops());
             if best.as_ref().is_none_or(|b| f < b.0) {
                 best = Some((f, sym, perm, name));
+                best_tree = tree;
             }
         }
-        let (flops, symbolic, perm, ordering) = best.ok_or("no ordering")?;
+        let (_, symbolic, perm, ordering) = best.ok_or("no ordering")?;
+        let flops = cholesky_flops(&symbolic);
+        let tree = best_tree;
         // the numeric factorization works on the lower triangle (supernodal) or the upper
         // one (simplicial): the values are stored on that side, so faer copies nothing
         let side = match symbolic.raw() {
@@ -637,7 +654,7 @@ impl CholeskyPlan {
         };
         let (lo_col_ptr, lo_row_idx, lo_src, lo_diag) =
             permuted_triangle(side == Side::Upper, &perm, col_ptr, row_idx, transpose);
-        let par = factor_parallelism(flops);
+        let par = factor_parallelism(mode, flops);
         let factor_stack = MemBuffer::try_new(
             symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
         )
@@ -659,6 +676,7 @@ impl CholeskyPlan {
             solve_stack,
             flops,
             ordering,
+            tree,
         })
     }
 
@@ -681,6 +699,16 @@ impl CholeskyPlan {
         let n = self.perm.len();
         // SAFETY: the pattern was validated by `new_checked` when the plan was made and
         // is never modified.
+        if let Some(tree) = self.tree.as_mut() {
+            return tree.factor(
+                LowerCsc {
+                    col_ptr: &self.lo_col_ptr,
+                    row_idx: &self.lo_row_idx,
+                    values: &self.lo_values,
+                },
+                l,
+            );
+        }
         let pat = unsafe {
             SymbolicSparseColMatRef::new_unchecked(n, n, &self.lo_col_ptr, None, &self.lo_row_idx)
         };
@@ -810,14 +838,36 @@ fn cholesky_flops(s: &SymbolicCholesky<usize>) -> f64 {
     }
 }
 
-/// Parallelism of the numeric factorization: sequential below 1e9 flops (the `fast`
-/// and `standard` tangents, 4e7 and 3e8: their supernodes are too small for two threads
-/// to pay, docs/mechanics.md), the global rayon pool above; `WORMTOUCH_MECH_PAR=seq|rayon` overrides (for
-/// measurements).
-fn factor_parallelism(flops: f64) -> Par {
+/// How the numeric Cholesky factorization runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum FactorMode {
+    /// Two threads along the elimination tree ([`TreeLlt`]), the default where the rayon
+    /// pool has at least two threads.
+    Tree,
+    /// faer's numeric factorization, sequential.
+    Seq,
+    /// faer's numeric factorization with the rayon pool inside its dense kernels.
+    Rayon,
+}
+
+/// `WORMTOUCH_MECH_PAR=tree|seq|rayon` overrides the default (for measurements).
+fn factor_mode() -> FactorMode {
     match std::env::var("WORMTOUCH_MECH_PAR").as_deref() {
-        Ok("seq") => Par::Seq,
-        Ok("rayon") => Par::rayon(0),
+        Ok("seq") => FactorMode::Seq,
+        Ok("rayon") => FactorMode::Rayon,
+        Ok("tree") => FactorMode::Tree,
+        _ if rayon::current_num_threads() >= 2 => FactorMode::Tree,
+        _ => FactorMode::Seq,
+    }
+}
+
+/// Parallelism inside faer's numeric factorization (where the tree schedule is not
+/// used): sequential below 1e9 flops (the `fast` and `standard` tangents, 4e7 and 3e8:
+/// their supernodes are too small for two threads to pay, docs/mechanics.md), the
+/// global rayon pool above or with `FactorMode::Rayon`.
+fn factor_parallelism(mode: FactorMode, flops: f64) -> Par {
+    match mode {
+        FactorMode::Rayon => Par::rayon(0),
         _ if flops > 1e9 => Par::rayon(0),
         _ => Par::Seq,
     }
@@ -1020,6 +1070,16 @@ impl Workspace {
         self.chol
             .as_ref()
             .map(|c| (c.ordering, c.symbolic.len_val(), c.flops))
+    }
+
+    /// Flops of one numeric factorization done by one thread: the top and the larger bin
+    /// of the two-thread schedule ([`TreeLlt`]), or all of them where it runs on one.
+    pub fn factor_flops_per_thread(&self) -> Option<f64> {
+        self.chol.as_ref().map(|c| {
+            c.tree.as_ref().map_or(c.flops, |t| {
+                t.parallel_flops() * c.flops / t.flops_split().0
+            })
+        })
     }
 
     /// Assembles the residual `r` (length n_u) and, if `tangent`, the matrix values.
@@ -1640,6 +1700,16 @@ fn contact_step(
 /// Newton with backtracking line search at fixed load, with the contact active set
 /// updated every iteration, from `s` (updated in place).
 pub(crate) fn newton(
+    model: &Model,
+    ws: &mut Workspace,
+    s: &mut State,
+    params: &NewtonParams,
+    progress: &mut dyn FnMut(usize, f64) -> Control,
+) -> NewtonOutcome {
+    newton_on_worker(model, ws, s, params, progress)
+}
+
+fn newton_on_worker(
     model: &Model,
     ws: &mut Workspace,
     s: &mut State,
