@@ -27,8 +27,8 @@ mod tree_llt;
 pub use indent::{IndentationModel, MeshInfo, MeshParams};
 pub use library::{DeformationLibrary, LibraryError};
 pub use pressurize::{
-    ElementChoice, NoStressGeometry, RingState, TubeLoads, find_no_stress, pressurize_ring,
-    pressurize_ring_from,
+    ElementChoice, NoStressGeometry, RingState, RingWorkspace, TubeLoads, find_no_stress,
+    pressurize_ring, pressurize_ring_from, pressurize_ring_kept,
 };
 pub use solver::{Control, NewtonParams, Progress, SolveError, SolveReport, StepReport, TimeSplit};
 pub use study::{LibraryParams, MechanicsResult, Profile, cache_key, solve_scene};

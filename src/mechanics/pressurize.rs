@@ -109,6 +109,30 @@ pub struct RingState {
 }
 
 impl RingState {
+    /// A starting guess for a ring solve: the stress-free wall `r0` (inner, outer radius)
+    /// mapped linearly onto the pressurized one `r`, with axial stretch `stretch`. None
+    /// where the radii are not ordered and positive.
+    pub fn guess(
+        element: ElementChoice,
+        r0_um: (f64, f64),
+        r_um: (f64, f64),
+        stretch: f64,
+    ) -> Option<RingState> {
+        let ok = |r: (f64, f64)| r.0 > 0.0 && r.1 > r.0 && r.1.is_finite();
+        if !(ok(r0_um) && ok(r_um) && stretch.is_finite() && stretch > 0.0) {
+            return None;
+        }
+        let n_r = element.order * element.n_thick + 1;
+        let at = |r: (f64, f64), k: usize| r.0 + (r.1 - r.0) * k as f64 / (n_r - 1) as f64;
+        Some(RingState {
+            r0_nodes_um: (0..n_r).map(|k| at(r0_um, k)).collect(),
+            r_nodes_um: (0..n_r).map(|k| at(r_um, k)).collect(),
+            axial_stretch: stretch,
+            stress_mpa: Vec::new(),
+            report: SolveReport::default(),
+        })
+    }
+
     /// Pressurized inner radius, µm.
     pub fn r_in_um(&self) -> f64 {
         self.r_nodes_um[0]
@@ -176,6 +200,42 @@ pub fn pressurize_ring_from(
     start: Option<&RingState>,
     observer: &mut dyn FnMut(Progress) -> Control,
 ) -> Result<RingState, SolveError> {
+    pressurize_ring_kept(
+        mat,
+        element,
+        r_in0_um,
+        r_out0_um,
+        loads,
+        plug_radius_um,
+        params,
+        start,
+        &mut RingWorkspace::default(),
+        observer,
+    )
+}
+
+/// The sparsity pattern and symbolic factorization of the ring slice, kept between ring
+/// solves of one element choice (the slice's topology does not depend on its radii):
+/// the stress-free search solves ten rings, the bulk modulus two more.
+#[derive(Default)]
+pub struct RingWorkspace {
+    kept: Option<(ElementChoice, Workspace)>,
+}
+
+/// [`pressurize_ring_from`] with the ring's workspace kept in `kept` for the next solve.
+#[allow(clippy::too_many_arguments)]
+pub fn pressurize_ring_kept(
+    mat: Svk,
+    element: ElementChoice,
+    r_in0_um: f64,
+    r_out0_um: f64,
+    loads: TubeLoads,
+    plug_radius_um: (f64, f64),
+    params: &NewtonParams,
+    start: Option<&RingState>,
+    kept: &mut RingWorkspace,
+    observer: &mut dyn FnMut(Progress) -> Control,
+) -> Result<RingState, SolveError> {
     let t_wall = Instant::now();
     if !(r_in0_um > 0.0 && r_out0_um > r_in0_um && r_out0_um.is_finite()) {
         return Err(SolveError::Invalid(format!(
@@ -222,7 +282,14 @@ pub fn pressurize_ring_from(
             pressure_mpa: -loads.outer_mpa,
         });
     }
-    let mut ws = Workspace::new(&model)?;
+    let mut ws = match kept.kept.take() {
+        Some((e, mut ws)) if e == element && ws.n() == model.n_u => {
+            ws.forget_numeric();
+            ws
+        }
+        _ => Workspace::new(&model)?,
+    };
+    let time0 = ws.time;
     let mut s = model.zero_state();
     let start = start.filter(|st| {
         st.r_nodes_um.len() == n_r
@@ -303,7 +370,8 @@ pub fn pressurize_ring_from(
             }
         }
     }
-    report.time = ws.time;
+    report.time = ws.time.since(&time0);
+    kept.kept = Some((element, ws));
     // Read the state at φ = 0, y = 0.
     let mesh = &model.mesh;
     let r0_nodes_um = mesh.r_nodes.clone();
@@ -448,11 +516,12 @@ pub fn find_no_stress(
     let guess = reference::eq23_inverse(r_um, t_um, l_um, p_gauge, e_mpa, nu);
     let mut x = [guess.0, guess.1];
     let mut report = SolveReport::default();
-    let solve = |x: [f64; 2],
-                 start: Option<&RingState>,
-                 report: &mut SolveReport,
-                 obs: &mut dyn FnMut(Progress) -> Control| {
-        let ring = pressurize_ring_from(
+    let mut kept = RingWorkspace::default();
+    let mut solve = |x: [f64; 2],
+                     start: Option<&RingState>,
+                     report: &mut SolveReport,
+                     obs: &mut dyn FnMut(Progress) -> Control| {
+        let ring = pressurize_ring_kept(
             mat,
             element,
             x[0] - 0.5 * x[1],
@@ -461,12 +530,22 @@ pub fn find_no_stress(
             plug,
             params,
             start,
+            &mut kept,
             obs,
         )?;
         report.absorb(&ring.report);
         Ok::<_, SolveError>(ring)
     };
-    let mut ring = solve(x, None, &mut report, observer)?;
+    // The first ring starts from the state Eq 23 predicts (the wall mapped linearly onto
+    // the scene's radii, Eq 23's axial stretch) and takes the full load at once: the
+    // radial move of ~R − R0 otherwise needs a dozen capped Newton iterations.
+    let first = RingState::guess(
+        element,
+        (x[0] - 0.5 * x[1], x[0] + 0.5 * x[1]),
+        (r_um - 0.5 * t_um, r_um + 0.5 * t_um),
+        l_um / guess.2,
+    );
+    let mut ring = solve(x, first.as_ref(), &mut report, observer)?;
     let mut iterations = 0;
     for it in 0..30 {
         let f = [ring.mid_radius_um() - r_um, ring.thickness_um() - t_um];

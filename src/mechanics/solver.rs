@@ -1059,6 +1059,19 @@ impl Workspace {
         (&self.col_ptr, &self.row_idx, &self.values)
     }
 
+    /// Drops the kept tangent and factor (the model's geometry changed; the pattern and
+    /// the symbolic analysis stay).
+    pub(crate) fn forget_numeric(&mut self) {
+        self.saved_valid = false;
+        self.factor = None;
+        self.factor_key.clear();
+    }
+
+    /// Unknowns of the system.
+    pub(crate) fn n(&self) -> usize {
+        self.n
+    }
+
     /// Non-zeros of the tangent.
     pub fn nnz(&self) -> usize {
         self.row_idx.len()
@@ -1412,51 +1425,53 @@ fn assemble_colored(
         len: values.len(),
     };
     let (rw, vw) = (&rw, &vw);
+    let run = |elems: &[usize]| -> bool {
+        let mut f = vec![0.0; nd];
+        let mut k = vec![0.0; if tangent { nd * nd } else { 0 }];
+        let mut scr = Vec::with_capacity(2 * npe);
+        let mut ue = Vec::with_capacity(npe);
+        let mut ok = true;
+        for &e in elems {
+            let conn = &model.mesh.elements[e];
+            ue.clear();
+            ue.extend(conn.iter().map(|&nn| s.u[nn]));
+            let kk = if tangent {
+                Some(k.as_mut_slice())
+            } else {
+                None
+            };
+            ok &= element_force_tangent(&model.mat, npe, &model.geo[e], &ue, &mut f, kk, &mut scr);
+            for (a, &node) in conn.iter().enumerate() {
+                for c in 0..3 {
+                    let eq = model.dof[3 * node + c];
+                    if eq != FIXED {
+                        // SAFETY: equation of this element's own node (see above).
+                        unsafe { rw.add(eq as usize, f[3 * a + c]) };
+                    }
+                }
+            }
+            if tangent {
+                for (p, &pos) in elem_map[e].iter().enumerate() {
+                    if pos != FIXED {
+                        // SAFETY: a row of this element's own node (see above).
+                        unsafe { vw.add(pos as usize, k[p]) };
+                    }
+                }
+            }
+        }
+        ok
+    };
     let mut ok = true;
     for elems in colors {
-        ok &= elems
-            .par_iter()
-            .map_init(
-                || {
-                    (
-                        vec![0.0; nd],
-                        vec![0.0; if tangent { nd * nd } else { 0 }],
-                        Vec::with_capacity(2 * npe),
-                        Vec::with_capacity(npe),
-                    )
-                },
-                |(f, k, scr, ue), &e| {
-                    let conn = &model.mesh.elements[e];
-                    ue.clear();
-                    ue.extend(conn.iter().map(|&nn| s.u[nn]));
-                    let kk = if tangent {
-                        Some(k.as_mut_slice())
-                    } else {
-                        None
-                    };
-                    let good =
-                        element_force_tangent(&model.mat, npe, &model.geo[e], ue, f, kk, scr);
-                    for (a, &node) in conn.iter().enumerate() {
-                        for c in 0..3 {
-                            let eq = model.dof[3 * node + c];
-                            if eq != FIXED {
-                                // SAFETY: equation of this element's own node (see above).
-                                unsafe { rw.add(eq as usize, f[3 * a + c]) };
-                            }
-                        }
-                    }
-                    if tangent {
-                        for (p, &pos) in elem_map[e].iter().enumerate() {
-                            if pos != FIXED {
-                                // SAFETY: a row of this element's own node (see above).
-                                unsafe { vw.add(pos as usize, k[p]) };
-                            }
-                        }
-                    }
-                    good
-                },
-            )
-            .reduce(|| true, |a, b| a && b);
+        // the two halves of a colour on the caller and the helper thread (duo: a rayon
+        // join from outside the pool waits for sleeping workers, docs/mechanics.md)
+        let (lo, hi) = elems.split_at(elems.len() / 2);
+        let (a, b) = if hi.len() >= 2 {
+            super::duo::join(|| run(hi), || run(lo))
+        } else {
+            (run(elems), true)
+        };
+        ok &= a && b;
     }
     ok
 }
@@ -1755,7 +1770,26 @@ fn newton_on_worker(
         // After 10 iterations the active set is updated only every 4th iteration, so a
         // node hovering at the contact edge cannot make the set cycle.
         let update = it < 10 || it % 4 == 0;
-        let (elim, rc, violation, changed) = contact_step(model, s, &r, update, utol, ftol);
+        let active_before = (it == 0).then(|| s.active.clone());
+        let (mut elim, mut rc, mut violation, changed) =
+            contact_step(model, s, &r, update, utol, ftol);
+        // The first iteration of a new load (the bead moved) keeps the active set of the
+        // kept factorization where the set would change: that step costs two triangular
+        // solves instead of a factorization, and the set is updated from the next
+        // iteration on (measured: 64 → 54 factorizations on `fast`, 67 → 58 on
+        // `standard`, the same iterations; docs/mechanics.md). Such a state is not
+        // converged (its active set is about to change).
+        let mut set_kept = false;
+        if let Some(before) = active_before
+            && changed
+            && params.reuse_tangent
+            && ws.factor.is_some()
+            && !refresh
+        {
+            s.active = before;
+            (elim, rc, violation, _) = contact_step(model, s, &r, false, utol, ftol);
+            set_kept = true;
+        }
         let ru = norm(&rc);
         out.residual_un = ru;
         out.iterations = it;
@@ -1763,7 +1797,7 @@ fn newton_on_worker(
             out.stopped = true;
             return out;
         }
-        let quiet = violation <= utol && !changed && update;
+        let quiet = violation <= utol && !changed && update && !set_kept;
         if quiet && ru <= ftol && ((it > 0 && last_step <= utol) || ru <= 1e-3 * ftol) {
             out.converged = true;
             return out;

@@ -9,7 +9,7 @@ use serde::Serialize;
 use super::element::Svk;
 use super::indent::{IndentationModel, MeshInfo, MeshParams};
 use super::library::DeformationLibrary;
-use super::pressurize::{RingState, TubeLoads, pressurize_ring_from};
+use super::pressurize::{RingState, RingWorkspace, TubeLoads, pressurize_ring_kept};
 use super::reference;
 use super::solver::{Control, NewtonParams, Progress, SolveError, SolveReport};
 use crate::scene::{Ends, MechanicsScene};
@@ -196,7 +196,8 @@ fn bulk_modulus_kpa(
     let mat = Svk::from_young_poisson(scene.youngs_modulus_mpa, scene.poisson_ratio);
     let p = scene.pressure_kpa * 1e-3;
     let dp = (0.02 * p).max(1e-6);
-    let volume = |pp: f64| -> Result<f64, SolveError> {
+    let mut kept = RingWorkspace::default();
+    let mut volume = |pp: f64| -> Result<f64, SolveError> {
         let loads = TubeLoads {
             inner_mpa: pp + scene.atmospheric_kpa * 1e-3,
             outer_mpa: scene.atmospheric_kpa * 1e-3,
@@ -206,7 +207,7 @@ fn bulk_modulus_kpa(
             scene.mid_radius_um() - 0.5 * scene.thickness_um,
             scene.outer_radius_um,
         );
-        let ring = pressurize_ring_from(
+        let ring = pressurize_ring_kept(
             mat,
             mp.element,
             r0 - 0.5 * t0,
@@ -215,11 +216,14 @@ fn bulk_modulus_kpa(
             plug,
             newton,
             Some(ring),
+            &mut kept,
             &mut |_| Control::Continue,
         )?;
         Ok(ring.axial_stretch * ring.r_out_um() * ring.r_out_um())
     };
-    let (vp, vm, v) = (volume(p + dp)?, volume((p - dp).max(0.0))?, volume(p)?);
+    let (vp, vm) = (volume(p + dp)?, volume((p - dp).max(0.0))?);
+    // the tube at p itself is `ring` (the stress-free search's last solve)
+    let v = ring.axial_stretch * ring.r_out_um() * ring.r_out_um();
     let dpp = p + dp - (p - dp).max(0.0);
     Ok(v * dpp / (vp - vm) * 1e3)
 }
