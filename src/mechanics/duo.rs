@@ -9,8 +9,9 @@
 //! one helper thread that keeps spinning for [`SPIN`] after each job before it parks, so
 //! back-to-back sections find it awake; the caller runs the first closure itself.
 //!
-//! One process-wide helper; a caller that finds it busy (another thread is using it)
-//! runs both closures itself, so concurrent solves stay correct, only sequential.
+//! One process-wide helper, started on first use where the rayon pool has two threads or
+//! more; a caller that finds it busy (another thread is using it) runs both closures
+//! itself, so concurrent solves stay correct, only sequential.
 
 use std::any::Any;
 use std::panic::{AssertUnwindSafe, catch_unwind, resume_unwind};
@@ -19,7 +20,7 @@ use std::sync::{Condvar, Mutex, OnceLock};
 use std::time::{Duration, Instant};
 
 /// How long the helper spins for the next job after finishing one.
-const SPIN: Duration = Duration::from_millis(3);
+const SPIN: Duration = Duration::from_millis(10);
 
 const IDLE: u8 = 0;
 const POSTED: u8 = 1;
@@ -50,7 +51,9 @@ struct Helper {
 fn helper() -> Option<&'static Helper> {
     static HELPER: OnceLock<Option<&'static Helper>> = OnceLock::new();
     *HELPER.get_or_init(|| {
-        if std::thread::available_parallelism().map_or(1, |n| n.get()) < 2 {
+        // the rayon pool's size is the process's parallelism setting
+        // (`RAYON_NUM_THREADS=1` makes the mechanics sequential, for measurements)
+        if rayon::current_num_threads() < 2 {
             return None;
         }
         let h: &'static Helper = Box::leak(Box::new(Helper {

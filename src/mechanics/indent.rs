@@ -822,6 +822,57 @@ mod tests {
         (col_ptr, rows, vals)
     }
 
+    /// Measurement probe of the two-thread factorization (docs/mechanics.md, "Two threads
+    /// along the elimination tree"): numeric factorization + solve of the pressurized
+    /// tangent, 40 repetitions, with faer's sequential factorization and with the tree
+    /// schedule, on `fast` and `standard`. It switches `WORMTOUCH_MECH_PAR`, so run it
+    /// alone: `cargo test --release --lib probe_tree_factor -- --ignored --nocapture`
+    #[test]
+    #[ignore]
+    fn probe_tree_factor() {
+        for preset in [MeshPreset::Fast, MeshPreset::Standard] {
+            for mode in ["seq", "tree"] {
+                // SAFETY: an ignored probe run on its own (no other thread reads the
+                // environment meanwhile).
+                unsafe { std::env::set_var("WORMTOUCH_MECH_PAR", mode) };
+                let scene = MechanicsScene {
+                    preset,
+                    ..MechanicsScene::default()
+                };
+                let mp = MeshParams::for_preset(preset, &scene);
+                let mut m =
+                    IndentationModel::new(&scene, &mp, &NewtonParams::default(), &mut |_| {
+                        Control::Continue
+                    })
+                    .unwrap();
+                let n = m.model.n_u;
+                let mut r = vec![0.0; n];
+                let s = m.state.clone();
+                assert!(m.ws.assemble(&m.model, &s, &mut r, true));
+                let mut ms = Vec::new();
+                for _ in 0..40 {
+                    let mut x: Vec<f64> = (0..n)
+                        .map(|i| ((i * 7919) % 1000) as f64 / 500.0 - 1.0)
+                        .collect();
+                    let t = Instant::now();
+                    m.ws.solve(&mut x).unwrap();
+                    ms.push(t.elapsed().as_secs_f64() * 1e3);
+                }
+                ms.sort_by(f64::total_cmp);
+                eprintln!(
+                    "{preset} {mode}: {:?}, {:?} Mflop per thread: factor + solve median {:.2} ms \
+                     (min {:.2})",
+                    m.ws.factor_info(),
+                    m.ws.factor_flops_per_thread().map(|f| (f * 1e-6).round()),
+                    ms[20],
+                    ms[0]
+                );
+            }
+        }
+        // SAFETY: as above.
+        unsafe { std::env::remove_var("WORMTOUCH_MECH_PAR") };
+    }
+
     /// Measurement probe of the sparse Cholesky (docs/mechanics.md, "Sparse
     /// factorization"): for `fast` and `standard`, the symbolic structure (simplicial or
     /// supernodal, nnz(L), supernode widths, flops) and the numeric factorization and

@@ -92,7 +92,7 @@ pub struct MechanicsResult {
 }
 
 /// Code version that enters the cache key: bump when results change.
-pub const MECHANICS_CODE_VERSION: &str = "mechanics-2";
+pub const MECHANICS_CODE_VERSION: &str = "mechanics-3";
 
 /// Solves a scene over depths 0..=`w_max_um` and collects the results.
 pub fn solve_scene(
