@@ -28,7 +28,7 @@ pub use indent::{IndentationModel, MeshInfo, MeshParams};
 pub use library::{DeformationLibrary, LibraryError};
 pub use pressurize::{
     ElementChoice, NoStressGeometry, RingState, RingWorkspace, TubeLoads, find_no_stress,
-    pressurize_ring, pressurize_ring_from, pressurize_ring_kept,
+    pressurize_ring, pressurize_ring_from,
 };
 pub use solver::{Control, NewtonParams, Progress, SolveError, SolveReport, StepReport, TimeSplit};
 pub use study::{LibraryParams, MechanicsResult, Profile, cache_key, solve_scene};

@@ -173,6 +173,59 @@ where
     }
 }
 
+/// A slice shared by the two halves of a [`join`] (or the threads of any fork) that
+/// touch disjoint parts of it: the element assembly adds at distinct positions, the tree
+/// factorization writes distinct supernode blocks and reads finished ones.
+pub(crate) struct DisjointSlice {
+    ptr: *mut f64,
+    len: usize,
+}
+
+// SAFETY: every access goes through the unsafe methods below, whose callers guarantee
+// that no position is written by one thread while another accesses it.
+unsafe impl Sync for DisjointSlice {}
+unsafe impl Send for DisjointSlice {}
+
+impl DisjointSlice {
+    /// Shares `v` for the lifetime of the returned value's use (the borrow of `v` is held
+    /// by the caller's scope).
+    pub fn new(v: &mut [f64]) -> DisjointSlice {
+        DisjointSlice {
+            ptr: v.as_mut_ptr(),
+            len: v.len(),
+        }
+    }
+
+    /// Adds `v` at `i`.
+    ///
+    /// SAFETY: no other thread may access position `i` during the call.
+    #[inline]
+    pub unsafe fn add(&self, i: usize, v: f64) {
+        assert!(i < self.len);
+        // SAFETY: in bounds (checked) and not shared (the caller's contract).
+        unsafe { *self.ptr.add(i) += v };
+    }
+
+    /// `range` for writing.
+    ///
+    /// SAFETY: no other thread may access `range` during the borrow.
+    #[allow(clippy::mut_from_ref)]
+    pub unsafe fn range_mut(&self, range: std::ops::Range<usize>) -> &mut [f64] {
+        assert!(range.start <= range.end && range.end <= self.len);
+        // SAFETY: in bounds (checked); exclusive by the caller's contract.
+        unsafe { std::slice::from_raw_parts_mut(self.ptr.add(range.start), range.len()) }
+    }
+
+    /// `range` for reading.
+    ///
+    /// SAFETY: no thread may write `range` during the borrow.
+    pub unsafe fn range(&self, range: std::ops::Range<usize>) -> &[f64] {
+        assert!(range.start <= range.end && range.end <= self.len);
+        // SAFETY: in bounds (checked); not written by the caller's contract.
+        unsafe { std::slice::from_raw_parts(self.ptr.add(range.start), range.len()) }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

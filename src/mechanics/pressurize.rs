@@ -178,37 +178,6 @@ pub fn pressurize_ring(
         plug_radius_um,
         params,
         None,
-        observer,
-    )
-}
-
-/// [`pressurize_ring`] started from the stretches of a nearby solution `start` (same
-/// element choice; another stress-free geometry or pressure): each radial node keeps its
-/// radial stretch, the axial stretch is kept, and the full load is tried in one step
-/// (halved on failure as usual). The find of the stress-free geometry and the bulk
-/// modulus solve a dozen nearby rings; started this way each needs 2–4 Newton iterations
-/// instead of two load steps of 6–7.
-#[allow(clippy::too_many_arguments)]
-pub fn pressurize_ring_from(
-    mat: Svk,
-    element: ElementChoice,
-    r_in0_um: f64,
-    r_out0_um: f64,
-    loads: TubeLoads,
-    plug_radius_um: (f64, f64),
-    params: &NewtonParams,
-    start: Option<&RingState>,
-    observer: &mut dyn FnMut(Progress) -> Control,
-) -> Result<RingState, SolveError> {
-    pressurize_ring_kept(
-        mat,
-        element,
-        r_in0_um,
-        r_out0_um,
-        loads,
-        plug_radius_um,
-        params,
-        start,
         &mut RingWorkspace::default(),
         observer,
     )
@@ -222,9 +191,15 @@ pub struct RingWorkspace {
     kept: Option<(ElementChoice, Workspace)>,
 }
 
-/// [`pressurize_ring_from`] with the ring's workspace kept in `kept` for the next solve.
+/// [`pressurize_ring`] started from the stretches of a nearby solution `start` (same
+/// element choice; another stress-free geometry or pressure): each radial node keeps its
+/// radial stretch, the axial stretch is kept, and the full load is tried in one step
+/// (halved on failure as usual). The find of the stress-free geometry and the bulk
+/// modulus solve a dozen nearby rings; started this way each needs 2–4 Newton iterations
+/// instead of two load steps of 6–7. The ring slice's pattern and symbolic analysis are
+/// taken from `kept` (made there on the first call) and left there for the next solve.
 #[allow(clippy::too_many_arguments)]
-pub fn pressurize_ring_kept(
+pub fn pressurize_ring_from(
     mat: Svk,
     element: ElementChoice,
     r_in0_um: f64,
@@ -521,7 +496,7 @@ pub fn find_no_stress(
                      start: Option<&RingState>,
                      report: &mut SolveReport,
                      obs: &mut dyn FnMut(Progress) -> Control| {
-        let ring = pressurize_ring_kept(
+        let ring = pressurize_ring_from(
             mat,
             element,
             x[0] - 0.5 * x[1],

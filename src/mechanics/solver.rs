@@ -24,6 +24,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use super::contact::SphereContact;
+use super::duo::DisjointSlice;
 use super::element::{ElementGeometry, HexRule, Svk, element_force_tangent, gauss_1d, quad_shape};
 use super::mesh::SectorMesh;
 use super::tree_llt::{LowerCsc, TreeLlt};
@@ -1378,28 +1379,6 @@ fn color_elements(elements: &[Vec<usize>], n_nodes: usize) -> Vec<Vec<usize>> {
     colors
 }
 
-/// A slice written from several threads at positions that never coincide.
-struct DisjointWrites {
-    ptr: *mut f64,
-    len: usize,
-}
-
-// SAFETY: only used by `assemble_colored`, whose threads add to disjoint positions.
-unsafe impl Sync for DisjointWrites {}
-unsafe impl Send for DisjointWrites {}
-
-impl DisjointWrites {
-    /// Adds `v` at `i`.
-    ///
-    /// SAFETY: no other thread may access position `i` during the call.
-    #[inline]
-    unsafe fn add(&self, i: usize, v: f64) {
-        assert!(i < self.len);
-        // SAFETY: in bounds (checked) and not shared (the caller's contract).
-        unsafe { *self.ptr.add(i) += v };
-    }
-}
-
 /// Element forces (and tangents) computed and added to `r` and `values` in parallel,
 /// colour by colour. The elements of one colour share no node and the dof map is
 /// injective, so the equations and the matrix positions (rows of the element's own
@@ -1416,14 +1395,8 @@ fn assemble_colored(
 ) -> bool {
     let npe = model.rule.npe;
     let nd = 3 * npe;
-    let rw = DisjointWrites {
-        ptr: r.as_mut_ptr(),
-        len: r.len(),
-    };
-    let vw = DisjointWrites {
-        ptr: values.as_mut_ptr(),
-        len: values.len(),
-    };
+    let rw = DisjointSlice::new(r);
+    let vw = DisjointSlice::new(values);
     let (rw, vw) = (&rw, &vw);
     let run = |elems: &[usize]| -> bool {
         let mut f = vec![0.0; nd];

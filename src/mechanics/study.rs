@@ -9,7 +9,7 @@ use serde::Serialize;
 use super::element::Svk;
 use super::indent::{IndentationModel, MeshInfo, MeshParams};
 use super::library::DeformationLibrary;
-use super::pressurize::{RingState, RingWorkspace, TubeLoads, pressurize_ring_kept};
+use super::pressurize::{RingState, RingWorkspace, TubeLoads, pressurize_ring_from};
 use super::reference;
 use super::solver::{Control, NewtonParams, Progress, SolveError, SolveReport};
 use crate::scene::{Ends, MechanicsScene};
@@ -207,7 +207,7 @@ fn bulk_modulus_kpa(
             scene.mid_radius_um() - 0.5 * scene.thickness_um,
             scene.outer_radius_um,
         );
-        let ring = pressurize_ring_kept(
+        let ring = pressurize_ring_from(
             mat,
             mp.element,
             r0 - 0.5 * t0,

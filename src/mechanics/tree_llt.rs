@@ -17,6 +17,7 @@
 //! for the rows below. Only the order in which the updates are summed differs (round-off),
 //! and it is fixed by the plan, so the result does not depend on thread timing.
 
+use super::duo::DisjointSlice;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt::factor::{cholesky_in_place, cholesky_in_place_scratch};
 use faer::linalg::matmul::matmul;
@@ -63,38 +64,6 @@ struct Scratch {
     /// A second copy of a top supernode's block (thread 1 gathers its updates there).
     block: Vec<f64>,
     stack: MemBuffer,
-}
-
-/// Shared view of the factor's values, written by supernode blocks.
-struct Blocks {
-    ptr: *mut f64,
-    len: usize,
-}
-
-// SAFETY: the threads write disjoint supernode blocks and read only blocks that are
-// complete (see `TreeLlt::factor`).
-unsafe impl Sync for Blocks {}
-unsafe impl Send for Blocks {}
-
-impl Blocks {
-    /// Block `range` for writing.
-    ///
-    /// SAFETY: no other thread may access `range` during the borrow.
-    #[allow(clippy::mut_from_ref)]
-    unsafe fn block_mut(&self, range: std::ops::Range<usize>) -> &mut [f64] {
-        assert!(range.start <= range.end && range.end <= self.len);
-        // SAFETY: in bounds (checked); exclusive by the caller's contract.
-        unsafe { std::slice::from_raw_parts_mut(self.ptr.add(range.start), range.len()) }
-    }
-
-    /// Block `range` for reading.
-    ///
-    /// SAFETY: no thread may write `range` during the borrow.
-    unsafe fn block(&self, range: std::ops::Range<usize>) -> &[f64] {
-        assert!(range.start <= range.end && range.end <= self.len);
-        // SAFETY: in bounds (checked); not written by the caller's contract.
-        unsafe { std::slice::from_raw_parts(self.ptr.add(range.start), range.len()) }
-    }
 }
 
 /// The lower triangle of the (permuted) matrix to factor, CSC with sorted rows.
@@ -262,10 +231,7 @@ impl TreeLlt {
     pub fn factor(&mut self, a: LowerCsc<'_>, l: &mut [f64]) -> bool {
         assert_eq!(l.len(), *self.val_ptr.last().unwrap_or(&0));
         assert_eq!(a.col_ptr.len(), self.n + 1);
-        let blocks = Blocks {
-            ptr: l.as_mut_ptr(),
-            len: l.len(),
-        };
+        let blocks = DisjointSlice::new(l);
         let [s0, s1] = &mut self.scratch;
         let plan = Plan {
             begin: &self.begin,
@@ -312,14 +278,20 @@ struct Plan<'a> {
 }
 
 impl Plan<'_> {
-    fn factor_bin(&self, b: u8, a: LowerCsc<'_>, blocks: &Blocks, scr: &mut Scratch) -> bool {
+    fn factor_bin(
+        &self,
+        b: u8,
+        a: LowerCsc<'_>,
+        blocks: &DisjointSlice,
+        scr: &mut Scratch,
+    ) -> bool {
         for s in 0..self.bin.len() {
             if self.bin[s] != b {
                 continue;
             }
             // SAFETY: block s is written only here (its bin's thread); nobody reads it
             // before this thread has finished it.
-            let ls = unsafe { blocks.block_mut(self.val_ptr[s]..self.val_ptr[s + 1]) };
+            let ls = unsafe { blocks.range_mut(self.val_ptr[s]..self.val_ptr[s + 1]) };
             self.scatter(s, a, ls, &mut scr.local);
             for &d in &self.desc[self.desc_ptr[s]..self.desc_ptr[s + 1]] {
                 debug_assert_eq!(self.bin[d], b);
@@ -337,7 +309,7 @@ impl Plan<'_> {
         &self,
         s: usize,
         a: LowerCsc<'_>,
-        blocks: &Blocks,
+        blocks: &DisjointSlice,
         s0: &mut Scratch,
         s1: &mut Scratch,
     ) -> bool {
@@ -345,7 +317,7 @@ impl Plan<'_> {
         let len = range.len();
         // SAFETY: phase 2 runs after both bins; block s is written only here, and the
         // descendants read below (smaller indices) are complete.
-        let ls = unsafe { blocks.block_mut(range) };
+        let ls = unsafe { blocks.range_mut(range) };
         let descendants = &self.desc[self.desc_ptr[s]..self.desc_ptr[s + 1]];
         self.scatter(s, a, ls, &mut s0.local);
         let Scratch {
@@ -432,7 +404,7 @@ impl Plan<'_> {
         s: usize,
         d: usize,
         ls: &mut [f64],
-        blocks: &Blocks,
+        blocks: &DisjointSlice,
         local: &[usize],
         product: &mut [f64],
     ) {
@@ -440,7 +412,7 @@ impl Plan<'_> {
         let (start, end) = (self.begin[s], self.begin[s + 1]);
         let (wd, md, pd) = self.shape(d);
         // SAFETY: d is a complete descendant of s; nobody writes it any more.
-        let ld = unsafe { blocks.block(self.val_ptr[d]..self.val_ptr[d + 1]) };
+        let ld = unsafe { blocks.range(self.val_ptr[d]..self.val_ptr[d + 1]) };
         let ld = MatRef::from_column_major_slice(ld, md, wd);
         let lo = pd.partition_point(|&r| r < start);
         let mid = pd[lo..].partition_point(|&r| r < end);
