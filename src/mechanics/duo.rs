@@ -7,7 +7,9 @@
 //! started only after the first had finished (≈ 1 ms later): the idle worker sleeps and
 //! the virtual CPU takes that long to wake. [`join`] instead hands the second closure to
 //! one helper thread that keeps spinning for [`SPIN`] after each job before it parks, so
-//! back-to-back sections find it awake; the caller runs the first closure itself.
+//! back-to-back sections find it awake; the caller runs the first closure itself, and takes
+//! the second back where the helper has not started it by then (a busy machine: the
+//! helper then parks at once instead of spinning, for [`LOADED_FOR`]).
 //!
 //! One process-wide helper, started on first use where the rayon pool has two threads or
 //! more; a caller that finds it busy (another thread is using it) runs both closures
@@ -15,19 +17,38 @@
 
 use std::any::Any;
 use std::panic::{AssertUnwindSafe, catch_unwind, resume_unwind};
-use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
-use std::sync::{Condvar, Mutex, OnceLock};
+use std::sync::atomic::{AtomicBool, AtomicU8, AtomicU32, AtomicU64, Ordering};
+use std::sync::{Condvar, Mutex, MutexGuard, OnceLock};
 use std::time::{Duration, Instant};
 
 /// How long the helper spins for the next job after finishing one.
 const SPIN: Duration = Duration::from_millis(10);
 
+/// After the caller had to take jobs back from a spinning helper `LOADED_AFTER_MISSES`
+/// times in a row (it had not started them: it got no CPU), the helper parks at once
+/// instead of spinning, for this long: the machine is busy, and a spinning helper would take the CPU from the caller (measured with one
+/// other busy process on the 2-core machine: fast 0.72–0.86 s instead of 0.34–0.39 s when
+/// it kept spinning).
+const LOADED_FOR: Duration = Duration::from_millis(200);
+
+/// Take-backs in a row from a spinning helper that mark the machine busy (on the idle
+/// machine a single one happens now and then: the helper's virtual CPU is late).
+const LOADED_AFTER_MISSES: u32 = 3;
+
+/// How long a caller that is done with its own half gives a spinning helper to claim the
+/// other before it takes it back.
+const CLAIM_WAIT: Duration = Duration::from_micros(20);
+
+/// How long a caller spins for the helper to finish before it blocks.
+const WAIT_SPIN: Duration = Duration::from_micros(50);
+
 const IDLE: u8 = 0;
 const POSTED: u8 = 1;
-const DONE: u8 = 2;
+const RUNNING: u8 = 2;
+const DONE: u8 = 3;
 
 /// A type-erased job: a pointer to the caller's closure slot, valid until the caller
-/// has seen `DONE` (the caller waits for it before returning).
+/// has seen `DONE` or taken the job back (the caller waits for one of them).
 #[derive(Clone, Copy)]
 struct JobPtr {
     data: *mut (),
@@ -41,11 +62,26 @@ unsafe impl Send for JobPtr {}
 struct Helper {
     /// Held by the caller that uses the helper (try-locked; a busy helper is skipped).
     busy: AtomicBool,
+    /// IDLE → POSTED (caller) → RUNNING (helper) → DONE (helper) → IDLE (caller), or
+    /// POSTED → IDLE where the caller takes the job back before the helper started it.
     state: AtomicU8,
     job: Mutex<Option<JobPtr>>,
     /// The helper parks here when it has spun for `SPIN` without a job.
     parked: Mutex<bool>,
     wake: Condvar,
+    /// The caller blocks here (after `WAIT_SPIN`) until the job is done.
+    waiting: Mutex<bool>,
+    done: Condvar,
+    /// Jobs taken back in a row from a spinning helper.
+    misses: AtomicU32,
+    /// When the machine was last found busy (`LOADED_AFTER_MISSES` in a row), ns since
+    /// `epoch`.
+    last_take_back_ns: AtomicU64,
+    epoch: Instant,
+}
+
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 fn helper() -> Option<&'static Helper> {
@@ -62,6 +98,11 @@ fn helper() -> Option<&'static Helper> {
             job: Mutex::new(None),
             parked: Mutex::new(false),
             wake: Condvar::new(),
+            waiting: Mutex::new(false),
+            done: Condvar::new(),
+            misses: AtomicU32::new(0),
+            last_take_back_ns: AtomicU64::new(0),
+            epoch: Instant::now(),
         }));
         std::thread::Builder::new()
             .name("wormtouch-duo".into())
@@ -72,36 +113,81 @@ fn helper() -> Option<&'static Helper> {
 }
 
 impl Helper {
+    fn now_ns(&self) -> u64 {
+        self.epoch.elapsed().as_nanos() as u64
+    }
+
+    /// True while the last take-back is recent (the machine is busy).
+    fn loaded(&self) -> bool {
+        let t = self.last_take_back_ns.load(Ordering::Relaxed);
+        t > 0 && self.now_ns().saturating_sub(t) < LOADED_FOR.as_nanos() as u64
+    }
+
+    /// Parks until a job is posted.
+    fn park(&self) {
+        let mut parked = lock(&self.parked);
+        *parked = true;
+        while self.state.load(Ordering::Acquire) != POSTED {
+            parked = self.wake.wait(parked).unwrap_or_else(|e| e.into_inner());
+        }
+        *parked = false;
+    }
+
     fn serve(&self) {
         loop {
+            // wait for a job: spin (yielding now and then) unless the machine is busy
             let t0 = Instant::now();
+            let spin = !self.loaded();
             let mut spins = 0u32;
             while self.state.load(Ordering::Acquire) != POSTED {
                 spins = spins.wrapping_add(1);
-                if spins.is_multiple_of(64) {
+                if !spin {
+                    self.park();
+                } else if spins.is_multiple_of(64) {
                     if t0.elapsed() > SPIN {
-                        let mut parked = self.parked.lock().unwrap_or_else(|e| e.into_inner());
-                        *parked = true;
-                        while *parked && self.state.load(Ordering::Acquire) != POSTED {
-                            parked = self.wake.wait(parked).unwrap_or_else(|e| e.into_inner());
-                        }
-                        *parked = false;
-                        break;
+                        self.park();
+                    } else {
+                        std::thread::yield_now();
                     }
-                    std::thread::yield_now();
                 } else {
                     std::hint::spin_loop();
                 }
             }
-            if self.state.load(Ordering::Acquire) != POSTED {
+            // claim it (the caller may have taken it back meanwhile)
+            if self
+                .state
+                .compare_exchange(POSTED, RUNNING, Ordering::AcqRel, Ordering::Acquire)
+                .is_err()
+            {
                 continue;
             }
-            let job = self.job.lock().unwrap_or_else(|e| e.into_inner()).take();
+            let job = lock(&self.job).take();
             if let Some(job) = job {
                 // SAFETY: the poster waits for DONE before the closure goes out of scope.
                 unsafe { (job.run)(job.data) };
             }
+            let waiting = lock(&self.waiting);
             self.state.store(DONE, Ordering::Release);
+            if *waiting {
+                self.done.notify_one();
+            }
+        }
+    }
+
+    /// Waits for the running job: spins for `WAIT_SPIN`, then blocks.
+    fn wait_done(&self) {
+        let t0 = Instant::now();
+        while self.state.load(Ordering::Acquire) != DONE {
+            if t0.elapsed() > WAIT_SPIN {
+                let mut waiting = lock(&self.waiting);
+                *waiting = true;
+                while self.state.load(Ordering::Acquire) != DONE {
+                    waiting = self.done.wait(waiting).unwrap_or_else(|e| e.into_inner());
+                }
+                *waiting = false;
+                return;
+            }
+            std::hint::spin_loop();
         }
     }
 }
@@ -121,7 +207,10 @@ unsafe fn run_slot<B: FnOnce() -> RB, RB>(p: *mut ()) {
 }
 
 /// Runs `a` on the calling thread and `b` on the helper at the same time; returns both
-/// results. A panic in either is resumed on the caller (after both have finished).
+/// results. Where the helper has not started `b` by the time `a` is done (it is parked, or
+/// the machine is busy), the caller takes `b` back and runs it itself, so a join never
+/// waits for a helper that cannot run. A panic in either is resumed on the caller (after
+/// both have finished).
 pub(crate) fn join<A, B, RA, RB>(a: A, b: B) -> (RA, RB)
 where
     A: FnOnce() -> RA,
@@ -140,28 +229,43 @@ where
         f: Some(b),
         out: None,
     };
-    *h.job.lock().unwrap_or_else(|e| e.into_inner()) = Some(JobPtr {
+    *lock(&h.job) = Some(JobPtr {
         data: &mut slot as *mut Slot<B, RB> as *mut (),
         run: run_slot::<B, RB>,
     });
+    let posted = Instant::now();
     h.state.store(POSTED, Ordering::Release);
-    {
-        let parked = h.parked.lock().unwrap_or_else(|e| e.into_inner());
-        if *parked {
-            h.wake.notify_one();
-        }
+    let was_parked = *lock(&h.parked);
+    if was_parked {
+        h.wake.notify_one();
     }
     let ra = catch_unwind(AssertUnwindSafe(a));
-    let mut spins = 0u32;
-    while h.state.load(Ordering::Acquire) != DONE {
-        spins = spins.wrapping_add(1);
-        if spins.is_multiple_of(64) {
-            std::thread::yield_now();
-        } else {
+    if !was_parked {
+        // a spinning helper claims a job within a microsecond or two on an idle machine;
+        // give it `CLAIM_WAIT` from the post (when `a` was shorter than that)
+        while h.state.load(Ordering::Acquire) == POSTED && posted.elapsed() < CLAIM_WAIT {
             std::hint::spin_loop();
         }
     }
-    h.state.store(IDLE, Ordering::Release);
+    if h.state
+        .compare_exchange(POSTED, IDLE, Ordering::AcqRel, Ordering::Acquire)
+        .is_ok()
+    {
+        // taken back: the helper never saw the job. A helper that was spinning and still
+        // did not start it did not get a CPU: the machine is busy. (A parked one may just
+        // be slow to wake.)
+        lock(&h.job).take();
+        if !was_parked && h.misses.fetch_add(1, Ordering::Relaxed) + 1 >= LOADED_AFTER_MISSES {
+            h.last_take_back_ns
+                .store(h.now_ns().max(1), Ordering::Relaxed);
+        }
+        // SAFETY: the slot is ours again (the helper did not claim it).
+        unsafe { run_slot::<B, RB>(&mut slot as *mut Slot<B, RB> as *mut ()) };
+    } else {
+        h.misses.store(0, Ordering::Relaxed);
+        h.wait_done();
+        h.state.store(IDLE, Ordering::Release);
+    }
     h.busy.store(false, Ordering::Release);
     let rb = slot
         .out
@@ -255,6 +359,38 @@ mod tests {
             here + t.join().unwrap()
         });
         assert_eq!(total, (0..200).sum::<u64>() * 2 + 200);
+    }
+
+    /// Joins whose first half is instant race the helper's claim against the caller's
+    /// take-back (both paths run here); every result must come back once, with a busy
+    /// thread beside them so that some claims are late.
+    #[test]
+    fn claims_and_take_backs_return_every_result() {
+        let stop = AtomicBool::new(false);
+        std::thread::scope(|s| {
+            s.spawn(|| {
+                let mut x = 0u64;
+                while !stop.load(Ordering::Relaxed) {
+                    x = x.wrapping_mul(6364136223846793005).wrapping_add(1);
+                }
+                x
+            });
+            for k in 0..3000u64 {
+                let spin = (k % 7) * 200;
+                let (a, b) = join(
+                    || k,
+                    || {
+                        let mut v = k;
+                        for _ in 0..spin {
+                            v = std::hint::black_box(v.wrapping_add(1));
+                        }
+                        v
+                    },
+                );
+                assert_eq!((a, b), (k, k + spin));
+            }
+            stop.store(true, Ordering::Relaxed);
+        });
     }
 
     #[test]
