@@ -199,6 +199,33 @@ impl HexRule {
     }
 }
 
+/// Deformation gradient `F = I + Σ_a u_a ⊗ ∇N_a` and second Piola–Kirchhoff stress at one
+/// Gauss point (`gr`: the shape-function gradients there).
+#[allow(non_snake_case)]
+fn point_strain_stress(mat: &Svk, u: &[[f64; 3]], gr: &[[f64; 3]]) -> (Matrix3<f64>, Matrix3<f64>) {
+    let mut F = Matrix3::identity();
+    for (ua, ga) in u.iter().zip(gr) {
+        for i in 0..3 {
+            for J in 0..3 {
+                F[(i, J)] += ua[i] * ga[J];
+            }
+        }
+    }
+    let S = mat.second_piola(&F);
+    (F, S)
+}
+
+/// Adds one Gauss point's internal force `w P ∇N_a` to every node's `f` (P = F S).
+#[allow(non_snake_case)]
+fn add_point_force(f: &mut [f64], gr: &[[f64; 3]], P: &Matrix3<f64>, w: f64) {
+    for (a, ga) in gr.iter().enumerate() {
+        let pa = P * Vector3::new(ga[0], ga[1], ga[2]);
+        f[3 * a] += w * pa[0];
+        f[3 * a + 1] += w * pa[1];
+        f[3 * a + 2] += w * pa[2];
+    }
+}
+
 /// Internal force and tangent of one element. `u` holds the nodal displacements;
 /// `f` (length 3·npe) and `k` (row-major (3·npe)², index `(3a+i)·n + 3b+k`) are overwritten.
 /// Returns false if a non-finite value appeared.
@@ -222,7 +249,6 @@ pub(crate) fn element_force_tangent(
     u: &[[f64; 3]],
     f: &mut [f64],
     k: Option<&mut [f64]>,
-    scratch: &mut Vec<[f64; 3]>,
 ) -> bool {
     let n = 3 * npe;
     f.iter_mut().for_each(|v| *v = 0.0);
@@ -233,22 +259,8 @@ pub(crate) fn element_force_tangent(
         // residual only: no products, no thread-local buffers
         for q in 0..nq {
             let gr = &geo.grad[q * npe..(q + 1) * npe];
-            let w = geo.wdet[q];
-            let mut F = Matrix3::identity();
-            for a in 0..npe {
-                for i in 0..3 {
-                    for J in 0..3 {
-                        F[(i, J)] += u[a][i] * gr[a][J];
-                    }
-                }
-            }
-            let P = F * mat.second_piola(&F);
-            for a in 0..npe {
-                let pa = P * Vector3::new(gr[a][0], gr[a][1], gr[a][2]);
-                f[3 * a] += w * pa[0];
-                f[3 * a + 1] += w * pa[1];
-                f[3 * a + 2] += w * pa[2];
-            }
+            let (F, S) = point_strain_stress(mat, u, gr);
+            add_point_force(f, gr, &(F * S), geo.wdet[q]);
         }
         return f.iter().all(|v| v.is_finite());
     }
@@ -261,23 +273,8 @@ pub(crate) fn element_force_tangent(
         for q in 0..nq {
             let gr = &geo.grad[q * npe..(q + 1) * npe];
             let w = geo.wdet[q];
-            let mut F = Matrix3::identity();
-            for a in 0..npe {
-                for i in 0..3 {
-                    for J in 0..3 {
-                        F[(i, J)] += u[a][i] * gr[a][J];
-                    }
-                }
-            }
-            let S = mat.second_piola(&F);
-            let P = F * S;
-            for a in 0..npe {
-                let g = Vector3::new(gr[a][0], gr[a][1], gr[a][2]);
-                let pa = P * g;
-                f[3 * a] += w * pa[0];
-                f[3 * a + 1] += w * pa[1];
-                f[3 * a + 2] += w * pa[2];
-            }
+            let (F, S) = point_strain_stress(mat, u, gr);
+            add_point_force(f, gr, &(F * S), w);
             let (lam, mu) = (mat.lambda_mpa * w, mat.mu_mpa * w);
             let fft = F * F.transpose() * mu;
             let fm: [[f64; 3]; 3] = std::array::from_fn(|i| std::array::from_fn(|j| F[(i, j)]));
@@ -349,7 +346,6 @@ pub(crate) fn element_force_tangent(
                 return false;
             }
         }
-        let _ = scratch;
         f.iter().all(|v| v.is_finite())
     })
 }
@@ -448,15 +444,13 @@ mod tests {
             let n = 3 * npe;
             let mut f = vec![0.0; n];
             let mut k = vec![0.0; n * n];
-            let mut scr = Vec::new();
             assert!(element_force_tangent(
                 &mat,
                 npe,
                 &geo,
                 &u,
                 &mut f,
-                Some(&mut k),
-                &mut scr
+                Some(&mut k)
             ));
             let h = 1e-6;
             let mut fp = vec![0.0; n];
@@ -473,8 +467,8 @@ mod tests {
                 let de =
                     (energy(&mat, &rule, &geo, &up) - energy(&mat, &rule, &geo, &um)) / (2.0 * h);
                 max_f_err = max_f_err.max((de - f[j]).abs());
-                element_force_tangent(&mat, npe, &geo, &up, &mut fp, None, &mut scr);
-                element_force_tangent(&mat, npe, &geo, &um, &mut fm, None, &mut scr);
+                element_force_tangent(&mat, npe, &geo, &up, &mut fp, None);
+                element_force_tangent(&mat, npe, &geo, &um, &mut fm, None);
                 for i in 0..n {
                     let d = (fp[i] - fm[i]) / (2.0 * h);
                     max_k_err = max_k_err.max((d - k[i * n + j]).abs());
@@ -491,8 +485,9 @@ mod tests {
         }
     }
 
-    /// The pairwise-loop kernel of session 3 (b ≥ a per Gauss point, then mirrored), kept
-    /// verbatim as the independent reference and the timing baseline of the dgemm form.
+    /// The pairwise-loop kernel of session 3 (b ≥ a per Gauss point, then mirrored), its
+    /// tangent loop kept verbatim as the independent reference and the timing baseline of
+    /// the dgemm form (F, S and the force by the same helpers as the kernel).
     /// Internal force and tangent of one element. `u` holds the nodal displacements;
     /// `f` (length 3·npe) and `k` (row-major (3·npe)², index `(3a+i)·n + 3b+k`) are overwritten.
     /// Returns false if a non-finite value appeared.
@@ -516,23 +511,8 @@ mod tests {
         for q in 0..nq {
             let gr = &geo.grad[q * npe..(q + 1) * npe];
             let w = geo.wdet[q];
-            let mut F = Matrix3::identity();
-            for a in 0..npe {
-                for i in 0..3 {
-                    for J in 0..3 {
-                        F[(i, J)] += u[a][i] * gr[a][J];
-                    }
-                }
-            }
-            let S = mat.second_piola(&F);
-            let P = F * S;
-            for a in 0..npe {
-                let g = Vector3::new(gr[a][0], gr[a][1], gr[a][2]);
-                let pa = P * g;
-                f[3 * a] += w * pa[0];
-                f[3 * a + 1] += w * pa[1];
-                f[3 * a + 2] += w * pa[2];
-            }
+            let (F, S) = point_strain_stress(mat, u, gr);
+            add_point_force(f, gr, &(F * S), w);
             if let Some(k) = k.as_deref_mut() {
                 // g_a = F ∇N_a (scaled by λw and μw), s_a = w S ∇N_a
                 let (lam, mu) = (mat.lambda_mpa * w, mat.mu_mpa * w);
@@ -616,8 +596,7 @@ mod tests {
                 &geo,
                 &u,
                 &mut f,
-                Some(&mut k),
-                &mut scr
+                Some(&mut k)
             ));
             let (mut f_ref, mut reference) = (vec![0.0; n], vec![0.0; n * n]);
             assert!(session3_force_tangent(
@@ -677,7 +656,7 @@ mod tests {
         };
         let t = cpu();
         for _ in 0..2000 {
-            element_force_tangent(&mat, 27, &geo, &u, &mut f, Some(&mut k), &mut scr);
+            element_force_tangent(&mat, 27, &geo, &u, &mut f, Some(&mut k));
         }
         let tk = (cpu() - t) / 2000.0;
         let t = cpu();
@@ -687,7 +666,7 @@ mod tests {
         let tp = (cpu() - t) / 2000.0;
         let t = cpu();
         for _ in 0..100000 {
-            element_force_tangent(&mat, 27, &geo, &u, &mut f, None, &mut scr);
+            element_force_tangent(&mat, 27, &geo, &u, &mut f, None);
         }
         let tf = (cpu() - t) / 100000.0;
         eprintln!(

@@ -1136,8 +1136,8 @@ impl Workspace {
                 .zip(kbuf[..m].par_iter_mut())
                 .enumerate()
                 .map_init(
-                    || (Vec::with_capacity(2 * npe), Vec::with_capacity(npe)),
-                    |(scr, ue), (i, (f, k))| {
+                    || Vec::with_capacity(npe),
+                    |ue, (i, (f, k))| {
                         let e = start + i;
                         ue.clear();
                         ue.extend(model.mesh.elements[e].iter().map(|&nn| s.u[nn]));
@@ -1146,7 +1146,7 @@ impl Workspace {
                         } else {
                             None
                         };
-                        element_force_tangent(&model.mat, npe, &model.geo[e], ue, f, kk, scr)
+                        element_force_tangent(&model.mat, npe, &model.geo[e], ue, f, kk)
                     },
                 )
                 .collect();
@@ -1401,7 +1401,6 @@ fn assemble_colored(
     let run = |elems: &[usize]| -> bool {
         let mut f = vec![0.0; nd];
         let mut k = vec![0.0; if tangent { nd * nd } else { 0 }];
-        let mut scr = Vec::with_capacity(2 * npe);
         let mut ue = Vec::with_capacity(npe);
         let mut ok = true;
         for &e in elems {
@@ -1413,7 +1412,7 @@ fn assemble_colored(
             } else {
                 None
             };
-            ok &= element_force_tangent(&model.mat, npe, &model.geo[e], &ue, &mut f, kk, &mut scr);
+            ok &= element_force_tangent(&model.mat, npe, &model.geo[e], &ue, &mut f, kk);
             for (a, &node) in conn.iter().enumerate() {
                 for c in 0..3 {
                     let eq = model.dof[3 * node + c];
