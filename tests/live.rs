@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 use serde_json::Value;
 #[path = "support/tmux.rs"]
 mod tmux;
-use tmux::Tmux;
+use tmux::{Tmux, assert_exited_and_restored};
 use wormtouch::protocol::Protocol;
 use wormtouch::rig::RigSettings;
 use wormtouch::sources::mcap_session::read_session;
@@ -562,22 +562,7 @@ fn live_view_freezes_while_recording_and_applies_a_scene_edit() {
          echo EXITED $?; stty -a; echo STTY-DONE; sleep 60",
         file.display()
     );
-    let tmux = Tmux {
-        socket: format!("wormtouch-live-{}", std::process::id()),
-        target: "live",
-        timeout: Duration::from_secs(30),
-    };
-    tmux.run(&[
-        "new-session",
-        "-d",
-        "-s",
-        "live",
-        "-x",
-        "250",
-        "-y",
-        "50",
-        &script,
-    ]);
+    let tmux = Tmux::start("live", "live", (250, 50), Duration::from_secs(30), &script);
     tmux.wait_for("● following");
     tmux.wait_for("recording 1");
     tmux.keys(&["Space"]);
@@ -600,12 +585,7 @@ fn live_view_freezes_while_recording_and_applies_a_scene_edit() {
     tmux.wait_for("predictor: scene applied from t ");
     tmux.keys(&["q"]);
     let s = tmux.wait_for("STTY-DONE");
-    assert!(s.contains("EXITED 0"), "{s}");
-    let words: Vec<&str> = s.split_whitespace().collect();
-    assert!(
-        words.contains(&"icanon") && words.contains(&"echo"),
-        "terminal not restored:\n{s}"
-    );
+    assert_exited_and_restored(&s);
     let _ = sim.kill();
     let _ = sim.wait();
     let rec = read_session(&file).expect("the recording opens");

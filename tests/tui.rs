@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 
 #[path = "support/tmux.rs"]
 mod tmux;
-use tmux::Tmux;
+use tmux::{Tmux, assert_exited_and_restored};
 use wormtouch::sources::mcap_session::{SessionCompression, write_recording};
 use wormtouch::sources::{
     AmplifierState, Group, Recording, Series, SourceFormat, Sweep, Trace, TraceKind,
@@ -95,22 +95,7 @@ fn replay_in_a_pseudo_terminal() {
         file.display(),
         Path::new(dir.path()).join("cache").display()
     );
-    let tmux = Tmux {
-        socket: format!("wormtouch-e2e-{}", std::process::id()),
-        target: "e2e",
-        timeout: Duration::from_secs(20),
-    };
-    tmux.run(&[
-        "new-session",
-        "-d",
-        "-s",
-        "e2e",
-        "-x",
-        "150",
-        "-y",
-        "45",
-        &script,
-    ]);
+    let tmux = Tmux::start("e2e", "e2e", (150, 45), Duration::from_secs(20), &script);
     // Wait for the last line of the first frame (the QC status), so the whole frame is on
     // screen before it is checked.
     let s = tmux.wait_for("QC: hold -4.00 pA Rs 150 MΩ PASS");
@@ -139,14 +124,9 @@ fn replay_in_a_pseudo_terminal() {
     // Wait for the end of `stty -a`'s output, not just the exit line, so the check below
     // never races the shell.
     let s = tmux.wait_for("STTY-DONE");
-    assert!(s.contains("EXITED 0"), "{s}");
     // The alternate screen is gone and the terminal is back in canonical mode with echo.
     assert!(!s.contains("Current (pA)"), "{s}");
-    let words: Vec<&str> = s.split_whitespace().collect();
-    assert!(
-        words.contains(&"icanon") && words.contains(&"echo"),
-        "terminal not restored:\n{s}"
-    );
+    assert_exited_and_restored(&s);
 }
 
 #[test]
@@ -194,22 +174,7 @@ fn bare_wormtouch_replays_the_demo() {
         env!("CARGO_MANIFEST_DIR"),
         dir.path().display()
     );
-    let tmux = Tmux {
-        socket: format!("wormtouch-demo-{}", std::process::id()),
-        target: "e2e",
-        timeout: Duration::from_secs(20),
-    };
-    tmux.run(&[
-        "new-session",
-        "-d",
-        "-s",
-        "e2e",
-        "-x",
-        "200",
-        "-y",
-        "50",
-        &script,
-    ]);
+    let tmux = Tmux::start("demo", "e2e", (200, 50), Duration::from_secs(20), &script);
     tmux.wait_for("replay │ demo.mcap │ series 1/");
     // The demo's own scene (its scene.toml attachment: fast preset, 8 realizations), said
     // in the status bar, not the default (standard preset, 64 realizations).
@@ -484,22 +449,13 @@ fn preview_compares_two_scenes_and_edits_a_segment() {
         soft.display(),
         dir.path().join("cache").display()
     );
-    let tmux = Tmux {
-        socket: format!("wormtouch-preview-{}", std::process::id()),
-        target: "e2e",
-        timeout: Duration::from_secs(20),
-    };
-    tmux.run(&[
-        "new-session",
-        "-d",
-        "-s",
+    let tmux = Tmux::start(
+        "preview",
         "e2e",
-        "-x",
-        "200",
-        "-y",
-        "50",
+        (200, 50),
+        Duration::from_secs(20),
         &script,
-    ]);
+    );
     tmux.wait_for("preview │ steps 1-10 um");
     tmux.wait_for("A [scene stiff_fast.toml]: p 40 kPa · E 4 MPa · Rb 10 µm");
     tmux.wait_for("segment 1/3 hold");
@@ -513,10 +469,5 @@ fn preview_compares_two_scenes_and_edits_a_segment() {
     tmux.wait_for("1 edits");
     tmux.keys(&["q"]);
     let s = tmux.wait_for("STTY-DONE");
-    assert!(s.contains("EXITED 0"), "{s}");
-    let words: Vec<&str> = s.split_whitespace().collect();
-    assert!(
-        words.contains(&"icanon") && words.contains(&"echo"),
-        "terminal not restored:\n{s}"
-    );
+    assert_exited_and_restored(&s);
 }

@@ -17,6 +17,35 @@ pub struct Tmux {
 }
 
 impl Tmux {
+    /// Starts a tmux server of its own (socket `wormtouch-{name}-{pid}`) with one detached
+    /// session `target` of `cols` × `rows` running `script` in a shell.
+    pub fn start(
+        name: &str,
+        target: &'static str,
+        (cols, rows): (u16, u16),
+        timeout: Duration,
+        script: &str,
+    ) -> Tmux {
+        let tmux = Tmux {
+            socket: format!("wormtouch-{name}-{}", std::process::id()),
+            target,
+            timeout,
+        };
+        let (cols, rows) = (cols.to_string(), rows.to_string());
+        tmux.run(&[
+            "new-session",
+            "-d",
+            "-s",
+            target,
+            "-x",
+            &cols,
+            "-y",
+            &rows,
+            script,
+        ]);
+        tmux
+    }
+
     /// Runs `tmux -L socket ARGS`, returns its stdout.
     pub fn run(&self, args: &[&str]) -> String {
         let out = Command::new("tmux")
@@ -65,6 +94,18 @@ impl Tmux {
             std::thread::sleep(Duration::from_millis(100));
         }
     }
+}
+
+/// Checks the last screen of a script ending `echo EXITED $?; stty -a; echo STTY-DONE`:
+/// the program exited 0 and left the terminal in canonical mode with echo.
+#[allow(dead_code)] // not every test target uses it
+pub fn assert_exited_and_restored(s: &str) {
+    assert!(s.contains("EXITED 0"), "{s}");
+    let words: Vec<&str> = s.split_whitespace().collect();
+    assert!(
+        words.contains(&"icanon") && words.contains(&"echo"),
+        "terminal not restored:\n{s}"
+    );
 }
 
 impl Drop for Tmux {
