@@ -1,5 +1,5 @@
 //! Decode throughput of the Patchmaster reader, samples per second, on the real bundles of
-//! `../shared/heka_samples/` (whole bundle: header, trees, samples, stimulus rebuild).
+//! `tests/data/heka/` (whole bundle: header, trees, samples, stimulus rebuild).
 //!
 //! Run: `cargo bench --bench heka` (criterion prints time per bundle and Melem/s).
 
@@ -7,16 +7,14 @@ use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use wormtouch::sources::heka::{self, HekaOptions};
 
 fn bench_decode(c: &mut Criterion) {
-    let dir = std::env::var_os("WORMTOUCH_SHARED_DIR")
-        .map(std::path::PathBuf::from)
-        .unwrap_or_else(|| concat!(env!("CARGO_MANIFEST_DIR"), "/../shared").into());
+    let dir = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data"));
     let mut group = c.benchmark_group("heka_decode");
     for name in [
         "load-heka-python__1",
         "patchview__test_singleFP",
         "patchview__190604s1c7r1",
     ] {
-        let path = dir.join(format!("heka_samples/{name}.dat"));
+        let path = dir.join(format!("heka/{name}.dat"));
         let bytes = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         let rec = heka::read_bundle(&bytes, name, &HekaOptions::default())
             .unwrap_or_else(|e| panic!("{e}"));

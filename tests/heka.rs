@@ -1,6 +1,14 @@
-//! The Patchmaster reader on the real bundles in `../shared/heka_samples/`, checked against
+//! The Patchmaster reader on the real bundles in `tests/data/heka/`, checked against
 //! an independent reader (pyheka 1.0.1, values in `heka/pyheka_expected.rs`), against the
-//! recorded command, on a big-endian copy, and on broken input.
+//! recorded command, on a big-endian copy, and on broken input; and the TRN-rig fixture of
+//! `tests/data/heka/trn_rig_*.dat` (written by `support/heka_writer.rs`), read back in both
+//! byte orders, checked against its truth and cross-read by pyheka (`py/heka_cross.py`).
+
+#[path = "support/heka_writer.rs"]
+mod heka_writer;
+
+#[path = "heka/trn_fixture.rs"]
+mod trn_fixture;
 
 #[path = "heka/pyheka_expected.rs"]
 #[allow(dead_code, missing_docs)]
@@ -11,19 +19,16 @@ use std::path::PathBuf;
 use wormtouch::sources::heka::{self, HekaOptions};
 use wormtouch::sources::{Recording, TraceKind};
 
-/// A file of `shared/`, found beside the repository (`WORMTOUCH_SHARED_DIR` overrides the
-/// folder). A missing sample fails the test, it never skips it.
-fn shared(rel: &str) -> PathBuf {
-    let dir = std::env::var_os("WORMTOUCH_SHARED_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared")));
-    let path = dir.join(rel);
+/// A file of `tests/data/` (see its README for sources and licences). A missing file fails
+/// the test, it never skips it.
+fn data(rel: &str) -> PathBuf {
+    let path = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data")).join(rel);
     assert!(path.exists(), "sample file missing: {}", path.display());
     path
 }
 
 fn sample_bytes(name: &str) -> Vec<u8> {
-    let path = shared(&format!("heka_samples/{name}.dat"));
+    let path = data(&format!("heka/{name}.dat"));
     std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
@@ -810,7 +815,7 @@ mod convert {
 
     #[test]
     fn open_recording_reads_patchmaster_bundles() {
-        let rec = open_recording(&shared("heka_samples/patchview__test_singleFP.dat")).unwrap();
+        let rec = open_recording(&data("heka/patchview__test_singleFP.dat")).unwrap();
         assert_eq!(rec.format, SourceFormat::Patchmaster);
         assert_eq!(rec.groups[0].series[0].sweeps.len(), 50);
         let dir = tempfile::tempdir().unwrap();
@@ -832,7 +837,7 @@ mod convert {
             "patchview__test_singleFP",
             "patchview__190604s1c7r1",
         ] {
-            let input = shared(&format!("heka_samples/{name}.dat"));
+            let input = data(&format!("heka/{name}.dat"));
             let out = dir.path().join(format!("{name}.mcap"));
             let report = convert_patchmaster(&input, &out, &ConvertOptions::default())
                 .unwrap_or_else(|e| panic!("{e}"));
@@ -872,7 +877,7 @@ mod convert {
     fn cli_converts_one_series_and_refuses_bad_selections() {
         let dir = tempfile::tempdir().unwrap();
         let out = dir.path().join("s4.mcap");
-        let input = shared("heka_samples/load-heka-python__1.dat");
+        let input = data("heka/load-heka-python__1.dat");
         let run = |extra: &[&str]| {
             std::process::Command::new(env!("CARGO_BIN_EXE_wormtouch"))
                 .arg("convert")

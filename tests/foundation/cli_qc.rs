@@ -168,7 +168,7 @@ fn qc_of_a_missing_file_exits_2() {
 }
 
 fn sample(name: &str) -> String {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/heka_samples/").to_string() + name;
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/heka/").to_string() + name;
     assert!(
         std::path::Path::new(&path).exists(),
         "missing sample {path}"

@@ -1,7 +1,7 @@
 """Writes tests/heka/pyheka_expected.rs: what pyheka (an independent Patchmaster reader)
-reports for the three bundles in ../shared/heka_samples/.
+reports for the three bundles in tests/data/heka/.
 
-Run from the repository root (WORMTOUCH_SHARED_DIR overrides ../shared):
+Run from the repository root:
     python3 -m venv /tmp/pyheka && /tmp/pyheka/bin/pip install pyheka==1.0.1
     /tmp/pyheka/bin/python tests/heka/generate_expected.py > tests/heka/pyheka_expected.rs
 pyheka 1.0.1 (PyPI, I. Delvendahl, AGPL): only its public objects are used; no code of it is
@@ -15,7 +15,7 @@ import numpy as np
 import pyheka
 from pyheka.pyheka import Bundle
 
-SHARED = os.environ.get("WORMTOUCH_SHARED_DIR", "../shared")
+DATA = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "data")
 FILES = ["load-heka-python__1", "patchview__test_singleFP", "patchview__190604s1c7r1"]
 
 
@@ -50,7 +50,7 @@ out.write("pub struct ExpectedFile {\n pub file: &'static str, pub format: &'sta
           " pub traces: &'static [ExpectedTrace],\n}\n\n")
 out.write("pub const FILES: &[ExpectedFile] = &[\n")
 for name in FILES:
-    b = Bundle(os.path.join(SHARED, "heka_samples", name + ".dat"))
+    b = Bundle(os.path.join(DATA, "heka", name + ".dat"))
     labels, sweeps, rows = [], [], []
     for gi, g in enumerate(b.pul):
         for si, s in enumerate(g):

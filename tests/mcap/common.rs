@@ -7,14 +7,11 @@ use wormtouch::sources::{
     AmplifierState, Group, Recording, Series, SourceFormat, Sweep, Trace, TraceKind,
 };
 
-/// A file of `../shared/mcap_samples/`; panics naming the path when it is missing.
+/// A file of `tests/data/mcap/` (the MCAP conformance files; README there); panics naming
+/// the path when it is missing.
 pub fn sample(name: &str) -> PathBuf {
-    let p = PathBuf::from(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../shared/mcap_samples/"
-    ))
-    .join(name);
-    assert!(p.exists(), "missing shared sample {}", p.display());
+    let p = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/mcap/")).join(name);
+    assert!(p.exists(), "missing sample {}", p.display());
     p
 }
 

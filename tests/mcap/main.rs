@@ -1,7 +1,7 @@
 //! MCAP session tests: conformance files, round trips, damaged input, the Python reader.
 //!
-//! The conformance files live in `../shared/mcap_samples/` beside the repository and are
-//! read in place; a missing file fails the test with the path it tried.
+//! The conformance files are in `tests/data/mcap/` (sources and licence in its README); a
+//! missing file fails the test with the path it tried.
 
 mod bad_input;
 mod cli;
