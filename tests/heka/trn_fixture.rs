@@ -1,5 +1,6 @@
 //! The TRN-rig fixture (`tests/data/heka/trn_rig_{le,be}.dat`, `trn_rig_truth.json`):
-//! the committed files are exactly what the writer writes; our reader reads both byte
+//! the committed files are what the writer writes (bundles byte for byte, the truth's
+//! numbers to 1e-12); the other checks read the committed truth; our reader reads both byte
 //! orders to the same recording; the samples follow the documented response model, command
 //! and photodiode; pyheka reads the same trees and samples (`tests/py/heka_cross.py`).
 //!
@@ -29,6 +30,37 @@ fn truth_text() -> String {
     serde_json::to_string_pretty(&w::trn_truth()).unwrap() + "\n"
 }
 
+/// The committed truth, as other tests and tools read it.
+fn truth() -> serde_json::Value {
+    let path = fixture_path("trn_rig_truth.json");
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// Where two JSON documents differ beyond a relative 1e-12 on numbers (the analytic values
+/// go through `exp` and the filter's pole finding, whose last bits may differ across libms).
+fn json_difference(a: &serde_json::Value, b: &serde_json::Value, at: &str) -> Option<String> {
+    use serde_json::Value::{Array, Number, Object};
+    match (a, b) {
+        (Number(x), Number(y)) => {
+            let (x, y) = (x.as_f64().unwrap(), y.as_f64().unwrap());
+            ((x - y).abs() > 1e-12 * x.abs().max(y.abs())).then(|| format!("{at}: {x} vs {y}"))
+        }
+        (Array(x), Array(y)) if x.len() == y.len() => x
+            .iter()
+            .zip(y)
+            .enumerate()
+            .find_map(|(i, (p, q))| json_difference(p, q, &format!("{at}[{i}]"))),
+        (Object(x), Object(y)) if x.len() == y.len() => {
+            x.iter().find_map(|(k, p)| match y.get(k) {
+                Some(q) => json_difference(p, q, &format!("{at}.{k}")),
+                None => Some(format!("{at}.{k}: missing")),
+            })
+        }
+        _ => (a != b).then(|| format!("{at}: {a} vs {b}")),
+    }
+}
+
 /// Where two byte strings first differ, for a readable failure.
 fn first_difference(a: &[u8], b: &[u8]) -> Option<usize> {
     a.iter()
@@ -53,6 +85,16 @@ fn committed_files_are_what_the_writer_writes() {
             continue;
         }
         let committed = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        if name.ends_with(".json") {
+            let parse = |b: &[u8]| serde_json::from_slice::<serde_json::Value>(b).unwrap();
+            if let Some(d) = json_difference(&parse(&committed), &parse(&bytes), "truth") {
+                panic!(
+                    "{}: the writer's truth differs: {d}: regenerate with WORMTOUCH_WRITE_FIXTURE=1",
+                    path.display()
+                );
+            }
+            continue;
+        }
         if let Some(at) = first_difference(&committed, &bytes) {
             panic!(
                 "{}: the writer now writes different bytes (first difference at byte {at}; \
@@ -115,7 +157,7 @@ fn both_byte_orders_read_to_the_same_recording() {
 
 #[test]
 fn tree_and_amplifier_state_are_the_truth() {
-    let truth: serde_json::Value = serde_json::from_str(&truth_text()).unwrap();
+    let truth = truth();
     for (_, name) in FILES {
         let rec = read_fixture(name, &HekaOptions::default());
         assert_eq!(rec.groups.len(), CELLS.len(), "{name}");
@@ -223,7 +265,7 @@ fn correlation(a: &[f64], b: &[f64]) -> f64 {
 
 #[test]
 fn current_follows_the_documented_response_model() {
-    let truth: serde_json::Value = serde_json::from_str(&truth_text()).unwrap();
+    let truth = truth();
     let rec = read_fixture("trn_rig_le.dat", &HekaOptions::default());
     for (g, group) in rec.groups.iter().enumerate() {
         let leak = truth["cells"][g]["holding_current_pa"].as_f64().unwrap();
@@ -323,7 +365,7 @@ fn current_follows_the_documented_response_model() {
 
 #[test]
 fn command_is_the_filtered_stimulus_and_the_photodiode_its_calibrated_image() {
-    let truth: serde_json::Value = serde_json::from_str(&truth_text()).unwrap();
+    let truth = truth();
     let options = HekaOptions {
         volts_per_um: w::VOLTS_PER_UM,
         ..HekaOptions::default()
@@ -543,7 +585,7 @@ fn wormtouch(args: &[&str]) -> std::process::Output {
 
 #[test]
 fn qc_passes_the_good_cell_and_fails_the_bad_one_for_both_reasons() {
-    let truth: serde_json::Value = serde_json::from_str(&truth_text()).unwrap();
+    let truth = truth();
     for (_, name) in FILES {
         let path = data(&format!("heka/{name}"));
         let path = path.to_str().unwrap();
@@ -586,7 +628,7 @@ fn qc_passes_the_good_cell_and_fails_the_bad_one_for_both_reasons() {
 
 #[test]
 fn calibrate_finds_the_photodiode_gain_of_both_cells() {
-    let truth: serde_json::Value = serde_json::from_str(&truth_text()).unwrap();
+    let truth = truth();
     let expect = truth["rig"]["photodiode_axial_um_per_volt"]
         .as_f64()
         .unwrap();
