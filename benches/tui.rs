@@ -12,6 +12,7 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use ratatui::Terminal;
 use ratatui::backend::TestBackend;
 use wormtouch::rig::RigSettings;
+use wormtouch::stimulus::RecordingRig;
 use wormtouch::scene::Scene;
 use wormtouch::sources::{
     AmplifierState, Group, Recording, Series, SourceFormat, Sweep, Trace, TraceKind,
@@ -57,7 +58,7 @@ fn recording(n: usize) -> Recording {
                         trace("stim", TraceKind::Command, cmd),
                         trace("Imon", TraceKind::Current, cur),
                     ],
-                    rebuilt_command_um: None,
+                    rebuilt: vec![],
                 }],
                 amplifier: AmplifierState::default(),
                 metadata: BTreeMap::new(),
@@ -71,7 +72,7 @@ fn recording(n: usize) -> Recording {
 fn frame(c: &mut Criterion) {
     let mut g = c.benchmark_group("tui frame 200x50");
     for n in [1_000usize, 1_000_000] {
-        let src = RecordingSource::new(recording(n), RigSettings::default(), None);
+        let src = RecordingSource::new(recording(n), RecordingRig::plain(RigSettings::default()));
         let mut app = App::new(Box::new(src), Scene::default(), Some("bench".into()));
         app.cursor_s = 0.4 * app.duration_s();
         let mut term = Terminal::new(TestBackend::new(200, 50)).expect("terminal");
@@ -87,7 +88,7 @@ fn frame(c: &mut Criterion) {
     }
     // The same 10^6 samples with a 10^6-sample prediction and its ±SD band drawn.
     let n = 1_000_000;
-    let src = RecordingSource::new(recording(n), RigSettings::default(), None);
+    let src = RecordingSource::new(recording(n), RecordingRig::plain(RigSettings::default()));
     let mut app = App::new(Box::new(src), Scene::default(), None);
     if let Some(req) = app.outbox.pop() {
         let mean_pa: Vec<f64> = (0..n)
@@ -142,7 +143,7 @@ fn scene_edit(c: &mut Criterion) {
 
     let lib = Arc::new(Dimple::default().library(10.0, 11));
     let worker = Worker::spawn(Box::new(SanzeniModel::new(FixedLibrary(lib)))).expect("worker");
-    let src = RecordingSource::new(recording(5000), RigSettings::default(), None);
+    let src = RecordingSource::new(recording(5000), RecordingRig::plain(RigSettings::default()));
     let mut scene = Scene::default();
     scene.channels.realizations = 8;
     let mut app = App::new(Box::new(src), scene, None);

@@ -22,9 +22,10 @@ fn main() {
                     "    {} start={} cmd={:?}",
                     w.label,
                     w.start_s,
-                    w.rebuilt_command_um
-                        .as_ref()
-                        .map(|c| (c.len(), c[0], c[c.len() / 2]))
+                    w.rebuilt
+                        .iter()
+                        .map(|o| (o.dac_channel, o.unit.as_str(), o.amplifier_command, o.samples.len()))
+                        .collect::<Vec<_>>()
                 );
                 for t in &w.traces {
                     println!(

@@ -72,3 +72,95 @@ pub fn library_with_progress(
     bar.finish_and_clear();
     Ok((library, report.is_none()))
 }
+
+/// How a command reads a recording's traces: the rig profile and per-run overrides
+/// (`docs/rig.md`).
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct RigArgs {
+    /// Rig profile: a TOML file with a `[rig]` table (`rigs/*.toml`, or a scene) that sets
+    /// the command gain (V/µm), which trace is the current, the command and the photodiode,
+    /// whether the recorded command is an already-filtered efference copy, and the DA
+    /// channel that drives the stimulator. Without it: the rig the recording stores, else
+    /// the scene's `[rig]`, else the paper's rig (0.418 V/µm, roles guessed from labels).
+    #[arg(long, value_name = "FILE")]
+    pub rig: Option<std::path::PathBuf>,
+    /// Which trace plays which role, by position from 1 or by label, overriding the
+    /// profile: `current=1,command=2,photodiode=3`; `ROLE=none` says the rig records no
+    /// such trace; `ROLE=N:UNIT` sets the unit it must carry (default A for the current,
+    /// V otherwise).
+    #[arg(long, value_name = "ROLE=N,...")]
+    pub trace: Option<String>,
+}
+
+impl RigArgs {
+    /// The profile of `--rig`, if given.
+    pub fn profile(&self) -> anyhow::Result<Option<wormtouch::rig::RigSettings>> {
+        self.rig
+            .as_deref()
+            .map(|p| wormtouch::scene::Scene::read_rig_profile(p).map_err(anyhow::Error::from))
+            .transpose()
+    }
+
+    /// The `--trace` overrides, if given.
+    pub fn overrides(&self) -> anyhow::Result<Option<wormtouch::rig::TraceLayout>> {
+        self.trace
+            .as_deref()
+            .map(|t| wormtouch::rig::parse_trace_overrides(t).map_err(anyhow::Error::from))
+            .transpose()
+    }
+
+    /// Opens `path` and reads it with the rig these arguments name, on top of `scene_rig`
+    /// (`stimulus::read_recording`).
+    pub fn read(
+        &self,
+        path: &std::path::Path,
+        scene_rig: &wormtouch::rig::RigSettings,
+    ) -> anyhow::Result<(
+        wormtouch::sources::Recording,
+        wormtouch::stimulus::RecordingRig,
+    )> {
+        let profile = self.profile()?;
+        let overrides = self.overrides()?;
+        Ok(wormtouch::stimulus::read_recording(
+            path,
+            profile.as_ref(),
+            overrides.as_ref(),
+            scene_rig,
+        )?)
+    }
+}
+
+/// Which series of a recording a command works on: `--cell G --series S` (both from 1), or
+/// `--series G.S`. Every command and every JSON document names series this way.
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct SeriesArgs {
+    /// The cell (Patchmaster group), from 1 (default 1).
+    #[arg(long, alias = "group", value_name = "G")]
+    pub cell: Option<usize>,
+    /// The series within the cell, from 1 (default 1); or `G.S` for cell G, series S.
+    #[arg(long, value_name = "S|G.S")]
+    pub series: Option<String>,
+}
+
+impl SeriesArgs {
+    /// The address these arguments name (cell 1 series 1 when neither is given).
+    pub fn address(&self) -> anyhow::Result<wormtouch::sources::SeriesAddress> {
+        let cell = self.cell.unwrap_or(1);
+        if cell == 0 {
+            anyhow::bail!("--cell 0: cells are counted from 1");
+        }
+        let address = match &self.series {
+            None => wormtouch::sources::SeriesAddress { cell, series: 1 },
+            Some(text) => wormtouch::sources::SeriesAddress::parse(text, cell)
+                .map_err(|e| anyhow::anyhow!("--series {e}"))?,
+        };
+        if let (Some(c), Some(text)) = (self.cell, &self.series)
+            && text.contains('.')
+            && c != address.cell
+        {
+            anyhow::bail!("--cell {c} and --series {text} name different cells");
+        }
+        Ok(address)
+    }
+
+}

@@ -285,7 +285,7 @@ pub fn demo_recording(
                         trace(TraceKind::Current, "Imon", "A", current_a),
                         trace(TraceKind::Voltage, "Vmon", "V", voltage),
                     ],
-                    rebuilt_command_um: None,
+                    rebuilt: vec![],
                 });
                 t_ns = start_ns + (sampled.duration_ms() * 1e6).round() as u64;
             }

@@ -24,4 +24,5 @@ pub mod protocol;
 pub mod rig;
 pub mod scene;
 pub mod sources;
+pub mod stimulus;
 pub mod tui;

@@ -9,15 +9,24 @@
 //!   known steps, with the 17° angle handled as the lab does.
 //! * [`RigCalibration`]: what a recording stores about its rig (serde, and a flat string map
 //!   for MCAP metadata records), read back with [`RigCalibration::from_metadata`].
+//! * The rig profile: [`RigSettings`] also says which trace plays which role
+//!   ([`TraceLayout`], applied to a recording by [`apply_layout`]), whether the recorded
+//!   command is already filtered, and which DA channel drives the stimulator; profiles are
+//!   the `[rig]` table of a scene or a file of their own (`Scene::read_rig_profile`,
+//!   `--rig`), with `--trace` overrides ([`parse_trace_overrides`]). `docs/rig.md` documents them.
 
 mod calibration;
 mod filter;
+mod layout;
 mod photodiode;
 
 use serde::{Deserialize, Serialize};
 
 pub use calibration::RigCalibration;
 pub use filter::{CommandFilter, MAX_POLES, bessel_poles};
+pub use layout::{
+    LayoutError, TraceLayout, TraceRole, TraceSpec, apply_layout, parse_trace_overrides,
+};
 pub use photodiode::{
     PhotodiodeCalibration, Plateau, PlateauParams, SweepCalibrationParams, detect_plateaus,
     fit_levels, fit_photodiode, fit_photodiode_sweeps,
@@ -71,6 +80,27 @@ pub struct RigSettings {
     pub travel_um: f64,
     /// Mounting angle of the stimulator from vertical, degrees (the lab divides by cos 17°).
     pub mounting_angle_deg: f64,
+    /// A name for the rig profile, shown where a recording is read with it.
+    #[serde(skip_serializing_if = "String::is_empty")]
+    pub name: String,
+    /// Which recorded trace is the current, the command and the photodiode (by label or
+    /// position); roles it leaves out are guessed from labels and units.
+    #[serde(skip_serializing_if = "TraceLayout::is_empty")]
+    pub traces: TraceLayout,
+    /// The recorded command is an efference copy taken after the command filter (the lab's
+    /// LPF-8 Bessel): it is the stack's motion already and is not filtered again.
+    #[serde(skip_serializing_if = "is_false")]
+    pub command_is_filtered: bool,
+    /// The DA channel of the acquisition board that drives the stimulator (Patchmaster
+    /// `chDacChannel`): its output, rebuilt from the stimulus description, is the command
+    /// of a series that stored no command trace. Without it, no rebuilt output is taken for
+    /// a stimulus (the amplifier's own command never is).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stimulator_dac_channel: Option<i32>,
+}
+
+fn is_false(b: &bool) -> bool {
+    !*b
 }
 
 impl Default for RigSettings {
@@ -81,6 +111,10 @@ impl Default for RigSettings {
             command_filter_poles: 8,
             travel_um: 20.0,
             mounting_angle_deg: 17.0,
+            name: String::new(),
+            traces: TraceLayout::default(),
+            command_is_filtered: false,
+            stimulator_dac_channel: None,
         }
     }
 }

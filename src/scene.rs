@@ -300,6 +300,31 @@ impl Scene {
         Scene::from_toml_str(&text, &shown)
     }
 
+    /// Reads a rig profile: the `[rig]` table of a TOML file (a file of its own, such as
+    /// `rigs/goodman-lab.toml`, or a scene), validated as a scene's would be. A file without
+    /// a `[rig]` table is refused.
+    pub fn read_rig_profile(path: &Path) -> Result<RigSettings, SceneError> {
+        let shown = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| SceneError::Io {
+            path: shown.clone(),
+            source,
+        })?;
+        let table: toml::Table = toml::from_str(&text).map_err(|e| SceneError::Parse {
+            path: shown.clone(),
+            message: e.to_string().trim_end().to_string(),
+        })?;
+        if !table.contains_key("rig") {
+            return Err(SceneError::Parse {
+                path: shown,
+                message: "no [rig] table: a rig profile sets volts_per_um, [rig.traces], \
+                          command_is_filtered and stimulator_dac_channel under [rig] \
+                          (docs/rig.md)"
+                    .to_string(),
+            });
+        }
+        Ok(Scene::from_toml_str(&text, &shown)?.rig)
+    }
+
     /// Parses and validates a scene from TOML text; `origin` names it in messages.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Scene, SceneError> {
         let scene: Scene = toml::from_str(text).map_err(|e| SceneError::Parse {
@@ -467,6 +492,41 @@ mod tests {
             .to_string();
         assert!(err.contains("poisson_ratio = 0.7"), "{err}");
         assert!(err.contains("0.49"), "{err}");
+    }
+
+    #[test]
+    fn shipped_rig_profiles_read_as_documented() {
+        let rig = |name: &str| {
+            Scene::read_rig_profile(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(name))
+                .unwrap()
+        };
+        // The paper's Methods: 0.418 V/µm; the lab's analysis code: 0.408 V/µm, traces
+        // 1 = current, 2 = efference copy after the LPF-8 Bessel, 3 = photodiode.
+        assert_eq!(rig("rigs/paper.toml").volts_per_um, 0.418);
+        let lab = rig("rigs/goodman-lab.toml");
+        assert_eq!(lab.volts_per_um, 0.408);
+        assert!(lab.command_is_filtered);
+        assert_eq!(
+            lab.traces.to_overrides(),
+            "current=1:A,command=2:V,photodiode=3:V"
+        );
+        let old = rig("rigs/goodman-lab-2trace.toml");
+        assert_eq!(old.traces.to_overrides(), "current=1:A,command=none,photodiode=2:V");
+        // A profile changes the scene key only where it departs from the defaults.
+        let mut scene = Scene::default();
+        let key = scene.key();
+        scene.rig = rig("rigs/paper.toml");
+        scene.rig.name.clear();
+        assert_eq!(scene.key(), key);
+        let dir = tempfile::tempdir().unwrap();
+        let bare = dir.path().join("bare.toml");
+        std::fs::write(&bare, "[mechanics]\npressure_kpa = 1.6\n").unwrap();
+        let e = Scene::read_rig_profile(&bare).unwrap_err().to_string();
+        assert!(e.contains("no [rig] table"), "{e}");
+        let typo = dir.path().join("typo.toml");
+        std::fs::write(&typo, "[rig.traces]\ncurent = { position = 1 }\n").unwrap();
+        let e = Scene::read_rig_profile(&typo).unwrap_err().to_string();
+        assert!(e.contains("curent"), "{e}");
     }
 
     #[test]

@@ -84,16 +84,40 @@ pub struct Sweep {
     pub start_s: f64,
     /// The sweep's traces.
     pub traces: Vec<Trace>,
-    /// The stimulus of this sweep as a depth waveform rebuilt from the file's stimulus
-    /// description (Patchmaster `.pgf`, or the protocol attachment of an MCAP session), µm,
-    /// at `traces[0]`'s sample interval, when the file describes it.
-    pub rebuilt_command_um: Option<Vec<f64>>,
+    /// The outputs of the acquisition board during this sweep, rebuilt from the file's
+    /// stimulus description (Patchmaster `.pgf`), one per DA channel, in the DAC's unit.
+    /// Which of them (if any) drives the stimulator is the rig's business
+    /// (`RigSettings::stimulator_dac_channel`), not the reader's.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub rebuilt: Vec<RebuiltOutput>,
+}
+
+/// One DA output of a sweep, rebuilt from the stimulus description the file keeps.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RebuiltOutput {
+    /// The DA channel as the acquisition software numbers it (Patchmaster `chDacChannel`).
+    pub dac_channel: i32,
+    /// Position of the channel in the sweep's stimulus description, from 1.
+    pub position: usize,
+    /// Unit of `samples` (the DAC unit: `V`, or `A` for a current-clamp command).
+    pub unit: String,
+    /// The output is the amplifier's own command (it passes through the amplifier's
+    /// stimulus scaling: the voltage- or current-clamp command), not an external device.
+    pub amplifier_command: bool,
+    /// Samples in `unit` from the sweep start, at the sample interval of the sweep's first
+    /// trace.
+    pub samples: Vec<f64>,
 }
 
 impl Sweep {
     /// The first trace of a kind, if any.
     pub fn trace(&self, kind: TraceKind) -> Option<&Trace> {
         self.traces.iter().find(|t| t.kind == kind)
+    }
+
+    /// The rebuilt output of DA channel `dac_channel`, if the file describes it.
+    pub fn rebuilt_output(&self, dac_channel: i32) -> Option<&RebuiltOutput> {
+        self.rebuilt.iter().find(|o| o.dac_channel == dac_channel)
     }
 }
 
@@ -153,7 +177,130 @@ impl Recording {
             .enumerate()
             .flat_map(|(g, group)| group.series.iter().map(move |s| (g, s)))
     }
+
+    /// The series at `address`, or a message naming what the recording holds.
+    pub fn series_at(&self, address: SeriesAddress) -> Result<&Series, String> {
+        let SeriesAddress { cell, series } = address;
+        let group = cell
+            .checked_sub(1)
+            .and_then(|g| self.groups.get(g))
+            .ok_or_else(|| {
+                format!(
+                    "cell {cell}: the recording has {} (from 1)",
+                    plural(self.groups.len(), "cell", "cells")
+                )
+            })?;
+        series
+            .checked_sub(1)
+            .and_then(|s| group.series.get(s))
+            .ok_or_else(|| {
+                format!(
+                    "cell {cell} series {series}: cell {cell} has {} (from 1)",
+                    plural(group.series.len(), "series", "series")
+                )
+            })
+    }
+
+    /// The address of every series, in file order.
+    pub fn addresses(&self) -> impl Iterator<Item = SeriesAddress> + '_ {
+        self.groups.iter().enumerate().flat_map(|(g, group)| {
+            (0..group.series.len()).map(move |s| SeriesAddress {
+                cell: g + 1,
+                series: s + 1,
+            })
+        })
+    }
+}
+
+/// `n` followed by the singular or plural noun.
+fn plural(n: usize, one: &str, many: &str) -> String {
+    format!("{n} {}", if n == 1 { one } else { many })
+}
+
+/// Where a series sits in a recording: its cell (the Patchmaster group) and its position
+/// within that cell, both from 1. Every command names series this way (`--cell G --series
+/// S`, or `--series G.S`), and JSON output carries both numbers; text prints `G.S`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+pub struct SeriesAddress {
+    /// The cell (group), from 1.
+    pub cell: usize,
+    /// The series within the cell, from 1.
+    pub series: usize,
+}
+
+impl SeriesAddress {
+    /// Parses `G.S` (cell G, series S), or a bare `S` within `default_cell`.
+    pub fn parse(text: &str, default_cell: usize) -> Result<SeriesAddress, String> {
+        let number = |t: &str, what: &str| -> Result<usize, String> {
+            match t.trim().parse::<usize>() {
+                Ok(n) if n >= 1 => Ok(n),
+                _ => Err(format!(
+                    "{what} {t:?} in {text:?}: expected a whole number from 1 (a series is \
+                     named S within its cell, or G.S: cell G, series S)"
+                )),
+            }
+        };
+        match text.split_once('.') {
+            Some((g, s)) => Ok(SeriesAddress {
+                cell: number(g, "cell")?,
+                series: number(s, "series")?,
+            }),
+            None => Ok(SeriesAddress {
+                cell: default_cell,
+                series: number(text, "series")?,
+            }),
+        }
+    }
+}
+
+impl std::fmt::Display for SeriesAddress {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}.{}", self.cell, self.series)
+    }
 }
 
 pub mod live;
 pub mod serial;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn series_addresses_parse_and_name_what_is_missing() {
+        assert_eq!(
+            SeriesAddress::parse("2.3", 1),
+            Ok(SeriesAddress { cell: 2, series: 3 })
+        );
+        assert_eq!(
+            SeriesAddress::parse("4", 2),
+            Ok(SeriesAddress { cell: 2, series: 4 })
+        );
+        assert!(SeriesAddress::parse("0", 1).is_err());
+        assert!(SeriesAddress::parse("1.x", 1).unwrap_err().contains("series \"x\""));
+        let rec = Recording {
+            path: "r".into(),
+            format: SourceFormat::Synthetic,
+            groups: vec![Group {
+                label: "c".into(),
+                series: vec![Series {
+                    label: "s".into(),
+                    sweeps: vec![],
+                    amplifier: AmplifierState::default(),
+                    metadata: BTreeMap::new(),
+                }],
+            }],
+            metadata: BTreeMap::new(),
+            warnings: vec![],
+        };
+        assert!(rec.series_at(SeriesAddress { cell: 1, series: 1 }).is_ok());
+        let e = rec.series_at(SeriesAddress { cell: 1, series: 2 }).unwrap_err();
+        assert_eq!(e, "cell 1 series 2: cell 1 has 1 series (from 1)");
+        let e = rec.series_at(SeriesAddress { cell: 3, series: 1 }).unwrap_err();
+        assert_eq!(e, "cell 3: the recording has 1 cell (from 1)");
+        assert_eq!(
+            rec.addresses().collect::<Vec<_>>(),
+            vec![SeriesAddress { cell: 1, series: 1 }]
+        );
+    }
+}

@@ -65,6 +65,7 @@ impl SceneOrigin {
 /// reason shown.
 pub fn run_replay(
     recording: Recording,
+    rig: crate::stimulus::RecordingRig,
     series: usize,
     scene: Scene,
     origin: SceneOrigin,
@@ -72,13 +73,8 @@ pub fn run_replay(
     provider: Result<Box<dyn PredictionProvider>, String>,
 ) -> Result<(), TuiError> {
     ensure_terminal()?;
-    let calibration = replay::recording_calibration(&recording);
-    let (rig, photodiode) = match calibration {
-        Some(c) => (c.settings, c.photodiode),
-        None => (scene.rig.clone(), None),
-    };
     let cell_seeds = matches!(origin, SceneOrigin::Recording(_));
-    let source = RecordingSource::new(recording, rig, photodiode).with_cell_seeds(cell_seeds);
+    let source = RecordingSource::new(recording, rig).with_cell_seeds(cell_seeds);
     let start = source.series_position(series);
     run_app(
         Box::new(source),

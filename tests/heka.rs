@@ -229,41 +229,47 @@ fn rebuilt_stimuli_skip_unstored_segments_and_apply_increments() {
 }
 
 #[test]
-fn rebuilt_piezo_command_in_micrometres() {
+fn every_pgf_output_is_rebuilt_in_its_dac_unit() {
     // Channel 2 of the fast-app protocol drives an external device: 0 V, −4 V for 125 ms
-    // from 135 ms, then 0 V (series 3: +4 V). At 0.418 V/µm that is ∓9.569 µm.
+    // from 135 ms, then 0 V (series 3: +4 V). Channel 1 is the amplifier's command.
     let rec = read("load-heka-python__1");
     for (si, volts) in [(0usize, -4.0), (2, 4.0)] {
         let sweep = &rec.groups[0].series[si].sweeps[3];
-        let um = sweep.rebuilt_command_um.as_ref().expect("rebuilt command");
-        assert_eq!(um.len(), 7900);
+        let external: Vec<_> = sweep.rebuilt.iter().filter(|o| !o.amplifier_command).collect();
+        assert_eq!(external.len(), 1, "{:?}", sweep.rebuilt.iter().map(|o| o.dac_channel).collect::<Vec<_>>());
+        let out = external[0];
+        assert_eq!(out.unit, "V");
+        assert_eq!(out.position, 2);
+        assert_eq!(out.samples.len(), 7900);
         let dt = 5e-5;
-        for (i, v) in um.iter().enumerate() {
+        for (i, v) in out.samples.iter().enumerate() {
             let t = i as f64 * dt;
-            let expect = if (0.135..0.26).contains(&(t + 1e-9)) {
-                volts / 0.418
-            } else {
-                0.0
-            };
+            let expect = if (0.135..0.26).contains(&(t + 1e-9)) { volts } else { 0.0 };
             assert!((v - expect).abs() < 1e-12, "series {si} sample {i}: {v}");
         }
+        assert!(sweep.rebuilt.iter().any(|o| o.amplifier_command && o.position == 1));
     }
-    let opts = HekaOptions {
-        volts_per_um: 0.408,
-        ..HekaOptions::default()
-    };
-    let rec2 = heka::read_bundle(&sample_bytes("load-heka-python__1"), "x", &opts).unwrap();
-    let um = rec2.groups[0].series[0].sweeps[0]
-        .rebuilt_command_um
-        .as_ref()
-        .unwrap();
-    assert!((um[3000] + 4.0 / 0.408).abs() < 1e-12);
-    // Current-clamp files drive only the amplifiers: no piezo command.
+    // With no rig profile naming a stimulator channel, none of them is a stimulus.
+    let series = &rec.groups[0].series[0];
+    let rig = wormtouch::stimulus::RecordingRig::plain(Default::default());
+    let e = wormtouch::stimulus::sweep_stimulus(
+        series,
+        &series.sweeps[0],
+        &rig,
+        wormtouch::stimulus::Drive::Command,
+        "load-heka-python__1.dat: cell 1 series 1 sweep 1",
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("no stimulus channel: a voltage-clamp series with no command trace"), "{e}");
+    assert!(e.contains("names no stimulator DA channel"), "{e}");
+    // Current-clamp files drive only the amplifiers.
     let rec = read("patchview__test_singleFP");
     assert!(
         rec.groups[0].series[0].sweeps[0]
-            .rebuilt_command_um
-            .is_none()
+            .rebuilt
+            .iter()
+            .all(|o| o.amplifier_command)
     );
 }
 
@@ -763,11 +769,7 @@ mod bad_input {
             "{:?}",
             rec.warnings
         );
-        assert!(
-            rec.groups[0].series[0].sweeps[0]
-                .rebuilt_command_um
-                .is_none()
-        );
+        assert!(rec.groups[0].series[0].sweeps[0].rebuilt.is_empty());
         assert_eq!(samples_total(&rec), 621_400);
     }
 

@@ -47,7 +47,7 @@ fn sweep(start_s: f64, depth: f64, holding_pa: f64) -> Sweep {
                 d.iter().map(|x| (holding_pa - 2.0 * x) * 1e-12).collect(),
             ),
         ],
-        rebuilt_command_um: None,
+        rebuilt: vec![],
     }
 }
 
@@ -158,7 +158,7 @@ fn bad_series_is_bad_input() {
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
-        err.contains("--series 7: the recording has 2 series"),
+        err.contains("cell 1 series 7: cell 1 has") && err.contains("(from 1)"),
         "{err}"
     );
 }
@@ -207,7 +207,8 @@ fn scene_edit_timings() {
     use wormtouch::predict::speed::cpu_time_s;
     use wormtouch::scene::{MeshPreset, Scene};
     use wormtouch::tui::provider::{CachedMechanics, SanzeniModel};
-    use wormtouch::tui::replay::{recording_calibration, recording_scene};
+    use wormtouch::stimulus::RecordingRig;
+    use wormtouch::tui::replay::recording_scene;
     use wormtouch::tui::terminal::pump;
     use wormtouch::tui::worker::Worker;
     use wormtouch::tui::{Action, App, ModelState, RecordingSource, render};
@@ -224,8 +225,8 @@ fn scene_edit_timings() {
         cache_dir: cache.path().to_path_buf(),
     });
     let worker = Worker::spawn(Box::new(provider)).expect("worker");
-    let cal = recording_calibration(&rec).expect("the demo's rig");
-    let src = RecordingSource::new(rec, cal.settings, cal.photodiode).with_cell_seeds(true);
+    let rig = RecordingRig::resolve(&rec, None, &scene.rig).expect("the demo's rig");
+    let src = RecordingSource::new(rec, rig).with_cell_seeds(true);
     let mut app = App::new(Box::new(src), scene, None);
     let last = app.source.sweep_count(0) - 1;
     app.select(0, last);
@@ -313,6 +314,7 @@ fn frame_timings() {
     use ratatui::backend::TestBackend;
     use wormtouch::predict::speed::cpu_time_s;
     use wormtouch::rig::RigSettings;
+    use wormtouch::stimulus::RecordingRig;
     use wormtouch::scene::Scene;
     use wormtouch::tui::worker::WorkerMsg;
     use wormtouch::tui::{Action, App, ModelResult, RecordingSource, render};
@@ -363,7 +365,7 @@ fn frame_timings() {
                                 .collect(),
                         ),
                     ],
-                    rebuilt_command_um: None,
+                    rebuilt: vec![],
                 }],
                 amplifier: AmplifierState::default(),
                 metadata: BTreeMap::new(),
@@ -372,7 +374,7 @@ fn frame_timings() {
         metadata: BTreeMap::new(),
         warnings: Vec::new(),
     };
-    let src = RecordingSource::new(rec, RigSettings::default(), None);
+    let src = RecordingSource::new(rec, RecordingRig::plain(RigSettings::default()));
     let mut app = App::new(Box::new(src), Scene::default(), None);
     let req = app.outbox.pop().expect("the sweep's request");
     let mean_pa: Vec<f64> = depth.iter().map(|d| -2.0 - 1.8 * d).collect();

@@ -72,9 +72,9 @@ pub enum BaselineSource {
 pub struct QcRow {
     /// The file.
     pub file: String,
-    /// Group, from 1.
-    pub group: usize,
-    /// Series within the group, from 1.
+    /// Cell (Patchmaster group), from 1.
+    pub cell: usize,
+    /// Series within the cell, from 1.
     pub series: usize,
     /// Sweep within the series, from 1; None for the series summary.
     pub sweep: Option<usize>,
@@ -99,8 +99,25 @@ pub fn baseline_end_ms(sweep: &Sweep, settings: &QcSettings) -> (f64, BaselineSo
             .iter()
             .position(|v| ((v - v0) * scale).abs() > settings.stimulus_threshold_um)
     };
-    let found = if let Some(cmd) = &sweep.rebuilt_command_um {
-        first_departure(cmd, 1.0).map(|i| (i, BaselineSource::RebuiltCommand))
+    // The first output of the stimulus description to move: an external device's command
+    // (V, read as µm) or the amplifier's own command (its steps bring capacitive transients).
+    let rebuilt = sweep
+        .rebuilt
+        .iter()
+        .filter_map(|o| {
+            let scale = match (o.amplifier_command, o.unit.as_str()) {
+                (false, "V") => 1.0 / settings.volts_per_um,
+                // 1 mV of command voltage, 1 pA of command current count as a departure
+                // of the threshold.
+                (true, "V") => settings.stimulus_threshold_um / 1e-3,
+                (true, "A") => settings.stimulus_threshold_um / 1e-12,
+                _ => return None,
+            };
+            first_departure(&o.samples, scale)
+        })
+        .min();
+    let found = if let Some(i) = rebuilt {
+        Some((i, BaselineSource::RebuiltCommand))
     } else if let Some(trace) = sweep.trace(TraceKind::Command) {
         let scale = if trace.unit == "V" {
             1.0 / settings.volts_per_um
@@ -240,7 +257,7 @@ pub fn qc_recording(recording: &Recording, settings: &QcSettings) -> Vec<QcRow> 
                 }
                 rows.push(QcRow {
                     file: recording.path.clone(),
-                    group: g + 1,
+                    cell: g + 1,
                     series: s + 1,
                     sweep: Some(w + 1),
                     holding_current_pa: current,
@@ -264,7 +281,7 @@ pub fn qc_recording(recording: &Recording, settings: &QcSettings) -> Vec<QcRow> 
             }
             rows.push(QcRow {
                 file: recording.path.clone(),
-                group: g + 1,
+                cell: g + 1,
                 series: s + 1,
                 sweep: None,
                 holding_current_pa: current,
@@ -323,7 +340,7 @@ mod tests {
             label: format!("sweep {seed}"),
             start_s: 0.0,
             traces,
-            rebuilt_command_um: None,
+            rebuilt: vec![],
         }
     }
 
@@ -374,11 +391,15 @@ mod tests {
             (30.0, BaselineSource::Default)
         );
         let mut rebuilt = bare.clone();
-        rebuilt.rebuilt_command_um = Some(
-            (0..5000)
-                .map(|i| if i >= 2000 { 3.0 } else { 0.0 })
+        rebuilt.rebuilt = vec![crate::sources::RebuiltOutput {
+            dac_channel: 2,
+            position: 2,
+            unit: "V".into(),
+            amplifier_command: false,
+            samples: (0..5000)
+                .map(|i| if i >= 2000 { 3.0 * 0.418 } else { 0.0 })
                 .collect(),
-        );
+        }];
         assert_eq!(
             baseline_end_ms(&rebuilt, &QcSettings::default()),
             (199.0, BaselineSource::RebuiltCommand)

@@ -24,12 +24,13 @@ pub struct CalibrateArgs {
     /// Commanded depths of the calibration steps, µm, in order.
     #[arg(long, value_delimiter = ',', default_value = "0,2.5,5,7.5,10")]
     pub steps: Vec<f64>,
-    /// Group of the calibration series, from 1.
-    #[arg(long, default_value_t = 1)]
-    pub group: usize,
-    /// Series within the group, from 1.
-    #[arg(long, default_value_t = 1)]
-    pub series: usize,
+    /// The calibration series (a ProbeCalib series of photodiode steps).
+    #[command(flatten)]
+    pub series: super::SeriesArgs,
+    /// How the recording's traces are read (which trace is the photodiode); the profile's
+    /// settings are saved with the calibration.
+    #[command(flatten)]
+    pub rig: super::RigArgs,
     /// Mounting angle of the stimulator from vertical, degrees.
     #[arg(long, default_value_t = 17.0)]
     pub angle_deg: f64,
@@ -49,32 +50,13 @@ pub struct CalibrateArgs {
 
 /// Runs `wormtouch calibrate`.
 pub fn run(args: CalibrateArgs) -> anyhow::Result<ExitCode> {
-    let recording = super::qc::open_any(&args.file)?;
+    let (recording, resolved) = args.rig.read(&args.file, &RigSettings::default())?;
     let file = args.file.display().to_string();
-    let group = args
-        .group
-        .checked_sub(1)
-        .and_then(|g| recording.groups.get(g))
-        .with_context(|| {
-            format!(
-                "{file}: no group {} (the file has {})",
-                args.group,
-                recording.groups.len()
-            )
-        })?;
-    let series = args
-        .series
-        .checked_sub(1)
-        .and_then(|s| group.series.get(s))
-        .with_context(|| {
-            format!(
-                "{file}: group {}: no series {} (the group has {})",
-                args.group,
-                args.series,
-                group.series.len()
-            )
-        })?;
-    let where_ = format!("{file}: group {} series {}", args.group, args.series);
+    let address = args.series.address()?;
+    let series = recording
+        .series_at(address)
+        .map_err(|e| anyhow::anyhow!("{file}: {e}"))?;
+    let where_ = format!("{file}: cell {} series {}", address.cell, address.series);
     let mut traces = Vec::new();
     for (k, sweep) in series.sweeps.iter().enumerate() {
         let t = sweep
@@ -117,7 +99,7 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<ExitCode> {
     let rig = RigCalibration {
         settings: RigSettings {
             mounting_angle_deg: args.angle_deg,
-            ..RigSettings::default()
+            ..resolved.settings
         },
         photodiode: Some(calibration),
     };
@@ -142,8 +124,8 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<ExitCode> {
     if args.json {
         super::print_json(&serde_json::json!({
             "file": file,
-            "group": args.group,
-            "series": args.series,
+            "cell": address.cell,
+            "series": address.series,
             "method": method,
             "calibration": rig.photodiode,
             "metadata_name": RigCalibration::METADATA_NAME,

@@ -1,12 +1,11 @@
-//! `wormtouch convert IN.dat --out OUT.mcap [--group G] [--series S] [--json]`: a
-//! Patchmaster bundle (or one group or series of it) into an MCAP session, verified by
+//! `wormtouch convert IN.dat --out OUT.mcap [--cell G] [--series S|G.S] [--json]`: a
+//! Patchmaster bundle (or one cell or series of it) into an MCAP session, verified by
 //! reading it back and comparing every sample bit for bit.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Args, ValueEnum};
-use wormtouch::rig::RigSettings;
 use wormtouch::sources::convert::{ConvertOptions, convert_patchmaster};
 use wormtouch::sources::heka::{HekaOptions, ZeroLevel};
 use wormtouch::sources::mcap_session::SessionCompression;
@@ -30,18 +29,15 @@ pub struct ConvertArgs {
     /// The MCAP session to write.
     #[arg(long)]
     pub out: PathBuf,
-    /// Convert only this group (1-based).
-    #[arg(long)]
-    pub group: Option<usize>,
-    /// Convert only this series of the group (1-based).
-    #[arg(long)]
-    pub series: Option<usize>,
+    /// Convert only this cell (Patchmaster group), from 1.
+    #[arg(long, alias = "group", value_name = "G")]
+    pub cell: Option<usize>,
+    /// Convert only this series of the cell, from 1 (or `G.S`: cell G, series S).
+    #[arg(long, value_name = "S|G.S")]
+    pub series: Option<String>,
     /// What to do with the traces' zero level (TrZeroData); default: keep samples as stored.
     #[arg(long, value_enum, default_value = "keep")]
     pub zero: ZeroArg,
-    /// Piezo command gain for the rebuilt stimulus, V/µm (default: the rig's 0.418).
-    #[arg(long)]
-    pub volts_per_um: Option<f64>,
     /// Write uncompressed chunks (default: zstd).
     #[arg(long)]
     pub no_compression: bool,
@@ -52,22 +48,23 @@ pub struct ConvertArgs {
 
 /// Runs `wormtouch convert`.
 pub fn run(args: ConvertArgs) -> anyhow::Result<ExitCode> {
-    let volts_per_um = args
-        .volts_per_um
-        .unwrap_or_else(|| RigSettings::default().volts_per_um);
-    if !(volts_per_um.is_finite() && volts_per_um > 0.0) {
-        anyhow::bail!("--volts-per-um {volts_per_um}: expected a gain > 0 V/µm");
-    }
+    let (cell, series) = match &args.series {
+        Some(text) => {
+            let a = wormtouch::sources::SeriesAddress::parse(text, args.cell.unwrap_or(1))
+                .map_err(|e| anyhow::anyhow!("--series {e}"))?;
+            (Some(a.cell), Some(a.series))
+        }
+        None => (args.cell, None),
+    };
     let options = ConvertOptions {
-        group: args.group,
-        series: args.series,
+        group: cell,
+        series,
         heka: HekaOptions {
             zero: match args.zero {
                 ZeroArg::Keep => ZeroLevel::Keep,
                 ZeroArg::Subtract => ZeroLevel::Subtract,
                 ZeroArg::Add => ZeroLevel::Add,
             },
-            volts_per_um,
         },
         compression: if args.no_compression {
             SessionCompression::None

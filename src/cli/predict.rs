@@ -13,18 +13,31 @@ use clap::{Args, ValueEnum};
 use serde::Serialize;
 use wormtouch::predict::{Peak, PredictOptions, depth_from_force, predict_sweep};
 use wormtouch::protocol::{Clamp, Protocol};
-use wormtouch::rig::{RigCalibration, RigSettings};
+use wormtouch::rig::RigSettings;
 use wormtouch::scene::Scene;
-use wormtouch::sources::{Recording, TraceKind, open_recording};
+use wormtouch::sources::SeriesAddress;
+use wormtouch::stimulus::{self, RecordingRig, RigOrigin};
+
+use super::{RigArgs, SeriesArgs};
 
 /// What drives the model from a recording.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Drive {
-    /// The piezo command (V → µm), through the rig's command filter.
+    /// The piezo command (V → µm), through the rig's command filter unless the rig says
+    /// the recorded command is an efference copy taken after it.
     Command,
     /// The calibrated photodiode: the probe's measured motion.
     Photodiode,
+}
+
+impl From<Drive> for stimulus::Drive {
+    fn from(d: Drive) -> Self {
+        match d {
+            Drive::Command => stimulus::Drive::Command,
+            Drive::Photodiode => stimulus::Drive::Photodiode,
+        }
+    }
 }
 
 /// Arguments of `wormtouch predict`.
@@ -40,14 +53,19 @@ pub struct PredictArgs {
     /// Recording (MCAP session or Patchmaster bundle) whose sweeps drive the model.
     #[arg(long)]
     pub recording: Option<PathBuf>,
-    /// Series of the recording, from 1 in file order (default 1).
-    #[arg(long, requires = "recording")]
-    pub series: Option<usize>,
-    /// Scene file (TOML); without it, the default stiff-worm scene.
+    /// The series of the recording to predict.
+    #[command(flatten)]
+    pub series: SeriesArgs,
+    /// How the recording's traces are read.
+    #[command(flatten)]
+    pub rig: RigArgs,
+    /// Scene file (TOML). Without it: for a recording, the scene it attaches (as the replay
+    /// view does; each series then keeps the realization seed it records), else the
+    /// default stiff-worm scene. The output names the scene used.
     #[arg(long)]
     pub scene: Option<PathBuf>,
     /// What drives the model from a recording (default: the photodiode when the recording
-    /// carries a photodiode calibration, else the command).
+    /// carries a fitted photodiode calibration, else the command).
     #[arg(long, value_enum, requires = "recording")]
     pub drive: Option<Drive>,
     /// Number of realizations of the channel population (overrides the scene's).
@@ -79,6 +97,18 @@ struct Stimulus {
     clamp: Clamp,
     /// µm (displacement clamp) or µN (force clamp).
     values: Vec<f64>,
+    /// Which samples it came from (a recording's sweep).
+    source: Option<stimulus::StimulusSource>,
+    /// The realization seed of the sweep's series, when the scene is the recording's own.
+    seed: Option<u64>,
+}
+
+/// A recording's stimuli, and how they were read.
+struct FromRecording {
+    address: SeriesAddress,
+    drive: stimulus::Drive,
+    rig_origin: RigOrigin,
+    stimuli: Vec<Stimulus>,
 }
 
 #[derive(Serialize)]
@@ -95,6 +125,8 @@ struct SweepOut {
     peaks: Vec<Peak>,
     clamped_samples: usize,
     reached_channels: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    stimulus_source: Option<stimulus::StimulusSource>,
     wall_s: f64,
 }
 
@@ -102,7 +134,17 @@ struct SweepOut {
 struct Output {
     source: String,
     #[serde(skip_serializing_if = "Option::is_none")]
-    drive: Option<Drive>,
+    cell: Option<usize>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    series: Option<usize>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    drive: Option<stimulus::Drive>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    rig: Option<RigOrigin>,
+    /// Which scene was used: a file, the recording's attachment, or the default.
+    scene: String,
+    /// Peaks are measured from the current just before each movement.
+    peaks_relative_to: &'static str,
     scene_key: String,
     mechanics_key: String,
     realizations: usize,
@@ -116,9 +158,26 @@ struct Output {
 /// Runs `wormtouch predict`.
 pub fn run(args: PredictArgs) -> anyhow::Result<ExitCode> {
     let started = Instant::now();
-    let mut scene = match &args.scene {
-        Some(path) => Scene::from_file(path)?,
-        None => Scene::default(),
+    if let Some(path) = &args.scene {
+        Scene::from_file(path)?; // bad input before the recording is read
+    }
+    let (mut scene, scene_origin, recording) = match &args.recording {
+        Some(path) => {
+            // The scene is chosen as the replay view chooses it; the recording is read
+            // with the rig once the scene (and its [rig]) is known.
+            let plain = wormtouch::sources::open_recording(path)?;
+            let (scene, origin) = super::replay::replay_scene(args.scene.as_deref(), path, &plain)?;
+            let (rec, rig) = args.rig.read(path, &scene.rig)?;
+            (scene, origin, Some((path.clone(), rec, rig)))
+        }
+        None => {
+            let scene = super::replay::load_scene(args.scene.as_deref())?;
+            let origin = match &args.scene {
+                Some(p) => wormtouch::tui::SceneOrigin::File(super::replay::file_name(p)),
+                None => wormtouch::tui::SceneOrigin::Default("no --scene".into()),
+            };
+            (scene, origin, None)
+        }
     };
     if let Some(n) = args.realizations {
         scene.channels.realizations = n;
@@ -127,16 +186,18 @@ pub fn run(args: PredictArgs) -> anyhow::Result<ExitCode> {
         scene.channels.seed = s;
     }
     scene.validate(args.scene.as_deref().map_or("<scene>", |_| "--scene"))?;
-    let (source, drive, stimuli) = match (&args.protocol, &args.recording) {
+    let cell_seeds =
+        matches!(scene_origin, wormtouch::tui::SceneOrigin::Recording(_)) && args.seed.is_none();
+    let (source, from_rec, stimuli) = match (&args.protocol, recording) {
         (Some(path), _) => (
             path.display().to_string(),
             None,
             from_protocol(path, &scene.rig)?,
         ),
-        (None, Some(path)) => {
-            let (drive, s) =
-                from_recording(path, args.series.unwrap_or(1), args.drive, &scene.rig)?;
-            (path.display().to_string(), Some(drive), s)
+        (None, Some((path, rec, rig))) => {
+            let mut r = from_recording(&path, &rec, &rig, &args, cell_seeds)?;
+            let stimuli = std::mem::take(&mut r.stimuli);
+            (path.display().to_string(), Some(r), stimuli)
         }
         (None, None) => bail!("give --protocol FILE or --recording FILE"),
     };
@@ -171,7 +232,15 @@ pub fn run(args: PredictArgs) -> anyhow::Result<ExitCode> {
             Clamp::Displacement => s.values.clone(),
             Clamp::Force => depth_from_force(&library, &s.values),
         };
-        let p = predict_sweep(&scene, library.clone(), &depth, s.sample_rate_hz, &options)
+        let sweep_scene = match s.seed {
+            Some(seed) if seed != scene.channels.seed => {
+                let mut own = scene.clone();
+                own.channels.seed = seed;
+                std::borrow::Cow::Owned(own)
+            }
+            _ => std::borrow::Cow::Borrowed(&scene),
+        };
+        let p = predict_sweep(&sweep_scene, library.clone(), &depth, s.sample_rate_hz, &options)
             .with_context(|| format!("{source}: {}", s.label))?;
         sweeps.push(SweepOut {
             sweep: s.label.clone(),
@@ -185,12 +254,18 @@ pub fn run(args: PredictArgs) -> anyhow::Result<ExitCode> {
             peaks: p.peaks,
             clamped_samples: p.clamped_samples,
             reached_channels: p.reached_channels,
+            stimulus_source: s.source.clone(),
             wall_s: t.elapsed().as_secs_f64(),
         });
     }
     let out = Output {
         source,
-        drive,
+        cell: from_rec.as_ref().map(|r| r.address.cell),
+        series: from_rec.as_ref().map(|r| r.address.series),
+        drive: from_rec.as_ref().map(|r| r.drive),
+        rig: from_rec.as_ref().map(|r| r.rig_origin),
+        scene: scene_origin.label(),
+        peaks_relative_to: "the current just before each movement",
         scene_key: scene.key(),
         mechanics_key: scene.mechanics_key(),
         realizations: scene.channels.realizations,
@@ -238,89 +313,57 @@ fn from_protocol(path: &Path, rig: &RigSettings) -> anyhow::Result<Vec<Stimulus>
             sample_rate_hz: sweep.sample_rate_hz,
             clamp: sweep.clamp,
             values,
+            source: None,
+            seed: None,
         });
     }
     Ok(out)
 }
 
-/// The rig calibration a recording carries (`rig.*` metadata), if any.
-fn recording_rig(rec: &Recording) -> Option<RigCalibration> {
-    let map: std::collections::BTreeMap<String, String> = rec
-        .metadata
-        .iter()
-        .filter_map(|(k, v)| k.strip_prefix("rig.").map(|k| (k.to_string(), v.clone())))
-        .collect();
-    if map.is_empty() {
-        return None;
-    }
-    RigCalibration::from_metadata(&map).ok()
-}
-
+/// The stimuli of the chosen series, each from `stimulus::sweep_stimulus` (the path the
+/// replay view drives the model with).
 fn from_recording(
     path: &Path,
-    series: usize,
-    drive: Option<Drive>,
-    scene_rig: &RigSettings,
-) -> anyhow::Result<(Drive, Vec<Stimulus>)> {
-    let rec = open_recording(path)?;
-    let all: Vec<_> = rec.all_series().collect();
-    let Some((_, s)) = series.checked_sub(1).and_then(|i| all.get(i)) else {
-        bail!(
-            "{}: --series {series}: the recording has {} series (from 1)",
-            path.display(),
-            all.len()
-        );
-    };
-    let calibration = recording_rig(&rec);
-    let rig = calibration
-        .as_ref()
-        .map_or(scene_rig.clone(), |c| c.settings.clone());
-    let photodiode = calibration.as_ref().and_then(|c| c.photodiode.clone());
-    let drive = drive.unwrap_or(if photodiode.is_some() {
-        Drive::Photodiode
+    rec: &wormtouch::sources::Recording,
+    rig: &RecordingRig,
+    args: &PredictArgs,
+    cell_seeds: bool,
+) -> anyhow::Result<FromRecording> {
+    let address = args.series.address()?;
+    let series = rec
+        .series_at(address)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let drive = args.drive.map_or(rig.default_drive(), stimulus::Drive::from);
+    let at_series = format!("{}: cell {} series {}", path.display(), address.cell, address.series);
+    stimulus::series_stimulus_check(series, rig, &at_series)?;
+    let seed = if cell_seeds {
+        series
+            .metadata
+            .get(wormtouch::tui::replay::REALIZATION_SEED_KEY)
+            .and_then(|s| s.parse().ok())
     } else {
-        Drive::Command
-    });
-    let mut out = Vec::new();
-    for (k, sweep) in s.sweeps.iter().enumerate() {
-        let label = format!("series {series} sweep {} ({})", k + 1, sweep.label);
-        let (values, rate) = match drive {
-            Drive::Photodiode => {
-                let Some(cal) = &photodiode else {
-                    bail!(
-                        "{}: --drive photodiode: the recording has no photodiode calibration",
-                        path.display()
-                    );
-                };
-                let Some(t) = sweep.trace(TraceKind::Photodiode) else {
-                    bail!("{}: {label}: no photodiode trace", path.display());
-                };
-                (cal.depths_um(&t.samples), t.sample_rate_hz())
-            }
-            Drive::Command => {
-                if let Some(t) = sweep.trace(TraceKind::Command) {
-                    let um = rig.command_um(&t.samples);
-                    (rig.motion(&um, t.sample_rate_hz())?, t.sample_rate_hz())
-                } else if let (Some(cmd), Some(t)) =
-                    (&sweep.rebuilt_command_um, sweep.traces.first())
-                {
-                    (rig.motion(cmd, t.sample_rate_hz())?, t.sample_rate_hz())
-                } else {
-                    bail!(
-                        "{}: {label}: no command trace and no stimulus description",
-                        path.display()
-                    );
-                }
-            }
-        };
-        out.push(Stimulus {
+        None
+    };
+    let mut stimuli = Vec::new();
+    for (k, sweep) in series.sweeps.iter().enumerate() {
+        let label = format!("cell {} series {} sweep {} ({})", address.cell, address.series, k + 1, sweep.label);
+        let at = format!("{}: {label}", path.display());
+        let s = stimulus::sweep_stimulus(series, sweep, rig, drive, &at)?;
+        stimuli.push(Stimulus {
             label,
-            sample_rate_hz: rate,
+            sample_rate_hz: s.sample_rate_hz,
             clamp: Clamp::Displacement,
-            values,
+            values: s.depth_um,
+            source: Some(s.source),
+            seed,
         });
     }
-    Ok((drive, out))
+    Ok(FromRecording {
+        address,
+        drive,
+        rig_origin: rig.origin,
+        stimuli,
+    })
 }
 
 fn write_csv(path: &Path, out: &Output) -> std::io::Result<()> {
@@ -341,9 +384,24 @@ fn write_csv(path: &Path, out: &Output) -> std::io::Result<()> {
 fn print_summary(out: &Output) -> std::io::Result<()> {
     let mut o = std::io::stdout().lock();
     writeln!(o, "source       {}", out.source)?;
+    if let (Some(c), Some(s)) = (out.cell, out.series) {
+        writeln!(o, "series       cell {c} series {s}")?;
+    }
     if let Some(d) = out.drive {
         writeln!(o, "drive        {d:?}")?;
     }
+    if let Some(r) = out.rig {
+        writeln!(
+            o,
+            "rig          {}",
+            match r {
+                RigOrigin::Profile => "the profile given (--rig/--trace)",
+                RigOrigin::Recording => "the calibration the recording stores",
+                RigOrigin::Scene => "the scene's [rig]",
+            }
+        )?;
+    }
+    writeln!(o, "scene        {}", out.scene)?;
     writeln!(o, "scene key    {}", out.scene_key)?;
     writeln!(
         o,
@@ -380,6 +438,9 @@ fn print_summary(out: &Output) -> std::io::Result<()> {
                 p.depth_change_um
             )?;
         }
+        if let Some(src) = &s.stimulus_source {
+            writeln!(o, "  stimulus: {src}")?;
+        }
         if s.clamped_samples > 0 {
             writeln!(
                 o,
@@ -388,6 +449,7 @@ fn print_summary(out: &Output) -> std::io::Result<()> {
             )?;
         }
     }
+    writeln!(o, "peaks are relative to {}", out.peaks_relative_to)?;
     writeln!(o, "wall time    {:.2} s", out.wall_s)?;
     Ok(())
 }

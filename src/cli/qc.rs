@@ -130,7 +130,7 @@ fn print_table(rows: &[QcRow]) -> anyhow::Result<()> {
         writeln!(
             out,
             "  {:>5} {:>6} {:>6} {:>12} {:>12} {:>8}  {result}",
-            r.group,
+            r.cell,
             r.series,
             sweep,
             opt(r.holding_current_pa, 2),

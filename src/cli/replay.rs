@@ -1,4 +1,4 @@
-//! `wormtouch replay FILE [--series N] [--scene FILE] [--compare FILE] [--cache DIR]`: the
+//! `wormtouch replay FILE [--cell G] [--series S] [--rig R] [--scene FILE] [--compare FILE]`: the
 //! replay view of a recorded session (MCAP or Patchmaster), and the no-argument
 //! `wormtouch`, which replays the bundled demo session.
 
@@ -17,10 +17,14 @@ use wormtouch::tui::SceneOrigin;
 pub struct ReplayArgs {
     /// The recording: an MCAP session or a Patchmaster `.dat` bundle.
     pub file: PathBuf,
-    /// Series to open first, counted from 1 in file order across groups.
-    #[arg(long, default_value_t = 1)]
-    pub series: usize,
-    /// Scene (TOML) for the prediction; default: the paper's stiff-worm scene.
+    /// The series to open first.
+    #[command(flatten)]
+    pub series: super::SeriesArgs,
+    /// How the recording's traces are read.
+    #[command(flatten)]
+    pub rig: super::RigArgs,
+    /// Scene (TOML) for the prediction; default: the scene the recording attaches, else
+    /// the paper's stiff-worm scene.
     #[arg(long)]
     pub scene: Option<PathBuf>,
     /// Second scene to compare with (`c` in the view); default: the scene at 1.6 kPa.
@@ -122,9 +126,7 @@ pub fn replay_scene(
 
 /// Runs `wormtouch replay`.
 pub fn run(args: ReplayArgs) -> anyhow::Result<ExitCode> {
-    if args.series == 0 {
-        anyhow::bail!("--series 0: series are counted from 1");
-    }
+    let address = args.series.address()?;
     if let Some(path) = &args.scene {
         Scene::from_file(path)?; // bad input before the recording is read
     }
@@ -133,21 +135,22 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<ExitCode> {
         .as_deref()
         .map(|p| load_scene(Some(p)))
         .transpose()?;
-    let recording = open_recording(&args.file)?;
-    let (scene, origin) = replay_scene(args.scene.as_deref(), &args.file, &recording)?;
-    let count = recording.all_series().count();
-    if count == 0 {
+    let plain = open_recording(&args.file)?;
+    let (scene, origin) = replay_scene(args.scene.as_deref(), &args.file, &plain)?;
+    drop(plain);
+    let (recording, rig) = args.rig.read(&args.file, &scene.rig)?;
+    if recording.groups.iter().all(|g| g.series.is_empty()) {
         anyhow::bail!("{}: the recording holds no series", args.file.display());
     }
-    if args.series > count {
-        anyhow::bail!(
-            "{}: --series {}: the recording has {count} series",
-            args.file.display(),
-            args.series
-        );
-    }
+    recording
+        .series_at(address)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", args.file.display()))?;
+    let start = recording
+        .addresses()
+        .position(|a| a == address)
+        .unwrap_or(0);
     let provider = tui::provider::default_provider(args.cache.as_deref());
-    tui::run_replay(recording, args.series - 1, scene, origin, compare, provider)?;
+    tui::run_replay(recording, rig, start, scene, origin, compare, provider)?;
     Ok(ExitCode::SUCCESS)
 }
 
@@ -157,7 +160,8 @@ pub fn run_demo() -> anyhow::Result<ExitCode> {
     let path = demo_path()?;
     run(ReplayArgs {
         file: path,
-        series: 1,
+        series: super::SeriesArgs::default(),
+        rig: super::RigArgs::default(),
         scene: None,
         compare: None,
         cache: None,

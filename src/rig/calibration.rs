@@ -31,6 +31,13 @@ const K_PD_ANGLE: &str = "photodiode_mounting_angle_deg";
 const K_PD_STEPS: &str = "photodiode_steps_um";
 const K_PD_LEVELS: &str = "photodiode_levels_v";
 const K_PD_RMS: &str = "photodiode_rms_residual_um";
+const K_NAME: &str = "name";
+const K_FILTERED: &str = "command_is_filtered";
+const K_STIM_DA: &str = "stimulator_dac_channel";
+const K_TRACES: &str = "traces";
+/// A bare photodiode gain, V per µm along the probe axis (the demo writes it): a
+/// calibration whose offset is found per sweep at rest.
+const K_PD_BARE_GAIN: &str = "photodiode_volts_per_um";
 
 impl RigCalibration {
     /// Name of the MCAP metadata record that holds it (`rig`).
@@ -46,6 +53,18 @@ impl RigCalibration {
         m.insert(K_POLES.into(), s.command_filter_poles.to_string());
         m.insert(K_TRAVEL.into(), s.travel_um.to_string());
         m.insert(K_ANGLE.into(), s.mounting_angle_deg.to_string());
+        if !s.name.is_empty() {
+            m.insert(K_NAME.into(), s.name.clone());
+        }
+        if s.command_is_filtered {
+            m.insert(K_FILTERED.into(), "true".into());
+        }
+        if let Some(da) = s.stimulator_dac_channel {
+            m.insert(K_STIM_DA.into(), da.to_string());
+        }
+        if !s.traces.is_empty() {
+            m.insert(K_TRACES.into(), s.traces.to_overrides());
+        }
         if let Some(pd) = &self.photodiode {
             m.insert(K_PD_GAIN.into(), pd.axial_um_per_volt.to_string());
             m.insert(K_PD_OFF.into(), pd.offset_v.to_string());
@@ -76,6 +95,25 @@ impl RigCalibration {
             },
             travel_um: positive(map, K_TRAVEL)?,
             mounting_angle_deg: number(map, K_ANGLE)?,
+            name: map.get(K_NAME).cloned().unwrap_or_default(),
+            traces: match map.get(K_TRACES) {
+                Some(text) => super::parse_trace_overrides(text)
+                    .map_err(|e| bad(K_TRACES, text, &e.to_string()))?,
+                None => super::TraceLayout::default(),
+            },
+            command_is_filtered: match map.get(K_FILTERED).map(|t| t.trim()) {
+                None | Some("false") => false,
+                Some("true") => true,
+                Some(_) => return Err(bad(K_FILTERED, get(map, K_FILTERED)?, "true or false")),
+            },
+            stimulator_dac_channel: match map.get(K_STIM_DA) {
+                Some(text) => Some(
+                    text.trim()
+                        .parse::<i32>()
+                        .map_err(|_| bad(K_STIM_DA, text, "a DA channel number"))?,
+                ),
+                None => None,
+            },
         };
         let photodiode = if map.contains_key(K_PD_GAIN) {
             let steps_um = list(map, K_PD_STEPS)?;
@@ -106,6 +144,39 @@ impl RigCalibration {
             settings,
             photodiode,
         })
+    }
+
+    /// The calibration a recording carries in its `rig.*` metadata: `Ok(None)` when it has
+    /// none, an error naming the key when a stored value is malformed. A bare photodiode gain
+    /// (`rig.photodiode_volts_per_um`, V per µm along the probe axis) becomes a gain-only
+    /// calibration whose offset is NaN: the stimulus path zeroes it per sweep at rest.
+    pub fn of_recording(recording: &crate::sources::Recording) -> Result<Option<Self>, RigError> {
+        let map: BTreeMap<String, String> = recording
+            .metadata
+            .iter()
+            .filter_map(|(k, v)| k.strip_prefix("rig.").map(|k| (k.to_string(), v.clone())))
+            .collect();
+        if map.is_empty() {
+            return Ok(None);
+        }
+        let mut cal = RigCalibration::from_metadata(&map)?;
+        if cal.photodiode.is_none()
+            && let Some(text) = map.get(K_PD_BARE_GAIN)
+        {
+            let k = number(&map, K_PD_BARE_GAIN)?;
+            if k == 0.0 {
+                return Err(bad(K_PD_BARE_GAIN, text, "a non-zero gain"));
+            }
+            cal.photodiode = Some(PhotodiodeCalibration {
+                axial_um_per_volt: 1.0 / k,
+                offset_v: f64::NAN,
+                mounting_angle_deg: 0.0,
+                steps_um: Vec::new(),
+                levels_v: Vec::new(),
+                rms_residual_um: f64::NAN,
+            });
+        }
+        Ok(Some(cal))
     }
 }
 

@@ -184,16 +184,12 @@ pub enum ZeroLevel {
 pub struct HekaOptions {
     /// The zero-level policy.
     pub zero: ZeroLevel,
-    /// Piezo command gain, V per µm, for `Sweep::rebuilt_command_um` (the rig's setting;
-    /// `sources` comes before `rig`, so callers pass `RigSettings::volts_per_um`).
-    pub volts_per_um: f64,
 }
 
 impl Default for HekaOptions {
     fn default() -> Self {
         HekaOptions {
             zero: ZeroLevel::Keep,
-            volts_per_um: 0.418,
         }
     }
 }

@@ -54,7 +54,7 @@ pub fn recording_qc(
         .filter_map(|row| {
             let sweep = row.sweep?;
             let key = (
-                row.group.checked_sub(1)?,
+                row.cell.checked_sub(1)?,
                 row.series.checked_sub(1)?,
                 sweep.checked_sub(1)?,
             );

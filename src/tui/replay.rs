@@ -4,9 +4,9 @@ use std::sync::Arc;
 
 use super::app::{SweepSource, ViewKind};
 use super::data::{SweepData, TraceData};
-use crate::rig::{PhotodiodeCalibration, RigCalibration, RigSettings};
 use crate::scene::Scene;
 use crate::sources::{Recording, Series, Sweep, TraceKind};
+use crate::stimulus::{RecordingRig, StimulusError, sweep_stimulus};
 
 /// Series metadata key of the realization seed the model of a synthetic recording used
 /// for that cell (the demo writes it).
@@ -75,9 +75,8 @@ pub struct RecordingSource {
     recording: Recording,
     /// (group, series) of every series, in file order.
     index: Vec<(usize, usize)>,
-    rig: RigSettings,
-    /// Photodiode calibration, when the rig was calibrated.
-    photodiode: Option<PhotodiodeCalibration>,
+    /// The rig the recording is read with (settings and photodiode calibration).
+    rig: RecordingRig,
     /// QC of every sweep, by (group, series, sweep).
     qc: std::collections::HashMap<(usize, usize, usize), super::data::QcView>,
     /// Predict each series with the realization seed its metadata records.
@@ -85,25 +84,21 @@ pub struct RecordingSource {
 }
 
 impl RecordingSource {
-    /// Walks `recording` with the rig settings `rig`; the photodiode is shown in µm when
-    /// its calibration is known.
-    pub fn new(
-        recording: Recording,
-        rig: RigSettings,
-        photodiode: Option<PhotodiodeCalibration>,
-    ) -> Self {
+    /// Walks `recording` read with `rig` (`stimulus::read_recording`); the model is driven
+    /// by `stimulus::sweep_stimulus` with the rig's default drive, and the photodiode is
+    /// shown in µm when its calibration is known.
+    pub fn new(recording: Recording, rig: RecordingRig) -> Self {
         let index = recording
             .groups
             .iter()
             .enumerate()
             .flat_map(|(g, grp)| (0..grp.series.len()).map(move |s| (g, s)))
             .collect();
-        let qc = super::bridge::recording_qc(&recording, rig.volts_per_um);
+        let qc = super::bridge::recording_qc(&recording, rig.settings.volts_per_um);
         RecordingSource {
             recording,
             index,
             rig,
-            photodiode,
             qc,
             cell_seeds: false,
         }
@@ -122,6 +117,13 @@ impl RecordingSource {
         n.min(self.index.len().saturating_sub(1))
     }
 
+    /// Position in file order of cell `cell`, series `series` (both from 1), if it exists.
+    pub fn position_of(&self, address: crate::sources::SeriesAddress) -> Option<usize> {
+        self.index
+            .iter()
+            .position(|&(g, s)| (g + 1, s + 1) == (address.cell, address.series))
+    }
+
     fn series_ref(&self, i: usize) -> Option<&Series> {
         let (g, s) = *self.index.get(i)?;
         self.recording.groups.get(g)?.series.get(s)
@@ -132,9 +134,12 @@ impl RecordingSource {
         &self.recording
     }
 
-    /// Builds the display data of one sweep.
-    pub fn sweep_data(&self, _series: &Series, sweep: &Sweep) -> SweepData {
-        let vpu = self.rig.volts_per_um;
+    /// Builds the display data of one sweep. The model's drive is exactly what
+    /// `stimulus::sweep_stimulus` gives `predict --recording` for the same sweep; the
+    /// command panel shows the recorded command (or the stimulator output rebuilt from the
+    /// stimulus description) in µm.
+    pub fn sweep_data(&self, series: &Series, sweep: &Sweep) -> SweepData {
+        let vpu = self.rig.settings.volts_per_um;
         let command_um = sweep.trace(TraceKind::Command).map(|t| {
             TraceData::new(
                 format!("command {}", t.label),
@@ -143,45 +148,43 @@ impl RecordingSource {
                 t.samples.iter().map(|v| v / vpu).collect(),
             )
         });
-        let rebuilt = sweep.rebuilt_command_um.as_ref().and_then(|c| {
-            let dt = sweep.traces.first()?.sample_interval_s;
-            Some((c.clone(), dt))
+        let rebuilt = self
+            .rig
+            .settings
+            .stimulator_dac_channel
+            .and_then(|da| sweep.rebuilt_output(da))
+            .filter(|o| !o.amplifier_command && o.unit == "V")
+            .and_then(|o| {
+                let dt = sweep.traces.first()?.sample_interval_s;
+                Some(TraceData::new(
+                    format!("command (DA {} rebuilt)", o.dac_channel),
+                    dt,
+                    0.0,
+                    o.samples.iter().map(|v| v / vpu).collect(),
+                ))
+            });
+        let command_um = command_um.or(rebuilt);
+        let mut notes = Vec::new();
+        let photodiode_um = sweep.trace(TraceKind::Photodiode).and_then(|t| {
+            match sweep_stimulus(
+                series,
+                sweep,
+                &self.rig,
+                crate::stimulus::Drive::Photodiode,
+                "",
+            ) {
+                Ok(s) => Some(TraceData::new(
+                    format!("photodiode {}", t.label),
+                    t.sample_interval_s,
+                    t.t0_s,
+                    s.depth_um,
+                )),
+                Err(_) => {
+                    notes.push("photodiode uncalibrated, not shown".to_string());
+                    None
+                }
+            }
         });
-        let command_um = command_um.or_else(|| {
-            rebuilt
-                .as_ref()
-                .map(|(c, dt)| TraceData::new("command (rebuilt)", *dt, 0.0, c.clone()))
-        });
-        let mut note = None;
-        let photodiode_um =
-            sweep
-                .trace(TraceKind::Photodiode)
-                .and_then(|t| match &self.photodiode {
-                    Some(k) => {
-                        let mut depth = k.depths_um(&t.samples);
-                        if k.offset_v.is_nan() {
-                            // Gain-only calibration: zero at the resting probe, the
-                            // mean of the first 5 ms.
-                            let n = ((0.005 / t.sample_interval_s) as usize)
-                                .clamp(1, depth.len().max(1));
-                            let v: Vec<f64> = t.samples.iter().take(n).copied().collect();
-                            let zero = v.iter().sum::<f64>() / v.len().max(1) as f64;
-                            let mut zeroed = k.clone();
-                            zeroed.offset_v = zero;
-                            depth = zeroed.depths_um(&t.samples);
-                        }
-                        Some(TraceData::new(
-                            format!("photodiode {}", t.label),
-                            t.sample_interval_s,
-                            t.t0_s,
-                            depth,
-                        ))
-                    }
-                    None => {
-                        note = Some("photodiode uncalibrated, not shown".to_string());
-                        None
-                    }
-                });
         let current_pa = sweep.trace(TraceKind::Current).map(|t| {
             TraceData::new(
                 t.label.clone(),
@@ -190,9 +193,18 @@ impl RecordingSource {
                 t.samples.iter().map(|a| a * 1e12).collect(),
             )
         });
-        let drive_um = command_um
-            .as_ref()
-            .map(|c| (Arc::new(c.pyramid.samples().to_vec()), 1.0 / c.dt_s));
+        let drive_um = match sweep_stimulus(series, sweep, &self.rig, self.rig.default_drive(), "")
+        {
+            Ok(s) => Some((Arc::new(s.depth_um), s.sample_rate_hz)),
+            Err(StimulusError::NoStimulus { why, .. }) => {
+                notes.push(format!("no stimulus channel: {why}"));
+                None
+            }
+            Err(e) => {
+                notes.push(e.to_string().trim_start_matches(": ").to_string());
+                None
+            }
+        };
         let recorded_peaks = match (&current_pa, &drive_um) {
             (Some(c), Some((d, rate))) => super::bridge::measure_peaks(c, d, *rate),
             _ => Vec::new(),
@@ -206,41 +218,9 @@ impl RecordingSource {
             force_clamp: false,
             recorded_peaks,
             qc: None,
-            note,
+            note: (!notes.is_empty()).then(|| notes.join("; ")),
         }
     }
-}
-
-/// The rig calibration a recording carries (its `rig.*` metadata), if any.
-pub fn recording_calibration(recording: &Recording) -> Option<RigCalibration> {
-    let map: std::collections::BTreeMap<String, String> = recording
-        .metadata
-        .iter()
-        .filter_map(|(k, v)| k.strip_prefix("rig.").map(|k| (k.to_string(), v.clone())))
-        .collect();
-    if map.is_empty() {
-        return None;
-    }
-    let mut cal = RigCalibration::from_metadata(&map).ok()?;
-    if cal.photodiode.is_none()
-        && let Some(k) = map
-            .get("photodiode_volts_per_um")
-            .and_then(|v| v.parse::<f64>().ok())
-        && k.is_finite()
-        && k != 0.0
-    {
-        // A bare gain (`rig.photodiode_volts_per_um`, as the demo writes): depth per volt
-        // along the probe axis, offset unknown (NaN: zeroed per sweep at rest).
-        cal.photodiode = Some(PhotodiodeCalibration {
-            axial_um_per_volt: 1.0 / k,
-            offset_v: f64::NAN,
-            mounting_angle_deg: 0.0,
-            steps_um: Vec::new(),
-            levels_v: Vec::new(),
-            rms_residual_um: f64::NAN,
-        });
-    }
-    Some(cal)
 }
 
 impl SweepSource for RecordingSource {

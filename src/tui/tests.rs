@@ -16,6 +16,7 @@ use super::model::{
 };
 use super::render;
 use super::replay::RecordingSource;
+use crate::stimulus::RecordingRig;
 use super::worker::{Slot, Worker, WorkerMsg};
 use crate::rig::RigSettings;
 use crate::scene::Scene;
@@ -69,7 +70,7 @@ fn step_sweep(depth: f64, holding_pa: f64) -> Sweep {
             ),
             trace("Imon", "A", TraceKind::Current, current_a),
         ],
-        rebuilt_command_um: None,
+        rebuilt: vec![],
     }
 }
 
@@ -196,7 +197,7 @@ impl PredictionProvider for SyntheticModel {
 }
 
 fn replay_app(provider_ok: bool) -> App {
-    let src = RecordingSource::new(recording(), RigSettings::default(), None);
+    let src = RecordingSource::new(recording(), RecordingRig::plain(RigSettings::default()));
     App::new(
         Box::new(src),
         Scene::default(),
@@ -275,7 +276,7 @@ fn replay_uses_the_recordings_own_scene_and_cell_seeds() {
         .collect();
     assert!(seeds.contains(&1) && seeds.contains(&2), "{seeds:?}");
 
-    let src = RecordingSource::new(rec.clone(), RigSettings::default(), None).with_cell_seeds(true);
+    let src = RecordingSource::new(rec.clone(), RecordingRig::plain(RigSettings::default())).with_cell_seeds(true);
     let mut app = App::new(Box::new(src), scene.clone(), None);
     app.model_a.origin = Some(SceneOrigin::Recording("demo.mcap".into()).label());
     for (i, seed) in seeds.iter().enumerate() {
@@ -297,7 +298,7 @@ fn replay_uses_the_recordings_own_scene_and_cell_seeds() {
     assert!(screen(&draw(&app, 200, 50)).contains("A [edited]: p 20 kPa"));
 
     // A scene the user chose keeps its own seed.
-    let src = RecordingSource::new(rec, RigSettings::default(), None);
+    let src = RecordingSource::new(rec, RecordingRig::plain(RigSettings::default()));
     let mut app = App::new(Box::new(src), Scene::default(), None);
     app.select(seeds.len() - 1, 0);
     let req = app.outbox.last().expect("a request");

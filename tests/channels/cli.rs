@@ -128,7 +128,7 @@ fn predict_replays_the_demo_recording_from_its_command() {
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("--series 99"));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("cell 1 series 99: cell 1 has"));
 }
 
 /// A one-sweep MCAP session whose command (a 10 µm step) and photodiode (a slower,
@@ -181,7 +181,7 @@ fn drive_recording(
             trace("PD", "V", TraceKind::Photodiode, pd_v),
             trace("Imon", "A", TraceKind::Current, vec![-5e-12; n]),
         ],
-        rebuilt_command_um: None,
+        rebuilt: vec![],
     };
     let metadata: BTreeMap<String, String> = if calibrated {
         wormtouch::rig::RigCalibration {

@@ -39,7 +39,7 @@ fn pd_sweep(k: usize, samples: Vec<f64>) -> Sweep {
             t0_s: 0.0,
             samples,
         }],
-        rebuilt_command_um: None,
+        rebuilt: vec![],
     }
 }
 
@@ -111,7 +111,7 @@ fn calibrate_one_sweep_per_step_and_staircase() {
     assert!(stderr(&o).contains("found 5 plateaus"), "{}", stderr(&o));
     let o = wormtouch(&["calibrate", &file, "--series", "3"]);
     assert_eq!(o.status.code(), Some(2));
-    assert!(stderr(&o).contains("no series 3"), "{}", stderr(&o));
+    assert!(stderr(&o).contains("cell 1 series 3: cell 1 has 1 series"), "{}", stderr(&o));
 }
 
 #[test]

@@ -44,7 +44,7 @@ fn sweep(leak_pa: f64, k: usize) -> Sweep {
                 (0..n).map(|i| if i >= 1000 { 2.09 } else { 0.0 }).collect(),
             ),
         ],
-        rebuilt_command_um: None,
+        rebuilt: vec![],
     }
 }
 
@@ -101,7 +101,7 @@ fn qc_json_rows_thresholds_and_strict_exit() {
         .collect();
     let mut want = vec![
         "file",
-        "group",
+        "cell",
         "series",
         "sweep",
         "holding_current_pa",

@@ -102,7 +102,7 @@ pub fn rich_recording() -> Recording {
                     label: format!("sweep {}", w + 1),
                     start_s: t,
                     traces,
-                    rebuilt_command_um: None,
+                    rebuilt: vec![],
                 });
                 t += 2.0;
             }

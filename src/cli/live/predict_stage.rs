@@ -16,6 +16,7 @@ use wormtouch::predict::{ChannelOpen, PredictOptions, PredictionBlock, Predictor
 use wormtouch::rig::RigSettings;
 use wormtouch::scene::Scene;
 use wormtouch::sources::TraceKind;
+use wormtouch::stimulus::CommandToDepth;
 use wormtouch::sources::live::{BlockStage, LiveError};
 use wormtouch::sources::serial::SampleBlock;
 use wormtouch::tui::live::LiveEvent;
@@ -114,8 +115,11 @@ pub struct PredictStage {
     rig: RigSettings,
     setup: Option<PredictSetup>,
     predictor: Option<(u64, Predictor)>,
+    /// The command path (`stimulus::CommandToDepth`) at the stream's sample interval.
+    command: Option<(u64, CommandToDepth)>,
     next_t0_ns: Option<u64>,
-    last_depth_um: f64,
+    /// The last command sample, V: held through lost samples (the DAC holds it).
+    last_command_v: f64,
     depth_um: Vec<f64>,
     /// Samples filled in for lost ones.
     pub filled_samples: u64,
@@ -140,8 +144,9 @@ impl PredictStage {
             rig,
             setup,
             predictor: None,
+            command: None,
             next_t0_ns: None,
-            last_depth_um: 0.0,
+            last_command_v: 0.0,
             depth_um: Vec::new(),
             filled_samples: 0,
             clamped_samples: 0,
@@ -322,6 +327,17 @@ impl PredictStage {
 
     fn process_run(&mut self, blocks: &[&SampleBlock], dt: u64) -> Result<(), LiveError> {
         self.depth_um.clear();
+        if self.command.as_ref().is_none_or(|(d, _)| *d != dt) {
+            let rate = 1e9 / dt as f64;
+            let path = CommandToDepth::new(&self.rig, rate).map_err(|e| LiveError {
+                what: format!("command filter at {rate} Hz"),
+                source: Box::new(e),
+            })?;
+            self.command = Some((dt, path));
+        }
+        let Some((_, path)) = self.command.as_mut() else {
+            return Ok(());
+        };
         // (block, first own sample, own samples) within the pushed depth.
         let mut spans = Vec::with_capacity(blocks.len());
         for &block in blocks {
@@ -333,16 +349,15 @@ impl PredictStage {
             {
                 let lost = ((block.t0_ns - expected) / dt).min(MAX_FILL_SAMPLES);
                 self.filled_samples += lost;
-                self.depth_um
-                    .extend(std::iter::repeat_n(self.last_depth_um, lost as usize));
+                let held = vec![self.last_command_v; lost as usize];
+                path.extend(&held, &mut self.depth_um);
             }
             let own = self.depth_um.len();
-            self.depth_um
-                .extend(command_v.iter().map(|&v| self.rig.volts_to_um(v)));
+            path.extend(command_v, &mut self.depth_um);
             spans.push((block, own, command_v.len()));
             self.next_t0_ns = Some(block.t0_ns + block.len() as u64 * dt);
-            if let Some(&last) = self.depth_um.last() {
-                self.last_depth_um = last;
+            if let Some(&last) = command_v.last() {
+                self.last_command_v = last;
             }
         }
         let Some(&(last_block, _, _)) = spans.last() else {
@@ -820,14 +835,11 @@ mod tests {
         let fed_seqs: Vec<u32> = fed.iter().map(|b| b.seq).collect();
         assert_eq!(seqs, fed_seqs);
 
-        // (c) Old scene before, fresh new scene from the swap on, bit for bit.
-        let depth = |b: &SampleBlock| -> Vec<f64> {
-            b.channels[0]
-                .values
-                .iter()
-                .map(|&v| rig.volts_to_um(v))
-                .collect()
-        };
+        // (c) Old scene before, fresh new scene from the swap on, bit for bit. The depth is
+        // the command through the one stimulus path, fed block after block (the lost block
+        // held at the last command sample).
+        let mut path = CommandToDepth::new(&rig, 1e4).expect("command path");
+        let mut depth = |v: &[f64]| -> Vec<f64> { path.convert(v) };
         let mut ref_a =
             Predictor::new(&scene_a, lib_a.clone(), 1e4, options.clone()).expect("predictor A");
         let mut ref_b =
@@ -839,17 +851,20 @@ mod tests {
         for (i, b) in fed.iter().enumerate() {
             let (_, got, rest) = &shown[i];
             if i < k_swap {
-                assert_eq!(got, &ref_a.push(&depth(b)).current_mean_pa, "block {i}");
+                let d = depth(&b.channels[0].values);
+                assert_eq!(got, &ref_a.push(&d).current_mean_pa, "block {i}");
                 assert_eq!(*rest, rest_a, "block {i}");
                 continue;
             }
             if b.seq as u64 == lost + 1 {
-                let held = depth(&fed[i - 1]).last().copied().expect("sample");
-                ref_b.push(&[held; 100]);
-                ref_a.push(&[held; 100]);
+                let held_v = *fed[i - 1].channels[0].values.last().expect("sample");
+                let held = depth(&[held_v; 100]);
+                ref_b.push(&held);
+                ref_a.push(&held);
             }
-            let want = ref_b.push(&depth(b)).current_mean_pa;
-            let old = ref_a.push(&depth(b)).current_mean_pa;
+            let d = depth(&b.channels[0].values);
+            let want = ref_b.push(&d).current_mean_pa;
+            let old = ref_a.push(&d).current_mean_pa;
             differs |= want.iter().zip(&old).any(|(x, y)| (x - y).abs() > 1e-3);
             assert_eq!(got, &want, "block {i} (swap at {k_swap})");
             assert_eq!(*rest, rest_b, "block {i}");

@@ -10,7 +10,7 @@ use super::samples::{DataFormat, SampleLayout};
 use super::tree::{Node, Tree, parse_tree};
 use super::{ByteOrder, Error, HekaError, HekaOptions, ZeroLevel};
 use crate::sources::{
-    AmplifierState, Group, Recording, Series, SourceFormat, Sweep, Trace, TraceKind,
+    AmplifierState, Group, RebuiltOutput, Recording, Series, SourceFormat, Sweep, Trace, TraceKind,
 };
 
 /// `TrDataKind` bit 0: samples are little-endian.
@@ -125,9 +125,9 @@ pub fn stimulations(file: &[u8], name: &str) -> Result<Vec<Stimulation>, HekaErr
 ///   no holding potential (`holding_mv` empty), the holding current `CCIHold` (or
 ///   `TrTrHolding`) in metadata `holding_current_pa`, `clamp_mode = current-clamp`;
 /// * trace kinds: [`guess_trace_kind`];
-/// * `rebuilt_command_um`: the stimulus of the first `.pgf` channel that drives an external
-///   device in volts (DAC unit `V`, not through the amplifier's stimulus scaling), rebuilt
-///   per sweep and divided by [`HekaOptions::volts_per_um`]; absent when there is none.
+/// * `rebuilt`: every `.pgf` channel's output rebuilt per sweep in its DAC unit, with its
+///   DA channel number and whether it is the amplifier's own command; which one drives the
+///   stimulator is the rig profile's choice (`RigSettings::stimulator_dac_channel`).
 pub fn read_bundle(file: &[u8], name: &str, options: &HekaOptions) -> Result<Recording, HekaError> {
     let wrap = |source| HekaError {
         path: name.to_string(),
@@ -450,12 +450,6 @@ fn read_series(
         }
     }
 
-    // The piezo command channel of the stimulation, if any.
-    let command_channel = ctx.stim.and_then(|st| {
-        st.channels
-            .iter()
-            .position(|c| c.dac_unit == "V" && !c.use_stim_scale)
-    });
     if let Some(st) = ctx.stim {
         metadata.insert("pgf_sweeps".into(), st.number_sweeps.to_string());
         if st.name != srec.label() {
@@ -466,11 +460,20 @@ fn read_series(
                 st.name
             ));
         }
-        if let Some(c) = command_channel {
-            metadata.insert("command_pgf_channel".into(), (c + 1).to_string());
-        }
+        let outputs: Vec<String> = st
+            .channels
+            .iter()
+            .map(|c| {
+                format!(
+                    "DA {} ({}{})",
+                    c.dac_channel,
+                    c.dac_unit,
+                    if c.use_stim_scale { ", amplifier" } else { "" }
+                )
+            })
+            .collect();
+        metadata.insert("pgf_outputs".into(), outputs.join(", "));
     }
-
     let mut sweeps = Vec::with_capacity(snode.children.len());
     let mut rebuild_warned = false;
     for (wi, wnode) in snode.children.iter().enumerate() {
@@ -488,35 +491,43 @@ fn read_series(
             }
             traces.push(trace);
         }
-        let rebuilt_command_um = match (ctx.stim, command_channel, traces.first()) {
-            (Some(st), Some(c), Some(first)) => match st.rebuild(c, wi, first.sample_interval_s) {
-                Ok(volts) => {
-                    if volts.len() != first.samples.len() && !rebuild_warned {
-                        rebuild_warned = true;
-                        warnings.push(format!(
+        let mut rebuilt = Vec::new();
+        if let (Some(st), Some(first)) = (ctx.stim, traces.first()) {
+            for (c, channel) in st.channels.iter().enumerate() {
+                match st.rebuild(c, wi, first.sample_interval_s) {
+                    Ok(samples) => {
+                        if samples.len() != first.samples.len() && !rebuild_warned {
+                            rebuild_warned = true;
+                            warnings.push(format!(
                                 "{}: {series_at}, sweep {}: rebuilt stimulus has {} samples, the traces {}",
                                 ctx.name,
                                 wi + 1,
-                                volts.len(),
+                                samples.len(),
                                 first.samples.len()
                             ));
+                        }
+                        rebuilt.push(RebuiltOutput {
+                            dac_channel: i32::from(channel.dac_channel),
+                            position: c + 1,
+                            unit: channel.dac_unit.clone(),
+                            amplifier_command: channel.use_stim_scale,
+                            samples,
+                        });
                     }
-                    Some(volts.iter().map(|v| v / ctx.options.volts_per_um).collect())
-                }
-                Err(e) => {
-                    if !rebuild_warned {
-                        rebuild_warned = true;
-                        warnings.push(format!(
-                            "{}: {series_at}: .pgf channel {}: stimulus not rebuilt: {e}",
-                            ctx.name,
-                            c + 1
-                        ));
+                    Err(e) => {
+                        if !rebuild_warned {
+                            rebuild_warned = true;
+                            warnings.push(format!(
+                                "{}: {series_at}: .pgf channel {} (DA {}): stimulus not rebuilt: {e}",
+                                ctx.name,
+                                c + 1,
+                                channel.dac_channel
+                            ));
+                        }
                     }
-                    None
                 }
-            },
-            _ => None,
-        };
+            }
+        }
         let label = match wrec.label() {
             l if l.is_empty() => format!("sweep {}", wi + 1),
             l => l,
@@ -531,7 +542,7 @@ fn read_series(
             label,
             start_s,
             traces,
-            rebuilt_command_um,
+            rebuilt,
         });
     }
 

@@ -460,7 +460,7 @@ mod tests {
                         label: "sweep 1".into(),
                         start_s: 0.0,
                         traces: vec![trace],
-                        rebuilt_command_um: None,
+                        rebuilt: vec![],
                     }],
                     amplifier: AmplifierState::default(),
                     metadata: Default::default(),

@@ -627,7 +627,7 @@ pub(crate) fn assemble(path: &Path, mut c: Collected) -> Result<Recording, Sessi
                     label: m.label.clone(),
                     start_s: m.start_ns as f64 / 1e9,
                     traces,
-                    rebuilt_command_um: None,
+                    rebuilt: vec![],
                 });
             }
             series_list.push(Series {

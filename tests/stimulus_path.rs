@@ -1,0 +1,142 @@
+//! One stimulus path: `predict --recording`, the replay view, the live stage's streaming
+//! converter and the library's `stimulus::sweep_stimulus` give the model identical input for
+//! the same sweep.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use wormtouch::rig::RigSettings;
+use wormtouch::scene::Scene;
+use wormtouch::stimulus::{self, CommandToDepth, Drive, read_recording, sweep_stimulus};
+use wormtouch::tui::{RecordingSource, SweepSource};
+
+const BIN: &str = env!("CARGO_BIN_EXE_wormtouch");
+
+fn repo(rel: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)
+}
+
+/// The depth `predict --recording FILE --json` fed the model for every sweep of a series.
+fn predicted_depths(file: &Path, extra: &[&str]) -> Vec<Vec<f64>> {
+    let cache = tempfile::tempdir().unwrap();
+    let out = Command::new(BIN)
+        .arg("predict")
+        .arg("--recording")
+        .arg(file)
+        .args(extra)
+        .args(["--realizations", "1", "--json", "--cache"])
+        .arg(cache.path())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let doc: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    doc["sweeps"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| {
+            s["depth_um"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_f64().unwrap())
+                .collect()
+        })
+        .collect()
+}
+
+/// Checks the three paths on every sweep of cell 1 series 1 of `file`, read with `profile`.
+fn same_input_everywhere(file: &Path, profile: Option<&Path>, scene: &Scene) {
+    let profile_settings = profile.map(|p| Scene::read_rig_profile(p).unwrap());
+    let (rec, rig) = read_recording(file, profile_settings.as_ref(), None, &scene.rig).unwrap();
+    let series = &rec.groups[0].series[0];
+    let library: Vec<_> = series
+        .sweeps
+        .iter()
+        .map(|w| sweep_stimulus(series, w, &rig, Drive::Command, "t").unwrap())
+        .collect();
+    assert!(library.iter().any(|s| s.depth_um.iter().any(|&d| d > 1.0)));
+
+    // The replay view drives the model with exactly these samples.
+    let mut source = RecordingSource::new(rec.clone(), rig.clone());
+    for (k, want) in library.iter().enumerate() {
+        let data = source.load(0, k);
+        let (drive, rate) = data.drive_um.expect("the replay view has a drive");
+        assert_eq!(rate, want.sample_rate_hz);
+        assert_eq!(drive.as_slice(), want.depth_um.as_slice(), "sweep {}", k + 1);
+    }
+
+    // The live stage's converter, block by block, gives the same samples.
+    for (k, want) in library.iter().enumerate() {
+        let command = series.sweeps[k]
+            .trace(wormtouch::sources::TraceKind::Command)
+            .expect("a command trace");
+        let mut conv = CommandToDepth::new(&rig.settings, command.sample_rate_hz()).unwrap();
+        let mut streamed = Vec::new();
+        for block in command.samples.chunks(97) {
+            conv.extend(block, &mut streamed);
+        }
+        assert_eq!(streamed, want.depth_um, "sweep {}", k + 1);
+    }
+
+    // `predict --recording` fed the model the same samples (the predictor clamps depths
+    // below 0 to 0: the bead has left the worm). They travel through JSON, whose reader
+    // (serde_json without `float_roundtrip`) may land one ulp off: equal to 2 ulp.
+    let mut args: Vec<String> = Vec::new();
+    if let Some(p) = profile {
+        args.push("--rig".into());
+        args.push(p.display().to_string());
+    }
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    let predicted = predicted_depths(file, &args);
+    assert_eq!(predicted.len(), library.len());
+    for (k, (got, want)) in predicted.iter().zip(&library).enumerate() {
+        let want: Vec<f64> = want.depth_um.iter().map(|d| d.max(0.0)).collect();
+        assert_eq!(got.len(), want.len(), "sweep {}", k + 1);
+        let ulps = |a: f64, b: f64| (a.to_bits() as i64 - b.to_bits() as i64).unsigned_abs();
+        if let Some(i) = (0..got.len()).find(|&i| got[i] != want[i] && ulps(got[i], want[i]) > 2) {
+            panic!("sweep {}: sample {i}: predict {} library {}", k + 1, got[i], want[i]);
+        }
+    }
+}
+
+#[test]
+fn the_demo_gives_the_model_the_same_input_on_every_path() {
+    let demo = repo("recordings/demo.mcap");
+    let plain = wormtouch::sources::open_recording(&demo).unwrap();
+    let scene = wormtouch::tui::replay::recording_scene(&demo, &plain)
+        .unwrap()
+        .unwrap()
+        .scene;
+    same_input_everywhere(&demo, None, &scene);
+}
+
+#[test]
+fn an_efference_copy_is_the_depth_and_a_dac_command_is_filtered() {
+    // The same recorded command read by the paper's rig (a DAC command: filtered here) and
+    // by a profile that says it is an efference copy (taken after the filter: not again).
+    let demo = repo("recordings/demo.mcap");
+    let copy = RigSettings {
+        command_is_filtered: true,
+        ..RigSettings::default()
+    };
+    let (rec, rig) = read_recording(&demo, Some(&copy), None, &RigSettings::default()).unwrap();
+    let series = &rec.groups[0].series[0];
+    let sweep = series.sweeps.last().unwrap();
+    let s = sweep_stimulus(series, sweep, &rig, Drive::Command, "t").unwrap();
+    let command = sweep.trace(wormtouch::sources::TraceKind::Command).unwrap();
+    for (d, v) in s.depth_um.iter().zip(&command.samples) {
+        assert_eq!(*d, v / 0.418);
+    }
+    assert_eq!(
+        s.source,
+        stimulus::StimulusSource::CommandTrace {
+            label: command.label.clone(),
+            filtered: false
+        }
+    );
+}
