@@ -12,11 +12,11 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use ratatui::Terminal;
 use ratatui::backend::TestBackend;
 use wormtouch::rig::RigSettings;
-use wormtouch::stimulus::RecordingRig;
 use wormtouch::scene::Scene;
 use wormtouch::sources::{
     AmplifierState, Group, Recording, Series, SourceFormat, Sweep, Trace, TraceKind,
 };
+use wormtouch::stimulus::RecordingRig;
 use wormtouch::tui::pyramid::MinMaxPyramid;
 use wormtouch::tui::worker::WorkerMsg;
 use wormtouch::tui::{Action, App, ModelResult, RecordingSource, render};

@@ -24,7 +24,12 @@ fn main() {
                     w.start_s,
                     w.rebuilt
                         .iter()
-                        .map(|o| (o.dac_channel, o.unit.as_str(), o.amplifier_command, o.samples.len()))
+                        .map(|o| (
+                            o.dac_channel,
+                            o.unit.as_str(),
+                            o.amplifier_command,
+                            o.samples.len()
+                        ))
                         .collect::<Vec<_>>()
                 );
                 for t in &w.traces {

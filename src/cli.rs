@@ -162,5 +162,4 @@ impl SeriesArgs {
         }
         Ok(address)
     }
-
 }

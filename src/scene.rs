@@ -511,7 +511,10 @@ mod tests {
             "current=1:A,command=2:V,photodiode=3:V"
         );
         let old = rig("rigs/goodman-lab-2trace.toml");
-        assert_eq!(old.traces.to_overrides(), "current=1:A,command=none,photodiode=2:V");
+        assert_eq!(
+            old.traces.to_overrides(),
+            "current=1:A,command=none,photodiode=2:V"
+        );
         // A profile changes the scene key only where it departs from the defaults.
         let mut scene = Scene::default();
         let key = scene.key();

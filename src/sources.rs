@@ -277,7 +277,11 @@ mod tests {
             Ok(SeriesAddress { cell: 2, series: 4 })
         );
         assert!(SeriesAddress::parse("0", 1).is_err());
-        assert!(SeriesAddress::parse("1.x", 1).unwrap_err().contains("series \"x\""));
+        assert!(
+            SeriesAddress::parse("1.x", 1)
+                .unwrap_err()
+                .contains("series \"x\"")
+        );
         let rec = Recording {
             path: "r".into(),
             format: SourceFormat::Synthetic,
@@ -294,9 +298,13 @@ mod tests {
             warnings: vec![],
         };
         assert!(rec.series_at(SeriesAddress { cell: 1, series: 1 }).is_ok());
-        let e = rec.series_at(SeriesAddress { cell: 1, series: 2 }).unwrap_err();
+        let e = rec
+            .series_at(SeriesAddress { cell: 1, series: 2 })
+            .unwrap_err();
         assert_eq!(e, "cell 1 series 2: cell 1 has 1 series (from 1)");
-        let e = rec.series_at(SeriesAddress { cell: 3, series: 1 }).unwrap_err();
+        let e = rec
+            .series_at(SeriesAddress { cell: 3, series: 1 })
+            .unwrap_err();
         assert_eq!(e, "cell 3: the recording has 1 cell (from 1)");
         assert_eq!(
             rec.addresses().collect::<Vec<_>>(),

@@ -360,7 +360,8 @@ pub fn sweep_stimulus(
                     });
                 }
                 check_finite(&t.samples, at, "command trace")?;
-                let mut path = CommandToDepth::new(settings, t.sample_rate_hz()).map_err(rig_err)?;
+                let mut path =
+                    CommandToDepth::new(settings, t.sample_rate_hz()).map_err(rig_err)?;
                 return Ok(SweepStimulus {
                     depth_um: path.convert(&t.samples),
                     sample_rate_hz: t.sample_rate_hz(),
@@ -578,7 +579,9 @@ mod tests {
 
     /// A 1 µm step at 0.418 V/µm, 200 samples at 10 kHz, the step at sample 50.
     fn step_v() -> Vec<f64> {
-        (0..200).map(|i| if i >= 50 { 0.418 } else { 0.0 }).collect()
+        (0..200)
+            .map(|i| if i >= 50 { 0.418 } else { 0.0 })
+            .collect()
     }
 
     #[test]
@@ -590,8 +593,14 @@ mod tests {
             rebuilt: vec![],
         };
         let s = series(sweep.clone());
-        let raw = sweep_stimulus(&s, &sweep, &rig(RigSettings::default()), Drive::Command, "x")
-            .unwrap();
+        let raw = sweep_stimulus(
+            &s,
+            &sweep,
+            &rig(RigSettings::default()),
+            Drive::Command,
+            "x",
+        )
+        .unwrap();
         // Through the 8-pole 2.5 kHz Bessel: the step is delayed and smooth, and settles
         // at 1 µm.
         assert!(raw.depth_um[50].abs() < 1e-3, "{}", raw.depth_um[50]);
@@ -644,17 +653,29 @@ mod tests {
             rebuilt: vec![output(0, true), output(2, false)],
         };
         let s = series(sweep.clone());
-        let e = sweep_stimulus(&s, &sweep, &rig(RigSettings::default()), Drive::Command, "f")
-            .unwrap_err()
-            .to_string();
-        assert!(e.starts_with("f: no stimulus channel: a voltage-clamp series"), "{e}");
+        let e = sweep_stimulus(
+            &s,
+            &sweep,
+            &rig(RigSettings::default()),
+            Drive::Command,
+            "f",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.starts_with("f: no stimulus channel: a voltage-clamp series"),
+            "{e}"
+        );
         assert!(e.contains("names no stimulator DA channel"), "{e}");
         let amp = RigSettings {
             stimulator_dac_channel: Some(0),
             ..RigSettings::default()
         };
         let e = sweep_stimulus(&s, &sweep, &rig(amp), Drive::Command, "f").unwrap_err();
-        assert!(e.to_string().contains("is the amplifier's own command"), "{e}");
+        assert!(
+            e.to_string().contains("is the amplifier's own command"),
+            "{e}"
+        );
         let stim = RigSettings {
             stimulator_dac_channel: Some(2),
             ..RigSettings::default()

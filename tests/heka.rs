@@ -235,8 +235,21 @@ fn every_pgf_output_is_rebuilt_in_its_dac_unit() {
     let rec = read("load-heka-python__1");
     for (si, volts) in [(0usize, -4.0), (2, 4.0)] {
         let sweep = &rec.groups[0].series[si].sweeps[3];
-        let external: Vec<_> = sweep.rebuilt.iter().filter(|o| !o.amplifier_command).collect();
-        assert_eq!(external.len(), 1, "{:?}", sweep.rebuilt.iter().map(|o| o.dac_channel).collect::<Vec<_>>());
+        let external: Vec<_> = sweep
+            .rebuilt
+            .iter()
+            .filter(|o| !o.amplifier_command)
+            .collect();
+        assert_eq!(
+            external.len(),
+            1,
+            "{:?}",
+            sweep
+                .rebuilt
+                .iter()
+                .map(|o| o.dac_channel)
+                .collect::<Vec<_>>()
+        );
         let out = external[0];
         assert_eq!(out.unit, "V");
         assert_eq!(out.position, 2);
@@ -244,10 +257,19 @@ fn every_pgf_output_is_rebuilt_in_its_dac_unit() {
         let dt = 5e-5;
         for (i, v) in out.samples.iter().enumerate() {
             let t = i as f64 * dt;
-            let expect = if (0.135..0.26).contains(&(t + 1e-9)) { volts } else { 0.0 };
+            let expect = if (0.135..0.26).contains(&(t + 1e-9)) {
+                volts
+            } else {
+                0.0
+            };
             assert!((v - expect).abs() < 1e-12, "series {si} sample {i}: {v}");
         }
-        assert!(sweep.rebuilt.iter().any(|o| o.amplifier_command && o.position == 1));
+        assert!(
+            sweep
+                .rebuilt
+                .iter()
+                .any(|o| o.amplifier_command && o.position == 1)
+        );
     }
     // With no rig profile naming a stimulator channel, none of them is a stimulus.
     let series = &rec.groups[0].series[0];
@@ -261,7 +283,10 @@ fn every_pgf_output_is_rebuilt_in_its_dac_unit() {
     )
     .unwrap_err()
     .to_string();
-    assert!(e.contains("no stimulus channel: a voltage-clamp series with no command trace"), "{e}");
+    assert!(
+        e.contains("no stimulus channel: a voltage-clamp series with no command trace"),
+        "{e}"
+    );
     assert!(e.contains("names no stimulator DA channel"), "{e}");
     // Current-clamp files drive only the amplifiers.
     let rec = read("patchview__test_singleFP");

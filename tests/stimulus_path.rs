@@ -67,7 +67,12 @@ fn same_input_everywhere(file: &Path, profile: Option<&Path>, scene: &Scene) {
         let data = source.load(0, k);
         let (drive, rate) = data.drive_um.expect("the replay view has a drive");
         assert_eq!(rate, want.sample_rate_hz);
-        assert_eq!(drive.as_slice(), want.depth_um.as_slice(), "sweep {}", k + 1);
+        assert_eq!(
+            drive.as_slice(),
+            want.depth_um.as_slice(),
+            "sweep {}",
+            k + 1
+        );
     }
 
     // The live stage's converter, block by block, gives the same samples.
@@ -99,7 +104,12 @@ fn same_input_everywhere(file: &Path, profile: Option<&Path>, scene: &Scene) {
         assert_eq!(got.len(), want.len(), "sweep {}", k + 1);
         let ulps = |a: f64, b: f64| (a.to_bits() as i64 - b.to_bits() as i64).unsigned_abs();
         if let Some(i) = (0..got.len()).find(|&i| got[i] != want[i] && ulps(got[i], want[i]) > 2) {
-            panic!("sweep {}: sample {i}: predict {} library {}", k + 1, got[i], want[i]);
+            panic!(
+                "sweep {}: sample {i}: predict {} library {}",
+                k + 1,
+                got[i],
+                want[i]
+            );
         }
     }
 }

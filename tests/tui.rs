@@ -206,8 +206,8 @@ fn scene_edit_timings() {
     use ratatui::backend::TestBackend;
     use wormtouch::predict::speed::cpu_time_s;
     use wormtouch::scene::{MeshPreset, Scene};
-    use wormtouch::tui::provider::{CachedMechanics, SanzeniModel};
     use wormtouch::stimulus::RecordingRig;
+    use wormtouch::tui::provider::{CachedMechanics, SanzeniModel};
     use wormtouch::tui::replay::recording_scene;
     use wormtouch::tui::terminal::pump;
     use wormtouch::tui::worker::Worker;
@@ -314,8 +314,8 @@ fn frame_timings() {
     use ratatui::backend::TestBackend;
     use wormtouch::predict::speed::cpu_time_s;
     use wormtouch::rig::RigSettings;
-    use wormtouch::stimulus::RecordingRig;
     use wormtouch::scene::Scene;
+    use wormtouch::stimulus::RecordingRig;
     use wormtouch::tui::worker::WorkerMsg;
     use wormtouch::tui::{Action, App, ModelResult, RecordingSource, render};
 

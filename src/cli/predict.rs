@@ -240,8 +240,14 @@ pub fn run(args: PredictArgs) -> anyhow::Result<ExitCode> {
             }
             _ => std::borrow::Cow::Borrowed(&scene),
         };
-        let p = predict_sweep(&sweep_scene, library.clone(), &depth, s.sample_rate_hz, &options)
-            .with_context(|| format!("{source}: {}", s.label))?;
+        let p = predict_sweep(
+            &sweep_scene,
+            library.clone(),
+            &depth,
+            s.sample_rate_hz,
+            &options,
+        )
+        .with_context(|| format!("{source}: {}", s.label))?;
         sweeps.push(SweepOut {
             sweep: s.label.clone(),
             clamp: s.clamp,
@@ -333,8 +339,15 @@ fn from_recording(
     let series = rec
         .series_at(address)
         .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-    let drive = args.drive.map_or(rig.default_drive(), stimulus::Drive::from);
-    let at_series = format!("{}: cell {} series {}", path.display(), address.cell, address.series);
+    let drive = args
+        .drive
+        .map_or(rig.default_drive(), stimulus::Drive::from);
+    let at_series = format!(
+        "{}: cell {} series {}",
+        path.display(),
+        address.cell,
+        address.series
+    );
     stimulus::series_stimulus_check(series, rig, &at_series)?;
     let seed = if cell_seeds {
         series
@@ -346,7 +359,13 @@ fn from_recording(
     };
     let mut stimuli = Vec::new();
     for (k, sweep) in series.sweeps.iter().enumerate() {
-        let label = format!("cell {} series {} sweep {} ({})", address.cell, address.series, k + 1, sweep.label);
+        let label = format!(
+            "cell {} series {} sweep {} ({})",
+            address.cell,
+            address.series,
+            k + 1,
+            sweep.label
+        );
         let at = format!("{}: {label}", path.display());
         let s = stimulus::sweep_stimulus(series, sweep, rig, drive, &at)?;
         stimuli.push(Stimulus {

@@ -248,10 +248,7 @@ pub fn parse_trace_overrides(text: &str) -> Result<TraceLayout, LayoutError> {
             }
         } else if let Ok(p) = value.parse::<usize>() {
             if p == 0 {
-                return Err(syntax(format!(
-                    "{}=0: positions count from 1",
-                    role.name()
-                )));
+                return Err(syntax(format!("{}=0: positions count from 1", role.name())));
             }
             TraceSpec {
                 position: Some(p),
@@ -429,12 +426,15 @@ mod tests {
         assert_eq!(l.command.as_ref().unwrap().label.as_deref(), Some("stim"));
         assert_eq!(l.command.as_ref().unwrap().unit.as_deref(), Some("V"));
         assert!(l.photodiode.as_ref().unwrap().none);
-        assert_eq!(
-            l.to_overrides(),
-            "current=1,command=stim:V,photodiode=none"
-        );
+        assert_eq!(l.to_overrides(), "current=1,command=stim:V,photodiode=none");
         assert_eq!(parse_trace_overrides(&l.to_overrides()).unwrap(), l);
-        for bad in ["current", "piezo=2", "current=0", "current=1,current=2", "command="] {
+        for bad in [
+            "current",
+            "piezo=2",
+            "current=0",
+            "current=1,current=2",
+            "command=",
+        ] {
             assert!(parse_trace_overrides(bad).is_err(), "{bad}");
         }
     }
@@ -447,12 +447,15 @@ mod tests {
             trace("Adc-1", "V", TraceKind::Other),
             trace("Adc-2", "V", TraceKind::Other),
         ]);
-        let layout =
-            parse_trace_overrides("current=1,command=2,photodiode=3").unwrap();
+        let layout = parse_trace_overrides("current=1,command=2,photodiode=3").unwrap();
         apply_layout(&mut rec, &layout).unwrap();
         assert_eq!(
             kinds(&rec),
-            vec![TraceKind::Current, TraceKind::Command, TraceKind::Photodiode]
+            vec![
+                TraceKind::Current,
+                TraceKind::Command,
+                TraceKind::Photodiode
+            ]
         );
         // An older file: the photodiode is trace 2, no command.
         let mut rec = recording(vec![
@@ -472,7 +475,10 @@ mod tests {
         ]);
         let layout = parse_trace_overrides("current=2").unwrap();
         let e = apply_layout(&mut rec, &layout).unwrap_err().to_string();
-        assert!(e.contains("cell 1 series 1 sweep 1: trace 2 \"Vmon\""), "{e}");
+        assert!(
+            e.contains("cell 1 series 1 sweep 1: trace 2 \"Vmon\""),
+            "{e}"
+        );
         assert!(e.contains("unit is \"V\" where \"A\" was expected"), "{e}");
     }
 

@@ -16,13 +16,13 @@ use super::model::{
 };
 use super::render;
 use super::replay::RecordingSource;
-use crate::stimulus::RecordingRig;
 use super::worker::{Slot, Worker, WorkerMsg};
 use crate::rig::RigSettings;
 use crate::scene::Scene;
 use crate::sources::{
     AmplifierState, Group, Recording, Series, SourceFormat, Sweep, Trace, TraceKind,
 };
+use crate::stimulus::RecordingRig;
 
 const RATE: f64 = 10_000.0;
 
@@ -276,7 +276,8 @@ fn replay_uses_the_recordings_own_scene_and_cell_seeds() {
         .collect();
     assert!(seeds.contains(&1) && seeds.contains(&2), "{seeds:?}");
 
-    let src = RecordingSource::new(rec.clone(), RecordingRig::plain(RigSettings::default())).with_cell_seeds(true);
+    let src = RecordingSource::new(rec.clone(), RecordingRig::plain(RigSettings::default()))
+        .with_cell_seeds(true);
     let mut app = App::new(Box::new(src), scene.clone(), None);
     app.model_a.origin = Some(SceneOrigin::Recording("demo.mcap".into()).label());
     for (i, seed) in seeds.iter().enumerate() {
@@ -573,8 +574,19 @@ fn latest_request_wins() {
     };
     // The synthetic gain is p / 40 kPa: the shown result is the 5 kPa one.
     let min = r.result.mean_pa.iter().fold(0.0f64, |m, v| m.min(*v));
-    // Largest lag of the 3 µm step: its first sample, where the low-pass has moved by 1 %.
-    let full = -2.0 * 3.0 * (1.0 - 0.01);
+    // The synthetic model at 40 kPa on the same drive (the 3 µm step through the rig's
+    // command filter), computed here: the shown result is 5/40 of it.
+    let (drive, rate) = app.sweep.drive_um.clone().expect("a drive");
+    let alpha = 1.0 / (0.01 * rate);
+    let mut lp = drive[0];
+    let full = drive
+        .iter()
+        .map(|d| {
+            lp += alpha * (d - lp);
+            -2.0 * (d - lp).abs()
+        })
+        .fold(0.0f64, f64::min);
+    assert!(full < -5.0, "{full}");
     assert!((min / full - 5.0 / 40.0).abs() < 1e-6, "{min} vs {full}");
 }
 

@@ -111,7 +111,11 @@ fn calibrate_one_sweep_per_step_and_staircase() {
     assert!(stderr(&o).contains("found 5 plateaus"), "{}", stderr(&o));
     let o = wormtouch(&["calibrate", &file, "--series", "3"]);
     assert_eq!(o.status.code(), Some(2));
-    assert!(stderr(&o).contains("cell 1 series 3: cell 1 has 1 series"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("cell 1 series 3: cell 1 has 1 series"),
+        "{}",
+        stderr(&o)
+    );
 }
 
 #[test]

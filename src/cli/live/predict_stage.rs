@@ -16,9 +16,9 @@ use wormtouch::predict::{ChannelOpen, PredictOptions, PredictionBlock, Predictor
 use wormtouch::rig::RigSettings;
 use wormtouch::scene::Scene;
 use wormtouch::sources::TraceKind;
-use wormtouch::stimulus::CommandToDepth;
 use wormtouch::sources::live::{BlockStage, LiveError};
 use wormtouch::sources::serial::SampleBlock;
+use wormtouch::stimulus::CommandToDepth;
 use wormtouch::tui::live::LiveEvent;
 
 /// Longest run of lost samples filled (holding the last depth) so the model's time stays
