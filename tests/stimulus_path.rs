@@ -150,3 +150,44 @@ fn an_efference_copy_is_the_depth_and_a_dac_command_is_filtered() {
         }
     );
 }
+
+#[test]
+fn the_trn_rig_fixture_gives_the_model_the_same_input_on_every_path() {
+    // The lab's layout (rigs/goodman-lab.toml): trace 2 is the command's efference copy,
+    // taken after the LPF-8, so the depth is trace 2 / 0.408 V/µm, not filtered again.
+    let fixture = repo("tests/data/heka/trn_rig_le.dat");
+    let profile = repo("rigs/goodman-lab.toml");
+    same_input_everywhere(&fixture, Some(&profile), &Scene::default());
+    let lab = Scene::read_rig_profile(&profile).unwrap();
+    let (rec, rig) = read_recording(&fixture, Some(&lab), None, &RigSettings::default()).unwrap();
+    let series = &rec.groups[0].series[0];
+    let sweep = &series.sweeps[0];
+    let s = sweep_stimulus(series, sweep, &rig, Drive::Command, "t").unwrap();
+    for (d, v) in s.depth_um.iter().zip(&sweep.traces[1].samples) {
+        assert_eq!(*d, v / 0.408);
+    }
+    // Without the profile's trace layout trace 2 is not known to be the command; with the
+    // profile's stimulator channel and no command trace, the .pgf's DA 0 output is rebuilt
+    // and filtered: the same stimulus up to the recorded copy's noise.
+    let no_command = wormtouch::rig::parse_trace_overrides("command=none").unwrap();
+    let (rec, rig) = read_recording(
+        &fixture,
+        Some(&lab),
+        Some(&no_command),
+        &RigSettings::default(),
+    )
+    .unwrap();
+    let series = &rec.groups[0].series[0];
+    let rebuilt = sweep_stimulus(series, &series.sweeps[0], &rig, Drive::Command, "t").unwrap();
+    assert_eq!(
+        rebuilt.source,
+        stimulus::StimulusSource::Rebuilt { dac_channel: 0 }
+    );
+    let worst = rebuilt
+        .depth_um
+        .iter()
+        .zip(&s.depth_um)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    assert!(worst < 0.05, "rebuilt vs recorded copy: {worst} µm");
+}

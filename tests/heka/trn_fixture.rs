@@ -135,7 +135,7 @@ fn both_byte_orders_read_to_the_same_recording() {
             assert_eq!(sl.metadata, sb.metadata);
             for (wl, wb) in sl.sweeps.iter().zip(&sb.sweeps) {
                 assert_eq!(wl.start_s, wb.start_s);
-                assert_eq!(wl.rebuilt_command_um, wb.rebuilt_command_um);
+                assert_eq!(wl.rebuilt, wb.rebuilt);
                 for (tl, tb) in wl.traces.iter().zip(&wb.traces) {
                     assert_eq!(
                         (&tl.label, &tl.unit, tl.kind),
@@ -184,7 +184,10 @@ fn tree_and_amplifier_state_are_the_truth() {
                 assert_eq!(series.amplifier.holding_mv, Some(-60.0));
                 assert_eq!(series.metadata["clamp_mode"], "voltage-clamp");
                 assert_eq!(series.metadata["amplifier_state_source"], "series record");
-                assert_eq!(series.metadata["command_pgf_channel"], "2");
+                assert_eq!(
+                    series.metadata["pgf_outputs"],
+                    "DA 3 (V, amplifier), DA 0 (V), DA 1 (V)"
+                );
                 for sweep in &series.sweeps {
                     let kinds: Vec<(&str, &str, TraceKind)> = sweep
                         .traces
@@ -366,30 +369,29 @@ fn current_follows_the_documented_response_model() {
 #[test]
 fn command_is_the_filtered_stimulus_and_the_photodiode_its_calibrated_image() {
     let truth = truth();
-    let options = HekaOptions {
-        volts_per_um: w::VOLTS_PER_UM,
-        ..HekaOptions::default()
-    };
-    let rec = read_fixture("trn_rig_be.dat", &options);
+    let rec = read_fixture("trn_rig_be.dat", &HekaOptions::default());
     let cos17 = 17f64.to_radians().cos();
     for group in &rec.groups {
         for (s, series) in group.series.iter().enumerate() {
             for (k, sweep) in series.sweeps.iter().enumerate() {
-                // The reader's rebuild of pgf channel 2 is the DA the writer generated.
-                let rebuilt = sweep
-                    .rebuilt_command_um
-                    .as_ref()
+                // The reader's rebuild of pgf channel 2 (the stimulator, DA 0, in V, not
+                // through the amplifier) is the DA the writer generated.
+                let out = sweep
+                    .rebuilt
+                    .iter()
+                    .find(|o| o.position == 2)
                     .expect("pgf channel 2 rebuilt");
+                assert_eq!(
+                    (out.dac_channel, out.unit.as_str(), out.amplifier_command),
+                    (0, "V", false)
+                );
                 let da = w::da_volts(&PROTOCOLS[s], k);
-                assert_eq!(rebuilt.len(), da.len());
-                for (a, b) in rebuilt.iter().zip(&da) {
-                    assert!(
-                        (a * w::VOLTS_PER_UM - b).abs() < 1e-12,
-                        "series {s} sweep {k}"
-                    );
+                assert_eq!(out.samples.len(), da.len());
+                for (a, b) in out.samples.iter().zip(&da) {
+                    assert!((a - b).abs() < 1e-12, "series {s} sweep {k}");
                 }
                 // Trace 2 is that stimulus through the LPF-8, plus noise and quantization.
-                let volts: Vec<f64> = rebuilt.iter().map(|u| u * w::VOLTS_PER_UM).collect();
+                let volts: Vec<f64> = out.samples.clone();
                 let filtered = CommandFilter::new(2500.0, 8, 1e4).unwrap().filter(&volts);
                 let diff: Vec<f64> = sweep.traces[1]
                     .samples
@@ -600,7 +602,7 @@ fn qc_passes_the_good_cell_and_fails_the_bad_one_for_both_reasons() {
         // One row per sweep and one per series: 2 × (23 + 4).
         assert_eq!(rows.len(), 54, "{name}");
         for row in &rows {
-            let g = row["group"].as_u64().unwrap() as usize - 1;
+            let g = row["cell"].as_u64().unwrap() as usize - 1;
             let cell = &truth["cells"][g];
             assert_eq!(row["pass"], cell["passes_qc"], "{name}: {row}");
             let i = row["holding_current_pa"].as_f64().unwrap();
