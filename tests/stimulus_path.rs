@@ -191,3 +191,70 @@ fn the_trn_rig_fixture_gives_the_model_the_same_input_on_every_path() {
         .fold(0.0, f64::max);
     assert!(worst < 0.05, "rebuilt vs recorded copy: {worst} µm");
 }
+
+/// `wormtouch predict --recording FILE ARGS...`: exit code and stderr.
+fn predict_fails(file: &Path, args: &[&str]) -> (Option<i32>, String) {
+    let out = Command::new(BIN)
+        .arg("predict")
+        .arg("--recording")
+        .arg(file)
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn a_series_without_a_stimulus_is_said_and_never_predicted() {
+    // A voltage-clamp bundle whose .pgf drives the amplifier and a fast-application device:
+    // no profile names a stimulator channel, so there is no stimulus (it used to be
+    // predicted from a rebuilt output: "deepest 0.03 µm").
+    let (code, err) = predict_fails(&repo("tests/data/heka/load-heka-python__1.dat"), &[]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("cell 1 series 1: no stimulus channel: a voltage-clamp series with no command trace (traces: I-mon [A], V-mon [V])"),
+        "{err}"
+    );
+    assert!(
+        err.contains("the rig profile names no stimulator DA channel"),
+        "{err}"
+    );
+    // Current clamp: the amplifier's command only.
+    let (code, err) = predict_fails(&repo("tests/data/heka/patchview__test_singleFP.dat"), &[]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("no stimulus channel: a current-clamp series"),
+        "{err}"
+    );
+    assert!(err.contains("DA 3 (A, the amplifier's command)"), "{err}");
+    // The lab's layout by position on a file whose trace 2 is the amplifier's V-mon: not
+    // taken for the command.
+    let (code, err) = predict_fails(
+        &repo("tests/data/heka/load-heka-python__1.dat"),
+        &["--trace", "current=1,command=2"],
+    );
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("no stimulus channel"), "{err}");
+}
+
+#[test]
+fn a_unit_that_contradicts_its_role_is_refused() {
+    let fixture = repo("tests/data/heka/trn_rig_le.dat");
+    let profile = repo("rigs/goodman-lab.toml").display().to_string();
+    let (code, err) = predict_fails(&fixture, &["--rig", &profile, "--trace", "current=2"]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("cell 1 series 1 sweep 1: trace 2")
+            && err.contains("unit is \"V\" where \"A\" was expected"),
+        "{err}"
+    );
+    let (code, err) = predict_fails(&fixture, &["--trace", "current=1,piezo=2"]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("unknown role \"piezo\""), "{err}");
+    let (code, err) = predict_fails(&fixture, &["--rig", "/nonexistent/rig.toml"]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("/nonexistent/rig.toml"), "{err}");
+}

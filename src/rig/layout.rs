@@ -192,27 +192,38 @@ pub enum LayoutError {
         role: &'static str,
     },
     /// The trace chosen for a role carries a unit that contradicts it.
-    #[error(
-        "{file}: {at}: trace {position} {label:?} is the {role} by the rig profile, but its \
-         unit is {found:?} where {expected:?} was expected (check the profile's [rig.traces] \
-         or --trace)"
-    )]
-    UnitMismatch {
-        /// The recording.
-        file: String,
-        /// Cell, series and sweep.
-        at: String,
-        /// Position of the trace, from 1.
-        position: usize,
-        /// Its label.
-        label: String,
-        /// The role.
-        role: &'static str,
-        /// The unit found.
-        found: String,
-        /// The unit expected.
-        expected: String,
-    },
+    #[error("{0}")]
+    UnitMismatch(Box<UnitMismatch>),
+}
+
+/// A trace chosen for a role whose unit contradicts it (boxed in [`LayoutError`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct UnitMismatch {
+    /// The recording.
+    pub file: String,
+    /// Cell, series and sweep.
+    pub at: String,
+    /// Position of the trace, from 1.
+    pub position: usize,
+    /// Its label.
+    pub label: String,
+    /// The role.
+    pub role: &'static str,
+    /// The unit found.
+    pub found: String,
+    /// The unit expected.
+    pub expected: String,
+}
+
+impl std::fmt::Display for UnitMismatch {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{}: {}: trace {} {:?} is the {} by the rig profile, but its unit is {:?} where \
+             {:?} was expected (check the profile's [rig.traces] or --trace)",
+            self.file, self.at, self.position, self.label, self.role, self.found, self.expected
+        )
+    }
 }
 
 /// Parses `--trace current=1,command=2,photodiode=3` (a number is a position from 1, other
@@ -341,7 +352,7 @@ pub fn apply_layout(recording: &mut Recording, layout: &TraceLayout) -> Result<(
                         let trace = &sweep.traces[i];
                         let expected = spec.unit.as_deref().unwrap_or(role.default_unit());
                         if trace.unit != expected {
-                            return Err(LayoutError::UnitMismatch {
+                            return Err(LayoutError::UnitMismatch(Box::new(UnitMismatch {
                                 file,
                                 at,
                                 position: i + 1,
@@ -349,7 +360,7 @@ pub fn apply_layout(recording: &mut Recording, layout: &TraceLayout) -> Result<(
                                 role: role.name(),
                                 found: trace.unit.clone(),
                                 expected: expected.to_string(),
-                            });
+                            })));
                         }
                     }
                     picks.push((role, index));
