@@ -6,6 +6,7 @@ pub mod convert;
 pub mod demo;
 pub mod device_sim;
 pub mod figures;
+pub mod fit;
 pub mod inspect;
 pub mod live;
 pub mod mech;

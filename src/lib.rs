@@ -18,6 +18,7 @@ pub mod analysis;
 pub mod channels;
 pub mod demo;
 pub mod figures;
+pub mod fit;
 pub mod mechanics;
 pub mod predict;
 pub mod protocol;

@@ -56,6 +56,8 @@ enum Command {
     Bench(cli::bench::BenchArgs),
     /// Print a scene with all defaults filled in, and its cache keys.
     Scene(cli::scene::SceneArgs),
+    /// Fit the model to measurements: `fit pressure DATA` (p, optionally E, per worm).
+    Fit(cli::fit::FitArgs),
 }
 
 fn main() -> ExitCode {
@@ -79,6 +81,7 @@ fn main() -> ExitCode {
         Command::Preview(args) => cli::preview::run(args),
         Command::Figures(args) => cli::figures::run(args),
         Command::Bench(args) => cli::bench::run(args),
+        Command::Fit(args) => cli::fit::run(args),
     };
     finish(result)
 }

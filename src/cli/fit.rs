@@ -1,0 +1,323 @@
+//! `wormtouch fit`: fit the model to measurements. `fit pressure DATA`: the internal
+//! pressure p of a worm (optionally E) from a force–indentation series, with a 95 %
+//! profile-likelihood interval, through a cached grid of curves over p (docs/fit.md).
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::Context;
+use clap::{Args, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use wormtouch::figures::{Legend, Mark, Panel, Series, plot};
+use wormtouch::fit::grid::{self, GridProgress};
+use wormtouch::fit::pressure::fit_pressure;
+use wormtouch::fit::{FitError, FitOptions, ForceData, ForceGrid, FreeParams, GridSpec, PressureFit};
+use wormtouch::mechanics::{Control, cache};
+use wormtouch::scene::{MeshPreset, Scene};
+
+/// Arguments of `wormtouch fit`.
+#[derive(Args, Debug)]
+pub struct FitArgs {
+    #[command(subcommand)]
+    command: FitCommand,
+}
+
+#[derive(Subcommand, Debug)]
+enum FitCommand {
+    /// Fit the internal pressure p (optionally E) to a force–indentation CSV.
+    ///
+    /// DATA is a CSV with the header `w_um,force_un` or `w_um,force_un,sd_un` (depth from
+    /// first contact, bead force, and optionally each force's SD). The other mechanics
+    /// come from the scene (default: the paper's stiff worm, standard mesh). The first fit
+    /// of a scene solves a grid of force–indentation curves over p (log-spaced,
+    /// 0.04–80 kPa by default) and caches it; later fits take well under a second.
+    /// Prints p with its 95 % profile-likelihood interval (χ² cut with an sd column, F
+    /// form with σ from the residuals without), the residual and the convergence.
+    /// Exit 1 when the fit fails (no convergence, p at the grid's edge), 2 for bad input.
+    Pressure(PressureArgs),
+}
+
+/// Arguments of `wormtouch fit pressure`.
+#[derive(Args, Debug)]
+struct PressureArgs {
+    /// Force–indentation CSV: `w_um,force_un[,sd_un]`.
+    data: PathBuf,
+    /// Scene file (TOML) for the other mechanics; default the stiff-worm scene.
+    #[arg(long)]
+    scene: Option<PathBuf>,
+    /// Mesh preset (fast, standard, fine, reference); overrides the scene's.
+    #[arg(long)]
+    preset: Option<MeshPreset>,
+    /// Free parameters: `p` or `p,E`.
+    #[arg(long, default_value = "p", value_parser = parse_free)]
+    free: FreeParams,
+    /// Lowest pressure of the grid, kPa.
+    #[arg(long, default_value_t = 0.04)]
+    p_min: f64,
+    /// Highest pressure of the grid, kPa.
+    #[arg(long, default_value_t = 80.0)]
+    p_max: f64,
+    /// Grid curves per decade of p.
+    #[arg(long, default_value_t = 8)]
+    per_decade: usize,
+    /// Deepest depth of the grid, µm (default: 12, or the data's deepest rounded up to
+    /// an even number of µm).
+    #[arg(long)]
+    w_max: Option<f64>,
+    /// Print one JSON document on stdout.
+    #[arg(long)]
+    json: bool,
+    /// Draw the fitted curve over the data to this PNG (an SVG is written beside it).
+    #[arg(long, value_name = "OUT.png")]
+    plot: Option<PathBuf>,
+    /// Cache directory (default: $WORMTOUCH_CACHE, else the user's cache directory).
+    #[arg(long)]
+    cache: Option<PathBuf>,
+}
+
+fn parse_free(s: &str) -> Result<FreeParams, String> {
+    let names: Vec<String> = s.split(',').map(|v| v.trim().to_ascii_lowercase()).collect();
+    match names.iter().map(String::as_str).collect::<Vec<_>>().as_slice() {
+        ["p"] => Ok(FreeParams::P),
+        ["p", "e"] | ["e", "p"] => Ok(FreeParams::PE),
+        _ => Err(format!("{s:?}: expected `p` or `p,E`")),
+    }
+}
+
+/// Runs `wormtouch fit ...`.
+pub fn run(args: FitArgs) -> anyhow::Result<ExitCode> {
+    match args.command {
+        FitCommand::Pressure(a) => run_pressure(a),
+    }
+}
+
+fn run_pressure(args: PressureArgs) -> anyhow::Result<ExitCode> {
+    let scene = match &args.scene {
+        Some(path) => Scene::from_file(path)?,
+        None => Scene::default(),
+    };
+    let mut mech = scene.mechanics.clone();
+    if let Some(p) = args.preset {
+        mech.preset = p;
+    }
+    let data = ForceData::from_file(&args.data)?;
+    if args.free == FreeParams::PE && mech.atmospheric_kpa != 0.0 {
+        anyhow::bail!(
+            "--free p,E needs atmospheric_kpa = 0 (the scene has {} kPa): the grid's E scaling holds only when every pressure scales with E",
+            mech.atmospheric_kpa
+        );
+    }
+    let w_cap = 0.8 * mech.outer_radius_um;
+    let deepest = data.max_depth_um();
+    let w_max = match args.w_max {
+        Some(w) => w,
+        None if deepest <= 12.0 => 12.0,
+        None => (2.0 * (deepest / 2.0).ceil()).min(w_cap),
+    };
+    if deepest > w_max {
+        anyhow::bail!(
+            "{}: depth {deepest} µm is deeper than the grid's {w_max} µm (the mechanics reaches at most 0.8 R_out = {w_cap:.1} µm)",
+            args.data.display()
+        );
+    }
+    let spec = GridSpec {
+        p_min_kpa: args.p_min,
+        p_max_kpa: args.p_max,
+        per_decade: args.per_decade,
+        w_max_um: w_max,
+        ..GridSpec::default()
+    };
+    spec.validate(&mech)?;
+    let dir = cache::cache_dir(args.cache.as_deref());
+    let (grid, cached) = grid_with_progress(&mech, &spec, &dir)?;
+    let opts = FitOptions {
+        free: args.free,
+        ..FitOptions::default()
+    };
+    let grid_doc = serde_json::json!({
+        "file": grid::grid_file(&dir, &grid.key).display().to_string(),
+        "cached": cached,
+        "curves": grid.p_kpa.len(),
+        "p_min_kpa": grid.p_min_kpa(),
+        "p_max_kpa": grid.p_max_kpa(),
+        "w_max_um": grid.w_max_um(),
+        "preset": mech.preset.to_string(),
+        "youngs_modulus_mpa": grid.youngs_modulus_mpa,
+    });
+    let fit = match fit_pressure(&data, &grid, &opts) {
+        Ok(f) => f,
+        Err(e @ FitError::BadData { .. }) => return Err(e.into()),
+        Err(e) => {
+            let status = match &e {
+                FitError::NotConverged { .. } => "not_converged",
+                _ => "at_grid_edge",
+            };
+            if args.json {
+                super::print_json(&serde_json::json!({
+                    "status": status,
+                    "message": e.to_string(),
+                    "data": data.source,
+                    "grid": grid_doc,
+                }))?;
+            }
+            eprintln!("wormtouch: fit failed: {e}");
+            return Ok(ExitCode::from(1));
+        }
+    };
+    let mut files = Vec::new();
+    if let Some(out) = &args.plot {
+        files = draw(out, &data, &grid, &fit)?;
+    }
+    if args.json {
+        super::print_json(&serde_json::json!({
+            "status": "ok",
+            "fit": fit,
+            "grid": grid_doc,
+            "files": files.iter().map(|f| f.display().to_string()).collect::<Vec<_>>(),
+        }))?;
+    } else {
+        print_human(&data, &fit, &grid, cached, &mech.preset.to_string());
+        for f in &files {
+            println!("wrote {}", f.display());
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn grid_with_progress(
+    mech: &wormtouch::scene::MechanicsScene,
+    spec: &GridSpec,
+    dir: &Path,
+) -> anyhow::Result<(ForceGrid, bool)> {
+    let n = spec.pressures_kpa().len() as u64;
+    let bar = ProgressBar::new(n * 1000);
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} force grid {msg} [{bar:30}] {elapsed}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let w_max = spec.w_max_um;
+    let mut observer = |g: GridProgress| {
+        let frac = if g.inner.stage == "indent" {
+            (g.inner.load / w_max).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        bar.set_position(g.curve as u64 * 1000 + (frac * 1000.0) as u64);
+        bar.set_message(format!(
+            "curve {}/{} p = {:.3} kPa {} {:.2}",
+            g.curve + 1,
+            g.curves,
+            g.p_kpa,
+            g.inner.stage,
+            g.inner.load
+        ));
+        Control::Continue
+    };
+    let r = grid::load_or_build(mech, spec, dir, &mut observer).context("mechanics of the grid");
+    bar.finish_and_clear();
+    Ok(r?)
+}
+
+fn interval_text(e: &wormtouch::fit::pressure::Estimate, unit: &str) -> String {
+    let lo = e
+        .lower
+        .map_or_else(|| format!("< {:.4}", e.open_below.unwrap_or(0.0)), |v| format!("{v:.4}"));
+    let hi = e
+        .upper
+        .map_or_else(|| format!("> {:.4}", e.open_above.unwrap_or(0.0)), |v| format!("{v:.4}"));
+    format!("{:.4} {unit}, 95 % interval [{lo}, {hi}] {unit}", e.value)
+}
+
+fn print_human(data: &ForceData, fit: &PressureFit, grid: &ForceGrid, cached: bool, preset: &str) {
+    println!(
+        "fit pressure: {} ({} points, {})",
+        data.source,
+        fit.points,
+        if data.sd_un.is_some() {
+            "sd_un column: weighted"
+        } else {
+            "no sd column: equal weights, σ from the residuals"
+        }
+    );
+    println!(
+        "grid: {} curves, p {}–{} kPa, depths 0–{} µm, preset {preset}, E₀ = {} MPa ({})",
+        grid.p_kpa.len(),
+        grid.p_min_kpa(),
+        grid.p_max_kpa(),
+        grid.w_max_um(),
+        grid.youngs_modulus_mpa,
+        if cached { "cached" } else { "built now, cached" }
+    );
+    println!("p = {}", interval_text(&fit.p_kpa, "kPa"));
+    match &fit.e_mpa {
+        Some(e) => println!("E = {}", interval_text(e, "MPa")),
+        None => println!("E = {} MPa (fixed, from the scene)", fit.e_scene_mpa),
+    }
+    println!("interval: {}", fit.interval.description);
+    match (fit.weighted_rms, fit.sigma_est_un) {
+        (Some(w), _) => println!(
+            "residual: RMS {:.4} µN, weighted RMS {w:.3} (χ² = {:.2} on {} dof)",
+            fit.rms_un, fit.s_min, fit.dof
+        ),
+        (None, Some(s)) => println!(
+            "residual: RMS {:.4} µN, σ estimated {s:.4} µN on {} dof",
+            fit.rms_un, fit.dof
+        ),
+        _ => println!("residual: RMS {:.4} µN", fit.rms_un),
+    }
+    println!(
+        "convergence: {} ({} iterations, {} evaluations): {}",
+        if fit.convergence.converged {
+            "converged"
+        } else {
+            "NOT converged"
+        },
+        fit.convergence.iterations,
+        fit.convergence.evaluations,
+        fit.convergence.reason
+    );
+    for w in &fit.warnings {
+        println!("warning: {w}");
+    }
+}
+
+fn draw(out: &Path, data: &ForceData, grid: &ForceGrid, fit: &PressureFit) -> anyhow::Result<Vec<PathBuf>> {
+    let w_top = data.max_depth_um().max(1e-3);
+    let ws: Vec<f64> = (0..=200).map(|k| w_top * k as f64 / 200.0).collect();
+    let e = fit.e_mpa.as_ref().map_or(fit.e_scene_mpa, |e| e.value);
+    let curve = |p: f64| grid.force_scaled(p, e, &ws);
+    let mut series = vec![
+        Series::new("data", data.w_um.clone(), data.force_un.clone(), Mark::Points, 0),
+        Series::new(
+            format!("fit p = {:.3} kPa", fit.p_kpa.value),
+            ws.clone(),
+            curve(fit.p_kpa.value),
+            Mark::Line,
+            2,
+        ),
+    ];
+    for (b, name) in [(fit.p_kpa.lower, "95 % lower"), (fit.p_kpa.upper, "95 % upper")] {
+        if let Some(p) = b
+            && fit.e_mpa.is_none()
+        {
+            series.push(Series::new(
+                format!("{name} {p:.3} kPa"),
+                ws.clone(),
+                curve(p),
+                Mark::Dashed,
+                1,
+            ));
+        }
+    }
+    let panel = Panel {
+        title: format!("force–indentation: {}", data.source),
+        x_label: "depth w₀ (µm)".into(),
+        y_label: "force (µN)".into(),
+        series,
+        log_x: false,
+        log_y: false,
+        legend: Legend::Auto,
+    };
+    let stem = out.with_extension("");
+    plot::render(&[panel], 1, &stem).with_context(|| format!("{}: cannot draw", out.display()))
+}
