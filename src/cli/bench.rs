@@ -17,7 +17,9 @@ pub enum Which {
     Mech,
     /// Channel stepping across tolerances.
     Channels,
-    /// Both.
+    /// The pressure fit on a cached grid (`fit_speed`).
+    Fit,
+    /// All of them.
     All,
 }
 
@@ -183,6 +185,75 @@ fn channels_speed(args: &BenchArgs) -> anyhow::Result<serde_json::Value> {
     Ok(serde_json::json!({ "throughput": rows, "fast_error": errors, "worst_error_pa": worst }))
 }
 
+/// The pressure fit once the grid is cached (docs/fit.md): the stiff worm's default grid
+/// on the `fast` mesh (built first if absent), a direct solve at 1.6 kPa on 10 depths as the
+/// data, five timed runs of read-the-cached-grid + fit, and the grid's interpolation error
+/// at the midpoints of three pressure intervals (near 0.1, 1.6 and 40 kPa).
+fn fit_speed() -> anyhow::Result<serde_json::Value> {
+    use std::time::Instant;
+    use wormtouch::fit::grid::{self, force_curve};
+    use wormtouch::fit::pressure::fit_pressure;
+    use wormtouch::fit::{FitOptions, ForceData, GridSpec};
+    use wormtouch::mechanics::{Control, cache};
+    use wormtouch::scene::MechanicsScene;
+
+    let scene = MechanicsScene {
+        preset: MeshPreset::Fast,
+        ..MechanicsScene::default()
+    };
+    let spec = GridSpec::default();
+    let dir = cache::cache_dir(None);
+    eprintln!("fit: force grid (fast, {} curves)", spec.pressures_kpa().len());
+    let t = Instant::now();
+    let (g, cached) = grid::load_or_build(&scene, &spec, &dir, &mut |_| Control::Continue)?;
+    let grid_s = t.elapsed().as_secs_f64();
+    let depths: Vec<f64> = (1..=10).map(f64::from).collect();
+    let soft = MechanicsScene {
+        pressure_kpa: 1.6,
+        ..scene.clone()
+    };
+    let clean = force_curve(&soft, &depths, 0.5, &mut |_| Control::Continue)?.force_un;
+    let data = ForceData {
+        source: "direct solve at 1.6 kPa".into(),
+        sd_un: Some(clean.iter().map(|f| 0.03 * f + 0.005).collect()),
+        w_um: depths,
+        force_un: clean,
+    };
+    let mut walls = Vec::new();
+    let mut p_kpa = 0.0;
+    for _ in 0..5 {
+        let t = Instant::now();
+        let (grid, _) = grid::load_or_build(&scene, &spec, &dir, &mut |_| Control::Continue)?;
+        let f = fit_pressure(&data, &grid, &FitOptions::default())?;
+        walls.push(t.elapsed().as_secs_f64());
+        p_kpa = f.p_kpa.value;
+    }
+    walls.sort_by(f64::total_cmp);
+    let pick = |p: f64| g.p_kpa.iter().rposition(|&q| q <= p).unwrap_or(0);
+    let intervals = [pick(0.1), pick(1.6), pick(40.0)];
+    let errs = grid::midpoint_errors(&g, &scene, &intervals, &mut |_| Control::Continue)?;
+    println!(
+        "fit: grid {} in {grid_s:.2} s; read grid + fit p: median {:.4} s (max {:.4} s, 5 runs); p = {p_kpa:.4} kPa for data at 1.6 kPa",
+        if cached { "read" } else { "built" },
+        walls[2],
+        walls[4]
+    );
+    for e in &errs {
+        println!(
+            "  interpolation at p = {:.4} kPa: {:.2e} at grid depths, {:.2e} at depth midpoints ≥ 1 µm, {:.2e} below 1 µm",
+            e.p_kpa, e.max_rel_at_grid_depths, e.max_rel_at_mid_depths, e.max_rel_shallow
+        );
+    }
+    Ok(serde_json::json!({
+        "grid_cached": cached,
+        "grid_s": grid_s,
+        "fit_wall_s": walls,
+        "fit_median_s": walls[2],
+        "p_kpa": p_kpa,
+        "interpolation": errs,
+    }))
+}
+
 /// Runs `wormtouch bench`.
 pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
     std::fs::create_dir_all(&args.out)?;
@@ -202,6 +273,9 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
             &args.out.join("workprecision_channels"),
         )?);
         doc.insert("channels".into(), serde_json::to_value(&pts)?);
+    }
+    if matches!(args.which, Which::Fit | Which::All) {
+        doc.insert("fit".into(), fit_speed()?);
     }
     if matches!(args.which, Which::Mech | Which::All) {
         let b = bar.clone();
@@ -230,7 +304,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
         super::print_json(&serde_json::Value::Object(doc))?;
     } else {
         for (name, v) in &doc {
-            if name == "files" || name == "channels_speed" {
+            if name == "files" || name == "channels_speed" || name == "fit" {
                 continue;
             }
             println!("{name}:");
