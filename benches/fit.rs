@@ -23,8 +23,8 @@ fn fit(c: &mut Criterion) {
     };
     let spec = GridSpec::default();
     let dir = cache::cache_dir(None);
-    let (_, _) = grid::load_or_build(&scene, &spec, &dir, &mut |_| Control::Continue)
-        .expect("grid");
+    let (_, _) =
+        grid::load_or_build(&scene, &spec, &dir, &mut |_| Control::Continue).expect("grid");
     let depths: Vec<f64> = (1..=10).map(|k| k as f64).collect();
     let soft = MechanicsScene {
         pressure_kpa: 1.6,

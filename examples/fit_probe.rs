@@ -44,14 +44,20 @@ fn main() -> anyhow::Result<()> {
             t.elapsed().as_secs_f64(),
             g.solve_wall_s.iter().sum::<f64>()
         );
-        let intervals: Vec<usize> = only.clone().unwrap_or_else(|| (0..g.p_kpa.len() - 1).collect());
+        let intervals: Vec<usize> = only
+            .clone()
+            .unwrap_or_else(|| (0..g.p_kpa.len() - 1).collect());
         let errs = grid::midpoint_errors(&g, &scene, &intervals, &mut |_| Control::Continue)?;
         println!("  p_mid kPa   rel@grid-w   rel@mid-w(≥1µm)  rel@mid-w(<1µm)  abs µN");
         let mut worst = [0.0f64; 3];
         for e in &errs {
             println!(
                 "  {:>9.4}   {:>10.2e}   {:>14.2e}   {:>14.2e}   {:.2e}",
-                e.p_kpa, e.max_rel_at_grid_depths, e.max_rel_at_mid_depths, e.max_rel_shallow, e.max_abs_un
+                e.p_kpa,
+                e.max_rel_at_grid_depths,
+                e.max_rel_at_mid_depths,
+                e.max_rel_shallow,
+                e.max_abs_un
             );
             worst[0] = worst[0].max(e.max_rel_at_grid_depths);
             worst[1] = worst[1].max(e.max_rel_at_mid_depths);

@@ -17,9 +17,21 @@ fn bad_input_exits_2_naming_file_and_line() {
     for (name, text, want) in [
         ("empty.csv", "", "empty file"),
         ("rows.csv", "w_um,force_un\n", "no data rows"),
-        ("neg.csv", "w_um,force_un\n1,0.1\n-2,0.3\n", "line 3: w_um = -2: negative depth"),
-        ("nan.csv", "w_um,force_un,sd_un\n1,NaN,0.01\n", "line 2: force_un = NaN"),
-        ("head.csv", "depth,force\n1,2\n", "line 1: expected the header"),
+        (
+            "neg.csv",
+            "w_um,force_un\n1,0.1\n-2,0.3\n",
+            "line 3: w_um = -2: negative depth",
+        ),
+        (
+            "nan.csv",
+            "w_um,force_un,sd_un\n1,NaN,0.01\n",
+            "line 2: force_un = NaN",
+        ),
+        (
+            "head.csv",
+            "depth,force\n1,2\n",
+            "line 1: expected the header",
+        ),
     ] {
         let path = dir.path().join(name);
         std::fs::write(&path, text).unwrap();
@@ -32,7 +44,10 @@ fn bad_input_exits_2_naming_file_and_line() {
     assert_eq!(out.status.code(), Some(2));
     let ok = dir.path().join("ok.csv");
     std::fs::write(&ok, "w_um,force_un\n1,0.1\n2,0.3\n").unwrap();
-    let out = run(&["fit", "pressure", ok.to_str().unwrap(), "--free", "q"], dir.path());
+    let out = run(
+        &["fit", "pressure", ok.to_str().unwrap(), "--free", "q"],
+        dir.path(),
+    );
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("expected `p` or `p,E`"));
 }
@@ -52,8 +67,22 @@ fn fits_a_stiff_worm_curve_on_a_small_fast_grid_with_json_and_plot() {
     std::fs::write(&data, csv).unwrap();
     let png = dir.path().join("fit.png");
     let args = [
-        "fit", "pressure", data.to_str().unwrap(), "--preset", "fast", "--per-decade", "2",
-        "--p-min", "4", "--p-max", "160", "--w-max", "8", "--json", "--plot", png.to_str().unwrap(),
+        "fit",
+        "pressure",
+        data.to_str().unwrap(),
+        "--preset",
+        "fast",
+        "--per-decade",
+        "2",
+        "--p-min",
+        "4",
+        "--p-max",
+        "160",
+        "--w-max",
+        "8",
+        "--json",
+        "--plot",
+        png.to_str().unwrap(),
     ];
     let out = run(&args, dir.path());
     let err = String::from_utf8_lossy(&out.stderr);

@@ -53,11 +53,23 @@ fn direct(p_kpa: f64, e_mpa: f64, depths: &[f64]) -> Vec<f64> {
         .force_un
 }
 
-/// A series at `p_kpa` with rig noise; with `with_sd` the σ column is given.
+/// A series at `p_kpa` with rig noise; with `with_sd` the σ column is given (3 % + 5 nN),
+/// without it the noise is the same at every depth (3 % of the deepest force), as the
+/// unweighted fit assumes.
 fn series(p_kpa: f64, e_mpa: f64, seed: u64, with_sd: bool) -> ForceData {
     let clean = direct(p_kpa, e_mpa, &DEPTHS_UM);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let sd: Vec<f64> = clean.iter().map(|f| 0.03 * f + 0.005).collect();
+    let top = clean.iter().fold(0.0f64, |m, v| m.max(*v));
+    let sd: Vec<f64> = clean
+        .iter()
+        .map(|f| {
+            if with_sd {
+                0.03 * f + 0.005
+            } else {
+                0.03 * top
+            }
+        })
+        .collect();
     let force = clean
         .iter()
         .zip(&sd)
@@ -87,25 +99,39 @@ fn intervals_cover_the_true_pressure_in_at_least_18_of_20() {
                 if f.p_kpa.lower.is_some() && f.p_kpa.upper.is_some() {
                     closed += 1;
                 }
-                (f.p_kpa.covers(p), f.p_kpa.lower, f.p_kpa.upper, f.p_kpa.value)
+                (
+                    f.p_kpa.covers(p),
+                    f.p_kpa.lower,
+                    f.p_kpa.upper,
+                    f.p_kpa.value,
+                )
             }
             // A soft truth whose noise puts the best fit on the grid's lower edge still
             // has a one-sided interval: it covers when the truth is below its bound.
             Err(FitError::AtGridEdge {
-                inner_bound, edge, value, ..
+                inner_bound,
+                edge,
+                value,
+                ..
             }) => {
                 let ok = edge == "lower" && inner_bound.is_some_and(|b| p <= b);
                 (ok, None, inner_bound, value)
             }
             Err(e) => panic!("p = {p}: {e}"),
         };
-        eprintln!("p {p:>8.4}  est {est:>8.4}  [{lo:?}, {hi:?}]  {}", if ok { "covers" } else { "MISSES" });
+        eprintln!(
+            "p {p:>8.4}  est {est:>8.4}  [{lo:?}, {hi:?}]  {}",
+            if ok { "covers" } else { "MISSES" }
+        );
         covered += ok as usize;
     }
     assert!(covered >= 18, "covered {covered} of 20");
     // The intervals are informative, not open-ended: soft truths may leave them open
     // below (the bending stiffness dominates there), the others close both sides.
-    assert!(closed >= 12, "only {closed} of 20 intervals closed on both sides");
+    assert!(
+        closed >= 12,
+        "only {closed} of 20 intervals closed on both sides"
+    );
 }
 
 #[test]
@@ -116,10 +142,21 @@ fn soft_worm_at_1_6_kpa_is_recovered_with_and_without_an_sd_column() {
         let f = fit_pressure(&data, g, &FitOptions::default()).unwrap();
         let (lo, hi) = (f.p_kpa.lower.unwrap(), f.p_kpa.upper.unwrap());
         assert!(lo <= 1.6 && 1.6 <= hi, "[{lo}, {hi}] with_sd {with_sd}");
-        assert!((f.p_kpa.value / 1.6 - 1.0).abs() < 0.25, "{}", f.p_kpa.value);
-        assert!(hi / lo < 3.0, "interval [{lo}, {hi}] too wide for 8 points at 3 %");
+        assert!(
+            (f.p_kpa.value / 1.6 - 1.0).abs() < 0.25,
+            "{}",
+            f.p_kpa.value
+        );
+        assert!(
+            hi / lo < 3.0,
+            "interval [{lo}, {hi}] too wide for 8 points at 3 %"
+        );
         assert_eq!(f.interval.kind, if with_sd { "chi-square" } else { "F" });
-        assert!(f.convergence.converged && f.warnings.is_empty(), "{:?}", f.warnings);
+        assert!(
+            f.convergence.converged && f.warnings.is_empty(),
+            "{:?}",
+            f.warnings
+        );
         // the fitted curve is the grid's curve at the estimate, close to the data
         assert!(f.rms_un < 0.2 * data.force_un.iter().fold(0.0f64, |m, v| m.max(*v)));
     }
@@ -170,13 +207,27 @@ fn edges_and_non_convergence_have_their_own_messages() {
         sd_un: Some(force.iter().map(|f| 0.03 * f + 0.005).collect()),
         force_un: force,
     };
-    let soft = mk(g.forces(g.p_min_kpa(), &w).iter().map(|f| 0.5 * f).collect());
+    let soft = mk(g
+        .forces(g.p_min_kpa(), &w)
+        .iter()
+        .map(|f| 0.5 * f)
+        .collect());
     let e = fit_pressure(&soft, g, &FitOptions::default()).unwrap_err();
-    assert!(matches!(e, FitError::AtGridEdge { edge: "lower", .. }), "{e}");
+    assert!(
+        matches!(e, FitError::AtGridEdge { edge: "lower", .. }),
+        "{e}"
+    );
     assert!(e.to_string().contains("softer than every curve"), "{e}");
-    let stiff = mk(g.forces(g.p_max_kpa(), &w).iter().map(|f| 2.0 * f).collect());
+    let stiff = mk(g
+        .forces(g.p_max_kpa(), &w)
+        .iter()
+        .map(|f| 2.0 * f)
+        .collect());
     let e = fit_pressure(&stiff, g, &FitOptions::default()).unwrap_err();
-    assert!(matches!(e, FitError::AtGridEdge { edge: "upper", .. }), "{e}");
+    assert!(
+        matches!(e, FitError::AtGridEdge { edge: "upper", .. }),
+        "{e}"
+    );
     assert!(e.to_string().contains("stiffer"), "{e}");
     let data = series(2.0, 4.0, 3, true);
     let short = FitOptions {
@@ -184,7 +235,10 @@ fn edges_and_non_convergence_have_their_own_messages() {
         ..FitOptions::default()
     };
     let e = fit_pressure(&data, g, &short).unwrap_err();
-    assert!(matches!(e, FitError::NotConverged { iterations: 2, .. }), "{e}");
+    assert!(
+        matches!(e, FitError::NotConverged { iterations: 2, .. }),
+        "{e}"
+    );
     assert!(e.to_string().contains("did not converge"), "{e}");
     let deep = ForceData {
         w_um: vec![5.0, 11.0],
@@ -192,14 +246,21 @@ fn edges_and_non_convergence_have_their_own_messages() {
         sd_un: None,
         source: "deep.csv".into(),
     };
-    let e = fit_pressure(&deep, g, &FitOptions::default()).unwrap_err().to_string();
-    assert!(e.contains("deep.csv") && e.contains("beyond the grid"), "{e}");
+    let e = fit_pressure(&deep, g, &FitOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("deep.csv") && e.contains("beyond the grid"),
+        "{e}"
+    );
     let few = ForceData {
         w_um: vec![0.0, 5.0],
         force_un: vec![0.0, 2.0],
         sd_un: None,
         source: "few.csv".into(),
     };
-    let e = fit_pressure(&few, g, &FitOptions::default()).unwrap_err().to_string();
+    let e = fit_pressure(&few, g, &FitOptions::default())
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("needs at least 2"), "{e}");
 }

@@ -203,7 +203,10 @@ fn fit_speed() -> anyhow::Result<serde_json::Value> {
     };
     let spec = GridSpec::default();
     let dir = cache::cache_dir(None);
-    eprintln!("fit: force grid (fast, {} curves)", spec.pressures_kpa().len());
+    eprintln!(
+        "fit: force grid (fast, {} curves)",
+        spec.pressures_kpa().len()
+    );
     let t = Instant::now();
     let (g, cached) = grid::load_or_build(&scene, &spec, &dir, &mut |_| Control::Continue)?;
     let grid_s = t.elapsed().as_secs_f64();

@@ -11,7 +11,9 @@ use indicatif::{ProgressBar, ProgressStyle};
 use wormtouch::figures::{Legend, Mark, Panel, Series, plot};
 use wormtouch::fit::grid::{self, GridProgress};
 use wormtouch::fit::pressure::fit_pressure;
-use wormtouch::fit::{FitError, FitOptions, ForceData, ForceGrid, FreeParams, GridSpec, PressureFit};
+use wormtouch::fit::{
+    FitError, FitOptions, ForceData, ForceGrid, FreeParams, GridSpec, PressureFit,
+};
 use wormtouch::mechanics::{Control, cache};
 use wormtouch::scene::{MeshPreset, Scene};
 
@@ -76,8 +78,16 @@ struct PressureArgs {
 }
 
 fn parse_free(s: &str) -> Result<FreeParams, String> {
-    let names: Vec<String> = s.split(',').map(|v| v.trim().to_ascii_lowercase()).collect();
-    match names.iter().map(String::as_str).collect::<Vec<_>>().as_slice() {
+    let names: Vec<String> = s
+        .split(',')
+        .map(|v| v.trim().to_ascii_lowercase())
+        .collect();
+    match names
+        .iter()
+        .map(String::as_str)
+        .collect::<Vec<_>>()
+        .as_slice()
+    {
         ["p"] => Ok(FreeParams::P),
         ["p", "e"] | ["e", "p"] => Ok(FreeParams::PE),
         _ => Err(format!("{s:?}: expected `p` or `p,E`")),
@@ -219,12 +229,14 @@ fn grid_with_progress(
 }
 
 fn interval_text(e: &wormtouch::fit::pressure::Estimate, unit: &str) -> String {
-    let lo = e
-        .lower
-        .map_or_else(|| format!("< {:.4}", e.open_below.unwrap_or(0.0)), |v| format!("{v:.4}"));
-    let hi = e
-        .upper
-        .map_or_else(|| format!("> {:.4}", e.open_above.unwrap_or(0.0)), |v| format!("{v:.4}"));
+    let lo = e.lower.map_or_else(
+        || format!("< {:.4}", e.open_below.unwrap_or(0.0)),
+        |v| format!("{v:.4}"),
+    );
+    let hi = e.upper.map_or_else(
+        || format!("> {:.4}", e.open_above.unwrap_or(0.0)),
+        |v| format!("{v:.4}"),
+    );
     format!("{:.4} {unit}, 95 % interval [{lo}, {hi}] {unit}", e.value)
 }
 
@@ -246,7 +258,11 @@ fn print_human(data: &ForceData, fit: &PressureFit, grid: &ForceGrid, cached: bo
         grid.p_max_kpa(),
         grid.w_max_um(),
         grid.youngs_modulus_mpa,
-        if cached { "cached" } else { "built now, cached" }
+        if cached {
+            "cached"
+        } else {
+            "built now, cached"
+        }
     );
     println!("p = {}", interval_text(&fit.p_kpa, "kPa"));
     match &fit.e_mpa {
@@ -281,13 +297,24 @@ fn print_human(data: &ForceData, fit: &PressureFit, grid: &ForceGrid, cached: bo
     }
 }
 
-fn draw(out: &Path, data: &ForceData, grid: &ForceGrid, fit: &PressureFit) -> anyhow::Result<Vec<PathBuf>> {
+fn draw(
+    out: &Path,
+    data: &ForceData,
+    grid: &ForceGrid,
+    fit: &PressureFit,
+) -> anyhow::Result<Vec<PathBuf>> {
     let w_top = data.max_depth_um().max(1e-3);
     let ws: Vec<f64> = (0..=200).map(|k| w_top * k as f64 / 200.0).collect();
     let e = fit.e_mpa.as_ref().map_or(fit.e_scene_mpa, |e| e.value);
     let curve = |p: f64| grid.force_scaled(p, e, &ws);
     let mut series = vec![
-        Series::new("data", data.w_um.clone(), data.force_un.clone(), Mark::Points, 0),
+        Series::new(
+            "data",
+            data.w_um.clone(),
+            data.force_un.clone(),
+            Mark::Points,
+            0,
+        ),
         Series::new(
             format!("fit p = {:.3} kPa", fit.p_kpa.value),
             ws.clone(),
@@ -296,7 +323,10 @@ fn draw(out: &Path, data: &ForceData, grid: &ForceGrid, fit: &PressureFit) -> an
             2,
         ),
     ];
-    for (b, name) in [(fit.p_kpa.lower, "95 % lower"), (fit.p_kpa.upper, "95 % upper")] {
+    for (b, name) in [
+        (fit.p_kpa.lower, "95 % lower"),
+        (fit.p_kpa.upper, "95 % upper"),
+    ] {
         if let Some(p) = b
             && fit.e_mpa.is_none()
         {

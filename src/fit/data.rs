@@ -112,9 +112,9 @@ impl ForceData {
             let names = ["w_um", "force_un", "sd_un"];
             let mut vals = [0.0f64; 3];
             for (i, f) in fields.iter().enumerate() {
-                let v: f64 = f.parse().map_err(|_| {
-                    line_err(line, format!("{} = `{f}` is not a number", names[i]))
-                })?;
+                let v: f64 = f
+                    .parse()
+                    .map_err(|_| line_err(line, format!("{} = `{f}` is not a number", names[i])))?;
                 if !v.is_finite() {
                     return Err(line_err(
                         line,
@@ -149,7 +149,9 @@ impl ForceData {
             message: message.to_string(),
         };
         let Some(has_sd) = header else {
-            return Err(file_err(&format!("empty file: {HEADER_HELP} and data rows")));
+            return Err(file_err(&format!(
+                "empty file: {HEADER_HELP} and data rows"
+            )));
         };
         if w_um.is_empty() {
             return Err(file_err("no data rows after the header"));
@@ -199,11 +201,7 @@ mod tests {
 
     #[test]
     fn reads_both_layouts_with_comments_and_blanks() {
-        let d = ForceData::parse(
-            "# worm 3\nw_um,force_un\n\n1.0, 0.25\n2,0.5\n",
-            "a.csv",
-        )
-        .unwrap();
+        let d = ForceData::parse("# worm 3\nw_um,force_un\n\n1.0, 0.25\n2,0.5\n", "a.csv").unwrap();
         assert_eq!(d.w_um, vec![1.0, 2.0]);
         assert_eq!(d.force_un, vec![0.25, 0.5]);
         assert!(d.sd_un.is_none());

@@ -79,7 +79,9 @@ impl GridSpec {
     /// out a library's).
     pub fn depths_um(&self) -> Vec<f64> {
         let n = self.depth_intervals();
-        (0..=n).map(|k| self.w_max_um * k as f64 / n as f64).collect()
+        (0..=n)
+            .map(|k| self.w_max_um * k as f64 / n as f64)
+            .collect()
     }
 
     fn depth_intervals(&self) -> usize {
@@ -324,9 +326,10 @@ impl ForceGrid {
             return bad(format!("format {:?}, expected {FORMAT:?}", s.format));
         }
         let (np, nw) = (s.p_kpa.len(), s.w_um.len());
-        if np < 2 || nw < 2 || s.force_un.len() != np || s.force_un.iter().any(|c| c.len() != nw)
-        {
-            return bad(format!("{np} pressures × {nw} depths do not match the forces"));
+        if np < 2 || nw < 2 || s.force_un.len() != np || s.force_un.iter().any(|c| c.len() != nw) {
+            return bad(format!(
+                "{np} pressures × {nw} depths do not match the forces"
+            ));
         }
         if s.w_um[0] != 0.0 || s.w_um.windows(2).any(|w| w[1] <= w[0]) {
             return bad("depths must start at 0 and increase".into());
@@ -347,8 +350,7 @@ impl ForceGrid {
         for k in 1..nw {
             let lf: Vec<f64> = s.force_un.iter().map(|c| c[k].ln()).collect();
             splines.push(
-                Spline::new(&lp, &lf)
-                    .ok_or_else(|| GridError::Invalid("spline in ln p".into()))?,
+                Spline::new(&lp, &lf).ok_or_else(|| GridError::Invalid("spline in ln p".into()))?,
             );
         }
         Ok(ForceGrid {
@@ -402,7 +404,10 @@ impl ForceGrid {
         let bad = |m: &str| GridError::Invalid(format!("cache file: {m}"));
         let mut o = 0usize;
         let mut take = |n: usize| -> Result<&[u8], GridError> {
-            let end = o.checked_add(n).filter(|&e| e <= bytes.len()).ok_or_else(|| bad("truncated"))?;
+            let end = o
+                .checked_add(n)
+                .filter(|&e| e <= bytes.len())
+                .ok_or_else(|| bad("truncated"))?;
             let s = &bytes[o..end];
             o = end;
             Ok(s)
@@ -411,9 +416,8 @@ impl ForceGrid {
             return Err(bad("not a wormtouch force grid (magic or version differs)"));
         }
         let u32_of = |s: &[u8]| u32::from_le_bytes([s[0], s[1], s[2], s[3]]) as usize;
-        let f64_of = |s: &[u8]| {
-            f64::from_le_bytes([s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7]])
-        };
+        let f64_of =
+            |s: &[u8]| f64::from_le_bytes([s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7]]);
         let nk = u32_of(take(4)?);
         let key = std::str::from_utf8(take(nk)?)
             .map_err(|_| bad("key is not UTF-8"))?
@@ -491,7 +495,11 @@ impl ForceGrid {
                 _ if w <= 0.0 => 0.0,
                 Some(s) => {
                     let f = s.eval(w);
-                    if f > 0.0 { f } else { linear(&self.w_um, &c, w) }
+                    if f > 0.0 {
+                        f
+                    } else {
+                        linear(&self.w_um, &c, w)
+                    }
                 }
                 None => linear(&self.w_um, &c, w),
             })
@@ -576,7 +584,9 @@ pub fn midpoint_errors(
 ) -> Result<Vec<MidpointError>, GridError> {
     let step = grid.w_um[1] - grid.w_um[0];
     let n = 2 * (grid.w_um.len() - 1);
-    let depths: Vec<f64> = (0..=n).map(|k| grid.w_max_um() * k as f64 / n as f64).collect();
+    let depths: Vec<f64> = (0..=n)
+        .map(|k| grid.w_max_um() * k as f64 / n as f64)
+        .collect();
     let mut out = Vec::new();
     for &i in intervals {
         if i + 1 >= grid.p_kpa.len() {
@@ -661,7 +671,12 @@ mod tests {
             w_max_um: 30.0,
             ..s
         };
-        assert!(deep.validate(&scene).unwrap_err().to_string().contains("0.8 R_out"));
+        assert!(
+            deep.validate(&scene)
+                .unwrap_err()
+                .to_string()
+                .contains("0.8 R_out")
+        );
     }
 
     #[test]

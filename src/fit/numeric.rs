@@ -47,7 +47,11 @@ impl Spline {
                 };
             }
             for i in (0..k).rev() {
-                m[i + 1] = if i + 1 == k { d[i] } else { d[i] - c[i] * m[i + 2] };
+                m[i + 1] = if i + 1 == k {
+                    d[i]
+                } else {
+                    d[i] - c[i] * m[i + 2]
+                };
             }
             m[0] = m[1];
             m[n - 1] = m[n - 2];

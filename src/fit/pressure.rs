@@ -213,7 +213,11 @@ impl Objective<'_> {
             num += g * f * iv;
             den += g * g * iv;
         }
-        let s = if den > 0.0 { (num / den).max(1e-12) } else { 1.0 };
+        let s = if den > 0.0 {
+            (num / den).max(1e-12)
+        } else {
+            1.0
+        };
         let ss = g
             .iter()
             .zip(self.f)
@@ -350,7 +354,9 @@ pub fn fit_pressure(
     let interval = if known_sigma {
         IntervalMethod {
             kind: "chi-square",
-            description: "profile likelihood with σ from the sd_un column: S(θ) − S_min ≤ χ²₁(0.95) = 3.84".into(),
+            description:
+                "profile likelihood with σ from the sd_un column: S(θ) − S_min ≤ χ²₁(0.95) = 3.84"
+                    .into(),
             delta_s: CHI2_1_95,
         }
     } else {
@@ -407,11 +413,11 @@ pub fn fit_pressure(
     let p_hat = q_hat * s_hat;
     let fitted_un: Vec<f64> = obj.model(q_hat).iter().map(|g| s_hat * g).collect();
 
-
     let mut warnings = Vec::new();
     let mut all_converged = true;
-    let bound_fail =
-        |name: &str, side: &str| format!("the {side} bound of the {name} interval did not converge");
+    let bound_fail = |name: &str, side: &str| {
+        format!("the {side} bound of the {name} interval did not converge")
+    };
 
     // Profile of p.
     let p_est;
@@ -551,7 +557,12 @@ enum Bound {
 
 /// Walks from `x_hat` toward `limit` in steps of 0.1 in ln units until `g` (the profile
 /// less its minimum less the cut) turns positive, then bisects.
-fn bound(g: &mut dyn FnMut(f64) -> f64, x_hat: f64, limit: f64, opts: &FitOptions) -> (Bound, Option<f64>) {
+fn bound(
+    g: &mut dyn FnMut(f64) -> f64,
+    x_hat: f64,
+    limit: f64,
+    opts: &FitOptions,
+) -> (Bound, Option<f64>) {
     let dir = (limit - x_hat).signum();
     let mut prev = x_hat;
     let step = 0.1;
