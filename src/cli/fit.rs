@@ -225,7 +225,7 @@ fn grid_with_progress(
     };
     let r = grid::load_or_build(mech, spec, dir, &mut observer).context("mechanics of the grid");
     bar.finish_and_clear();
-    Ok(r?)
+    r
 }
 
 fn interval_text(e: &wormtouch::fit::pressure::Estimate, unit: &str) -> String {

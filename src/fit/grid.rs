@@ -91,9 +91,11 @@ impl GridSpec {
     /// Checks the ranges against the scene (the mechanics refuses depths beyond 0.8 R_out).
     pub fn validate(&self, scene: &MechanicsScene) -> Result<(), GridError> {
         let bad = |m: String| Err(GridError::Spec(m));
-        if !(self.p_min_kpa.is_finite() && self.p_min_kpa > 0.0 && self.p_max_kpa > self.p_min_kpa)
-            || !self.p_max_kpa.is_finite()
-        {
+        let p_ok = self.p_min_kpa.is_finite()
+            && self.p_max_kpa.is_finite()
+            && self.p_min_kpa > 0.0
+            && self.p_max_kpa > self.p_min_kpa;
+        if !p_ok {
             return bad(format!(
                 "pressures {}–{} kPa: expected 0 < p_min < p_max",
                 self.p_min_kpa, self.p_max_kpa

@@ -291,8 +291,8 @@ mod tests {
         let x: Vec<f64> = (0..=20).map(|k| k as f64 * 0.1).collect();
         let y: Vec<f64> = x.iter().map(|v| v.exp()).collect();
         let s = Spline::new(&x, &y).unwrap();
-        for k in 0..20 {
-            let t = x[k] + 0.05;
+        for (k, &xk) in x.iter().enumerate().take(20) {
+            let t = xk + 0.05;
             let tol = if (2..18).contains(&k) { 3e-5 } else { 4e-4 };
             assert!((s.eval(t) - t.exp()).abs() / t.exp() < tol, "at {t}");
         }
