@@ -58,6 +58,7 @@ fn recording(n: usize) -> Recording {
                         trace("Imon", TraceKind::Current, cur),
                     ],
                     rebuilt_command_um: None,
+                    gaps: Vec::new(),
                 }],
                 amplifier: AmplifierState::default(),
                 metadata: BTreeMap::new(),

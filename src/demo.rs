@@ -286,6 +286,7 @@ pub fn demo_recording(
                         trace(TraceKind::Voltage, "Vmon", "V", voltage),
                     ],
                     rebuilt_command_um: None,
+                    gaps: Vec::new(),
                 });
                 t_ns = start_ns + (sampled.duration_ms() * 1e6).round() as u64;
             }

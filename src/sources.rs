@@ -88,12 +88,56 @@ pub struct Sweep {
     /// description (Patchmaster `.pgf`, or the protocol attachment of an MCAP session), µm,
     /// at `traces[0]`'s sample interval, when the file describes it.
     pub rebuilt_command_um: Option<Vec<f64>>,
+    /// Stretches of samples lost inside the sweep (a live link's lost packets), in time
+    /// order. The traces keep their full length: a gap's samples hold the last value
+    /// received before it (the first one after it, for a gap at the start), the rule the
+    /// live prediction fills with, so every consumer sees a uniform, NaN-free trace;
+    /// measurements and views that must not read filled samples skip these spans
+    /// ([`Sweep::gap_ranges`]).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub gaps: Vec<SampleGap>,
+}
+
+/// Samples lost inside a sweep (see [`Sweep::gaps`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SampleGap {
+    /// Time of the first missing sample, s from the sweep start.
+    pub start_s: f64,
+    /// Samples missing (per trace), filled as [`Sweep::gaps`] says.
+    pub samples: usize,
+    /// The sample interval, s (the gap lasts `samples × sample_interval_s`).
+    pub sample_interval_s: f64,
+}
+
+impl SampleGap {
+    /// End of the gap (the time of the first sample after it), s from the sweep start.
+    pub fn end_s(&self) -> f64 {
+        self.start_s + self.samples as f64 * self.sample_interval_s
+    }
 }
 
 impl Sweep {
     /// The first trace of a kind, if any.
     pub fn trace(&self, kind: TraceKind) -> Option<&Trace> {
         self.traces.iter().find(|t| t.kind == kind)
+    }
+
+    /// The sample index ranges of `trace` that are filled gaps, ascending (empty when
+    /// nothing was lost).
+    pub fn gap_ranges(&self, trace: &Trace) -> Vec<std::ops::Range<usize>> {
+        let n = trace.samples.len();
+        let dt = trace.sample_interval_s;
+        let index = |t_s: f64| (((t_s - trace.t0_s) / dt).round().max(0.0) as usize).min(n);
+        self.gaps
+            .iter()
+            .map(|g| index(g.start_s)..index(g.end_s()))
+            .filter(|r| !r.is_empty())
+            .collect()
+    }
+
+    /// Samples lost inside the sweep (per trace), all gaps together.
+    pub fn lost_samples(&self) -> usize {
+        self.gaps.iter().map(|g| g.samples).sum()
     }
 }
 

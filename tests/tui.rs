@@ -48,6 +48,7 @@ fn sweep(start_s: f64, depth: f64, holding_pa: f64) -> Sweep {
             ),
         ],
         rebuilt_command_um: None,
+        gaps: Vec::new(),
     }
 }
 
@@ -364,6 +365,7 @@ fn frame_timings() {
                         ),
                     ],
                     rebuilt_command_um: None,
+                    gaps: Vec::new(),
                 }],
                 amplifier: AmplifierState::default(),
                 metadata: BTreeMap::new(),

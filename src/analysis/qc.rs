@@ -324,6 +324,7 @@ mod tests {
             start_s: 0.0,
             traces,
             rebuilt_command_um: None,
+            gaps: Vec::new(),
         }
     }
 

@@ -71,7 +71,19 @@ pub struct DeviceSimArgs {
     /// Write what was sent and corrupted to this file (JSON) when done.
     #[arg(long)]
     pub report: Option<PathBuf>,
+    /// Print the same report as one JSON document on stdout when done (the terminal's
+    /// path then goes to stderr only).
+    #[arg(long)]
+    pub json: bool,
 }
+
+/// Most end-of-session packets sent: the simulator repeats the packet (each with its own
+/// sequence number) until one leaves intact, as a board on a lossy line may.
+const MAX_END_PACKETS: usize = 8;
+
+/// After the end packet, how long the simulator waits at most for the reader to close the
+/// pseudo-terminal before it closes it, s.
+const END_GRACE_S: f64 = 2.0;
 
 /// What `--report` holds.
 #[derive(Debug, Serialize)]
@@ -127,6 +139,13 @@ impl Sink {
                 Ok(())
             }
             Sink::Port(port) => port.write_all(bytes),
+        }
+    }
+
+    /// Waits until what was written has left (a serial port); nothing for a pty.
+    fn drain(&mut self) {
+        if let Sink::Port(port) = self {
+            let _ = port.flush();
         }
     }
 
@@ -207,7 +226,7 @@ pub fn run(args: DeviceSimArgs) -> anyhow::Result<ExitCode> {
         let (master, path) = open_pty()?;
         (Sink::Pty { master }, path)
     };
-    {
+    if !args.json {
         let mut out = std::io::stdout().lock();
         writeln!(out, "{port_name}")?;
         out.flush()?;
@@ -304,11 +323,28 @@ pub fn run(args: DeviceSimArgs) -> anyhow::Result<ExitCode> {
         sim.flush_samples(&mut buf);
         if let Some(why) = send(&mut sim, &mut buf)? {
             ended = why;
+            break 'play;
+        }
+        // The protocol is over: say so, with the count of samples sent.
+        for _ in 0..MAX_END_PACKETS {
+            let intact = sim.end_session(&mut buf);
+            if let Some(why) = send(&mut sim, &mut buf)? {
+                ended = why;
+                break 'play;
+            }
+            if intact {
+                break;
+            }
         }
     }
     if ended == "done" {
+        // Let the reader take the end packet before the port closes: a pseudo-terminal
+        // discards what is still unread when its master closes (a reader that got the
+        // end packet closes its end, which ends this wait), a serial port drains.
+        sink.drain();
         let hold = Instant::now();
-        while hold.elapsed().as_secs_f64() < args.hold_open
+        let hold_s = args.hold_open.max(END_GRACE_S);
+        while hold.elapsed().as_secs_f64() < hold_s
             && !SIGNALLED.load(Ordering::SeqCst)
             && !(args.pty && sink.reader_absent())
         {
@@ -325,9 +361,11 @@ pub fn run(args: DeviceSimArgs) -> anyhow::Result<ExitCode> {
         sim: &sent,
     };
     eprintln!(
-        "device-sim: {ended}: {} frames, {} samples, {} corrupted, {} line-noise bursts",
-        report.sim.frames_sent,
+        "device-sim: {ended}: sent {} samples per channel in {} frames ({} samples in {} \
+         corrupted frames), {} line-noise bursts",
         report.sim.samples_sent,
+        report.sim.frames_sent,
+        report.sim.corrupted_samples,
         report.sim.corrupted_frames,
         report.sim.garbage_bursts
     );
@@ -335,6 +373,9 @@ pub fn run(args: DeviceSimArgs) -> anyhow::Result<ExitCode> {
         let text = serde_json::to_string_pretty(&report)?;
         std::fs::write(path, text + "\n")
             .with_context(|| format!("writing report {}", path.display()))?;
+    }
+    if args.json {
+        super::print_json(&report)?;
     }
     drop(sink);
     Ok(ExitCode::SUCCESS)

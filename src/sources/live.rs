@@ -17,6 +17,7 @@ pub use mcap::McapRecorder;
 use serde::Serialize;
 
 use super::TraceKind;
+pub use super::mcap_session::GapMark;
 use super::serial::{LiveMessage, ReaderEnd, ReaderStats, SampleBlock, packet::marker_code};
 
 /// An error of a stage or a recorder, with what it concerns.
@@ -82,10 +83,37 @@ pub trait SessionRecorder {
     ) -> Result<(), LiveError>;
     /// Marks the start of sweep `sweep` (from 0) at device time `t_ns`.
     fn mark_sweep(&mut self, t_ns: u64, sweep: u32) -> Result<(), LiveError>;
+    /// Records samples missing from the stream (lost on the line or dropped): the
+    /// recording's traces carry on after them.
+    fn mark_gap(&mut self, gap: &GapMark) -> Result<(), LiveError>;
     /// Makes everything written so far durable (chunk closed, file flushed).
     fn flush(&mut self) -> Result<(), LiveError>;
     /// Closes the recording properly (summary, index). Called once, at the end.
     fn finish(&mut self) -> Result<(), LiveError>;
+}
+
+impl<R: SessionRecorder + ?Sized> SessionRecorder for &mut R {
+    fn write_block(
+        &mut self,
+        kind: TraceKind,
+        t0_ns: u64,
+        dt_ns: u64,
+        values: &[f64],
+    ) -> Result<(), LiveError> {
+        (**self).write_block(kind, t0_ns, dt_ns, values)
+    }
+    fn mark_sweep(&mut self, t_ns: u64, sweep: u32) -> Result<(), LiveError> {
+        (**self).mark_sweep(t_ns, sweep)
+    }
+    fn mark_gap(&mut self, gap: &GapMark) -> Result<(), LiveError> {
+        (**self).mark_gap(gap)
+    }
+    fn flush(&mut self) -> Result<(), LiveError> {
+        (**self).flush()
+    }
+    fn finish(&mut self) -> Result<(), LiveError> {
+        (**self).finish()
+    }
 }
 
 /// Settings of a live session.
@@ -199,6 +227,13 @@ pub struct LiveReport {
     pub recorded_samples: u64,
     /// Sweeps marked in the recording.
     pub recorded_sweeps: u64,
+    /// Gaps marked in the recording (stretches of samples lost or dropped).
+    pub recorded_gaps: u64,
+    /// Samples per channel in those gaps: with `recorded_samples`, every sample of the
+    /// device clock the recording spans.
+    pub recorded_gap_samples: u64,
+    /// Recordings started (the one given at launch, and each started from the view).
+    pub recordings: u64,
     /// Recorder flushes.
     pub flushes: u64,
     /// Whether the recording was closed properly.
@@ -219,7 +254,15 @@ pub struct LiveReport {
 /// The consumer side of a live session.
 pub struct LiveSession<'a> {
     stage: &'a mut dyn BlockStage,
-    recorder: Option<&'a mut dyn SessionRecorder>,
+    recorder: Option<Box<dyn SessionRecorder + 'a>>,
+    /// Device time of the next sample the stream owes, ns, and the interval: a block that
+    /// starts later leaves a gap.
+    next_sample: Option<(u64, u64)>,
+    /// Whether the current recording holds a block yet (gaps are marked from then on).
+    recording_started: bool,
+    /// The last sweep start seen (device time, sweep), written first into a recording
+    /// started mid-sweep.
+    last_sweep: Option<(u64, u32)>,
     options: LiveOptions,
     lag: LagHistogram,
     last_flush: Instant,
@@ -235,9 +278,13 @@ impl<'a> LiveSession<'a> {
         recorder: Option<&'a mut dyn SessionRecorder>,
         options: LiveOptions,
     ) -> LiveSession<'a> {
+        let recordings = u64::from(recorder.is_some());
         LiveSession {
             stage,
-            recorder,
+            recorder: recorder.map(|r| Box::new(r) as Box<dyn SessionRecorder + 'a>),
+            next_sample: None,
+            recording_started: false,
+            last_sweep: None,
             options,
             lag: LagHistogram::default(),
             last_flush: Instant::now(),
@@ -250,6 +297,9 @@ impl<'a> LiveSession<'a> {
                 recorded_blocks: 0,
                 recorded_samples: 0,
                 recorded_sweeps: 0,
+                recorded_gaps: 0,
+                recorded_gap_samples: 0,
+                recordings,
                 flushes: 0,
                 recording_closed: false,
                 recording_error: None,
@@ -300,21 +350,38 @@ impl<'a> LiveSession<'a> {
                 let end = block.t0_ns + block.len() as u64 * block.dt_ns;
                 let first = self.report.device_time_ns.map_or(block.t0_ns, |(a, _)| a);
                 self.report.device_time_ns = Some((first, end));
+                if self.recording_started {
+                    self.mark_gap_until(block.t0_ns, block.dt_ns);
+                }
+                self.next_sample = Some((end, block.dt_ns.max(1)));
                 self.record(|r| {
                     for ch in &block.channels {
                         r.write_block(ch.kind, block.t0_ns, block.dt_ns, &ch.values)?;
                     }
                     Ok(())
                 });
-                if self.report.recording_error.is_none() && self.recorder.is_some() {
+                if self.is_recording() {
+                    self.recording_started = true;
                     self.report.recorded_blocks += 1;
                     self.report.recorded_samples += block.len() as u64;
                 }
             }
             LiveMessage::Marker(m) => {
                 if m.code == marker_code::SWEEP_START {
+                    self.last_sweep = Some((m.t_ns, u32::from(m.sweep)));
+                    // The sweep's first sample is due at the marker's time: a recording
+                    // that holds nothing yet starts there, so samples lost from there on
+                    // are its gap (samples lost later show in the next block's time).
+                    let dt = self.next_sample.map_or(0, |(_, dt)| dt);
+                    let due = self.next_sample.map_or(m.t_ns, |(t, _)| t);
+                    if !self.recording_started && self.is_recording() {
+                        self.recording_started = true;
+                        self.next_sample = Some((due.max(m.t_ns), dt));
+                    } else if self.next_sample.is_none() {
+                        self.next_sample = Some((m.t_ns, 0));
+                    }
                     self.record(|r| r.mark_sweep(m.t_ns, u32::from(m.sweep)));
-                    if self.report.recording_error.is_none() && self.recorder.is_some() {
+                    if self.is_recording() {
                         self.report.recorded_sweeps += 1;
                     }
                 }
@@ -323,6 +390,12 @@ impl<'a> LiveSession<'a> {
             LiveMessage::Stats(s) => self.report.stats = s,
             LiveMessage::Ended { end, stats } => {
                 self.report.stats = stats;
+                if let ReaderEnd::Finished { device_time_ns, .. } = &end
+                    && self.recording_started
+                {
+                    // Lost after the last sample received, up to the board's end.
+                    self.mark_gap_until(*device_time_ns, 0);
+                }
                 self.report.end = Some(end);
                 self.finish();
                 self.stage.finish();
@@ -370,10 +443,7 @@ impl<'a> LiveSession<'a> {
     /// Closes the recording (idempotent). Called on `Ended`; call it yourself when the
     /// channel closed without one.
     pub fn finish(&mut self) {
-        if self.report.recording_closed {
-            return;
-        }
-        if let Some(r) = self.recorder.as_deref_mut() {
+        if let Some(mut r) = self.recorder.take() {
             match r.finish() {
                 Ok(()) => self.report.recording_closed = true,
                 Err(e) => {
@@ -381,7 +451,64 @@ impl<'a> LiveSession<'a> {
                 }
             }
         }
-        self.recorder = None;
+        self.recording_started = false;
+    }
+
+    /// Whether a recording is open (and has not failed).
+    pub fn is_recording(&self) -> bool {
+        self.recorder.is_some() && self.report.recording_error.is_none()
+    }
+
+    /// Starts recording into `recorder` from the next message on, closing the recording
+    /// open now first. A recording started mid-sweep begins with that sweep's marker (at
+    /// its device time), so its first samples belong to their sweep.
+    pub fn start_recording(&mut self, recorder: Box<dyn SessionRecorder + 'a>) {
+        self.finish();
+        self.recorder = Some(recorder);
+        self.recording_started = false;
+        self.report.recording_closed = false;
+        self.report.recording_error = None;
+        self.report.recordings += 1;
+        if let Some((t_ns, sweep)) = self.last_sweep {
+            self.record(|r| r.mark_sweep(t_ns, sweep));
+            if self.is_recording() {
+                self.report.recorded_sweeps += 1;
+            }
+        }
+    }
+
+    /// Stops the recording open now, closing its file properly; returns the first error
+    /// of that recording, if any.
+    pub fn stop_recording(&mut self) -> Option<String> {
+        self.finish();
+        self.report.recording_error.clone()
+    }
+
+    /// Marks the samples from the one the stream owes up to device time `t_ns` as a gap
+    /// of the recording.
+    /// `dt_hint` is the interval when none is known yet (the stream's first block).
+    fn mark_gap_until(&mut self, t_ns: u64, dt_hint: u64) {
+        let Some((next, dt)) = self.next_sample else {
+            return;
+        };
+        let dt = if dt == 0 { dt_hint } else { dt };
+        if dt == 0 || t_ns <= next {
+            return;
+        }
+        let samples = (t_ns - next + dt / 2) / dt;
+        if samples == 0 {
+            return;
+        }
+        let gap = GapMark {
+            start_ns: next,
+            dt_ns: dt,
+            samples,
+        };
+        self.record(|r| r.mark_gap(&gap));
+        if self.is_recording() {
+            self.report.recorded_gaps += 1;
+            self.report.recorded_gap_samples += samples;
+        }
     }
 
     fn record(&mut self, f: impl FnOnce(&mut dyn SessionRecorder) -> Result<(), LiveError>) {
@@ -416,7 +543,7 @@ pub fn run_session_observed(
     rx: &mut tokio::sync::mpsc::Receiver<LiveMessage>,
     runtime: &tokio::runtime::Handle,
     stopping: Option<tokio::sync::watch::Receiver<bool>>,
-    observe: &mut dyn FnMut(&LiveMessage, &LiveSession<'_>),
+    observe: &mut dyn FnMut(&LiveMessage, &mut LiveSession<'_>),
 ) -> LiveReport {
     let tick = (session.options.flush_every / 4).max(Duration::from_millis(5));
     while !session.ended() {
@@ -497,6 +624,11 @@ mod session_tests {
         }
         fn mark_sweep(&mut self, t_ns: u64, sweep: u32) -> Result<(), LiveError> {
             self.calls.push(format!("sweep{sweep}@{t_ns}"));
+            Ok(())
+        }
+        fn mark_gap(&mut self, gap: &GapMark) -> Result<(), LiveError> {
+            self.calls
+                .push(format!("gap@{}x{}", gap.start_ns, gap.samples));
             Ok(())
         }
         fn flush(&mut self) -> Result<(), LiveError> {

@@ -27,7 +27,7 @@ pub use chunk::ChunkError;
 pub use error::{SessionError, SessionErrorKind};
 pub use index::{IndexedSession, IndexedTrace};
 pub use layout::{
-    CELL_KEY_PREFIX, CELL_RECORD, CellInfo, LAYOUT_VERSION, PROTOCOL_ATTACHMENT_PREFIX,
+    CELL_KEY_PREFIX, CELL_RECORD, CellInfo, GAP_RECORD, GapMark, LAYOUT_VERSION, PROTOCOL_ATTACHMENT_PREFIX,
     RIG_KEY_PREFIX, RIG_RECORD, SCENE_ATTACHMENT, SERIES_RECORD, SESSION_RECORD, SWEEP_TOPIC,
     SeriesInfo, SessionAttachment, SessionCompression, SessionInfo, SweepMark, TOML_MEDIA_TYPE,
     TraceSpec, default_unit, kind_name, kind_topic, parse_kind, rig_from_map, rig_map,

@@ -70,6 +70,7 @@ fn step_sweep(depth: f64, holding_pa: f64) -> Sweep {
             trace("Imon", "A", TraceKind::Current, current_a),
         ],
         rebuilt_command_um: None,
+        gaps: Vec::new(),
     }
 }
 

@@ -182,6 +182,7 @@ fn drive_recording(
             trace("Imon", "A", TraceKind::Current, vec![-5e-12; n]),
         ],
         rebuilt_command_um: None,
+        gaps: Vec::new(),
     };
     let metadata: BTreeMap<String, String> = if calibrated {
         wormtouch::rig::RigCalibration {

@@ -40,6 +40,7 @@ fn pd_sweep(k: usize, samples: Vec<f64>) -> Sweep {
             samples,
         }],
         rebuilt_command_um: None,
+        gaps: Vec::new(),
     }
 }
 

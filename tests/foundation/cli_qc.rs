@@ -45,6 +45,7 @@ fn sweep(leak_pa: f64, k: usize) -> Sweep {
             ),
         ],
         rebuilt_command_um: None,
+        gaps: Vec::new(),
     }
 }
 

@@ -103,6 +103,7 @@ pub fn rich_recording() -> Recording {
                     start_s: t,
                     traces,
                     rebuilt_command_um: None,
+                    gaps: Vec::new(),
                 });
                 t += 2.0;
             }

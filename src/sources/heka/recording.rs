@@ -532,6 +532,7 @@ fn read_series(
             start_s,
             traces,
             rebuilt_command_um,
+            gaps: Vec::new(),
         });
     }
 

@@ -5,7 +5,9 @@ use std::path::{Path, PathBuf};
 
 use super::{LiveError, SessionRecorder};
 use crate::sources::TraceKind;
-use crate::sources::mcap_session::{SessionError, SessionInfo, SessionWriter, SweepMark};
+use crate::sources::mcap_session::{
+    GapMark, SessionError, SessionInfo, SessionWriter, SweepMark,
+};
 
 /// A live recording in an MCAP session file.
 pub struct McapRecorder {
@@ -30,6 +32,11 @@ impl McapRecorder {
             path: path.to_path_buf(),
             writer: Some(SessionWriter::create(path, info)?),
         })
+    }
+
+    /// The file being written.
+    pub fn path(&self) -> &Path {
+        &self.path
     }
 
     fn err(&self, source: SessionError) -> LiveError {
@@ -72,6 +79,11 @@ impl SessionRecorder for McapRecorder {
             end_ns: 0,
         };
         let result = self.writer()?.mark_sweep(&mark);
+        result.map_err(|e| self.err(e))
+    }
+
+    fn mark_gap(&mut self, gap: &GapMark) -> Result<(), LiveError> {
+        let result = self.writer()?.mark_gap(gap);
         result.map_err(|e| self.err(e))
     }
 

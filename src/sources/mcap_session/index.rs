@@ -461,6 +461,7 @@ mod tests {
                         start_s: 0.0,
                         traces: vec![trace],
                         rebuilt_command_um: None,
+                        gaps: Vec::new(),
                     }],
                     amplifier: AmplifierState::default(),
                     metadata: Default::default(),

@@ -18,6 +18,8 @@ pub const RIG_RECORD: &str = "wormtouch.rig";
 pub const CELL_RECORD: &str = "wormtouch.cell";
 /// Metadata record describing one series.
 pub const SERIES_RECORD: &str = "wormtouch.series";
+/// Metadata record of one stretch of samples lost while recording (one per gap).
+pub const GAP_RECORD: &str = "wormtouch.gap";
 /// Media type of the protocol and scene attachments.
 pub const TOML_MEDIA_TYPE: &str = "application/toml";
 /// Name of the scene attachment.
@@ -165,6 +167,64 @@ pub struct SweepMark {
     pub start_ns: u64,
     /// Device time just after its last sample, ns; 0 = until the next marker.
     pub end_ns: u64,
+}
+
+/// Samples missing from every sample topic of a live recording (packets lost on the
+/// line, or blocks the reader dropped), stored as a `wormtouch.gap` metadata record.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct GapMark {
+    /// Device time of the first missing sample, ns.
+    pub start_ns: u64,
+    /// Sample interval, ns.
+    pub dt_ns: u64,
+    /// Samples per channel missing.
+    pub samples: u64,
+}
+
+impl GapMark {
+    /// Device time of the first sample after the gap, ns.
+    pub fn end_ns(&self) -> u64 {
+        self.start_ns
+            .saturating_add(self.samples.saturating_mul(self.dt_ns))
+    }
+
+    /// The gap record's keys.
+    pub fn to_map(&self) -> BTreeMap<String, String> {
+        BTreeMap::from([
+            ("start_ns".to_string(), self.start_ns.to_string()),
+            ("dt_ns".to_string(), self.dt_ns.to_string()),
+            ("samples".to_string(), self.samples.to_string()),
+        ])
+    }
+
+    /// A gap from its record's keys.
+    pub fn from_map(map: &BTreeMap<String, String>) -> Result<Self, SessionErrorKind> {
+        let num = |key: &'static str| -> Result<u64, SessionErrorKind> {
+            let text = map.get(key).ok_or_else(|| missing(GAP_RECORD, key))?;
+            text.trim()
+                .parse::<u64>()
+                .map_err(|_| SessionErrorKind::BadMetadata {
+                    record: GAP_RECORD.into(),
+                    key: key.into(),
+                    expected: "a whole number from 0",
+                    found: text.clone(),
+                })
+        };
+        let gap = GapMark {
+            start_ns: num("start_ns")?,
+            dt_ns: num("dt_ns")?,
+            samples: num("samples")?,
+        };
+        if gap.dt_ns == 0 {
+            return Err(SessionErrorKind::BadMetadata {
+                record: GAP_RECORD.into(),
+                key: "dt_ns".into(),
+                expected: "at least 1",
+                found: "0".into(),
+            });
+        }
+        Ok(gap)
+    }
 }
 
 /// A file stored with the session (protocol, scene).

@@ -18,7 +18,7 @@ use super::layout::*;
 use super::records::{DEFAULT_RECORD_LIMIT, RecordError, RecordFault, RecordReader};
 use super::schema::{self, SampleBlock, SweepMarker};
 use crate::sources::{
-    AmplifierState, Group, Recording, Series, SourceFormat, Sweep, Trace, TraceKind,
+    AmplifierState, Group, Recording, SampleGap, Series, SourceFormat, Sweep, Trace, TraceKind,
 };
 
 /// One decoded block, placed on the device clock.
@@ -187,6 +187,7 @@ pub(crate) struct Collected {
     pub(crate) rig: BTreeMap<String, String>,
     pub(crate) cells: Vec<BTreeMap<String, String>>,
     pub(crate) series: Vec<BTreeMap<String, String>>,
+    pub(crate) gaps: Vec<BTreeMap<String, String>>,
     pub(crate) attachments: Vec<String>,
     pub(crate) warnings: Vec<String>,
 }
@@ -283,6 +284,7 @@ impl Collector {
                 RIG_RECORD => self.out.rig.extend(m.metadata),
                 CELL_RECORD => self.out.cells.push(m.metadata),
                 SERIES_RECORD => self.out.series.push(m.metadata),
+                GAP_RECORD => self.out.gaps.push(m.metadata),
                 _ => {}
             },
             Record::Attachment { header, .. } => self.out.attachments.push(header.name),
@@ -431,19 +433,45 @@ pub fn read_session_bytes(path: &Path, bytes: &[u8]) -> Result<Recording, Sessio
     assemble(path, collected).map_err(err)
 }
 
-/// A trace piece `(first sample time ns, interval s, samples)`, why it stopped early (a
-/// gap), and how many samples it used.
-type Extracted = (Option<(f64, f64, Vec<f64>)>, Option<String>, u64);
+/// Most samples one gap is filled with: a longer stretch without samples (a stalled
+/// board, a bad timestamp) ends the trace instead, so a file cannot make the reader
+/// allocate without bound.
+pub const MAX_FILL_SAMPLES: usize = 1_000_000;
 
-/// Samples of one trace inside `[start_ns, end_ns)`, joined across blocks; stops at the
-/// first gap (and says so).
-fn extract(blocks: &[TimedBlock], start_ns: u64, end_ns: u64) -> Extracted {
+/// One trace of one sweep, as [`extract`] joined it.
+#[derive(Debug, Default)]
+struct Extracted {
+    /// `(first sample time ns, interval s, samples)`, gaps filled.
+    piece: Option<(f64, f64, Vec<f64>)>,
+    /// Filled stretches: device time of the first filled sample (ns) and their count.
+    gaps: Vec<(f64, usize)>,
+    /// Why the trace stopped before the end of the sweep's samples, if it did.
+    stopped: Option<String>,
+    /// Samples of the file used (filled ones not counted).
+    used: u64,
+    /// Gaps found in the samples that no gap record names.
+    unrecorded: Vec<String>,
+}
+
+/// Whether a gap record names a gap starting at `start_ns` (within half a sample).
+fn recorded(records: &[GapMark], start_ns: f64, dt_ns: f64) -> bool {
+    records
+        .iter()
+        .any(|r| (r.start_ns as f64 - start_ns).abs() <= 0.5 * dt_ns)
+}
+
+/// Samples of one trace inside `[start_ns, end_ns)`, joined across blocks. A stretch
+/// without samples between two blocks (lost packets) is filled with the last value before
+/// it and reported in `gaps`; so is a stretch at either end of the trace that a gap
+/// record (`records`, ascending by start) names, and a record over samples that are
+/// present (a written Recording's filled gap) marks them. Overlapping blocks, a change of
+/// rate or a stretch longer than [`MAX_FILL_SAMPLES`] stop the trace (and say so).
+fn extract(blocks: &[TimedBlock], start_ns: u64, end_ns: u64, records: &[GapMark]) -> Extracted {
     let hi = blocks.partition_point(|b| b.t0_ns < end_ns);
     let lo = blocks[..hi]
         .partition_point(|b| b.t0_ns < start_ns)
         .saturating_sub(1);
-    let mut out: Option<(f64, f64, Vec<f64>)> = None;
-    let mut used = 0u64;
+    let mut x = Extracted::default();
     for b in &blocks[lo..hi] {
         let n = b.samples.len();
         let dt = b.interval_ns();
@@ -463,13 +491,26 @@ fn extract(blocks: &[TimedBlock], start_ns: u64, end_ns: u64) -> Extracted {
             continue;
         }
         let t_first = b.t0_ns as f64 + first as f64 * dt;
-        match &mut out {
-            None => out = Some((t_first, b.interval_s, b.samples[first..last].to_vec())),
+        match &mut x.piece {
+            None => x.piece = Some((t_first, b.interval_s, b.samples[first..last].to_vec())),
             Some((t0, interval, samples)) => {
                 let expected = *t0 + samples.len() as f64 * *interval * 1e9;
                 let same_rate = ((b.interval_s - *interval) / *interval).abs() < 1e-9;
-                if !same_rate || (t_first - expected).abs() > 0.5 * dt {
-                    let why = if same_rate {
+                let missing = ((t_first - expected) / dt).round();
+                if same_rate && missing >= 1.0 && missing <= MAX_FILL_SAMPLES as f64 {
+                    let missing = missing as usize;
+                    let hold = samples.last().copied().unwrap_or(0.0);
+                    samples.resize(samples.len() + missing, hold);
+                    x.gaps.push((expected, missing));
+                    if !recorded(records, expected, dt) {
+                        x.unrecorded.push(format!(
+                            "{missing} samples missing at device time {:.6} s (message {})",
+                            expected / 1e9,
+                            b.sequence
+                        ));
+                    }
+                } else if !same_rate || (t_first - expected).abs() > 0.5 * dt {
+                    x.stopped = Some(if same_rate {
                         format!(
                             "a gap of {:.0} ns at device time {:.6} s (message {})",
                             t_first - expected,
@@ -481,15 +522,54 @@ fn extract(blocks: &[TimedBlock], start_ns: u64, end_ns: u64) -> Extracted {
                             "the sample interval changes from {} s to {} s (message {})",
                             interval, b.interval_s, b.sequence
                         )
-                    };
-                    return (out, Some(why), used);
+                    });
+                    return x;
                 }
                 samples.extend_from_slice(&b.samples[first..last]);
             }
         }
-        used += (last - first) as u64;
+        x.used += (last - first) as u64;
     }
-    (out, None, used)
+    if let Some((t0, interval, samples)) = &mut x.piece {
+        let dt = *interval * 1e9;
+        let lo_r = records.partition_point(|r| (r.end_ns() as f64) < start_ns as f64);
+        let hi_r = records.partition_point(|r| r.start_ns < end_ns);
+        for r in &records[lo_r..hi_r.max(lo_r)] {
+            let (r_start, r_end) = (r.start_ns as f64, r.end_ns() as f64);
+            let end = *t0 + samples.len() as f64 * dt;
+            if (r_end - *t0).abs() <= 0.5 * dt && r_start < *t0 {
+                // Lost before the first sample received: fill from the sweep's start.
+                let from = r_start.max(start_ns as f64);
+                let n = ((*t0 - from) / dt).round().clamp(0.0, MAX_FILL_SAMPLES as f64) as usize;
+                if n > 0 {
+                    let first = samples[0];
+                    samples.splice(0..0, std::iter::repeat_n(first, n));
+                    *t0 -= n as f64 * dt;
+                    x.gaps.insert(0, (*t0, n));
+                }
+            } else if (r_start - end).abs() <= 0.5 * dt {
+                // Lost after the last sample received, up to the end of the sweep.
+                let room = ((end_ns as f64 - end) / dt).floor().max(0.0);
+                let n = (r.samples as f64).min(room).min(MAX_FILL_SAMPLES as f64) as usize;
+                if n > 0 {
+                    let hold = samples.last().copied().unwrap_or(0.0);
+                    samples.resize(samples.len() + n, hold);
+                    x.gaps.push((end, n));
+                }
+            } else if r_start >= *t0 - 0.5 * dt
+                && r_start < end
+                && !x.gaps.iter().any(|g| (g.0 - r_start).abs() <= 0.5 * dt)
+            {
+                // Over samples that are present: a written Recording's filled gap.
+                let n = (((end.min(r_end)) - r_start) / dt).round().max(0.0) as usize;
+                if n > 0 {
+                    x.gaps.push((r_start, n));
+                }
+            }
+        }
+        x.gaps.sort_by(|a, b| a.0.total_cmp(&b.0));
+    }
+    x
 }
 
 /// Lays the collected records out as groups → series → sweeps → traces.
@@ -527,6 +607,12 @@ pub(crate) fn assemble(path: &Path, mut c: Collected) -> Result<Recording, Sessi
         warnings.push("no sweep markers: the whole session is read as one sweep".into());
     }
     markers.sort_by_key(|m| m.start_ns);
+    let mut gap_records = c
+        .gaps
+        .iter()
+        .map(GapMark::from_map)
+        .collect::<Result<Vec<_>, _>>()?;
+    gap_records.sort_by_key(|g| g.start_ns);
     // Sweep windows on the device clock.
     let mut windows = Vec::with_capacity(markers.len());
     for (i, m) in markers.iter().enumerate() {
@@ -595,20 +681,44 @@ pub(crate) fn assemble(path: &Path, mut c: Collected) -> Result<Recording, Sessi
                 let m = &markers[i];
                 let (start, end) = windows[i];
                 let mut traces = Vec::new();
+                let mut gaps: Vec<SampleGap> = Vec::new();
                 for (ti, (_, topic, spec, blocks)) in c.traces.iter().enumerate() {
-                    let (piece, gap, n_used) = extract(blocks, start, end);
-                    used[ti] += n_used;
-                    if let Some(why) = gap {
-                        warnings.push(format!(
-                            "topic {topic}, {} / {} / {}: {why}; the trace stops there",
+                    let x = extract(blocks, start, end, &gap_records);
+                    used[ti] += x.used;
+                    let place = || {
+                        format!(
+                            "topic {topic}, {} / {} / {}",
                             label,
                             info.map(|s| s.label.as_str()).unwrap_or("series"),
                             m.label
+                        )
+                    };
+                    if let Some(why) = &x.stopped {
+                        warnings.push(format!("{}: {why}; the trace stops there", place()));
+                    }
+                    for what in &x.unrecorded {
+                        warnings.push(format!(
+                            "{}: {what} with no gap record; filled with the last value and \
+                             marked as a gap",
+                            place()
                         ));
                     }
-                    let Some((t_first, interval_s, samples)) = piece else {
+                    let Some((t_first, interval_s, samples)) = x.piece else {
                         continue;
                     };
+                    for &(at_ns, n) in &x.gaps {
+                        let start_s = (at_ns - start as f64) / 1e9;
+                        let known = gaps.iter().any(|g| {
+                            g.samples == n && (g.start_s - start_s).abs() <= 0.5 * interval_s
+                        });
+                        if !known {
+                            gaps.push(SampleGap {
+                                start_s,
+                                samples: n,
+                                sample_interval_s: interval_s,
+                            });
+                        }
+                    }
                     let t0_s = if t_first >= start as f64 && t_first.fract() == 0.0 {
                         (t_first as u64 - start) as f64 / 1e9
                     } else {
@@ -628,6 +738,10 @@ pub(crate) fn assemble(path: &Path, mut c: Collected) -> Result<Recording, Sessi
                     start_s: m.start_ns as f64 / 1e9,
                     traces,
                     rebuilt_command_um: None,
+                    gaps: {
+                        gaps.sort_by(|a, b| a.start_s.total_cmp(&b.start_s));
+                        gaps
+                    },
                 });
             }
             series_list.push(Series {

@@ -220,6 +220,12 @@ impl SessionWriter {
         self.write_metadata_record(SERIES_RECORD, series.to_map())
     }
 
+    /// Records a stretch of samples lost while recording (a `wormtouch.gap` record; may
+    /// be called at any time).
+    pub fn mark_gap(&mut self, gap: &GapMark) -> Result<(), SessionError> {
+        self.write_metadata_record(GAP_RECORD, gap.to_map())
+    }
+
     /// Stores a file (protocol, scene) with the session.
     pub fn attach(&mut self, attachment: &SessionAttachment) -> Result<(), SessionError> {
         let record = mcap::Attachment {
@@ -625,6 +631,16 @@ pub fn write_recording(
                     start_ns,
                     end_ns,
                 })?;
+                // The sweep's lost samples stay marked (their filled values are written
+                // as samples; the record says they were not received).
+                for gap in &sweep.gaps {
+                    let dt_ns = ((gap.sample_interval_s * 1e9).round() as u64).max(1);
+                    writer.mark_gap(&GapMark {
+                        start_ns: start_ns.saturating_add(to_ns(gap.start_s, &name).map_err(fail)?),
+                        dt_ns,
+                        samples: gap.samples as u64,
+                    })?;
+                }
                 // Interleave traces by time so chunks hold all traces of the same span.
                 blocks.sort_by_key(|b| (b.1, b.0));
                 for (index, t_block, dt_ns, exact, part) in blocks {

@@ -32,6 +32,16 @@ pub mod kind {
     pub const MARKER: u8 = 2;
     /// Device information.
     pub const DEVICE_INFO: u8 = 3;
+    /// End of session: the board finished streaming (its protocol ended).
+    pub const END: u8 = 4;
+}
+
+/// End-of-session reason codes (end payload bytes 8-9).
+pub mod end_reason {
+    /// The protocol played to its end.
+    pub const PROTOCOL_FINISHED: u16 = 1;
+    /// Streaming was stopped on the board (a button, a host command).
+    pub const STOPPED_ON_BOARD: u16 = 2;
 }
 
 /// Sample format codes (samples payload byte 1).
@@ -150,6 +160,19 @@ pub struct DeviceInfoPacket {
     pub name: String,
 }
 
+/// The board's last packet: streaming is over, and how many samples it sent.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct EndPacket {
+    /// Packet sequence number.
+    pub seq: u32,
+    /// Device time just after the last sample sent, ns.
+    pub t_ns: u64,
+    /// Samples per channel in all samples packets sent since streaming started.
+    pub samples_sent: u64,
+    /// Why streaming ended (see [`end_reason`]).
+    pub reason: u16,
+}
+
 /// A decoded packet.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Packet {
@@ -159,6 +182,8 @@ pub enum Packet {
     Marker(MarkerPacket),
     /// Device information.
     DeviceInfo(DeviceInfoPacket),
+    /// End of session.
+    End(EndPacket),
 }
 
 impl Packet {
@@ -168,6 +193,7 @@ impl Packet {
             Packet::Samples(p) => p.seq,
             Packet::Marker(p) => p.seq,
             Packet::DeviceInfo(p) => p.seq,
+            Packet::End(p) => p.seq,
         }
     }
 }
@@ -334,6 +360,12 @@ impl Packet {
                 out.push(name.len() as u8);
                 out.extend_from_slice(name);
             }
+            Packet::End(e) => {
+                put_header(out, kind::END, 12, e.seq, e.t_ns);
+                out.extend_from_slice(&e.samples_sent.to_le_bytes());
+                out.extend_from_slice(&e.reason.to_le_bytes());
+                out.extend_from_slice(&[0, 0]);
+            }
         }
         let crc = CRC.checksum(&out[start..]);
         out.extend_from_slice(&crc.to_le_bytes());
@@ -395,6 +427,7 @@ impl Packet {
             kind::SAMPLES => parse_samples(seq, t_ns, payload).map(Packet::Samples),
             kind::MARKER => parse_marker(seq, t_ns, payload).map(Packet::Marker),
             kind::DEVICE_INFO => parse_info(seq, t_ns, payload).map(Packet::DeviceInfo),
+            kind::END => parse_end(seq, t_ns, payload).map(Packet::End),
             found => Err(FrameError::Kind { found }),
         }
     }
@@ -493,6 +526,26 @@ fn parse_marker(seq: u32, t_ns: u64, p: &[u8]) -> Result<MarkerPacket, FrameErro
     })
 }
 
+fn parse_end(seq: u32, t_ns: u64, p: &[u8]) -> Result<EndPacket, FrameError> {
+    if p.len() != 12 {
+        return Err(field_err(
+            "end",
+            "payload",
+            0,
+            "12 bytes",
+            format!("{} bytes", p.len()),
+        ));
+    }
+    let mut n = [0u8; 8];
+    n.copy_from_slice(&p[..8]);
+    Ok(EndPacket {
+        seq,
+        t_ns,
+        samples_sent: u64::from_le_bytes(n),
+        reason: le_u16(p, 8),
+    })
+}
+
 fn parse_info(seq: u32, t_ns: u64, p: &[u8]) -> Result<DeviceInfoPacket, FrameError> {
     const WHAT: &str = "device-info";
     if p.len() < 8 {
@@ -570,6 +623,12 @@ mod tests {
                 samples_per_packet: 100,
                 channel_count: 2,
                 name: "wormtouch device-sim µ".into(),
+            }),
+            Packet::End(EndPacket {
+                seq: 1061,
+                t_ns: 10_600_000_000,
+                samples_sent: 106_000,
+                reason: end_reason::PROTOCOL_FINISHED,
             }),
         ];
         for p in packets {

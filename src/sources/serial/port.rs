@@ -20,7 +20,7 @@ use tokio::io::unix::AsyncFd;
 use tokio::io::{AsyncRead, AsyncReadExt, ReadBuf};
 use tokio::sync::{mpsc, watch};
 
-use super::packet::{DeviceInfoPacket, MarkerPacket};
+use super::packet::{DeviceInfoPacket, MarkerPacket, end_reason};
 use super::stream::{SampleBlock, StreamDecoder, StreamEvent, StreamStats};
 
 /// Why a port could not be opened.
@@ -126,6 +126,15 @@ impl AsyncRead for SerialPortReader {
 pub enum ReaderEnd {
     /// Asked to stop (duration reached, SIGINT, quit).
     Stopped,
+    /// The board sent its end-of-session packet: the protocol finished normally.
+    Finished {
+        /// Device time just after the board's last sample, ns.
+        device_time_ns: u64,
+        /// Samples per channel the board says it sent.
+        samples_sent: u64,
+        /// Why the board ended: `protocol finished` or `stopped on the board`.
+        why: String,
+    },
     /// The port reported end of file or an I/O error: unplugged, or the device closed it.
     PortLost {
         /// What the operating system said.
@@ -288,6 +297,7 @@ pub async fn read_stream<R: AsyncRead + Unpin>(
         };
         let arrived = Instant::now();
         decoder.feed(&buf[..n], &mut events);
+        let mut finished = None;
         for event in events.drain(..) {
             let msg = match event {
                 StreamEvent::Samples(block) => LiveMessage::Block {
@@ -296,10 +306,26 @@ pub async fn read_stream<R: AsyncRead + Unpin>(
                 },
                 StreamEvent::Marker(m) => LiveMessage::Marker(m),
                 StreamEvent::DeviceInfo(d) => LiveMessage::DeviceInfo(d),
+                StreamEvent::End(e) => {
+                    // The board's last packet: whatever follows it is not this session.
+                    finished = Some(ReaderEnd::Finished {
+                        device_time_ns: e.t_ns,
+                        samples_sent: e.samples_sent,
+                        why: match e.reason {
+                            end_reason::STOPPED_ON_BOARD => "stopped on the board".into(),
+                            _ => "protocol finished".into(),
+                        },
+                    });
+                    break;
+                }
             };
             if let Err(Closed) = publish(&tx, &mut pending, msg, &mut stats) {
                 break 'read ReaderEnd::ConsumerGone;
             }
+        }
+        if let Some(end) = finished {
+            events.clear();
+            break 'read end;
         }
         if last_stats.elapsed() >= options.stats_every {
             last_stats = Instant::now();

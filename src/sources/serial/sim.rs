@@ -12,8 +12,8 @@ use rand_distr::{Distribution, Normal};
 use serde::Serialize;
 
 use super::packet::{
-    CRC_LEN, ChannelDesc, DeviceInfoPacket, HEADER_LEN, MAX_PACKET_LEN, MarkerPacket, Packet,
-    SamplesPacket, marker_code,
+    CRC_LEN, ChannelDesc, DeviceInfoPacket, EndPacket, HEADER_LEN, MAX_PACKET_LEN, MarkerPacket,
+    Packet, SamplesPacket, end_reason, marker_code,
 };
 use crate::sources::TraceKind;
 
@@ -86,6 +86,8 @@ pub struct SimReport {
     pub samples_sent: u64,
     /// Markers sent.
     pub markers_sent: u64,
+    /// End-of-session packets sent (corrupted ones included).
+    pub end_packets_sent: u64,
     /// Frames corrupted (one byte replaced each).
     pub corrupted_frames: u64,
     /// Samples packets among them.
@@ -248,6 +250,25 @@ impl Simulator {
         self.marker(marker_code::SWEEP_END, sweep, out);
     }
 
+    /// Ends the session: queued samples go first, then an end-of-session packet saying
+    /// how many samples were sent. Returns whether that packet left intact (not picked
+    /// for corruption), so a caller on a lossy line can send another. No line noise
+    /// follows it: a receiver stops reading at the first intact one.
+    pub fn end_session(&mut self, out: &mut Vec<u8>) -> bool {
+        self.start(out);
+        self.flush_samples(out);
+        let packet = Packet::End(EndPacket {
+            seq: self.seq,
+            t_ns: self.t_ns,
+            samples_sent: self.report.samples_sent,
+            reason: end_reason::PROTOCOL_FINISHED,
+        });
+        self.report.end_packets_sent += 1;
+        let corrupted = self.report.corrupted_frames;
+        self.emit_with(&packet, 0, false, out);
+        self.report.corrupted_frames == corrupted
+    }
+
     fn quantize(&self, v: f64) -> i16 {
         let counts = (v / f64::from(self.cfg.volts_per_count)).round();
         counts.clamp(f64::from(i16::MIN), f64::from(i16::MAX)) as i16
@@ -308,6 +329,10 @@ impl Simulator {
     }
 
     fn emit(&mut self, packet: &Packet, samples: u64, out: &mut Vec<u8>) {
+        self.emit_with(packet, samples, true, out);
+    }
+
+    fn emit_with(&mut self, packet: &Packet, samples: u64, noise: bool, out: &mut Vec<u8>) {
         let start = out.len();
         // Packets built here are within the limits by construction (`Simulator::new`
         // checked samples_per_packet); were one not, it is skipped rather than a panic.
@@ -350,7 +375,7 @@ impl Simulator {
             self.bad_run = false;
             self.corrupt_run = false;
         }
-        if self.cfg.garbage_rate > 0.0 && self.rng.random_bool(self.cfg.garbage_rate.min(1.0)) {
+        if noise && self.cfg.garbage_rate > 0.0 && self.rng.random_bool(self.cfg.garbage_rate.min(1.0)) {
             let n = self.rng.random_range(1..=16);
             for _ in 0..n {
                 out.push(self.rng.random_range(1..=255u8));

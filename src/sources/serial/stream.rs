@@ -9,7 +9,7 @@
 use serde::Serialize;
 
 use super::decoder::{Decoded, DecoderStats, FrameDecoder};
-use super::packet::{DeviceInfoPacket, MarkerPacket, Packet, SamplesPacket};
+use super::packet::{DeviceInfoPacket, EndPacket, MarkerPacket, Packet, SamplesPacket, marker_code};
 use crate::sources::TraceKind;
 
 /// One channel of a [`SampleBlock`], in SI units.
@@ -75,6 +75,8 @@ pub enum StreamEvent {
     Marker(MarkerPacket),
     /// Device information.
     DeviceInfo(DeviceInfoPacket),
+    /// The board's end of session (its last packet).
+    End(EndPacket),
 }
 
 /// Counters of the stream: the frame layer's plus sequence and clock tracking.
@@ -97,6 +99,9 @@ pub struct StreamStats {
     pub lost_samples: u64,
     /// Times the sequence number repeated or went backwards (device reset).
     pub device_resets: u64,
+    /// Samples per channel the board says it sent (from its end-of-session packet;
+    /// `None` until one arrives). Then `samples + lost_samples == samples_sent`.
+    pub samples_sent: Option<u64>,
 }
 
 /// Sequence numbers further ahead than this count as a device reset, not a gap.
@@ -109,6 +114,7 @@ pub struct StreamDecoder {
     decoded: Vec<Decoded>,
     last_seq: Option<u32>,
     next_t0_ns: Option<u64>,
+    last_dt_ns: Option<u64>,
     stats: StreamStats,
 }
 
@@ -144,18 +150,50 @@ impl StreamDecoder {
                         self.stats.lost_samples += (p.t0_ns - expected + dt / 2) / dt;
                     }
                     self.next_t0_ns = Some(p.t0_ns + n * dt);
+                    self.last_dt_ns = Some(dt);
                     self.stats.sample_packets += 1;
                     self.stats.samples += n;
                     out.push(StreamEvent::Samples(SampleBlock::from_packet(&p)));
                 }
                 Packet::Marker(m) => {
                     self.stats.markers += 1;
+                    // A sweep start is the time of the sweep's first sample: before any
+                    // samples arrived, samples lost after it are counted from there.
+                    if m.code == marker_code::SWEEP_START && self.next_t0_ns.is_none() {
+                        self.next_t0_ns = Some(m.t_ns);
+                    }
                     out.push(StreamEvent::Marker(m));
                 }
                 Packet::DeviceInfo(d) => out.push(StreamEvent::DeviceInfo(d)),
+                Packet::End(e) => {
+                    end_session(&mut self.stats, self.next_t0_ns, self.last_dt_ns, &e);
+                    out.push(StreamEvent::End(e));
+                }
             }
         }
     }
+}
+
+/// The board's end of session: the samples lost after the last one received (on the
+/// device clock, from `next_t0_ns` up to the end packet's time) are counted, and any the
+/// clock cannot place (lost before the first packet received) from the board's own count,
+/// so that `samples + lost_samples == samples_sent`.
+fn end_session(
+    stats: &mut StreamStats,
+    next_t0_ns: Option<u64>,
+    last_dt_ns: Option<u64>,
+    e: &EndPacket,
+) {
+    if let (Some(next), Some(dt)) = (next_t0_ns, last_dt_ns)
+        && e.t_ns > next
+    {
+        stats.lost_samples += (e.t_ns - next + dt / 2) / dt;
+    }
+    let accounted = stats.samples + stats.lost_samples;
+    if e.samples_sent > accounted {
+        stats.lost_samples += e.samples_sent - accounted;
+    }
+    stats.samples_sent = Some(e.samples_sent);
 }
 
 fn track_seq(stats: &mut StreamStats, last: &mut Option<u32>, seq: u32) {
