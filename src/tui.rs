@@ -118,16 +118,22 @@ pub fn run_preview(
 /// `std::sync::mpsc::sync_channel` with `try_send`, so the screen never slows the
 /// recording; quitting the view drops `events`, which the session sees as a closed
 /// channel. Scene edits made in the view are sent on `scene_changes` (when given) for the
-/// session's predictor to pick up. Call it on a plain (non-async) thread.
+/// session's predictor to pick up; the recording key's requests go to `recording` (when
+/// given), and the session answers with [`live::LiveEvent::Recording`]. Call it on a
+/// plain (non-async) thread.
 pub fn run_live(
     name: &str,
     events: std::sync::mpsc::Receiver<live::LiveEvent>,
     scene: Scene,
     photodiode: Option<crate::rig::PhotodiodeCalibration>,
     scene_changes: Option<std::sync::mpsc::Sender<Scene>>,
+    recording: Option<std::sync::mpsc::Sender<live::RecordRequest>>,
 ) -> Result<(), TuiError> {
     ensure_terminal()?;
-    let source = live::LiveSource::new(name, events, scene.rig.clone(), photodiode);
+    let mut source = live::LiveSource::new(name, events, scene.rig.clone(), photodiode);
+    if let Some(tx) = recording {
+        source = source.with_recording(tx);
+    }
     terminal::run_live_app(Box::new(source), scene, scene_changes)
 }
 

@@ -29,7 +29,7 @@ use wormtouch::sources::live::{
 };
 use wormtouch::sources::mcap_session::{SCENE_ATTACHMENT, SessionAttachment, SessionInfo};
 use wormtouch::sources::serial::{LiveMessage, LiveStream, ReaderEnd, ReaderOptions, packet};
-use wormtouch::tui::live::{LiveEvent, RecruitmentSnapshot};
+use wormtouch::tui::live::{LiveEvent, RecordRequest, RecruitmentSnapshot, StreamEnd};
 use wormtouch::tui::provider::profile_from_library;
 
 mod predict_stage;
@@ -280,6 +280,10 @@ pub fn run(args: LiveArgs) -> anyhow::Result<ExitCode> {
         eprintln!("wormtouch: live: prediction stopped: {err}");
     }
     Ok(match &report.end {
+        Some(ReaderEnd::Finished { why, .. }) => {
+            eprintln!("wormtouch: live: {why}: the board ended the session");
+            ExitCode::SUCCESS
+        }
         Some(ReaderEnd::PortLost { message }) => {
             eprintln!(
                 "wormtouch: live: serial port {} lost mid-session ({message}); recording {}",
@@ -309,6 +313,16 @@ fn run_interactive(
     runtime: &tokio::runtime::Handle,
 ) -> anyhow::Result<LiveReport> {
     let (events, view_rx) = std::sync::mpsc::sync_channel::<LiveEvent>(4096);
+    // Recording started and stopped from the view (its key): the session opens and
+    // closes the files, so a stop closes the file cleanly between two blocks.
+    let (record_tx, record_rx) = std::sync::mpsc::channel::<RecordRequest>();
+    let mut recording_now = args.record.clone().filter(|_| recorder.is_some());
+    if let Some(path) = &recording_now {
+        let _ = events.try_send(LiveEvent::Recording {
+            file: Some(path.display().to_string()),
+            note: format!("recording to {}", path.display()),
+        });
+    }
     let view_tx = events.clone();
     stage.on_prediction = Some(Box::new(move |block, p, resting_pa| {
         let _ = view_tx.try_send(LiveEvent::Prediction {
@@ -358,16 +372,25 @@ fn run_interactive(
     let stopper = stream.stopper();
     let stopping = Some(stopper.subscribe());
     let rx = &mut stream.rx;
+    let mut files: Vec<String> = Vec::new();
     let name = format!("live {}", args.port);
     std::thread::scope(|s| {
+        let stage_rig = stage.rig().clone();
+        let files = &mut files;
         let session_thread = s.spawn(move || {
             let recorder = recorder.map(|r| r as &mut dyn SessionRecorder);
             let placeholder = PredictStage::new(stage.rig().clone(), None);
             let mut threaded = ThreadedStage::spawn(std::mem::replace(stage, placeholder));
             let mut session = LiveSession::new(&mut threaded, recorder, options);
             let mut last_stats = Instant::now();
+            let rig = stage_rig;
             let report =
                 run_session_observed(&mut session, rx, runtime, stopping, &mut |msg, session| {
+                    while let Ok(RecordRequest::Toggle) = record_rx.try_recv() {
+                        let event =
+                            toggle_recording(session, &mut recording_now, args, &rig, files);
+                        let _ = events.try_send(event);
+                    }
                     forward(&events, msg);
                     if last_stats.elapsed() >= Duration::from_millis(250) {
                         last_stats = Instant::now();
@@ -380,7 +403,14 @@ fn run_interactive(
             }
             report
         });
-        let shown = wormtouch::tui::run_live(&name, view_rx, scene.clone(), None, scene_tx);
+        let shown = wormtouch::tui::run_live(
+            &name,
+            view_rx,
+            scene.clone(),
+            None,
+            scene_tx,
+            Some(record_tx),
+        );
         let _ = stopper.send(true);
         let report = session_thread
             .join()
@@ -388,6 +418,90 @@ fn run_interactive(
         shown?;
         Ok(report)
     })
+    .map(|report| {
+        for f in &files {
+            eprintln!("wormtouch: live: recorded from the view to {f}");
+        }
+        report
+    })
+}
+
+/// The view's recording key: stops the recording open now (its file closed cleanly), or
+/// starts one into a new file named by the time in the current directory. Returns what
+/// the view should show.
+fn toggle_recording(
+    session: &mut LiveSession<'_>,
+    recording_now: &mut Option<PathBuf>,
+    args: &LiveArgs,
+    rig: &RigSettings,
+    files: &mut Vec<String>,
+) -> LiveEvent {
+    if session.is_recording() {
+        let error = session.stop_recording();
+        let path = recording_now
+            .take()
+            .map_or_else(String::new, |p| p.display().to_string());
+        let note = match error {
+            Some(e) => format!("recording stopped: {e}"),
+            None => format!("recording saved: {path}"),
+        };
+        return LiveEvent::Recording { file: None, note };
+    }
+    if session.ended() {
+        return LiveEvent::Recording {
+            file: None,
+            note: "the stream has ended: nothing to record".into(),
+        };
+    }
+    let path = timestamped_path(std::time::SystemTime::now());
+    match open_recorder(&path, args, rig) {
+        Ok(recorder) => {
+            session.start_recording(recorder);
+            let shown = path.display().to_string();
+            files.push(shown.clone());
+            *recording_now = Some(path);
+            LiveEvent::Recording {
+                note: format!("recording to {shown}"),
+                file: Some(shown),
+            }
+        }
+        Err(e) => LiveEvent::Recording {
+            file: None,
+            note: format!("cannot record: {e:#}"),
+        },
+    }
+}
+
+/// `wormtouch-live-YYYYMMDD-HHMMSS.mcap` (UTC) in the current directory, with `-2`, `-3`, …
+/// added when that name is taken.
+fn timestamped_path(now: std::time::SystemTime) -> PathBuf {
+    let secs = now
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    let (days, rem) = (secs / 86_400, secs % 86_400);
+    // Civil date from days since 1970-01-01 (H. Hinnant's algorithm).
+    let z = days as i64 + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    let stem = format!(
+        "wormtouch-live-{year:04}{month:02}{day:02}-{:02}{:02}{:02}",
+        rem / 3600,
+        rem / 60 % 60,
+        rem % 60
+    );
+    let mut path = PathBuf::from(format!("{stem}.mcap"));
+    let mut k = 2;
+    while path.exists() {
+        path = PathBuf::from(format!("{stem}-{k}.mcap"));
+        k += 1;
+    }
+    path
 }
 
 /// The library of `scene` from the mechanics cache (solved there if missing), with
@@ -434,14 +548,31 @@ fn forward(events: &SyncSender<LiveEvent>, msg: &LiveMessage) {
             });
         }
         LiveMessage::Ended { end, .. } => {
-            let text = match end {
-                ReaderEnd::Stopped => "stopped".to_string(),
-                ReaderEnd::PortLost { message } => format!("port lost: {message}"),
-                ReaderEnd::ConsumerGone => "consumer gone".to_string(),
-            };
-            let _ = events.try_send(LiveEvent::Ended(text));
+            let _ = events.try_send(LiveEvent::Ended(stream_end(end)));
         }
         _ => {}
+    }
+}
+
+/// How a stream ended, for the view.
+fn stream_end(end: &ReaderEnd) -> StreamEnd {
+    match end {
+        ReaderEnd::Finished { why, .. } => StreamEnd::Finished(why.clone()),
+        ReaderEnd::PortLost { message } => StreamEnd::PortLost(message.clone()),
+        ReaderEnd::Stopped => StreamEnd::Stopped,
+        ReaderEnd::ConsumerGone => StreamEnd::Stopped,
+    }
+}
+
+/// The samples line: received, lost, and the board's count when it sent one.
+fn samples_text(st: &wormtouch::sources::serial::StreamStats) -> String {
+    let lost = format!(
+        "{} received, {} lost ({} packets in {} gaps)",
+        st.samples, st.lost_samples, st.lost_packets, st.gaps
+    );
+    match st.samples_sent {
+        Some(sent) => format!("{sent} sent by the board = {lost}"),
+        None => lost,
     }
 }
 
@@ -452,6 +583,7 @@ fn stats_lines(r: &LiveReport) -> Vec<(String, String)> {
     vec![
         ("frames".into(), st.frame.frames.to_string()),
         ("samples".into(), st.samples.to_string()),
+        ("lost".into(), st.lost_samples.to_string()),
         ("crc_errors".into(), st.frame.crc_errors.to_string()),
         ("malformed".into(), st.frame.malformed.to_string()),
         (
@@ -478,17 +610,17 @@ fn stats_lines(r: &LiveReport) -> Vec<(String, String)> {
 fn print_human(s: &Summary<'_>) {
     let r = s.report;
     let st = &r.stats.stream;
-    println!("port {}: {:.1} s", s.port, s.wall_s);
+    let end = match &r.end {
+        Some(ReaderEnd::Finished { why, .. }) => why.clone(),
+        Some(ReaderEnd::PortLost { .. }) => "serial port lost mid-session".into(),
+        Some(ReaderEnd::Stopped) => "stopped".into(),
+        Some(ReaderEnd::ConsumerGone) | None => "stopped".into(),
+    };
+    println!("port {}: {:.1} s, {end}", s.port, s.wall_s);
+    println!("samples per channel: {}", samples_text(st));
     println!(
-        "frames {}  samples {}  crc errors {}  malformed {}  gaps {} ({} packets, {} samples lost)  resyncs {}",
-        st.frame.frames,
-        st.samples,
-        st.frame.crc_errors,
-        st.frame.malformed,
-        st.gaps,
-        st.lost_packets,
-        st.lost_samples,
-        st.frame.resyncs
+        "frames {}  crc errors {}  malformed {}  resyncs {}",
+        st.frame.frames, st.frame.crc_errors, st.frame.malformed, st.frame.resyncs
     );
     println!("dropped samples (queue full) {}", r.stats.dropped_samples);
     let ms = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.3} ms"));
@@ -501,10 +633,12 @@ fn print_human(s: &Summary<'_>) {
     );
     if let Some(path) = &s.recording {
         println!(
-            "recorded {} samples in {} blocks, {} sweeps to {path}{}",
+            "recorded {} samples in {} blocks, {} sweeps, {} gaps ({} samples) to {path}{}",
             r.recorded_samples,
             r.recorded_blocks,
             r.recorded_sweeps,
+            r.recorded_gaps,
+            r.recorded_gap_samples,
             if r.recording_closed {
                 ""
             } else {

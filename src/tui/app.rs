@@ -92,6 +92,14 @@ pub trait SweepSource {
     fn stream_scene_state(&self) -> Option<ModelState> {
         None
     }
+    /// Live: starts or stops recording; a line for the status when it cannot.
+    fn toggle_recording(&mut self) -> Option<String> {
+        Some("recording is for the live view".into())
+    }
+    /// Live: the header's state (recording, following or frozen, how the stream ended).
+    fn live_state(&self, _frozen: bool) -> Option<String> {
+        None
+    }
     /// Replay: the realization seed the recording says the model used for a series (a
     /// synthetic recording's cell); predictions of that series use it.
     fn realization_seed(&self, _series: usize) -> Option<u64> {
@@ -570,6 +578,7 @@ impl App {
                 }
                 self.playing = !self.playing;
             }
+            Action::ToggleRecording => self.message = self.source.toggle_recording(),
             Action::Faster => self.speed = (self.speed * 2.0).min(64.0),
             Action::Slower => self.speed = (self.speed / 2.0).max(1.0 / 64.0),
             Action::SeekForward | Action::SeekBack | Action::SeekStart | Action::SeekEnd => {

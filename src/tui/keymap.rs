@@ -71,6 +71,8 @@ pub enum Action {
     EditorSwitchScene,
     /// Editor: apply the edited scene (recomputes the prediction).
     EditorApply,
+    /// Live: start recording to a new file, or stop (and close) the recording.
+    ToggleRecording,
     /// Close the popup without applying.
     Close,
 }
@@ -171,6 +173,13 @@ pub const KEYMAP: &[Binding] = &[
     ),
     bind(Main, Char('P'), Action::PrevSeries, "", ""),
     bind(Main, Char('e'), Action::EditScene, "e", "edit the scene"),
+    bind(
+        Main,
+        Char('r'),
+        Action::ToggleRecording,
+        "r",
+        "live: start / stop recording (new file)",
+    ),
     bind(
         Main,
         Char('c'),

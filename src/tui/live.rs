@@ -9,7 +9,7 @@
 
 use std::collections::VecDeque;
 use std::sync::Arc;
-use std::sync::mpsc::{Receiver, TryRecvError};
+use std::sync::mpsc::{Receiver, Sender, TryRecvError};
 
 use super::app::{SweepSource, ViewKind};
 use super::data::{SweepData, TraceData};
@@ -79,8 +79,57 @@ pub enum LiveEvent {
     Profile(Arc<ProfileTable>),
     /// The channels' state at one instant (sent at a bounded rate, e.g. ≤ 20 Hz).
     Snapshot(RecruitmentSnapshot),
-    /// The stream ended, with the reason.
-    Ended(String),
+    /// The stream ended, and how.
+    Ended(StreamEnd),
+    /// The recording started (`file`) or stopped (`None`), with a line for the status.
+    Recording {
+        /// The file being recorded, while recording.
+        file: Option<String>,
+        /// What happened (`recording to …`, `recording saved: …`, an error).
+        note: String,
+    },
+}
+
+/// How a live stream ended: the two ends the user must tell apart are a protocol that
+/// finished (the board's end-of-session packet) and a board that vanished.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum StreamEnd {
+    /// The board ended the session (`protocol finished`, `stopped on the board`).
+    Finished(String),
+    /// The port reported end of file or an error mid-session (the OS message).
+    PortLost(String),
+    /// The session was stopped here (quit, signal, duration).
+    Stopped,
+}
+
+impl StreamEnd {
+    /// The header's state text.
+    pub fn header(&self) -> String {
+        match self {
+            StreamEnd::Finished(why) => format!("■ {why}"),
+            StreamEnd::PortLost(_) => "✖ serial port lost mid-session".into(),
+            StreamEnd::Stopped => "■ stopped".into(),
+        }
+    }
+
+    /// The status line's text.
+    pub fn status(&self) -> String {
+        match self {
+            StreamEnd::Finished(why) => format!("stream ended: {why}"),
+            StreamEnd::PortLost(message) => {
+                format!("stream ended: serial port lost mid-session ({message})")
+            }
+            StreamEnd::Stopped => "stream ended: stopped".into(),
+        }
+    }
+}
+
+/// What the live view asks of the session (sent on the channel given to
+/// [`crate::tui::run_live`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RecordRequest {
+    /// Start recording to a new file, or stop the recording running now.
+    Toggle,
 }
 
 /// The channels along the neuron at one instant of the stream, for the recruitment panel.
@@ -146,7 +195,13 @@ pub struct LiveSource {
     hi: Option<TraceData>,
     sweep: Option<u32>,
     stats: Vec<(String, String)>,
-    ended: Option<String>,
+    ended: Option<StreamEnd>,
+    /// Where recording requests go (`None`: the view cannot record).
+    record_tx: Option<Sender<RecordRequest>>,
+    /// The file being recorded, as the session last said.
+    recording: Option<String>,
+    /// What happened to the last recording request.
+    record_note: Option<String>,
     events_taken: u64,
     profile: Option<Arc<ProfileTable>>,
     /// Snapshots, times relative to the view's zero, ascending.
@@ -187,6 +242,9 @@ impl LiveSource {
             sweep: None,
             stats: Vec::new(),
             ended: None,
+            record_tx: None,
+            recording: None,
+            record_note: None,
             events_taken: 0,
             profile: None,
             snapshots: VecDeque::new(),
@@ -196,6 +254,22 @@ impl LiveSource {
             scene_state: None,
             scene_note: None,
         }
+    }
+
+    /// Lets the view start and stop recording: requests go to `tx` (the session).
+    pub fn with_recording(mut self, tx: Sender<RecordRequest>) -> Self {
+        self.record_tx = Some(tx);
+        self
+    }
+
+    /// The file being recorded, as the session last reported.
+    pub fn recording(&self) -> Option<&str> {
+        self.recording.as_deref()
+    }
+
+    /// How the stream ended, once it has.
+    pub fn ended(&self) -> Option<&StreamEnd> {
+        self.ended.as_ref()
     }
 
     /// Takes the recorded current (pA, starting at view time `t_s`) into the holding
@@ -295,7 +369,11 @@ impl LiveSource {
                 }
                 self.snapshots.push_back(snap);
             }
-            LiveEvent::Ended(reason) => self.ended = Some(reason),
+            LiveEvent::Ended(end) => self.ended = Some(end),
+            LiveEvent::Recording { file, note } => {
+                self.recording = file;
+                self.record_note = Some(note);
+            }
             LiveEvent::SceneProgress { stage, fraction } => {
                 self.scene_state = Some(super::app::ModelState::Computing(Some(
                     super::model::ModelProgress { stage, fraction },
@@ -396,9 +474,10 @@ impl SweepSource for LiveSource {
                 Err(TryRecvError::Empty) => break,
                 Err(TryRecvError::Disconnected) => {
                     if self.ended.is_none() {
-                        self.ended = Some("the live session closed its channel".into());
+                        self.ended = Some(StreamEnd::Stopped);
                         changed = true;
                     }
+                    self.recording = None;
                     break;
                 }
             }
@@ -421,8 +500,11 @@ impl SweepSource for LiveSource {
         if let Some(n) = &self.scene_note {
             parts.insert(0, n.clone());
         }
+        if let Some(n) = &self.record_note {
+            parts.insert(0, n.clone());
+        }
         if let Some(e) = &self.ended {
-            parts.insert(0, format!("stream ended: {e}"));
+            parts.insert(0, e.status());
         }
         if parts.is_empty() {
             parts.push(format!(
@@ -435,6 +517,38 @@ impl SweepSource for LiveSource {
 
     fn stream_prediction(&self) -> Option<[&TraceData; 3]> {
         Some([self.mean.as_ref()?, self.lo.as_ref()?, self.hi.as_ref()?])
+    }
+
+    fn toggle_recording(&mut self) -> Option<String> {
+        let Some(tx) = &self.record_tx else {
+            return Some("this view cannot record".into());
+        };
+        if self.ended.is_some() && self.recording.is_none() {
+            return Some("the stream has ended: nothing to record".into());
+        }
+        if tx.send(RecordRequest::Toggle).is_err() {
+            return Some("the live session has closed".into());
+        }
+        None
+    }
+
+    fn live_state(&self, frozen: bool) -> Option<String> {
+        if let Some(end) = &self.ended {
+            return Some(end.header());
+        }
+        let view = if frozen {
+            if self.recording.is_some() {
+                "❚❚ frozen (recording continues)"
+            } else {
+                "❚❚ frozen (stream continues)"
+            }
+        } else {
+            "● following"
+        };
+        Some(match &self.recording {
+            Some(file) => format!("● REC {file} │ {view}"),
+            None => view.to_string(),
+        })
     }
 
     fn stream_profile(&self) -> Option<&ProfileTable> {

@@ -197,6 +197,25 @@ impl RecordingSource {
             (Some(c), Some((d, rate))) => super::bridge::measure_peaks(c, d, *rate),
             _ => Vec::new(),
         };
+        // Lost samples: the model is driven across the filled gap (`drive_um`, taken
+        // above), the traces drawn break there, and the note says how much was lost.
+        let (command_um, photodiode_um, current_pa) = (
+            command_um.map(|t| show_gaps(t, sweep)),
+            photodiode_um.map(|t| show_gaps(t, sweep)),
+            current_pa.map(|t| show_gaps(t, sweep)),
+        );
+        if !sweep.gaps.is_empty() {
+            let lost = format!(
+                "{} samples lost in {} gap{} (breaks in the traces)",
+                sweep.lost_samples(),
+                sweep.gaps.len(),
+                if sweep.gaps.len() == 1 { "" } else { "s" }
+            );
+            note = Some(match note {
+                Some(n) => format!("{n}; {lost}"),
+                None => lost,
+            });
+        }
         SweepData {
             label: sweep.label.clone(),
             command_um,
@@ -209,6 +228,22 @@ impl RecordingSource {
             note,
         }
     }
+}
+
+/// `trace` with the sweep's gaps (filled samples, [`Sweep::gaps`]) as NaN, which the
+/// charts draw as a break.
+fn show_gaps(trace: TraceData, sweep: &Sweep) -> TraceData {
+    if sweep.gaps.is_empty() {
+        return trace;
+    }
+    let mut samples = trace.pyramid.samples().to_vec();
+    let n = samples.len();
+    let index = |t_s: f64| (((t_s - trace.t0_s) / trace.dt_s).round().max(0.0) as usize).min(n);
+    for g in &sweep.gaps {
+        let from = index(g.start_s);
+        samples[from..index(g.end_s()).max(from)].fill(f64::NAN);
+    }
+    TraceData::new(trace.label.clone(), trace.dt_s, trace.t0_s, samples)
 }
 
 /// The rig calibration a recording carries (its `rig.*` metadata), if any.
