@@ -178,7 +178,13 @@ fn corrupted_stream_statistics_match_the_simulator_report() {
         u(&sent, "frames_sent") - u(&sent, "corrupted_frames")
     );
     assert_eq!(u(&stats, "dropped_samples"), 0);
-    assert_eq!(stats["end"]["reason"], "stopped");
+    // The board's end-of-session packet: a normal end, every sample accounted for.
+    assert_eq!(stats["end"]["reason"], "finished", "{stats}");
+    assert_eq!(u(&stats, "samples_sent"), u(&sent, "samples_sent"));
+    assert_eq!(
+        u(&stats, "samples") + u(&stats, "lost_samples"),
+        u(&sent, "samples_sent")
+    );
     // Device time, not arrival time: the board's clock started at 100 s.
     assert_eq!(stats["device_time_ns"][0].as_u64(), Some(100_000_000_000));
     assert_eq!(
@@ -387,7 +393,14 @@ fn check_recording_against_protocol(
         assert!((cmd.sample_interval_s - 1e-4).abs() < 1e-12);
         let want = &expected[k];
         let motion = want.motion(&rig).unwrap();
+        // Samples lost on the line are filled and marked: only received ones are checked.
+        let filled = sweep.gap_ranges(cmd);
+        assert_eq!(filled, sweep.gap_ranges(pd));
+        assert!(cmd.t0_s.abs() < 1e-9, "sweep {k} starts {} s late", cmd.t0_s);
         for (i, &v) in cmd.samples.iter().enumerate() {
+            if filled.iter().any(|r| r.contains(&i)) {
+                continue;
+            }
             let (c, p) = match want.command.get(i) {
                 Some(&um) => (um * rig.volts_per_um, motion[i] * rig.volts_per_um),
                 None => (0.0, 0.0),
@@ -402,9 +415,82 @@ fn check_recording_against_protocol(
                 "sweep {k} photodiode {i}: {q} V vs {p} V"
             );
         }
-        checked += cmd.samples.len() as u64;
+        checked += cmd.samples.len() as u64 - sweep.lost_samples() as u64;
     }
     checked
+}
+
+/// A lossy link (`device-sim --corrupt`) recorded to the end of the protocol: the protocol
+/// finishes normally (exit 0, "protocol finished"), sent = received + lost exactly, every
+/// received sample lies inside its sweep at its device time with the value sent, and each
+/// lost packet is a marked gap inside its sweep (the sweep keeps its full length).
+#[test]
+fn lossy_recording_keeps_every_received_sample_inside_its_sweep() {
+    let dir = tempfile::tempdir().unwrap();
+    let protocol = write_protocol(dir.path());
+    let report = dir.path().join("sim.json");
+    let mcap = dir.path().join("lossy.mcap");
+    let (mut sim, port) = spawn_sim(
+        &protocol,
+        &[
+            "--corrupt",
+            "0.08",
+            "--seed",
+            "3",
+            "--linger",
+            "0.1",
+            "--report",
+            report.to_str().unwrap(),
+        ],
+    );
+    let (out, stats) = live(&[
+        "--port",
+        &port,
+        "--headless",
+        "--duration",
+        "10",
+        "--json",
+        "--no-predict",
+        "--record",
+        mcap.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(err.contains("protocol finished"), "{err}");
+    assert!(!err.contains("lost mid-session"), "{err}");
+    assert_eq!(stats["end"]["reason"], "finished", "{stats}");
+    assert!(
+        stats["wall_s"].as_f64().unwrap() < 5.0,
+        "ended at the end packet"
+    );
+    assert!(wait_with_timeout(&mut sim, Duration::from_secs(10)).success());
+    let sent = read_json(&report);
+    assert_eq!(sent["ended"], "done", "{sent}");
+    let (received, lost) = (u(&stats, "samples"), u(&stats, "lost_samples"));
+    assert!(u(&sent, "corrupted_sample_packets") >= 2, "{sent}");
+    assert_eq!(lost, u(&sent, "corrupted_samples"), "{sent}");
+    assert_eq!(received + lost, u(&sent, "samples_sent"));
+    assert_eq!(u(&stats, "samples_sent"), u(&sent, "samples_sent"));
+    assert_eq!(u(&stats, "recorded_samples"), received);
+    assert_eq!(u(&stats, "recorded_gap_samples"), lost);
+
+    let rec = read_session(&mcap).unwrap();
+    assert!(rec.warnings.is_empty(), "{:?}", rec.warnings);
+    let sweeps: Vec<_> = rec
+        .all_series()
+        .flat_map(|(_, s)| s.sweeps.iter())
+        .collect();
+    assert_eq!(sweeps.len(), 2, "a sweep marker was lost: change the seed");
+    let marked: usize = sweeps.iter().map(|s| s.lost_samples()).sum();
+    assert_eq!(marked as u64, lost, "every lost sample is a marked gap");
+    assert!(sweeps.iter().all(|s| s.gaps.iter().all(|g| g.samples == 100)));
+    let full: u64 = sweeps
+        .iter()
+        .map(|s| s.trace(TraceKind::Command).unwrap().samples.len() as u64)
+        .sum();
+    assert_eq!(full, u(&sent, "samples_sent"), "sweeps keep their full length");
+    let checked = check_recording_against_protocol(&rec, &protocol, 2);
+    assert_eq!(checked, received, "every received sample, at its device time");
 }
 
 /// `device-sim --pty` → `live --headless --record`: every sample recorded equals the
