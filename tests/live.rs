@@ -396,7 +396,11 @@ fn check_recording_against_protocol(
         // Samples lost on the line are filled and marked: only received ones are checked.
         let filled = sweep.gap_ranges(cmd);
         assert_eq!(filled, sweep.gap_ranges(pd));
-        assert!(cmd.t0_s.abs() < 1e-9, "sweep {k} starts {} s late", cmd.t0_s);
+        assert!(
+            cmd.t0_s.abs() < 1e-9,
+            "sweep {k} starts {} s late",
+            cmd.t0_s
+        );
         for (i, &v) in cmd.samples.iter().enumerate() {
             if filled.iter().any(|r| r.contains(&i)) {
                 continue;
@@ -483,14 +487,25 @@ fn lossy_recording_keeps_every_received_sample_inside_its_sweep() {
     assert_eq!(sweeps.len(), 2, "a sweep marker was lost: change the seed");
     let marked: usize = sweeps.iter().map(|s| s.lost_samples()).sum();
     assert_eq!(marked as u64, lost, "every lost sample is a marked gap");
-    assert!(sweeps.iter().all(|s| s.gaps.iter().all(|g| g.samples == 100)));
+    assert!(
+        sweeps
+            .iter()
+            .all(|s| s.gaps.iter().all(|g| g.samples == 100))
+    );
     let full: u64 = sweeps
         .iter()
         .map(|s| s.trace(TraceKind::Command).unwrap().samples.len() as u64)
         .sum();
-    assert_eq!(full, u(&sent, "samples_sent"), "sweeps keep their full length");
+    assert_eq!(
+        full,
+        u(&sent, "samples_sent"),
+        "sweeps keep their full length"
+    );
     let checked = check_recording_against_protocol(&rec, &protocol, 2);
-    assert_eq!(checked, received, "every received sample, at its device time");
+    assert_eq!(
+        checked, received,
+        "every received sample, at its device time"
+    );
 }
 
 /// `device-sim --pty` → `live --headless --record`: every sample recorded equals the

@@ -82,13 +82,15 @@ pub fn draw(app: &App, frame: &mut Frame) {
 fn title_bar(app: &App) -> Paragraph<'static> {
     let src = &app.source;
     let state = match app.source.kind() {
-        ViewKind::Live => src.live_state(app.frozen_at_s.is_some()).unwrap_or_else(|| {
-            if app.frozen_at_s.is_some() {
-                "❚❚ frozen (recording continues)".to_string()
-            } else {
-                "● following".to_string()
-            }
-        }),
+        ViewKind::Live => src
+            .live_state(app.frozen_at_s.is_some())
+            .unwrap_or_else(|| {
+                if app.frozen_at_s.is_some() {
+                    "❚❚ frozen (recording continues)".to_string()
+                } else {
+                    "● following".to_string()
+                }
+            }),
         _ => format!(
             "{} {}×",
             if app.playing { "▶" } else { "❚❚" },

@@ -5,9 +5,7 @@ use std::path::{Path, PathBuf};
 
 use super::{LiveError, SessionRecorder};
 use crate::sources::TraceKind;
-use crate::sources::mcap_session::{
-    GapMark, SessionError, SessionInfo, SessionWriter, SweepMark,
-};
+use crate::sources::mcap_session::{GapMark, SessionError, SessionInfo, SessionWriter, SweepMark};
 
 /// A live recording in an MCAP session file.
 pub struct McapRecorder {

@@ -540,7 +540,9 @@ fn extract(blocks: &[TimedBlock], start_ns: u64, end_ns: u64, records: &[GapMark
             if (r_end - *t0).abs() <= 0.5 * dt && r_start < *t0 {
                 // Lost before the first sample received: fill from the sweep's start.
                 let from = r_start.max(start_ns as f64);
-                let n = ((*t0 - from) / dt).round().clamp(0.0, MAX_FILL_SAMPLES as f64) as usize;
+                let n = ((*t0 - from) / dt)
+                    .round()
+                    .clamp(0.0, MAX_FILL_SAMPLES as f64) as usize;
                 if n > 0 {
                     let first = samples[0];
                     samples.splice(0..0, std::iter::repeat_n(first, n));

@@ -375,7 +375,10 @@ impl Simulator {
             self.bad_run = false;
             self.corrupt_run = false;
         }
-        if noise && self.cfg.garbage_rate > 0.0 && self.rng.random_bool(self.cfg.garbage_rate.min(1.0)) {
+        if noise
+            && self.cfg.garbage_rate > 0.0
+            && self.rng.random_bool(self.cfg.garbage_rate.min(1.0))
+        {
             let n = self.rng.random_range(1..=16);
             for _ in 0..n {
                 out.push(self.rng.random_range(1..=255u8));

@@ -9,7 +9,9 @@
 use serde::Serialize;
 
 use super::decoder::{Decoded, DecoderStats, FrameDecoder};
-use super::packet::{DeviceInfoPacket, EndPacket, MarkerPacket, Packet, SamplesPacket, marker_code};
+use super::packet::{
+    DeviceInfoPacket, EndPacket, MarkerPacket, Packet, SamplesPacket, marker_code,
+};
 use crate::sources::TraceKind;
 
 /// One channel of a [`SampleBlock`], in SI units.
