@@ -739,7 +739,7 @@ pub(crate) fn assemble(path: &Path, mut c: Collected) -> Result<Recording, Sessi
                     label: m.label.clone(),
                     start_s: m.start_ns as f64 / 1e9,
                     traces,
-                    rebuilt_command_um: None,
+                    rebuilt: vec![],
                     gaps: {
                         gaps.sort_by(|a, b| a.start_s.total_cmp(&b.start_s));
                         gaps
