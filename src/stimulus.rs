@@ -591,6 +591,7 @@ mod tests {
             start_s: 0.0,
             traces: vec![trace("stim", "V", TraceKind::Command, step_v())],
             rebuilt: vec![],
+            gaps: Vec::new(),
         };
         let s = series(sweep.clone());
         let raw = sweep_stimulus(
@@ -651,6 +652,7 @@ mod tests {
                 trace("V-mon", "V", TraceKind::Voltage, vec![0.0; 200]),
             ],
             rebuilt: vec![output(0, true), output(2, false)],
+            gaps: Vec::new(),
         };
         let s = series(sweep.clone());
         let e = sweep_stimulus(

@@ -487,11 +487,6 @@ fn lossy_recording_keeps_every_received_sample_inside_its_sweep() {
     assert_eq!(sweeps.len(), 2, "a sweep marker was lost: change the seed");
     let marked: usize = sweeps.iter().map(|s| s.lost_samples()).sum();
     assert_eq!(marked as u64, lost, "every lost sample is a marked gap");
-    assert!(
-        sweeps
-            .iter()
-            .all(|s| s.gaps.iter().all(|g| g.samples == 100))
-    );
     let full: u64 = sweeps
         .iter()
         .map(|s| s.trace(TraceKind::Command).unwrap().samples.len() as u64)

@@ -401,6 +401,7 @@ mod tests {
                         start_s: 0.0,
                         traces,
                         rebuilt: vec![],
+                        gaps: Vec::new(),
                     }],
                     amplifier: AmplifierState::default(),
                     metadata: BTreeMap::new(),

@@ -691,6 +691,7 @@ mod session_tests {
         assert_eq!(r.recorded_sweeps, 1);
         assert_eq!(r.lag.blocks, 1);
         assert_eq!(r.device_time_ns, Some((1_000, 2_000)));
+        drop(s);
         assert_eq!(
             log.calls,
             [
@@ -717,6 +718,7 @@ mod session_tests {
         s.tick(); // nothing new written: no second flush
         s.finish();
         assert_eq!(s.report().flushes, 1);
+        drop(s);
         assert_eq!(
             log.calls,
             ["Command@1000x10", "Photodiode@1000x10", "flush", "finish"]
