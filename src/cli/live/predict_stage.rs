@@ -674,6 +674,9 @@ mod tests {
         fn mark_sweep(&mut self, _t_ns: u64, _sweep: u32) -> Result<(), LiveError> {
             Ok(())
         }
+        fn mark_gap(&mut self, _gap: &wormtouch::sources::live::GapMark) -> Result<(), LiveError> {
+            Ok(())
+        }
         fn flush(&mut self) -> Result<(), LiveError> {
             Ok(())
         }
