@@ -418,11 +418,10 @@ fn run_interactive(
         shown?;
         Ok(report)
     })
-    .map(|report| {
+    .inspect(|_| {
         for f in &files {
             eprintln!("wormtouch: live: recorded from the view to {f}");
         }
-        report
     })
 }
 
