@@ -59,6 +59,7 @@ fn recording(n: usize) -> Recording {
                         trace("Imon", TraceKind::Current, cur),
                     ],
                     rebuilt: vec![],
+                    gaps: Vec::new(),
                 }],
                 amplifier: AmplifierState::default(),
                 metadata: BTreeMap::new(),

@@ -48,6 +48,7 @@ fn sweep(start_s: f64, depth: f64, holding_pa: f64) -> Sweep {
             ),
         ],
         rebuilt: vec![],
+        gaps: Vec::new(),
     }
 }
 
@@ -366,6 +367,7 @@ fn frame_timings() {
                         ),
                     ],
                     rebuilt: vec![],
+                    gaps: Vec::new(),
                 }],
                 amplifier: AmplifierState::default(),
                 metadata: BTreeMap::new(),

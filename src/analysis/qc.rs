@@ -341,6 +341,7 @@ mod tests {
             start_s: 0.0,
             traces,
             rebuilt: vec![],
+            gaps: Vec::new(),
         }
     }
 

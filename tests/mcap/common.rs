@@ -100,6 +100,7 @@ pub fn rich_recording() -> Recording {
                     start_s: t,
                     traces,
                     rebuilt: vec![],
+                    gaps: Vec::new(),
                 });
                 t += 2.0;
             }

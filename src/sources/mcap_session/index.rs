@@ -461,6 +461,7 @@ mod tests {
                         start_s: 0.0,
                         traces: vec![trace],
                         rebuilt: vec![],
+                        gaps: Vec::new(),
                     }],
                     amplifier: AmplifierState::default(),
                     metadata: Default::default(),
