@@ -290,11 +290,19 @@ pub struct Prediction {
     pub clamped_samples: usize,
     /// Realizations averaged.
     pub realizations: usize,
-    /// Mean number of channels per realization that the stimulus reaches.
+    /// Mean number of channels per realization that are stepped: their filament moves at
+    /// all within the stimulus' depth range (the rest are summed in closed form).
     pub reached_channels: f64,
+    /// Mean number of channels per realization whose open probability moved by at least
+    /// [`RESPONSE_OPEN_CHANGE`] from rest at some sample: the channels the stimulus drove.
+    pub responding_channels: f64,
     /// Chain propagators evaluated (channel-steps, sub-steps included).
     pub channel_steps: u64,
 }
+
+/// The change in open probability (absolute) from which a channel counts as driven by a
+/// stimulus in [`Prediction::responding_channels`]: one percentage point.
+pub const RESPONSE_OPEN_CHANGE: f64 = 0.01;
 
 /// Predicts the current for a whole depth stimulus, µm at `sample_rate_hz`. The depth
 /// tables stop at the stimulus' deepest depth unless `options` says otherwise.
@@ -323,6 +331,11 @@ pub fn predict_sweep(
         .map(|r| r.reached.len() as f64)
         .sum::<f64>()
         / realizations.len().max(1) as f64;
+    let responding = realizations
+        .iter()
+        .map(|r| r.responding_channels(RESPONSE_OPEN_CHANGE))
+        .sum::<f64>()
+        / realizations.len().max(1) as f64;
     let channel_steps = realizations.iter().map(|r| r.propagators).sum();
     let t_ms = (0..block.depth_um.len())
         .map(|i| i as f64 * 1000.0 / sample_rate_hz)
@@ -340,6 +353,7 @@ pub fn predict_sweep(
         clamped_samples: block.clamped_samples,
         realizations: realizations.len(),
         reached_channels: reached,
+        responding_channels: responding,
         channel_steps,
     })
 }

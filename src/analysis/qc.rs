@@ -12,7 +12,9 @@
 //! * Series resistance = 1/G-series (Patchmaster), must be ≤ 210 MΩ; a recording without one
 //!   fails with that reason rather than passing unchecked.
 //! * The criteria hold at −60 mV: a sweep held elsewhere (beyond ±5 mV) fails with a reason
-//!   that says so, and a sweep whose holding potential is unknown is marked likewise.
+//!   that says so (the leak bound, stated at −60 mV, is then not checked: one reason, not
+//!   two that contradict each other), and a sweep whose holding potential is unknown is
+//!   marked likewise (its leak is still checked).
 
 use serde::Serialize;
 
@@ -151,21 +153,30 @@ pub fn judge(
     settings: &QcSettings,
 ) -> (bool, Vec<String>) {
     let mut reasons = Vec::new();
+    // Held elsewhere, the leak bound (stated at the criteria's potential) is not checked:
+    // the row fails for where it was held, not for a leak it was never judged on.
+    let mut leak_applies = true;
     match holding_potential_mv {
         None => reasons.push(format!(
             "holding potential not recorded: cannot tell whether it was held at {} mV",
             settings.holding_mv
         )),
         Some(v) if (v - settings.holding_mv).abs() > settings.holding_tolerance_mv => {
+            leak_applies = false;
             reasons.push(format!(
-                "held at {v:.1} mV, not at the criteria's {} mV (±{} mV): the leak criterion does not apply",
-                settings.holding_mv, settings.holding_tolerance_mv
+                "held at {v:.1} mV, not at the criteria's {} mV (±{} mV): the leak criterion \
+                 (±{} pA at {} mV) was not checked",
+                settings.holding_mv,
+                settings.holding_tolerance_mv,
+                settings.max_leak_pa,
+                settings.holding_mv
             ));
         }
         Some(_) => {}
     }
     match holding_current_pa {
         None => reasons.push("no holding current: no current trace with a baseline".into()),
+        Some(_) if !leak_applies => {}
         Some(i) if i < -settings.max_leak_pa => reasons.push(format!(
             "holding current {i:.2} pA is more negative than −{} pA (leak larger than {} pA)",
             settings.max_leak_pa, settings.max_leak_pa
@@ -456,6 +467,18 @@ mod tests {
             "{:?}",
             off.reasons
         );
+        // Held elsewhere, a leak beyond the bound is not judged: the one reason says why.
+        let leaky = &qc_recording(&recording(&[-15.0], Some(100.0), Some(0.0)), &s)[0];
+        assert!(!leaky.pass);
+        assert_eq!(leaky.reasons.len(), 1, "{:?}", leaky.reasons);
+        assert!(
+            leaky.reasons[0].ends_with("the leak criterion (±10 pA at -60 mV) was not checked"),
+            "{:?}",
+            leaky.reasons
+        );
+        // Held at −60 mV, the same leak fails on the leak.
+        let judged = &qc_recording(&recording(&[-15.0], Some(100.0), Some(-60.0)), &s)[0];
+        assert!(judged.reasons[0].contains("more negative than −10 pA"));
         assert!(qc_recording(&recording(&[-2.0], Some(100.0), Some(-57.0)), &s)[0].pass);
         let unknown = &qc_recording(&recording(&[-2.0], Some(100.0), None), &s)[0];
         assert!(!unknown.pass && unknown.reasons[0].starts_with("holding potential not recorded"));

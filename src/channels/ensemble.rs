@@ -156,6 +156,8 @@ pub struct Realization {
     rest_variance_pa2: f64,
     /// Dormancy record of each reached channel (see [`super::relaxing`]).
     dormant: Vec<Option<Dormant>>,
+    /// Largest |P_o − P_o at rest| each reached channel has shown at a sample so far.
+    open_change: Vec<f64>,
     /// Summed state Σ w X of the dormant channels (moments of [`RelaxingRest`]).
     agg: Vec<f64>,
     /// Summed weight of the dormant channels.
@@ -555,6 +557,7 @@ fn build(
         rest_current_pa: 0.0,
         rest_variance_pa2: 0.0,
         dormant: Vec::new(),
+        open_change: Vec::new(),
         agg: vec![0.0; grid.relax.dim(true)],
         agg_weight: 0.0,
         samples: 0,
@@ -614,6 +617,7 @@ fn build(
                 r.dirs.push(ch.direction);
                 r.states.push(ChannelState::adapted(t[0], config));
                 r.dormant.push(None);
+                r.open_change.push(0.0);
                 r.tables.extend_from_slice(&t);
             }
             None => {
@@ -695,6 +699,22 @@ struct BlockContext<'a> {
 }
 
 impl Realization {
+    /// Channels whose open probability has moved at least `min_open_change` (absolute,
+    /// 0.01 = one percentage point) from its resting value at some sample so far, each
+    /// counted by its weight (1, or the mean-field model's effective count). Unlike
+    /// `reached` (every channel whose filament the deformation moves at all, which is
+    /// nearly the same set for a 0.03 µm and a 10 µm step), this depends on how far the
+    /// stimulus drove them. Dormant channels are near rest by construction and so
+    /// counted by what they showed before going dormant.
+    pub fn responding_channels(&self, min_open_change: f64) -> f64 {
+        self.open_change
+            .iter()
+            .zip(&self.weights)
+            .filter(|(c, _)| **c >= min_open_change)
+            .map(|(_, w)| w)
+            .sum()
+    }
+
     /// Steps the realization through one block. Channel-major: each reached channel runs
     /// through the block's samples; dormant channels only watch their filament, and
     /// their entries to and exits from the resting aggregate are recorded per sample,
@@ -737,6 +757,7 @@ impl Realization {
             };
             let mut st = self.states[k];
             let mut dorm = self.dormant[k];
+            let mut open_change = self.open_change[k];
             let dir = self.dirs[k];
             let wgt = self.weights[k];
             let mut next = 0usize;
@@ -783,6 +804,7 @@ impl Realization {
                     let still = g == st.gamma;
                     used += config.step(&mut st, g, &dir) as u64;
                     active += 1;
+                    open_change = open_change.max((st.chain.p_open - rest.pi.p_open).abs());
                     if !(still && (st.g - g_rest).abs() <= tolerance) {
                         current[s] += wgt * st.chain.current_pa(io, is);
                         if variance {
@@ -818,6 +840,7 @@ impl Realization {
             }
             self.states[k] = st;
             self.dormant[k] = dorm;
+            self.open_change[k] = open_change;
         }
         // Advance the aggregate and add its current; a sample's changes in channel order
         // (the sort is stable, and each channel's events are in sample order).

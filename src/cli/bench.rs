@@ -5,6 +5,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use anyhow::Context;
 use clap::{Args, ValueEnum};
 use indicatif::ProgressBar;
 use wormtouch::figures::{plot, workprecision};
@@ -21,15 +22,48 @@ pub enum Which {
     All,
 }
 
+/// What the columns of `bench`'s tables mean (`wormtouch bench --help`).
+const COLUMNS_HELP: &str = "\
+The channel throughput table (`channels`, `all`): one 10 µm step, 500 ms at 10 kHz, timed
+after the ensemble is built.
+  mode      exact: the default settings (every skipping rule exact to its tolerance);
+            fast: the fast settings (`live` uses them), a bounded current error whose
+            budget is printed above the error table
+  real      realizations of the channel population
+  threads   threads of the pool that ran it
+  wall s    wall-clock time of the prediction, s
+  CPU s     CPU time of the process over that time, all threads, s
+  RTF wall  real-time factor: seconds of stimulus predicted per wall-clock second
+            (above 1: faster than the rig records)
+  RTF CPU   the real-time factor the CPU time allows on that many idle cores
+  ns/ch-st  CPU ns per channel-step: per channel of the population (stepped or not),
+            per realization, per sample
+  ns/reach  CPU ns per stepped channel-step: only the channels the deformation moves
+  reached   channels per realization that are stepped at all (their filament moves
+            within the step's depth range; the others are summed in closed form)
+
+The fast-settings table: per stimulus (the bench step, every displacement sweep of the
+shipped protocols), the largest |ΔI| of the fast settings against the exact default, pA,
+beside the largest response, and the CPU time of each, 16 realizations.
+
+The work–precision tables (`mechanics`, `channels`): what was run (mesh preset, step
+tolerance), its wall time, its error against the reference run, and details. Mechanics:
+the largest relative force difference over depths ≥ 1 µm against the last preset of
+--presets. Channels: max |I − I_ref| / max |I_ref| of one realization on the analytic
+dimple against a run at tolerance 1e-12. The same points are drawn log–log into
+workprecision_channels.{png,svg} and workprecision_mechanics.{png,svg} in --out; the
+command prints where they went.";
+
 /// Arguments of `wormtouch bench`.
 #[derive(Args, Debug)]
+#[command(after_long_help = COLUMNS_HELP)]
 pub struct BenchArgs {
     /// Which benchmark.
     #[arg(value_enum, default_value = "all")]
     pub which: Which,
-    /// Where the plots go.
-    #[arg(long, default_value = "docs/figures")]
-    pub out: PathBuf,
+    /// Directory the plots go to (created if missing; default: the current directory).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
     /// Mesh presets of the mechanics study, coarse to fine; the last is the reference.
     #[arg(long, value_delimiter = ',', default_value = "fast,standard,fine")]
     pub presets: Vec<MeshPreset>,
@@ -185,7 +219,11 @@ fn channels_speed(args: &BenchArgs) -> anyhow::Result<serde_json::Value> {
 
 /// Runs `wormtouch bench`.
 pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
-    std::fs::create_dir_all(&args.out)?;
+    let out_dir = args.out.clone().unwrap_or_else(|| PathBuf::from("."));
+    std::fs::create_dir_all(&out_dir)
+        .with_context(|| format!("--out {}: cannot create it", out_dir.display()))?;
+    // Named in full, so the message says where the files went whatever the directory.
+    let out_dir = std::fs::canonicalize(&out_dir).unwrap_or(out_dir);
     let bar = ProgressBar::new_spinner();
     let mut doc = serde_json::Map::new();
     let mut files = Vec::new();
@@ -199,7 +237,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
         files.extend(plot::render(
             &[p],
             1,
-            &args.out.join("workprecision_channels"),
+            &out_dir.join("workprecision_channels"),
         )?);
         doc.insert("channels".into(), serde_json::to_value(&pts)?);
     }
@@ -212,7 +250,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
         files.extend(plot::render(
             &[p],
             1,
-            &args.out.join("workprecision_mechanics"),
+            &out_dir.join("workprecision_mechanics"),
         )?);
         doc.insert("mechanics".into(), serde_json::to_value(&pts)?);
     }

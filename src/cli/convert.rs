@@ -75,6 +75,13 @@ pub fn run(args: ConvertArgs) -> anyhow::Result<ExitCode> {
             SessionCompression::Zstd
         },
     };
+    if starts_like_mcap(&args.input) {
+        anyhow::bail!(
+            "{}: this is already an MCAP session; convert reads Patchmaster bundles (.dat). \
+             Open it as it is with `wormtouch inspect`, `qc` or `replay`",
+            args.input.display()
+        );
+    }
     let report = convert_patchmaster(&args.input, &args.out, &options)?;
     if args.json {
         super::print_json(&report)?;
@@ -82,17 +89,28 @@ pub fn run(args: ConvertArgs) -> anyhow::Result<ExitCode> {
         for w in &report.warnings {
             eprintln!("wormtouch: warning: {w}");
         }
+        let count = super::inspect::count;
         println!(
-            "{} → {}: {} group(s), {} series, {} sweeps, {} traces, {} samples verified bit for bit, {} bytes",
+            "{} → {}: {}, {}, {}, {}, {} verified bit for bit, {}",
             report.input,
             report.output.display(),
-            report.groups,
-            report.series,
-            report.sweeps,
-            report.traces,
-            report.samples,
-            report.bytes
+            count(report.groups, "group"),
+            count(report.series, "series"),
+            count(report.sweeps, "sweep"),
+            count(report.traces, "trace"),
+            count(report.samples as usize, "sample"),
+            count(report.bytes as usize, "byte")
         );
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// Whether a file starts with the MCAP magic (`\x89MCAP0\r\n`): unreadable or short files
+/// are left to the Patchmaster reader, which says what is wrong with them.
+fn starts_like_mcap(path: &std::path::Path) -> bool {
+    use std::io::Read;
+    let mut head = [0u8; 8];
+    std::fs::File::open(path)
+        .and_then(|mut f| f.read_exact(&mut head))
+        .is_ok_and(|()| head == *b"\x89MCAP0\r\n")
 }

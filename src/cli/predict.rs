@@ -95,6 +95,7 @@ struct SweepOut {
     peaks: Vec<Peak>,
     clamped_samples: usize,
     reached_channels: f64,
+    responding_channels: f64,
     wall_s: f64,
 }
 
@@ -185,6 +186,7 @@ pub fn run(args: PredictArgs) -> anyhow::Result<ExitCode> {
             peaks: p.peaks,
             clamped_samples: p.clamped_samples,
             reached_channels: p.reached_channels,
+            responding_channels: p.responding_channels,
             wall_s: t.elapsed().as_secs_f64(),
         });
     }
@@ -360,10 +362,13 @@ fn print_summary(out: &Output) -> std::io::Result<()> {
         let deepest = s.depth_um.iter().fold(0.0f64, |m, &v| m.max(v));
         writeln!(
             o,
-            "{}: {} samples, deepest {:.2} µm, {:.0} channels reached, {:.2} s",
+            "{}: {} samples, deepest {:.2} µm, {:.0} channels driven (open probability \
+             moved ≥ {}), {:.0} stepped, {:.2} s",
             s.sweep,
             s.t_ms.len(),
             deepest,
+            s.responding_channels,
+            wormtouch::predict::RESPONSE_OPEN_CHANGE,
             s.reached_channels,
             s.wall_s
         )?;

@@ -110,36 +110,156 @@ fn opt(v: Option<f64>, digits: usize) -> String {
 }
 
 fn print_table(rows: &[QcRow]) -> anyhow::Result<()> {
-    let mut out = std::io::stdout().lock();
+    std::io::stdout()
+        .lock()
+        .write_all(format_table(rows).as_bytes())?;
+    Ok(())
+}
+
+/// The table: one line of numbers per sweep and per series, then each series' reasons
+/// once each, with the sweeps they apply to ("sweeps 1–50: …" rather than 50 lines).
+fn format_table(rows: &[QcRow]) -> String {
+    use std::fmt::Write as _;
+    let mut out = String::new();
     let mut file: Option<&str> = None;
-    for r in rows {
-        if file != Some(r.file.as_str()) {
-            writeln!(out, "{}", r.file)?;
-            writeln!(
+    let mut start = 0;
+    while start < rows.len() {
+        let r0 = &rows[start];
+        let len = rows[start..]
+            .iter()
+            .take_while(|r| r.file == r0.file && r.group == r0.group && r.series == r0.series)
+            .count();
+        let block = &rows[start..start + len];
+        start += len;
+        if file != Some(r0.file.as_str()) {
+            let _ = writeln!(out, "{}", r0.file);
+            let _ = writeln!(
                 out,
                 "  group series  sweep  I_hold (pA)  V_hold (mV)  Rs (MΩ)  result"
-            )?;
-            file = Some(r.file.as_str());
+            );
+            file = Some(r0.file.as_str());
         }
-        let sweep = r.sweep.map_or("all".to_string(), |s| s.to_string());
-        let result = if r.pass {
-            "pass".to_string()
-        } else {
-            format!("FAIL: {}", r.reasons.join("; "))
-        };
-        writeln!(
-            out,
-            "  {:>5} {:>6} {:>6} {:>12} {:>12} {:>8}  {result}",
-            r.group,
-            r.series,
-            sweep,
-            opt(r.holding_current_pa, 2),
-            opt(r.holding_potential_mv, 1),
-            opt(r.series_resistance_mohm, 1)
-        )?;
+        for r in block {
+            let sweep = r.sweep.map_or("all".to_string(), |s| s.to_string());
+            let _ = writeln!(
+                out,
+                "  {:>5} {:>6} {:>6} {:>12} {:>12} {:>8}  {}",
+                r.group,
+                r.series,
+                sweep,
+                opt(r.holding_current_pa, 2),
+                opt(r.holding_potential_mv, 1),
+                opt(r.series_resistance_mohm, 1),
+                if r.pass { "pass" } else { "FAIL" }
+            );
+        }
+        for (reason, sweeps, series) in grouped_reasons(block) {
+            let _ = writeln!(out, "    {}: {reason}", where_label(&sweeps, series));
+        }
     }
     let series: Vec<&QcRow> = rows.iter().filter(|r| r.sweep.is_none()).collect();
     let passing = series.iter().filter(|r| r.pass).count();
-    writeln!(out, "{passing} of {} series pass", series.len())?;
-    Ok(())
+    let _ = writeln!(out, "{passing} of {} series pass", series.len());
+    out
+}
+
+/// Each distinct reason of one series' rows, in order of first appearance, with the
+/// sweeps that give it and whether the series summary gives it.
+fn grouped_reasons(block: &[QcRow]) -> Vec<(&str, Vec<usize>, bool)> {
+    let mut groups: Vec<(&str, Vec<usize>, bool)> = Vec::new();
+    for r in block {
+        for reason in &r.reasons {
+            let k = match groups.iter().position(|g| g.0 == reason.as_str()) {
+                Some(k) => k,
+                None => {
+                    groups.push((reason.as_str(), Vec::new(), false));
+                    groups.len() - 1
+                }
+            };
+            match r.sweep {
+                Some(s) => groups[k].1.push(s),
+                None => groups[k].2 = true,
+            }
+        }
+    }
+    groups
+}
+
+/// "sweep 4", "sweeps 1–11, 13", "sweeps 1–50 and the series", "series".
+fn where_label(sweeps: &[usize], series: bool) -> String {
+    let mut sorted = sweeps.to_vec();
+    sorted.sort_unstable();
+    sorted.dedup();
+    let mut ranges: Vec<String> = Vec::new();
+    let mut i = 0;
+    while i < sorted.len() {
+        let mut j = i;
+        while j + 1 < sorted.len() && sorted[j + 1] == sorted[j] + 1 {
+            j += 1;
+        }
+        ranges.push(if j > i {
+            format!("{}–{}", sorted[i], sorted[j])
+        } else {
+            sorted[i].to_string()
+        });
+        i = j + 1;
+    }
+    let sweeps = match sorted.len() {
+        0 => String::new(),
+        1 => format!("sweep {}", ranges[0]),
+        _ => format!("sweeps {}", ranges.join(", ")),
+    };
+    match (sweeps.is_empty(), series) {
+        (true, _) => "series".to_string(),
+        (false, true) => format!("{sweeps} and the series"),
+        (false, false) => sweeps,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(sweep: Option<usize>, reasons: &[&str]) -> QcRow {
+        QcRow {
+            file: "f.mcap".into(),
+            group: 1,
+            series: 1,
+            sweep,
+            holding_current_pa: Some(-1.0),
+            holding_potential_mv: Some(0.0),
+            series_resistance_mohm: Some(7.3),
+            pass: reasons.is_empty(),
+            reasons: reasons.iter().map(|r| r.to_string()).collect(),
+        }
+    }
+
+    #[test]
+    fn sweep_lists_compress_into_ranges() {
+        assert_eq!(where_label(&[4], false), "sweep 4");
+        assert_eq!(where_label(&[1, 2, 3, 5, 7, 8], false), "sweeps 1–3, 5, 7–8");
+        assert_eq!(where_label(&[2, 1], true), "sweeps 1–2 and the series");
+        assert_eq!(where_label(&[], true), "series");
+    }
+
+    #[test]
+    fn identical_reasons_are_printed_once_per_series() {
+        let mut rows: Vec<QcRow> = (1..=50).map(|s| row(Some(s), &["a"])).collect();
+        rows[9].reasons.push("b".into());
+        rows.push(row(None, &["a", "50 of 50 sweeps fail"]));
+        let mut other = row(Some(1), &[]);
+        other.series = 2;
+        rows.push(other.clone());
+        other.sweep = None;
+        rows.push(other);
+        let text = format_table(&rows);
+        let lines: Vec<&str> = text.lines().collect();
+        // Header, 51 + 2 rows, three reason lines, the count.
+        assert_eq!(lines.len(), 2 + 53 + 3 + 1, "{text}");
+        assert!(lines.contains(&"    sweeps 1–50 and the series: a"), "{text}");
+        assert!(lines.contains(&"    sweep 10: b"), "{text}");
+        assert!(lines.contains(&"    series: 50 of 50 sweeps fail"), "{text}");
+        assert_eq!(text.matches(": a").count(), 1);
+        assert_eq!(lines.last(), Some(&"1 of 2 series pass"));
+    }
 }

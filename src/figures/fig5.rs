@@ -75,6 +75,7 @@ fn trace_peak(current_pa: &[f64], rate_hz: f64) -> f64 {
         clamped_samples: 0,
         realizations: 1,
         reached_channels: 0.0,
+        responding_channels: 0.0,
         channel_steps: 0,
     };
     window_peak(&p, 100.0, 400.0)

@@ -345,3 +345,55 @@ fn bad_error_budget_is_refused() {
     let err = Predictor::new(&small_scene(1), library(), 10_000.0, o).unwrap_err();
     assert!(err.to_string().contains("error_budget_pa"), "{err}");
 }
+
+#[test]
+fn responding_channels_follow_the_stimulus_size() {
+    // Every channel whose filament the dimple moves at all is stepped, for a 0.03 µm step
+    // as for a 10 µm one; the channels the stimulus drives (open probability moved by at
+    // least 0.01 from rest) are none for the first and many for the second.
+    let scene = small_scene(2);
+    let lib = library();
+    let run = |depth_um: f64| {
+        let w = step_stimulus(depth_um, 20.0, 10_000.0);
+        predict_sweep(&scene, lib.clone(), &w, 10_000.0, &PredictOptions::default()).unwrap()
+    };
+    let (tiny, large) = (run(0.03), run(10.0));
+    assert!(tiny.reached_channels > 0.0);
+    assert_eq!(tiny.responding_channels, 0.0, "{}", tiny.responding_channels);
+    assert!(
+        large.responding_channels >= 1.0 && large.responding_channels <= large.reached_channels,
+        "{} of {}",
+        large.responding_channels,
+        large.reached_channels
+    );
+    // The count is the peak over the sweep: at least the channels that are away from rest
+    // at one sample, read from the channel states directly.
+    let w = step_stimulus(10.0, 20.0, 10_000.0);
+    let options = PredictOptions {
+        ensemble: crate::channels::EnsembleOptions {
+            max_depth_um: Some(10.0),
+            ..crate::channels::EnsembleOptions::default()
+        },
+        ..PredictOptions::default()
+    };
+    let mut p = Predictor::new(&scene, lib.clone(), 10_000.0, options).unwrap();
+    // Up to 1 ms into the hold, where the current is near its on-peak.
+    p.push(&w[..20 + 5 + 10]);
+    // The resting open probability from the Boltzmann weights at G = g0.
+    let (g, a) = (scene.channels.g0, scene.channels.a);
+    let rest_open = (-g).exp() / (1.0 + (-(1.0 - a) * g).exp() + (-g).exp());
+    let away = |r: usize| {
+        p.ensemble()
+            .channel_states(r)
+            .iter()
+            .filter(|c| (c.p_open - rest_open).abs() >= RESPONSE_OPEN_CHANGE)
+            .count() as f64
+    };
+    let now = (away(0) + away(1)) / 2.0;
+    assert!(now >= 1.0, "{now}");
+    assert!(
+        large.responding_channels >= now,
+        "{} < {now}",
+        large.responding_channels
+    );
+}
