@@ -7,7 +7,7 @@ use wormtouch::sources::{
     AmplifierState, Group, Recording, Series, SourceFormat, Sweep, Trace, TraceKind,
 };
 
-use super::{stderr, stdout, wormtouch};
+use super::{heka_sample, stderr, stdout, wormtouch};
 
 /// A 300 ms sweep at 10 kHz: holding current `leak_pa`, a command step at 100 ms.
 fn sweep(leak_pa: f64, k: usize) -> Sweep {
@@ -167,20 +167,11 @@ fn qc_of_a_missing_file_exits_2() {
     assert!(stderr(&o).contains("no/such/file.mcap"), "{}", stderr(&o));
 }
 
-fn sample(name: &str) -> String {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/heka_samples/").to_string() + name;
-    assert!(
-        std::path::Path::new(&path).exists(),
-        "missing sample {path}"
-    );
-    path
-}
-
 #[test]
 fn qc_of_real_patchmaster_bundles_marks_what_it_cannot_pass() {
     // A voltage-clamp bundle held at 0 mV (VHold = 0 in its amplifier state, heka-format.md
     // §1.5): every row is marked as not held at −60 mV; Rs = 1/G-series = 7.30 MΩ.
-    let vc = sample("load-heka-python__1.dat");
+    let vc = heka_sample("load-heka-python__1.dat");
     let o = wormtouch(&["qc", &vc, "--json"]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let rows: Vec<serde_json::Value> = serde_json::from_str(&stdout(&o)).unwrap();
@@ -198,7 +189,7 @@ fn qc_of_real_patchmaster_bundles_marks_what_it_cannot_pass() {
     let rs = rows[0]["series_resistance_mohm"].as_f64().unwrap();
     assert!((rs - 7.3049).abs() < 1e-3, "{rs}");
     // A current-clamp bundle has no current trace: no holding current, said so.
-    let cc = sample("patchview__test_singleFP.dat");
+    let cc = heka_sample("patchview__test_singleFP.dat");
     let o = wormtouch(&["qc", &cc, "--json", "--strict"]);
     assert_eq!(o.status.code(), Some(1));
     let rows: Vec<serde_json::Value> = serde_json::from_str(&stdout(&o)).unwrap();
@@ -210,4 +201,73 @@ fn qc_of_real_patchmaster_bundles_marks_what_it_cannot_pass() {
             .iter()
             .any(|x| x.as_str().unwrap().starts_with("no holding current"))
     }));
+}
+
+#[test]
+fn qc_text_gives_each_reason_once_per_series_with_its_sweeps() {
+    // The current-clamp bundle: 50 sweeps without a current trace. The JSON gives every
+    // sweep the same reasons; the table gives each once, for "sweeps 1–50 and the series".
+    let cc = heka_sample("patchview__test_singleFP.dat");
+    let rows: Vec<serde_json::Value> =
+        serde_json::from_str(&stdout(&wormtouch(&["qc", &cc, "--json"]))).unwrap();
+    assert_eq!(rows.len(), 51);
+    let reasons = |r: &serde_json::Value| -> Vec<String> {
+        r["reasons"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_str().unwrap().to_string())
+            .collect()
+    };
+    let first = reasons(&rows[0]);
+    assert!(rows[..50].iter().all(|r| reasons(r) == first));
+    let text = stdout(&wormtouch(&["qc", &cc]));
+    for reason in &first {
+        let line = format!("    sweeps 1–50 and the series: {reason}\n");
+        assert_eq!(text.matches(reason.as_str()).count(), 1, "{reason}\n{text}");
+        assert!(text.contains(&line), "{line}\n{text}");
+    }
+    assert!(text.contains("    series: 50 of 50 sweeps fail\n"), "{text}");
+    // The file, the header, 51 rows, one line per distinct reason, the count.
+    let mut distinct: Vec<String> = rows.iter().flat_map(reasons).collect();
+    distinct.sort();
+    distinct.dedup();
+    assert_eq!(text.lines().count(), 2 + 51 + distinct.len() + 1, "{text}");
+
+    // The synthetic session: only the leaky sweep (series 2, sweep 2) has its reason.
+    let dir = tempfile::tempdir().unwrap();
+    let path = session(dir.path());
+    let text = stdout(&wormtouch(&["qc", path.to_str().unwrap()]));
+    let leak = text
+        .lines()
+        .find(|l| l.contains("more negative than"))
+        .unwrap_or_else(|| panic!("{text}"));
+    assert!(leak.starts_with("    sweep 2: holding current -1"), "{text}");
+    assert!(text.contains("    series: 1 of 2 sweeps fail\n"), "{text}");
+    assert_eq!(text.matches("FAIL").count(), 2, "sweep 2 and its series\n{text}");
+}
+
+#[test]
+fn off_the_criteria_potential_the_leak_is_not_judged() {
+    // load-heka-python__1 is held at 0 mV: sweep 4 carries a −14.7 pA baseline, but the
+    // one reason is where it was held, not a leak the criteria do not apply to.
+    let vc = heka_sample("load-heka-python__1.dat");
+    let rows: Vec<serde_json::Value> =
+        serde_json::from_str(&stdout(&wormtouch(&["qc", &vc, "--json"]))).unwrap();
+    let sweep4 = rows
+        .iter()
+        .find(|r| r["series"] == 1 && r["sweep"] == 4)
+        .unwrap();
+    assert!(sweep4["holding_current_pa"].as_f64().unwrap() < -10.0, "{sweep4}");
+    assert_eq!(
+        sweep4["reasons"],
+        serde_json::json!([
+            "held at 0.0 mV, not at the criteria's -60 mV (±5 mV): the leak criterion (±10 pA at -60 mV) was not checked"
+        ])
+    );
+    assert!(rows.iter().all(|r| r["reasons"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|x| !x.as_str().unwrap().contains("more negative"))));
 }

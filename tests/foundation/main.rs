@@ -1,6 +1,9 @@
-//! Public-CLI tests of the foundation commands: `protocol show` and `qc`.
+//! Public-CLI tests of the foundation commands: `protocol show`, `inspect`, `qc`, `convert`
+//! and `calibrate`.
 
 mod cli_calibrate;
+mod cli_convert;
+mod cli_inspect;
 mod cli_protocol;
 mod cli_qc;
 
@@ -23,4 +26,17 @@ pub fn stdout(o: &Output) -> String {
 /// Stderr as text.
 pub fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// A Patchmaster bundle copied into `tests/data/heka/`, as a path relative to the
+/// repository root (where [`wormtouch`] runs).
+pub fn heka_sample(name: &str) -> String {
+    let path = format!("tests/data/heka/{name}");
+    assert!(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join(&path)
+            .exists(),
+        "missing sample {path}"
+    );
+    path
 }
