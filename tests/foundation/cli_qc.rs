@@ -206,7 +206,8 @@ fn qc_of_real_patchmaster_bundles_marks_what_it_cannot_pass() {
 #[test]
 fn qc_text_gives_each_reason_once_per_series_with_its_sweeps() {
     // The current-clamp bundle: 50 sweeps without a current trace. The JSON gives every
-    // sweep the same reasons; the table gives each once, for "sweeps 1–50 and the series".
+    // row that reason; the table gives it once, for "sweeps 1–50 and the series" (reasons
+    // that differ from sweep to sweep, such as where each was held, stay apart).
     let cc = heka_sample("patchview__test_singleFP.dat");
     let rows: Vec<serde_json::Value> =
         serde_json::from_str(&stdout(&wormtouch(&["qc", &cc, "--json"]))).unwrap();
@@ -219,10 +220,16 @@ fn qc_text_gives_each_reason_once_per_series_with_its_sweeps() {
             .map(|x| x.as_str().unwrap().to_string())
             .collect()
     };
-    let first = reasons(&rows[0]);
-    assert!(rows[..50].iter().all(|r| reasons(r) == first));
+    let common: Vec<String> = reasons(&rows[0])
+        .into_iter()
+        .filter(|x| rows.iter().all(|r| reasons(r).contains(x)))
+        .collect();
+    assert!(
+        common.iter().any(|x| x.starts_with("no holding current")),
+        "{common:?}"
+    );
     let text = stdout(&wormtouch(&["qc", &cc]));
-    for reason in &first {
+    for reason in &common {
         let line = format!("    sweeps 1–50 and the series: {reason}\n");
         assert_eq!(text.matches(reason.as_str()).count(), 1, "{reason}\n{text}");
         assert!(text.contains(&line), "{line}\n{text}");
