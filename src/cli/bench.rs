@@ -56,7 +56,10 @@ command prints where they went.";
 
 /// Arguments of `wormtouch bench`.
 #[derive(Args, Debug)]
-#[command(after_long_help = COLUMNS_HELP)]
+#[command(
+    after_help = "`wormtouch bench --help` says what each column of the tables means.",
+    after_long_help = COLUMNS_HELP
+)]
 pub struct BenchArgs {
     /// Which benchmark.
     #[arg(value_enum, default_value = "all")]

@@ -237,7 +237,10 @@ mod tests {
     #[test]
     fn sweep_lists_compress_into_ranges() {
         assert_eq!(where_label(&[4], false), "sweep 4");
-        assert_eq!(where_label(&[1, 2, 3, 5, 7, 8], false), "sweeps 1–3, 5, 7–8");
+        assert_eq!(
+            where_label(&[1, 2, 3, 5, 7, 8], false),
+            "sweeps 1–3, 5, 7–8"
+        );
         assert_eq!(where_label(&[2, 1], true), "sweeps 1–2 and the series");
         assert_eq!(where_label(&[], true), "series");
     }
@@ -256,9 +259,15 @@ mod tests {
         let lines: Vec<&str> = text.lines().collect();
         // Header, 51 + 2 rows, three reason lines, the count.
         assert_eq!(lines.len(), 2 + 53 + 3 + 1, "{text}");
-        assert!(lines.contains(&"    sweeps 1–50 and the series: a"), "{text}");
+        assert!(
+            lines.contains(&"    sweeps 1–50 and the series: a"),
+            "{text}"
+        );
         assert!(lines.contains(&"    sweep 10: b"), "{text}");
-        assert!(lines.contains(&"    series: 50 of 50 sweeps fail"), "{text}");
+        assert!(
+            lines.contains(&"    series: 50 of 50 sweeps fail"),
+            "{text}"
+        );
         assert_eq!(text.matches(": a").count(), 1);
         assert_eq!(lines.last(), Some(&"1 of 2 series pass"));
     }

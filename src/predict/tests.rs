@@ -355,11 +355,22 @@ fn responding_channels_follow_the_stimulus_size() {
     let lib = library();
     let run = |depth_um: f64| {
         let w = step_stimulus(depth_um, 20.0, 10_000.0);
-        predict_sweep(&scene, lib.clone(), &w, 10_000.0, &PredictOptions::default()).unwrap()
+        predict_sweep(
+            &scene,
+            lib.clone(),
+            &w,
+            10_000.0,
+            &PredictOptions::default(),
+        )
+        .unwrap()
     };
     let (tiny, large) = (run(0.03), run(10.0));
     assert!(tiny.reached_channels > 0.0);
-    assert_eq!(tiny.responding_channels, 0.0, "{}", tiny.responding_channels);
+    assert_eq!(
+        tiny.responding_channels, 0.0,
+        "{}",
+        tiny.responding_channels
+    );
     assert!(
         large.responding_channels >= 1.0 && large.responding_channels <= large.reached_channels,
         "{} of {}",

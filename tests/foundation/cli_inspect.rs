@@ -86,7 +86,9 @@ fn rates_units_and_plurals_read_as_a_person_writes_them() {
     // Rs = 1/G-series = 7.3049 MΩ (the value the qc test checks), 20 kHz sampling.
     let vc = inspect("load-heka-python__1.dat");
     assert!(
-        vc.starts_with("tests/data/heka/load-heka-python__1.dat: Patchmaster, 1 group, 4 series, 34 sweeps\n"),
+        vc.starts_with(
+            "tests/data/heka/load-heka-python__1.dat: Patchmaster, 1 group, 4 series, 34 sweeps\n"
+        ),
         "{vc}"
     );
     assert!(
@@ -99,14 +101,23 @@ fn rates_units_and_plurals_read_as_a_person_writes_them() {
     );
     // The current-clamp bundle samples at 1/40 µs: printed as 25 kHz, one trace per sweep.
     let cc = inspect("patchview__test_singleFP.dat");
-    assert!(cc.contains(": Patchmaster, 1 group, 1 series, 50 sweeps\n"), "{cc}");
-    assert!(cc.contains("Vmon-1 [voltage, V] 25 kHz, 25000 samples"), "{cc}");
+    assert!(
+        cc.contains(": Patchmaster, 1 group, 1 series, 50 sweeps\n"),
+        "{cc}"
+    );
+    assert!(
+        cc.contains("Vmon-1 [voltage, V] 25 kHz, 25000 samples"),
+        "{cc}"
+    );
     assert!(cc.contains(": 1 trace, samples 25000\n"), "{cc}");
     let doc = json("patchview__test_singleFP.dat");
     let rate = doc["groups"][0]["series"][0]["sweeps"][0]["traces"][0]["sample_rate_hz"]
         .as_f64()
         .unwrap();
-    assert!((rate - 25_000.0).abs() < 1e-6 && rate != 25_000.0, "JSON keeps {rate}");
+    assert!(
+        (rate - 25_000.0).abs() < 1e-6 && rate != 25_000.0,
+        "JSON keeps {rate}"
+    );
 }
 
 #[test]
@@ -120,7 +131,11 @@ fn multipatch_amplifier_channels_are_printed_once() {
         1,
         "{text}"
     );
-    assert_eq!(text.matches("amplifier channels as in series 1\n").count(), 2, "{text}");
+    assert_eq!(
+        text.matches("amplifier channels as in series 1\n").count(),
+        2,
+        "{text}"
+    );
     assert!(
         text.contains(
             "    amplifier channels (only those that differ from series 1):\n      Vmon-6: Rs 70.23 MΩ, C-slow 163.3 pF, holding current 9.688 pA\n    sweep 1"

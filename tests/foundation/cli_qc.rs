@@ -234,7 +234,10 @@ fn qc_text_gives_each_reason_once_per_series_with_its_sweeps() {
         assert_eq!(text.matches(reason.as_str()).count(), 1, "{reason}\n{text}");
         assert!(text.contains(&line), "{line}\n{text}");
     }
-    assert!(text.contains("    series: 50 of 50 sweeps fail\n"), "{text}");
+    assert!(
+        text.contains("    series: 50 of 50 sweeps fail\n"),
+        "{text}"
+    );
     // The file, the header, 51 rows, one line per distinct reason, the count.
     let mut distinct: Vec<String> = rows.iter().flat_map(reasons).collect();
     distinct.sort();
@@ -249,9 +252,16 @@ fn qc_text_gives_each_reason_once_per_series_with_its_sweeps() {
         .lines()
         .find(|l| l.contains("more negative than"))
         .unwrap_or_else(|| panic!("{text}"));
-    assert!(leak.starts_with("    sweep 2: holding current -1"), "{text}");
+    assert!(
+        leak.starts_with("    sweep 2: holding current -1"),
+        "{text}"
+    );
     assert!(text.contains("    series: 1 of 2 sweeps fail\n"), "{text}");
-    assert_eq!(text.matches("FAIL").count(), 2, "sweep 2 and its series\n{text}");
+    assert_eq!(
+        text.matches("FAIL").count(),
+        2,
+        "sweep 2 and its series\n{text}"
+    );
 }
 
 #[test]
@@ -265,16 +275,21 @@ fn off_the_criteria_potential_the_leak_is_not_judged() {
         .iter()
         .find(|r| r["series"] == 1 && r["sweep"] == 4)
         .unwrap();
-    assert!(sweep4["holding_current_pa"].as_f64().unwrap() < -10.0, "{sweep4}");
+    assert!(
+        sweep4["holding_current_pa"].as_f64().unwrap() < -10.0,
+        "{sweep4}"
+    );
     assert_eq!(
         sweep4["reasons"],
         serde_json::json!([
             "held at 0.0 mV, not at the criteria's -60 mV (±5 mV): the leak criterion (±10 pA at -60 mV) was not checked"
         ])
     );
-    assert!(rows.iter().all(|r| r["reasons"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .all(|x| !x.as_str().unwrap().contains("more negative"))));
+    assert!(rows.iter().all(|r| {
+        r["reasons"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|x| !x.as_str().unwrap().contains("more negative"))
+    }));
 }
