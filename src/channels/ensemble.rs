@@ -711,8 +711,7 @@ impl Realization {
             .iter()
             .zip(&self.weights)
             .filter(|(c, _)| **c >= min_open_change)
-            .map(|(_, w)| w)
-            .sum()
+            .fold(0.0, |sum, (_, w)| sum + w)
     }
 
     /// Steps the realization through one block. Channel-major: each reached channel runs
