@@ -366,8 +366,8 @@ fn responding_channels_follow_the_stimulus_size() {
     };
     let (tiny, large) = (run(0.03), run(10.0));
     assert!(tiny.reached_channels > 0.0);
-    assert_eq!(
-        tiny.responding_channels, 0.0,
+    assert!(
+        tiny.responding_channels == 0.0 && tiny.responding_channels.is_sign_positive(),
         "{}",
         tiny.responding_channels
     );
