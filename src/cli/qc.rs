@@ -127,7 +127,7 @@ fn format_table(rows: &[QcRow]) -> String {
         let r0 = &rows[start];
         let len = rows[start..]
             .iter()
-            .take_while(|r| r.file == r0.file && r.group == r0.group && r.series == r0.series)
+            .take_while(|r| r.file == r0.file && r.cell == r0.cell && r.series == r0.series)
             .count();
         let block = &rows[start..start + len];
         start += len;
@@ -144,7 +144,7 @@ fn format_table(rows: &[QcRow]) -> String {
             let _ = writeln!(
                 out,
                 "  {:>5} {:>6} {:>6} {:>12} {:>12} {:>8}  {}",
-                r.group,
+                r.cell,
                 r.series,
                 sweep,
                 opt(r.holding_current_pa, 2),
@@ -223,7 +223,7 @@ mod tests {
     fn row(sweep: Option<usize>, reasons: &[&str]) -> QcRow {
         QcRow {
             file: "f.mcap".into(),
-            group: 1,
+            cell: 1,
             series: 1,
             sweep,
             holding_current_pa: Some(-1.0),
