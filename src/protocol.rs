@@ -17,6 +17,7 @@
 mod error;
 mod parse;
 mod sample;
+mod write;
 
 use std::path::Path;
 

@@ -19,6 +19,7 @@ pub mod keymap;
 pub mod live;
 pub mod model;
 pub mod preview;
+pub mod prompt;
 pub mod provider;
 pub mod pyramid;
 pub mod render;

@@ -13,8 +13,11 @@ use std::time::Duration;
 use super::data::{PeakMark, SweepData, TraceData};
 use super::keymap::{Action, Context};
 use super::model::{ModelInput, ModelProgress, ModelResult};
+use super::prompt::{self, Prompt, SaveWhat};
 use super::scene_edit::{SceneEditor, soft_worm};
 use super::worker::{ModelRequest, Slot, WorkerMsg};
+use crate::protocol::Protocol;
+use crate::rig::RigSettings;
 use crate::scene::Scene;
 
 /// Which of the three views the app shows.
@@ -62,6 +65,16 @@ pub trait SweepSource {
     fn edit_status(&self) -> Option<String> {
         None
     }
+    /// Preview: the protocol as edited, and the rig it is checked against.
+    fn protocol(&self) -> Option<(&Protocol, &RigSettings)> {
+        None
+    }
+    /// Preview: whether the protocol has edits not yet saved.
+    fn protocol_unsaved(&self) -> bool {
+        false
+    }
+    /// Preview: the protocol as it is now was saved.
+    fn protocol_saved(&mut self) {}
     /// Live: takes in what arrived; true when the sweep on screen changed.
     fn poll(&mut self, _sweep: &mut SweepData) -> bool {
         false
@@ -284,6 +297,10 @@ pub struct App {
     pub model_unavailable: Option<String>,
     /// The scene editor, when open.
     pub editor: Option<SceneEditor>,
+    /// The prompt over everything (a save path, a yes/no question), when open.
+    pub prompt: Option<Prompt>,
+    /// Scene A as last saved (or as opened): a different scene A is unsaved.
+    pub saved_scene_a: Scene,
     /// Help overlay shown.
     pub help: bool,
     /// Set by [`Action::Quit`].
@@ -317,11 +334,13 @@ impl App {
             cursor_s: 0.0,
             playing: false,
             speed: 1.0,
+            saved_scene_a: scene.clone(),
             model_a: ModelSlot::new(scene),
             model_b: ModelSlot::new(b),
             compare: false,
             model_unavailable,
             editor: None,
+            prompt: None,
             help: false,
             quit: false,
             outbox: Vec::new(),
@@ -357,7 +376,13 @@ impl App {
 
     /// Who has the keyboard.
     pub fn context(&self) -> Context {
-        if self.help {
+        if let Some(p) = &self.prompt {
+            if p.takes_text() {
+                Context::Prompt
+            } else {
+                Context::Confirm
+            }
+        } else if self.help {
             Context::Help
         } else if self.editor.is_some() {
             Context::Editor
@@ -551,11 +576,48 @@ impl App {
         self.message = None;
         let live = self.source.kind() == ViewKind::Live;
         match action {
-            Action::Quit => self.quit = true,
+            Action::Quit => self.ask_quit(),
+            Action::ForceQuit => self.quit = true,
             Action::ToggleHelp => self.help = !self.help,
             Action::Close => {
-                self.help = false;
-                self.editor = None;
+                if self.prompt.is_some() {
+                    self.close_prompt();
+                } else if let Some(e) = &mut self.editor
+                    && !self.help
+                    && e.cancel_typing()
+                {
+                    // Esc while typing drops the typed value, not the editor.
+                } else {
+                    self.help = false;
+                    self.editor = None;
+                }
+            }
+            Action::Input(c) => {
+                if let Some(Prompt::Path { text, error, .. }) = &mut self.prompt {
+                    if text.chars().count() < 4096 {
+                        text.push(c);
+                    }
+                    *error = None;
+                } else if let Some(e) = &mut self.editor {
+                    e.type_char(c);
+                }
+            }
+            Action::Backspace => {
+                if let Some(Prompt::Path { text, error, .. }) = &mut self.prompt {
+                    text.pop();
+                    *error = None;
+                } else if let Some(e) = &mut self.editor {
+                    e.backspace();
+                }
+            }
+            Action::PromptAccept => self.accept_path(),
+            Action::Yes | Action::No => self.answer(action == Action::Yes),
+            Action::SaveScene => self.open_save(SaveWhat::Scene, false),
+            Action::SaveProtocol => self.open_save(SaveWhat::Protocol, false),
+            Action::EditorPreset(i) => {
+                if let Some(e) = &mut self.editor {
+                    e.preset(i as usize);
+                }
             }
             Action::PlayPause if live => {
                 self.frozen_at_s = match self.frozen_at_s {
@@ -664,10 +726,174 @@ impl App {
             }
             Action::EditorSwitchScene => {
                 if let Some(e) = &mut self.editor {
-                    e.editing_b = !e.editing_b;
+                    e.switch_scene();
                 }
             }
-            Action::EditorApply => self.apply_editor(),
+            Action::EditorApply => {
+                // Enter after typing sets the typed value; Enter again applies.
+                match self.editor.as_mut().map(|e| e.commit_typed()) {
+                    Some(Ok(false)) => self.apply_editor(),
+                    Some(Ok(true)) | Some(Err(_)) | None => {}
+                }
+            }
+        }
+    }
+
+    /// What has edits not yet saved: scene A (replay, preview) and the preview's
+    /// protocol. The live view saves nothing on quit: its recording is what it keeps.
+    pub fn unsaved(&self) -> Vec<SaveWhat> {
+        let mut v = Vec::new();
+        if self.source.kind() == ViewKind::Live {
+            return v;
+        }
+        if self.model_a.scene != self.saved_scene_a {
+            v.push(SaveWhat::Scene);
+        }
+        if self.source.protocol_unsaved() {
+            v.push(SaveWhat::Protocol);
+        }
+        v
+    }
+
+    /// `q`: quits, or asks first when there are unsaved edits.
+    fn ask_quit(&mut self) {
+        let unsaved = self.unsaved();
+        if unsaved.is_empty() {
+            self.quit = true;
+        } else {
+            self.prompt = Some(Prompt::Quit { unsaved });
+        }
+    }
+
+    fn close_prompt(&mut self) {
+        if !matches!(self.prompt.take(), Some(Prompt::Quit { .. })) {
+            self.message = Some("not saved".into());
+        }
+    }
+
+    /// Opens the path prompt for `what`, with a default file in the current directory.
+    fn open_save(&mut self, what: SaveWhat, then_quit: bool) {
+        let stem = match what {
+            SaveWhat::Scene => "scene".to_string(),
+            SaveWhat::Protocol => match self.source.protocol() {
+                Some((p, _)) => {
+                    let stem = std::path::Path::new(&p.origin)
+                        .file_stem()
+                        .map(|s| s.to_string_lossy().into_owned())
+                        .unwrap_or_else(|| p.name.clone());
+                    format!("{stem}-edited")
+                }
+                None => {
+                    self.message = Some("no protocol to save: protocols are edited in the preview view".into());
+                    return;
+                }
+            },
+        };
+        let default = prompt::default_path(&stem, |p| p.exists());
+        self.prompt = Some(Prompt::path(what, default, then_quit));
+    }
+
+    /// Enter in the path prompt: saves, or asks before overwriting a file.
+    fn accept_path(&mut self) {
+        let Some(Prompt::Path {
+            what,
+            text,
+            then_quit,
+            ..
+        }) = self.prompt.clone()
+        else {
+            return;
+        };
+        match prompt::typed_path(&text) {
+            Err(e) => self.prompt_error(e),
+            Ok(path) if path.is_file() => {
+                self.prompt = Some(Prompt::Overwrite {
+                    what,
+                    path,
+                    then_quit,
+                });
+            }
+            Ok(path) => self.save(what, &path, then_quit),
+        }
+    }
+
+    fn prompt_error(&mut self, e: String) {
+        if let Some(Prompt::Path { error, .. }) = &mut self.prompt {
+            *error = Some(e);
+        }
+    }
+
+    /// y / n in a yes/no prompt.
+    fn answer(&mut self, yes: bool) {
+        match self.prompt.clone() {
+            Some(Prompt::Quit { unsaved }) => {
+                if yes {
+                    self.prompt = None;
+                    self.open_save(unsaved[0], true);
+                } else {
+                    self.quit = true;
+                }
+            }
+            Some(Prompt::Overwrite {
+                what,
+                path,
+                then_quit,
+            }) => {
+                if yes {
+                    self.prompt = Some(Prompt::path(what, path.display().to_string(), then_quit));
+                    self.save(what, &path, then_quit);
+                } else {
+                    self.prompt = Some(Prompt::path(what, path.display().to_string(), then_quit));
+                }
+            }
+            _ => {}
+        }
+    }
+
+    /// Writes `what` to `path`; says where it went, or keeps the prompt with the error.
+    fn save(&mut self, what: SaveWhat, path: &std::path::Path, then_quit: bool) {
+        let written = match what {
+            SaveWhat::Scene => prompt::save_scene(&self.model_a.scene, path),
+            SaveWhat::Protocol => match self.source.protocol() {
+                Some((p, rig)) => prompt::save_protocol(p, rig, path),
+                None => Err("no protocol to save".into()),
+            },
+        };
+        let at = match written {
+            Ok(at) => at,
+            Err(e) => {
+                if !matches!(self.prompt, Some(Prompt::Path { .. })) {
+                    self.prompt = Some(Prompt::path(what, path.display().to_string(), then_quit));
+                }
+                self.prompt_error(e);
+                return;
+            }
+        };
+        match what {
+            SaveWhat::Scene => {
+                self.saved_scene_a = self.model_a.scene.clone();
+                if self.model_a.origin.is_some() {
+                    let name = at
+                        .file_name()
+                        .map(|n| n.to_string_lossy().into_owned())
+                        .unwrap_or_default();
+                    self.model_a.origin = Some(format!("scene {name}"));
+                }
+            }
+            SaveWhat::Protocol => self.source.protocol_saved(),
+        }
+        self.prompt = None;
+        self.message = Some(format!("{} saved to {}", what.name(), at.display()));
+        if then_quit {
+            match self.unsaved().first() {
+                Some(next) => {
+                    let next = *next;
+                    let said = self.message.clone();
+                    self.open_save(next, true);
+                    self.message = said;
+                }
+                None => self.quit = true,
+            }
         }
     }
 

@@ -2,15 +2,19 @@
 //!
 //! Every binding lives in [`KEYMAP`]; nothing else in the app looks at key codes. A key is
 //! looked up in the context of what has focus (the main view, the scene editor popup, the
-//! help overlay); Ctrl-C quits from anywhere.
+//! help overlay, a path prompt, a yes/no question); Ctrl-C quits from anywhere, at once.
+//! Typed text is the one rule outside the table: in a path prompt every character not
+//! bound there is [`Action::Input`], in the editor digits and `.` are.
 
 use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
 
 /// What a key asks the app to do.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Action {
-    /// Leave the app (terminal restored).
+    /// Leave the app (terminal restored); asks first when there are unsaved edits.
     Quit,
+    /// Leave the app at once, unsaved edits or not (Ctrl-C).
+    ForceQuit,
     /// Show or hide the key help.
     ToggleHelp,
     /// Start or stop the replay clock (live: freeze or follow the stream).
@@ -69,10 +73,27 @@ pub enum Action {
     EditorDecrease,
     /// Editor: switch between scene A and the comparison scene B.
     EditorSwitchScene,
-    /// Editor: apply the edited scene (recomputes the prediction).
+    /// Editor: set the typed value; with nothing typed, apply the edited scene
+    /// (recomputes the prediction).
     EditorApply,
-    /// Close the popup without applying.
+    /// Editor: the paper's worm `i` of [`super::scene_edit::PRESETS`].
+    EditorPreset(u8),
+    /// Close the popup without applying (editor: first drop a typed value).
     Close,
+    /// A typed character (editor: part of a number; prompt: part of a path).
+    Input(char),
+    /// Delete the last typed character.
+    Backspace,
+    /// Prompt: save to the typed path.
+    PromptAccept,
+    /// Yes to the question asked.
+    Yes,
+    /// No to the question asked.
+    No,
+    /// Save scene A to a file (a prompt asks where).
+    SaveScene,
+    /// Preview: save the edited protocol to a file (a prompt asks where).
+    SaveProtocol,
 }
 
 /// Who has the keyboard.
@@ -84,6 +105,10 @@ pub enum Context {
     Editor,
     /// The help overlay.
     Help,
+    /// A prompt that takes a file path.
+    Prompt,
+    /// A yes/no question (overwrite? save before quitting?).
+    Confirm,
 }
 
 /// One row of the keymap.
@@ -120,12 +145,20 @@ const fn bind(
     }
 }
 
-use Context::{Editor, Help, Main};
-use KeyCode::{Char, Down, End, Enter, Esc, Home, Left, PageDown, PageUp, Right, Tab, Up};
+use Context::{Confirm, Editor, Help, Main, Prompt};
+use KeyCode::{
+    Backspace, Char, Down, End, Enter, Esc, Home, Left, PageDown, PageUp, Right, Tab, Up,
+};
 
 /// The whole keymap. The first match wins; the help overlay lists the rows with text.
 pub const KEYMAP: &[Binding] = &[
-    bind(Main, Char('q'), Action::Quit, "q", "quit"),
+    bind(
+        Main,
+        Char('q'),
+        Action::Quit,
+        "q",
+        "quit (asks when edits are unsaved)",
+    ),
     bind(Main, Char('?'), Action::ToggleHelp, "?", "this help"),
     bind(
         Main,
@@ -173,6 +206,20 @@ pub const KEYMAP: &[Binding] = &[
     bind(Main, Char('e'), Action::EditScene, "e", "edit the scene"),
     bind(
         Main,
+        Char('w'),
+        Action::SaveScene,
+        "w",
+        "save scene A to a file",
+    ),
+    bind(
+        Main,
+        Char('W'),
+        Action::SaveProtocol,
+        "W",
+        "preview: save the protocol to a file",
+    ),
+    bind(
+        Main,
         Char('c'),
         Action::ToggleCompare,
         "c",
@@ -209,10 +256,38 @@ pub const KEYMAP: &[Binding] = &[
         "select a scene field",
     ),
     bind(Editor, Down, Action::EditorDown, "", ""),
-    bind(Editor, Right, Action::EditorIncrease, "→ / +", "increase"),
+    bind(
+        Editor,
+        Right,
+        Action::EditorIncrease,
+        "→ / +",
+        "step up (p, E: 1-2-5)",
+    ),
     bind(Editor, Char('+'), Action::EditorIncrease, "", ""),
-    bind(Editor, Left, Action::EditorDecrease, "← / -", "decrease"),
+    bind(Editor, Left, Action::EditorDecrease, "← / -", "step down"),
     bind(Editor, Char('-'), Action::EditorDecrease, "", ""),
+    bind(
+        Editor,
+        Char('0'),
+        Action::Input('0'),
+        "0-9 .",
+        "type a value (Enter sets it)",
+    ),
+    bind(Editor, Backspace, Action::Backspace, "", ""),
+    bind(
+        Editor,
+        Char('s'),
+        Action::EditorPreset(0),
+        "s",
+        "stiff worm: p 40 kPa, E 4 MPa",
+    ),
+    bind(
+        Editor,
+        Char('f'),
+        Action::EditorPreset(1),
+        "f",
+        "soft worm: p 1.6 kPa, E 4 MPa",
+    ),
     bind(
         Editor,
         Tab,
@@ -225,13 +300,27 @@ pub const KEYMAP: &[Binding] = &[
         Enter,
         Action::EditorApply,
         "Enter",
-        "apply (recompute)",
+        "set the typed value; again: apply (recompute)",
     ),
-    bind(Editor, Esc, Action::Close, "Esc", "cancel"),
+    bind(
+        Editor,
+        Esc,
+        Action::Close,
+        "Esc",
+        "drop the typed value; again: cancel",
+    ),
     bind(Editor, Char('q'), Action::Quit, "q", "quit"),
     bind(Help, Esc, Action::Close, "Esc / ?", "close the help"),
     bind(Help, Char('?'), Action::Close, "", ""),
     bind(Help, Char('q'), Action::Quit, "q", "quit"),
+    bind(Prompt, Enter, Action::PromptAccept, "Enter", "save"),
+    bind(Prompt, Backspace, Action::Backspace, "Backspace", "delete"),
+    bind(Prompt, Esc, Action::Close, "Esc", "cancel"),
+    bind(Confirm, Char('y'), Action::Yes, "y", "yes"),
+    bind(Confirm, Char('Y'), Action::Yes, "", ""),
+    bind(Confirm, Char('n'), Action::No, "n", "no"),
+    bind(Confirm, Char('N'), Action::No, "", ""),
+    bind(Confirm, Esc, Action::Close, "Esc", "cancel"),
 ];
 
 /// The action bound to `key` in `context`, if any. Ctrl-C is always [`Action::Quit`];
@@ -241,13 +330,20 @@ pub fn action_for(context: Context, key: KeyEvent) -> Option<Action> {
         return None;
     }
     if key.modifiers.contains(KeyModifiers::CONTROL) {
-        return matches!(key.code, Char('c') | Char('C')).then_some(Action::Quit);
+        return matches!(key.code, Char('c') | Char('C')).then_some(Action::ForceQuit);
     }
     let mods = key.modifiers - KeyModifiers::SHIFT;
-    KEYMAP
+    let bound = KEYMAP
         .iter()
         .find(|b| b.context == context && b.code == key.code && b.modifiers == mods)
-        .map(|b| b.action)
+        .map(|b| b.action);
+    // Typed text: characters not bound in the context.
+    match (bound, context, key.code) {
+        (Some(Action::Input(_)), _, Char(c)) => Some(Action::Input(c)),
+        (None, Prompt, Char(c)) if !c.is_control() => Some(Action::Input(c)),
+        (None, Editor, Char(c)) if c.is_ascii_digit() || c == '.' => Some(Action::Input(c)),
+        _ => bound,
+    }
 }
 
 /// The rows the help overlay shows for `context`.
@@ -268,9 +364,27 @@ mod tests {
     #[test]
     fn ctrl_c_quits_everywhere() {
         let ctrl_c = KeyEvent::new(Char('c'), KeyModifiers::CONTROL);
-        for ctx in [Main, Editor, Help] {
-            assert_eq!(action_for(ctx, ctrl_c), Some(Action::Quit));
+        for ctx in [Main, Editor, Help, Prompt, Confirm] {
+            assert_eq!(action_for(ctx, ctrl_c), Some(Action::ForceQuit));
         }
+    }
+
+    #[test]
+    fn typed_text() {
+        // The editor takes digits and the decimal point; `-` stays a step.
+        assert_eq!(action_for(Editor, key(Char('7'))), Some(Action::Input('7')));
+        assert_eq!(action_for(Editor, key(Char('0'))), Some(Action::Input('0')));
+        assert_eq!(action_for(Editor, key(Char('.'))), Some(Action::Input('.')));
+        assert_eq!(action_for(Editor, key(Char('-'))), Some(Action::EditorDecrease));
+        assert_eq!(action_for(Editor, key(Char('x'))), None);
+        assert_eq!(action_for(Editor, key(Char('f'))), Some(Action::EditorPreset(1)));
+        // A path prompt takes every character, `q` included.
+        for c in ['q', '/', '~', 'W', '-', '1'] {
+            assert_eq!(action_for(Prompt, key(Char(c))), Some(Action::Input(c)));
+        }
+        assert_eq!(action_for(Prompt, key(Enter)), Some(Action::PromptAccept));
+        assert_eq!(action_for(Confirm, key(Char('q'))), None);
+        assert_eq!(action_for(Confirm, key(Char('y'))), Some(Action::Yes));
     }
 
     #[test]

@@ -116,23 +116,38 @@ pub struct ProtocolSource {
     field: usize,
     /// Edits made so far.
     edits: usize,
+    /// The protocol as last saved (or opened): edits since are unsaved.
+    saved: Protocol,
+    /// Why the last edit was refused (it would make the protocol invalid).
+    refused: Option<String>,
 }
 
 impl ProtocolSource {
     /// A source over `protocol` on rig `rig`.
     pub fn new(protocol: Protocol, rig: RigSettings) -> Self {
         ProtocolSource {
+            saved: protocol.clone(),
             protocol,
             rig,
             segment: 0,
             field: 0,
             edits: 0,
+            refused: None,
         }
     }
 
     /// The protocol as edited so far.
     pub fn protocol(&self) -> &Protocol {
         &self.protocol
+    }
+
+    /// Whether the protocol as edited reads back from its file form (every sweep of the
+    /// family within the rig's travel, durations positive, …); the refusal otherwise.
+    fn check(&self) -> Result<(), String> {
+        let text = self.protocol.to_toml_string(&[]);
+        Protocol::from_toml_str_with_rig(&text, &self.protocol.origin, &self.rig)
+            .map(|_| ())
+            .map_err(|e| e.to_string())
     }
 
     fn step_field(&mut self, up: bool) -> bool {
@@ -165,12 +180,25 @@ impl ProtocolSource {
             SegField::Frequency => mul(old, 2.0, 0.1, 5000.0),
             SegField::Cycles => (old + if up { 1.0 } else { -1.0 }).clamp(0.5, 1000.0),
         };
-        if *v != old {
-            self.edits += 1;
-            true
-        } else {
-            false
+        if *v == old {
+            return false;
         }
+        // An edit that would make the protocol unreadable (a varied step beyond the
+        // stack's travel in a later sweep, say) is undone and said.
+        if let Err(e) = self.check() {
+            if let Some(v) = self
+                .protocol
+                .segments
+                .get_mut(self.segment)
+                .and_then(|seg| field_mut(seg, f))
+            {
+                *v = old;
+            }
+            self.refused = Some(e);
+            return false;
+        }
+        self.edits += 1;
+        true
     }
 }
 
@@ -228,7 +256,20 @@ impl SweepSource for ProtocolSource {
         }
     }
 
+    fn protocol(&self) -> Option<(&Protocol, &RigSettings)> {
+        Some((&self.protocol, &self.rig))
+    }
+
+    fn protocol_unsaved(&self) -> bool {
+        self.protocol != self.saved
+    }
+
+    fn protocol_saved(&mut self) {
+        self.saved = self.protocol.clone();
+    }
+
     fn edit(&mut self, action: Action) -> bool {
+        self.refused = None;
         let n = self.protocol.segments.len();
         if n == 0 {
             return false;
@@ -274,17 +315,18 @@ impl SweepSource for ProtocolSource {
                 }
             })
             .collect();
+        let state = match (&self.refused, self.edits) {
+            (Some(why), _) => format!(" · refused: {why}"),
+            (None, 0) => String::new(),
+            (None, n) if self.protocol != self.saved => format!(" · {n} edits (unsaved, W saves)"),
+            (None, n) => format!(" · {n} edits"),
+        };
         Some(format!(
-            "segment {}/{} {}: {} │ s/S segment · f field · ↑↓ change{}",
+            "segment {}/{} {}: {} │ s/S segment · f field · ↑↓ change{state}",
             self.segment + 1,
             self.protocol.segments.len(),
             seg.kind_name(),
             parts.join(" · "),
-            if self.edits > 0 {
-                format!(" · {} edits", self.edits)
-            } else {
-                String::new()
-            }
         ))
     }
 }

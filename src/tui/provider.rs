@@ -134,7 +134,7 @@ impl<L: LibrarySource> PredictionProvider for SanzeniModel<L> {
             None => {
                 let mut progress = |f: f64, stage: &str| {
                     observer(ModelProgress {
-                        stage: format!("mechanics: {stage}"),
+                        stage: format!("mechanics ({stage})"),
                         fraction: MECHANICS_SHARE * f.clamp(0.0, 1.0),
                     })
                 };
@@ -146,7 +146,7 @@ impl<L: LibrarySource> PredictionProvider for SanzeniModel<L> {
             }
         };
         if observer(ModelProgress {
-            stage: "channels: building the ensemble".into(),
+            stage: "channels (building the ensemble)".into(),
             fraction: MECHANICS_SHARE,
         }) == Control::Stop
         {
@@ -201,7 +201,7 @@ impl<L: LibrarySource> PredictionProvider for SanzeniModel<L> {
             let fraction =
                 MECHANICS_SHARE + (1.0 - MECHANICS_SHARE) * done as f64 / n.max(1) as f64;
             if observer(ModelProgress {
-                stage: format!("channels: {done}/{n} samples"),
+                stage: "channels".into(),
                 fraction,
             }) == Control::Stop
             {
@@ -242,8 +242,9 @@ impl LibrarySource for CachedMechanics {
                 "indent" => 0.05 + 0.95 * (p.load / w_max_um).clamp(0.0, 1.0),
                 _ => 0.02,
             };
+            // Words only: the one number shown is the whole prediction's percentage.
             let text = match p.stage {
-                "indent" => format!("indent {:.2}/{w_max_um} µm", p.load),
+                "indent" => "indenting".to_string(),
                 other => other.to_string(),
             };
             match progress(f, &text) {

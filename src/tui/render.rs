@@ -8,13 +8,13 @@ use ratatui::Frame;
 use ratatui::layout::{Constraint, Layout, Rect};
 use ratatui::style::{Color, Modifier, Style, Stylize};
 use ratatui::text::{Line, Span};
-use ratatui::widgets::{Block, Clear, Paragraph};
+use ratatui::widgets::{Block, Clear, Paragraph, Wrap};
 
 use super::app::{App, Baseline, ModelSlot, ModelState, ReadyPrediction, ViewKind};
 use super::chart::{BandSnapshot, ChartSnapshot, Marker, SeriesSnapshot, auto_range, plot_area};
 use super::data::{PeakMark, TraceData};
 use super::keymap::{Context, help_rows};
-use super::scene_edit::{FIELDS, summary};
+use super::scene_edit::{FIELDS, PRESETS, summary};
 
 const COMMAND: Color = Color::Cyan;
 const PHOTODIODE: Color = Color::Yellow;
@@ -71,11 +71,14 @@ pub fn draw(app: &App, frame: &mut Frame) {
     frame.render_widget(&profile_chart(app, r.profile), r.profile);
     frame.render_widget(&recruitment_chart(app, r.recruitment), r.recruitment);
     frame.render_widget(status_bar(app), r.status);
-    if app.context() == Context::Editor {
+    if app.editor.is_some() && !app.help {
         draw_editor(app, frame);
     }
     if app.help {
         draw_help(frame);
+    }
+    if app.prompt.is_some() {
+        draw_prompt(app, frame);
     }
 }
 
@@ -648,12 +651,14 @@ fn status_bar(app: &App) -> Paragraph<'static> {
         None => line2.push(Span::raw("QC: —").dark_gray()),
     }
     line2.push(Span::raw(" │ "));
+    // A message (e.g. where a file was saved) is shown until the next key, before the
+    // preview's segment line; the live statistics keep their place.
     if let Some(s) = app.source.stats_line() {
         line2.push(Span::raw(s));
+    } else if let Some(m) = &app.message {
+        line2.push(Span::raw(m.clone()).bold());
     } else if let Some(s) = app.source.edit_status() {
         line2.push(Span::raw(s));
-    } else if let Some(m) = &app.message {
-        line2.push(Span::raw(m.clone()));
     } else {
         line2.push(
             Span::raw(format!(
@@ -691,17 +696,20 @@ fn centered(area: Rect, width: u16, height: u16) -> Rect {
 
 fn draw_editor(app: &App, frame: &mut Frame) {
     let Some(ed) = &app.editor else { return };
-    let area = centered(frame.area(), 56, FIELDS.len() as u16 + 6);
     let which = if ed.editing_b { "B (comparison)" } else { "A" };
     let mut lines: Vec<Line> = FIELDS
         .iter()
         .enumerate()
         .map(|(i, f)| {
+            let value = match &ed.typing {
+                Some(t) if i == ed.selected => format!("{t}▏"),
+                _ => f.value(ed.draft()),
+            };
             let text = format!(
                 " {} {:<26}{:>22} ",
                 if i == ed.selected { "▸" } else { " " },
                 f.label(),
-                f.value(ed.draft())
+                value
             );
             if i == ed.selected {
                 Line::from(text).add_modifier(Modifier::REVERSED)
@@ -711,13 +719,64 @@ fn draw_editor(app: &App, frame: &mut Frame) {
         })
         .collect();
     lines.push(Line::from(""));
+    let presets: Vec<String> = PRESETS
+        .iter()
+        .zip(["s", "f"])
+        .map(|(p, k)| format!("{k} {} {} kPa", p.name, p.pressure_kpa))
+        .collect();
+    lines.push(Line::from(format!(" presets: {}", presets.join(" · "))));
+    lines.push(
+        Line::from(format!(
+            " ←→ {} · 0-9 . type a value",
+            ed.field().step_text()
+        ))
+        .dark_gray(),
+    );
+    lines.push(
+        Line::from(if ed.typing.is_some() {
+            " Enter set value · Backspace · Esc drop it"
+        } else {
+            " ↑↓ field · Tab A/B · Enter apply · Esc cancel"
+        })
+        .dark_gray(),
+    );
     if let Some(e) = &ed.error {
         lines.push(Line::from(format!(" {e}")).red());
     }
-    lines.push(Line::from(" ↑↓ field  ←→ change  Tab A/B  Enter apply  Esc cancel").dark_gray());
+    let extra = if ed.error.is_some() { 2 } else { 0 };
+    let area = centered(frame.area(), 56, lines.len() as u16 + 2 + extra);
     frame.render_widget(Clear, area);
     frame.render_widget(
-        Paragraph::new(lines).block(Block::bordered().title(format!(" Scene {which} "))),
+        Paragraph::new(lines)
+            .wrap(Wrap { trim: false })
+            .block(Block::bordered().title(format!(" Scene {which} "))),
+        area,
+    );
+}
+
+fn draw_prompt(app: &App, frame: &mut Frame) {
+    let Some(p) = &app.prompt else { return };
+    let mut lines: Vec<Line> = p
+        .lines()
+        .into_iter()
+        .map(|l| Line::from(format!(" {l}")))
+        .collect();
+    if let Some(e) = p.error() {
+        lines.push(Line::from(format!(" {e}")).red());
+    }
+    let width = frame.area().width.min(76);
+    // Room for wrapped lines: each line's length over the inner width.
+    let inner = width.saturating_sub(2).max(1) as usize;
+    let rows: usize = lines
+        .iter()
+        .map(|l| l.width().div_ceil(inner).max(1))
+        .sum();
+    let area = centered(frame.area(), width, rows as u16 + 2);
+    frame.render_widget(Clear, area);
+    frame.render_widget(
+        Paragraph::new(lines)
+            .wrap(Wrap { trim: false })
+            .block(Block::bordered().title(format!(" {} ", p.title())).yellow()),
         area,
     );
 }

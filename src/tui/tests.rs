@@ -537,9 +537,9 @@ fn scene_edit_recomputes_in_background_and_redraws() {
     let text = screen(&draw(&app, 160, 40));
     assert!(text.contains("A: p 20 kPa"), "{text}");
     assert!(text.contains("computed"), "{text}");
-    // Back to 40 kPa: served from the cache.
+    // Back to 40 kPa (the stiff-worm preset): served from the cache.
     app.apply(Action::EditScene);
-    app.apply(Action::EditorIncrease);
+    app.apply(Action::EditorPreset(0));
     app.apply(Action::EditorApply);
     assert!(wait_ready(&mut app, &worker));
     let ModelState::Ready(r) = &app.model_a.state else {
