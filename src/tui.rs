@@ -134,3 +134,5 @@ pub fn run_live(
 
 #[cfg(test)]
 mod tests;
+#[cfg(test)]
+mod edit_tests;

@@ -25,6 +25,23 @@ fn string(s: &str) -> String {
 }
 
 impl Protocol {
+    /// True when `other` plays the same stimulus under the same name: the same name,
+    /// rate, clamp, segments and sweep family (where each came from in its file, and the
+    /// file itself, aside).
+    pub fn same_values(&self, other: &Protocol) -> bool {
+        let (a, b) = (&self.sweeps, &other.sweeps);
+        self.name == other.name
+            && self.sample_rate_hz == other.sample_rate_hz
+            && self.clamp == other.clamp
+            && self.segments == other.segments
+            && a.count == b.count
+            && a.interval_ms == b.interval_ms
+            && a.vary.len() == b.vary.len()
+            && a.vary.iter().zip(&b.vary).all(|(x, y)| {
+                x.segment == y.segment && x.field == y.field && x.change == y.change
+            })
+    }
+
     /// The protocol as a TOML protocol file. `header` lines, when given, go first as
     /// `#` comments (e.g. where it was saved from).
     pub fn to_toml_string(&self, header: &[&str]) -> String {
@@ -118,10 +135,18 @@ mod tests {
             }
             let p = Protocol::from_file(&path).unwrap();
             let text = p.to_toml_string(&["round trip"]);
-            let mut back = Protocol::from_toml_str(&text, "<written>")
+            let back = Protocol::from_toml_str(&text, "<written>")
                 .unwrap_or_else(|e| panic!("{}: {e}\n{text}", path.display()));
-            back.origin = p.origin.clone();
-            assert_eq!(back, p, "{}\n{text}", path.display());
+            assert!(back.same_values(&p), "{}\n{text}", path.display());
+            // Field by field too, so that `same_values` is not the only judge.
+            assert_eq!(back.segments, p.segments);
+            assert_eq!(back.sweeps.count, p.sweeps.count);
+            assert_eq!(back.sweeps.interval_ms, p.sweeps.interval_ms);
+            for (x, y) in back.sweeps.vary.iter().zip(&p.sweeps.vary) {
+                assert_eq!((x.segment, &x.field, &x.change), (y.segment, &y.field, &y.change));
+            }
+            assert_eq!(back.sweeps.vary.len(), p.sweeps.vary.len());
+            assert_eq!(back.sweeps(), p.sweeps(), "{}", path.display());
             n += 1;
         }
         assert!(n >= 3, "{n} protocols");

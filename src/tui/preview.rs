@@ -261,7 +261,7 @@ impl SweepSource for ProtocolSource {
     }
 
     fn protocol_unsaved(&self) -> bool {
-        self.protocol != self.saved
+        !self.protocol.same_values(&self.saved)
     }
 
     fn protocol_saved(&mut self) {
@@ -318,7 +318,7 @@ impl SweepSource for ProtocolSource {
         let state = match (&self.refused, self.edits) {
             (Some(why), _) => format!(" · refused: {why}"),
             (None, 0) => String::new(),
-            (None, n) if self.protocol != self.saved => format!(" · {n} edits (unsaved, W saves)"),
+            (None, n) if !self.protocol.same_values(&self.saved) => format!(" · {n} edits (unsaved, W saves)"),
             (None, n) => format!(" · {n} edits"),
         };
         Some(format!(

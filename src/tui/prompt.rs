@@ -207,7 +207,7 @@ pub fn save_protocol(protocol: &Protocol, rig: &RigSettings, path: &Path) -> Res
     )]);
     let back = Protocol::from_toml_str_with_rig(&text, &path.display().to_string(), rig)
         .map_err(|e| format!("the protocol does not read back: {e}"))?;
-    if back.segments != protocol.segments || back.sweeps != protocol.sweeps {
+    if !back.same_values(protocol) {
         return Err("the protocol does not read back to the same values".into());
     }
     write_atomic(path, &text)
