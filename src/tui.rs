@@ -133,6 +133,6 @@ pub fn run_live(
 }
 
 #[cfg(test)]
-mod tests;
-#[cfg(test)]
 mod edit_tests;
+#[cfg(test)]
+mod tests;

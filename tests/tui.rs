@@ -467,7 +467,121 @@ fn preview_compares_two_scenes_and_edits_a_segment() {
     tmux.wait_for("segment 2/3 step");
     tmux.keys(&["Up"]);
     tmux.wait_for("1 edits");
+    // The protocol edit is unsaved: `q` asks, `n` quits without saving.
     tmux.keys(&["q"]);
+    tmux.wait_for("Save before quitting?");
+    tmux.keys(&["n"]);
     let s = tmux.wait_for("STTY-DONE");
     assert_exited_and_restored(&s);
+}
+
+/// Issue 21, "edits you can keep", in a terminal: the scene editor reaches 1.6 and
+/// 40 kPa by typing and the soft worm by its preset key; `w` saves scene A to the
+/// default path the prompt offers (in the current directory) and says where; a protocol
+/// edit makes `q` ask (Esc stays), and `y` saves the protocol, then quits. The saved
+/// scene reloads through `wormtouch scene FILE --json` with the pressure typed, the saved
+/// protocol through `Protocol::from_file` with the edited step.
+#[test]
+fn editor_types_values_saves_and_quit_asks() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let stiff = dir.path().join("stiff_fast.toml");
+    std::fs::write(
+        &stiff,
+        "[mechanics]\npreset = \"fast\"\n[channels]\nrealizations = 4\n",
+    )
+    .expect("write");
+    let protocol = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/protocols/steps_1_to_10um.toml"
+    );
+    let bin = env!("CARGO_BIN_EXE_wormtouch");
+    let script = format!(
+        "cd {}; {bin} preview {protocol} --scene {} --cache {}; echo EXITED $?; \
+         stty -a; echo STTY-DONE; sleep 60",
+        dir.path().display(),
+        stiff.display(),
+        dir.path().join("cache").display()
+    );
+    let tmux = Tmux::start("edit", "e2e", (200, 50), Duration::from_secs(20), &script);
+    tmux.wait_for("A [scene stiff_fast.toml]: p 40 kPa · E 4 MPa");
+    // Type 1.6 into the pressure field: Enter sets it, Enter again applies.
+    tmux.keys(&["e"]);
+    tmux.wait_for("Enter apply");
+    tmux.keys(&["1.6"]);
+    tmux.wait_for("1.6▏");
+    tmux.keys(&["Enter"]);
+    tmux.wait_without("1.6▏");
+    tmux.keys(&["Enter"]);
+    tmux.wait_for("A [edited]: p 1.6 kPa · E 4 MPa");
+    // And back to 40.
+    tmux.keys(&["e"]);
+    tmux.wait_for("Enter apply");
+    tmux.keys(&["40"]);
+    tmux.wait_for("40▏");
+    tmux.keys(&["Enter"]);
+    tmux.wait_without("40▏");
+    tmux.keys(&["Enter"]);
+    tmux.wait_for("A [edited]: p 40 kPa · E 4 MPa");
+    // The soft-worm preset, one key.
+    tmux.keys(&["e"]);
+    tmux.wait_for("f soft worm 1.6 kPa");
+    tmux.keys(&["f"]);
+    tmux.keys(&["Enter"]);
+    tmux.wait_for("A [edited]: p 1.6 kPa · E 4 MPa");
+    // Save scene A where the prompt suggests; the status bar says where it went.
+    tmux.keys(&["w"]);
+    tmux.wait_for("Save scene A");
+    tmux.wait_for("to: scene.toml");
+    tmux.keys(&["Enter"]);
+    let saved = dir.path().join("scene.toml");
+    tmux.wait_for(&format!("scene A saved to {}", saved.display()));
+    tmux.wait_for("A [scene scene.toml]: p 1.6 kPa");
+    // A protocol edit: the on-step from 1 to 1.5 µm.
+    tmux.keys(&["s"]);
+    tmux.wait_for("segment 2/3 step");
+    tmux.keys(&["Up"]);
+    tmux.wait_for("1 edits (unsaved, W saves)");
+    // `q` asks; Esc stays.
+    tmux.keys(&["q"]);
+    tmux.wait_for("the protocol not saved.");
+    tmux.wait_for("y save, then quit · n quit without saving · Esc stay");
+    tmux.keys(&["Escape"]);
+    tmux.wait_without("Save before quitting?");
+    tmux.wait_for("preview │ steps 1-10 um");
+    // `q`, `y`: the save prompt for the protocol, Enter saves it, then the app quits.
+    tmux.keys(&["q"]);
+    tmux.wait_for("Save before quitting?");
+    tmux.keys(&["y"]);
+    tmux.wait_for("to: steps_1_to_10um-edited.toml");
+    tmux.keys(&["Enter"]);
+    let s = tmux.wait_for("STTY-DONE");
+    assert_exited_and_restored(&s);
+
+    let out = Command::new(bin)
+        .args(["scene", &saved.display().to_string(), "--json"])
+        .output()
+        .expect("run");
+    assert_eq!(out.status.code(), Some(0), "{out:?}");
+    let doc: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON document");
+    assert_eq!(
+        doc["scene"]["mechanics"]["pressure_kpa"].as_f64(),
+        Some(1.6)
+    );
+    assert_eq!(
+        doc["scene"]["mechanics"]["youngs_modulus_mpa"].as_f64(),
+        Some(4.0)
+    );
+    assert_eq!(doc["scene"]["mechanics"]["preset"].as_str(), Some("fast"));
+    assert_eq!(doc["scene"]["channels"]["realizations"].as_u64(), Some(4));
+    let p =
+        wormtouch::protocol::Protocol::from_file(&dir.path().join("steps_1_to_10um-edited.toml"))
+            .expect("the saved protocol reloads");
+    assert_eq!(
+        p.segments[1],
+        wormtouch::protocol::Segment::Step {
+            to: 1.5,
+            duration_ms: 300.0
+        }
+    );
+    assert_eq!(p.sweep_count(), 10);
 }

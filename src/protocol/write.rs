@@ -37,9 +37,10 @@ impl Protocol {
             && a.count == b.count
             && a.interval_ms == b.interval_ms
             && a.vary.len() == b.vary.len()
-            && a.vary.iter().zip(&b.vary).all(|(x, y)| {
-                x.segment == y.segment && x.field == y.field && x.change == y.change
-            })
+            && a.vary
+                .iter()
+                .zip(&b.vary)
+                .all(|(x, y)| x.segment == y.segment && x.field == y.field && x.change == y.change)
     }
 
     /// The protocol as a TOML protocol file. `header` lines, when given, go first as
@@ -143,7 +144,10 @@ mod tests {
             assert_eq!(back.sweeps.count, p.sweeps.count);
             assert_eq!(back.sweeps.interval_ms, p.sweeps.interval_ms);
             for (x, y) in back.sweeps.vary.iter().zip(&p.sweeps.vary) {
-                assert_eq!((x.segment, &x.field, &x.change), (y.segment, &y.field, &y.change));
+                assert_eq!(
+                    (x.segment, &x.field, &x.change),
+                    (y.segment, &y.field, &y.change)
+                );
             }
             assert_eq!(back.sweeps.vary.len(), p.sweeps.vary.len());
             assert_eq!(back.sweeps(), p.sweeps(), "{}", path.display());

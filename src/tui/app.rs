@@ -784,7 +784,9 @@ impl App {
                     format!("{stem}-edited")
                 }
                 None => {
-                    self.message = Some("no protocol to save: protocols are edited in the preview view".into());
+                    self.message = Some(
+                        "no protocol to save: protocols are edited in the preview view".into(),
+                    );
                     return;
                 }
             },

@@ -62,8 +62,14 @@ fn typed_pressures_and_presets_reach_the_scene() {
     type_keys(&mut app, "1.6");
     assert!(screen(&app, 100, 30).contains("1.6▏"));
     press(&mut app, KeyCode::Enter); // sets the value
-    assert_eq!(app.editor.as_ref().unwrap().draft_a.mechanics.pressure_kpa, 1.6);
-    assert_eq!(app.model_a.scene.mechanics.pressure_kpa, 40.0, "not applied yet");
+    assert_eq!(
+        app.editor.as_ref().unwrap().draft_a.mechanics.pressure_kpa,
+        1.6
+    );
+    assert_eq!(
+        app.model_a.scene.mechanics.pressure_kpa, 40.0,
+        "not applied yet"
+    );
     press(&mut app, KeyCode::Enter); // applies
     assert!(app.editor.is_none());
     assert_eq!(app.model_a.scene.mechanics.pressure_kpa, 1.6);
@@ -78,12 +84,21 @@ fn typed_pressures_and_presets_reach_the_scene() {
     // Presets, one key each; steps from there on the 1-2-5 grid.
     press(&mut app, KeyCode::Char('e'));
     press(&mut app, KeyCode::Char('f'));
-    assert_eq!(app.editor.as_ref().unwrap().draft_a.mechanics.pressure_kpa, 1.6);
+    assert_eq!(
+        app.editor.as_ref().unwrap().draft_a.mechanics.pressure_kpa,
+        1.6
+    );
     press(&mut app, KeyCode::Right);
-    assert_eq!(app.editor.as_ref().unwrap().draft_a.mechanics.pressure_kpa, 2.0);
+    assert_eq!(
+        app.editor.as_ref().unwrap().draft_a.mechanics.pressure_kpa,
+        2.0
+    );
     press(&mut app, KeyCode::Char('s'));
     press(&mut app, KeyCode::Left);
-    assert_eq!(app.editor.as_ref().unwrap().draft_a.mechanics.pressure_kpa, 20.0);
+    assert_eq!(
+        app.editor.as_ref().unwrap().draft_a.mechanics.pressure_kpa,
+        20.0
+    );
     // Esc drops a typed value first, then closes without applying.
     type_keys(&mut app, "7");
     press(&mut app, KeyCode::Esc);
@@ -169,7 +184,10 @@ fn save_before_quitting_writes_files_that_reload() {
     else {
         panic!("{:?}", app.prompt)
     };
-    assert!(text.ends_with(".toml") && text.starts_with("scene"), "{text}");
+    assert!(
+        text.ends_with(".toml") && text.starts_with("scene"),
+        "{text}"
+    );
     let scene_path = dir.path().join("soft q.toml"); // `q` and a space are typed text
     type_path(&mut app, &scene_path);
     press(&mut app, KeyCode::Enter);
@@ -263,5 +281,10 @@ fn a_replay_has_no_protocol_to_save() {
     let mut app = App::new(Box::new(src), Scene::default(), None);
     press(&mut app, KeyCode::Char('W'));
     assert!(app.prompt.is_none());
-    assert!(app.message.as_deref().unwrap().contains("no protocol to save"));
+    assert!(
+        app.message
+            .as_deref()
+            .unwrap()
+            .contains("no protocol to save")
+    );
 }

@@ -375,9 +375,15 @@ mod tests {
         assert_eq!(action_for(Editor, key(Char('7'))), Some(Action::Input('7')));
         assert_eq!(action_for(Editor, key(Char('0'))), Some(Action::Input('0')));
         assert_eq!(action_for(Editor, key(Char('.'))), Some(Action::Input('.')));
-        assert_eq!(action_for(Editor, key(Char('-'))), Some(Action::EditorDecrease));
+        assert_eq!(
+            action_for(Editor, key(Char('-'))),
+            Some(Action::EditorDecrease)
+        );
         assert_eq!(action_for(Editor, key(Char('x'))), None);
-        assert_eq!(action_for(Editor, key(Char('f'))), Some(Action::EditorPreset(1)));
+        assert_eq!(
+            action_for(Editor, key(Char('f'))),
+            Some(Action::EditorPreset(1))
+        );
         // A path prompt takes every character, `q` included.
         for c in ['q', '/', '~', 'W', '-', '1'] {
             assert_eq!(action_for(Prompt, key(Char(c))), Some(Action::Input(c)));

@@ -318,7 +318,9 @@ impl SweepSource for ProtocolSource {
         let state = match (&self.refused, self.edits) {
             (Some(why), _) => format!(" · refused: {why}"),
             (None, 0) => String::new(),
-            (None, n) if !self.protocol.same_values(&self.saved) => format!(" · {n} edits (unsaved, W saves)"),
+            (None, n) if !self.protocol.same_values(&self.saved) => {
+                format!(" · {n} edits (unsaved, W saves)")
+            }
             (None, n) => format!(" · {n} edits"),
         };
         Some(format!(

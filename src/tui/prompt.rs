@@ -139,7 +139,11 @@ pub fn default_path(stem: &str, exists: impl Fn(&Path) -> bool) -> String {
             }
         })
         .collect();
-    let stem = if stem.is_empty() { "saved".into() } else { stem };
+    let stem = if stem.is_empty() {
+        "saved".into()
+    } else {
+        stem
+    };
     (1..)
         .map(|k| {
             if k == 1 {
@@ -200,7 +204,11 @@ pub fn save_scene(scene: &Scene, path: &Path) -> Result<PathBuf, String> {
 
 /// Saves `protocol` as a protocol file at `path`, checked against `rig` (the rig the
 /// preview runs it on); returns where it went.
-pub fn save_protocol(protocol: &Protocol, rig: &RigSettings, path: &Path) -> Result<PathBuf, String> {
+pub fn save_protocol(
+    protocol: &Protocol,
+    rig: &RigSettings,
+    path: &Path,
+) -> Result<PathBuf, String> {
     let text = protocol.to_toml_string(&[&format!(
         "wormtouch protocol, saved from the preview of {}",
         protocol.origin
@@ -222,7 +230,10 @@ mod tests {
         let taken = ["scene.toml", "scene-2.toml"];
         let exists = |p: &Path| taken.iter().any(|t| Path::new(t) == p);
         assert_eq!(default_path("scene", exists), "scene-3.toml");
-        assert_eq!(default_path("steps 1-10 um", |_| false), "steps_1-10_um.toml");
+        assert_eq!(
+            default_path("steps 1-10 um", |_| false),
+            "steps_1-10_um.toml"
+        );
         assert_eq!(default_path("", |_| false), "saved.toml");
     }
 
@@ -247,7 +258,11 @@ mod tests {
         s.mechanics.preset = crate::scene::MeshPreset::Fast;
         let path = dir.path().join("soft.toml");
         let at = save_scene(&s, &path).unwrap();
-        assert!(at.is_absolute() && at.ends_with("soft.toml"), "{}", at.display());
+        assert!(
+            at.is_absolute() && at.ends_with("soft.toml"),
+            "{}",
+            at.display()
+        );
         let back = Scene::from_file(&path).unwrap();
         assert_eq!(back.mechanics.pressure_kpa, 1.6);
         assert_eq!(back.mechanics.youngs_modulus_mpa, 2.5);
@@ -271,7 +286,10 @@ mod tests {
         let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("protocols/steps_1_to_10um.toml");
         let mut p = Protocol::from_file(&src).unwrap();
         let crate::protocol::Segment::Step { to, duration_ms } = &mut p.segments[1] else {
-            panic!("segment 2 of the step family is a step: {:?}", p.segments[1]);
+            panic!(
+                "segment 2 of the step family is a step: {:?}",
+                p.segments[1]
+            );
         };
         *to = 2.5;
         *duration_ms = 312.5;

@@ -767,10 +767,7 @@ fn draw_prompt(app: &App, frame: &mut Frame) {
     let width = frame.area().width.min(76);
     // Room for wrapped lines: each line's length over the inner width.
     let inner = width.saturating_sub(2).max(1) as usize;
-    let rows: usize = lines
-        .iter()
-        .map(|l| l.width().div_ceil(inner).max(1))
-        .sum();
+    let rows: usize = lines.iter().map(|l| l.width().div_ceil(inner).max(1)).sum();
     let area = centered(frame.area(), width, rows as u16 + 2);
     frame.render_widget(Clear, area);
     frame.render_widget(

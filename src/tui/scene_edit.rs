@@ -245,10 +245,7 @@ impl Field {
             Field::NeuronAngle => scene.neuron.angle_deg = v,
             Field::Realizations => {
                 if v.fract() != 0.0 {
-                    return Err(format!(
-                        "{} = {v}: expected a whole number",
-                        self.label()
-                    ));
+                    return Err(format!("{} = {v}: expected a whole number", self.label()));
                 }
                 scene.channels.realizations = v as usize;
             }
@@ -533,7 +530,10 @@ mod tests {
     fn typed_values_are_checked_against_the_scene_file_ranges() {
         let mut ed = SceneEditor::new(&Scene::default(), &Scene::default());
         let err = typed(&mut ed, "250").unwrap_err();
-        assert!(err.contains("pressure (kPa) = 250: expected 0 to 200"), "{err}");
+        assert!(
+            err.contains("pressure (kPa) = 250: expected 0 to 200"),
+            "{err}"
+        );
         assert_eq!(ed.draft_a.mechanics.pressure_kpa, 40.0);
         assert_eq!(ed.error.as_deref(), Some(err.as_str()));
         // The refused text stays for correcting.
@@ -543,12 +543,18 @@ mod tests {
         assert!(err.contains("not a number"), "{err}");
         ed.cancel_typing();
         // Realizations are whole; the angle wraps (330° is −30°).
-        ed.selected = FIELDS.iter().position(|f| *f == Field::Realizations).unwrap();
+        ed.selected = FIELDS
+            .iter()
+            .position(|f| *f == Field::Realizations)
+            .unwrap();
         assert!(typed(&mut ed, "2.5").unwrap_err().contains("whole number"));
         ed.cancel_typing();
         assert_eq!(typed(&mut ed, "16"), Ok(true));
         assert_eq!(ed.draft_a.channels.realizations, 16);
-        ed.selected = FIELDS.iter().position(|f| *f == Field::NeuronAngle).unwrap();
+        ed.selected = FIELDS
+            .iter()
+            .position(|f| *f == Field::NeuronAngle)
+            .unwrap();
         assert_eq!(typed(&mut ed, "330"), Ok(true));
         assert_eq!(ed.draft_a.neuron.angle_deg, -30.0);
         // A list field takes no digits.
@@ -572,7 +578,10 @@ mod tests {
         ed.preset(0);
         // The stiff worm is the default scene's mechanics (an empty scene file).
         let stiff = Scene::from_toml_str("", "<empty>").unwrap();
-        assert_eq!(ed.draft_a.mechanics.pressure_kpa, stiff.mechanics.pressure_kpa);
+        assert_eq!(
+            ed.draft_a.mechanics.pressure_kpa,
+            stiff.mechanics.pressure_kpa
+        );
         assert_eq!(
             ed.draft_a.mechanics.youngs_modulus_mpa,
             stiff.mechanics.youngs_modulus_mpa
