@@ -731,9 +731,8 @@ impl App {
             }
             Action::EditorApply => {
                 // Enter after typing sets the typed value; Enter again applies.
-                match self.editor.as_mut().map(|e| e.commit_typed()) {
-                    Some(Ok(false)) => self.apply_editor(),
-                    Some(Ok(true)) | Some(Err(_)) | None => {}
+                if let Some(Ok(false)) = self.editor.as_mut().map(|e| e.commit_typed()) {
+                    self.apply_editor();
                 }
             }
         }
