@@ -314,9 +314,11 @@ mod tests {
             force_clamp: false,
         };
         let mut fractions = Vec::new();
+        let mut stages = Vec::new();
         let r = model
             .predict(&input, &mut |p| {
                 fractions.push(p.fraction);
+                stages.push(p.stage);
                 Control::Continue
             })
             .expect("prediction");
@@ -325,6 +327,16 @@ mod tests {
             fractions.windows(2).all(|w| w[1] >= w[0]),
             "progress only grows"
         );
+        assert_eq!(fractions.last().copied(), Some(1.0));
+        // The progress says one number (the fraction of the whole prediction): the
+        // stage is words only, not a second count ("77 % channels: 5985/14000").
+        assert!(
+            stages
+                .iter()
+                .all(|s| !s.chars().any(|c| c.is_ascii_digit())),
+            "{stages:?}"
+        );
+        assert!(stages.iter().any(|s| s == "channels"), "{stages:?}");
         // Blockwise pushing equals the whole-stimulus prediction bit for bit.
         let whole = crate::predict::predict_sweep(
             &scene,

@@ -475,10 +475,17 @@ mod tests {
         s.mechanics.pressure_kpa = 0.05;
         Field::Pressure.step(&mut s, false);
         assert_eq!(Field::Pressure.value(&s), "0.02");
-        // Zero (accepted by scene files) steps up to the grid's first value.
+        // Zero (accepted by scene files) steps up to the grid's first value and back.
         s.mechanics.pressure_kpa = 0.0;
         Field::Pressure.step(&mut s, true);
         assert_eq!(s.mechanics.pressure_kpa, 0.01);
+        Field::Pressure.step(&mut s, false);
+        assert_eq!(s.mechanics.pressure_kpa, 0.0);
+        // Young's modulus stops at its own floor, 0.001 MPa.
+        s.mechanics.youngs_modulus_mpa = 0.002;
+        Field::YoungsModulus.step(&mut s, false);
+        Field::YoungsModulus.step(&mut s, false);
+        assert_eq!(s.mechanics.youngs_modulus_mpa, 0.001);
     }
 
     #[test]
