@@ -277,7 +277,10 @@ fn a_replay_has_no_protocol_to_save() {
         metadata: Default::default(),
         warnings: Vec::new(),
     };
-    let src = super::replay::RecordingSource::new(rec, RigSettings::default(), None);
+    let src = super::replay::RecordingSource::new(
+        rec,
+        crate::stimulus::RecordingRig::plain(RigSettings::default()),
+    );
     let mut app = App::new(Box::new(src), Scene::default(), None);
     press(&mut app, KeyCode::Char('W'));
     assert!(app.prompt.is_none());
