@@ -19,6 +19,7 @@ pub mod keymap;
 pub mod live;
 pub mod model;
 pub mod preview;
+pub mod prompt;
 pub mod provider;
 pub mod pyramid;
 pub mod render;
@@ -133,5 +134,7 @@ pub fn run_live(
     terminal::run_live_app(Box::new(source), scene, scene_changes)
 }
 
+#[cfg(test)]
+mod edit_tests;
 #[cfg(test)]
 mod tests;
