@@ -37,8 +37,9 @@ pub struct Peak {
 /// Same-direction movements closer than this many samples are one movement.
 const MERGE_GAP: usize = 20;
 
-/// Movements of a depth trace: (first sample, last sample, depth change).
-fn movements(depth_um: &[f64]) -> Vec<(usize, usize, f64)> {
+/// Movements of a depth trace: (first sample, last sample, depth change); the first
+/// sample is ≥ 1 (the depth moves between it and the sample before).
+pub fn movements(depth_um: &[f64]) -> Vec<(usize, usize, f64)> {
     let mut runs: Vec<(usize, usize, f64)> = Vec::new();
     let mut start: Option<(usize, f64)> = None;
     for i in 1..depth_um.len() {

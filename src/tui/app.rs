@@ -10,7 +10,7 @@
 use std::sync::Arc;
 use std::time::Duration;
 
-use super::data::{PeakMark, SweepData, TraceData};
+use super::data::{DisplayFilter, PeakMark, SweepData, TraceData, TraceId, moving_average_trace};
 use super::keymap::{Action, Context};
 use super::model::{ModelInput, ModelProgress, ModelResult};
 use super::scene_edit::{SceneEditor, soft_worm};
@@ -90,6 +90,11 @@ pub trait SweepSource {
     /// Live: the state of a scene sent to the stream's predictor (computing with
     /// progress, failed), `None` when nothing is pending.
     fn stream_scene_state(&self) -> Option<ModelState> {
+        None
+    }
+    /// Replay: the cell (group) and the series within it, both counted from 1, of series
+    /// `series` (which counts across cells); `None` where the source has no cells.
+    fn series_cell(&self, _series: usize) -> Option<(usize, usize)> {
         None
     }
     /// Replay: the realization seed the recording says the model used for a series (a
@@ -249,6 +254,9 @@ impl Baseline {
     }
 }
 
+/// Events closer than this are one, and a jump moves the cursor by more, s.
+const EVENT_EPS_S: f64 = 1e-6;
+
 /// Smallest span of the view, s.
 const MIN_SPAN_S: f64 = 1e-3;
 /// Largest span of the live view, s (the live source keeps at least this much).
@@ -296,6 +304,18 @@ pub struct App {
     pub message: Option<String>,
     /// Live: scenes applied in the editor, for the stream's predictor (drained by the loop).
     pub scene_updates: Vec<Scene>,
+    /// The display filter of the recorded trace.
+    pub filter: DisplayFilter,
+    /// Traces the user hid, by [`TraceId::index`].
+    pub hidden: [bool; 5],
+    /// First help line shown (the help scrolls).
+    pub help_scroll: u16,
+    /// The largest useful `help_scroll` at the last draw (the renderer knows the height).
+    pub help_max_scroll: std::cell::Cell<u16>,
+    /// The recorded response under the display filter, when one is on.
+    filtered: Option<TraceData>,
+    /// Peaks of the filtered response (the raw sweep's otherwise).
+    filtered_peaks: Vec<PeakMark>,
 }
 
 impl App {
@@ -328,6 +348,12 @@ impl App {
             frozen_at_s: None,
             message: None,
             scene_updates: Vec::new(),
+            filter: DisplayFilter::Off,
+            hidden: [false; 5],
+            help_scroll: 0,
+            help_max_scroll: std::cell::Cell::new(u16::MAX),
+            filtered: None,
+            filtered_peaks: Vec::new(),
         };
         if app.source.kind() == ViewKind::Live {
             app.playing = true;
@@ -366,6 +392,94 @@ impl App {
         }
     }
 
+    /// Whether trace `t` is shown (keys 1–5 hide and show).
+    pub fn shown(&self, t: TraceId) -> bool {
+        !self.hidden[t.index()]
+    }
+
+    /// The recorded response as drawn and read out: the current (current clamp: the
+    /// voltage), under the display filter.
+    pub fn response(&self) -> Option<&TraceData> {
+        self.filtered.as_ref().or(self.sweep.response())
+    }
+
+    /// The measured peaks of the response as drawn (under the display filter).
+    pub fn response_peaks(&self) -> &[PeakMark] {
+        if self.filtered.is_some() {
+            &self.filtered_peaks
+        } else {
+            &self.sweep.recorded_peaks
+        }
+    }
+
+    /// Recomputes the filtered response (after a load, a filter change, new live data).
+    fn refresh_filter(&mut self) {
+        self.filtered = None;
+        self.filtered_peaks.clear();
+        let Some(w) = self.filter.window_ms() else {
+            return;
+        };
+        let Some(raw) = self.sweep.response() else {
+            return;
+        };
+        let f = moving_average_trace(raw, w);
+        if !self.sweep.response_is_voltage()
+            && let Some((d, rate)) = &self.sweep.drive_um
+        {
+            self.filtered_peaks = super::bridge::measure_peaks(&f, d, *rate);
+        }
+        self.filtered = Some(f);
+    }
+
+    /// Where the cursor can jump with [`Action::NextEvent`] / [`Action::PrevEvent`], s
+    /// from the sweep start, sorted: the stimulus edges and the peaks of the traces shown.
+    pub fn events_s(&self) -> Vec<f64> {
+        let mut t = Vec::new();
+        if let Some((d, rate)) = &self.sweep.drive_um {
+            let t0 = self.sweep.command_um.as_ref().map_or(0.0, |c| c.t0_s);
+            t.extend(
+                super::bridge::stimulus_edges_s(d, *rate)
+                    .into_iter()
+                    .map(|e| e + t0),
+            );
+        }
+        if self.shown(TraceId::Recorded) {
+            t.extend(self.response_peaks().iter().map(|p| p.t_s));
+        }
+        if self.shown(TraceId::PredictedA)
+            && let Some(p) = self.model_a.shown()
+        {
+            t.extend(p.peaks.iter().map(|p| p.t_s));
+        }
+        if self.compare
+            && self.shown(TraceId::PredictedB)
+            && let Some(p) = self.model_b.shown()
+        {
+            t.extend(p.peaks.iter().map(|p| p.t_s));
+        }
+        t.retain(|v| v.is_finite());
+        t.sort_by(f64::total_cmp);
+        t.dedup_by(|a, b| (*a - *b).abs() < EVENT_EPS_S);
+        t
+    }
+
+    /// How the header and messages name the series on screen: `cell 2 series 1 (4/6)
+    /// label` (a recording), `series 1/1 label` (a protocol, a stream).
+    pub fn series_name(&self) -> String {
+        let src = &self.source;
+        let label = src.series_label(self.series);
+        let pos = format!("{}/{}", self.series + 1, src.series_count());
+        let name = match src.series_cell(self.series) {
+            Some((g, s)) => format!("cell {g} series {s} ({pos})"),
+            None => format!("series {pos}"),
+        };
+        if label.is_empty() {
+            name
+        } else {
+            format!("{name} {label}")
+        }
+    }
+
     /// Duration of the sweep on screen, s.
     pub fn duration_s(&self) -> f64 {
         self.sweep.duration_s()
@@ -381,6 +495,7 @@ impl App {
         }
         self.model_a.last_ready = None;
         self.model_b.last_ready = None;
+        self.refresh_filter();
         self.request(Slot::A);
         if self.compare {
             self.request(Slot::B);
@@ -403,10 +518,17 @@ impl App {
         let drive = self.sweep.drive_um.clone();
         let force_clamp = self.sweep.force_clamp;
         let seed = self.source.realization_seed(self.series);
+        let current_clamp = self.sweep.current_clamp;
         let s = self.slot_mut(slot);
         s.generation += 1;
         if let Some(reason) = unavailable {
             s.state = ModelState::Unavailable(reason);
+            return;
+        }
+        if current_clamp {
+            s.state = ModelState::Unavailable(
+                "current clamp: the model predicts voltage-clamp currents".into(),
+            );
             return;
         }
         let Some((depth_um, sample_rate_hz)) = drive else {
@@ -493,6 +615,9 @@ impl App {
             let changed = self.source.poll(&mut self.sweep);
             // A scene sent to the stream's predictor: its progress is slot A's state.
             self.model_a.state = self.source.stream_scene_state().unwrap_or_default();
+            if changed && self.filter != DisplayFilter::Off {
+                self.refresh_filter();
+            }
             if changed && self.frozen_at_s.is_none() {
                 let end = self.duration_s();
                 self.view_t0_s = (end - self.view_span_s).max(0.0);
@@ -552,7 +677,56 @@ impl App {
         let live = self.source.kind() == ViewKind::Live;
         match action {
             Action::Quit => self.quit = true,
-            Action::ToggleHelp => self.help = !self.help,
+            Action::ToggleHelp => {
+                self.help = !self.help;
+                self.help_scroll = 0;
+            }
+            Action::HelpScroll(by) => {
+                let max = self.help_max_scroll.get();
+                self.help_scroll = (self.help_scroll as i32 + by as i32).clamp(0, max as i32) as u16;
+            }
+            Action::CycleFilter => {
+                self.filter = self.filter.next();
+                self.refresh_filter();
+                self.message = Some(format!("display filter: {}", self.filter.label()));
+            }
+            Action::ToggleTrace(t) => {
+                self.hidden[t.index()] = !self.hidden[t.index()];
+                self.message = Some(format!(
+                    "{} {}",
+                    t.name(),
+                    if self.shown(t) { "shown" } else { "hidden" }
+                ));
+            }
+            Action::NextEvent | Action::PrevEvent => {
+                if live && self.frozen_at_s.is_none() {
+                    self.frozen_at_s = Some(self.duration_s());
+                    self.playing = false;
+                }
+                let events = self.events_s();
+                let c = self.cursor_s;
+                let next = if action == Action::NextEvent {
+                    events.into_iter().find(|t| *t > c + EVENT_EPS_S)
+                } else {
+                    events.into_iter().rev().find(|t| *t < c - EVENT_EPS_S)
+                };
+                match next {
+                    Some(t) => {
+                        self.cursor_s = t.clamp(0.0, self.duration_s());
+                        self.follow_cursor();
+                    }
+                    None => {
+                        self.message = Some(format!(
+                            "no {} peak or stimulus edge",
+                            if action == Action::NextEvent {
+                                "later"
+                            } else {
+                                "earlier"
+                            }
+                        ))
+                    }
+                }
+            }
             Action::Close => {
                 self.help = false;
                 self.editor = None;
@@ -627,7 +801,20 @@ impl App {
                     } else {
                         (self.series + n - 1) % n
                     };
+                    let before = self.source.series_cell(self.series).map(|c| c.0);
                     self.set_sweep(next, 0);
+                    let after = self.source.series_cell(self.series).map(|c| c.0);
+                    let qc = match &self.sweep.qc {
+                        Some(_) if self.sweep.current_clamp => " · current clamp".to_string(),
+                        Some(q) if q.pass => " · QC PASS".to_string(),
+                        Some(q) => format!(" · QC FAIL ({})", q.reasons.len()),
+                        None => String::new(),
+                    };
+                    let moved = match (before, after) {
+                        (Some(a), Some(b)) if a != b => format!("now cell {b} (was cell {a}): "),
+                        _ => "now ".to_string(),
+                    };
+                    self.message = Some(format!("{moved}{}{qc}", self.series_name()));
                 }
             }
             Action::EditScene => {

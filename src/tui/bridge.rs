@@ -33,9 +33,24 @@ pub fn measure_peaks(current: &TraceData, drive_um: &[f64], drive_rate_hz: f64) 
         .map(|p| PeakMark {
             t_s: current.t0_s + p.t_ms * 1e-3,
             value_pa: p.baseline_pa + p.current_pa,
+            amplitude_pa: p.current_pa,
             on: p.kind == PeakKind::On,
         })
         .collect()
+}
+
+/// Times of the stimulus edges of a depth trace sampled at `rate_hz` (t = 0 at its first
+/// sample), s: where each movement of [`crate::predict::peaks::movements`] (the same cut
+/// the peak finder makes) starts (its first moved sample) and ends (its last moving
+/// sample), sorted; a step's two edges are one time.
+pub fn stimulus_edges_s(drive_um: &[f64], rate_hz: f64) -> Vec<f64> {
+    let mut t: Vec<f64> = crate::predict::peaks::movements(drive_um)
+        .into_iter()
+        .flat_map(|(s, e, _)| [s as f64 / rate_hz, e as f64 / rate_hz])
+        .collect();
+    t.sort_by(f64::total_cmp);
+    t.dedup_by(|a, b| (*a - *b).abs() <= 0.5 / rate_hz);
+    t
 }
 
 /// QC of every sweep of a recording, through the analysis stage

@@ -122,6 +122,39 @@ pub fn tick(v: f64) -> String {
     if s == "-0.00" { "0.00".into() } else { s }
 }
 
+/// `text` cut into rows of at most `width` characters at spaces (a longer word is cut).
+pub fn wrap_words(text: &str, width: usize) -> Vec<String> {
+    let width = width.max(1);
+    let mut rows: Vec<String> = Vec::new();
+    let mut row = String::new();
+    for word in text.split(' ').filter(|w| !w.is_empty()) {
+        let mut word: Vec<char> = word.chars().collect();
+        loop {
+            let len = row.chars().count();
+            let sep = usize::from(len > 0);
+            if len + sep + word.len() <= width {
+                if sep == 1 {
+                    row.push(' ');
+                }
+                row.extend(word.iter());
+                break;
+            }
+            if len > 0 {
+                rows.push(std::mem::take(&mut row));
+                continue;
+            }
+            // A word longer than a row: cut it.
+            let rest = word.split_off(width);
+            rows.push(word.into_iter().collect());
+            word = rest;
+        }
+    }
+    if !row.is_empty() || rows.is_empty() {
+        rows.push(row);
+    }
+    rows
+}
+
 /// Braille dot bit for sub-column `sx` (0–1) and sub-row `sy` (0–3) of a cell.
 const fn dot(sx: usize, sy: usize) -> u8 {
     match (sx, sy) {
@@ -262,10 +295,15 @@ impl Widget for &ChartSnapshot {
             }
         }
         if let Some(note) = &self.note {
-            let y = plot.y + plot.height / 2;
-            let n = note.chars().count().min(w) as u16;
-            let x = plot.x + (plot.width - n) / 2;
-            buf.set_stringn(x, y, note, w, Style::new().yellow());
+            // Word-wrapped to the plot's width, centred, as many rows as the plot has.
+            let rows = wrap_words(note, w);
+            let n_rows = rows.len().min(h);
+            let y0 = plot.y + (plot.height - n_rows as u16) / 2;
+            for (k, row) in rows.iter().take(n_rows).enumerate() {
+                let n = row.chars().count().min(w) as u16;
+                let x = plot.x + (plot.width - n) / 2;
+                buf.set_stringn(x, y0 + k as u16, row, w, Style::new().yellow());
+            }
         }
     }
 }
@@ -340,6 +378,13 @@ mod tests {
             let mut buf = Buffer::empty(area);
             (&snap).render(area, &mut buf);
         }
+    }
+
+    #[test]
+    fn notes_wrap_at_spaces() {
+        assert_eq!(wrap_words("ab cd ef", 5), vec!["ab cd", "ef"]);
+        assert_eq!(wrap_words("abcdefg", 3), vec!["abc", "def", "g"]);
+        assert_eq!(wrap_words("", 3), vec![""]);
     }
 
     #[test]

@@ -67,6 +67,9 @@ pub struct PeakMark {
     pub t_s: f64,
     /// Current at the peak, pA.
     pub value_pa: f64,
+    /// The peak relative to the current just before its movement, pA (what the lab
+    /// reads as the response's amplitude).
+    pub amplitude_pa: f64,
     /// True for an on-response (stimulus onset), false for an off-response.
     pub on: bool,
 }
@@ -95,6 +98,11 @@ pub struct SweepData {
     pub photodiode_um: Option<TraceData>,
     /// The recorded current, pA.
     pub current_pa: Option<TraceData>,
+    /// The recorded membrane voltage (Vmon), mV.
+    pub voltage_mv: Option<TraceData>,
+    /// The series was recorded in current clamp: the voltage is the response, the
+    /// voltage-clamp QC criteria and the (voltage-clamp) model do not apply.
+    pub current_clamp: bool,
     /// The depth stimulus the model is driven with, µm (µN in force clamp), and its
     /// sample rate, Hz.
     pub drive_um: Option<(Arc<Vec<f64>>, f64)>,
@@ -111,10 +119,139 @@ pub struct SweepData {
 impl SweepData {
     /// End of the longest trace, s (at least 1 ms, so views have a span).
     pub fn duration_s(&self) -> f64 {
-        [&self.command_um, &self.photodiode_um, &self.current_pa]
-            .into_iter()
+        [
+            &self.command_um,
+            &self.photodiode_um,
+            &self.current_pa,
+            &self.voltage_mv,
+        ]
+        .into_iter()
             .flatten()
             .map(|t| t.end_s())
             .fold(1e-3, f64::max)
+    }
+
+    /// The recorded response the middle panel draws: the voltage in current clamp (or
+    /// when no current was recorded), else the current.
+    pub fn response(&self) -> Option<&TraceData> {
+        if self.current_clamp || self.current_pa.is_none() {
+            self.voltage_mv.as_ref().or(self.current_pa.as_ref())
+        } else {
+            self.current_pa.as_ref()
+        }
+    }
+
+    /// True when [`SweepData::response`] is the voltage (mV), not the current (pA).
+    pub fn response_is_voltage(&self) -> bool {
+        (self.current_clamp || self.current_pa.is_none()) && self.voltage_mv.is_some()
+    }
+}
+
+/// The display filter of the recorded trace: off, or a centred moving average of 1 or
+/// 2 ms (the lab's 1 ms smoothing, `analysis::moving_average`). Only what is drawn and
+/// read out changes; the recording is untouched.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum DisplayFilter {
+    /// Raw samples.
+    #[default]
+    Off,
+    /// 1 ms moving average.
+    Ms1,
+    /// 2 ms moving average.
+    Ms2,
+}
+
+impl DisplayFilter {
+    /// The next setting: off → 1 ms → 2 ms → off.
+    pub fn next(self) -> Self {
+        match self {
+            DisplayFilter::Off => DisplayFilter::Ms1,
+            DisplayFilter::Ms1 => DisplayFilter::Ms2,
+            DisplayFilter::Ms2 => DisplayFilter::Off,
+        }
+    }
+
+    /// The window, ms (`None`: off).
+    pub fn window_ms(self) -> Option<f64> {
+        match self {
+            DisplayFilter::Off => None,
+            DisplayFilter::Ms1 => Some(1.0),
+            DisplayFilter::Ms2 => Some(2.0),
+        }
+    }
+
+    /// How the status bar names it.
+    pub fn label(self) -> &'static str {
+        match self {
+            DisplayFilter::Off => "raw",
+            DisplayFilter::Ms1 => "1 ms average",
+            DisplayFilter::Ms2 => "2 ms average",
+        }
+    }
+}
+
+/// `trace` smoothed by a centred moving average of `window_ms` (the window in samples is
+/// `window_ms / dt` rounded, at least 1; shorter at the ends and at gaps). Each run of
+/// finite samples is averaged on its own, so a gap (NaN) stays a gap and never spreads.
+pub fn moving_average_trace(trace: &TraceData, window_ms: f64) -> TraceData {
+    let w = ((window_ms * 1e-3 / trace.dt_s).round() as usize).max(1);
+    let x = trace.pyramid.samples();
+    let mut out = Vec::with_capacity(x.len());
+    let mut i = 0;
+    while i < x.len() {
+        if !x[i].is_finite() {
+            out.push(x[i]);
+            i += 1;
+            continue;
+        }
+        let end = x[i..]
+            .iter()
+            .position(|v| !v.is_finite())
+            .map_or(x.len(), |k| i + k);
+        out.extend(crate::analysis::moving_average(&x[i..end], w));
+        i = end;
+    }
+    TraceData::new(trace.label.clone(), trace.dt_s, trace.t0_s, out)
+}
+
+/// The traces a view can show or hide (keys 1–5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum TraceId {
+    /// The stimulus command.
+    Command,
+    /// The photodiode (preview: the filtered stage motion).
+    Photodiode,
+    /// The recorded current (current clamp: voltage).
+    Recorded,
+    /// Scene A's prediction with its ±SD band.
+    PredictedA,
+    /// Scene B's prediction.
+    PredictedB,
+}
+
+impl TraceId {
+    /// Every trace, in key order (key 1 is the first).
+    pub const ALL: [TraceId; 5] = [
+        TraceId::Command,
+        TraceId::Photodiode,
+        TraceId::Recorded,
+        TraceId::PredictedA,
+        TraceId::PredictedB,
+    ];
+
+    /// Position in [`TraceId::ALL`].
+    pub fn index(self) -> usize {
+        self as usize
+    }
+
+    /// Name in the legend's "hidden" note.
+    pub fn name(self) -> &'static str {
+        match self {
+            TraceId::Command => "command",
+            TraceId::Photodiode => "photodiode",
+            TraceId::Recorded => "recorded",
+            TraceId::PredictedA => "predicted A",
+            TraceId::PredictedB => "predicted B",
+        }
     }
 }

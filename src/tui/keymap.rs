@@ -6,6 +6,9 @@
 
 use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
 
+use super::app::ViewKind;
+use super::data::TraceId;
+
 /// What a key asks the app to do.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Action {
@@ -73,6 +76,16 @@ pub enum Action {
     EditorApply,
     /// Close the popup without applying.
     Close,
+    /// Cycle the display filter of the recorded trace: raw → 1 ms → 2 ms average.
+    CycleFilter,
+    /// Show or hide one trace.
+    ToggleTrace(TraceId),
+    /// Move the cursor to the next recorded or predicted peak or stimulus edge.
+    NextEvent,
+    /// Move the cursor to the previous peak or stimulus edge.
+    PrevEvent,
+    /// Help: scroll by this many lines (negative: up).
+    HelpScroll(i16),
 }
 
 /// Who has the keyboard.
@@ -132,7 +145,7 @@ pub const KEYMAP: &[Binding] = &[
         Char(' '),
         Action::PlayPause,
         "space",
-        "play / pause (live: freeze)",
+        "play / pause",
     ),
     bind(Main, Char(']'), Action::Faster, "]", "faster playback"),
     bind(Main, Char('['), Action::Slower, "[", "slower playback"),
@@ -188,6 +201,52 @@ pub const KEYMAP: &[Binding] = &[
     bind(Main, Char('S'), Action::PrevSegment, "", ""),
     bind(
         Main,
+        Char('m'),
+        Action::CycleFilter,
+        "m",
+        "display filter: raw / 1 ms / 2 ms moving average",
+    ),
+    bind(
+        Main,
+        Char('1'),
+        Action::ToggleTrace(TraceId::Command),
+        "1 … 5",
+        "show / hide: command, photodiode, recorded, pred. A, pred. B",
+    ),
+    bind(
+        Main,
+        Char('2'),
+        Action::ToggleTrace(TraceId::Photodiode),
+        "",
+        "",
+    ),
+    bind(Main, Char('3'), Action::ToggleTrace(TraceId::Recorded), "", ""),
+    bind(
+        Main,
+        Char('4'),
+        Action::ToggleTrace(TraceId::PredictedA),
+        "",
+        "",
+    ),
+    bind(
+        Main,
+        Char('5'),
+        Action::ToggleTrace(TraceId::PredictedB),
+        "",
+        "",
+    ),
+    bind(
+        Main,
+        Char('.'),
+        Action::NextEvent,
+        ". / ,",
+        "cursor to the next / previous peak or stimulus edge",
+    ),
+    bind(Main, Char('>'), Action::NextEvent, "", ""),
+    bind(Main, Char(','), Action::PrevEvent, "", ""),
+    bind(Main, Char('<'), Action::PrevEvent, "", ""),
+    bind(
+        Main,
         Char('f'),
         Action::NextSegmentField,
         "f",
@@ -230,6 +289,16 @@ pub const KEYMAP: &[Binding] = &[
     bind(Editor, Esc, Action::Close, "Esc", "cancel"),
     bind(Editor, Char('q'), Action::Quit, "q", "quit"),
     bind(Help, Esc, Action::Close, "Esc / ?", "close the help"),
+    bind(Help, Down, Action::HelpScroll(1), "↑ / ↓", "scroll the help"),
+    bind(Help, Up, Action::HelpScroll(-1), "", ""),
+    bind(
+        Help,
+        PageDown,
+        Action::HelpScroll(10),
+        "PgUp / PgDn",
+        "scroll the help by a page",
+    ),
+    bind(Help, PageUp, Action::HelpScroll(-10), "", ""),
     bind(Help, Char('?'), Action::Close, "", ""),
     bind(Help, Char('q'), Action::Quit, "q", "quit"),
 ];
@@ -248,6 +317,44 @@ pub fn action_for(context: Context, key: KeyEvent) -> Option<Action> {
         .iter()
         .find(|b| b.context == context && b.code == key.code && b.modifiers == mods)
         .map(|b| b.action)
+}
+
+/// Whether `action` does something in `view` (the help lists only those): playback
+/// speed and comparison are not part of the live view, series belong to a recording,
+/// segments to a protocol.
+pub fn applies_in(action: Action, view: ViewKind) -> bool {
+    use ViewKind::{Live, Preview, Replay};
+    match action {
+        Action::Faster | Action::Slower | Action::ToggleCompare => view != Live,
+        Action::NextSweep | Action::PrevSweep => view != Live,
+        Action::NextSeries | Action::PrevSeries => view == Replay,
+        Action::NextSegment
+        | Action::PrevSegment
+        | Action::NextSegmentField
+        | Action::SegmentUp
+        | Action::SegmentDown => view == Preview,
+        _ => true,
+    }
+}
+
+/// The help overlay's rows for `context` in `view`: (key, what it does), only the keys
+/// that do something there, worded for the view.
+pub fn help_rows_in(context: Context, view: ViewKind) -> Vec<(&'static str, String)> {
+    help_rows(context)
+        .filter(|b| applies_in(b.action, view))
+        .map(|b| {
+            let help = match (b.action, view) {
+                (Action::PlayPause, ViewKind::Live) => {
+                    "freeze / follow the stream (recording continues)".to_string()
+                }
+                (Action::SeekForward | Action::SeekBack, ViewKind::Live) => {
+                    format!("{} (freezes the view)", b.help)
+                }
+                _ => b.help.to_string(),
+            };
+            (b.key_text, help)
+        })
+        .collect()
 }
 
 /// The rows the help overlay shows for `context`.
@@ -280,6 +387,29 @@ mod tests {
         assert_eq!(action_for(Help, key(Up)), None);
         let shifted = KeyEvent::new(Char('N'), KeyModifiers::SHIFT);
         assert_eq!(action_for(Main, shifted), Some(Action::NextSeries));
+    }
+
+    #[test]
+    fn help_lists_the_views_own_keys() {
+        let keys = |ctx, view| -> Vec<String> {
+            help_rows_in(ctx, view)
+                .into_iter()
+                .map(|(k, h)| format!("{k} {h}"))
+                .collect()
+        };
+        let live = keys(Main, ViewKind::Live).join("\n");
+        let replay = keys(Main, ViewKind::Replay).join("\n");
+        let preview = keys(Main, ViewKind::Preview).join("\n");
+        for text in [&live, &replay] {
+            assert!(!text.contains("segment"), "{text}");
+        }
+        assert!(preview.contains("preview: next / previous segment"), "{preview}");
+        assert!(!live.contains("faster") && !live.contains("compare"), "{live}");
+        assert!(live.contains("freeze / follow"), "{live}");
+        assert!(replay.contains("next series") && !preview.contains("series"));
+        for text in [&live, &replay, &preview] {
+            assert!(text.contains("display filter") && text.contains("peak or stimulus edge"));
+        }
     }
 
     #[test]

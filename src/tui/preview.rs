@@ -225,6 +225,7 @@ impl SweepSource for ProtocolSource {
             recorded_peaks: Vec::new(),
             qc: None,
             note,
+            ..Default::default()
         }
     }
 

@@ -12,8 +12,8 @@ use ratatui::widgets::{Block, Clear, Paragraph};
 
 use super::app::{App, Baseline, ModelSlot, ModelState, ReadyPrediction, ViewKind};
 use super::chart::{BandSnapshot, ChartSnapshot, Marker, SeriesSnapshot, auto_range, plot_area};
-use super::data::{PeakMark, TraceData};
-use super::keymap::{Context, help_rows};
+use super::data::{PeakMark, TraceData, TraceId};
+use super::keymap::{Context, help_rows_in};
 use super::scene_edit::{FIELDS, summary};
 
 const COMMAND: Color = Color::Cyan;
@@ -40,14 +40,24 @@ pub struct Regions {
     pub status: Rect,
 }
 
-/// Splits the screen into the main view's regions.
+/// Rows the trace and model panels keep at least, whatever the status bar needs.
+const MIN_PANEL_ROWS: u16 = 12;
+
+/// Splits the screen into the main view's regions with a status bar of three rows.
 pub fn regions(area: Rect) -> Regions {
+    regions_with_status(area, 3)
+}
+
+/// Splits the screen into the main view's regions with a status bar of `status_rows`
+/// rows (fewer when the panels would keep less than [`MIN_PANEL_ROWS`]).
+pub fn regions_with_status(area: Rect, status_rows: u16) -> Regions {
+    let status_rows = status_rows.min(area.height.saturating_sub(1 + MIN_PANEL_ROWS).max(1));
     let [title, indentation, current, bottom, status] = Layout::vertical([
         Constraint::Length(1),
         Constraint::Fill(3),
         Constraint::Fill(4),
         Constraint::Fill(3),
-        Constraint::Length(3),
+        Constraint::Length(status_rows),
     ])
     .areas(area);
     let [profile, recruitment] =
@@ -64,22 +74,48 @@ pub fn regions(area: Rect) -> Regions {
 
 /// Draws the whole app.
 pub fn draw(app: &App, frame: &mut Frame) {
-    let r = regions(frame.area());
-    frame.render_widget(title_bar(app), r.title);
+    let area = frame.area();
+    let status = status_lines(app, area.width);
+    let r = regions_with_status(area, status.len() as u16);
+    frame.render_widget(title_bar(app, area.width), r.title);
     frame.render_widget(&indentation_chart(app, r.indentation), r.indentation);
     frame.render_widget(&current_chart(app, r.current), r.current);
     frame.render_widget(&profile_chart(app, r.profile), r.profile);
     frame.render_widget(&recruitment_chart(app, r.recruitment), r.recruitment);
-    frame.render_widget(status_bar(app), r.status);
+    frame.render_widget(Paragraph::new(status), r.status);
     if app.context() == Context::Editor {
         draw_editor(app, frame);
     }
     if app.help {
-        draw_help(frame);
+        draw_help(app, frame);
     }
 }
 
-fn title_bar(app: &App) -> Paragraph<'static> {
+/// Display width of `text`, terminal cells.
+fn width_of(text: &str) -> usize {
+    Line::from(text).width()
+}
+
+/// `text` cut to `max` cells, ending in `…` when cut.
+fn ellipsize(text: &str, max: usize) -> String {
+    if width_of(text) <= max {
+        return text.to_string();
+    }
+    let mut out = String::new();
+    for c in text.chars() {
+        if width_of(&out) + width_of(&c.to_string()) + 1 > max {
+            break;
+        }
+        out.push(c);
+    }
+    out.push('…');
+    out
+}
+
+/// The header: what is shown on the left, the play state and `? help  q quit` on the
+/// right. The right part is always whole; on a narrow terminal the left part drops the
+/// sweep and series labels, then the view's name, then shortens the file name.
+pub fn title_bar(app: &App, width: u16) -> Paragraph<'static> {
     let src = &app.source;
     let state = match app.source.kind() {
         ViewKind::Live => {
@@ -95,20 +131,52 @@ fn title_bar(app: &App) -> Paragraph<'static> {
             fmt_speed(app.speed)
         ),
     };
+    let keys = "  ? help  q quit ";
+    let tag = " wormtouch ";
+    let sweep_pos = format!(
+        "sweep {}/{}",
+        app.sweep_index + 1,
+        src.sweep_count(app.series).max(1)
+    );
+    let sweep_full = if app.sweep.label.is_empty() {
+        sweep_pos.clone()
+    } else {
+        format!("{sweep_pos} {}", app.sweep.label)
+    };
+    let series_full = app.series_name();
+    let series_short = match src.series_cell(app.series) {
+        Some((g, s)) => format!("cell {g} series {s}"),
+        None => format!("series {}/{}", app.series + 1, src.series_count()),
+    };
+    let view = format!(" {} │", app.source.kind().name());
+    let name = src.name();
+    let avail = (width as usize).saturating_sub(width_of(tag) + width_of(&state) + width_of(keys));
+    let join = |view: &str, name: &str, series: &str, sweep: &str| {
+        format!("{view} {name} │ {series} │ {sweep} │ ")
+    };
+    let candidates = [
+        join(&view, &name, &series_full, &sweep_full),
+        join(&view, &name, &series_full, &sweep_pos),
+        join(&view, &name, &series_short, &sweep_pos),
+        join("", &name, &series_short, &sweep_pos),
+    ];
+    let left = candidates
+        .iter()
+        .find(|c| width_of(c) <= avail)
+        .cloned()
+        .unwrap_or_else(|| {
+            // Shorten the file name to what is left (at least a few characters).
+            let rest = join("", "", &series_short, &sweep_pos);
+            let room = avail.saturating_sub(width_of(&rest)).max(4);
+            ellipsize(&join("", &ellipsize(&name, room), &series_short, &sweep_pos), avail)
+        });
+    let pad = avail.saturating_sub(width_of(&left));
     let line = Line::from(vec![
-        Span::raw(" wormtouch ").bold().reversed(),
-        Span::raw(format!(" {} │ {} │ ", app.source.kind().name(), src.name())),
-        Span::raw(format!(
-            "series {}/{} {} │ sweep {}/{} {} │ ",
-            app.series + 1,
-            src.series_count(),
-            src.series_label(app.series),
-            app.sweep_index + 1,
-            src.sweep_count(app.series).max(1),
-            app.sweep.label
-        )),
+        Span::raw(tag).bold().reversed(),
+        Span::raw(left),
+        Span::raw(" ".repeat(pad)),
         Span::raw(state).bold(),
-        Span::raw("  ? help  q quit").dark_gray(),
+        Span::raw(keys).dark_gray(),
     ]);
     Paragraph::new(line)
 }
@@ -174,11 +242,16 @@ fn time_snapshot(
 pub fn indentation_chart(app: &App, area: Rect) -> ChartSnapshot {
     let w = plot_area(area).width;
     let mut s = Vec::new();
-    if let Some(c) = &app.sweep.command_um {
-        s.push(series(c, &c.label, COMMAND, app, w));
-    }
-    if let Some(p) = &app.sweep.photodiode_um {
-        s.push(series(p, &p.label, PHOTODIODE, app, w));
+    let mut hidden = Vec::new();
+    for (trace, id, color) in [
+        (&app.sweep.command_um, TraceId::Command, COMMAND),
+        (&app.sweep.photodiode_um, TraceId::Photodiode, PHOTODIODE),
+    ] {
+        match trace {
+            Some(t) if app.shown(id) => s.push(series(t, &t.label, color, app, w)),
+            Some(_) => hidden.push(id),
+            None => {}
+        }
     }
     let title = if app.sweep.force_clamp {
         "Force (µN)"
@@ -186,12 +259,26 @@ pub fn indentation_chart(app: &App, area: Rect) -> ChartSnapshot {
         "Indentation (µm)"
     };
     let mut snap = time_snapshot(app, area, title, s, None);
-    if snap.series.is_empty() {
-        snap.note = Some("no command or photodiode trace".into());
+    snap.title = with_hidden(title.to_string(), &hidden);
+    if snap.series.is_empty() && hidden.is_empty() {
+        snap.note = Some(if app.sweep.current_clamp {
+            "current clamp: no stimulus trace recorded".into()
+        } else {
+            "no command or photodiode trace".into()
+        });
     } else if let Some(n) = &app.sweep.note {
-        snap.title = format!("{title} · {n}");
+        snap.title = format!("{} · {n}", snap.title);
     }
     snap
+}
+
+/// `title` with the hidden traces named (`… · hidden: recorded`).
+fn with_hidden(title: String, hidden: &[TraceId]) -> String {
+    if hidden.is_empty() {
+        return title;
+    }
+    let names: Vec<&str> = hidden.iter().map(|t| t.name()).collect();
+    format!("{title} · hidden: {}", names.join(", "))
 }
 
 fn peak_markers(peaks: &[PeakMark], color: Color, app: &App, width: u16) -> Vec<Marker> {
@@ -239,63 +326,99 @@ fn offset_of(app: &App, pred: &ReadyPrediction) -> f64 {
     app.baseline(pred).map_or(0.0, |b| b.offset_pa())
 }
 
-/// The current panel: recorded, predicted mean ± SD (and scene B), with peaks; the
-/// predictions on the recording's baseline where there is one.
+/// The current panel: recorded (under the display filter), predicted mean ± SD (and
+/// scene B), with peaks; the predictions on the recording's baseline where there is one.
+/// In current clamp it is the voltage panel: the recorded membrane voltage, mV.
 pub fn current_chart(app: &App, area: Rect) -> ChartSnapshot {
     let w = plot_area(area).width;
     let mut s = Vec::new();
-    if let Some(c) = &app.sweep.current_pa {
-        s.push(series(c, "recorded", RECORDED, app, w));
+    let mut hidden = Vec::new();
+    let voltage = app.sweep.response_is_voltage();
+    if let Some(c) = app.response() {
+        if app.shown(TraceId::Recorded) {
+            let label = match (voltage, app.filter.window_ms()) {
+                (true, None) => format!("recorded {}", c.label),
+                (true, Some(_)) => format!("recorded {} ({})", c.label, app.filter.label()),
+                (false, None) => "recorded".to_string(),
+                (false, Some(_)) => format!("recorded ({})", app.filter.label()),
+            };
+            s.push(series(c, &label, RECORDED, app, w));
+        } else {
+            hidden.push(TraceId::Recorded);
+        }
     }
     let mut band_snap = None;
     let mut predicted_peaks: Vec<PeakMark> = Vec::new();
+    let mut b_peaks: Vec<PeakMark> = Vec::new();
+    let show_a = app.shown(TraceId::PredictedA);
     if let Some([mean, lo, hi]) = app.source.stream_prediction() {
-        let off = app.source.stream_baseline().map_or(0.0, |b| b.offset_pa());
-        let mut m = series(mean, "predicted", PREDICTED_A, app, w);
-        m.cols = shift(m.cols, off);
-        s.push(m);
-        let (t0, t1) = view_range(app);
-        let cols = lo
-            .columns(t0, t1, w as usize)
-            .into_iter()
-            .zip(hi.columns(t0, t1, w as usize))
-            .map(|(l, h)| l.zip(h).map(|(l, h)| (l.0 + off, h.1 + off)))
-            .collect();
-        band_snap = Some(BandSnapshot {
-            label: "±1 SD".into(),
-            color: BAND,
-            cols,
-        });
+        if show_a {
+            let off = app.source.stream_baseline().map_or(0.0, |b| b.offset_pa());
+            let mut m = series(mean, "predicted", PREDICTED_A, app, w);
+            m.cols = shift(m.cols, off);
+            s.push(m);
+            let (t0, t1) = view_range(app);
+            let cols = lo
+                .columns(t0, t1, w as usize)
+                .into_iter()
+                .zip(hi.columns(t0, t1, w as usize))
+                .map(|(l, h)| l.zip(h).map(|(l, h)| (l.0 + off, h.1 + off)))
+                .collect();
+            band_snap = Some(BandSnapshot {
+                label: "±1 SD".into(),
+                color: BAND,
+                cols,
+            });
+        } else {
+            hidden.push(TraceId::PredictedA);
+        }
     } else if let Some(pred) = app.model_a.shown() {
-        let off = offset_of(app, pred);
-        let mut m = series(&pred.mean, "predicted A", PREDICTED_A, app, w);
-        m.cols = shift(m.cols, off);
-        s.push(m);
-        band_snap = band(pred, app, w).map(|mut b| {
-            b.cols = shift(b.cols, off);
-            b
-        });
-        predicted_peaks = pred
-            .peaks
-            .iter()
-            .map(|p| PeakMark {
-                value_pa: p.value_pa + off,
-                ..*p
-            })
-            .collect();
+        if show_a {
+            let off = offset_of(app, pred);
+            let mut m = series(&pred.mean, "predicted A", PREDICTED_A, app, w);
+            m.cols = shift(m.cols, off);
+            s.push(m);
+            band_snap = band(pred, app, w).map(|mut b| {
+                b.cols = shift(b.cols, off);
+                b
+            });
+            predicted_peaks = shifted_peaks(&pred.peaks, off);
+        } else {
+            hidden.push(TraceId::PredictedA);
+        }
     }
     if app.compare
         && let Some(pred) = app.model_b.shown()
     {
-        let mut m = series(&pred.mean, "predicted B", PREDICTED_B, app, w);
-        m.cols = shift(m.cols, offset_of(app, pred));
-        s.push(m);
+        if app.shown(TraceId::PredictedB) {
+            let off = offset_of(app, pred);
+            let mut m = series(&pred.mean, "predicted B", PREDICTED_B, app, w);
+            m.cols = shift(m.cols, off);
+            s.push(m);
+            b_peaks = shifted_peaks(&pred.peaks, off);
+        } else {
+            hidden.push(TraceId::PredictedB);
+        }
     }
-    let mut snap = time_snapshot(app, area, "Current (pA)", s, band_snap);
-    snap.markers = peak_markers(&app.sweep.recorded_peaks, RECORDED, app, w);
+    let title = if voltage {
+        if app.sweep.current_clamp {
+            "Voltage (mV) · current clamp"
+        } else {
+            "Voltage (mV)"
+        }
+    } else {
+        "Current (pA)"
+    };
+    let mut snap = time_snapshot(app, area, title, s, band_snap);
+    snap.title = with_hidden(title.to_string(), &hidden);
+    if app.shown(TraceId::Recorded) && !voltage {
+        snap.markers = peak_markers(app.response_peaks(), RECORDED, app, w);
+    }
     snap.markers
         .extend(peak_markers(&predicted_peaks, PREDICTED_A, app, w));
-    if snap.series.is_empty() {
+    snap.markers
+        .extend(peak_markers(&b_peaks, PREDICTED_B, app, w));
+    if snap.series.is_empty() && hidden.is_empty() {
         snap.note = Some(match &app.model_a.state {
             ModelState::Unavailable(r) => format!("no recorded current; model unavailable: {r}"),
             ModelState::Computing(_) => "computing the prediction…".into(),
@@ -303,6 +426,16 @@ pub fn current_chart(app: &App, area: Rect) -> ChartSnapshot {
         });
     }
     snap
+}
+
+fn shifted_peaks(peaks: &[PeakMark], off: f64) -> Vec<PeakMark> {
+    peaks
+        .iter()
+        .map(|p| PeakMark {
+            value_pa: p.value_pa + off,
+            ..*p
+        })
+        .collect()
 }
 
 /// Depth at the cursor, µm, from the model's drive (else the command).
@@ -575,69 +708,226 @@ fn slot_status(name: &str, slot: &ModelSlot) -> Vec<Span<'static>> {
     v
 }
 
-fn status_bar(app: &App) -> Paragraph<'static> {
-    let t = app.cursor_s;
-    let fmt = |v: Option<f64>, unit: &str| {
-        v.map(|v| format!("{v:.2} {unit}"))
-            .unwrap_or_else(|| "—".into())
-    };
-    let depth = fmt(depth_at_cursor(app), "µm");
-    let rec = fmt(
-        app.sweep.current_pa.as_ref().and_then(|c| c.value_at(t)),
-        "pA",
-    );
-    let pred = app.model_a.shown().and_then(|p| {
-        let mean = p.mean.value_at(t)?;
-        let m = mean + offset_of(app, p);
-        // The band is the model's own (unshifted) mean − SD.
-        let sd = p
-            .band
-            .as_ref()
-            .and_then(|(lo, _)| lo.value_at(t))
-            .map(|lo| mean - lo);
-        Some(match sd {
-            Some(sd) => format!("{m:.2} ± {sd:.2} pA"),
-            None => format!("{m:.2} pA"),
-        })
-    });
-    let pred = pred
-        .or_else(|| {
-            app.source
-                .stream_prediction()
-                .and_then(|[m, _, _]| m.value_at(t))
-                .map(|m| {
-                    let off = app.source.stream_baseline().map_or(0.0, |b| b.offset_pa());
-                    format!("{:.2} pA", m + off)
-                })
-        })
-        .unwrap_or_else(|| "—".into());
-    let baseline = if app.source.stream_prediction().is_some() {
-        Some(Baseline::describe(app.source.stream_baseline()))
-    } else {
-        app.model_a
-            .shown()
-            .map(|p| Baseline::describe(app.baseline(p)))
-    };
-    let mut line1 = vec![Span::raw(format!(
-        " t {t:.4} s │ depth {depth} │ I rec {rec} │ I pred {pred}"
-    ))];
-    if let Some(b) = baseline {
-        line1.push(Span::raw(format!(" ({b})")).dark_gray());
+/// One piece of the status bar, kept whole (wrapped at spaces only when it is wider
+/// than the terminal); `row` starts a new row.
+struct Item {
+    spans: Vec<Span<'static>>,
+    row: bool,
+}
+
+impl Item {
+    fn new(spans: Vec<Span<'static>>) -> Self {
+        Item { spans, row: false }
     }
-    let mut line2 = vec![Span::raw(" ")];
+
+    fn text(text: String) -> Self {
+        Item::new(vec![Span::raw(text)])
+    }
+
+    fn on_new_row(mut self) -> Self {
+        self.row = true;
+        self
+    }
+
+    fn width(&self) -> usize {
+        self.spans.iter().map(|s| s.width()).sum()
+    }
+}
+
+/// Packs items into rows of `width`: items joined by ` │ ` while they fit, an item wider
+/// than a row word-wrapped over rows of its own. Nothing is cut.
+fn pack(items: Vec<Item>, width: usize) -> Vec<Line<'static>> {
+    let width = width.max(8);
+    let mut rows: Vec<Vec<Span<'static>>> = Vec::new();
+    let mut cur: Vec<Span<'static>> = Vec::new();
+    let mut cur_w = 0usize;
+    for item in items {
+        let w = item.width();
+        let sep = if cur.is_empty() { 1 } else { 3 };
+        if !cur.is_empty() && (item.row || cur_w + sep + w > width) {
+            rows.push(std::mem::take(&mut cur));
+            cur_w = 0;
+        }
+        if cur.is_empty() {
+            cur.push(Span::raw(" "));
+            cur_w = 1;
+        } else {
+            cur.push(Span::raw(" │ "));
+            cur_w += 3;
+        }
+        if cur_w + w <= width {
+            cur.extend(item.spans);
+            cur_w += w;
+            continue;
+        }
+        // Wider than what is left of a fresh row: wrap word by word, each span keeping
+        // its style.
+        for span in item.spans {
+            let style = span.style;
+            for (k, word) in span.content.split(' ').enumerate() {
+                let piece = if k == 0 {
+                    word.to_string()
+                } else {
+                    format!(" {word}")
+                };
+                let pw = width_of(&piece);
+                if cur_w + pw > width && cur_w > 1 {
+                    rows.push(std::mem::take(&mut cur));
+                    cur.push(Span::raw("   "));
+                    cur_w = 3;
+                    let trimmed = piece.trim_start().to_string();
+                    cur_w += width_of(&trimmed);
+                    cur.push(Span::styled(trimmed, style));
+                } else {
+                    cur_w += pw;
+                    cur.push(Span::styled(piece, style));
+                }
+            }
+        }
+    }
+    if !cur.is_empty() {
+        rows.push(cur);
+    }
+    rows.into_iter().map(Line::from).collect()
+}
+
+fn fmt_value(v: Option<f64>, unit: &str) -> String {
+    v.map(|v| format!("{v:.2} {unit}"))
+        .unwrap_or_else(|| "—".into())
+}
+
+/// A prediction's mean (± SD) at `t`, as drawn (on the recording's baseline).
+fn predicted_at(app: &App, p: &ReadyPrediction, t: f64) -> Option<String> {
+    let mean = p.mean.value_at(t)?;
+    let m = mean + offset_of(app, p);
+    // The band is the model's own (unshifted) mean − SD.
+    let sd = p
+        .band
+        .as_ref()
+        .and_then(|(lo, _)| lo.value_at(t))
+        .map(|lo| mean - lo);
+    Some(match sd {
+        Some(sd) => format!("{m:.2} ± {sd:.2} pA"),
+        None => format!("{m:.2} pA"),
+    })
+}
+
+/// The peak of `peaks` nearest to `t` of kind `on` (any kind when `None`).
+fn nearest_peak(peaks: &[PeakMark], t: f64, on: Option<bool>) -> Option<&PeakMark> {
+    peaks
+        .iter()
+        .filter(|p| on.is_none_or(|on| p.on == on))
+        .min_by(|a, b| (a.t_s - t).abs().total_cmp(&(b.t_s - t).abs()))
+}
+
+/// The peak readout for the response nearest the cursor: the recorded peak and, beside
+/// it, the predicted one(s) of the same kind, as amplitudes from the current just before
+/// the movement (`peak ▲ 0.0512 s: rec -5.93 · A -5.10 · B -0.20 pA`).
+pub fn peak_readout(app: &App) -> Option<String> {
+    let t = app.cursor_s;
+    let rec_peaks = if app.shown(TraceId::Recorded) && !app.sweep.response_is_voltage() {
+        app.response_peaks()
+    } else {
+        &[]
+    };
+    let a = app
+        .model_a
+        .shown()
+        .filter(|_| app.shown(TraceId::PredictedA));
+    let b = app
+        .model_b
+        .shown()
+        .filter(|_| app.compare && app.shown(TraceId::PredictedB));
+    let reference = nearest_peak(rec_peaks, t, None)
+        .or_else(|| a.and_then(|p| nearest_peak(&p.peaks, t, None)))
+        .or_else(|| b.and_then(|p| nearest_peak(&p.peaks, t, None)))?;
+    let on = Some(reference.on);
+    let mut parts = Vec::new();
+    if let Some(r) = nearest_peak(rec_peaks, reference.t_s, on) {
+        parts.push(format!("rec {:.2}", r.amplitude_pa));
+    }
+    for (name, p) in [("A", a), ("B", b)] {
+        if let Some(pk) = p.and_then(|p| nearest_peak(&p.peaks, reference.t_s, on)) {
+            parts.push(format!("{name} {:.2}", pk.amplitude_pa));
+        }
+    }
+    Some(format!(
+        "peak {} {:.4} s: {} pA",
+        if reference.on { '▲' } else { '▼' },
+        reference.t_s,
+        parts.join(" · ")
+    ))
+}
+
+/// The status bar's rows for a terminal `width` wide: the cursor readouts (both scenes
+/// when comparing) and the peak readout; the QC of the sweep with every reason; the
+/// message, segment or stream statistics; the state of scene A and scene B; the note on
+/// the prediction's baseline. Items are kept whole and wrap rather than being cut.
+pub fn status_lines(app: &App, width: u16) -> Vec<Line<'static>> {
+    let t = app.cursor_s;
+    let mut items = vec![
+        Item::text(format!("t {t:.4} s")),
+        Item::text(format!("depth {}", fmt_value(depth_at_cursor(app), "µm"))),
+    ];
+    let voltage = app.sweep.response_is_voltage();
+    let rec_value = app.response().and_then(|c| c.value_at(t));
+    let filter = match app.filter.window_ms() {
+        Some(_) => format!(" ({})", app.filter.label()),
+        None => String::new(),
+    };
+    items.push(Item::text(if voltage {
+        format!("V rec {}{filter}", fmt_value(rec_value, "mV"))
+    } else {
+        format!("I rec {}{filter}", fmt_value(rec_value, "pA"))
+    }));
+    let pred_a = app.model_a.shown().and_then(|p| predicted_at(app, p, t));
+    let pred_a = pred_a.or_else(|| {
+        app.source
+            .stream_prediction()
+            .and_then(|[m, _, _]| m.value_at(t))
+            .map(|m| {
+                let off = app.source.stream_baseline().map_or(0.0, |b| b.offset_pa());
+                format!("{:.2} pA", m + off)
+            })
+    });
+    if !voltage || pred_a.is_some() {
+        let name = if app.compare { "I pred A" } else { "I pred" };
+        items.push(Item::text(format!(
+            "{name} {}",
+            pred_a.unwrap_or_else(|| "—".into())
+        )));
+    }
+    if app.compare {
+        let pred_b = app
+            .model_b
+            .shown()
+            .and_then(|p| predicted_at(app, p, t))
+            .unwrap_or_else(|| "—".into());
+        items.push(Item::text(format!("I pred B {pred_b}")));
+    }
+    if let Some(p) = peak_readout(app) {
+        items.push(Item::text(p));
+    }
+
+    let mut qc_spans = Vec::new();
     match &app.sweep.qc {
+        _ if app.sweep.current_clamp => {
+            qc_spans.push(Span::raw(
+                "QC: current clamp: the voltage-clamp criteria (holding at −60 mV, leak, Rs) do not apply",
+            ));
+        }
         Some(qc) => {
-            line2.push(Span::raw(format!(
+            qc_spans.push(Span::raw(format!(
                 "QC: hold {} Rs {} ",
-                fmt(qc.holding_pa, "pA"),
+                fmt_value(qc.holding_pa, "pA"),
                 qc.series_resistance_mohm
                     .map(|r| format!("{r:.0} MΩ"))
                     .unwrap_or_else(|| "—".into())
             )));
             if qc.pass {
-                line2.push(Span::raw("PASS").bold().green());
+                qc_spans.push(Span::raw("PASS").bold().green());
             } else {
-                line2.push(
+                qc_spans.push(
                     Span::raw(format!("FAIL: {}", qc.reasons.join("; ")))
                         .bold()
                         .white()
@@ -645,17 +935,20 @@ fn status_bar(app: &App) -> Paragraph<'static> {
                 );
             }
         }
-        None => line2.push(Span::raw("QC: —").dark_gray()),
+        None => qc_spans.push(Span::raw("QC: —").dark_gray()),
     }
-    line2.push(Span::raw(" │ "));
+    items.push(Item::new(qc_spans).on_new_row());
     if let Some(s) = app.source.stats_line() {
-        line2.push(Span::raw(s));
-    } else if let Some(s) = app.source.edit_status() {
-        line2.push(Span::raw(s));
-    } else if let Some(m) = &app.message {
-        line2.push(Span::raw(m.clone()));
-    } else {
-        line2.push(
+        items.push(Item::text(s));
+    }
+    if let Some(s) = app.source.edit_status() {
+        items.push(Item::text(s));
+    }
+    if let Some(m) = &app.message {
+        items.push(Item::text(m.clone()));
+    }
+    if app.source.stats_line().is_none() && app.source.edit_status().is_none() {
+        items.push(Item::new(vec![
             Span::raw(format!(
                 "view {:.3}–{:.3} s of {:.3} s",
                 app.view_t0_s,
@@ -663,19 +956,23 @@ fn status_bar(app: &App) -> Paragraph<'static> {
                 app.duration_s()
             ))
             .dark_gray(),
-        );
+        ]));
     }
-    let mut line3 = vec![Span::raw(" ")];
-    line3.extend(slot_status("A", &app.model_a));
+    items.push(Item::new(slot_status("A", &app.model_a)).on_new_row());
     if app.compare {
-        line3.push(Span::raw(" │ "));
-        line3.extend(slot_status("B", &app.model_b));
+        items.push(Item::new(slot_status("B", &app.model_b)));
     }
-    Paragraph::new(vec![
-        Line::from(line1),
-        Line::from(line2),
-        Line::from(line3),
-    ])
+    let baseline = if app.source.stream_prediction().is_some() {
+        Some(Baseline::describe(app.source.stream_baseline()))
+    } else {
+        app.model_a
+            .shown()
+            .map(|p| Baseline::describe(app.baseline(p)))
+    };
+    if let Some(b) = baseline {
+        items.push(Item::new(vec![Span::raw(format!("prediction {b}")).dark_gray()]));
+    }
+    pack(items, width as usize)
 }
 
 fn centered(area: Rect, width: u16, height: u16) -> Rect {
@@ -722,24 +1019,40 @@ fn draw_editor(app: &App, frame: &mut Frame) {
     );
 }
 
-fn draw_help(frame: &mut Frame) {
-    let mut lines = vec![Line::from(" Keys").bold()];
-    for b in help_rows(Context::Main) {
-        lines.push(Line::from(format!("  {:<10} {}", b.key_text, b.help)));
-    }
+/// The help overlay: the keys of the view on screen (and of the scene editor and the
+/// help), scrolled by ↑↓ / PgUp PgDn when the terminal is shorter than the list.
+fn draw_help(app: &App, frame: &mut Frame) {
+    let view = app.source.kind();
+    let mut lines = vec![Line::from(format!(" Keys of the {} view", view.name())).bold()];
+    let row = |(k, h): (&str, String)| Line::from(format!("  {k:<11} {h}"));
+    lines.extend(help_rows_in(Context::Main, view).into_iter().map(row));
     lines.push(Line::from(""));
-    lines.push(Line::from(" Scene editor").bold());
-    for b in help_rows(Context::Editor) {
-        lines.push(Line::from(format!("  {:<10} {}", b.key_text, b.help)));
+    lines.push(Line::from(" Scene editor (e)").bold());
+    lines.extend(help_rows_in(Context::Editor, view).into_iter().map(row));
+    lines.push(Line::from(""));
+    lines.push(Line::from(" In this help").bold());
+    lines.extend(help_rows_in(Context::Help, view).into_iter().map(row));
+    let full = frame.area();
+    let widest = lines.iter().map(|l| l.width()).max().unwrap_or(0) as u16;
+    let area = centered(full, widest + 3, lines.len() as u16 + 2);
+    let visible = area.height.saturating_sub(2);
+    let max_scroll = (lines.len() as u16).saturating_sub(visible);
+    app.help_max_scroll.set(max_scroll);
+    let scroll = app.help_scroll.min(max_scroll);
+    let mut block = Block::bordered()
+        .title(" Help (Esc to close) ")
+        .style(Style::new());
+    if max_scroll > 0 {
+        block = block.title_bottom(
+            Line::from(format!(
+                " ↑↓ PgUp PgDn scroll · lines {}–{} of {} ",
+                scroll + 1,
+                scroll + visible,
+                lines.len()
+            ))
+            .right_aligned(),
+        );
     }
-    let area = centered(frame.area(), 52, lines.len() as u16 + 2);
     frame.render_widget(Clear, area);
-    frame.render_widget(
-        Paragraph::new(lines).block(
-            Block::bordered()
-                .title(" Help (Esc to close) ")
-                .style(Style::new()),
-        ),
-        area,
-    );
+    frame.render_widget(Paragraph::new(lines).scroll((scroll, 0)).block(block), area);
 }

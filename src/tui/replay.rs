@@ -133,7 +133,7 @@ impl RecordingSource {
     }
 
     /// Builds the display data of one sweep.
-    pub fn sweep_data(&self, _series: &Series, sweep: &Sweep) -> SweepData {
+    pub fn sweep_data(&self, series: &Series, sweep: &Sweep) -> SweepData {
         let vpu = self.rig.volts_per_um;
         let command_um = sweep.trace(TraceKind::Command).map(|t| {
             TraceData::new(
@@ -190,6 +190,18 @@ impl RecordingSource {
                 t.samples.iter().map(|a| a * 1e12).collect(),
             )
         });
+        // Current clamp: the membrane voltage (Vmon) is the response, in mV.
+        let voltage_mv = sweep.trace(TraceKind::Voltage).map(|t| {
+            TraceData::new(
+                t.label.clone(),
+                t.sample_interval_s,
+                t.t0_s,
+                t.samples.iter().map(|v| v * 1e3).collect(),
+            )
+        });
+        let current_clamp = series.metadata.get("clamp_mode").map(String::as_str)
+            == Some("current-clamp")
+            || (current_pa.is_none() && voltage_mv.is_some());
         let drive_um = command_um
             .as_ref()
             .map(|c| (Arc::new(c.pyramid.samples().to_vec()), 1.0 / c.dt_s));
@@ -202,6 +214,8 @@ impl RecordingSource {
             command_um,
             photodiode_um,
             current_pa,
+            voltage_mv,
+            current_clamp,
             drive_um,
             force_clamp: false,
             recorded_peaks,
@@ -267,6 +281,10 @@ impl SweepSource for RecordingSource {
 
     fn sweep_count(&self, series: usize) -> usize {
         self.series_ref(series).map(|s| s.sweeps.len()).unwrap_or(0)
+    }
+
+    fn series_cell(&self, series: usize) -> Option<(usize, usize)> {
+        self.index.get(series).map(|&(g, s)| (g + 1, s + 1))
     }
 
     fn realization_seed(&self, series: usize) -> Option<u64> {
