@@ -99,7 +99,7 @@ fn replay_in_a_pseudo_terminal() {
     // Wait for the last line of the first frame (the QC status), so the whole frame is on
     // screen before it is checked.
     let s = tmux.wait_for("QC: hold -4.00 pA Rs 150 MΩ PASS");
-    assert!(s.contains("series 1/2 steps"), "{s}");
+    assert!(s.contains("cell 1 series 1 (1/2) steps"), "{s}");
     assert!(s.contains("sweep 1/3"), "{s}");
     assert!(
         s.contains("Indentation (µm)") && s.contains("Current (pA)"),
@@ -118,7 +118,7 @@ fn replay_in_a_pseudo_terminal() {
     // A lone Esc is told from an escape sequence by the pause after it.
     tmux.wait_without("Help (Esc to close)");
     tmux.keys(&["PageDown"]);
-    tmux.wait_for("series 2/2 leaky");
+    tmux.wait_for("cell 2 series 1 (2/2) leaky");
     tmux.wait_for("FAIL: holding current -30.00 pA is more negative than −10 pA");
     tmux.keys(&["q"]);
     // Wait for the end of `stty -a`'s output, not just the exit line, so the check below
@@ -470,4 +470,101 @@ fn preview_compares_two_scenes_and_edits_a_segment() {
     tmux.keys(&["q"]);
     let s = tmux.wait_for("STTY-DONE");
     assert_exited_and_restored(&s);
+}
+
+/// The rows of the status bar (below the last panel's bottom border), joined into one
+/// line with runs of spaces collapsed: an item wrapped over rows reads back whole.
+fn status_text(screen: &str) -> String {
+    let lines: Vec<&str> = screen.lines().collect();
+    let last_border = lines
+        .iter()
+        .rposition(|l| l.trim_start().starts_with('└'))
+        .unwrap_or(0);
+    lines[last_border + 1..]
+        .join(" ")
+        .split_whitespace()
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// Issue 21's small terminals: at 80×24 and at 160×45 the header keeps the play state and
+/// `? help  q quit` and names the cell; every QC reason of a failing cell is on screen
+/// whole (the reasons as the QC stage words them, read back from the file); the help
+/// lists the replay view's keys only and scrolls to its last row; at 160 columns the
+/// comparison scene B's status is whole.
+#[test]
+fn small_and_wide_terminals_keep_header_help_and_qc_whole() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let file = dir.path().join("e2e.mcap");
+    let mut rec = recording();
+    // Cell 2 fails twice: leaky and a high series resistance.
+    rec.groups[1].series[0].amplifier.series_resistance_mohm = Some(260.0);
+    write_recording(&file, &rec, &[], SessionCompression::None).expect("write session");
+    let back = wormtouch::sources::open_recording(&file).expect("read back");
+    let vpu = wormtouch::rig::RigSettings::default().volts_per_um;
+    let qc = wormtouch::tui::bridge::recording_qc(&back, vpu);
+    let reasons = qc[&(1, 0, 0)].reasons.clone();
+    assert_eq!(reasons.len(), 2, "{reasons:?}");
+    let bin = env!("CARGO_BIN_EXE_wormtouch");
+    for (cols, rows) in [(80u16, 24u16), (160, 45)] {
+        let script = format!(
+            "{bin} replay {} --cache {}; echo EXITED $?; stty -a; echo STTY-DONE; sleep 60",
+            file.display(),
+            Path::new(dir.path()).join("cache").display()
+        );
+        let name = format!("small-{cols}");
+        let tmux = Tmux::start(&name, "e2e", (cols, rows), Duration::from_secs(30), &script);
+        let s = tmux.wait_for("QC: hold -4.00 pA");
+        let header = s.lines().next().unwrap_or_default().to_string();
+        assert!(
+            header.contains("❚❚ 1×") && header.trim_end().ends_with("? help  q quit"),
+            "{cols}×{rows}: {header}"
+        );
+        assert!(header.contains("cell 1 series 1"), "{header}");
+        if cols >= 160 {
+            assert!(
+                header.contains("cell 1 series 1 (1/2) steps │ sweep 1/3 sweep at 3 um"),
+                "{header}"
+            );
+        }
+        tmux.keys(&["PageDown"]);
+        let s = tmux.wait_for("cell 2 series 1");
+        let status = status_text(&s);
+        for r in &reasons {
+            let r = r.split_whitespace().collect::<Vec<_>>().join(" ");
+            assert!(
+                status.contains(&r),
+                "{cols}×{rows}: {r:?} not whole in\n{s}"
+            );
+        }
+        assert!(status.contains("now cell 2 (was cell 1)"), "{s}");
+        // The help: the replay view's keys, scrolled to the end.
+        tmux.keys(&["?"]);
+        let s = tmux.wait_for("Keys of the replay view");
+        assert!(!s.contains("segment"), "{s}");
+        for _ in 0..5 {
+            tmux.keys(&["PageDown"]);
+        }
+        let s = tmux.wait_for("scroll the help by a page");
+        assert!(s.contains("Scene editor (e)"), "{s}");
+        tmux.keys(&["Escape"]);
+        tmux.wait_without("Help (Esc to close)");
+        if cols >= 160 {
+            tmux.keys(&["c"]);
+            let s = tmux.wait_for("B: p 1.6 kPa");
+            let line = s
+                .lines()
+                .find(|l| l.contains("B: p 1.6 kPa"))
+                .unwrap_or_default();
+            assert!(
+                line.contains(
+                    "B: p 1.6 kPa · E 4 MPa · Rb 10 µm · θ 0° · N 64 · symmetric · standard ·"
+                ),
+                "{s}"
+            );
+        }
+        tmux.keys(&["q"]);
+        let s = tmux.wait_for("STTY-DONE");
+        assert_exited_and_restored(&s);
+    }
 }

@@ -246,16 +246,20 @@ impl Baseline {
     pub fn describe(b: Option<Baseline>) -> String {
         match b {
             Some(b) => format!(
-                "on the recording's baseline: model rest {:.2} pA → hold {:.2} pA",
+                "prediction on the recording's baseline: model rest {:.2} pA → hold {:.2} pA",
                 b.resting_pa, b.holding_pa
             ),
-            None => "model's absolute current".into(),
+            None => "prediction: the model's absolute current".into(),
         }
     }
 }
 
 /// Events closer than this are one, and a jump moves the cursor by more, s.
 const EVENT_EPS_S: f64 = 1e-6;
+
+/// The moving average the recorded peaks are measured on when the display is raw, ms
+/// (the lab's smoothing, `analysis::PeakParams::smooth_ms`).
+const PEAK_SMOOTHING_MS: f64 = 1.0;
 
 /// Smallest span of the view, s.
 const MIN_SPAN_S: f64 = 1e-3;
@@ -314,7 +318,7 @@ pub struct App {
     pub help_max_scroll: std::cell::Cell<u16>,
     /// The recorded response under the display filter, when one is on.
     filtered: Option<TraceData>,
-    /// Peaks of the filtered response (the raw sweep's otherwise).
+    /// Peaks of the recorded current, measured on its moving average.
     filtered_peaks: Vec<PeakMark>,
 }
 
@@ -403,32 +407,38 @@ impl App {
         self.filtered.as_ref().or(self.sweep.response())
     }
 
-    /// The measured peaks of the response as drawn (under the display filter).
+    /// The measured on/off peaks of the recorded current: measured on its moving average
+    /// over the display filter's window, and over the lab's 1 ms when the display is raw
+    /// (a peak of the raw 10 kHz samples is mostly noise: ±10 pA on the demo).
     pub fn response_peaks(&self) -> &[PeakMark] {
-        if self.filtered.is_some() {
-            &self.filtered_peaks
-        } else {
-            &self.sweep.recorded_peaks
-        }
+        &self.filtered_peaks
     }
 
-    /// Recomputes the filtered response (after a load, a filter change, new live data).
+    /// Recomputes the filtered response and the recorded peaks (after a load, a filter
+    /// change, new live data).
     fn refresh_filter(&mut self) {
         self.filtered = None;
         self.filtered_peaks.clear();
-        let Some(w) = self.filter.window_ms() else {
-            return;
-        };
         let Some(raw) = self.sweep.response() else {
             return;
         };
-        let f = moving_average_trace(raw, w);
-        if !self.sweep.response_is_voltage()
-            && let Some((d, rate)) = &self.sweep.drive_um
-        {
-            self.filtered_peaks = super::bridge::measure_peaks(&f, d, *rate);
+        let drive = self
+            .sweep
+            .drive_um
+            .as_ref()
+            .filter(|_| !self.sweep.response_is_voltage());
+        if self.filter.window_ms().is_none() && drive.is_none() {
+            return;
         }
-        self.filtered = Some(f);
+        let window_ms = self.filter.window_ms().unwrap_or(PEAK_SMOOTHING_MS);
+        let f = moving_average_trace(raw, window_ms);
+        if let Some((d, rate)) = drive {
+            let w = super::data::window_samples(window_ms, raw.dt_s);
+            self.filtered_peaks = super::bridge::measure_smoothed_peaks(&f, w, d, *rate);
+        }
+        if self.filter.window_ms().is_some() {
+            self.filtered = Some(f);
+        }
     }
 
     /// Where the cursor can jump with [`Action::NextEvent`] / [`Action::PrevEvent`], s
@@ -683,7 +693,8 @@ impl App {
             }
             Action::HelpScroll(by) => {
                 let max = self.help_max_scroll.get();
-                self.help_scroll = (self.help_scroll as i32 + by as i32).clamp(0, max as i32) as u16;
+                self.help_scroll =
+                    (self.help_scroll as i32 + by as i32).clamp(0, max as i32) as u16;
             }
             Action::CycleFilter => {
                 self.filter = self.filter.next();

@@ -39,6 +39,24 @@ pub fn measure_peaks(current: &TraceData, drive_um: &[f64], drive_rate_hz: f64) 
         .collect()
 }
 
+/// [`measure_peaks`] of a current smoothed by a centred moving average of
+/// `window_samples`: the smoothed trace starts to move half a window before the
+/// stimulus does, so the baseline is read where the window has not yet reached the
+/// movement (the drive is read `window_samples / 2 + 1` current samples early); the
+/// peaks are searched from there on.
+pub fn measure_smoothed_peaks(
+    smoothed: &TraceData,
+    window_samples: usize,
+    drive_um: &[f64],
+    drive_rate_hz: f64,
+) -> Vec<PeakMark> {
+    let lead_s = (window_samples / 2 + 1) as f64 * smoothed.dt_s;
+    let lead = (lead_s * drive_rate_hz).ceil() as usize;
+    let n = drive_um.len();
+    let early: Vec<f64> = (0..n).map(|i| drive_um[(i + lead).min(n - 1)]).collect();
+    measure_peaks(smoothed, &early, drive_rate_hz)
+}
+
 /// Times of the stimulus edges of a depth trace sampled at `rate_hz` (t = 0 at its first
 /// sample), s: where each movement of [`crate::predict::peaks::movements`] (the same cut
 /// the peak finder makes) starts (its first moved sample) and ends (its last moving

@@ -126,9 +126,9 @@ impl SweepData {
             &self.voltage_mv,
         ]
         .into_iter()
-            .flatten()
-            .map(|t| t.end_s())
-            .fold(1e-3, f64::max)
+        .flatten()
+        .map(|t| t.end_s())
+        .fold(1e-3, f64::max)
     }
 
     /// The recorded response the middle panel draws: the voltage in current clamp (or
@@ -190,11 +190,16 @@ impl DisplayFilter {
     }
 }
 
+/// A moving-average window of `window_ms` in samples of interval `dt_s` (rounded, ≥ 1).
+pub fn window_samples(window_ms: f64, dt_s: f64) -> usize {
+    ((window_ms * 1e-3 / dt_s).round() as usize).max(1)
+}
+
 /// `trace` smoothed by a centred moving average of `window_ms` (the window in samples is
 /// `window_ms / dt` rounded, at least 1; shorter at the ends and at gaps). Each run of
 /// finite samples is averaged on its own, so a gap (NaN) stays a gap and never spreads.
 pub fn moving_average_trace(trace: &TraceData, window_ms: f64) -> TraceData {
-    let w = ((window_ms * 1e-3 / trace.dt_s).round() as usize).max(1);
+    let w = window_samples(window_ms, trace.dt_s);
     let x = trace.pyramid.samples();
     let mut out = Vec::with_capacity(x.len());
     let mut i = 0;

@@ -140,13 +140,7 @@ use KeyCode::{Char, Down, End, Enter, Esc, Home, Left, PageDown, PageUp, Right, 
 pub const KEYMAP: &[Binding] = &[
     bind(Main, Char('q'), Action::Quit, "q", "quit"),
     bind(Main, Char('?'), Action::ToggleHelp, "?", "this help"),
-    bind(
-        Main,
-        Char(' '),
-        Action::PlayPause,
-        "space",
-        "play / pause",
-    ),
+    bind(Main, Char(' '), Action::PlayPause, "space", "play / pause"),
     bind(Main, Char(']'), Action::Faster, "]", "faster playback"),
     bind(Main, Char('['), Action::Slower, "[", "slower playback"),
     bind(Main, Right, Action::SeekForward, "→", "cursor forward"),
@@ -220,7 +214,13 @@ pub const KEYMAP: &[Binding] = &[
         "",
         "",
     ),
-    bind(Main, Char('3'), Action::ToggleTrace(TraceId::Recorded), "", ""),
+    bind(
+        Main,
+        Char('3'),
+        Action::ToggleTrace(TraceId::Recorded),
+        "",
+        "",
+    ),
     bind(
         Main,
         Char('4'),
@@ -289,7 +289,13 @@ pub const KEYMAP: &[Binding] = &[
     bind(Editor, Esc, Action::Close, "Esc", "cancel"),
     bind(Editor, Char('q'), Action::Quit, "q", "quit"),
     bind(Help, Esc, Action::Close, "Esc / ?", "close the help"),
-    bind(Help, Down, Action::HelpScroll(1), "↑ / ↓", "scroll the help"),
+    bind(
+        Help,
+        Down,
+        Action::HelpScroll(1),
+        "↑ / ↓",
+        "scroll the help",
+    ),
     bind(Help, Up, Action::HelpScroll(-1), "", ""),
     bind(
         Help,
@@ -384,7 +390,7 @@ mod tests {
     fn context_decides() {
         assert_eq!(action_for(Main, key(Up)), Some(Action::SegmentUp));
         assert_eq!(action_for(Editor, key(Up)), Some(Action::EditorUp));
-        assert_eq!(action_for(Help, key(Up)), None);
+        assert_eq!(action_for(Help, key(Left)), None);
         let shifted = KeyEvent::new(Char('N'), KeyModifiers::SHIFT);
         assert_eq!(action_for(Main, shifted), Some(Action::NextSeries));
     }
@@ -403,8 +409,14 @@ mod tests {
         for text in [&live, &replay] {
             assert!(!text.contains("segment"), "{text}");
         }
-        assert!(preview.contains("preview: next / previous segment"), "{preview}");
-        assert!(!live.contains("faster") && !live.contains("compare"), "{live}");
+        assert!(
+            preview.contains("preview: next / previous segment"),
+            "{preview}"
+        );
+        assert!(
+            !live.contains("faster") && !live.contains("compare"),
+            "{live}"
+        );
         assert!(live.contains("freeze / follow"), "{live}");
         assert!(replay.contains("next series") && !preview.contains("series"));
         for text in [&live, &replay, &preview] {

@@ -112,6 +112,22 @@ fn ellipsize(text: &str, max: usize) -> String {
     out
 }
 
+/// `text` cut to `max` cells by dropping its middle (`patchv…FP.dat`): a file name keeps
+/// its start and its end.
+fn ellipsize_middle(text: &str, max: usize) -> String {
+    let chars: Vec<char> = text.chars().collect();
+    if chars.len() <= max {
+        return text.to_string();
+    }
+    let keep = max.saturating_sub(1);
+    let tail = keep / 2;
+    let head = keep - tail;
+    let mut out: String = chars[..head].iter().collect();
+    out.push('…');
+    out.extend(&chars[chars.len() - tail..]);
+    out
+}
+
 /// The header: what is shown on the left, the play state and `? help  q quit` on the
 /// right. The right part is always whole; on a narrow terminal the left part drops the
 /// sweep and series labels, then the view's name, then shortens the file name.
@@ -144,9 +160,16 @@ pub fn title_bar(app: &App, width: u16) -> Paragraph<'static> {
         format!("{sweep_pos} {}", app.sweep.label)
     };
     let series_full = app.series_name();
-    let series_short = match src.series_cell(app.series) {
-        Some((g, s)) => format!("cell {g} series {s}"),
-        None => format!("series {}/{}", app.series + 1, src.series_count()),
+    let pos = format!("({}/{})", app.series + 1, src.series_count());
+    let (series_short, series_pos) = match src.series_cell(app.series) {
+        Some((g, s)) => (
+            format!("cell {g} series {s}"),
+            format!("cell {g} series {s} {pos}"),
+        ),
+        None => {
+            let s = format!("series {}/{}", app.series + 1, src.series_count());
+            (s.clone(), s)
+        }
     };
     let view = format!(" {} │", app.source.kind().name());
     let name = src.name();
@@ -157,7 +180,8 @@ pub fn title_bar(app: &App, width: u16) -> Paragraph<'static> {
     let candidates = [
         join(&view, &name, &series_full, &sweep_full),
         join(&view, &name, &series_full, &sweep_pos),
-        join(&view, &name, &series_short, &sweep_pos),
+        join(&view, &name, &series_pos, &sweep_pos),
+        join("", &name, &series_pos, &sweep_pos),
         join("", &name, &series_short, &sweep_pos),
     ];
     let left = candidates
@@ -167,8 +191,16 @@ pub fn title_bar(app: &App, width: u16) -> Paragraph<'static> {
         .unwrap_or_else(|| {
             // Shorten the file name to what is left (at least a few characters).
             let rest = join("", "", &series_short, &sweep_pos);
-            let room = avail.saturating_sub(width_of(&rest)).max(4);
-            ellipsize(&join("", &ellipsize(&name, room), &series_short, &sweep_pos), avail)
+            let room = avail.saturating_sub(width_of(&rest)).max(5);
+            ellipsize(
+                &join(
+                    "",
+                    &ellipsize_middle(&name, room),
+                    &series_short,
+                    &sweep_pos,
+                ),
+                avail,
+            )
         });
     let pad = avail.saturating_sub(width_of(&left));
     let line = Line::from(vec![
@@ -660,8 +692,14 @@ fn recruitment_snapshot(
             e.1 = e.1.max(*p as f64);
         }
     }
+    // A narrow panel gets the short title, so the count of open channels stays whole.
+    let title = if area.width >= 48 {
+        format!("{title} at t {t_s:.4} s · {open:.1} open")
+    } else {
+        format!("P_open t {t_s:.4} s · {open:.1} open")
+    };
     xy_snapshot(
-        format!("{title} at t {t_s:.4} s · {open:.1} open"),
+        title,
         format!("y {y0:.0}…{y1:.0} µm"),
         cols,
         (0.0, 1.0),
@@ -680,30 +718,30 @@ fn slot_status(name: &str, slot: &ModelSlot) -> Vec<Span<'static>> {
         Some(origin) => format!("{name} [{origin}]"),
         None => name.to_string(),
     };
-    let mut v = vec![Span::raw(format!("{label}: {} ", summary(&slot.scene)))];
+    let mut v = vec![Span::raw(format!("{label}: {}", summary(&slot.scene)))];
     v.push(match &slot.state {
         ModelState::Idle => Span::raw(""),
-        ModelState::Unavailable(r) => Span::raw(format!("· model unavailable: {r}")).yellow(),
+        ModelState::Unavailable(r) => Span::raw(format!("model unavailable: {r}")).yellow(),
         ModelState::Computing(p) => {
             let (f, stage) = p
                 .as_ref()
                 .map(|p| (p.fraction, p.stage.clone()))
                 .unwrap_or((0.0, "queued".into()));
             Span::raw(format!(
-                "· computing {} {:>3.0}% {stage}",
+                "computing {} {:>3.0}% {stage}",
                 progress_bar(f, 20),
                 100.0 * f
             ))
             .yellow()
         }
         ModelState::Ready(r) => Span::raw(format!(
-            "· {} ({}, {:.0} ms)",
+            "{} ({}, {:.0} ms)",
             r.result.provenance,
             if r.cached { "cached" } else { "computed" },
             r.elapsed.as_secs_f64() * 1e3
         ))
         .green(),
-        ModelState::Failed(e) => Span::raw(format!("· model failed: {e}")).red(),
+        ModelState::Failed(e) => Span::raw(format!("model failed: {e}")).red(),
     });
     v
 }
@@ -958,9 +996,22 @@ pub fn status_lines(app: &App, width: u16) -> Vec<Line<'static>> {
             .dark_gray(),
         ]));
     }
-    items.push(Item::new(slot_status("A", &app.model_a)).on_new_row());
+    // A scene's summary and its model state are two items: the state (a progress bar,
+    // a provenance) goes whole to the next row rather than being broken.
+    let mut slot_items = |name: &str, slot: &ModelSlot, new_row: bool| {
+        let mut spans = slot_status(name, slot).into_iter();
+        if let Some(summary) = spans.next() {
+            let it = Item::new(vec![summary]);
+            items.push(if new_row { it.on_new_row() } else { it });
+        }
+        let rest: Vec<Span<'static>> = spans.filter(|s| s.width() > 0).collect();
+        if !rest.is_empty() {
+            items.push(Item::new(rest));
+        }
+    };
+    slot_items("A", &app.model_a, true);
     if app.compare {
-        items.push(Item::new(slot_status("B", &app.model_b)));
+        slot_items("B", &app.model_b, false);
     }
     let baseline = if app.source.stream_prediction().is_some() {
         Some(Baseline::describe(app.source.stream_baseline()))
@@ -970,7 +1021,7 @@ pub fn status_lines(app: &App, width: u16) -> Vec<Line<'static>> {
             .map(|p| Baseline::describe(app.baseline(p)))
     };
     if let Some(b) = baseline {
-        items.push(Item::new(vec![Span::raw(format!("prediction {b}")).dark_gray()]));
+        items.push(Item::new(vec![Span::raw(b).dark_gray()]));
     }
     pack(items, width as usize)
 }

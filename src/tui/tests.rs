@@ -367,7 +367,7 @@ fn scene_being_computed_snapshot() {
     });
     let text = screen(&draw(&app, 120, 36));
     assert!(
-        text.contains("computing [█████████░░░░░░░░░░░]  43% mechanics"),
+        text.contains("computing [█████████░░░░░░░░░░░]  43% mechanics: depth 5 of 12"),
         "{text}"
     );
     insta::assert_snapshot!("computing", draw(&app, 120, 36).backend());
@@ -465,7 +465,7 @@ fn sweep_and_series_switching() {
     assert_eq!(qc.series_resistance_mohm, Some(260.0));
     assert!((qc.holding_pa.unwrap_or(0.0) + 25.0).abs() < 1e-9);
     let text = screen(&draw(&app, 120, 36));
-    assert!(text.contains("series 2/2 leaky"), "{text}");
+    assert!(text.contains("cell 2 series 1 (2/2) leaky"), "{text}");
 }
 
 #[test]
@@ -1027,5 +1027,325 @@ mod preview_view {
         assert!((deepest(&app) - 3.0).abs() < 1e-3, "{}", deepest(&app));
         let text = screen(&draw(&app, 160, 40));
         assert!(text.contains("preview │ steps 1-10 um, 300 ms"), "{text}");
+    }
+}
+
+/// The display filter, trace toggles, peak and edge jumps, the peak readout, the header
+/// naming the cell, and the current-clamp voltage panel.
+mod view_tools {
+    use super::super::data::{DisplayFilter, TraceData, TraceId, moving_average_trace};
+    use super::*;
+
+    fn trace(label: &str, unit: &str, kind: TraceKind, rate: f64, samples: Vec<f64>) -> Trace {
+        Trace {
+            label: label.into(),
+            unit: unit.into(),
+            kind,
+            sample_interval_s: 1.0 / rate,
+            t0_s: 0.0,
+            samples,
+        }
+    }
+
+    fn one_sweep_app(sweep: Sweep, metadata: BTreeMap<String, String>) -> App {
+        let rec = Recording {
+            path: "one.mcap".into(),
+            format: SourceFormat::Synthetic,
+            groups: vec![Group {
+                label: "cell 1".into(),
+                series: vec![Series {
+                    label: "one".into(),
+                    sweeps: vec![sweep],
+                    amplifier: AmplifierState {
+                        series_resistance_mohm: Some(150.0),
+                        c_slow_pf: Some(1.0),
+                        holding_mv: Some(-60.0),
+                    },
+                    metadata,
+                }],
+            }],
+            metadata: BTreeMap::new(),
+            warnings: Vec::new(),
+        };
+        let src = RecordingSource::new(rec, RigSettings::default(), None);
+        App::new(Box::new(src), Scene::default(), None)
+    }
+
+    /// Step 0 → 4 µm from 50 to 250 ms of 300 ms at 10 kHz; the current is `current_pa`
+    /// (pA, one per sample).
+    fn step_with_current(current_pa: &[f64]) -> Sweep {
+        let depth: Vec<f64> = (0..3000)
+            .map(|i| if (500..2500).contains(&i) { 4.0 } else { 0.0 })
+            .collect();
+        Sweep {
+            label: "step".into(),
+            start_s: 0.0,
+            traces: vec![
+                trace(
+                    "stim",
+                    "V",
+                    TraceKind::Command,
+                    RATE,
+                    depth.iter().map(|d| d * 0.418).collect(),
+                ),
+                trace(
+                    "Imon",
+                    "A",
+                    TraceKind::Current,
+                    RATE,
+                    current_pa.iter().map(|i| i * 1e-12).collect(),
+                ),
+            ],
+            rebuilt_command_um: None,
+        }
+    }
+
+    #[test]
+    fn moving_average_of_a_known_signal() {
+        // A ramp 0.01 pA per sample plus ±3 pA alternating noise: an even window of w
+        // samples [i − w/2, i + w/2) averages the alternation to 0 and the ramp to its
+        // value at i − ½; at the ends the window is shorter.
+        let n = 3000;
+        let ramp = |x: f64| -10.0 + 0.01 * x;
+        let cur: Vec<f64> = (0..n)
+            .map(|i| ramp(i as f64) + if i % 2 == 0 { 3.0 } else { -3.0 })
+            .collect();
+        let mut app = one_sweep_app(step_with_current(&cur), BTreeMap::new());
+        assert_eq!(app.filter, DisplayFilter::Off);
+        let is_raw = |app: &App| {
+            let r = app.response().expect("raw").pyramid.samples();
+            r.len() == cur.len() && r.iter().zip(&cur).all(|(a, b)| (a - b).abs() < 1e-9)
+        };
+        assert!(is_raw(&app));
+        for (filter, w) in [(DisplayFilter::Ms1, 10usize), (DisplayFilter::Ms2, 20)] {
+            app.apply(Action::CycleFilter);
+            assert_eq!(app.filter, filter);
+            let f = app.response().expect("filtered").pyramid.samples().to_vec();
+            assert_eq!(f.len(), n);
+            for i in w..n - w {
+                let want = ramp(i as f64 - 0.5);
+                assert!(
+                    (f[i] - want).abs() < 1e-9,
+                    "{filter:?} at {i}: {} vs {want}",
+                    f[i]
+                );
+            }
+            // First sample: mean of samples 0 .. w/2 (w/2 of them).
+            let h = w / 2;
+            let first: f64 = cur[..w - h].iter().sum::<f64>() / (w - h) as f64;
+            assert!((f[0] - first).abs() < 1e-9);
+            let chart = render::current_chart(&app, ratatui::layout::Rect::new(0, 0, 100, 12));
+            let label = format!("recorded ({})", filter.label());
+            assert!(chart.series.iter().any(|s| s.label == label), "{chart:?}");
+        }
+        app.apply(Action::CycleFilter);
+        assert_eq!(app.filter, DisplayFilter::Off);
+        assert!(is_raw(&app));
+    }
+
+    #[test]
+    fn moving_average_keeps_gaps() {
+        let t = TraceData::new("x", 1e-3, 0.0, vec![1.0, 3.0, f64::NAN, 5.0, 7.0, 9.0]);
+        let f = moving_average_trace(&t, 3.0);
+        let s = f.pyramid.samples();
+        // Runs [1, 3] and [5, 7, 9] are averaged apart over 3 samples (shorter at ends).
+        assert_eq!((s[0], s[1]), (2.0, 2.0));
+        assert!(s[2].is_nan());
+        assert_eq!((s[3], s[4], s[5]), (6.0, 7.0, 8.0));
+    }
+
+    /// A response of known peak times under the lab's 1 ms (10-sample) moving average the
+    /// recorded peaks are measured on: holding −4 pA; after the 50 ms edge a 2 ms plateau
+    /// at −24 pA from 54 ms, after the 250 ms edge one at −16 pA from 257 ms. The average
+    /// over samples [i − 5, i + 5) first lies wholly in a plateau 0.5 ms into it: peaks
+    /// at 54.5 ms (−20 pA from the holding current) and 257.5 ms (−12 pA).
+    fn plateau_current() -> Vec<f64> {
+        (0..3000)
+            .map(|i| match i {
+                540..560 => -24.0,
+                2570..2590 => -16.0,
+                _ => -4.0,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn cursor_jumps_to_peaks_and_stimulus_edges() {
+        let mut app = one_sweep_app(step_with_current(&plateau_current()), BTreeMap::new());
+        app.outbox.clear(); // no prediction: the recorded peaks and the edges only
+        let near = |a: f64, b: f64| (a - b).abs() < 1e-9;
+        let mut seen = Vec::new();
+        for _ in 0..4 {
+            app.apply(Action::NextEvent);
+            seen.push(app.cursor_s);
+        }
+        let want = [0.05, 0.0545, 0.25, 0.2575];
+        assert!(
+            seen.iter().zip(want).all(|(a, b)| near(*a, b)),
+            "{seen:?} vs {want:?}"
+        );
+        app.apply(Action::NextEvent);
+        assert!(near(app.cursor_s, 0.2575), "stays at the last event");
+        assert_eq!(
+            app.message.as_deref(),
+            Some("no later peak or stimulus edge")
+        );
+        // The readout at the off peak: the recorded amplitude from the pre-step current.
+        let readout = render::peak_readout(&app).expect("a peak readout");
+        assert_eq!(readout, "peak ▼ 0.2575 s: rec -12.00 pA");
+        app.apply(Action::PrevEvent);
+        assert!(near(app.cursor_s, 0.25));
+        app.apply(Action::PrevEvent);
+        assert!(near(app.cursor_s, 0.0545));
+        let readout = render::peak_readout(&app).expect("a peak readout");
+        assert_eq!(readout, "peak ▲ 0.0545 s: rec -20.00 pA");
+        // Hiding the recorded trace leaves the stimulus edges.
+        app.apply(Action::ToggleTrace(TraceId::Recorded));
+        assert!(!app.shown(TraceId::Recorded));
+        app.apply(Action::SeekStart);
+        app.apply(Action::NextEvent);
+        app.apply(Action::NextEvent);
+        assert!(near(app.cursor_s, 0.25), "{}", app.cursor_s);
+        let chart = render::current_chart(&app, ratatui::layout::Rect::new(0, 0, 100, 12));
+        assert!(chart.series.iter().all(|s| s.label != "recorded"));
+        assert!(chart.title.contains("hidden: recorded"), "{}", chart.title);
+        app.apply(Action::ToggleTrace(TraceId::Recorded));
+        // With a prediction, its peaks are readout beside the recorded one.
+        app.select(0, 0);
+        settle(&mut app);
+        app.cursor_s = 0.0545;
+        let readout = render::peak_readout(&app).expect("a peak readout");
+        assert!(
+            readout.starts_with("peak ▲ 0.0545 s: rec -20.00 · A -"),
+            "{readout}"
+        );
+        app.apply(Action::ToggleCompare);
+        settle(&mut app);
+        let readout = render::peak_readout(&app).expect("a peak readout");
+        assert!(readout.contains(" · B -"), "{readout}");
+        let text = screen(&draw(&app, 160, 45));
+        assert!(
+            text.contains("I pred A") && text.contains("I pred B"),
+            "{text}"
+        );
+    }
+
+    #[test]
+    fn current_clamp_sweep_draws_the_voltage() {
+        // 1 s at 25 kHz: rest −52 mV, a 30 mV square pulse from 0.4 to 0.6 s.
+        let rate = 25_000.0;
+        let v: Vec<f64> = (0..25_000)
+            .map(|i| {
+                if (10_000..15_000).contains(&i) {
+                    -0.022
+                } else {
+                    -0.052
+                }
+            })
+            .collect();
+        let sweep = Sweep {
+            label: "sweep 1".into(),
+            start_s: 0.0,
+            traces: vec![trace("Vmon-1", "V", TraceKind::Voltage, rate, v)],
+            rebuilt_command_um: None,
+        };
+        let meta = BTreeMap::from([("clamp_mode".to_string(), "current-clamp".to_string())]);
+        let mut app = one_sweep_app(sweep, meta);
+        assert!(app.sweep.current_clamp);
+        assert!(
+            (app.duration_s() - 1.0).abs() < 1e-9,
+            "{}",
+            app.duration_s()
+        );
+        assert_eq!((app.view_t0_s, app.view_span_s), (0.0, app.duration_s()));
+        let area = ratatui::layout::Rect::new(0, 0, 100, 12);
+        let chart = render::current_chart(&app, area);
+        assert!(
+            chart.title.starts_with("Voltage (mV) · current clamp"),
+            "{}",
+            chart.title
+        );
+        let s = &chart.series[0];
+        assert_eq!(s.label, "recorded Vmon-1");
+        let lo = s
+            .cols
+            .iter()
+            .flatten()
+            .fold(f64::INFINITY, |m, c| m.min(c.0));
+        let hi = s
+            .cols
+            .iter()
+            .flatten()
+            .fold(f64::NEG_INFINITY, |m, c| m.max(c.1));
+        assert!(
+            (lo + 52.0).abs() < 1e-9 && (hi + 22.0).abs() < 1e-9,
+            "{lo} {hi}"
+        );
+        // The pulse sits in the middle fifth of the columns.
+        let n = s.cols.len() as f64;
+        let high: Vec<usize> = (0..s.cols.len())
+            .filter(|&k| s.cols[k].is_some_and(|c| c.1 > -30.0))
+            .collect();
+        let (a, b) = (high[0] as f64 / n, *high.last().expect("high") as f64 / n);
+        assert!((a - 0.4).abs() < 0.02 && (b - 0.6).abs() < 0.02, "{a} {b}");
+        assert!(chart.y_min < -52.0 && chart.y_max > -22.0);
+        assert!(
+            matches!(&app.model_a.state, ModelState::Unavailable(r) if r.contains("current clamp"))
+        );
+        app.cursor_s = 0.5;
+        let text = screen(&draw(&app, 120, 36));
+        assert!(text.contains("V rec -22.00 mV"), "{text}");
+        assert!(
+            text.contains("QC: current clamp: the voltage-clamp criteria"),
+            "{text}"
+        );
+        assert!(text.contains("t 0.000–1.000 s"), "{text}");
+        // The 1 ms filter applies to the voltage too.
+        app.apply(Action::CycleFilter);
+        let chart = render::current_chart(&app, area);
+        assert_eq!(chart.series[0].label, "recorded Vmon-1 (1 ms average)");
+    }
+
+    #[test]
+    fn header_names_the_cell_and_a_move_to_another_cell_is_said() {
+        let mut app = replay_app(true);
+        let text = screen(&draw(&app, 120, 36));
+        assert!(text.contains("cell 1 series 1 (1/2) steps"), "{text}");
+        app.apply(Action::NextSeries);
+        let msg = app.message.clone().expect("a message");
+        assert!(
+            msg.starts_with("now cell 2 (was cell 1): cell 2 series 1 (2/2) leaky · QC FAIL"),
+            "{msg}"
+        );
+        for (w, h) in [(80, 24), (120, 40), (160, 45)] {
+            let text = screen(&draw(&app, w, h));
+            let header = text.lines().next().expect("header");
+            assert!(
+                header.contains("? help  q quit") && header.contains("❚❚ 1×"),
+                "{w}: {header}"
+            );
+            assert!(header.contains("cell 2 series 1"), "{w}: {header}");
+        }
+    }
+
+    #[test]
+    fn help_scrolls_and_lists_the_views_keys() {
+        let mut app = replay_app(true);
+        app.apply(Action::ToggleHelp);
+        let text = screen(&draw(&app, 80, 24));
+        assert!(text.contains("Keys of the replay view"), "{text}");
+        assert!(!text.contains("segment"), "{text}");
+        assert!(text.contains("lines 1–"), "{text}");
+        for _ in 0..100 {
+            app.apply(Action::HelpScroll(10));
+        }
+        let text = screen(&draw(&app, 80, 24));
+        assert!(text.contains("scroll the help by a page"), "{text}");
+        assert!(!text.contains("Keys of the replay view"), "{text}");
+        // Up again from the end needs only as many steps as were scrolled.
+        let max = app.help_max_scroll.get();
+        assert_eq!(app.help_scroll, max);
+        app.apply(Action::HelpScroll(-(max as i16)));
+        assert!(screen(&draw(&app, 80, 24)).contains("Keys of the replay view"));
     }
 }
