@@ -445,13 +445,16 @@ impl App {
     /// from the sweep start, sorted: the stimulus edges and the peaks of the traces shown.
     pub fn events_s(&self) -> Vec<f64> {
         let mut t = Vec::new();
-        if let Some((d, rate)) = &self.sweep.drive_um {
-            let t0 = self.sweep.command_um.as_ref().map_or(0.0, |c| c.t0_s);
+        // The edges of the command as the indentation panel draws it (the model's drive
+        // is the command through the rig's filter, whose edges are drawn out).
+        if let Some(c) = &self.sweep.command_um {
             t.extend(
-                super::bridge::stimulus_edges_s(d, *rate)
+                super::bridge::stimulus_edges_s(c.pyramid.samples(), 1.0 / c.dt_s)
                     .into_iter()
-                    .map(|e| e + t0),
+                    .map(|e| e + c.t0_s),
             );
+        } else if let Some((d, rate)) = &self.sweep.drive_um {
+            t.extend(super::bridge::stimulus_edges_s(d, *rate));
         }
         if self.shown(TraceId::Recorded) {
             t.extend(self.response_peaks().iter().map(|p| p.t_s));
