@@ -1135,13 +1135,9 @@ mod view_tools {
             assert_eq!(app.filter, filter);
             let f = app.response().expect("filtered").pyramid.samples().to_vec();
             assert_eq!(f.len(), n);
-            for i in w..n - w {
+            for (i, v) in f.iter().enumerate().take(n - w).skip(w) {
                 let want = ramp(i as f64 - 0.5);
-                assert!(
-                    (f[i] - want).abs() < 1e-9,
-                    "{filter:?} at {i}: {} vs {want}",
-                    f[i]
-                );
+                assert!((v - want).abs() < 1e-9, "{filter:?} at {i}: {v} vs {want}");
             }
             // First sample: mean of samples 0 .. w/2 (w/2 of them).
             let h = w / 2;
