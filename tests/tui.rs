@@ -560,7 +560,7 @@ fn small_and_wide_terminals_keep_header_help_and_qc_whole() {
                 .unwrap_or_default();
             assert!(
                 line.contains(
-                    "B: p 1.6 kPa · E 4 MPa · Rb 10 µm · θ 0° · N 64 · symmetric · standard ·"
+                    "B: p 1.6 kPa · E 4 MPa · Rb 10 µm · θ 0° · N 64 · symmetric · standard"
                 ),
                 "{s}"
             );
