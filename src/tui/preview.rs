@@ -253,6 +253,7 @@ impl SweepSource for ProtocolSource {
             recorded_peaks: Vec::new(),
             qc: None,
             note,
+            ..Default::default()
         }
     }
 
