@@ -71,7 +71,7 @@ pub fn structure(rec: &Recording) -> Value {
                     })
                 })
                 .collect();
-            json!({"index": g + 1, "label": group.label, "series": series})
+            json!({"index": g + 1, "cell": g + 1, "label": group.label, "series": series})
         })
         .collect();
     json!({
@@ -228,7 +228,7 @@ pub fn text(rec: &Recording, file: &str, all: bool) -> String {
         out,
         "{file}: {:?}, {}, {}, {}",
         rec.format,
-        count(rec.groups.len(), "group"),
+        count(rec.groups.len(), "cell"),
         count(n_series, "series"),
         count(n_sweeps, "sweep")
     );
@@ -239,7 +239,7 @@ pub fn text(rec: &Recording, file: &str, all: bool) -> String {
         line!(out, "  warning: {w}");
     }
     for (g, group) in rec.groups.iter().enumerate() {
-        line!(out, "group {} \"{}\"", g + 1, group.label);
+        line!(out, "cell {} \"{}\"", g + 1, group.label);
         // The amplifier channels last printed in this group, and the series they were.
         let mut shown: Option<(usize, BTreeMap<String, String>)> = None;
         for (s, series) in group.series.iter().enumerate() {
@@ -360,7 +360,7 @@ mod tests {
         assert_eq!(sig4(0.0), "0");
         assert_eq!(rate(24999.999999999996), "25 kHz");
         assert_eq!(rate(500.0), "500 Hz");
-        assert_eq!(count(1, "group"), "1 group");
+        assert_eq!(count(1, "cell"), "1 cell");
         assert_eq!(count(2, "sweep"), "2 sweeps");
         assert_eq!(count(1, "series"), "1 series");
     }

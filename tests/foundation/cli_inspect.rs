@@ -61,7 +61,7 @@ fn amplifier_values_have_at_most_four_significant_digits() {
             );
         }
         assert!(!text.contains("MOhm"), "{name}: one spelling, MΩ\n{text}");
-        for plural in [" 1 groups", " 1 sweeps", " 1 traces", " 1 samples"] {
+        for plural in [" 1 cells", " 1 sweeps", " 1 traces", " 1 samples"] {
             assert!(!text.contains(plural), "{name}: {plural:?}\n{text}");
         }
         // Each series line's Rs is the JSON's full-precision value rounded to 4 digits.
@@ -87,7 +87,7 @@ fn rates_units_and_plurals_read_as_a_person_writes_them() {
     let vc = inspect("load-heka-python__1.dat");
     assert!(
         vc.starts_with(
-            "tests/data/heka/load-heka-python__1.dat: Patchmaster, 1 group, 4 series, 34 sweeps\n"
+            "tests/data/heka/load-heka-python__1.dat: Patchmaster, 1 cell, 4 series, 34 sweeps\n"
         ),
         "{vc}"
     );
@@ -102,7 +102,7 @@ fn rates_units_and_plurals_read_as_a_person_writes_them() {
     // The current-clamp bundle samples at 1/40 µs: printed as 25 kHz, one trace per sweep.
     let cc = inspect("patchview__test_singleFP.dat");
     assert!(
-        cc.contains(": Patchmaster, 1 group, 1 series, 50 sweeps\n"),
+        cc.contains(": Patchmaster, 1 cell, 1 series, 50 sweeps\n"),
         "{cc}"
     );
     assert!(
