@@ -18,7 +18,8 @@ pub use peaks::{
     stimuli_of_sweep, sure_threshold,
 };
 pub use qc::{
-    BaselineSource, QcRow, QcSettings, baseline_end_ms, holding_current_pa, judge, qc_recording,
+    BaselineSource, BaselineWindow, CURRENT_CLAMP_REASON, QcRow, QcSettings, baseline_window,
+    holding_current_pa, is_current_clamp, judge, qc_recording, settle_start_ms,
 };
 
 /// Why a trace could not be analysed.

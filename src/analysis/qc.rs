@@ -1,9 +1,14 @@
 //! Recording quality control: holding current, holding potential and series resistance,
 //! per sweep and per series, against the paper's inclusion criteria (MODEL.md §3).
 //!
-//! * Holding current = mean current over the baseline before the first stimulus segment
-//!   (the lab's `ExcludeSweeps`: the first segment's duration − 1 ms; without a stimulus
-//!   description, the first 30 ms).
+//! * Holding current = mean current over the sweep's baseline window
+//!   ([`baseline_window`]), which every format computes from the same things (the traces
+//!   and the stimulus outputs rebuilt from the file's description, `Sweep::rebuilt`, which
+//!   `convert` keeps in the MCAP session): it ends 1 ms before the first edge of any output
+//!   (the lab's `ExcludeSweeps`: the first segment's duration − 1 ms; the amplifier's own
+//!   command steps count, as they bring capacitive transients), or of the recorded command
+//!   trace; without either, it is the first 30 ms (the lab's default). It starts after a
+//!   transient at the sweep start, when the current shows one. `--baseline-ms` sets it.
 //! * Sign (MODEL.md §3, heka-format.md §2.2): inward currents are negative; the criterion
 //!   "holding current at −60 mV no more negative than −10 pA" keeps I_hold ≥ −10 pA (a leak
 //!   of at most 10 pA). An outward holding current beyond +10 pA is flagged too (it is not a
@@ -11,13 +16,15 @@
 //!   `FilterRecordings` applies `'<210'` as ≤ 210.
 //! * Series resistance = 1/G-series (Patchmaster), must be ≤ 210 MΩ; a recording without one
 //!   fails with that reason rather than passing unchecked.
-//! * The criteria hold at −60 mV: a sweep held elsewhere (beyond ±5 mV) fails with a reason
-//!   that says so, and a sweep whose holding potential is unknown is marked likewise.
+//! * The criteria hold at −60 mV in voltage clamp: a sweep held elsewhere (beyond ±5 mV)
+//!   fails with a reason that says so (and its leak is not judged), a sweep whose holding
+//!   potential is unknown is marked likewise, and a current-clamp series (series metadata
+//!   `clamp_mode = current-clamp`) gets one row saying the criteria do not apply.
 
 use serde::Serialize;
 
 use super::AnalysisError;
-use crate::sources::{Recording, Sweep, TraceKind};
+use crate::sources::{Recording, Series, Sweep, TraceKind};
 
 /// QC thresholds (settings; defaults from the paper's Methods).
 #[derive(Debug, Clone, PartialEq)]
@@ -38,6 +45,14 @@ pub struct QcSettings {
     pub stimulus_threshold_um: f64,
     /// Command gain used to read a command trace in V as µm.
     pub volts_per_um: f64,
+    /// A baseline window given by the user, ms from the sweep start (`--baseline-ms`):
+    /// replaces the computed one.
+    pub baseline_ms: Option<(f64, f64)>,
+    /// Width of the bins in which a transient at the sweep start is looked for, ms.
+    pub settle_bin_ms: f64,
+    /// A start bin whose mean lies further than this from the window's median current (and
+    /// beyond 5 standard errors of the bin) is part of a start transient, pA.
+    pub transient_floor_pa: f64,
 }
 
 impl Default for QcSettings {
@@ -51,20 +66,40 @@ impl Default for QcSettings {
             baseline_margin_ms: 1.0,
             stimulus_threshold_um: 0.05,
             volts_per_um: 0.418,
+            baseline_ms: None,
+            settle_bin_ms: 1.0,
+            transient_floor_pa: 5.0,
         }
     }
 }
 
-/// Where the baseline window came from.
+/// Where the end of the baseline window came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum BaselineSource {
-    /// Before the first stimulus of the stimulus rebuilt from the file.
-    RebuiltCommand,
+    /// Before the first edge of an output rebuilt from the file's stimulus description.
+    RebuiltOutput,
     /// Before the first departure of the recorded command trace.
     CommandTrace,
-    /// No stimulus found: the default window.
+    /// No stimulus found: the default window (30 ms).
     Default,
+    /// Given with `--baseline-ms`.
+    Given,
+}
+
+/// The baseline window of a sweep, ms from its start: `[from_ms, to_ms)`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BaselineWindow {
+    /// Start, ms (0, or after a transient at the sweep start).
+    pub from_ms: f64,
+    /// End, ms.
+    pub to_ms: f64,
+    /// Where the end came from.
+    pub source: BaselineSource,
+    /// The start was moved past a transient at the sweep start.
+    pub after_start_transient: bool,
+    /// In words: what the window ends before, and why it starts where it does.
+    pub detail: String,
 }
 
 /// One QC row: a sweep (`sweep` set) or a whole series (`sweep` = None). Indices from 1.
@@ -78,77 +113,195 @@ pub struct QcRow {
     pub series: usize,
     /// Sweep within the series, from 1; None for the series summary.
     pub sweep: Option<usize>,
-    /// Holding current, pA (series: the mean over its sweeps).
+    /// Holding current, pA (series: the mean over its sweeps; current clamp: the injected
+    /// holding current the amplifier reports, for information).
     pub holding_current_pa: Option<f64>,
     /// Holding potential, mV.
     pub holding_potential_mv: Option<f64>,
     /// Series resistance, MΩ.
     pub series_resistance_mohm: Option<f64>,
+    /// The sweep's baseline window (sweep rows of voltage-clamp series).
+    pub baseline: Option<BaselineWindow>,
+    /// The series is recorded in current clamp: the voltage-clamp criteria were not applied
+    /// (one row for the whole series, `judged` false).
+    pub current_clamp: bool,
+    /// Whether the criteria were applied at all (false for a current-clamp series).
+    pub judged: bool,
     /// Whether every criterion was checked and met.
     pub pass: bool,
     /// Why not (empty when passing).
     pub reasons: Vec<String>,
 }
 
-/// End of the QC baseline of a sweep, ms from its start, and where it came from.
-pub fn baseline_end_ms(sweep: &Sweep, settings: &QcSettings) -> (f64, BaselineSource) {
+/// The reason a current-clamp series carries instead of per-sweep failures.
+pub const CURRENT_CLAMP_REASON: &str =
+    "current clamp: the voltage-clamp criteria (holding current at −60 mV, Rs) do not apply";
+
+/// Index of the first sample departing from the first by more than the threshold.
+fn first_departure(values: &[f64], scale: f64, threshold: f64) -> Option<usize> {
+    let v0 = *values.first()?;
+    values
+        .iter()
+        .position(|v| ((v - v0) * scale).abs() > threshold)
+}
+
+/// Where the baseline window of a sweep ends, ms, where that came from, and in words.
+fn window_end_ms(sweep: &Sweep, settings: &QcSettings) -> (f64, BaselineSource, String) {
     let interval_s = sweep.traces.first().map_or(1e-4, |t| t.sample_interval_s);
-    let first_departure = |values: &[f64], scale: f64| -> Option<usize> {
-        let v0 = *values.first()?;
-        values
-            .iter()
-            .position(|v| ((v - v0) * scale).abs() > settings.stimulus_threshold_um)
-    };
-    // The first output of the stimulus description to move: an external device's command
-    // (V, read as µm) or the amplifier's own command (its steps bring capacitive transients).
+    let threshold = settings.stimulus_threshold_um;
+    // The first output of the stimulus description to move, any of them: an external
+    // device's command (V, read as µm) or the amplifier's own command (its steps bring
+    // capacitive transients). 1 mV of command voltage, 1 pA of command current count as a
+    // departure of the threshold; an output in another unit moves at any change.
     let rebuilt = sweep
         .rebuilt
         .iter()
         .filter_map(|o| {
             let scale = match (o.amplifier_command, o.unit.as_str()) {
                 (false, "V") => 1.0 / settings.volts_per_um,
-                // 1 mV of command voltage, 1 pA of command current count as a departure
-                // of the threshold.
-                (true, "V") => settings.stimulus_threshold_um / 1e-3,
-                (true, "A") => settings.stimulus_threshold_um / 1e-12,
-                _ => return None,
+                (true, "V") => threshold / 1e-3,
+                (_, "A") => threshold / 1e-12,
+                _ => f64::INFINITY,
             };
-            first_departure(&o.samples, scale)
+            first_departure(&o.samples, scale, threshold).map(|i| (i, o))
         })
-        .min();
-    let found = if let Some(i) = rebuilt {
-        Some((i, BaselineSource::RebuiltCommand))
-    } else if let Some(trace) = sweep.trace(TraceKind::Command) {
-        let scale = if trace.unit == "V" {
+        .min_by_key(|(i, _)| *i);
+    let trace = sweep.trace(TraceKind::Command).and_then(|t| {
+        let scale = if t.unit == "V" {
             1.0 / settings.volts_per_um
         } else {
             1.0
         };
-        first_departure(&trace.samples, scale).map(|i| (i, BaselineSource::CommandTrace))
-    } else {
-        None
-    };
-    match found {
-        Some((i, source)) => (
-            (i as f64 * interval_s * 1e3 - settings.baseline_margin_ms).max(0.0),
-            source,
+        first_departure(&t.samples, scale, threshold).map(|i| (i, t))
+    });
+    let edge_ms = |i: usize| i as f64 * interval_s * 1e3;
+    let margin = settings.baseline_margin_ms;
+    let end = |i: usize| (edge_ms(i) - margin).max(0.0);
+    match (rebuilt, trace) {
+        (Some((i, o)), t) if t.is_none_or(|(j, _)| i <= j) => (
+            end(i),
+            BaselineSource::RebuiltOutput,
+            format!(
+                "ends {margin} ms before the first edge of DA {} ({}) at {:.2} ms",
+                o.dac_channel,
+                if o.amplifier_command {
+                    "the amplifier's command"
+                } else {
+                    "an external output"
+                },
+                edge_ms(i)
+            ),
         ),
-        None => (settings.default_baseline_ms, BaselineSource::Default),
+        (_, Some((j, t))) => (
+            end(j),
+            BaselineSource::CommandTrace,
+            format!(
+                "ends {margin} ms before the command trace {:?} departs at {:.2} ms",
+                t.label,
+                edge_ms(j)
+            ),
+        ),
+        _ => (
+            settings.default_baseline_ms,
+            BaselineSource::Default,
+            format!(
+                "the default {} ms: no output or command trace moves",
+                settings.default_baseline_ms
+            ),
+        ),
     }
 }
 
-/// Mean of a trace over `[0, baseline_end_ms)`, in the trace's unit.
-fn baseline_mean(
+/// The baseline window of a sweep: given (`QcSettings::baseline_ms`), or ending before the
+/// first edge of any output ([`BaselineSource`]) and starting after a transient at the
+/// sweep start that the current trace shows (see [`settle_start_ms`]). Both come only from
+/// the sweep's traces and rebuilt outputs, which every format keeps.
+pub fn baseline_window(sweep: &Sweep, settings: &QcSettings) -> BaselineWindow {
+    if let Some((from_ms, to_ms)) = settings.baseline_ms {
+        return BaselineWindow {
+            from_ms,
+            to_ms,
+            source: BaselineSource::Given,
+            after_start_transient: false,
+            detail: "given with --baseline-ms".into(),
+        };
+    }
+    let (to_ms, source, mut detail) = window_end_ms(sweep, settings);
+    let settled = sweep
+        .trace(TraceKind::Current)
+        .filter(|t| t.unit == "A")
+        .and_then(|t| settle_start_ms(&t.samples, t.sample_rate_hz(), to_ms, settings));
+    let from_ms = settled.unwrap_or(0.0);
+    if settled.is_some() {
+        detail.push_str(&format!(
+            "; starts at {from_ms:.2} ms, after a transient at the sweep start"
+        ));
+    }
+    BaselineWindow {
+        from_ms,
+        to_ms,
+        source,
+        after_start_transient: settled.is_some(),
+        detail,
+    }
+}
+
+/// Where the current has settled after a transient at the sweep start, ms; None when it
+/// shows none. The window `[0, to_ms)` is cut into bins of `settle_bin_ms`; a bin of its
+/// first half whose mean lies further from the window's median than 5 standard errors (the
+/// noise taken from the median absolute deviation) and `transient_floor_pa` belongs to the
+/// transient, and the window starts after the last such bin. At least half of the window
+/// is always kept.
+pub fn settle_start_ms(
+    current_a: &[f64],
+    sample_rate_hz: f64,
+    to_ms: f64,
+    settings: &QcSettings,
+) -> Option<f64> {
+    if !(sample_rate_hz.is_finite() && sample_rate_hz > 0.0) {
+        return None;
+    }
+    let n = ((to_ms * 1e-3 * sample_rate_hz).floor() as usize).min(current_a.len());
+    let bin = ((settings.settle_bin_ms * 1e-3 * sample_rate_hz).round() as usize).max(1);
+    if n < 4 * bin {
+        return None;
+    }
+    let pa: Vec<f64> = current_a[..n].iter().map(|x| x * 1e12).collect();
+    if pa.iter().any(|x| !x.is_finite()) {
+        return None;
+    }
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let m = median(&mut pa.clone());
+    let sigma = 1.4826 * median(&mut pa.iter().map(|x| (x - m).abs()).collect());
+    let limit = (5.0 * sigma / (bin as f64).sqrt()).max(settings.transient_floor_pa);
+    let last = (0..(n / 2) / bin)
+        .filter(|&k| {
+            let b = &pa[k * bin..(k + 1) * bin];
+            (b.iter().sum::<f64>() / bin as f64 - m).abs() > limit
+        })
+        .max()?;
+    Some(((last + 1) * bin) as f64 / sample_rate_hz * 1e3)
+}
+
+/// Mean of a trace over `[from_ms, to_ms)`, in the trace's unit.
+fn window_mean(
     samples: &[f64],
     sample_rate_hz: f64,
-    baseline_end_ms: f64,
+    from_ms: f64,
+    to_ms: f64,
 ) -> Result<f64, AnalysisError> {
     super::check_trace(samples, sample_rate_hz)?;
-    let n = ((baseline_end_ms * 1e-3 * sample_rate_hz).floor() as usize).min(samples.len());
-    if n == 0 {
-        return Err(AnalysisError::NoBaseline { baseline_end_ms });
+    let index = |ms: f64| ((ms * 1e-3 * sample_rate_hz).floor() as usize).min(samples.len());
+    let (a, b) = (index(from_ms), index(to_ms));
+    if b <= a {
+        return Err(AnalysisError::NoBaseline {
+            baseline_end_ms: to_ms,
+        });
     }
-    Ok(samples[..n].iter().sum::<f64>() / n as f64)
+    Ok(samples[a..b].iter().sum::<f64>() / (b - a) as f64)
 }
 
 /// Mean current over `[0, baseline_end_ms)` of a current trace in A, in pA.
@@ -157,7 +310,7 @@ pub fn holding_current_pa(
     sample_rate_hz: f64,
     baseline_end_ms: f64,
 ) -> Result<f64, AnalysisError> {
-    Ok(baseline_mean(current_a, sample_rate_hz, baseline_end_ms)? * 1e12)
+    Ok(window_mean(current_a, sample_rate_hz, 0.0, baseline_end_ms)? * 1e12)
 }
 
 /// Judges one set of values against the criteria: (pass, reasons).
@@ -168,6 +321,8 @@ pub fn judge(
     settings: &QcSettings,
 ) -> (bool, Vec<String>) {
     let mut reasons = Vec::new();
+    let held_elsewhere = holding_potential_mv
+        .is_some_and(|v| (v - settings.holding_mv).abs() > settings.holding_tolerance_mv);
     match holding_potential_mv {
         None => reasons.push(format!(
             "holding potential not recorded: cannot tell whether it was held at {} mV",
@@ -182,6 +337,8 @@ pub fn judge(
         Some(_) => {}
     }
     match holding_current_pa {
+        // Held elsewhere: the leak criterion is not judged (the reason above says so).
+        _ if held_elsewhere => {}
         None => reasons.push("no holding current: no current trace with a baseline".into()),
         Some(i) if i < -settings.max_leak_pa => reasons.push(format!(
             "holding current {i:.2} pA is more negative than −{} pA (leak larger than {} pA)",
@@ -207,17 +364,53 @@ pub fn judge(
     (reasons.is_empty(), reasons)
 }
 
-/// QC of every sweep of every series of a recording, each series followed by its summary.
+/// The one row of a current-clamp series: the criteria do not apply; the injected holding
+/// current (`holding_current_pa` metadata, CCIHold) is carried for information.
+fn current_clamp_row(recording: &Recording, cell: usize, index: usize, series: &Series) -> QcRow {
+    let injected = series
+        .metadata
+        .get("holding_current_pa")
+        .and_then(|v| v.parse::<f64>().ok())
+        .filter(|v| v.is_finite());
+    QcRow {
+        file: recording.path.clone(),
+        cell,
+        series: index,
+        sweep: None,
+        holding_current_pa: injected,
+        holding_potential_mv: None,
+        series_resistance_mohm: series.amplifier.series_resistance_mohm,
+        baseline: None,
+        current_clamp: true,
+        judged: false,
+        pass: false,
+        reasons: vec![CURRENT_CLAMP_REASON.to_string()],
+    }
+}
+
+/// Whether a series was recorded in current clamp (series metadata `clamp_mode`, from the
+/// amplifier state).
+pub fn is_current_clamp(series: &Series) -> bool {
+    series.metadata.get("clamp_mode").map(String::as_str) == Some("current-clamp")
+}
+
+/// QC of every sweep of every series of a recording, each series followed by its summary;
+/// a current-clamp series gets one row ([`CURRENT_CLAMP_REASON`]).
 pub fn qc_recording(recording: &Recording, settings: &QcSettings) -> Vec<QcRow> {
     let mut rows = Vec::new();
     for (g, group) in recording.groups.iter().enumerate() {
         for (s, series) in group.series.iter().enumerate() {
+            if is_current_clamp(series) {
+                rows.push(current_clamp_row(recording, g + 1, s + 1, series));
+                continue;
+            }
             let rs = series.amplifier.series_resistance_mohm;
             let mut currents = Vec::new();
             let mut failing = 0;
             let mut potentials = Vec::new();
             for (w, sweep) in series.sweeps.iter().enumerate() {
-                let (end_ms, _) = baseline_end_ms(sweep, settings);
+                let window = baseline_window(sweep, settings);
+                let (from_ms, to_ms) = (window.from_ms, window.to_ms);
                 let mut extra = Vec::new();
                 let current = match sweep.trace(TraceKind::Current) {
                     None => None,
@@ -228,8 +421,9 @@ pub fn qc_recording(recording: &Recording, settings: &QcSettings) -> Vec<QcRow> 
                         ));
                         None
                     }
-                    Some(t) => match holding_current_pa(&t.samples, t.sample_rate_hz(), end_ms) {
-                        Ok(v) => Some(v),
+                    Some(t) => match window_mean(&t.samples, t.sample_rate_hz(), from_ms, to_ms)
+                    {
+                        Ok(v) => Some(v * 1e12),
                         Err(e) => {
                             extra.push(e.to_string());
                             None
@@ -238,7 +432,7 @@ pub fn qc_recording(recording: &Recording, settings: &QcSettings) -> Vec<QcRow> 
                 };
                 let potential = series.amplifier.holding_mv.or_else(|| {
                     let t = sweep.trace(TraceKind::Voltage)?;
-                    let volts = baseline_mean(&t.samples, t.sample_rate_hz(), end_ms).ok()?;
+                    let volts = window_mean(&t.samples, t.sample_rate_hz(), from_ms, to_ms).ok()?;
                     Some(volts * 1e3)
                 });
                 let (mut pass, mut reasons) = judge(current, potential, rs, settings);
@@ -263,6 +457,9 @@ pub fn qc_recording(recording: &Recording, settings: &QcSettings) -> Vec<QcRow> 
                     holding_current_pa: current,
                     holding_potential_mv: potential,
                     series_resistance_mohm: rs,
+                    baseline: Some(window),
+                    current_clamp: false,
+                    judged: true,
                     pass,
                     reasons,
                 });
@@ -287,6 +484,9 @@ pub fn qc_recording(recording: &Recording, settings: &QcSettings) -> Vec<QcRow> 
                 holding_current_pa: current,
                 holding_potential_mv: potential,
                 series_resistance_mohm: rs,
+                baseline: None,
+                current_clamp: false,
+                judged: true,
                 pass,
                 reasons,
             });
@@ -378,18 +578,18 @@ mod tests {
     #[test]
     fn holding_current_is_the_baseline_before_the_stimulus() {
         let s = sweep(-4.0, 1, true);
-        let (end, source) = baseline_end_ms(&s, &QcSettings::default());
-        assert_eq!(source, BaselineSource::CommandTrace);
+        let w = baseline_window(&s, &QcSettings::default());
+        assert_eq!(w.source, BaselineSource::CommandTrace);
+        assert_eq!(w.from_ms, 0.0, "no start transient: {w:?}");
+        let end = w.to_ms;
         assert!((end - 99.0).abs() < 1e-9, "{end}");
         let t = s.trace(TraceKind::Current).unwrap();
         let i = holding_current_pa(&t.samples, FS, end).unwrap();
         // 990 samples of 1 pA noise: SE 0.03 pA; the −50 pA response after 100 ms is excluded.
         assert!((i + 4.0).abs() < 0.15, "{i}");
         let bare = sweep(-4.0, 1, false);
-        assert_eq!(
-            baseline_end_ms(&bare, &QcSettings::default()),
-            (30.0, BaselineSource::Default)
-        );
+        let w = baseline_window(&bare, &QcSettings::default());
+        assert_eq!((w.from_ms, w.to_ms, w.source), (0.0, 30.0, BaselineSource::Default));
         let mut rebuilt = bare.clone();
         rebuilt.rebuilt = vec![crate::sources::RebuiltOutput {
             dac_channel: 2,
@@ -400,10 +600,79 @@ mod tests {
                 .map(|i| if i >= 2000 { 3.0 * 0.418 } else { 0.0 })
                 .collect(),
         }];
-        assert_eq!(
-            baseline_end_ms(&rebuilt, &QcSettings::default()),
-            (199.0, BaselineSource::RebuiltCommand)
+        let w = baseline_window(&rebuilt, &QcSettings::default());
+        assert_eq!((w.to_ms, w.source), (199.0, BaselineSource::RebuiltOutput));
+        // The amplifier's own command stepping earlier ends the window before its edge.
+        rebuilt.rebuilt.push(crate::sources::RebuiltOutput {
+            dac_channel: 3,
+            position: 1,
+            unit: "V".into(),
+            amplifier_command: true,
+            samples: (0..5000)
+                .map(|i| if i >= 100 { -0.07 } else { -0.06 })
+                .collect(),
+        });
+        let w = baseline_window(&rebuilt, &QcSettings::default());
+        assert_eq!((w.to_ms, w.source), (9.0, BaselineSource::RebuiltOutput));
+        assert!(w.detail.contains("DA 3"), "{}", w.detail);
+    }
+
+    #[test]
+    fn the_window_starts_after_a_transient_at_the_sweep_start() {
+        // −4 pA with 1 pA noise; the sweep starts with a +300 pA transient decaying with
+        // a time constant of 0.5 ms.
+        let mut s = sweep(-4.0, 7, true);
+        let t = &mut s.traces[0];
+        for (i, x) in t.samples.iter_mut().enumerate().take(100) {
+            *x += 300e-12 * (-(i as f64) / 5.0).exp();
+        }
+        let w = baseline_window(&s, &QcSettings::default());
+        assert!(w.after_start_transient, "{w:?}");
+        // Mean of the transient over the 1 ms bins: 0.9–1.9 ms 19.4 pA, 2–2.9 ms 2.6 pA:
+        // the window starts after the second bin, at 2 ms.
+        assert!((w.from_ms - 2.0).abs() < 1e-9, "{w:?}");
+        let rows = qc_recording(
+            &Recording {
+                groups: vec![Group {
+                    label: "c".into(),
+                    series: vec![Series {
+                        label: "s".into(),
+                        sweeps: vec![s],
+                        amplifier: AmplifierState {
+                            series_resistance_mohm: Some(100.0),
+                            c_slow_pf: None,
+                            holding_mv: Some(-60.0),
+                        },
+                        metadata: BTreeMap::new(),
+                    }],
+                }],
+                ..recording(&[], None, None)
+            },
+            &QcSettings::default(),
         );
+        let i = rows[0].holding_current_pa.unwrap();
+        assert!((i + 4.0).abs() < 0.2, "{i}");
+        // A given window replaces the computed one.
+        let given = QcSettings {
+            baseline_ms: Some((1.0, 2.0)),
+            ..QcSettings::default()
+        };
+        let w = baseline_window(&sweep(-4.0, 7, true), &given);
+        assert_eq!((w.from_ms, w.to_ms, w.source), (1.0, 2.0, BaselineSource::Given));
+    }
+
+    #[test]
+    fn a_current_clamp_series_gets_one_row() {
+        let mut rec = recording(&[-2.0, -3.0, -4.0], Some(100.0), None);
+        let meta = &mut rec.groups[0].series[0].metadata;
+        meta.insert("clamp_mode".into(), "current-clamp".into());
+        meta.insert("holding_current_pa".into(), "15".into());
+        let rows = qc_recording(&rec, &QcSettings::default());
+        assert_eq!(rows.len(), 1, "{rows:?}");
+        let r = &rows[0];
+        assert!(r.current_clamp && !r.judged && !r.pass && r.sweep.is_none());
+        assert_eq!(r.reasons, [CURRENT_CLAMP_REASON]);
+        assert_eq!(r.holding_current_pa, Some(15.0));
     }
 
     #[test]
@@ -472,6 +741,9 @@ mod tests {
         let s = QcSettings::default();
         let off = &qc_recording(&recording(&[-2.0], Some(100.0), Some(-30.0)), &s)[0];
         assert!(!off.pass);
+        // Held elsewhere, a leak is not judged as well (no contradicting second reason).
+        let leaky = &qc_recording(&recording(&[-14.0], Some(100.0), Some(0.0)), &s)[0];
+        assert_eq!(leaky.reasons.len(), 1, "{:?}", leaky.reasons);
         assert!(
             off.reasons[0].starts_with("held at -30.0 mV, not at the criteria's -60 mV"),
             "{:?}",

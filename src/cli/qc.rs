@@ -1,13 +1,15 @@
 //! `wormtouch qc FILE... [--json] [--strict] [--max-leak-pa 10] [--max-rs-mohm 210]
-//! [--holding-mv -60]`: holding current, holding potential and series resistance per sweep
-//! and per series, against the paper's inclusion criteria.
+//! [--holding-mv -60] [--baseline-ms FROM,TO]`: holding current, holding potential and
+//! series resistance per sweep and per series, against the paper's inclusion criteria, each
+//! sweep with the baseline window its holding current was taken over; a current-clamp series
+//! gets one line saying the criteria do not apply.
 
 use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Args;
-use wormtouch::analysis::{QcRow, QcSettings, qc_recording};
+use wormtouch::analysis::{BaselineSource, QcRow, QcSettings, qc_recording};
 use wormtouch::sources::heka::{self, HekaOptions};
 use wormtouch::sources::{OpenError, Recording, open_recording};
 
@@ -35,6 +37,61 @@ pub struct QcArgs {
     /// How far from --holding-mv a recording may be held and still be judged, mV.
     #[arg(long, default_value_t = 5.0, value_name = "MV")]
     pub holding_tolerance_mv: f64,
+    /// Baseline window for the holding current, ms from the sweep start (`FROM,TO`, 0 ≤ FROM
+    /// < TO, within every sweep). Default: from the sweep start (or after a transient there)
+    /// to 1 ms before the first edge of any stimulus output, the amplifier's own command
+    /// included; 30 ms without one.
+    #[arg(long, value_name = "FROM,TO", allow_hyphen_values = true)]
+    pub baseline_ms: Option<String>,
+}
+
+/// Parses `--baseline-ms FROM,TO` (0 ≤ FROM < TO, finite).
+pub(crate) fn parse_baseline_ms(text: &str) -> anyhow::Result<(f64, f64)> {
+    let bad = |why: &str| anyhow::anyhow!("--baseline-ms {text:?}: {why}");
+    let (a, b) = text
+        .split_once(',')
+        .ok_or_else(|| bad("expected FROM,TO in ms, e.g. 0,30"))?;
+    let num = |t: &str| {
+        t.trim()
+            .parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .ok_or_else(|| bad(&format!("{:?} is not a number of ms", t.trim())))
+    };
+    let (from, to) = (num(a)?, num(b)?);
+    if from < 0.0 {
+        return Err(bad("FROM must be ≥ 0 ms (the sweep start)"));
+    }
+    if from >= to {
+        return Err(bad("FROM must be before TO"));
+    }
+    Ok((from, to))
+}
+
+/// Checks a given baseline window lies within every sweep of a recording.
+fn check_window_fits(recording: &Recording, (_, to_ms): (f64, f64)) -> anyhow::Result<()> {
+    for address in recording.addresses() {
+        let Ok(series) = recording.series_at(address) else {
+            continue;
+        };
+        for (w, sweep) in series.sweeps.iter().enumerate() {
+            let Some(t) = sweep
+                .trace(wormtouch::sources::TraceKind::Current)
+                .or(sweep.traces.first())
+            else {
+                continue;
+            };
+            let duration_ms = t.duration_s() * 1e3;
+            if to_ms > duration_ms + 1e-9 {
+                anyhow::bail!(
+                    "--baseline-ms: TO {to_ms} ms is past the end of {}, series {address},                      sweep {} ({duration_ms:.2} ms long)",
+                    recording.path,
+                    w + 1
+                );
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Runs `wormtouch qc`.
@@ -51,7 +108,13 @@ pub fn run(args: QcArgs) -> anyhow::Result<ExitCode> {
     if !args.holding_mv.is_finite() {
         anyhow::bail!("--holding-mv {}: expected a number", args.holding_mv);
     }
+    let baseline_ms = args
+        .baseline_ms
+        .as_deref()
+        .map(parse_baseline_ms)
+        .transpose()?;
     let settings = QcSettings {
+        baseline_ms,
         max_leak_pa: args.max_leak_pa,
         max_rs_mohm: args.max_rs_mohm,
         holding_mv: args.holding_mv,
@@ -62,6 +125,9 @@ pub fn run(args: QcArgs) -> anyhow::Result<ExitCode> {
     let mut warnings = Vec::new();
     for file in &args.files {
         let recording = open_any(file)?;
+        if let Some(window) = baseline_ms {
+            check_window_fits(&recording, window)?;
+        }
         warnings.extend(
             recording
                 .warnings
@@ -78,7 +144,7 @@ pub fn run(args: QcArgs) -> anyhow::Result<ExitCode> {
     } else {
         print_table(&rows)?;
     }
-    let failed = rows.iter().any(|r| !r.pass);
+    let failed = rows.iter().any(|r| r.judged && !r.pass);
     Ok(if args.strict && failed {
         ExitCode::from(1)
     } else {
@@ -117,11 +183,35 @@ fn print_table(rows: &[QcRow]) -> anyhow::Result<()> {
             writeln!(out, "{}", r.file)?;
             writeln!(
                 out,
-                "  group series  sweep  I_hold (pA)  V_hold (mV)  Rs (MΩ)  result"
+                "  group series  sweep  I_hold (pA)  V_hold (mV)  Rs (MΩ)  baseline (ms)       result"
             )?;
             file = Some(r.file.as_str());
         }
+        if r.current_clamp {
+            let injected = r
+                .holding_current_pa
+                .map(|i| format!(" (holding current {i:.1} pA injected)"))
+                .unwrap_or_default();
+            writeln!(
+                out,
+                "  {:>5} {:>6}    all  {}{injected}",
+                r.cell,
+                r.series,
+                r.reasons.join("; ")
+            )?;
+            continue;
+        }
         let sweep = r.sweep.map_or("all".to_string(), |s| s.to_string());
+        let window = r.baseline.as_ref().map_or(String::new(), |w| {
+            let from = match w.source {
+                BaselineSource::RebuiltOutput => "edge",
+                BaselineSource::CommandTrace => "command",
+                BaselineSource::Default => "default",
+                BaselineSource::Given => "given",
+            };
+            let settled = if w.after_start_transient { "+settle" } else { "" };
+            format!("{:.1}–{:.1} {from}{settled}", w.from_ms, w.to_ms)
+        });
         let result = if r.pass {
             "pass".to_string()
         } else {
@@ -129,7 +219,7 @@ fn print_table(rows: &[QcRow]) -> anyhow::Result<()> {
         };
         writeln!(
             out,
-            "  {:>5} {:>6} {:>6} {:>12} {:>12} {:>8}  {result}",
+            "  {:>5} {:>6} {:>6} {:>12} {:>12} {:>8}  {window:<18}  {result}",
             r.cell,
             r.series,
             sweep,
@@ -140,6 +230,18 @@ fn print_table(rows: &[QcRow]) -> anyhow::Result<()> {
     }
     let series: Vec<&QcRow> = rows.iter().filter(|r| r.sweep.is_none()).collect();
     let passing = series.iter().filter(|r| r.pass).count();
-    writeln!(out, "{passing} of {} series pass", series.len())?;
+    let clamp = series.iter().filter(|r| r.current_clamp).count();
+    let judged = series.len() - clamp;
+    write!(out, "{passing} of {judged} series pass")?;
+    if clamp > 0 {
+        write!(out, "; {clamp} current-clamp series not judged")?;
+    }
+    writeln!(out)?;
+    writeln!(
+        out,
+        "baseline: edge = ends 1 ms before the first edge of any stimulus output; command = \
+         before the command trace moves; default = the first 30 ms; given = --baseline-ms; \
+         +settle = starts after a transient at the sweep start"
+    )?;
     Ok(())
 }

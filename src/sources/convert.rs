@@ -2,9 +2,10 @@
 //!
 //! The chosen groups/series of a bundle are read with [`heka::read_bundle`] and written with
 //! the session writer ([`mcap_session::write_recording`]); the `.pgf` stimulation of each
-//! converted series goes along as a JSON attachment `patchmaster/<g>-<s> <label>.pgf.json`.
-//! The session is then read back and every sample compared bit for bit with the scaled
-//! Patchmaster samples, so a conversion that would change a value fails instead of
+//! converted series goes along as a JSON attachment `patchmaster/<g>-<s> <label>.pgf.json`,
+//! and every sweep's rebuilt outputs (`Sweep::rebuilt`, what QC's baseline window is
+//! computed from) as `rebuilt/<g>-<s>.toml`. The session is then read back and every sample
+//! (traces and rebuilt outputs) compared bit for bit with the Patchmaster reader's, so a conversion that would change a value fails instead of
 //! silently writing it.
 
 use std::path::{Path, PathBuf};
@@ -209,6 +210,35 @@ pub fn verify(a: &Recording, b: &Recording) -> Result<(), String> {
                         s + 1,
                         w + 1
                     ));
+                }
+                let at = || format!("group {}, series {}, sweep {}", g + 1, s + 1, w + 1);
+                if wa.rebuilt.len() != wb.rebuilt.len() {
+                    return Err(format!(
+                        "{}: {} vs {} rebuilt outputs",
+                        at(),
+                        wa.rebuilt.len(),
+                        wb.rebuilt.len()
+                    ));
+                }
+                for (oa, ob) in wa.rebuilt.iter().zip(&wb.rebuilt) {
+                    let same = oa.dac_channel == ob.dac_channel
+                        && oa.position == ob.position
+                        && oa.unit == ob.unit
+                        && oa.amplifier_command == ob.amplifier_command
+                        && oa.samples.len() == ob.samples.len()
+                        && oa
+                            .samples
+                            .iter()
+                            .zip(&ob.samples)
+                            .all(|(x, y)| x.to_bits() == y.to_bits());
+                    if !same {
+                        return Err(format!(
+                            "{}: rebuilt output DA {} (position {})",
+                            at(),
+                            oa.dac_channel,
+                            oa.position
+                        ));
+                    }
                 }
                 for (t, (ta, tb)) in wa.traces.iter().zip(&wb.traces).enumerate() {
                     let at = format!(

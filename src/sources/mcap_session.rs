@@ -19,6 +19,7 @@ mod error;
 mod index;
 mod layout;
 mod reader;
+mod rebuilt;
 mod records;
 mod schema;
 mod writer;

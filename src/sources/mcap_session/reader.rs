@@ -188,6 +188,8 @@ pub(crate) struct Collected {
     pub(crate) cells: Vec<BTreeMap<String, String>>,
     pub(crate) series: Vec<BTreeMap<String, String>>,
     pub(crate) attachments: Vec<String>,
+    /// Rebuilt-output attachments (`rebuilt/<g>-<s>.toml`): name and bytes.
+    pub(crate) rebuilt: Vec<(String, Vec<u8>)>,
     pub(crate) warnings: Vec<String>,
 }
 
@@ -285,7 +287,12 @@ impl Collector {
                 SERIES_RECORD => self.out.series.push(m.metadata),
                 _ => {}
             },
-            Record::Attachment { header, .. } => self.out.attachments.push(header.name),
+            Record::Attachment { header, data, .. } => {
+                if header.name.starts_with(super::rebuilt::REBUILT_PREFIX) {
+                    self.out.rebuilt.push((header.name.clone(), data.into_owned()));
+                }
+                self.out.attachments.push(header.name);
+            }
             _ => {}
         }
         Ok(())
@@ -588,6 +595,12 @@ pub(crate) fn assemble(path: &Path, mut c: Collected) -> Result<Recording, Sessi
                     .or(cell.as_ref().and_then(|c| c.capacitance_pf)),
                 holding_mv: amp.holding_mv.or(cell.as_ref().and_then(|c| c.holding_mv)),
             };
+            let mut rebuilt_of: Option<&(String, Vec<u8>)> = None;
+            for entry in &c.rebuilt {
+                if super::rebuilt::parse_name(&entry.0) == Some((kg, ks)) {
+                    rebuilt_of = Some(entry);
+                }
+            }
             let mut order = sweeps_of.get(&(kg, ks)).cloned().unwrap_or_default();
             order.sort_by_key(|&i| (markers[i].sweep, markers[i].start_ns));
             let mut sweeps = Vec::new();
@@ -629,6 +642,29 @@ pub(crate) fn assemble(path: &Path, mut c: Collected) -> Result<Recording, Sessi
                     traces,
                     rebuilt: vec![],
                 });
+            }
+            if let Some((name, data)) = rebuilt_of {
+                // No output may be longer than twice the series' longest trace.
+                let longest = sweeps
+                    .iter()
+                    .flat_map(|w| w.traces.iter().map(|t| t.samples.len() as u64))
+                    .max()
+                    .unwrap_or(0);
+                match super::rebuilt::decode(name, data, kg, ks, longest.max(1) * 2) {
+                    Ok(decoded) => {
+                        for (w, outputs) in decoded {
+                            match sweeps.get_mut(w as usize) {
+                                Some(sweep) => sweep.rebuilt = outputs,
+                                None => warnings.push(format!(
+                                    "attachment {name}: sweep {} is not in the series ({} sweeps); ignored",
+                                    w + 1,
+                                    sweeps.len()
+                                )),
+                            }
+                        }
+                    }
+                    Err(e) => warnings.push(format!("{e}; the rebuilt outputs are ignored")),
+                }
             }
             series_list.push(Series {
                 label: info

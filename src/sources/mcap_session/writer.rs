@@ -554,6 +554,19 @@ pub fn write_recording(
                     .map(|(k, v)| (k.clone(), v.clone()))
                     .collect(),
             });
+            // The series' rebuilt stimulus outputs, which QC's baseline window needs.
+            let s32 = index_u32(s, "series")?;
+            if let Some(data) = super::rebuilt::encode(g32, s32, series) {
+                info.attachments.push(SessionAttachment {
+                    name: super::rebuilt::attachment_name(g32, s32),
+                    media_type: "application/toml".into(),
+                    log_time_ns: series
+                        .sweeps
+                        .first()
+                        .map_or(0, |w| (w.start_s.max(0.0) * 1e9).round() as u64),
+                    data,
+                });
+            }
         }
     }
     let mut writer = SessionWriter::create(path, &info)?;
