@@ -50,8 +50,9 @@ pub struct QcSettings {
     pub baseline_ms: Option<(f64, f64)>,
     /// Width of the bins in which a transient at the sweep start is looked for, ms.
     pub settle_bin_ms: f64,
-    /// A start bin whose mean lies further than this from the window's median current (and
-    /// beyond 5 standard errors of the bin) is part of a start transient, pA.
+    /// A start bin whose mean lies further than this from the median current of the
+    /// window's start (and beyond 5 standard errors of the bin) is part of a start
+    /// transient, pA.
     pub transient_floor_pa: f64,
 }
 
@@ -247,11 +248,12 @@ pub fn baseline_window(sweep: &Sweep, settings: &QcSettings) -> BaselineWindow {
 }
 
 /// Where the current has settled after a transient at the sweep start, ms; None when it
-/// shows none. The window `[0, to_ms)` is cut into bins of `settle_bin_ms`; a bin of its
-/// first half whose mean lies further from the window's median than 5 standard errors (the
-/// noise taken from the median absolute deviation) and `transient_floor_pa` belongs to the
-/// transient, and the window starts after the last such bin. At least half of the window
-/// is always kept.
+/// shows none. The start of the window (its first `default_baseline_ms`, 30 ms, at most, so
+/// that a slow drift over a long window does not count) is cut into bins of
+/// `settle_bin_ms`; the transient is the run of bins from the sweep start whose means lie
+/// further from the span's median than 5 standard errors (the noise taken from the median
+/// absolute deviation) and `transient_floor_pa`, and the window starts after it. The run
+/// covers at most half of the span.
 pub fn settle_start_ms(
     current_a: &[f64],
     sample_rate_hz: f64,
@@ -261,7 +263,8 @@ pub fn settle_start_ms(
     if !(sample_rate_hz.is_finite() && sample_rate_hz > 0.0) {
         return None;
     }
-    let n = ((to_ms * 1e-3 * sample_rate_hz).floor() as usize).min(current_a.len());
+    let samples_in = |ms: f64| (ms * 1e-3 * sample_rate_hz).floor() as usize;
+    let n = samples_in(to_ms.min(settings.default_baseline_ms)).min(current_a.len());
     let bin = ((settings.settle_bin_ms * 1e-3 * sample_rate_hz).round() as usize).max(1);
     if n < 4 * bin {
         return None;
@@ -277,13 +280,13 @@ pub fn settle_start_ms(
     let m = median(&mut pa.clone());
     let sigma = 1.4826 * median(&mut pa.iter().map(|x| (x - m).abs()).collect());
     let limit = (5.0 * sigma / (bin as f64).sqrt()).max(settings.transient_floor_pa);
-    let last = (0..(n / 2) / bin)
-        .filter(|&k| {
+    let run = (0..(n / 2) / bin)
+        .take_while(|&k| {
             let b = &pa[k * bin..(k + 1) * bin];
             (b.iter().sum::<f64>() / bin as f64 - m).abs() > limit
         })
-        .max()?;
-    Some(((last + 1) * bin) as f64 / sample_rate_hz * 1e3)
+        .count();
+    (run > 0).then(|| (run * bin) as f64 / sample_rate_hz * 1e3)
 }
 
 /// Mean of a trace over `[from_ms, to_ms)`, in the trace's unit.

@@ -107,6 +107,9 @@ fn qc_json_rows_thresholds_and_strict_exit() {
         "holding_current_pa",
         "holding_potential_mv",
         "series_resistance_mohm",
+        "baseline",
+        "current_clamp",
+        "judged",
         "pass",
         "reasons",
     ];
@@ -124,6 +127,10 @@ fn qc_json_rows_thresholds_and_strict_exit() {
     assert!((good["series_resistance_mohm"].as_f64().unwrap() - 120.0).abs() < 1e-9);
     let i = find(1, Some(2))["holding_current_pa"].as_f64().unwrap();
     assert!((i + 4.0).abs() < 0.2, "{i}");
+    // No stimulus description: the window ends 1 ms before the command trace steps at 100 ms.
+    let w = &find(1, Some(2))["baseline"];
+    assert_eq!(w["source"], "command-trace", "{w}");
+    assert_eq!((w["from_ms"].as_f64(), w["to_ms"].as_f64()), (Some(0.0), Some(99.0)));
     let bad = find(2, Some(2));
     assert_eq!(bad["pass"], false);
     assert!(
@@ -167,23 +174,31 @@ fn qc_of_a_missing_file_exits_2() {
     assert!(stderr(&o).contains("no/such/file.mcap"), "{}", stderr(&o));
 }
 
-fn sample(name: &str) -> String {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/heka_samples/").to_string() + name;
-    assert!(
-        std::path::Path::new(&path).exists(),
-        "missing sample {path}"
-    );
+/// A real Patchmaster bundle committed under tests/data/heka.
+fn bundle(name: &str) -> String {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/heka/").to_string() + name;
+    assert!(std::path::Path::new(&path).exists(), "missing {path}");
     path
+}
+
+const BUNDLES: [&str; 3] = [
+    "load-heka-python__1.dat",
+    "patchview__190604s1c7r1.dat",
+    "patchview__test_singleFP.dat",
+];
+
+fn qc_json(args: &[&str]) -> Vec<serde_json::Value> {
+    let o = wormtouch(args);
+    assert_eq!(o.status.code(), Some(0), "{args:?}: {}", stderr(&o));
+    serde_json::from_str(&stdout(&o)).unwrap()
 }
 
 #[test]
 fn qc_of_real_patchmaster_bundles_marks_what_it_cannot_pass() {
     // A voltage-clamp bundle held at 0 mV (VHold = 0 in its amplifier state, heka-format.md
     // §1.5): every row is marked as not held at −60 mV; Rs = 1/G-series = 7.30 MΩ.
-    let vc = sample("load-heka-python__1.dat");
-    let o = wormtouch(&["qc", &vc, "--json"]);
-    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
-    let rows: Vec<serde_json::Value> = serde_json::from_str(&stdout(&o)).unwrap();
+    let vc = bundle("load-heka-python__1.dat");
+    let rows = qc_json(&["qc", &vc, "--json"]);
     assert!(!rows.is_empty());
     for r in &rows {
         assert_eq!(r["pass"], false);
@@ -197,17 +212,124 @@ fn qc_of_real_patchmaster_bundles_marks_what_it_cannot_pass() {
     }
     let rs = rows[0]["series_resistance_mohm"].as_f64().unwrap();
     assert!((rs - 7.3049).abs() < 1e-3, "{rs}");
-    // A current-clamp bundle has no current trace: no holding current, said so.
-    let cc = sample("patchview__test_singleFP.dat");
+}
+
+#[test]
+fn a_current_clamp_series_gets_one_line_not_a_failure_per_sweep() {
+    // patchview__test_singleFP: one current-clamp series of 50 sweeps (clamp mode from its
+    // amplifier state); its holding current CCIHold is reported for information.
+    let cc = bundle("patchview__test_singleFP.dat");
     let o = wormtouch(&["qc", &cc, "--json", "--strict"]);
-    assert_eq!(o.status.code(), Some(1));
+    assert_eq!(o.status.code(), Some(0), "not judged is not failed: {}", stderr(&o));
     let rows: Vec<serde_json::Value> = serde_json::from_str(&stdout(&o)).unwrap();
-    assert!(rows.iter().all(|r| r["holding_current_pa"].is_null()));
-    assert!(rows.iter().all(|r| {
-        r["reasons"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .any(|x| x.as_str().unwrap().starts_with("no holding current"))
-    }));
+    assert_eq!(rows.len(), 1, "{rows:#?}");
+    let r = &rows[0];
+    assert_eq!((r["current_clamp"].as_bool(), r["judged"].as_bool()), (Some(true), Some(false)));
+    assert!(r["sweep"].is_null() && r["baseline"].is_null());
+    assert_eq!(
+        r["reasons"],
+        serde_json::json!([
+            "current clamp: the voltage-clamp criteria (holding current at −60 mV, Rs) do not apply"
+        ])
+    );
+    let table = stdout(&wormtouch(&["qc", &cc]));
+    assert_eq!(table.matches("current clamp: the voltage-clamp criteria").count(), 1, "{table}");
+    assert!(!table.contains("FAIL"), "{table}");
+    assert!(table.contains("0 of 0 series pass; 1 current-clamp series not judged"), "{table}");
+}
+
+#[test]
+fn qc_of_each_real_bundle_and_of_its_mcap_agree_and_state_the_window() {
+    let dir = tempfile::tempdir().unwrap();
+    for name in BUNDLES {
+        let dat = bundle(name);
+        let mcap = dir.path().join(name.replace(".dat", ".mcap"));
+        let mcap = mcap.to_str().unwrap();
+        let o = wormtouch(&["convert", &dat, "--out", mcap]);
+        assert_eq!(o.status.code(), Some(0), "{name}: {}", stderr(&o));
+        let a = qc_json(&["qc", &dat, "--json"]);
+        let b = qc_json(&["qc", mcap, "--json"]);
+        assert_eq!(a.len(), b.len(), "{name}");
+        for (ra, rb) in a.iter().zip(&b) {
+            let mut ra = ra.clone();
+            let mut rb = rb.clone();
+            ra["file"] = serde_json::Value::Null;
+            rb["file"] = serde_json::Value::Null;
+            // Holding currents, reasons and windows identical, number for number.
+            assert_eq!(ra, rb, "{name}");
+            if ra["sweep"].is_u64() && ra["judged"] == true {
+                let w = &ra["baseline"];
+                let (from, to) = (w["from_ms"].as_f64().unwrap(), w["to_ms"].as_f64().unwrap());
+                assert!(0.0 <= from && from < to, "{name}: {w}");
+                assert!(!w["detail"].as_str().unwrap().is_empty());
+            }
+        }
+        let table = stdout(&wormtouch(&["qc", mcap]));
+        assert!(table.contains("baseline (ms)"), "{table}");
+    }
+}
+
+/// Mean of `samples` over `[from_ms, to_ms)` at `rate_hz`, pA (samples in A).
+fn mean_pa(samples: &[f64], rate_hz: f64, from_ms: f64, to_ms: f64) -> f64 {
+    let a = (from_ms * rate_hz / 1e3).round() as usize;
+    let b = (to_ms * rate_hz / 1e3).round() as usize;
+    samples[a..b].iter().sum::<f64>() / (b - a) as f64 * 1e12
+}
+
+#[test]
+fn the_window_of_a_real_sweep_keeps_clear_of_the_capacitive_transient() {
+    use wormtouch::sources::heka::{self, HekaOptions};
+    let dat = bundle("load-heka-python__1.dat");
+    let rec = heka::open(std::path::Path::new(&dat), &HekaOptions::default()).unwrap();
+    let sweep = &rec.groups[0].series[0].sweeps[10];
+    let current = sweep.trace(TraceKind::Current).unwrap();
+    let rate = current.sample_rate_hz();
+    let pa = |i: usize| current.samples[i] * 1e12;
+    // The sweep: −6.25 pA at t = 0 and a capacitive transient of +1805 pA later on.
+    assert!((pa(0) + 6.25).abs() < 0.01, "{}", pa(0));
+    let (peak_at, peak) = (0..current.samples.len())
+        .map(|i| (i, pa(i)))
+        .max_by(|x, y| x.1.total_cmp(&y.1))
+        .unwrap();
+    assert!((peak - 1805.0).abs() < 5.0, "{peak} pA at sample {peak_at}");
+
+    let rows = qc_json(&["qc", &dat, "--json"]);
+    let row = rows
+        .iter()
+        .find(|r| r["cell"] == 1 && r["series"] == 1 && r["sweep"] == 11)
+        .unwrap();
+    let w = &row["baseline"];
+    let (from, to) = (w["from_ms"].as_f64().unwrap(), w["to_ms"].as_f64().unwrap());
+    // The window ends before the transient, and before the amplifier's command steps.
+    assert!((to * rate / 1e3) < peak_at as f64, "{w} vs the transient at sample {peak_at}");
+    assert_eq!(w["source"], "rebuilt-output", "{w}");
+    let i = row["holding_current_pa"].as_f64().unwrap();
+    assert!((i - mean_pa(&current.samples, rate, from, to)).abs() < 1e-6, "{i}");
+    assert!((i - pa(0)).abs() < 3.0, "{i} pA vs {} pA at t = 0", pa(0));
+
+    // --baseline-ms replaces the window, for every sweep.
+    let rows = qc_json(&["qc", &dat, "--json", "--baseline-ms", "1,5"]);
+    for r in rows.iter().filter(|r| r["sweep"].is_u64()) {
+        assert_eq!(r["baseline"]["source"], "given", "{r}");
+        assert_eq!(r["baseline"]["from_ms"].as_f64(), Some(1.0));
+        assert_eq!(r["baseline"]["to_ms"].as_f64(), Some(5.0));
+    }
+    let row = rows
+        .iter()
+        .find(|r| r["cell"] == 1 && r["series"] == 1 && r["sweep"] == 11)
+        .unwrap();
+    let i = row["holding_current_pa"].as_f64().unwrap();
+    assert!((i - mean_pa(&current.samples, rate, 1.0, 5.0)).abs() < 1e-6, "{i}");
+    // Bad windows: exit 2, naming what is wrong.
+    for (arg, says) in [
+        ("5,1", "FROM must be before TO"),
+        ("-1,3", "FROM must be ≥ 0"),
+        ("0", "expected FROM,TO"),
+        ("0,x", "not a number"),
+        ("0,1000", "past the end of"),
+    ] {
+        let o = wormtouch(&["qc", &dat, "--baseline-ms", arg]);
+        assert_eq!(o.status.code(), Some(2), "{arg}");
+        assert!(stderr(&o).contains(says), "{arg}: {}", stderr(&o));
+    }
 }
