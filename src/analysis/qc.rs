@@ -424,8 +424,7 @@ pub fn qc_recording(recording: &Recording, settings: &QcSettings) -> Vec<QcRow> 
                         ));
                         None
                     }
-                    Some(t) => match window_mean(&t.samples, t.sample_rate_hz(), from_ms, to_ms)
-                    {
+                    Some(t) => match window_mean(&t.samples, t.sample_rate_hz(), from_ms, to_ms) {
                         Ok(v) => Some(v * 1e12),
                         Err(e) => {
                             extra.push(e.to_string());
@@ -592,7 +591,10 @@ mod tests {
         assert!((i + 4.0).abs() < 0.15, "{i}");
         let bare = sweep(-4.0, 1, false);
         let w = baseline_window(&bare, &QcSettings::default());
-        assert_eq!((w.from_ms, w.to_ms, w.source), (0.0, 30.0, BaselineSource::Default));
+        assert_eq!(
+            (w.from_ms, w.to_ms, w.source),
+            (0.0, 30.0, BaselineSource::Default)
+        );
         let mut rebuilt = bare.clone();
         rebuilt.rebuilt = vec![crate::sources::RebuiltOutput {
             dac_channel: 2,
@@ -661,7 +663,10 @@ mod tests {
             ..QcSettings::default()
         };
         let w = baseline_window(&sweep(-4.0, 7, true), &given);
-        assert_eq!((w.from_ms, w.to_ms, w.source), (1.0, 2.0, BaselineSource::Given));
+        assert_eq!(
+            (w.from_ms, w.to_ms, w.source),
+            (1.0, 2.0, BaselineSource::Given)
+        );
     }
 
     #[test]

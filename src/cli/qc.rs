@@ -209,7 +209,11 @@ fn print_table(rows: &[QcRow]) -> anyhow::Result<()> {
                 BaselineSource::Default => "default",
                 BaselineSource::Given => "given",
             };
-            let settled = if w.after_start_transient { "+settle" } else { "" };
+            let settled = if w.after_start_transient {
+                "+settle"
+            } else {
+                ""
+            };
             format!("{:.1}–{:.1} {from}{settled}", w.from_ms, w.to_ms)
         });
         let result = if r.pass {

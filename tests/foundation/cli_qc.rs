@@ -130,7 +130,10 @@ fn qc_json_rows_thresholds_and_strict_exit() {
     // No stimulus description: the window ends 1 ms before the command trace steps at 100 ms.
     let w = &find(1, Some(2))["baseline"];
     assert_eq!(w["source"], "command-trace", "{w}");
-    assert_eq!((w["from_ms"].as_f64(), w["to_ms"].as_f64()), (Some(0.0), Some(99.0)));
+    assert_eq!(
+        (w["from_ms"].as_f64(), w["to_ms"].as_f64()),
+        (Some(0.0), Some(99.0))
+    );
     let bad = find(2, Some(2));
     assert_eq!(bad["pass"], false);
     assert!(
@@ -181,10 +184,13 @@ fn bundle(name: &str) -> String {
     path
 }
 
-const BUNDLES: [&str; 3] = [
+/// Every bundle of tests/data/heka: the three public ones and the TRN-rig fixture.
+const BUNDLES: [&str; 5] = [
     "load-heka-python__1.dat",
     "patchview__190604s1c7r1.dat",
     "patchview__test_singleFP.dat",
+    "trn_rig_le.dat",
+    "trn_rig_be.dat",
 ];
 
 fn qc_json(args: &[&str]) -> Vec<serde_json::Value> {
@@ -220,11 +226,19 @@ fn a_current_clamp_series_gets_one_line_not_a_failure_per_sweep() {
     // amplifier state); its holding current CCIHold is reported for information.
     let cc = bundle("patchview__test_singleFP.dat");
     let o = wormtouch(&["qc", &cc, "--json", "--strict"]);
-    assert_eq!(o.status.code(), Some(0), "not judged is not failed: {}", stderr(&o));
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "not judged is not failed: {}",
+        stderr(&o)
+    );
     let rows: Vec<serde_json::Value> = serde_json::from_str(&stdout(&o)).unwrap();
     assert_eq!(rows.len(), 1, "{rows:#?}");
     let r = &rows[0];
-    assert_eq!((r["current_clamp"].as_bool(), r["judged"].as_bool()), (Some(true), Some(false)));
+    assert_eq!(
+        (r["current_clamp"].as_bool(), r["judged"].as_bool()),
+        (Some(true), Some(false))
+    );
     assert!(r["sweep"].is_null() && r["baseline"].is_null());
     assert_eq!(
         r["reasons"],
@@ -233,9 +247,18 @@ fn a_current_clamp_series_gets_one_line_not_a_failure_per_sweep() {
         ])
     );
     let table = stdout(&wormtouch(&["qc", &cc]));
-    assert_eq!(table.matches("current clamp: the voltage-clamp criteria").count(), 1, "{table}");
+    assert_eq!(
+        table
+            .matches("current clamp: the voltage-clamp criteria")
+            .count(),
+        1,
+        "{table}"
+    );
     assert!(!table.contains("FAIL"), "{table}");
-    assert!(table.contains("0 of 0 series pass; 1 current-clamp series not judged"), "{table}");
+    assert!(
+        table.contains("0 of 0 series pass; 1 current-clamp series not judged"),
+        "{table}"
+    );
 }
 
 #[test]
@@ -301,10 +324,16 @@ fn the_window_of_a_real_sweep_keeps_clear_of_the_capacitive_transient() {
     let w = &row["baseline"];
     let (from, to) = (w["from_ms"].as_f64().unwrap(), w["to_ms"].as_f64().unwrap());
     // The window ends before the transient, and before the amplifier's command steps.
-    assert!((to * rate / 1e3) < peak_at as f64, "{w} vs the transient at sample {peak_at}");
+    assert!(
+        (to * rate / 1e3) < peak_at as f64,
+        "{w} vs the transient at sample {peak_at}"
+    );
     assert_eq!(w["source"], "rebuilt-output", "{w}");
     let i = row["holding_current_pa"].as_f64().unwrap();
-    assert!((i - mean_pa(&current.samples, rate, from, to)).abs() < 1e-6, "{i}");
+    assert!(
+        (i - mean_pa(&current.samples, rate, from, to)).abs() < 1e-6,
+        "{i}"
+    );
     assert!((i - pa(0)).abs() < 3.0, "{i} pA vs {} pA at t = 0", pa(0));
 
     // --baseline-ms replaces the window, for every sweep.
@@ -319,7 +348,10 @@ fn the_window_of_a_real_sweep_keeps_clear_of_the_capacitive_transient() {
         .find(|r| r["cell"] == 1 && r["series"] == 1 && r["sweep"] == 11)
         .unwrap();
     let i = row["holding_current_pa"].as_f64().unwrap();
-    assert!((i - mean_pa(&current.samples, rate, 1.0, 5.0)).abs() < 1e-6, "{i}");
+    assert!(
+        (i - mean_pa(&current.samples, rate, 1.0, 5.0)).abs() < 1e-6,
+        "{i}"
+    );
     // Bad windows: exit 2, naming what is wrong.
     for (arg, says) in [
         ("5,1", "FROM must be before TO"),

@@ -289,7 +289,9 @@ impl Collector {
             },
             Record::Attachment { header, data, .. } => {
                 if header.name.starts_with(super::rebuilt::REBUILT_PREFIX) {
-                    self.out.rebuilt.push((header.name.clone(), data.into_owned()));
+                    self.out
+                        .rebuilt
+                        .push((header.name.clone(), data.into_owned()));
                 }
                 self.out.attachments.push(header.name);
             }

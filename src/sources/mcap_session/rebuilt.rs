@@ -108,7 +108,8 @@ pub fn decode(
     series: u32,
     max_samples: u64,
 ) -> Result<Decoded, String> {
-    let text = std::str::from_utf8(data).map_err(|e| format!("attachment {name}: not UTF-8: {e}"))?;
+    let text =
+        std::str::from_utf8(data).map_err(|e| format!("attachment {name}: not UTF-8: {e}"))?;
     let doc: FileDoc =
         toml::from_str(text).map_err(|e| format!("attachment {name}: {}", e.message()))?;
     if (doc.group, doc.series) != (group, series) {
@@ -196,10 +197,17 @@ mod tests {
                 .zip(&out.samples)
                 .all(|(x, y)| x.to_bits() == y.to_bits())
         );
-        assert_eq!((b.dac_channel, b.position, b.amplifier_command), (3, 1, true));
+        assert_eq!(
+            (b.dac_channel, b.position, b.amplifier_command),
+            (3, 1, true)
+        );
         let e = decode(&name, &data, 1, 2, 999).unwrap_err();
         assert!(e.contains("more than 999 samples"), "{e}");
-        assert!(decode(&name, &data, 0, 2, 1000).unwrap_err().contains("names group 1"));
+        assert!(
+            decode(&name, &data, 0, 2, 1000)
+                .unwrap_err()
+                .contains("names group 1")
+        );
         assert!(decode(&name, b"runs = [", 1, 2, 10).is_err());
     }
 }
