@@ -3,20 +3,27 @@
 //!
 //! * `qc`: holding current, holding potential and series resistance per sweep and series
 //!   against the paper's inclusion criteria ([`QcSettings`], [`qc_recording`]).
-//! * `peaks`: response measurement as the lab's analysis does it
-//!   ([`measure_responses`] on a plain slice of pA + sample rate + stimulus times, so
-//!   recorded and predicted currents go through the same code).
+//! * `measure`: stimulus detection from the command and response measurement as the lab's
+//!   analysis does them ([`detect_stimuli`], [`measure_responses`], [`measure_sweep`] on
+//!   plain slices, so recorded and predicted currents go through the same code).
+//! * `exclusions`: the sweep-exclusion sidecar beside a recording ([`Exclusions`]).
+//! * `metadata`: the lab's per-cell metadata sheet and `--where` filters ([`MetadataSheet`]).
 //! * `fit`: single-exponential fits by variable projection ([`fit_exponential`]).
 
+mod exclusions;
 mod fit;
-mod peaks;
+mod measure;
+mod metadata;
 mod qc;
 
+pub use exclusions::{ExclusionError, Exclusions, SweepKey, sidecar_path};
 pub use fit::{ExpFit, FitError, FitParams, fit_exponential};
-pub use peaks::{
-    Measurement, PeakParams, Response, Stimulus, measure_responses, moving_average,
+pub use measure::{
+    DetectParams, DetectedStimulus, Measurement, PeakParams, Response, Stimulus, StimulusKind,
+    SweepMeasurement, detect_stimuli, measure_responses, measure_sweep, moving_average,
     stimuli_of_sweep, sure_threshold,
 };
+pub use metadata::{MetadataError, MetadataSheet, WhereFilter, normalize_header};
 pub use qc::{
     BaselineSource, QcRow, QcSettings, baseline_end_ms, holding_current_pa, judge, qc_recording,
 };

@@ -8,6 +8,7 @@ pub mod device_sim;
 pub mod figures;
 pub mod inspect;
 pub mod live;
+pub mod measure;
 pub mod mech;
 pub mod predict;
 pub mod preview;

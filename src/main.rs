@@ -42,6 +42,8 @@ enum Command {
     Inspect(cli::inspect::InspectArgs),
     /// Check recordings against the inclusion criteria: holding current, Rs, holding potential.
     Qc(cli::qc::QcArgs),
+    /// Measure every stimulus's response as the lab does: peak, kinetics, charge, per cell, pooled.
+    Measure(cli::measure::MeasureArgs),
     /// Convert a Patchmaster bundle (or one group/series) into an MCAP session, verified bit for bit.
     Convert(cli::convert::ConvertArgs),
     /// Fit the photodiode calibration (µm per volt) from a series of known steps.
@@ -68,6 +70,7 @@ fn main() -> ExitCode {
         Command::Convert(args) => cli::convert::run(args),
         Command::Protocol(args) => cli::protocol::run(args),
         Command::Qc(args) => cli::qc::run(args),
+        Command::Measure(args) => cli::measure::run(args),
         Command::Calibrate(args) => cli::calibrate::run(args),
         Command::DeviceSim(args) => cli::device_sim::run(args),
         Command::Live(args) => cli::live::run(args),

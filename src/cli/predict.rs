@@ -109,6 +109,8 @@ struct FromRecording {
     drive: stimulus::Drive,
     rig_origin: RigOrigin,
     stimuli: Vec<Stimulus>,
+    /// Sweeps skipped because the recording's sidecar excludes them.
+    excluded_sweeps: usize,
 }
 
 #[derive(Serialize)]
@@ -141,6 +143,9 @@ struct Output {
     drive: Option<stimulus::Drive>,
     #[serde(skip_serializing_if = "Option::is_none")]
     rig: Option<RigOrigin>,
+    /// Sweeps skipped because the recording's sidecar (`REC.exclude`) excludes them.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    excluded_sweeps: Option<usize>,
     /// Which scene was used: a file, the recording's attachment, or the default.
     scene: String,
     /// Peaks are measured from the current just before each movement.
@@ -202,7 +207,7 @@ pub fn run(args: PredictArgs) -> anyhow::Result<ExitCode> {
         (None, None) => bail!("give --protocol FILE or --recording FILE"),
     };
     if stimuli.is_empty() {
-        bail!("{source}: no sweeps to predict");
+        bail!("{source}: no sweeps to predict (a sidecar may exclude them all)");
     }
     // The library only needs to reach the deepest depth any sweep asks for.
     let w_max = stimuli
@@ -264,6 +269,7 @@ pub fn run(args: PredictArgs) -> anyhow::Result<ExitCode> {
         series: from_rec.as_ref().map(|r| r.address.series),
         drive: from_rec.as_ref().map(|r| r.drive),
         rig: from_rec.as_ref().map(|r| r.rig_origin),
+        excluded_sweeps: from_rec.as_ref().map(|r| r.excluded_sweeps),
         scene: scene_origin.label(),
         peaks_relative_to: "the current just before each movement",
         scene_key: scene.key(),
@@ -344,8 +350,14 @@ fn from_recording(
     } else {
         None
     };
+    let exclusions = wormtouch::analysis::Exclusions::load_for(rec, path)?;
     let mut stimuli = Vec::new();
+    let mut excluded_sweeps = 0;
     for (k, sweep) in series.sweeps.iter().enumerate() {
+        if exclusions.is_excluded(address.cell, address.series, k + 1) {
+            excluded_sweeps += 1;
+            continue;
+        }
         let label = format!("cell {} series {} sweep {} ({})", address.cell, address.series, k + 1, sweep.label);
         let at = format!("{}: {label}", path.display());
         let s = stimulus::sweep_stimulus(series, sweep, rig, drive, &at)?;
@@ -363,6 +375,7 @@ fn from_recording(
         drive,
         rig_origin: rig.origin,
         stimuli,
+        excluded_sweeps,
     })
 }
 
@@ -400,6 +413,9 @@ fn print_summary(out: &Output) -> std::io::Result<()> {
                 RigOrigin::Scene => "the scene's [rig]",
             }
         )?;
+    }
+    if let Some(n) = out.excluded_sweeps.filter(|&n| n > 0) {
+        writeln!(o, "excluded     {n} sweeps (the recording's .exclude sidecar)")?;
     }
     writeln!(o, "scene        {}", out.scene)?;
     writeln!(o, "scene key    {}", out.scene_key)?;

@@ -1,13 +1,16 @@
 //! `wormtouch qc FILE... [--json] [--strict] [--max-leak-pa 10] [--max-rs-mohm 210]
 //! [--holding-mv -60]`: holding current, holding potential and series resistance per sweep
-//! and per series, against the paper's inclusion criteria.
+//! and per series, against the paper's inclusion criteria. Sweeps a sidecar excludes
+//! (`REC.exclude`, docs/measure.md) are skipped and counted.
 
 use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Args;
-use wormtouch::analysis::{QcRow, QcSettings, qc_recording};
+use std::collections::BTreeMap;
+
+use wormtouch::analysis::{Exclusions, QcRow, QcSettings, qc_recording};
 use wormtouch::sources::heka::{self, HekaOptions};
 use wormtouch::sources::{OpenError, Recording, open_recording};
 
@@ -60,23 +63,38 @@ pub fn run(args: QcArgs) -> anyhow::Result<ExitCode> {
     };
     let mut rows: Vec<QcRow> = Vec::new();
     let mut warnings = Vec::new();
+    let mut excluded = 0;
     for file in &args.files {
         let recording = open_any(file)?;
+        let exclusions = Exclusions::load_for(&recording, file)?;
+        excluded += exclusions.len();
+        let (recording, kept) = without_excluded(recording, &exclusions);
         warnings.extend(
             recording
                 .warnings
                 .iter()
                 .map(|w| format!("{}: {w}", file.display())),
         );
-        rows.extend(qc_recording(&recording, &settings));
+        rows.extend(qc_recording(&recording, &settings).into_iter().map(|mut r| {
+            // Back to the sweep's number in the file.
+            r.sweep = r.sweep.and_then(|k| {
+                kept.get(&(r.cell, r.series))
+                    .and_then(|v| v.get(k - 1))
+                    .map(|&i| i + 1)
+            });
+            r
+        }));
     }
     for w in &warnings {
         eprintln!("wormtouch: warning: {w}");
     }
+    if excluded > 0 {
+        eprintln!("wormtouch: {excluded} sweeps excluded by sidecars (.exclude) were skipped");
+    }
     if args.json {
         super::print_json(&rows)?;
     } else {
-        print_table(&rows)?;
+        print_table(&rows, excluded)?;
     }
     let failed = rows.iter().any(|r| !r.pass);
     Ok(if args.strict && failed {
@@ -109,7 +127,34 @@ fn opt(v: Option<f64>, digits: usize) -> String {
     v.map_or("—".to_string(), |x| format!("{x:.digits$}"))
 }
 
-fn print_table(rows: &[QcRow]) -> anyhow::Result<()> {
+/// The recording without the sweeps `exclusions` names, and for each (cell, series) from 1
+/// the indices (from 0) of the sweeps kept.
+fn without_excluded(
+    mut recording: Recording,
+    exclusions: &Exclusions,
+) -> (Recording, BTreeMap<(usize, usize), Vec<usize>>) {
+    let mut kept = BTreeMap::new();
+    for (g, group) in recording.groups.iter_mut().enumerate() {
+        for (s, series) in group.series.iter_mut().enumerate() {
+            let keep: Vec<usize> = (0..series.sweeps.len())
+                .filter(|&w| !exclusions.is_excluded(g + 1, s + 1, w + 1))
+                .collect();
+            if keep.len() < series.sweeps.len() {
+                let sweeps = std::mem::take(&mut series.sweeps);
+                series.sweeps = sweeps
+                    .into_iter()
+                    .enumerate()
+                    .filter(|(w, _)| keep.contains(w))
+                    .map(|(_, sw)| sw)
+                    .collect();
+            }
+            kept.insert((g + 1, s + 1), keep);
+        }
+    }
+    (recording, kept)
+}
+
+fn print_table(rows: &[QcRow], excluded: usize) -> anyhow::Result<()> {
     let mut out = std::io::stdout().lock();
     let mut file: Option<&str> = None;
     for r in rows {
@@ -141,5 +186,8 @@ fn print_table(rows: &[QcRow]) -> anyhow::Result<()> {
     let series: Vec<&QcRow> = rows.iter().filter(|r| r.sweep.is_none()).collect();
     let passing = series.iter().filter(|r| r.pass).count();
     writeln!(out, "{passing} of {} series pass", series.len())?;
+    if excluded > 0 {
+        writeln!(out, "{excluded} sweeps excluded by sidecars (.exclude), not checked")?;
+    }
     Ok(())
 }

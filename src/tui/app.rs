@@ -62,6 +62,11 @@ pub trait SweepSource {
     fn edit_status(&self) -> Option<String> {
         None
     }
+    /// Replay: marks the sweep excluded, or included again, in the recording's sidecar
+    /// (`analysis::Exclusions`) and saves it; the status-bar message, or why not.
+    fn toggle_exclusion(&mut self, _series: usize, _sweep: usize) -> Result<String, String> {
+        Err("sweep exclusions are kept for recordings (the replay view)".into())
+    }
     /// Live: takes in what arrived; true when the sweep on screen changed.
     fn poll(&mut self, _sweep: &mut SweepData) -> bool {
         false
@@ -629,6 +634,13 @@ impl App {
                     };
                     self.set_sweep(next, 0);
                 }
+            }
+            Action::ToggleExclusion => {
+                self.message = Some(
+                    match self.source.toggle_exclusion(self.series, self.sweep_index) {
+                        Ok(m) | Err(m) => m,
+                    },
+                );
             }
             Action::EditScene => {
                 self.editor = Some(SceneEditor::new(&self.model_a.scene, &self.model_b.scene));

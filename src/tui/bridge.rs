@@ -4,36 +4,55 @@
 //! swapped in without touching a view.
 
 use super::data::{PeakMark, QcView, TraceData};
-use crate::predict::{PeakKind, find_peaks};
 use std::collections::HashMap;
 
-use crate::analysis::{QcSettings, qc_recording};
+use crate::analysis::{
+    DetectParams, PeakParams, QcSettings, Stimulus, detect_stimuli, measure_responses,
+    qc_recording,
+};
 use crate::sources::Recording;
 
-/// On and off peaks of a current for its depth stimulus, through the prediction stage's
-/// peak finder ([`crate::predict::find_peaks`]), so recorded and predicted currents are
-/// measured by the same code. The stimulus (at `drive_rate_hz`) is read at the current's
-/// sample times; peaks are placed at their absolute current (baseline + peak).
+/// On and off peaks of a current for its depth stimulus, measured as `wormtouch measure`
+/// measures them (`analysis::detect_stimuli` on the stimulus, `analysis::measure_responses`
+/// on the current: leak subtraction, 1 ms smoothing, the lab's threshold and windows), so
+/// recorded and predicted currents are marked by the one measurement. Only responses above
+/// threshold are marked, at their absolute smoothed current (baseline + peak); a stimulus
+/// that indents is an on-response.
 pub fn measure_peaks(current: &TraceData, drive_um: &[f64], drive_rate_hz: f64) -> Vec<PeakMark> {
     let s = current.pyramid.samples();
     if s.is_empty() || drive_um.is_empty() || s.iter().any(|v| !v.is_finite()) {
         return Vec::new();
     }
-    let depth: Vec<f64> = (0..s.len())
-        .map(|i| {
-            let t = current.t0_s + i as f64 * current.dt_s;
-            let j = (t * drive_rate_hz)
-                .round()
-                .clamp(0.0, (drive_um.len() - 1) as f64);
-            drive_um[j as usize]
+    let Ok(stimuli) = detect_stimuli(drive_um, drive_rate_hz, &DetectParams::default()) else {
+        return Vec::new();
+    };
+    // Stimulus times are from the sweep start; the current's samples from its t0.
+    let t0_ms = current.t0_s * 1e3;
+    let duration_ms = s.len() as f64 * current.dt_s * 1e3;
+    let kept: Vec<_> = stimuli
+        .iter()
+        .filter(|st| st.start_ms - t0_ms >= 0.0 && st.start_ms - t0_ms < duration_ms)
+        .collect();
+    let windows: Vec<Stimulus> = kept
+        .iter()
+        .map(|st| Stimulus {
+            start_ms: st.start_ms - t0_ms,
+            end_ms: st.stop_ms - t0_ms,
         })
         .collect();
-    find_peaks(&depth, s, 1.0 / current.dt_s)
-        .into_iter()
-        .map(|p| PeakMark {
-            t_s: current.t0_s + p.t_ms * 1e-3,
-            value_pa: p.baseline_pa + p.current_pa,
-            on: p.kind == PeakKind::On,
+    let Ok(m) = measure_responses(s, 1.0 / current.dt_s, &windows, &PeakParams::default()) else {
+        return Vec::new();
+    };
+    m.responses
+        .iter()
+        .zip(&kept)
+        .filter(|(r, _)| r.detected)
+        .filter_map(|(r, st)| {
+            Some(PeakMark {
+                t_s: current.t0_s + r.peak_time_ms? * 1e-3,
+                value_pa: m.baseline_pa + r.peak_pa,
+                on: st.size_um > 0.0,
+            })
         })
         .collect()
 }
@@ -77,23 +96,31 @@ mod tests {
 
     #[test]
     fn peaks_of_a_step_on_both_edges() {
-        // 10 kHz: step to 5 µm from 10 to 60 ms; current −2 pA baseline, −20 pA 2 ms
-        // after the on edge, −12 pA 2 ms after the off edge.
+        // 10 kHz: step to 5 µm from 40 to 240 ms; current −2 pA baseline, an inward
+        // response of 20 pA (τ_rise 0.3 ms, τ_decay 5 ms) after the on edge and of 12 pA
+        // after the off edge.
         let rate = 10_000.0;
-        let depth: Vec<f64> = (0..1000)
-            .map(|i| if (100..600).contains(&i) { 5.0 } else { 0.0 })
+        let depth: Vec<f64> = (0..4000)
+            .map(|i| if (400..2400).contains(&i) { 5.0 } else { 0.0 })
             .collect();
-        let cur: Vec<f64> = (0..1000)
-            .map(|i| match i {
-                120 => -20.0,
-                620 => -12.0,
-                _ => -2.0,
+        let (tr, td) = (0.3f64, 5.0f64);
+        let t_peak = (td / tr).ln() * tr * td / (td - tr);
+        let shape = |s: f64| if s > 0.0 { (-s / td).exp() - (-s / tr).exp() } else { 0.0 };
+        let norm = shape(t_peak);
+        let cur: Vec<f64> = (0..4000)
+            .map(|i| {
+                let t = i as f64 / 10.0;
+                -2.0 - 20.0 * shape(t - 40.0) / norm - 12.0 * shape(t - 240.0) / norm
             })
             .collect();
-        let td = TraceData::new("I", 1.0 / rate, 0.0, cur);
-        let peaks = measure_peaks(&td, &depth, rate);
+        let td_ = TraceData::new("I", 1.0 / rate, 0.0, cur);
+        let peaks = measure_peaks(&td_, &depth, rate);
         assert_eq!(peaks.len(), 2, "{peaks:?}");
-        assert!((peaks[0].t_s - 0.012).abs() < 1e-12 && peaks[0].value_pa == -20.0 && peaks[0].on);
-        assert!((peaks[1].t_s - 0.062).abs() < 1e-12 && peaks[1].value_pa == -12.0 && !peaks[1].on);
+        assert!(peaks[0].on && !peaks[1].on);
+        // The 1 ms moving average lowers a fast peak a little (< 8 %) and delays it < 0.3 ms.
+        assert!((peaks[0].t_s - (0.040 + t_peak * 1e-3)).abs() < 0.3e-3, "{peaks:?}");
+        assert!((peaks[1].t_s - (0.240 + t_peak * 1e-3)).abs() < 0.3e-3, "{peaks:?}");
+        assert!(peaks[0].value_pa < -2.0 - 0.92 * 20.0 && peaks[0].value_pa > -22.0, "{peaks:?}");
+        assert!(peaks[1].value_pa < -2.0 - 0.92 * 12.0 && peaks[1].value_pa > -14.0, "{peaks:?}");
     }
 }

@@ -45,6 +45,9 @@ pub enum Action {
     NextSeries,
     /// Previous series.
     PrevSeries,
+    /// Replay: mark the sweep on screen excluded (or included again) in the recording's
+    /// `.exclude` sidecar, which `qc`, `measure` and `predict` honour.
+    ToggleExclusion,
     /// Open the scene editor.
     EditScene,
     /// Turn the comparison with a second scene on or off.
@@ -171,6 +174,13 @@ pub const KEYMAP: &[Binding] = &[
     ),
     bind(Main, Char('P'), Action::PrevSeries, "", ""),
     bind(Main, Char('e'), Action::EditScene, "e", "edit the scene"),
+    bind(
+        Main,
+        Char('x'),
+        Action::ToggleExclusion,
+        "x",
+        "replay: exclude / include this sweep (.exclude)",
+    ),
     bind(
         Main,
         Char('c'),

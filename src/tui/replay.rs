@@ -224,6 +224,27 @@ impl RecordingSource {
 }
 
 impl SweepSource for RecordingSource {
+    fn toggle_exclusion(&mut self, series: usize, sweep: usize) -> Result<String, String> {
+        use crate::analysis::{Exclusions, SweepKey};
+        let &(g, s) = self.index.get(series).ok_or("no such series")?;
+        let path = std::path::Path::new(&self.recording.path);
+        let mut ex = Exclusions::load_for(&self.recording, path).map_err(|e| e.to_string())?;
+        let key = SweepKey {
+            cell: g + 1,
+            series: s + 1,
+            sweep: sweep + 1,
+        };
+        let now = ex.toggle(key, Some("marked in the replay view".into()));
+        ex.save().map_err(|e| e.to_string())?;
+        Ok(format!(
+            "cell {} series {} sweep {} {} ({})",
+            key.cell,
+            key.series,
+            key.sweep,
+            if now { "excluded" } else { "included again" },
+            ex.path().display()
+        ))
+    }
     fn kind(&self) -> ViewKind {
         ViewKind::Replay
     }
