@@ -163,5 +163,4 @@ impl SeriesArgs {
         }
         Ok(address)
     }
-
 }
