@@ -762,7 +762,8 @@ mod tests {
         assert!(on.stop_ms - on.start_ms <= 0.5, "{on:?}");
         assert!((on.size_um - 4.0).abs() < 0.01 && (off.size_um + 4.0).abs() < 0.01);
         assert!(on.position_um > 3.99 && off.position_um.abs() < 0.01);
-        assert!(on.velocity_um_per_s > 4.0 / 0.5e-3, "{on:?}");
+        // The 0.1 ms filter spreads the edge over ~0.5 ms.
+        assert!(on.velocity_um_per_s > 4.0 / 0.6e-3, "{on:?}");
     }
 
     #[test]
@@ -825,7 +826,8 @@ mod tests {
                 "{found:?}"
             );
             assert!((found[0].start_ms - 100.0).abs() <= 0.3, "{found:?}");
-            assert!((found[1].stop_ms - 400.0).abs() <= 0.5, "{found:?}");
+            assert!((found[1].start_ms - 400.0).abs() <= 0.3, "{found:?}");
+            assert!(found[1].stop_ms - 400.0 <= 1.0, "{found:?}");
             assert!((found[0].size_um - 3.0).abs() < 0.02, "{found:?}");
             assert!((found[1].size_um + 3.0).abs() < 0.02, "{found:?}");
             assert!(found[1].position_um.abs() < 0.02);

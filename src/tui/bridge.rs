@@ -97,13 +97,13 @@ mod tests {
     #[test]
     fn peaks_of_a_step_on_both_edges() {
         // 10 kHz: step to 5 µm from 40 to 240 ms; current −2 pA baseline, an inward
-        // response of 20 pA (τ_rise 0.3 ms, τ_decay 5 ms) after the on edge and of 12 pA
-        // after the off edge.
+        // response of 20 pA (τ_rise 1 ms, τ_decay 8 ms: the peak comes after the lab's 1.2 ms
+        // artefact skip) after the on edge and of 12 pA after the off edge.
         let rate = 10_000.0;
         let depth: Vec<f64> = (0..4000)
             .map(|i| if (400..2400).contains(&i) { 5.0 } else { 0.0 })
             .collect();
-        let (tr, td) = (0.3f64, 5.0f64);
+        let (tr, td) = (1.0f64, 8.0f64);
         let t_peak = (td / tr).ln() * tr * td / (td - tr);
         let shape = |s: f64| if s > 0.0 { (-s / td).exp() - (-s / tr).exp() } else { 0.0 };
         let norm = shape(t_peak);
@@ -117,7 +117,7 @@ mod tests {
         let peaks = measure_peaks(&td_, &depth, rate);
         assert_eq!(peaks.len(), 2, "{peaks:?}");
         assert!(peaks[0].on && !peaks[1].on);
-        // The 1 ms moving average lowers a fast peak a little (< 8 %) and delays it < 0.3 ms.
+        // The 1 ms moving average lowers the peak a little (< 8 %) and moves it < 0.3 ms.
         assert!((peaks[0].t_s - (0.040 + t_peak * 1e-3)).abs() < 0.3e-3, "{peaks:?}");
         assert!((peaks[1].t_s - (0.240 + t_peak * 1e-3)).abs() < 0.3e-3, "{peaks:?}");
         assert!(peaks[0].value_pa < -2.0 - 0.92 * 20.0 && peaks[0].value_pa > -22.0, "{peaks:?}");
