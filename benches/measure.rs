@@ -12,7 +12,10 @@ use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 const COPIES: usize = 100;
 
 fn bench_measure(c: &mut Criterion) {
-    let fixture = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/heka/trn_rig_le.dat");
+    let fixture = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/data/heka/trn_rig_le.dat"
+    );
     let rig = concat!(env!("CARGO_MANIFEST_DIR"), "/rigs/goodman-lab.toml");
     let dir = tempfile::tempdir().expect("temporary directory");
     let files: Vec<std::path::PathBuf> = (0..COPIES)
@@ -33,7 +36,11 @@ fn bench_measure(c: &mut Criterion) {
                 .args(["--rig", rig, "--json"])
                 .output()
                 .expect("run wormtouch measure");
-            assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+            assert!(
+                out.status.success(),
+                "{}",
+                String::from_utf8_lossy(&out.stderr)
+            );
             out.stdout.len()
         })
     });

@@ -28,7 +28,10 @@ struct Run {
 }
 
 fn run(args: &[&std::ffi::OsStr]) -> Run {
-    let o = Command::new(BIN).args(args).output().expect("run wormtouch");
+    let o = Command::new(BIN)
+        .args(args)
+        .output()
+        .expect("run wormtouch");
     Run {
         code: o.status.code().unwrap_or(-1),
         stdout: String::from_utf8_lossy(&o.stdout).into_owned(),
@@ -66,7 +69,12 @@ fn smoothed_peak(peak_pa: f64, rise_ms: f64, tau_ms: f64) -> (f64, f64) {
             -peak_pa.abs() * (-(s - rise_ms) / tau_ms).exp()
         }
     };
-    let boxcar = |t: f64| (0..1000).map(|j| shape(t - 0.5 + (j as f64 + 0.5) * 1e-3)).sum::<f64>() / 1000.0;
+    let boxcar = |t: f64| {
+        (0..1000)
+            .map(|j| shape(t - 0.5 + (j as f64 + 0.5) * 1e-3))
+            .sum::<f64>()
+            / 1000.0
+    };
     (0..1000)
         .map(|k| k as f64 * 0.01)
         .map(|t| (boxcar(t), t))
@@ -82,7 +90,8 @@ fn row<'a>(rows: &'a [Value], cell: u64, series: u64, sweep: u64, stim: u64) -> 
 #[test]
 fn measure_gives_the_fixtures_truth() {
     let truth: Value =
-        serde_json::from_str(&std::fs::read_to_string(data("trn_rig_truth.json")).unwrap()).unwrap();
+        serde_json::from_str(&std::fs::read_to_string(data("trn_rig_truth.json")).unwrap())
+            .unwrap();
     let model = &truth["response_model"];
     let rise = model["rise_ms"].as_f64().unwrap();
     for file in ["trn_rig_le.dat", "trn_rig_be.dat"] {
@@ -108,8 +117,14 @@ fn measure_gives_the_fixtures_truth() {
                         let got = row(rows, g, s, w, k).unwrap();
                         let at = format!("{file} {g}.{s}.{w} stimulus {k}");
                         let f = |v: &Value, key: &str| v[key].as_f64().unwrap_or(f64::NAN);
-                        assert!((f(got, "start_ms") - f(st, "start_ms")).abs() <= 0.5, "{at}: {got}");
-                        assert!((f(got, "size_um") - f(st, "size_um")).abs() <= 0.05, "{at}: {got}");
+                        assert!(
+                            (f(got, "start_ms") - f(st, "start_ms")).abs() <= 0.5,
+                            "{at}: {got}"
+                        );
+                        assert!(
+                            (f(got, "size_um") - f(st, "size_um")).abs() <= 0.05,
+                            "{at}: {got}"
+                        );
                         assert!(
                             (f(got, "position_um") - f(st, "position_um")).abs() <= 0.1,
                             "{at}: {got}"
@@ -127,7 +142,11 @@ fn measure_gives_the_fixtures_truth() {
                         assert!(e_t < 1.0, "{at}: t_peak {} vs {want_t}", got["t_peak_ms"]);
                         let want_q = resp["charge_pc"].as_f64().unwrap();
                         let e_q = (f(got, "charge_pc") - want_q).abs();
-                        assert!(e_q < 0.03 + 0.05 * want_q.abs(), "{at}: charge {} vs {want_q}", got["charge_pc"]);
+                        assert!(
+                            e_q < 0.03 + 0.05 * want_q.abs(),
+                            "{at}: charge {} vs {want_q}",
+                            got["charge_pc"]
+                        );
                         worst[0] = worst[0].max(e_peak);
                         worst[2] = worst[2].max(e_q);
                         // Decay τ and t½ where the response stands well above the noise.
@@ -155,17 +174,35 @@ fn measure_gives_the_fixtures_truth() {
         );
         assert!(checked > 40, "{checked}");
         // QC travels with each row: TRN1 passes, TRN2 fails (Rs 300 MΩ, −40 pA).
-        assert!(rows.iter().filter(|r| r["cell"] == 1).all(|r| r["qc_pass"] == true));
-        assert!(rows.iter().filter(|r| r["cell"] == 2).all(|r| r["qc_pass"] == false));
+        assert!(
+            rows.iter()
+                .filter(|r| r["cell"] == 1)
+                .all(|r| r["qc_pass"] == true)
+        );
+        assert!(
+            rows.iter()
+                .filter(|r| r["cell"] == 2)
+                .all(|r| r["qc_pass"] == false)
+        );
         // Replicates grouped per cell, pooled across the two cells.
         let cells = out["cells"].as_array().unwrap();
         let steps_on_5 = cells
             .iter()
-            .find(|c| c["cell"] == 1 && c["protocol"] == "Steps" && c["stimulus"] == 1 && c["size_um"].as_f64().is_some_and(|v| (v - 5.0).abs() < 0.05))
+            .find(|c| {
+                c["cell"] == 1
+                    && c["protocol"] == "Steps"
+                    && c["stimulus"] == 1
+                    && c["size_um"]
+                        .as_f64()
+                        .is_some_and(|v| (v - 5.0).abs() < 0.05)
+            })
             .expect("Steps 5 µm on cell 1");
         assert!(steps_on_5["n"].as_u64().unwrap() >= 1);
         let pooled = out["pooled"].as_array().unwrap();
-        assert!(pooled.iter().any(|p| p["peak_pa"]["n"] == 2), "pooled over both cells");
+        assert!(
+            pooled.iter().any(|p| p["peak_pa"]["n"] == 2),
+            "pooled over both cells"
+        );
     }
 }
 
@@ -191,9 +228,18 @@ fn a_batch_goes_on_past_a_bad_file_and_fails_only_when_all_do() {
 #[test]
 fn bad_inputs_each_have_their_own_message_and_exit_2() {
     // Unit mismatch: the command trace (V) named as the current (A).
-    let r = run(args!["measure", &data("trn_rig_le.dat"), "--trace", "current=2,command=1"]);
+    let r = run(args![
+        "measure",
+        &data("trn_rig_le.dat"),
+        "--trace",
+        "current=2,command=1"
+    ]);
     assert_eq!(r.code, 2, "{}", r.stderr);
-    assert!(r.stderr.contains("\"V\"") || r.stderr.contains(" V"), "{}", r.stderr);
+    assert!(
+        r.stderr.contains("\"V\"") || r.stderr.contains(" V"),
+        "{}",
+        r.stderr
+    );
     assert!(r.stderr.to_lowercase().contains("current"), "{}", r.stderr);
     // No stimulus: a voltage-clamp recording whose only output is the amplifier's command.
     let r = run(args!["measure", &data("load-heka-python__1.dat"), "--json"]);
@@ -205,16 +251,30 @@ fn bad_inputs_each_have_their_own_message_and_exit_2() {
     let dir = tempfile::tempdir().unwrap();
     let rec = dir.path().join("cell.dat");
     std::fs::copy(data("trn_rig_le.dat"), &rec).unwrap();
-    std::fs::write(dir.path().join("cell.dat.exclude"), "1.2.3\n1.2.99 # typo\n").unwrap();
+    std::fs::write(
+        dir.path().join("cell.dat.exclude"),
+        "1.2.3\n1.2.99 # typo\n",
+    )
+    .unwrap();
     for cmd in [
         args!["measure", &rec, "--rig", &rig()].to_vec(),
         args!["qc", &rec].to_vec(),
-        args!["predict", "--recording", &rec, "--rig", &rig(), "--series", "1.2"].to_vec(),
+        args![
+            "predict",
+            "--recording",
+            &rec,
+            "--rig",
+            &rig(),
+            "--series",
+            "1.2"
+        ]
+        .to_vec(),
     ] {
         let r = run(&cmd);
         assert_eq!(r.code, 2, "{cmd:?}: {}", r.stderr);
         assert!(
-            r.stderr.contains("cell.dat.exclude:2") && r.stderr.contains("sweep 1.2.99 does not exist"),
+            r.stderr.contains("cell.dat.exclude:2")
+                && r.stderr.contains("sweep 1.2.99 does not exist"),
             "{cmd:?}: {}",
             r.stderr
         );
@@ -223,11 +283,31 @@ fn bad_inputs_each_have_their_own_message_and_exit_2() {
     let sheet = dir.path().join("cells.csv");
     std::fs::write(&sheet, "Cell ID,Included\nTRN1,1\nTRN2,0,extra\n").unwrap();
     let good = data("trn_rig_le.dat");
-    let r = run(args!["measure", &good, "--rig", &rig(), "--metadata", &sheet]);
+    let r = run(args![
+        "measure",
+        &good,
+        "--rig",
+        &rig(),
+        "--metadata",
+        &sheet
+    ]);
     assert_eq!(r.code, 2, "{}", r.stderr);
-    assert!(r.stderr.contains("cells.csv:3") && r.stderr.contains("3 fields"), "{}", r.stderr);
+    assert!(
+        r.stderr.contains("cells.csv:3") && r.stderr.contains("3 fields"),
+        "{}",
+        r.stderr
+    );
     std::fs::write(&sheet, "Cell ID,Included\nTRN1,1\nTRN2,0\n").unwrap();
-    let r = run(args!["measure", &good, "--rig", &rig(), "--metadata", &sheet, "--where", "strain=x"]);
+    let r = run(args![
+        "measure",
+        &good,
+        "--rig",
+        &rig(),
+        "--metadata",
+        &sheet,
+        "--where",
+        "strain=x"
+    ]);
     assert_eq!(r.code, 2, "{}", r.stderr);
     assert!(r.stderr.contains("no column \"strain\""), "{}", r.stderr);
 }
@@ -237,13 +317,23 @@ fn exclusions_and_metadata_filters_are_honoured() {
     let dir = tempfile::tempdir().unwrap();
     let rec = dir.path().join("cell.dat");
     std::fs::copy(data("trn_rig_le.dat"), &rec).unwrap();
-    std::fs::write(dir.path().join("cell.dat.exclude"), "# set aside\n1.2.1 # seal\n1.2.2\n").unwrap();
+    std::fs::write(
+        dir.path().join("cell.dat.exclude"),
+        "# set aside\n1.2.1 # seal\n1.2.2\n",
+    )
+    .unwrap();
     let (r, out) = measure_json(&rec, &[]);
     assert_eq!(r.code, 0, "{}", r.stderr);
     assert_eq!(out["excluded_sweeps"], 2);
     let rows = out["rows"].as_array().unwrap();
-    assert!(rows.iter().all(|r| !(r["cell"] == 1 && r["series"] == 2 && r["sweep"].as_u64() < Some(3))));
-    assert!(rows.iter().any(|r| r["cell"] == 1 && r["series"] == 2 && r["sweep"] == 3));
+    assert!(
+        rows.iter()
+            .all(|r| !(r["cell"] == 1 && r["series"] == 2 && r["sweep"].as_u64() < Some(3)))
+    );
+    assert!(
+        rows.iter()
+            .any(|r| r["cell"] == 1 && r["series"] == 2 && r["sweep"] == 3)
+    );
     // qc skips them too, keeping the other sweeps' numbers.
     let r = run(args!["qc", &rec, "--json"]);
     assert_eq!(r.code, 0, "{}", r.stderr);
@@ -280,7 +370,16 @@ fn exclusions_and_metadata_filters_are_honoured() {
     // CSV and plots.
     let csv = dir.path().join("rows.csv");
     let plots = dir.path().join("plots");
-    let r = run(args!["measure", &rec, "--rig", &rig(), "--csv", &csv, "--plots", &plots]);
+    let r = run(args![
+        "measure",
+        &rec,
+        "--rig",
+        &rig(),
+        "--csv",
+        &csv,
+        "--plots",
+        &plots
+    ]);
     assert_eq!(r.code, 0, "{}", r.stderr);
     let text = std::fs::read_to_string(&csv).unwrap();
     assert!(text.starts_with("file,cell,series,protocol,sweep,stimulus,kind"));

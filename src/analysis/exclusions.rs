@@ -99,7 +99,10 @@ impl Exclusions {
         for (i, raw) in text.lines().enumerate() {
             let line = i + 1;
             let (body, reason) = match raw.split_once('#') {
-                Some((b, r)) => (b.trim(), Some(r.trim().to_string()).filter(|r| !r.is_empty())),
+                Some((b, r)) => (
+                    b.trim(),
+                    Some(r.trim().to_string()).filter(|r| !r.is_empty()),
+                ),
                 None => (raw.trim(), None),
             };
             if body.is_empty() {
@@ -136,7 +139,9 @@ impl Exclusions {
                 sweep: nums[2],
             };
             if let Some((first, _)) = entries.insert(key, (line, reason)) {
-                return Err(syntax(format!("sweep {key} is already excluded on line {first}")));
+                return Err(syntax(format!(
+                    "sweep {key} is already excluded on line {first}"
+                )));
             }
         }
         Ok(Exclusions {
@@ -173,7 +178,10 @@ impl Exclusions {
     pub fn validate(&self, recording: &Recording) -> Result<(), ExclusionError> {
         for (&key, (line, _)) in &self.entries {
             let why = match recording.groups.get(key.cell - 1) {
-                None => Some(format!("the recording has {} cells", recording.groups.len())),
+                None => Some(format!(
+                    "the recording has {} cells",
+                    recording.groups.len()
+                )),
                 Some(g) => match g.series.get(key.series - 1) {
                     None => Some(format!("cell {} has {} series", key.cell, g.series.len())),
                     Some(s) if key.sweep > s.sweeps.len() => Some(format!(
@@ -316,18 +324,28 @@ mod tests {
         ex.validate(&recording(3)).unwrap();
         // Round trip through the text it writes.
         let back = Exclusions::parse(&ex.to_text(), ex.path()).unwrap();
-        assert_eq!(back.keys().collect::<Vec<_>>(), ex.keys().collect::<Vec<_>>());
+        assert_eq!(
+            back.keys().collect::<Vec<_>>(),
+            ex.keys().collect::<Vec<_>>()
+        );
         assert_eq!(back.reason(key), Some("seal broke"));
     }
 
     #[test]
     fn bad_lines_and_missing_sweeps_are_named() {
         let p = Path::new("r.dat.exclude");
-        let e = Exclusions::parse("1.1.1\n1.x.2\n", p).unwrap_err().to_string();
-        assert!(e.contains("r.dat.exclude:2") && e.contains("series \"x\""), "{e}");
+        let e = Exclusions::parse("1.1.1\n1.x.2\n", p)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("r.dat.exclude:2") && e.contains("series \"x\""),
+            "{e}"
+        );
         let e = Exclusions::parse("1.2\n", p).unwrap_err().to_string();
         assert!(e.contains(":1") && e.contains("cell.series.sweep"), "{e}");
-        let e = Exclusions::parse("1.1.1\n1.1.1\n", p).unwrap_err().to_string();
+        let e = Exclusions::parse("1.1.1\n1.1.1\n", p)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("already excluded on line 1"), "{e}");
         let ex = Exclusions::parse("1.1.1\n1.1.9 # gone\n", p).unwrap();
         let e = ex.validate(&recording(3)).unwrap_err().to_string();

@@ -741,7 +741,11 @@ mod tests {
         (0..n)
             .map(|i| {
                 y = a * y + (1.0 - a) * level(i as f64 * 0.1);
-                y + if noise_um > 0.0 { normal.sample(&mut rng) } else { 0.0 }
+                y + if noise_um > 0.0 {
+                    normal.sample(&mut rng)
+                } else {
+                    0.0
+                }
             })
             .collect()
     }
@@ -753,9 +757,24 @@ mod tests {
     #[test]
     fn steps_are_found_with_their_edges_sizes_and_positions() {
         // 0 → 4 µm at 100 ms, back at 400 ms; 0.0012 µm noise (0.5 mV at 0.408 V/µm).
-        let c = command(|t| if (100.0..400.0).contains(&t) { 4.0 } else { 0.0 }, 6000, 0.0012, 3);
+        let c = command(
+            |t| {
+                if (100.0..400.0).contains(&t) {
+                    4.0
+                } else {
+                    0.0
+                }
+            },
+            6000,
+            0.0012,
+            3,
+        );
         let found = detect_stimuli(&c, 1e4, &DetectParams::default()).unwrap();
-        assert_eq!(kinds(&found), [StimulusKind::Step, StimulusKind::Step], "{found:?}");
+        assert_eq!(
+            kinds(&found),
+            [StimulusKind::Step, StimulusKind::Step],
+            "{found:?}"
+        );
         let (on, off) = (found[0], found[1]);
         assert!((on.start_ms - 100.0).abs() <= 0.3, "{on:?}");
         assert!((off.start_ms - 400.0).abs() <= 0.3, "{off:?}");
@@ -777,9 +796,16 @@ mod tests {
         };
         let c = command(level, 5000, 0.0012, 4);
         let found = detect_stimuli(&c, 1e4, &DetectParams::default()).unwrap();
-        assert_eq!(kinds(&found), [StimulusKind::Ramp, StimulusKind::Step], "{found:?}");
+        assert_eq!(
+            kinds(&found),
+            [StimulusKind::Ramp, StimulusKind::Step],
+            "{found:?}"
+        );
         let r = found[0];
-        assert!((r.start_ms - 100.0).abs() < 0.5 && (r.stop_ms - 130.0).abs() < 0.5, "{r:?}");
+        assert!(
+            (r.start_ms - 100.0).abs() < 0.5 && (r.stop_ms - 130.0).abs() < 0.5,
+            "{r:?}"
+        );
         assert!((r.size_um - 6.0).abs() < 0.05, "{r:?}");
         assert!((r.velocity_um_per_s - 200.0).abs() < 5.0, "{r:?}");
         assert!((found[1].size_um + 6.0).abs() < 0.02);
@@ -799,7 +825,12 @@ mod tests {
         let c = command(level, 9000, 0.0012, 5);
         let found = detect_stimuli(&c, 1e4, &DetectParams::default()).unwrap();
         assert_eq!(found.len(), 4, "{found:?}");
-        let want = [(100.0, 5.0, 5.0), (350.0, 2.0, 7.0), (550.0, -2.0, 5.0), (700.0, -5.0, 0.0)];
+        let want = [
+            (100.0, 5.0, 5.0),
+            (350.0, 2.0, 7.0),
+            (550.0, -2.0, 5.0),
+            (700.0, -5.0, 0.0),
+        ];
         for (f, (t, size, pos)) in found.iter().zip(want) {
             assert_eq!(f.kind, StimulusKind::Step);
             assert!((f.start_ms - t).abs() <= 0.3, "{f:?}");
@@ -837,9 +868,17 @@ mod tests {
     #[test]
     fn a_flat_command_has_no_stimulus() {
         let c = command(|_| 1.0, 3000, 0.0012, 7);
-        assert!(detect_stimuli(&c, 1e4, &DetectParams::default()).unwrap().is_empty());
+        assert!(
+            detect_stimuli(&c, 1e4, &DetectParams::default())
+                .unwrap()
+                .is_empty()
+        );
         let flat = vec![0.0; 3000];
-        assert!(detect_stimuli(&flat, 1e4, &DetectParams::default()).unwrap().is_empty());
+        assert!(
+            detect_stimuli(&flat, 1e4, &DetectParams::default())
+                .unwrap()
+                .is_empty()
+        );
         assert!(detect_stimuli(&[0.0, f64::NAN, 0.0], 1e4, &DetectParams::default()).is_err());
     }
 
@@ -847,13 +886,35 @@ mod tests {
     fn measure_sweep_finds_stimuli_and_responses_together() {
         let (current, _) = synthetic_sweep(0.5);
         // The shipped protocol's edges at 100 and 400 ms, 10 µm.
-        let c = command(|t| if (100.0..400.0).contains(&t) { 10.0 } else { 0.0 }, current.len(), 0.0012, 8);
-        let m = measure_sweep(&c, 1e4, &current, 1e4, &DetectParams::default(), &PeakParams::default())
-            .unwrap();
+        let c = command(
+            |t| {
+                if (100.0..400.0).contains(&t) {
+                    10.0
+                } else {
+                    0.0
+                }
+            },
+            current.len(),
+            0.0012,
+            8,
+        );
+        let m = measure_sweep(
+            &c,
+            1e4,
+            &current,
+            1e4,
+            &DetectParams::default(),
+            &PeakParams::default(),
+        )
+        .unwrap();
         assert_eq!(m.stimuli.len(), 2);
         let on = m.measurement.on().unwrap();
         let want_on = reference(101.0, -20.0, 8.0).0;
-        assert!((on.peak_pa - want_on).abs() < 0.5, "{} vs {want_on}", on.peak_pa);
+        assert!(
+            (on.peak_pa - want_on).abs() < 0.5,
+            "{} vs {want_on}",
+            on.peak_pa
+        );
         let tau = on.decay_fit.as_ref().unwrap().tau;
         assert!((tau - 8.0).abs() / 8.0 < 0.08, "tau {tau}");
     }

@@ -189,7 +189,11 @@ impl MetadataSheet {
         if let Some(i) = self.keys.iter().position(|k| *k == key) {
             return Some(i);
         }
-        let mut starts = self.keys.iter().enumerate().filter(|(_, k)| k.starts_with(&key));
+        let mut starts = self
+            .keys
+            .iter()
+            .enumerate()
+            .filter(|(_, k)| k.starts_with(&key));
         match (starts.next(), starts.next()) {
             (Some((i, _)), None) => Some(i),
             _ => None,
@@ -206,9 +210,7 @@ impl MetadataSheet {
         self.rows
             .iter()
             .find(|row| match file_col {
-                Some(f) => {
-                    (same(&row[f], &name) || same(&row[f], &stem)) && row[id] == cell_label
-                }
+                Some(f) => (same(&row[f], &name) || same(&row[f], &stem)) && row[id] == cell_label,
                 None => row[id] == cell_label || same(&row[id], &stem),
             })
             .map(Vec::as_slice)
@@ -358,10 +360,18 @@ TRN2,TU2769,300,-40,55,2.5,0\n\
         assert!(rs.keeps(&s.rows[2]), "<X is ≤ X");
         let strain = WhereFilter::parse("strain=tu2769", &s).unwrap();
         assert!(strain.keeps(&s.rows[0]));
-        let e = WhereFilter::parse("genotype=wt", &s).unwrap_err().to_string();
-        assert!(e.contains("no column \"genotype\"") && e.contains("Cell ID"), "{e}");
+        let e = WhereFilter::parse("genotype=wt", &s)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("no column \"genotype\"") && e.contains("Cell ID"),
+            "{e}"
+        );
         let e = WhereFilter::parse("cell=1", &s).unwrap_err().to_string();
-        assert!(e.contains("could be any of Cell ID, Cell-Stim Dist (um)"), "{e}");
+        assert!(
+            e.contains("could be any of Cell ID, Cell-Stim Dist (um)"),
+            "{e}"
+        );
         let e = WhereFilter::parse("included", &s).unwrap_err().to_string();
         assert!(e.contains("KEY=VALUE"), "{e}");
     }
@@ -370,12 +380,17 @@ TRN2,TU2769,300,-40,55,2.5,0\n\
     fn malformed_sheets_name_the_line() {
         let e = MetadataSheet::parse("", "m.csv").unwrap_err().to_string();
         assert!(e.contains("m.csv:1") && e.contains("empty"), "{e}");
-        let e = MetadataSheet::parse("TRN1,1\nTRN2,0\n", "m.csv").unwrap_err().to_string();
+        let e = MetadataSheet::parse("TRN1,1\nTRN2,0\n", "m.csv")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("m.csv:1") && e.contains("no header row"), "{e}");
         let e = MetadataSheet::parse("Cell ID,Included\nTRN1,1\nTRN2\n", "m.csv")
             .unwrap_err()
             .to_string();
-        assert!(e.contains("m.csv:3") && e.contains("1 fields") && e.contains("2 columns"), "{e}");
+        assert!(
+            e.contains("m.csv:3") && e.contains("1 fields") && e.contains("2 columns"),
+            "{e}"
+        );
         let e = MetadataSheet::parse("Cell ID,Included\n\"TRN1,1\n", "m.csv")
             .unwrap_err()
             .to_string();

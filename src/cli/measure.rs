@@ -96,11 +96,7 @@ impl Values {
             peak_pa: r.peak_pa,
             t_peak_ms: r.peak_time_ms.map(|t| t - r.stimulus.start_ms),
             tau_act_ms: r.activation_ms,
-            tau_decay_ms: r
-                .decay_fit
-                .as_ref()
-                .filter(|f| f.converged)
-                .map(|f| f.tau),
+            tau_decay_ms: r.decay_fit.as_ref().filter(|f| f.converged).map(|f| f.tau),
             t_half_ms: r.decay_half_ms,
             charge_pc: r.charge_pc,
         }
@@ -283,7 +279,11 @@ impl Model {
             let (lib, _) = super::library_with_progress(&self.scene, need, self.cache.as_deref())?;
             self.library = Some((Arc::new(lib), need));
         }
-        let lib = self.library.as_ref().map(|(l, _)| l.clone()).context("library")?;
+        let lib = self
+            .library
+            .as_ref()
+            .map(|(l, _)| l.clone())
+            .context("library")?;
         let p = predict_sweep(&self.scene, lib, depth_um, rate_hz, &self.options)?;
         Ok(p.current_mean_pa)
     }
@@ -393,7 +393,8 @@ pub fn run(args: MeasureArgs) -> anyhow::Result<ExitCode> {
         settings: "EnsembleOptions::fast() (0.01 pA/realization error budget, tabulated chain)",
     });
     if let Some(path) = &args.csv {
-        write_csv(path, &out.rows).with_context(|| format!("{}: cannot write CSV", path.display()))?;
+        write_csv(path, &out.rows)
+            .with_context(|| format!("{}: cannot write CSV", path.display()))?;
     }
     if let Some(dir) = &args.plots {
         write_plots(dir, &out).with_context(|| format!("--plots {}", dir.display()))?;
@@ -543,8 +544,15 @@ fn measure_one(
     let current_pa: Vec<f64> = current.samples.iter().map(|v| v * 1e12).collect();
     let rate = current.sample_rate_hz();
     let (detect, peaks) = (DetectParams::default(), PeakParams::default());
-    let m = measure_sweep(&stim.depth_um, stim.sample_rate_hz, &current_pa, rate, &detect, &peaks)
-        .with_context(|| at.to_string())?;
+    let m = measure_sweep(
+        &stim.depth_um,
+        stim.sample_rate_hz,
+        &current_pa,
+        rate,
+        &detect,
+        &peaks,
+    )
+    .with_context(|| at.to_string())?;
     let predicted = match model {
         Some(model) => {
             let predicted_pa = model
@@ -599,7 +607,9 @@ fn group_cells(
         .into_iter()
         .map(|((file, cell, key), rs)| {
             let first = rs[0];
-            let mean = |f: &dyn Fn(&Row) -> f64| stat(rs.iter().map(|r| f(r))).map_or(f64::NAN, |s| s.mean);
+            let mean = |f: &dyn Fn(&Row) -> f64| {
+                stat(rs.iter().map(|r| f(r))).map_or(f64::NAN, |s| s.mean)
+            };
             let predicted = rs.iter().all(|r| r.predicted.is_some());
             CellStimulus {
                 metadata: meta.get(&(file.clone(), cell)).cloned(),
@@ -622,9 +632,7 @@ fn group_cells(
                     .then(|| mean_opt(rs.iter().map(|r| r.predicted.as_ref().map(|p| p.peak_pa))))
                     .flatten(),
                 predicted_charge_pc: predicted
-                    .then(|| {
-                        mean_opt(rs.iter().map(|r| r.predicted.as_ref().map(|p| p.charge_pc)))
-                    })
+                    .then(|| mean_opt(rs.iter().map(|r| r.predicted.as_ref().map(|p| p.charge_pc))))
                     .flatten(),
             }
         })
@@ -673,11 +681,17 @@ fn on_off(rows: &[Row]) -> Vec<OnOff> {
             .push(r);
     }
     for rs in by_sweep.values() {
-        let (Some(on), Some(off)) = (rs.iter().find(|r| r.stimulus == 1), rs.iter().find(|r| r.stimulus == 2))
-        else {
+        let (Some(on), Some(off)) = (
+            rs.iter().find(|r| r.stimulus == 1),
+            rs.iter().find(|r| r.stimulus == 2),
+        ) else {
             continue;
         };
-        if on.size_um > 0.0 && off.size_um < 0.0 && on.recorded.detected && on.recorded.peak_pa != 0.0 {
+        if on.size_um > 0.0
+            && off.size_um < 0.0
+            && on.recorded.detected
+            && on.recorded.peak_pa != 0.0
+        {
             per_cell
                 .entry((
                     on.protocol.clone(),
@@ -798,12 +812,16 @@ fn write_plots(dir: &Path, out: &Output) -> anyhow::Result<()> {
             ..Panel::default()
         }
     };
-    let current = panel("current–depth (mean ± SEM across cells)", "|peak| (pA)", &|p| {
-        (p.peak_pa.mean.abs(), p.peak_pa.sem)
-    });
-    let charge = panel("charge–depth (mean ± SEM across cells)", "|charge| (pC)", &|p| {
-        (p.charge_pc.mean.abs(), p.charge_pc.sem)
-    });
+    let current = panel(
+        "current–depth (mean ± SEM across cells)",
+        "|peak| (pA)",
+        &|p| (p.peak_pa.mean.abs(), p.peak_pa.sem),
+    );
+    let charge = panel(
+        "charge–depth (mean ± SEM across cells)",
+        "|charge| (pC)",
+        &|p| (p.charge_pc.mean.abs(), p.charge_pc.sem),
+    );
     let mut by_protocol: BTreeMap<&str, Vec<&OnOff>> = BTreeMap::new();
     for o in &out.on_off {
         by_protocol.entry(o.protocol.as_str()).or_default().push(o);
@@ -878,7 +896,11 @@ fn print_text(out: &Output) -> std::io::Result<()> {
                 "τ_decay",
                 "t½ ms",
                 "charge pC",
-                if out.prediction.is_some() { "  predicted pA" } else { "" }
+                if out.prediction.is_some() {
+                    "  predicted pA"
+                } else {
+                    ""
+                }
             )?;
             last = Some((c.file.as_str(), c.cell));
         }

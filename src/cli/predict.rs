@@ -434,7 +434,10 @@ fn print_summary(out: &Output) -> std::io::Result<()> {
         )?;
     }
     if let Some(n) = out.excluded_sweeps.filter(|&n| n > 0) {
-        writeln!(o, "excluded     {n} sweeps (the recording's .exclude sidecar)")?;
+        writeln!(
+            o,
+            "excluded     {n} sweeps (the recording's .exclude sidecar)"
+        )?;
     }
     writeln!(o, "scene        {}", out.scene)?;
     writeln!(o, "scene key    {}", out.scene_key)?;

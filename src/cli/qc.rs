@@ -75,15 +75,19 @@ pub fn run(args: QcArgs) -> anyhow::Result<ExitCode> {
                 .iter()
                 .map(|w| format!("{}: {w}", file.display())),
         );
-        rows.extend(qc_recording(&recording, &settings).into_iter().map(|mut r| {
-            // Back to the sweep's number in the file.
-            r.sweep = r.sweep.and_then(|k| {
-                kept.get(&(r.cell, r.series))
-                    .and_then(|v| v.get(k - 1))
-                    .map(|&i| i + 1)
-            });
-            r
-        }));
+        rows.extend(
+            qc_recording(&recording, &settings)
+                .into_iter()
+                .map(|mut r| {
+                    // Back to the sweep's number in the file.
+                    r.sweep = r.sweep.and_then(|k| {
+                        kept.get(&(r.cell, r.series))
+                            .and_then(|v| v.get(k - 1))
+                            .map(|&i| i + 1)
+                    });
+                    r
+                }),
+        );
     }
     for w in &warnings {
         eprintln!("wormtouch: warning: {w}");
@@ -187,7 +191,10 @@ fn print_table(rows: &[QcRow], excluded: usize) -> anyhow::Result<()> {
     let passing = series.iter().filter(|r| r.pass).count();
     writeln!(out, "{passing} of {} series pass", series.len())?;
     if excluded > 0 {
-        writeln!(out, "{excluded} sweeps excluded by sidecars (.exclude), not checked")?;
+        writeln!(
+            out,
+            "{excluded} sweeps excluded by sidecars (.exclude), not checked"
+        )?;
     }
     Ok(())
 }

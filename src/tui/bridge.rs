@@ -7,8 +7,7 @@ use super::data::{PeakMark, QcView, TraceData};
 use std::collections::HashMap;
 
 use crate::analysis::{
-    DetectParams, PeakParams, QcSettings, Stimulus, detect_stimuli, measure_responses,
-    qc_recording,
+    DetectParams, PeakParams, QcSettings, Stimulus, detect_stimuli, measure_responses, qc_recording,
 };
 use crate::sources::Recording;
 
@@ -105,7 +104,13 @@ mod tests {
             .collect();
         let (tr, td) = (1.0f64, 8.0f64);
         let t_peak = (td / tr).ln() * tr * td / (td - tr);
-        let shape = |s: f64| if s > 0.0 { (-s / td).exp() - (-s / tr).exp() } else { 0.0 };
+        let shape = |s: f64| {
+            if s > 0.0 {
+                (-s / td).exp() - (-s / tr).exp()
+            } else {
+                0.0
+            }
+        };
         let norm = shape(t_peak);
         let cur: Vec<f64> = (0..4000)
             .map(|i| {
@@ -118,9 +123,21 @@ mod tests {
         assert_eq!(peaks.len(), 2, "{peaks:?}");
         assert!(peaks[0].on && !peaks[1].on);
         // The 1 ms moving average lowers the peak a little (< 8 %) and moves it < 0.3 ms.
-        assert!((peaks[0].t_s - (0.040 + t_peak * 1e-3)).abs() < 0.3e-3, "{peaks:?}");
-        assert!((peaks[1].t_s - (0.240 + t_peak * 1e-3)).abs() < 0.3e-3, "{peaks:?}");
-        assert!(peaks[0].value_pa < -2.0 - 0.92 * 20.0 && peaks[0].value_pa > -22.0, "{peaks:?}");
-        assert!(peaks[1].value_pa < -2.0 - 0.92 * 12.0 && peaks[1].value_pa > -14.0, "{peaks:?}");
+        assert!(
+            (peaks[0].t_s - (0.040 + t_peak * 1e-3)).abs() < 0.3e-3,
+            "{peaks:?}"
+        );
+        assert!(
+            (peaks[1].t_s - (0.240 + t_peak * 1e-3)).abs() < 0.3e-3,
+            "{peaks:?}"
+        );
+        assert!(
+            peaks[0].value_pa < -2.0 - 0.92 * 20.0 && peaks[0].value_pa > -22.0,
+            "{peaks:?}"
+        );
+        assert!(
+            peaks[1].value_pa < -2.0 - 0.92 * 12.0 && peaks[1].value_pa > -14.0,
+            "{peaks:?}"
+        );
     }
 }
