@@ -141,12 +141,11 @@ fn measure_gives_the_fixtures_truth() {
                         let e_t = (f(got, "t_peak_ms") - want_t).abs();
                         assert!(e_t < 1.0, "{at}: t_peak {} vs {want_t}", got["t_peak_ms"]);
                         let want_q = resp["charge_pc"].as_f64().unwrap();
+                        // The leak is the mean of the first 30 ms (300 samples of 2 pA noise: 0.115 pA SD),
+                        // integrated over 150 ms: 0.017 pC SD, plus 0.008 pC of integrated noise;
+                        // 0.08 pC is about 4 SD.
                         let e_q = (f(got, "charge_pc") - want_q).abs();
-                        assert!(
-                            e_q < 0.03 + 0.05 * want_q.abs(),
-                            "{at}: charge {} vs {want_q}",
-                            got["charge_pc"]
-                        );
+                        assert!(e_q < 0.08, "{at}: charge {} vs {want_q}", got["charge_pc"]);
                         worst[0] = worst[0].max(e_peak);
                         worst[2] = worst[2].max(e_q);
                         // Decay τ and t½ where the response stands well above the noise.
