@@ -5,6 +5,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use anyhow::Context;
 use clap::{Args, ValueEnum};
 use indicatif::ProgressBar;
 use wormtouch::figures::{plot, workprecision};
@@ -17,19 +18,57 @@ pub enum Which {
     Mech,
     /// Channel stepping across tolerances.
     Channels,
-    /// Both.
+    /// The pressure fit on a cached grid (`fit_speed`).
+    Fit,
+    /// All of them.
     All,
 }
 
+/// What the columns of `bench`'s tables mean (`wormtouch bench --help`).
+const COLUMNS_HELP: &str = "\
+The channel throughput table (`channels`, `all`): one 10 µm step, 500 ms at 10 kHz, timed
+after the ensemble is built.
+  mode      exact: the default settings (every skipping rule exact to its tolerance);
+            fast: the fast settings (`live` uses them), a bounded current error whose
+            budget is printed above the error table
+  real      realizations of the channel population
+  threads   threads of the pool that ran it
+  wall s    wall-clock time of the prediction, s
+  CPU s     CPU time of the process over that time, all threads, s
+  RTF wall  real-time factor: seconds of stimulus predicted per wall-clock second
+            (above 1: faster than the rig records)
+  RTF CPU   the real-time factor the CPU time allows on that many idle cores
+  ns/ch-st  CPU ns per channel-step: per channel of the population (stepped or not),
+            per realization, per sample
+  ns/reach  CPU ns per stepped channel-step: only the channels the deformation moves
+  reached   channels per realization that are stepped at all (their filament moves
+            within the step's depth range; the others are summed in closed form)
+
+The fast-settings table: per stimulus (the bench step, every displacement sweep of the
+shipped protocols), the largest |ΔI| of the fast settings against the exact default, pA,
+beside the largest response, and the CPU time of each, 16 realizations.
+
+The work–precision tables (`mechanics`, `channels`): what was run (mesh preset, step
+tolerance), its wall time, its error against the reference run, and details. Mechanics:
+the largest relative force difference over depths ≥ 1 µm against the last preset of
+--presets. Channels: max |I − I_ref| / max |I_ref| of one realization on the analytic
+dimple against a run at tolerance 1e-12. The same points are drawn log–log into
+workprecision_channels.{png,svg} and workprecision_mechanics.{png,svg} in --out; the
+command prints where they went.";
+
 /// Arguments of `wormtouch bench`.
 #[derive(Args, Debug)]
+#[command(
+    after_help = "`wormtouch bench --help` says what each column of the tables means.",
+    after_long_help = COLUMNS_HELP
+)]
 pub struct BenchArgs {
     /// Which benchmark.
     #[arg(value_enum, default_value = "all")]
     pub which: Which,
-    /// Where the plots go.
-    #[arg(long, default_value = "docs/figures")]
-    pub out: PathBuf,
+    /// Directory the plots go to (created if missing; default: the current directory).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
     /// Mesh presets of the mechanics study, coarse to fine; the last is the reference.
     #[arg(long, value_delimiter = ',', default_value = "fast,standard,fine")]
     pub presets: Vec<MeshPreset>,
@@ -183,9 +222,85 @@ fn channels_speed(args: &BenchArgs) -> anyhow::Result<serde_json::Value> {
     Ok(serde_json::json!({ "throughput": rows, "fast_error": errors, "worst_error_pa": worst }))
 }
 
+/// The pressure fit once the grid is cached (docs/fit.md): the stiff worm's default grid
+/// on the `fast` mesh (built first if absent), a direct solve at 1.6 kPa on 10 depths as the
+/// data, five timed runs of read-the-cached-grid + fit, and the grid's interpolation error
+/// at the midpoints of three pressure intervals (near 0.1, 1.6 and 40 kPa).
+fn fit_speed() -> anyhow::Result<serde_json::Value> {
+    use std::time::Instant;
+    use wormtouch::fit::grid::{self, force_curve};
+    use wormtouch::fit::pressure::fit_pressure;
+    use wormtouch::fit::{FitOptions, ForceData, GridSpec};
+    use wormtouch::mechanics::{Control, cache};
+    use wormtouch::scene::MechanicsScene;
+
+    let scene = MechanicsScene {
+        preset: MeshPreset::Fast,
+        ..MechanicsScene::default()
+    };
+    let spec = GridSpec::default();
+    let dir = cache::cache_dir(None);
+    eprintln!(
+        "fit: force grid (fast, {} curves)",
+        spec.pressures_kpa().len()
+    );
+    let t = Instant::now();
+    let (g, cached) = grid::load_or_build(&scene, &spec, &dir, &mut |_| Control::Continue)?;
+    let grid_s = t.elapsed().as_secs_f64();
+    let depths: Vec<f64> = (1..=10).map(f64::from).collect();
+    let soft = MechanicsScene {
+        pressure_kpa: 1.6,
+        ..scene.clone()
+    };
+    let clean = force_curve(&soft, &depths, 0.5, &mut |_| Control::Continue)?.force_un;
+    let data = ForceData {
+        source: "direct solve at 1.6 kPa".into(),
+        sd_un: Some(clean.iter().map(|f| 0.03 * f + 0.005).collect()),
+        w_um: depths,
+        force_un: clean,
+    };
+    let mut walls = Vec::new();
+    let mut p_kpa = 0.0;
+    for _ in 0..5 {
+        let t = Instant::now();
+        let (grid, _) = grid::load_or_build(&scene, &spec, &dir, &mut |_| Control::Continue)?;
+        let f = fit_pressure(&data, &grid, &FitOptions::default())?;
+        walls.push(t.elapsed().as_secs_f64());
+        p_kpa = f.p_kpa.value;
+    }
+    walls.sort_by(f64::total_cmp);
+    let pick = |p: f64| g.p_kpa.iter().rposition(|&q| q <= p).unwrap_or(0);
+    let intervals = [pick(0.1), pick(1.6), pick(40.0)];
+    let errs = grid::midpoint_errors(&g, &scene, &intervals, &mut |_| Control::Continue)?;
+    println!(
+        "fit: grid {} in {grid_s:.2} s; read grid + fit p: median {:.4} s (max {:.4} s, 5 runs); p = {p_kpa:.4} kPa for data at 1.6 kPa",
+        if cached { "read" } else { "built" },
+        walls[2],
+        walls[4]
+    );
+    for e in &errs {
+        println!(
+            "  interpolation at p = {:.4} kPa: {:.2e} at grid depths, {:.2e} at depth midpoints ≥ 1 µm, {:.2e} below 1 µm",
+            e.p_kpa, e.max_rel_at_grid_depths, e.max_rel_at_mid_depths, e.max_rel_shallow
+        );
+    }
+    Ok(serde_json::json!({
+        "grid_cached": cached,
+        "grid_s": grid_s,
+        "fit_wall_s": walls,
+        "fit_median_s": walls[2],
+        "p_kpa": p_kpa,
+        "interpolation": errs,
+    }))
+}
+
 /// Runs `wormtouch bench`.
 pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
-    std::fs::create_dir_all(&args.out)?;
+    let out_dir = args.out.clone().unwrap_or_else(|| PathBuf::from("."));
+    std::fs::create_dir_all(&out_dir)
+        .with_context(|| format!("--out {}: cannot create it", out_dir.display()))?;
+    // Named in full, so the message says where the files went whatever the directory.
+    let out_dir = std::fs::canonicalize(&out_dir).unwrap_or(out_dir);
     let bar = ProgressBar::new_spinner();
     let mut doc = serde_json::Map::new();
     let mut files = Vec::new();
@@ -199,9 +314,12 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
         files.extend(plot::render(
             &[p],
             1,
-            &args.out.join("workprecision_channels"),
+            &out_dir.join("workprecision_channels"),
         )?);
         doc.insert("channels".into(), serde_json::to_value(&pts)?);
+    }
+    if matches!(args.which, Which::Fit | Which::All) {
+        doc.insert("fit".into(), fit_speed()?);
     }
     if matches!(args.which, Which::Mech | Which::All) {
         let b = bar.clone();
@@ -212,7 +330,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
         files.extend(plot::render(
             &[p],
             1,
-            &args.out.join("workprecision_mechanics"),
+            &out_dir.join("workprecision_mechanics"),
         )?);
         doc.insert("mechanics".into(), serde_json::to_value(&pts)?);
     }
@@ -230,7 +348,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
         super::print_json(&serde_json::Value::Object(doc))?;
     } else {
         for (name, v) in &doc {
-            if name == "files" || name == "channels_speed" {
+            if name == "files" || name == "channels_speed" || name == "fit" {
                 continue;
             }
             println!("{name}:");

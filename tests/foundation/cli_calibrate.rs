@@ -40,6 +40,7 @@ fn pd_sweep(k: usize, samples: Vec<f64>) -> Sweep {
             samples,
         }],
         rebuilt: vec![],
+        gaps: Vec::new(),
     }
 }
 

@@ -543,6 +543,7 @@ fn read_series(
             start_s,
             traces,
             rebuilt,
+            gaps: Vec::new(),
         });
     }
 
