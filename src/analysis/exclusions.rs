@@ -291,6 +291,7 @@ mod tests {
             start_s: 0.0,
             traces: Vec::new(),
             rebuilt: Vec::new(),
+            gaps: Vec::new(),
         };
         Recording {
             path: "r.dat".into(),
