@@ -81,7 +81,7 @@ fn smoothed_peak(peak_pa: f64, rise_ms: f64, tau_ms: f64) -> (f64, f64) {
         .fold((0.0, 0.0), |a, b| if b.0 < a.0 { b } else { a })
 }
 
-fn row<'a>(rows: &'a [Value], cell: u64, series: u64, sweep: u64, stim: u64) -> Option<&'a Value> {
+fn row(rows: &[Value], cell: u64, series: u64, sweep: u64, stim: u64) -> Option<&Value> {
     rows.iter().find(|r| {
         r["cell"] == cell && r["series"] == series && r["sweep"] == sweep && r["stimulus"] == stim
     })
