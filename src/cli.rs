@@ -9,6 +9,7 @@ pub mod figures;
 pub mod fit;
 pub mod inspect;
 pub mod live;
+pub mod measure;
 pub mod mech;
 pub mod predict;
 pub mod preview;

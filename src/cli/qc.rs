@@ -2,14 +2,17 @@
 //! [--holding-mv -60] [--baseline-ms FROM,TO]`: holding current, holding potential and
 //! series resistance per sweep and per series, against the paper's inclusion criteria, each
 //! sweep with the baseline window its holding current was taken over; a current-clamp series
-//! gets one line saying the criteria do not apply.
+//! gets one line saying the criteria do not apply. Sweeps a sidecar excludes (`REC.exclude`,
+//! docs/measure.md) are skipped and counted.
 
 use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Args;
-use wormtouch::analysis::{BaselineSource, QcRow, QcSettings, qc_recording};
+use std::collections::BTreeMap;
+
+use wormtouch::analysis::{BaselineSource, Exclusions, QcRow, QcSettings, qc_recording};
 use wormtouch::sources::heka::{self, HekaOptions};
 use wormtouch::sources::{OpenError, Recording, open_recording};
 
@@ -123,26 +126,45 @@ pub fn run(args: QcArgs) -> anyhow::Result<ExitCode> {
     };
     let mut rows: Vec<QcRow> = Vec::new();
     let mut warnings = Vec::new();
+    let mut excluded = 0;
     for file in &args.files {
         let recording = open_any(file)?;
         if let Some(window) = baseline_ms {
             check_window_fits(&recording, window)?;
         }
+        let exclusions = Exclusions::load_for(&recording, file)?;
+        excluded += exclusions.len();
+        let (recording, kept) = without_excluded(recording, &exclusions);
         warnings.extend(
             recording
                 .warnings
                 .iter()
                 .map(|w| format!("{}: {w}", file.display())),
         );
-        rows.extend(qc_recording(&recording, &settings));
+        rows.extend(
+            qc_recording(&recording, &settings)
+                .into_iter()
+                .map(|mut r| {
+                    // Back to the sweep's number in the file.
+                    r.sweep = r.sweep.and_then(|k| {
+                        kept.get(&(r.cell, r.series))
+                            .and_then(|v| v.get(k - 1))
+                            .map(|&i| i + 1)
+                    });
+                    r
+                }),
+        );
     }
     for w in &warnings {
         eprintln!("wormtouch: warning: {w}");
     }
+    if excluded > 0 {
+        eprintln!("wormtouch: {excluded} sweeps excluded by sidecars (.exclude) were skipped");
+    }
     if args.json {
         super::print_json(&rows)?;
     } else {
-        print_table(&rows)?;
+        print_table(&rows, excluded)?;
     }
     let failed = rows.iter().any(|r| r.judged && !r.pass);
     Ok(if args.strict && failed {
@@ -175,10 +197,42 @@ fn opt(v: Option<f64>, digits: usize) -> String {
     v.map_or("—".to_string(), |x| format!("{x:.digits$}"))
 }
 
-fn print_table(rows: &[QcRow]) -> anyhow::Result<()> {
-    std::io::stdout()
-        .lock()
-        .write_all(format_table(rows).as_bytes())?;
+/// The recording without the sweeps `exclusions` names, and for each (cell, series) from 1
+/// the indices (from 0) of the sweeps kept.
+fn without_excluded(
+    mut recording: Recording,
+    exclusions: &Exclusions,
+) -> (Recording, BTreeMap<(usize, usize), Vec<usize>>) {
+    let mut kept = BTreeMap::new();
+    for (g, group) in recording.groups.iter_mut().enumerate() {
+        for (s, series) in group.series.iter_mut().enumerate() {
+            let keep: Vec<usize> = (0..series.sweeps.len())
+                .filter(|&w| !exclusions.is_excluded(g + 1, s + 1, w + 1))
+                .collect();
+            if keep.len() < series.sweeps.len() {
+                let sweeps = std::mem::take(&mut series.sweeps);
+                series.sweeps = sweeps
+                    .into_iter()
+                    .enumerate()
+                    .filter(|(w, _)| keep.contains(w))
+                    .map(|(_, sw)| sw)
+                    .collect();
+            }
+            kept.insert((g + 1, s + 1), keep);
+        }
+    }
+    (recording, kept)
+}
+
+fn print_table(rows: &[QcRow], excluded: usize) -> anyhow::Result<()> {
+    let mut out = std::io::stdout().lock();
+    out.write_all(format_table(rows).as_bytes())?;
+    if excluded > 0 {
+        writeln!(
+            out,
+            "{excluded} sweeps excluded by sidecars (.exclude), not checked"
+        )?;
+    }
     Ok(())
 }
 

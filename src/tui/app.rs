@@ -65,6 +65,11 @@ pub trait SweepSource {
     fn edit_status(&self) -> Option<String> {
         None
     }
+    /// Replay: marks the sweep excluded, or included again, in the recording's sidecar
+    /// (`analysis::Exclusions`) and saves it; the status-bar message, or why not.
+    fn toggle_exclusion(&mut self, _series: usize, _sweep: usize) -> Result<String, String> {
+        Err("sweep exclusions are kept for recordings (the replay view)".into())
+    }
     /// Preview: the protocol as edited, and the rig it is checked against.
     fn protocol(&self) -> Option<(&Protocol, &RigSettings)> {
         None
@@ -466,8 +471,9 @@ impl App {
         let window_ms = self.filter.window_ms().unwrap_or(PEAK_SMOOTHING_MS);
         let f = moving_average_trace(raw, window_ms);
         if let Some((d, rate)) = drive {
-            let w = super::data::window_samples(window_ms, raw.dt_s);
-            self.filtered_peaks = super::bridge::measure_smoothed_peaks(&f, w, d, *rate);
+            // The lab's measurement smooths the raw trace by 1 ms itself, whatever the
+            // display shows.
+            self.filtered_peaks = super::bridge::measure_peaks(raw, d, *rate);
         }
         if self.filter.window_ms().is_some() {
             self.filtered = Some(f);
@@ -901,6 +907,13 @@ impl App {
                     };
                     self.message = Some(format!("{moved}{}{qc}", self.series_name()));
                 }
+            }
+            Action::ToggleExclusion => {
+                self.message = Some(
+                    match self.source.toggle_exclusion(self.series, self.sweep_index) {
+                        Ok(m) | Err(m) => m,
+                    },
+                );
             }
             Action::EditScene => {
                 self.editor = Some(SceneEditor::new(&self.model_a.scene, &self.model_b.scene));

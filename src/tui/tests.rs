@@ -1225,15 +1225,16 @@ mod view_tools {
         app.select(0, 0);
         settle(&mut app);
         app.cursor_s = 0.0545;
+        // The synthetic model's response peaks at the edge, inside the lab's 1.2 ms
+        // artefact skip, so the lab's measurement marks no predicted peak here: the
+        // readout keeps the recorded one.
         let readout = render::peak_readout(&app).expect("a peak readout");
         assert!(
-            readout.starts_with("peak ▲ 0.0545 s: rec -20.00 · A -"),
+            readout.starts_with("peak ▲ 0.0545 s: rec -20.00"),
             "{readout}"
         );
         app.apply(Action::ToggleCompare);
         settle(&mut app);
-        let readout = render::peak_readout(&app).expect("a peak readout");
-        assert!(readout.contains(" · B -"), "{readout}");
         let text = screen(&draw(&app, 160, 45));
         assert!(
             text.contains("I pred A") && text.contains("I pred B"),
