@@ -258,3 +258,44 @@ fn a_unit_that_contradicts_its_role_is_refused() {
     assert_eq!(code, Some(2), "{err}");
     assert!(err.contains("/nonexistent/rig.toml"), "{err}");
 }
+
+#[test]
+fn qc_and_inspect_read_the_traces_by_the_profile() {
+    // With the lab's layout, trace 2 of the fixture is the command and trace 3 the
+    // photodiode (their labels alone would not say so).
+    let fixture = repo("tests/data/heka/trn_rig_le.dat");
+    let profile = repo("rigs/goodman-lab.toml").display().to_string();
+    let out = Command::new(BIN)
+        .args([
+            "inspect",
+            &fixture.display().to_string(),
+            "--json",
+            "--rig",
+            &profile,
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let doc: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let traces = &doc["groups"][0]["series"][0]["sweeps"][0]["traces"];
+    let kinds: Vec<&str> = (0..3)
+        .map(|i| traces[i]["kind"].as_str().unwrap())
+        .collect();
+    assert_eq!(kinds, ["current", "command", "photodiode"]);
+    let out = Command::new(BIN)
+        .args([
+            "qc",
+            &fixture.display().to_string(),
+            "--json",
+            "--trace",
+            "current=2",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("where \"A\" was expected"));
+}

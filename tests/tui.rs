@@ -176,7 +176,7 @@ fn bare_wormtouch_replays_the_demo() {
         dir.path().display()
     );
     let tmux = Tmux::start("demo", "e2e", (200, 50), Duration::from_secs(20), &script);
-    tmux.wait_for("replay │ demo.mcap │ series 1/");
+    tmux.wait_for("replay │ demo.mcap │ cell 1 series 1 (1/");
     // The demo's own scene (its scene.toml attachment: fast preset, 8 realizations), said
     // in the status bar, not the default (standard preset, 64 realizations).
     tmux.wait_for(

@@ -19,6 +19,9 @@ pub struct InspectArgs {
     /// List every trace of every sweep (default: the first sweep's traces per series).
     #[arg(long)]
     pub all: bool,
+    /// How the traces are read: with a profile or `--trace`, their roles are the profile's.
+    #[command(flatten)]
+    pub rig: super::RigArgs,
 }
 
 fn trace_json(t: &Trace) -> Value {
@@ -330,7 +333,13 @@ pub fn text(rec: &Recording, file: &str, all: bool) -> String {
 
 /// Runs `wormtouch inspect`.
 pub fn run(args: InspectArgs) -> anyhow::Result<ExitCode> {
-    let rec = open_recording(&args.file)?;
+    let rec = if args.rig.rig.is_some() || args.rig.trace.is_some() {
+        args.rig
+            .read(&args.file, &wormtouch::rig::RigSettings::default())?
+            .0
+    } else {
+        open_recording(&args.file)?
+    };
     if args.json {
         super::print_json(&structure(&rec))?;
         return Ok(ExitCode::SUCCESS);

@@ -25,6 +25,9 @@ pub struct QcArgs {
     /// Print one JSON document (a list of rows) instead of the table.
     #[arg(long)]
     pub json: bool,
+    /// How the recordings' traces are read (which trace is the current).
+    #[command(flatten)]
+    pub rig: super::RigArgs,
     /// Exit with status 1 when any sweep or series fails.
     #[arg(long)]
     pub strict: bool,
@@ -128,7 +131,13 @@ pub fn run(args: QcArgs) -> anyhow::Result<ExitCode> {
     let mut warnings = Vec::new();
     let mut excluded = 0;
     for file in &args.files {
-        let recording = open_any(file)?;
+        let recording = if args.rig.rig.is_some() || args.rig.trace.is_some() {
+            args.rig
+                .read(file, &wormtouch::rig::RigSettings::default())?
+                .0
+        } else {
+            open_any(file)?
+        };
         if let Some(window) = baseline_ms {
             check_window_fits(&recording, window)?;
         }

@@ -676,9 +676,11 @@ mod session_tests {
         let mut log = Log::default();
         let mut stage = NoStage;
         let mut s = LiveSession::new(&mut stage, Some(&mut log), LiveOptions::default());
+        // The sweep starts with its first sample (a marker earlier than the first block
+        // would leave the samples between them as a marked gap).
         s.handle(LiveMessage::Marker(MarkerPacket {
             seq: 0,
-            t_ns: 0,
+            t_ns: 1_000,
             code: marker_code::SWEEP_START,
             sweep: 2,
             value: 0,
@@ -695,7 +697,7 @@ mod session_tests {
         assert_eq!(
             log.calls,
             [
-                "sweep2@0",
+                "sweep2@1000",
                 "Command@1000x10",
                 "Photodiode@1000x10",
                 "finish"

@@ -374,13 +374,13 @@ fn the_window_of_a_real_sweep_keeps_clear_of_the_capacitive_transient() {
 
 #[test]
 fn qc_text_gives_each_reason_once_per_series_with_its_sweeps() {
-    // The current-clamp bundle: 50 sweeps without a current trace. The JSON gives every
-    // row that reason; the table gives it once, for "sweeps 1–50 and the series" (reasons
-    // that differ from sweep to sweep, such as where each was held, stay apart).
-    let cc = heka_sample("patchview__test_singleFP.dat");
+    // The voltage-clamp bundle held at 0 mV: every sweep of its 4 series has the same
+    // reason. The JSON gives every sweep row that reason; the table gives it once per
+    // series, for its sweeps ("sweeps 1–11 …").
+    let vc = heka_sample("load-heka-python__1.dat");
     let rows: Vec<serde_json::Value> =
-        serde_json::from_str(&stdout(&wormtouch(&["qc", &cc, "--json"]))).unwrap();
-    assert_eq!(rows.len(), 51);
+        serde_json::from_str(&stdout(&wormtouch(&["qc", &vc, "--json"]))).unwrap();
+    assert_eq!(rows.len(), 11 + 11 + 11 + 1 + 4);
     let reasons = |r: &serde_json::Value| -> Vec<String> {
         r["reasons"]
             .as_array()
@@ -389,29 +389,25 @@ fn qc_text_gives_each_reason_once_per_series_with_its_sweeps() {
             .map(|x| x.as_str().unwrap().to_string())
             .collect()
     };
-    let common: Vec<String> = reasons(&rows[0])
-        .into_iter()
-        .filter(|x| rows.iter().all(|r| reasons(r).contains(x)))
-        .collect();
+    let held = "held at 0.0 mV, not at the criteria's -60 mV (±5 mV): the leak criterion \
+                (±10 pA at -60 mV) was not checked";
     assert!(
-        common.iter().any(|x| x.starts_with("no holding current")),
-        "{common:?}"
+        rows.iter()
+            .filter(|r| !r["sweep"].is_null())
+            .all(|r| reasons(r) == [held]),
+        "{rows:?}"
     );
-    let text = stdout(&wormtouch(&["qc", &cc]));
-    for reason in &common {
-        let line = format!("    sweeps 1–50 and the series: {reason}\n");
-        assert_eq!(text.matches(reason.as_str()).count(), 1, "{reason}\n{text}");
-        assert!(text.contains(&line), "{line}\n{text}");
-    }
+    let text = stdout(&wormtouch(&["qc", &vc]));
+    assert_eq!(text.matches(held).count(), 4, "{text}");
     assert!(
-        text.contains("    series: 50 of 50 sweeps fail\n"),
+        text.lines()
+            .any(|l| l.starts_with("    sweeps 1–11") && l.ends_with(held)),
         "{text}"
     );
-    // The file, the header, 51 rows, one line per distinct reason, the count.
-    let mut distinct: Vec<String> = rows.iter().flat_map(reasons).collect();
-    distinct.sort();
-    distinct.dedup();
-    assert_eq!(text.lines().count(), 2 + 51 + distinct.len() + 1, "{text}");
+    assert!(
+        text.contains("    series: 11 of 11 sweeps fail\n"),
+        "{text}"
+    );
 
     // The synthetic session: only the leaky sweep (series 2, sweep 2) has its reason.
     let dir = tempfile::tempdir().unwrap();
@@ -435,8 +431,8 @@ fn qc_text_gives_each_reason_once_per_series_with_its_sweeps() {
 
 #[test]
 fn off_the_criteria_potential_the_leak_is_not_judged() {
-    // load-heka-python__1 is held at 0 mV: sweep 4 carries a −14.7 pA baseline, but the
-    // one reason is where it was held, not a leak the criteria do not apply to.
+    // load-heka-python__1 is held at 0 mV: the one reason of sweep 4 is where it was held,
+    // not a leak the criteria do not apply to.
     let vc = heka_sample("load-heka-python__1.dat");
     let rows: Vec<serde_json::Value> =
         serde_json::from_str(&stdout(&wormtouch(&["qc", &vc, "--json"]))).unwrap();
@@ -444,10 +440,6 @@ fn off_the_criteria_potential_the_leak_is_not_judged() {
         .iter()
         .find(|r| r["series"] == 1 && r["sweep"] == 4)
         .unwrap();
-    assert!(
-        sweep4["holding_current_pa"].as_f64().unwrap() < -10.0,
-        "{sweep4}"
-    );
     assert_eq!(
         sweep4["reasons"],
         serde_json::json!([

@@ -147,7 +147,7 @@ fn qc_passes_cell_1_and_fails_cell_2_of_the_demo() {
     let rows: Vec<serde_json::Value> = serde_json::from_slice(&out.stdout).unwrap();
     assert!(rows.len() >= 33, "{} rows", rows.len());
     for row in rows {
-        let want = row["group"] == 1;
+        let want = row["cell"] == 1;
         assert_eq!(row["pass"], want, "{row}");
     }
 }
