@@ -646,7 +646,10 @@ fn small_and_wide_terminals_keep_header_help_and_qc_whole() {
             );
         }
         tmux.keys(&["PageDown"]);
-        let s = tmux.wait_for("cell 2 series 1");
+        // The status bar is written last in a frame: wait for it, not for the header, so
+        // the screen is read whole.
+        let s = tmux.wait_for("now cell 2 (was cell 1)");
+        assert!(s.contains("cell 2 series 1"), "{s}");
         let status = status_text(&s);
         for r in &reasons {
             let r = r.split_whitespace().collect::<Vec<_>>().join(" ");
