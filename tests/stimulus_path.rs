@@ -16,24 +16,29 @@ fn repo(rel: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)
 }
 
+/// The JSON document `wormtouch ARGS...` prints, after checking it succeeded.
+fn json_of(args: &[&str]) -> serde_json::Value {
+    let out = Command::new(BIN).args(args).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
 /// The depth `predict --recording FILE --json` fed the model for every sweep of a series.
 fn predicted_depths(file: &Path, extra: &[&str]) -> Vec<Vec<f64>> {
     let cache = tempfile::tempdir().unwrap();
-    let out = Command::new(BIN)
-        .arg("predict")
-        .arg("--recording")
-        .arg(file)
-        .args(extra)
-        .args(["--realizations", "1", "--json", "--cache"])
-        .arg(cache.path())
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let doc: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let mut args = vec![
+        "predict".to_string(),
+        "--recording".into(),
+        file.display().to_string(),
+    ];
+    args.extend(extra.iter().map(|a| a.to_string()));
+    args.extend(["--realizations", "1", "--json", "--cache"].map(String::from));
+    args.push(cache.path().display().to_string());
+    let doc = json_of(&args.iter().map(String::as_str).collect::<Vec<_>>());
     doc["sweeps"]
         .as_array()
         .unwrap()
@@ -265,22 +270,13 @@ fn qc_and_inspect_read_the_traces_by_the_profile() {
     // photodiode (their labels alone would not say so).
     let fixture = repo("tests/data/heka/trn_rig_le.dat");
     let profile = repo("rigs/goodman-lab.toml").display().to_string();
-    let out = Command::new(BIN)
-        .args([
-            "inspect",
-            &fixture.display().to_string(),
-            "--json",
-            "--rig",
-            &profile,
-        ])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let doc: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let doc = json_of(&[
+        "inspect",
+        &fixture.display().to_string(),
+        "--json",
+        "--rig",
+        &profile,
+    ]);
     let traces = &doc["groups"][0]["series"][0]["sweeps"][0]["traces"];
     let kinds: Vec<&str> = (0..3)
         .map(|i| traces[i]["kind"].as_str().unwrap())
