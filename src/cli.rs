@@ -7,6 +7,7 @@ pub mod demo;
 pub mod device_sim;
 pub mod figures;
 pub mod fit;
+pub mod fit_channels;
 pub mod inspect;
 pub mod live;
 pub mod measure;

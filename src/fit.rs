@@ -4,8 +4,12 @@
 //! force–indentation series, with a 95 % profile-likelihood interval, through a cached
 //! grid of force–indentation curves over p ([`grid`]) interpolated in log p. [`data`]
 //! reads the series from CSV; [`numeric`] holds the one-dimensional tools the fit needs
-//! (natural cubic splines, Brent's minimizer, the Student-t quantile). See `docs/fit.md`.
+//! (natural cubic splines, Brent's minimizer, the Student-t quantile).
+//!
+//! [`channels`] fits the gating parameters of the channel model to a recorded current,
+//! once per realization of the population, then averages (Appendix 12). See `docs/fit.md`.
 
+pub mod channels;
 pub mod data;
 pub mod grid;
 pub mod numeric;

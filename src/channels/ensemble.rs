@@ -22,6 +22,8 @@
 //! each realization is stepped by one thread in a fixed channel order, and realizations
 //! are combined by the caller in index order.
 
+use std::sync::Arc;
+
 use nalgebra::{Matrix3, Vector3};
 use rayon::prelude::*;
 
@@ -34,7 +36,7 @@ use super::rest::{RestModel, RestSensitivity};
 use super::stepping::{ChainMode, ChannelState, StepConfig};
 use super::variants::{GateRule, keep_tangential};
 use crate::mechanics::DeformationLibrary;
-use crate::scene::{ChannelModel, Scene};
+use crate::scene::{ChannelModel, ChannelScene, Scene};
 
 /// Choices of the ensemble that are not part of the scene.
 #[derive(Debug, Clone, PartialEq)]
@@ -43,6 +45,11 @@ pub struct EnsembleOptions {
     pub realizations: Option<usize>,
     /// Seed (overrides the scene's when set).
     pub seed: Option<u64>,
+    /// Index of the first realization drawn: the ensemble holds realizations
+    /// `first_realization ..first_realization + realizations` of the scene's seed, so one
+    /// realization of a larger ensemble can be stepped alone (what a fit per realization
+    /// does). 0 by default.
+    pub first_realization: u64,
     /// Deepest depth the stimulus will reach, µm; the depth tables stop there
     /// (clamped to the library's deepest depth). `None`: the library's deepest depth.
     pub max_depth_um: Option<f64>,
@@ -100,6 +107,7 @@ impl Default for EnsembleOptions {
         EnsembleOptions {
             realizations: None,
             seed: None,
+            first_realization: 0,
             max_depth_um: None,
             depth_step_um: 0.1,
             reach_tolerance: 1e-9,
@@ -123,6 +131,14 @@ pub enum EnsembleError {
         /// What went wrong.
         source: PopulationError,
     },
+    /// [`Ensemble::retuned`] was asked to change what the populations were drawn with.
+    #[error(
+        "retuning changes {what}: the populations and depth tables were drawn with another value; build a new ensemble"
+    )]
+    PopulationChanged {
+        /// Which setting.
+        what: &'static str,
+    },
     /// An option is out of range.
     #[error("{name} = {value}: {expected}")]
     BadOption {
@@ -144,8 +160,10 @@ pub struct Realization {
     pub reached: Vec<usize>,
     /// Weight of each reached channel (1, or the effective count of the mean-field model).
     weights: Vec<f64>,
-    /// γ tables of the reached channels, `reached.len() × n_nodes`.
-    tables: Vec<[f64; 3]>,
+    /// The realization's channels and depth tables, shared with every retuning.
+    geometry: Arc<Geometry>,
+    /// Index of each reached channel's table among the geometry's candidates.
+    table_index: Vec<usize>,
     /// Preferred directions of the reached channels.
     dirs: Vec<[f64; 2]>,
     /// Dynamic state of the reached channels.
@@ -211,6 +229,33 @@ pub struct Ensemble {
     relax: RelaxingRest,
     /// Table node of the last sample pushed (a sample at the same node moves no filament).
     last_node: Option<(usize, f64)>,
+    /// What a retuning rebuilds from: the channel section and options it was built with.
+    built: Built,
+}
+
+/// What an ensemble was built with, for [`Ensemble::retuned`].
+#[derive(Debug, Clone)]
+struct Built {
+    channels: ChannelScene,
+    options: EnsembleOptions,
+    sample_rate_hz: f64,
+}
+
+/// The part of a realization that does not depend on the gating parameters: its channels,
+/// and the depth tables of those whose filament the deformation moves at all (beyond
+/// [`EnsembleOptions::reach_tolerance`]) — the candidates of the reach rule. Built once
+/// per population and shared by every retuning.
+#[derive(Debug)]
+struct Geometry {
+    channels: Vec<Channel>,
+    /// Weight of each channel (1, or the effective count of the mean-field model).
+    weight: f64,
+    /// Channels summed at rest besides `channels` (the mean-field model's others).
+    others_at_rest: Option<f64>,
+    /// Indices into `channels` of the candidates, ascending.
+    candidates: Vec<usize>,
+    /// The candidates' γ tables, `candidates.len() × n_nodes`.
+    tables: Vec<[f64; 3]>,
 }
 
 impl Ensemble {
@@ -280,6 +325,126 @@ impl Ensemble {
         } else {
             1.0
         };
+        let layout = Layout {
+            n_nodes,
+            depth_step_um,
+            max_depth_um,
+            phi_rad: scene.neuron.angle_deg.to_radians(),
+            tolerance: options.reach_tolerance,
+            model: c.model,
+        };
+        let geometries: Vec<Arc<Geometry>> = if c.model == ChannelModel::MeanField {
+            vec![Arc::new(mean_field(&scene, library, &layout)?)]
+        } else {
+            (0..realizations)
+                .into_par_iter()
+                .map(|k| {
+                    let index = options.first_realization.saturating_add(k as u64);
+                    let channels = population::draw(&scene, index).map_err(|source| {
+                        EnsembleError::Population {
+                            index: index as usize,
+                            source,
+                        }
+                    })?;
+                    Ok(Arc::new(tabulate(channels, 1.0, None, library, &layout)))
+                })
+                .collect::<Result<_, EnsembleError>>()?
+        };
+        Ok(Ensemble::assemble(
+            &scene.channels,
+            options,
+            sample_rate_hz,
+            &layout,
+            &geometries,
+        ))
+    }
+
+    /// The same populations and depth tables with the gating parameters, τ and the
+    /// single-channel currents of `channels`: equal, bit for bit, to a new ensemble of the
+    /// scene with that channel section, without drawing the populations or tabulating the
+    /// filaments again (what a fit changes between evaluations). Refused when `channels`
+    /// changes what the populations were drawn with (the model, the seed, the
+    /// inter-punctum distribution). The new ensemble starts unstepped.
+    pub fn retuned(&self, channels: &ChannelScene) -> Result<Ensemble, EnsembleError> {
+        let built = &self.built.channels;
+        let changed = if channels.model != built.model {
+            Some("the channel model")
+        } else if self.built.options.seed.is_none() && channels.seed != built.seed {
+            Some("the seed")
+        } else if channels.ipi_log_mean != built.ipi_log_mean
+            || channels.ipi_log_sd != built.ipi_log_sd
+            || channels.ipi_max_um != built.ipi_max_um
+        {
+            Some("the inter-punctum interval distribution")
+        } else {
+            None
+        };
+        if let Some(what) = changed {
+            return Err(EnsembleError::PopulationChanged { what });
+        }
+        for (name, value) in [
+            ("tau_ms", channels.tau_ms),
+            ("r_cs_per_ms", channels.r_cs_per_ms),
+            ("r_so_per_ms", channels.r_so_per_ms),
+        ] {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(EnsembleError::BadOption {
+                    name,
+                    value,
+                    expected: "expected a finite value > 0",
+                });
+            }
+        }
+        for (name, value) in [
+            ("g0", channels.g0),
+            ("g1", channels.g1),
+            ("g2", channels.g2),
+            ("b", channels.b),
+            ("d", channels.d),
+            ("a", channels.a),
+            ("i_open_pa", channels.i_open_pa),
+            ("i_sub_ratio", channels.i_sub_ratio),
+        ] {
+            if !value.is_finite() {
+                return Err(EnsembleError::BadOption {
+                    name,
+                    value,
+                    expected: "expected a finite value",
+                });
+            }
+        }
+        let mut tuned = channels.clone();
+        tuned.seed = built.seed;
+        let layout = Layout {
+            n_nodes: self.n_nodes,
+            depth_step_um: self.depth_step_um,
+            max_depth_um: self.max_depth_um,
+            phi_rad: 0.0,
+            tolerance: self.built.options.reach_tolerance,
+            model: built.model,
+        };
+        let geometries: Vec<Arc<Geometry>> = self
+            .realizations
+            .iter()
+            .map(|r| Arc::clone(&r.geometry))
+            .collect();
+        Ok(Ensemble::assemble(
+            &tuned,
+            &self.built.options,
+            self.built.sample_rate_hz,
+            &layout,
+            &geometries,
+        ))
+    }
+
+    /// Sets up the gating of `channels` on tabulated populations.
+    fn assemble(
+        c: &ChannelScene,
+        options: &EnsembleOptions,
+        sample_rate_hz: f64,
+        layout: &Layout,
+        geometries: &[Arc<Geometry>],
+    ) -> Ensemble {
         let params = GatingParams::from_scene(c);
         let rule = GateRule::from_scene(c);
         let config = StepConfig::new(
@@ -293,7 +458,6 @@ impl Ensemble {
         );
         let i_open_pa = c.i_open_pa;
         let i_sub_pa = c.i_open_pa * c.i_sub_ratio;
-        let phi_rad = scene.neuron.angle_deg.to_radians();
         let rest = RestModel::new(
             &params,
             rule.resting(),
@@ -314,38 +478,23 @@ impl Ensemble {
             i_sub_pa,
         );
         let grid = Grid {
-            n_nodes,
-            depth_step_um,
-            phi_rad,
-            tolerance: options.reach_tolerance,
-            model: c.model,
+            n_nodes: layout.n_nodes,
+            tolerance: layout.tolerance,
             budget_pa: options.error_budget_pa,
             sensitivity,
             dormancy_error_pa: options.dormancy_error_pa,
             relax: &relax,
         };
-        let realizations: Vec<Realization> = if c.model == ChannelModel::MeanField {
-            vec![mean_field(
-                &scene, library, &grid, &config, i_open_pa, i_sub_pa,
-            )?]
-        } else {
-            (0..realizations)
-                .into_par_iter()
-                .map(|index| {
-                    let channels = population::draw(&scene, index as u64)
-                        .map_err(|source| EnsembleError::Population { index, source })?;
-                    Ok(build(
-                        channels, None, library, &grid, &config, i_open_pa, i_sub_pa,
-                    ))
-                })
-                .collect::<Result<_, EnsembleError>>()?
-        };
-        Ok(Ensemble {
+        let realizations: Vec<Realization> = geometries
+            .par_iter()
+            .map(|g| build(g, &grid, &config, i_open_pa, i_sub_pa))
+            .collect();
+        Ensemble {
             config,
             realizations,
-            n_nodes,
-            depth_step_um,
-            max_depth_um,
+            n_nodes: layout.n_nodes,
+            depth_step_um: layout.depth_step_um,
+            max_depth_um: layout.max_depth_um,
             i_open_pa,
             i_sub_pa,
             started: false,
@@ -353,7 +502,12 @@ impl Ensemble {
             rest,
             relax,
             last_node: None,
-        })
+            built: Built {
+                channels: c.clone(),
+                options: options.clone(),
+                sample_rate_hz,
+            },
+        }
     }
 
     /// The realizations (for inspection: positions, reached channels).
@@ -463,12 +617,20 @@ impl Ensemble {
     }
 }
 
-struct Grid<'a> {
+/// The depth grid of the tables and what tabulating needs (independent of the gating).
+struct Layout {
     n_nodes: usize,
     depth_step_um: f64,
+    max_depth_um: f64,
     phi_rad: f64,
     tolerance: f64,
     model: ChannelModel,
+}
+
+/// What setting up the reached channels needs from the gating.
+struct Grid<'a> {
+    n_nodes: usize,
+    tolerance: f64,
     budget_pa: f64,
     sensitivity: RestSensitivity,
     dormancy_error_pa: f64,
@@ -496,7 +658,7 @@ fn max_free_energy_swing(rule: &GateRule, table: &[[f64; 3]], dir: &[f64; 2]) ->
 }
 
 /// γ(w) of one channel on the depth grid.
-fn table_of(ch: &Channel, library: &DeformationLibrary, grid: &Grid) -> Vec<[f64; 3]> {
+fn table_of(ch: &Channel, library: &DeformationLibrary, grid: &Layout) -> Vec<[f64; 3]> {
     // W(0) γ0, the filament in the lab frame at rest, once per channel.
     let rest = channel_frame(
         &neurite_frame(&Matrix3::identity(), grid.phi_rad),
@@ -536,22 +698,56 @@ fn table_of(ch: &Channel, library: &DeformationLibrary, grid: &Grid) -> Vec<[f64
         .collect()
 }
 
-fn build(
+/// Draws nothing and steps nothing: tabulates γ(w0) for every channel of a population
+/// whose filament the deformation moves (the candidates of the reach rule).
+fn tabulate(
     channels: Vec<Channel>,
-    weight: Option<f64>,
+    weight: f64,
+    others_at_rest: Option<f64>,
     library: &DeformationLibrary,
+    layout: &Layout,
+) -> Geometry {
+    let y_max = library.y_um.last().copied().unwrap_or(0.0);
+    let mut candidates = Vec::new();
+    let mut tables = Vec::new();
+    for (i, ch) in channels.iter().enumerate() {
+        // A negative tolerance steps every channel (to check the skipping).
+        if ch.y_um.abs() <= y_max || layout.tolerance < 0.0 {
+            let t = table_of(ch, library, layout);
+            let moves = t
+                .iter()
+                .any(|g| (0..3).any(|k| (g[k] - t[0][k]).abs() > layout.tolerance));
+            if moves {
+                candidates.push(i);
+                tables.extend_from_slice(&t);
+            }
+        }
+    }
+    Geometry {
+        channels,
+        weight,
+        others_at_rest,
+        candidates,
+        tables,
+    }
+}
+
+/// Sets up one realization's reached channels, adapted at rest, on its tabulated
+/// geometry.
+fn build(
+    geometry: &Arc<Geometry>,
     grid: &Grid,
     config: &StepConfig,
     io: f64,
     is: f64,
 ) -> Realization {
     let rest = ChainState::equilibrium(&config.params, config.rule.resting());
-    let y_max = library.y_um.last().copied().unwrap_or(0.0);
     let mut r = Realization {
-        channels,
+        channels: geometry.channels.clone(),
         reached: Vec::new(),
         weights: Vec::new(),
-        tables: Vec::new(),
+        geometry: Arc::clone(geometry),
+        table_index: Vec::new(),
         dirs: Vec::new(),
         states: Vec::new(),
         rest_current_pa: 0.0,
@@ -565,29 +761,14 @@ fn build(
         active_steps: 0,
         dormancy_g: -1.0,
     };
-    let w = weight.unwrap_or(1.0);
-    let tables: Vec<Option<Vec<[f64; 3]>>> = r
-        .channels
-        .iter()
-        .map(|ch| {
-            // A negative tolerance steps every channel (to check the skipping).
-            if ch.y_um.abs() <= y_max || grid.tolerance < 0.0 {
-                let t = table_of(ch, library, grid);
-                let moves = t
-                    .iter()
-                    .any(|g| (0..3).any(|k| (g[k] - t[0][k]).abs() > grid.tolerance));
-                moves.then_some(t)
-            } else {
-                None
-            }
-        })
-        .collect();
+    let w = geometry.weight;
+    let n = grid.n_nodes;
     // The error budget: split over the candidates, half to reach, half to dormancy. The
     // reach share in G from the first-order sensitivity, small enough (c ε ≤ 0.01) for
     // the first order to hold within 1 %; the dormancy share through the derived bound
     // of the closed form (no first-order assumption), or the per-channel allowance of
     // the exact default where that is larger.
-    let candidates = tables.iter().filter(|t| t.is_some()).count().max(1) as f64;
+    let candidates = geometry.candidates.len().max(1) as f64;
     let share_pa = 0.5 * grid.budget_pa / (candidates * w.abs().max(1e-300));
     let reach_g = if grid.budget_pa > 0.0 && grid.tolerance >= 0.0 {
         let cap = 0.01 / grid.sensitivity.max_coefficient.max(1e-300);
@@ -606,25 +787,36 @@ fn build(
         grid.relax
             .offset_for((grid.dormancy_error_pa / w.abs().max(1e-300)).max(budget_share) / 1.01)
     };
-    for ((i, ch), table) in r.channels.iter().enumerate().zip(tables) {
-        let table = table.filter(|t| {
-            reach_g <= 0.0 || max_free_energy_swing(&config.rule, t, &ch.direction) > reach_g
-        });
+    let mut next = 0usize;
+    for (i, ch) in geometry.channels.iter().enumerate() {
+        let table = if geometry.candidates.get(next) == Some(&i) {
+            let k = next;
+            next += 1;
+            let t = &geometry.tables[k * n..(k + 1) * n];
+            (reach_g <= 0.0 || max_free_energy_swing(&config.rule, t, &ch.direction) > reach_g)
+                .then_some((k, t))
+        } else {
+            None
+        };
         match table {
-            Some(t) => {
+            Some((k, t)) => {
                 r.reached.push(i);
                 r.weights.push(w);
                 r.dirs.push(ch.direction);
                 r.states.push(ChannelState::adapted(t[0], config));
                 r.dormant.push(None);
                 r.open_change.push(0.0);
-                r.tables.extend_from_slice(&t);
+                r.table_index.push(k);
             }
             None => {
                 r.rest_current_pa += w * rest.current_pa(io, is);
                 r.rest_variance_pa2 += w * rest.current_variance_pa2(io, is);
             }
         }
+    }
+    if let Some(others) = geometry.others_at_rest {
+        r.rest_current_pa += others * rest.current_pa(io, is);
+        r.rest_variance_pa2 += others * rest.current_variance_pa2(io, is);
     }
     r
 }
@@ -635,11 +827,8 @@ fn build(
 fn mean_field(
     scene: &Scene,
     library: &DeformationLibrary,
-    grid: &Grid,
-    config: &StepConfig,
-    io: f64,
-    is: f64,
-) -> Result<Realization, EnsembleError> {
+    layout: &Layout,
+) -> Result<Geometry, EnsembleError> {
     // Channel density from realization 0 of the full population.
     let all = population::draw(scene, 0)
         .map_err(|source| EnsembleError::Population { index: 0, source })?;
@@ -652,10 +841,10 @@ fn mean_field(
         gamma0: [0.0, 1.0, 0.0],
         direction: [1.0, 0.0],
     };
-    let w = (grid.n_nodes - 1) as f64 * grid.depth_step_um;
+    let w = (layout.n_nodes - 1) as f64 * layout.depth_step_um;
     let stretch = |y: f64| {
-        let f = library.gradient(w, y, grid.phi_rad);
-        let g = carried_filament(&f, grid.phi_rad, 0.0, &Vector3::y());
+        let f = library.gradient(w, y, layout.phi_rad);
+        let g = carried_filament(&f, layout.phi_rad, 0.0, &Vector3::y());
         (g - Vector3::y()).norm()
     };
     let ys = &library.y_um;
@@ -669,20 +858,14 @@ fn mean_field(
     } else {
         0.0
     };
-    let mut r = build(
-        vec![axial(0.0)],
-        Some(effective),
-        library,
-        grid,
-        config,
-        io,
-        is,
-    );
-    let rest = ChainState::equilibrium(&config.params, config.rule.resting());
     let others = all.len() as f64 - effective;
-    r.rest_current_pa += others * rest.current_pa(io, is);
-    r.rest_variance_pa2 += others * rest.current_variance_pa2(io, is);
-    Ok(r)
+    Ok(tabulate(
+        vec![axial(0.0)],
+        effective,
+        Some(others),
+        library,
+        layout,
+    ))
 }
 
 struct BlockContext<'a> {
@@ -745,7 +928,8 @@ impl Realization {
         let mut active = 0u64;
         let tolerance = self.dormancy_g;
         for k in 0..self.states.len() {
-            let tab = &self.tables[k * n_nodes..(k + 1) * n_nodes];
+            let ti = self.table_index[k];
+            let tab = &self.geometry.tables[ti * n_nodes..(ti + 1) * n_nodes];
             let lookup = |(i, f): (usize, f64)| {
                 let (a, b) = (tab[i], tab[(i + 1).min(n_nodes - 1)]);
                 [

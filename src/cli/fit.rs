@@ -1,6 +1,8 @@
 //! `wormtouch fit`: fit the model to measurements. `fit pressure DATA`: the internal
 //! pressure p of a worm (optionally E) from a force–indentation series, with a 95 %
-//! profile-likelihood interval, through a cached grid of curves over p (docs/fit.md).
+//! profile-likelihood interval, through a cached grid of curves over p. `fit channels REC`:
+//! the channel model's gating parameters from a recorded current, per realization of the
+//! population, then averaged (docs/fit.md).
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -37,6 +39,73 @@ enum FitCommand {
     /// form with σ from the residuals without), the residual and the convergence.
     /// Exit 1 when the fit fails (no convergence, p at the grid's edge), 2 for bad input.
     Pressure(PressureArgs),
+    /// Fit the channel model's parameters to a recorded current.
+    ///
+    /// The objective is the least-squares distance between the predicted and the recorded
+    /// current over every sample of the included sweeps of the series (sweeps in the
+    /// recording's `.exclude` sidecar are left out), both leak-subtracted (the mean of the
+    /// first 50 ms, or up to the first stimulus). The stimulus is the one `predict` and
+    /// `replay` use: the recorded command (or the rebuilt stimulator output) on the rig.
+    /// As in the paper (Appendix 12), each realization of the channel population is fitted
+    /// alone (Levenberg–Marquardt from the scene's values, the paper's means by default,
+    /// within the bounds b, d ∈ [−1, 0], a, i_s/i_o ∈ [0, 1], rates and τ > 0), then the
+    /// realizations are averaged. Prints the parameter table (mean, standard error from the
+    /// Jacobian, spread across realizations, 95 % interval), the RMS residual, and each
+    /// realization's convergence; writes the fitted scene (ready for `replay --scene`,
+    /// `preview --scene`) and, with --plot, recorded against fitted current per sweep.
+    /// Exit 1 when no realization converges, 2 for bad input.
+    Channels(ChannelsArgs),
+}
+
+/// Arguments of `wormtouch fit channels`.
+#[derive(Args, Debug)]
+pub struct ChannelsArgs {
+    /// The recording (Patchmaster bundle or MCAP session).
+    pub recording: PathBuf,
+    /// The series to fit: `S` (within --cell) or `G.S`; repeat to fit several series of
+    /// one cell together (default 1.1).
+    #[arg(long, value_name = "S|G.S")]
+    pub series: Vec<String>,
+    /// The cell (Patchmaster group) of a bare --series S, from 1 (default 1).
+    #[arg(long, alias = "group", value_name = "G")]
+    pub cell: Option<usize>,
+    /// How the recording's traces are read.
+    #[command(flatten)]
+    pub rig: super::RigArgs,
+    /// Scene file (TOML): the mechanics, the neuron, the population and the starting
+    /// values. Default: the scene the recording attaches (the demo's model), else the
+    /// default scene.
+    #[arg(long)]
+    pub scene: Option<PathBuf>,
+    /// The parameters to fit, from g0, g1, tau, r_cs, b, r_so, d, a, is_io.
+    #[arg(long, default_value = "g0,g1,tau,r_cs,r_so")]
+    pub free: String,
+    /// Realizations of the population, each fitted alone, then averaged.
+    #[arg(long, default_value_t = 8, value_name = "N")]
+    pub realizations: usize,
+    /// What is fitted: `per-realization` (each realization's current alone, then the
+    /// estimates averaged, as the paper did) or `ensemble` (the mean current over the
+    /// realizations, what `predict` overlays, with one parameter set).
+    #[arg(long, default_value = "per-realization", value_name = "MODE")]
+    pub mode: wormtouch::fit::channels::FitMode,
+    /// Use the exact channel settings (no error budget on the skipping rules) for every
+    /// prediction; slower. Default: the error-budgeted settings (≤ 0.01 pA per
+    /// realization).
+    #[arg(long)]
+    pub exact: bool,
+    /// Print one JSON document on stdout.
+    #[arg(long)]
+    pub json: bool,
+    /// Draw recorded against fitted current per sweep to this PNG (an SVG beside it).
+    #[arg(long, value_name = "OUT.png")]
+    pub plot: Option<PathBuf>,
+    /// Write the fitted scene here (default: `<recording stem>-<G>.<S>-fit.toml` in the
+    /// current directory).
+    #[arg(long, value_name = "FILE")]
+    pub save_scene: Option<PathBuf>,
+    /// Cache directory for the deformation library.
+    #[arg(long)]
+    pub cache: Option<PathBuf>,
 }
 
 /// Arguments of `wormtouch fit pressure`.
@@ -98,6 +167,7 @@ fn parse_free(s: &str) -> Result<FreeParams, String> {
 pub fn run(args: FitArgs) -> anyhow::Result<ExitCode> {
     match args.command {
         FitCommand::Pressure(a) => run_pressure(a),
+        FitCommand::Channels(a) => super::fit_channels::run(a),
     }
 }
 

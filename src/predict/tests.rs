@@ -408,3 +408,70 @@ fn responding_channels_follow_the_stimulus_size() {
         large.responding_channels
     );
 }
+
+/// A retuned ensemble is the ensemble a new scene would build, bit for bit, for every
+/// setting that only changes the gating (here every one a fit may free, and the models'
+/// skipping rules with and without the error budget); and realization k drawn alone
+/// (`first_realization`) is realization k of the larger ensemble.
+#[test]
+fn retuned_ensemble_equals_a_new_one_and_single_realizations_match() {
+    use crate::channels::{Ensemble, EnsembleOptions};
+    let lib = library();
+    let w = step_stimulus(8.0, 15.0, 10_000.0);
+    let base = small_scene(3);
+    let mut other = base.clone();
+    let c = &mut other.channels;
+    c.g0 = 6.1;
+    c.g1 = 900.0;
+    c.tau_ms = 2.3;
+    c.r_cs_per_ms = 0.03;
+    c.b = -0.5;
+    c.r_so_per_ms = 0.09;
+    c.d = -0.3;
+    c.a = 0.6;
+    c.i_sub_ratio = 0.5;
+    for options in [
+        EnsembleOptions::default(),
+        EnsembleOptions {
+            chain_mode: ChainMode::Exact,
+            ..EnsembleOptions::fast()
+        },
+    ] {
+        let from_base = Ensemble::new(&base, &lib, 10_000.0, &options).unwrap();
+        let mut retuned = from_base.retuned(&other.channels).unwrap();
+        let mut fresh = Ensemble::new(&other, &lib, 10_000.0, &options).unwrap();
+        let a = retuned.step_block(&w, true);
+        let b = fresh.step_block(&w, true);
+        assert_eq!(a, b, "retuned against new, {options:?}");
+        // And the retuned ensemble does respond to the new parameters.
+        let mut unchanged = from_base.clone();
+        assert_ne!(
+            unchanged.step_block(&w, false)[0].current_pa,
+            a[0].current_pa
+        );
+        for k in 0..3u64 {
+            let one = EnsembleOptions {
+                realizations: Some(1),
+                first_realization: k,
+                ..options.clone()
+            };
+            let mut alone = Ensemble::new(&other, &lib, 10_000.0, &one).unwrap();
+            let got = alone.step_block(&w, true);
+            assert_eq!(got[0], b[k as usize], "realization {k} alone");
+        }
+    }
+    // What the populations were drawn with cannot be retuned.
+    let e = Ensemble::new(&base, &lib, 10_000.0, &EnsembleOptions::default()).unwrap();
+    let mut moved = base.channels.clone();
+    moved.ipi_log_mean = 0.5;
+    assert!(matches!(
+        e.retuned(&moved),
+        Err(crate::channels::EnsembleError::PopulationChanged { .. })
+    ));
+    let mut bad = base.channels.clone();
+    bad.tau_ms = 0.0;
+    assert!(matches!(
+        e.retuned(&bad),
+        Err(crate::channels::EnsembleError::BadOption { name: "tau_ms", .. })
+    ));
+}

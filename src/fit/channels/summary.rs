@@ -1,0 +1,344 @@
+//! What a channel fit reports: per realization, the estimate with its standard errors and
+//! convergence; across realizations, the mean, the spread and a 95 % interval.
+//!
+//! **Standard errors of one realization.** With the Jacobian J of the residuals at the
+//! optimum x̂ (forward differences in x), `Cov = c s² (JᵀJ)⁻¹`, `s² = S/(m − k)`. A
+//! recording's noise is not white (the amplifier's filter, the model's own misfit), and
+//! white-noise standard errors would then be too small; `c` is the variance inflation of
+//! the mean of correlated samples, `c = 1 + 2 Σ_ℓ ρ_ℓ`, from the residuals' own
+//! autocorrelation within each sweep (lags summed while ρ_ℓ > 0.05, at most 200), never
+//! below 1. A parameter at a bound is held there: it has no standard error, and the
+//! others' come from the remaining columns.
+//!
+//! **Across realizations.** A cell has one population, unknown; each realization is a
+//! draw of it, and each realization's estimate is what the data say under that draw. The
+//! reported value is the mean over the N converged realizations (the paper's estimate);
+//! its 95 % interval is a prediction interval for the estimate under one more draw — the
+//! cell's own — plus the noise: `mean ± t₀.₉₇₅,N−1 √((1 + 1/N) SD² + SE²)`, with SD the
+//! spread across realizations and SE² the mean squared standard error. With one
+//! realization the spread is unknown and the interval is `± 1.96 SE` (noise only), which
+//! the report says.
+
+use serde::Serialize;
+
+use super::data::FitData;
+use super::objective::{EvalError, Objective};
+use super::params::{Bound, FitParam};
+use super::{ChannelFitError, FitMode};
+use crate::fit::numeric::student_t_quantile;
+use crate::scene::Scene;
+
+/// Largest lag summed in the autocorrelation inflation.
+pub const MAX_LAG: usize = 200;
+
+/// Autocorrelations below this end the sum.
+pub const MIN_CORRELATION: f64 = 0.05;
+
+/// One realization's fit.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RealizationFit {
+    /// The realization (index of the population drawn from the scene's seed); the first
+    /// of the run in an ensemble fit.
+    pub realization: u64,
+    /// Realizations whose mean current was fitted (1 in a fit per realization).
+    pub count: usize,
+    /// The fitted values, in the order of the free parameters.
+    pub values: Vec<f64>,
+    /// Their standard errors (None at a bound, or when JᵀJ is singular).
+    pub standard_errors: Vec<Option<f64>>,
+    /// Which bound each parameter ended at, if any.
+    pub at_bound: Vec<Option<Bound>>,
+    /// Whether the optimizer converged.
+    pub converged: bool,
+    /// Why it stopped, in words.
+    pub reason: String,
+    /// Residual evaluations the optimizer made (Jacobian columns not counted).
+    pub evaluations: usize,
+    /// RMS residual at the optimum, pA.
+    pub rms_residual_pa: f64,
+    /// The autocorrelation inflation c of the variance (≥ 1).
+    pub noise_inflation: f64,
+    /// Why the standard errors are missing, when they are.
+    pub covariance_note: Option<String>,
+}
+
+/// One parameter across realizations.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ParamEstimate {
+    /// The parameter.
+    pub param: FitParam,
+    /// Where the fit started (the scene's value).
+    pub start: f64,
+    /// Mean over the converged realizations.
+    pub value: f64,
+    /// SD across the converged realizations (0 with one).
+    pub spread: f64,
+    /// Root-mean-square standard error within a realization (None when no realization
+    /// has one).
+    pub standard_error: Option<f64>,
+    /// The 95 % interval, clipped to the bounds (None without any uncertainty estimate).
+    pub interval: Option<(f64, f64)>,
+    /// Converged realizations in which it ended at a bound.
+    pub at_bound: usize,
+    /// Which bound, when the mean itself lies at one.
+    pub mean_at_bound: Option<Bound>,
+}
+
+impl ParamEstimate {
+    /// Whether `v` lies in the interval.
+    pub fn covers(&self, v: f64) -> bool {
+        self.interval.is_some_and(|(lo, hi)| v >= lo && v <= hi)
+    }
+}
+
+/// The whole fit.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ChannelFit {
+    /// What was fitted: each realization, or the ensemble mean.
+    pub mode: FitMode,
+    /// The free parameters.
+    pub free: Vec<FitParam>,
+    /// One row per free parameter.
+    pub estimates: Vec<ParamEstimate>,
+    /// Every realization's fit, converged or not.
+    pub realizations: Vec<RealizationFit>,
+    /// Realizations that converged (and were averaged).
+    pub converged: usize,
+    /// Sweeps and samples fitted.
+    pub sweeps: usize,
+    /// Samples fitted.
+    pub samples: usize,
+    /// Mean RMS residual of the converged realizations, pA.
+    pub rms_residual_pa: f64,
+    /// The scene with the fitted means.
+    #[serde(skip)]
+    pub scene: Scene,
+    /// Sweeps left out (excluded), with reasons.
+    pub left_out: Vec<(String, String)>,
+    /// Where the stimulus came from.
+    pub stimulus_source: String,
+}
+
+impl ChannelFit {
+    /// The free parameters that ended at a bound in some realization, in words.
+    pub fn bound_warnings(&self) -> Vec<String> {
+        self.estimates
+            .iter()
+            .filter(|e| e.at_bound > 0 || e.mean_at_bound.is_some())
+            .map(|e| {
+                let (lo, hi) = e.param.bounds();
+                format!(
+                    "{} ended at a bound ([{lo}, {hi}]) in {} of {} converged realizations{}: \
+                     the data do not bound it from that side; fix it (leave it out of \
+                     --free) or check the scene",
+                    e.param,
+                    e.at_bound,
+                    self.converged,
+                    match e.mean_at_bound {
+                        Some(Bound::Lower) => ", and its mean is at the lower bound",
+                        Some(Bound::Upper) => ", and its mean is at the upper bound",
+                        None => "",
+                    }
+                )
+            })
+            .collect()
+    }
+}
+
+/// Lag-ℓ autocorrelation inflation of the residuals, within each sweep.
+pub fn noise_inflation(residuals: &[f64], data: &FitData) -> f64 {
+    let mut offset = 0;
+    let (mut num, mut den) = (vec![0.0f64; MAX_LAG + 1], 0.0f64);
+    for sweep in &data.sweeps {
+        let n = sweep.recorded_pa.len();
+        let r = &residuals[offset..offset + n];
+        offset += n;
+        let mean = r.iter().sum::<f64>() / n.max(1) as f64;
+        for v in r {
+            den += (v - mean) * (v - mean);
+        }
+        for (lag, slot) in num.iter_mut().enumerate().skip(1) {
+            if lag >= n {
+                break;
+            }
+            *slot += (lag..n)
+                .map(|i| (r[i] - mean) * (r[i - lag] - mean))
+                .sum::<f64>();
+        }
+    }
+    if den <= 0.0 {
+        return 1.0;
+    }
+    let mut c = 1.0;
+    for v in num.iter().skip(1) {
+        let rho = v / den;
+        if rho <= MIN_CORRELATION {
+            break;
+        }
+        c += 2.0 * rho;
+    }
+    c.max(1.0)
+}
+
+/// Inverse of a small symmetric positive-definite matrix (row-major, k × k) by
+/// Cholesky; None when it is not positive definite (the parameters are not separately
+/// determined by the data).
+fn spd_inverse(a: &[f64], k: usize) -> Option<Vec<f64>> {
+    let m = nalgebra::DMatrix::from_row_slice(k, k, a);
+    let chol = nalgebra::Cholesky::new(m)?;
+    let inv = chol.inverse();
+    if inv.iter().any(|v| !v.is_finite()) {
+        return None;
+    }
+    Some(inv.transpose().as_slice().to_vec())
+}
+
+/// The summary of one realization at its optimum `x`.
+pub fn realization_fit(
+    objective: &Objective<'_>,
+    x: &[f64],
+    converged: bool,
+    reason: String,
+    evaluations: usize,
+) -> Result<RealizationFit, EvalError> {
+    let free = objective.free();
+    let r = objective.residuals(x)?;
+    let m = r.len();
+    let ss: f64 = r.iter().map(|v| v * v).sum();
+    let rms_residual_pa = (ss / m.max(1) as f64).sqrt();
+    let at_bound: Vec<Option<Bound>> = free.iter().zip(x).map(|(p, &v)| p.at_bound(v)).collect();
+    let interior: Vec<usize> = (0..free.len()).filter(|&j| at_bound[j].is_none()).collect();
+    let inflation = noise_inflation(&r, objective.data());
+    let mut standard_errors = vec![None; free.len()];
+    let mut covariance_note = None;
+    if interior.is_empty() {
+        covariance_note = Some("every free parameter is at a bound".to_string());
+    } else if m <= interior.len() {
+        covariance_note = Some("fewer samples than parameters".to_string());
+    } else {
+        let columns = objective.jacobian(x, &r)?;
+        let k = interior.len();
+        let mut jtj = vec![0.0; k * k];
+        for (a, &ja) in interior.iter().enumerate() {
+            for (b, &jb) in interior.iter().enumerate().skip(a) {
+                let v: f64 = columns[ja]
+                    .iter()
+                    .zip(&columns[jb])
+                    .map(|(p, q)| p * q)
+                    .sum();
+                jtj[a * k + b] = v;
+                jtj[b * k + a] = v;
+            }
+        }
+        let s2 = ss / (m - k) as f64;
+        match spd_inverse(&jtj, k) {
+            Some(inv) => {
+                for (a, &j) in interior.iter().enumerate() {
+                    let var = inflation * s2 * inv[a * k + a];
+                    standard_errors[j] = (var.is_finite() && var >= 0.0).then(|| var.sqrt());
+                }
+            }
+            None => {
+                covariance_note = Some(
+                    "JᵀJ is singular at the optimum: the data do not determine these \
+                     parameters separately"
+                        .to_string(),
+                )
+            }
+        }
+    }
+    Ok(RealizationFit {
+        realization: objective.realization(),
+        count: objective.count(),
+        values: x.to_vec(),
+        standard_errors,
+        at_bound,
+        converged,
+        reason,
+        evaluations,
+        rms_residual_pa,
+        noise_inflation: inflation,
+        covariance_note,
+    })
+}
+
+/// Averages the converged realizations of a fit of `free` (started at `start`) on `data`
+/// into the parameter table and the fitted scene.
+pub fn combine(
+    scene: &Scene,
+    free: &[FitParam],
+    start: &[f64],
+    fits: Vec<RealizationFit>,
+    data: &FitData,
+    mode: FitMode,
+) -> Result<ChannelFit, ChannelFitError> {
+    let used: Vec<&RealizationFit> = fits.iter().filter(|f| f.converged).collect();
+    if used.is_empty() {
+        return Err(ChannelFitError::NotConverged {
+            realizations: fits.len(),
+            first_reason: fits
+                .first()
+                .map_or_else(|| "no realizations".to_string(), |f| f.reason.clone()),
+        });
+    }
+    let n = used.len();
+    let t = if n > 1 {
+        student_t_quantile(0.95, n - 1)
+    } else {
+        1.959_963_984_540_054
+    };
+    let mut fitted = scene.clone();
+    let estimates: Vec<ParamEstimate> = free
+        .iter()
+        .enumerate()
+        .map(|(j, &param)| {
+            let values: Vec<f64> = used.iter().map(|f| f.values[j]).collect();
+            let value = values.iter().sum::<f64>() / n as f64;
+            let spread = if n > 1 {
+                (values.iter().map(|v| (v - value).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt()
+            } else {
+                0.0
+            };
+            let ses: Vec<f64> = used.iter().filter_map(|f| f.standard_errors[j]).collect();
+            let standard_error = (!ses.is_empty())
+                .then(|| (ses.iter().map(|s| s * s).sum::<f64>() / ses.len() as f64).sqrt());
+            let se2 = standard_error.map_or(0.0, |s| s * s);
+            let var = if n > 1 {
+                (1.0 + 1.0 / n as f64) * spread * spread + se2
+            } else {
+                se2
+            };
+            let (lo, hi) = param.bounds();
+            let interval = (n > 1 || standard_error.is_some()).then(|| {
+                let half = t * var.sqrt();
+                ((value - half).max(lo), (value + half).min(hi))
+            });
+            param.set(&mut fitted.channels, value);
+            ParamEstimate {
+                param,
+                start: start[j],
+                value,
+                spread,
+                standard_error,
+                interval,
+                at_bound: used.iter().filter(|f| f.at_bound[j].is_some()).count(),
+                mean_at_bound: param.at_bound(value),
+            }
+        })
+        .collect();
+    fitted.channels.realizations = fits.iter().map(|f| f.count).sum::<usize>().max(1);
+    let rms_residual_pa = used.iter().map(|f| f.rms_residual_pa).sum::<f64>() / n as f64;
+    Ok(ChannelFit {
+        mode,
+        free: free.to_vec(),
+        estimates,
+        converged: n,
+        sweeps: data.sweeps.len(),
+        samples: data.samples(),
+        rms_residual_pa,
+        realizations: fits,
+        scene: fitted,
+        left_out: data.left_out.clone(),
+        stimulus_source: data.stimulus_source.clone(),
+    })
+}
