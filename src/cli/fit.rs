@@ -88,6 +88,10 @@ pub struct ChannelsArgs {
     /// realizations, what `predict` overlays, with one parameter set).
     #[arg(long, default_value = "per-realization", value_name = "MODE")]
     pub mode: wormtouch::fit::channels::FitMode,
+    /// Most model evaluations per free parameter + 1 before a realization's fit gives up
+    /// and is reported as not converged (MINPACK's maxfev = patience (n + 1)).
+    #[arg(long, default_value_t = 30, value_name = "N")]
+    pub patience: usize,
     /// Use the exact channel settings (no error budget on the skipping rules) for every
     /// prediction; slower. Default: the error-budgeted settings (≤ 0.01 pA per
     /// realization).

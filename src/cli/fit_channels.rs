@@ -81,6 +81,7 @@ pub fn run(args: ChannelsArgs) -> anyhow::Result<ExitCode> {
         free: free.clone(),
         mode: args.mode,
         realizations: args.realizations,
+        patience: args.patience,
         ensemble: EnsembleOptions {
             max_depth_um: Some(w_max),
             ..if args.exact {
@@ -315,7 +316,7 @@ fn print_human(
     );
     for r in &fit.realizations {
         println!(
-            "  realization {}: {} — {}; {} evaluations, RMS {:.3} pA, noise inflation {:.2}{}",
+            "  realization {}: {} — {}; {} evaluations, RMS {:.3} pA, {} correlated lags{}",
             r.realization,
             if r.converged {
                 "converged"
@@ -325,7 +326,7 @@ fn print_human(
             r.reason,
             r.evaluations,
             r.rms_residual_pa,
-            r.noise_inflation,
+            r.correlation_lags,
             r.covariance_note
                 .as_ref()
                 .map_or_else(String::new, |n| format!("; {n}"))

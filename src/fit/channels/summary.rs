@@ -1,14 +1,19 @@
 //! What a channel fit reports: per realization, the estimate with its standard errors and
 //! convergence; across realizations, the mean, the spread and a 95 % interval.
 //!
-//! **Standard errors of one realization.** With the Jacobian J of the residuals at the
-//! optimum x̂ (forward differences in x), `Cov = c s² (JᵀJ)⁻¹`, `s² = S/(m − k)`. A
-//! recording's noise is not white (the amplifier's filter, the model's own misfit), and
-//! white-noise standard errors would then be too small; `c` is the variance inflation of
-//! the mean of correlated samples, `c = 1 + 2 Σ_ℓ ρ_ℓ`, from the residuals' own
-//! autocorrelation within each sweep (lags summed while ρ_ℓ > 0.05, at most 200), never
-//! below 1. A parameter at a bound is held there: it has no standard error, and the
-//! others' come from the remaining columns.
+//! **Standard errors of one realization.** With the Jacobian J of the residuals r at the
+//! optimum x̂ (forward differences in x), the covariance is the heteroscedasticity- and
+//! autocorrelation-consistent sandwich (Newey–West):
+//! `Cov = m/(m − k) · (JᵀJ)⁻¹ B (JᵀJ)⁻¹`, `B = Σ_t r_t² j_t j_tᵀ + Σ_{ℓ=1}^{L} (1 − ℓ/(L+1))
+//! Σ_t r_t r_{t−ℓ} (j_t j_{t−ℓ}ᵀ + j_{t−ℓ} j_tᵀ)`, sums within each sweep. The textbook
+//! `s² (JᵀJ)⁻¹` assumes noise of one variance at every sample, uncorrelated; a patch
+//! recording has neither: the channel noise grows with the open channels, so it is largest
+//! exactly during the responses that carry the information, and the amplifier's filter and
+//! any misfit correlate neighbouring samples. Synthetic recoveries with the demo's noise
+//! (tests/fit_channels.rs) cover the truth at the nominal rate with the sandwich and not
+//! with `s² (JᵀJ)⁻¹`. L is the number of leading lags at which the residuals'
+//! autocorrelation exceeds 0.05 (at most 200; 0 for white noise). A parameter at a bound is
+//! held there: it has no standard error, and the others' come from the remaining columns.
 //!
 //! **Across realizations.** A cell has one population, unknown; each realization is a
 //! draw of it, and each realization's estimate is what the data say under that draw. The
@@ -56,8 +61,8 @@ pub struct RealizationFit {
     pub evaluations: usize,
     /// RMS residual at the optimum, pA.
     pub rms_residual_pa: f64,
-    /// The autocorrelation inflation c of the variance (≥ 1).
-    pub noise_inflation: f64,
+    /// Lags of residual autocorrelation the covariance counts (L; 0: white residuals).
+    pub correlation_lags: usize,
     /// Why the standard errors are missing, when they are.
     pub covariance_note: Option<String>,
 }
@@ -145,39 +150,89 @@ impl ChannelFit {
     }
 }
 
-/// Lag-ℓ autocorrelation inflation of the residuals, within each sweep.
-pub fn noise_inflation(residuals: &[f64], data: &FitData) -> f64 {
+/// The sweeps' sample ranges within the concatenated residuals.
+fn sweep_ranges(data: &FitData) -> Vec<std::ops::Range<usize>> {
     let mut offset = 0;
-    let (mut num, mut den) = (vec![0.0f64; MAX_LAG + 1], 0.0f64);
-    for sweep in &data.sweeps {
-        let n = sweep.recorded_pa.len();
-        let r = &residuals[offset..offset + n];
-        offset += n;
-        let mean = r.iter().sum::<f64>() / n.max(1) as f64;
-        for v in r {
-            den += (v - mean) * (v - mean);
-        }
-        for (lag, slot) in num.iter_mut().enumerate().skip(1) {
-            if lag >= n {
-                break;
-            }
-            *slot += (lag..n)
-                .map(|i| (r[i] - mean) * (r[i - lag] - mean))
-                .sum::<f64>();
-        }
+    data.sweeps
+        .iter()
+        .map(|s| {
+            let r = offset..offset + s.recorded_pa.len();
+            offset = r.end;
+            r
+        })
+        .collect()
+}
+
+/// L: the leading lags at which the residuals' autocorrelation (within sweeps) exceeds
+/// [`MIN_CORRELATION`], at most [`MAX_LAG`].
+pub fn correlation_lags(residuals: &[f64], data: &FitData) -> usize {
+    let ranges = sweep_ranges(data);
+    let mut den = 0.0f64;
+    let means: Vec<f64> = ranges
+        .iter()
+        .map(|r| residuals[r.clone()].iter().sum::<f64>() / r.len().max(1) as f64)
+        .collect();
+    for (r, m) in ranges.iter().zip(&means) {
+        den += residuals[r.clone()]
+            .iter()
+            .map(|v| (v - m) * (v - m))
+            .sum::<f64>();
     }
     if den <= 0.0 {
-        return 1.0;
+        return 0;
     }
-    let mut c = 1.0;
-    for v in num.iter().skip(1) {
-        let rho = v / den;
-        if rho <= MIN_CORRELATION {
-            break;
+    for lag in 1..=MAX_LAG {
+        let num: f64 = ranges
+            .iter()
+            .zip(&means)
+            .filter(|(r, _)| r.len() > lag)
+            .map(|(r, m)| {
+                let x = &residuals[r.clone()];
+                (lag..x.len())
+                    .map(|i| (x[i] - m) * (x[i - lag] - m))
+                    .sum::<f64>()
+            })
+            .sum();
+        if num / den <= MIN_CORRELATION {
+            return lag - 1;
         }
-        c += 2.0 * rho;
     }
-    c.max(1.0)
+    MAX_LAG
+}
+
+/// The Newey–West middle matrix B (row-major, k × k) of the columns `columns` (one per
+/// parameter) and residuals `r`, with `lags` Bartlett-weighted lags, within sweeps.
+fn sandwich_middle(
+    columns: &[&[f64]],
+    r: &[f64],
+    ranges: &[std::ops::Range<usize>],
+    lags: usize,
+) -> Vec<f64> {
+    let k = columns.len();
+    let mut b = vec![0.0; k * k];
+    for range in ranges {
+        for t in range.clone() {
+            for a in 0..k {
+                for c in 0..k {
+                    b[a * k + c] += r[t] * r[t] * columns[a][t] * columns[c][t];
+                }
+            }
+        }
+        for lag in 1..=lags {
+            let w = 1.0 - lag as f64 / (lags + 1) as f64;
+            for t in range.start + lag..range.end {
+                let rr = w * r[t] * r[t - lag];
+                for a in 0..k {
+                    for c in 0..k {
+                        b[a * k + c] += rr
+                            * (columns[a][t] * columns[c][t - lag]
+                                + columns[a][t - lag] * columns[c][t]);
+                    }
+                }
+            }
+        }
+    }
+    b
 }
 
 /// Inverse of a small symmetric positive-definite matrix (row-major, k × k) by
@@ -208,7 +263,7 @@ pub fn realization_fit(
     let rms_residual_pa = (ss / m.max(1) as f64).sqrt();
     let at_bound: Vec<Option<Bound>> = free.iter().zip(x).map(|(p, &v)| p.at_bound(v)).collect();
     let interior: Vec<usize> = (0..free.len()).filter(|&j| at_bound[j].is_none()).collect();
-    let inflation = noise_inflation(&r, objective.data());
+    let lags = correlation_lags(&r, objective.data());
     let mut standard_errors = vec![None; free.len()];
     let mut covariance_note = None;
     if interior.is_empty() {
@@ -230,11 +285,20 @@ pub fn realization_fit(
                 jtj[b * k + a] = v;
             }
         }
-        let s2 = ss / (m - k) as f64;
         match spd_inverse(&jtj, k) {
             Some(inv) => {
+                let cols: Vec<&[f64]> = interior.iter().map(|&j| columns[j].as_slice()).collect();
+                let b = sandwich_middle(&cols, &r, &sweep_ranges(objective.data()), lags);
+                let scale = m as f64 / (m - k) as f64;
                 for (a, &j) in interior.iter().enumerate() {
-                    let var = inflation * s2 * inv[a * k + a];
+                    // (A⁻¹ B A⁻¹)_aa
+                    let mut var = 0.0;
+                    for p in 0..k {
+                        for q in 0..k {
+                            var += inv[a * k + p] * b[p * k + q] * inv[q * k + a];
+                        }
+                    }
+                    let var = scale * var;
                     standard_errors[j] = (var.is_finite() && var >= 0.0).then(|| var.sqrt());
                 }
             }
@@ -257,7 +321,7 @@ pub fn realization_fit(
         reason,
         evaluations,
         rms_residual_pa,
-        noise_inflation: inflation,
+        correlation_lags: lags,
         covariance_note,
     })
 }
