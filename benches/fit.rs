@@ -3,7 +3,8 @@
 //! The grid (the default 28 curves, 0.04–80 kPa, 0–12 µm, on the `fast` mesh, or the
 //! preset of `$WORMTOUCH_BENCH_FIT_PRESET`) is built once into
 //! `$WORMTOUCH_CACHE` (default: the user's cache directory) before timing; the data are a
-//! direct solve at 1.6 kPa (the pooled soft worm) on 10 depths with 3 % noise.
+//! direct solve at 1.6 kPa (the pooled soft worm) on 10 depths with 3 % noise. And the
+//! channel fit of the demo's step family (`fit_channels`).
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use wormtouch::fit::grid::{self, force_curve};
@@ -69,5 +70,61 @@ fn fit(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, fit);
+/// The channel fit of issue 15's target (< 60 s on 2 cores): the demo session's 10-sweep
+/// step family, 8 realizations fitted one at a time, the 5 default free parameters, from
+/// the paper's means; the demo scene's library from `$WORMTOUCH_CACHE` (built first if
+/// absent). Ten samples of one whole fit: a few minutes.
+fn fit_channels(c: &mut Criterion) {
+    use std::sync::Arc;
+    use wormtouch::analysis::Exclusions;
+    use wormtouch::fit::channels::{ChannelFitOptions, FitData, FitProgress};
+    use wormtouch::sources::SeriesAddress;
+
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("recordings/demo.mcap");
+    let scene = wormtouch::demo::demo_scene();
+    let (rec, rig) =
+        wormtouch::stimulus::read_recording(&path, None, None, &scene.rig).expect("demo");
+    let exclusions = Exclusions::load_for(&rec, &path).expect("exclusions");
+    let data = FitData::from_recording(
+        &rec,
+        "demo",
+        &[SeriesAddress { cell: 1, series: 1 }],
+        &rig,
+        &exclusions,
+    )
+    .expect("fit data");
+    let w_max = data.max_depth_um() * 1.02;
+    let (library, _) = wormtouch::mechanics::load_or_build(
+        &scene.mechanics,
+        w_max,
+        &cache::cache_dir(None),
+        &mut |_| Control::Continue,
+    )
+    .expect("library");
+    let library = Arc::new(library);
+    let options = ChannelFitOptions {
+        ensemble: wormtouch::channels::EnsembleOptions {
+            max_depth_um: Some(w_max),
+            ..ChannelFitOptions::fit_ensemble()
+        },
+        ..ChannelFitOptions::default()
+    };
+    let mut g = c.benchmark_group("fit channels");
+    g.sample_size(10);
+    g.bench_function("demo steps, 10 sweeps, 8 realizations, 5 free", |b| {
+        b.iter(|| {
+            wormtouch::fit::channels::fit_channels(
+                &scene,
+                &library,
+                &data,
+                &options,
+                &FitProgress::default(),
+            )
+            .unwrap()
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, fit, fit_channels);
 criterion_main!(benches);

@@ -52,7 +52,7 @@ fn main() -> anyhow::Result<()> {
             ..opts
         };
         let t = Instant::now();
-        let obj = Objective::new(&scene, &Arc::clone(&lib), &data, &free, &o, r)?;
+        let obj = Objective::new(&scene, &Arc::clone(&lib), &data, &free, &o, r, 1)?;
         let setup = t.elapsed().as_secs_f64();
         let t = Instant::now();
         let res = obj.residuals(&x0)?;

@@ -18,7 +18,7 @@ pub enum Which {
     Mech,
     /// Channel stepping across tolerances.
     Channels,
-    /// The pressure fit on a cached grid (`fit_speed`).
+    /// The pressure fit on a cached grid, and the channel fit of the demo's step family.
     Fit,
     /// All of them.
     All,
@@ -294,6 +294,74 @@ fn fit_speed() -> anyhow::Result<serde_json::Value> {
     }))
 }
 
+/// The channel fit of issue 15's benchmark: the demo's 10-sweep step family (cell 1,
+/// series 1: 10 sweeps, 60 000 samples), 8 realizations, the 5 default free parameters,
+/// from the paper's means, per realization (the paper's method) and of the ensemble mean;
+/// the library read from the cache (built first if absent). One timed run of each.
+fn fit_channels_speed() -> anyhow::Result<serde_json::Value> {
+    use std::time::Instant;
+    use wormtouch::analysis::Exclusions;
+    use wormtouch::fit::channels::{
+        ChannelFitOptions, FitData, FitMode, FitProgress, fit_channels,
+    };
+    use wormtouch::sources::SeriesAddress;
+
+    let path = super::replay::demo_path()?;
+    let scene = wormtouch::demo::demo_scene();
+    let (rec, rig) = wormtouch::stimulus::read_recording(&path, None, None, &scene.rig)?;
+    let exclusions = Exclusions::load_for(&rec, &path)?;
+    let data = FitData::from_recording(
+        &rec,
+        &path.display().to_string(),
+        &[SeriesAddress { cell: 1, series: 1 }],
+        &rig,
+        &exclusions,
+    )?;
+    let w_max = (data.max_depth_um() * 1.02).max(0.5);
+    let (library, _) = super::library_with_progress(&scene, w_max, None)?;
+    let library = std::sync::Arc::new(library);
+    let mut runs = Vec::new();
+    for mode in [FitMode::PerRealization, FitMode::Ensemble] {
+        let options = ChannelFitOptions {
+            mode,
+            realizations: 8,
+            ensemble: wormtouch::channels::EnsembleOptions {
+                max_depth_um: Some(w_max),
+                ..ChannelFitOptions::fit_ensemble()
+            },
+            ..ChannelFitOptions::default()
+        };
+        let progress = FitProgress::default();
+        let t = Instant::now();
+        let fit = fit_channels(&scene, &library, &data, &options, &progress)?;
+        let wall_s = t.elapsed().as_secs_f64();
+        let evaluations = progress
+            .evaluations
+            .load(std::sync::atomic::Ordering::Relaxed);
+        println!(
+            "fit channels ({mode}): {} sweeps, {} samples, 8 realizations, {} free: {wall_s:.1} s, {evaluations} model evaluations ({:.1} ms each per realization), {}/{} converged, RMS {:.3} pA",
+            fit.sweeps,
+            fit.samples,
+            fit.free.len(),
+            1e3 * wall_s * rayon::current_num_threads() as f64
+                / (evaluations as f64 * if mode == FitMode::Ensemble { 8.0 } else { 1.0 }),
+            fit.converged,
+            fit.realizations.len(),
+            fit.rms_residual_pa
+        );
+        runs.push(serde_json::json!({
+            "mode": mode.to_string(),
+            "wall_s": wall_s,
+            "evaluations": evaluations,
+            "threads": rayon::current_num_threads(),
+            "converged": fit.converged,
+            "rms_residual_pa": fit.rms_residual_pa,
+            "estimates": fit.estimates,
+        }));
+    }
+    Ok(serde_json::json!({ "sweeps": data.sweeps.len(), "samples": data.samples(), "runs": runs }))
+}
+
 /// Runs `wormtouch bench`.
 pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
     let out_dir = args.out.clone().unwrap_or_else(|| PathBuf::from("."));
@@ -320,6 +388,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
     }
     if matches!(args.which, Which::Fit | Which::All) {
         doc.insert("fit".into(), fit_speed()?);
+        doc.insert("fit_channels".into(), fit_channels_speed()?);
     }
     if matches!(args.which, Which::Mech | Which::All) {
         let b = bar.clone();
@@ -348,7 +417,8 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
         super::print_json(&serde_json::Value::Object(doc))?;
     } else {
         for (name, v) in &doc {
-            if name == "files" || name == "channels_speed" || name == "fit" {
+            if name == "files" || name == "channels_speed" || name == "fit" || name == "fit_channels"
+            {
                 continue;
             }
             println!("{name}:");
