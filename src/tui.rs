@@ -15,6 +15,7 @@ pub mod app;
 pub mod bridge;
 pub mod chart;
 pub mod data;
+pub mod fitting;
 pub mod keymap;
 pub mod live;
 pub mod model;
@@ -63,7 +64,8 @@ impl SceneOrigin {
 
 /// Opens the replay view on `recording`, starting at series `series` (0-based, file
 /// order), with scene `scene` from `origin`. `provider` is the model, or `None` with the
-/// reason shown.
+/// reason shown; `fit_library` gives the channel fit (`F`) its deformation libraries.
+#[allow(clippy::too_many_arguments)]
 pub fn run_replay(
     recording: Recording,
     rig: crate::stimulus::RecordingRig,
@@ -72,10 +74,14 @@ pub fn run_replay(
     origin: SceneOrigin,
     scene_b: Option<Scene>,
     provider: Result<Box<dyn PredictionProvider>, String>,
+    fit_library: Option<fitting::LibraryFn>,
 ) -> Result<(), TuiError> {
     ensure_terminal()?;
     let cell_seeds = matches!(origin, SceneOrigin::Recording(_));
-    let source = RecordingSource::new(recording, rig).with_cell_seeds(cell_seeds);
+    let mut source = RecordingSource::new(recording, rig).with_cell_seeds(cell_seeds);
+    if let Some(f) = fit_library {
+        source = source.with_fit_library(f);
+    }
     let start = source.series_position(series);
     run_app(
         Box::new(source),

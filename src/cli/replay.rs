@@ -150,7 +150,24 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<ExitCode> {
         .position(|a| a == address)
         .unwrap_or(0);
     let provider = tui::provider::default_provider(args.cache.as_deref());
-    tui::run_replay(recording, rig, start, scene, origin, compare, provider)?;
+    let cache_dir = wormtouch::mechanics::cache::cache_dir(args.cache.as_deref());
+    let fit_library: tui::fitting::LibraryFn = std::sync::Arc::new(move |mech, w_max_um| {
+        wormtouch::mechanics::load_or_build(mech, w_max_um, &cache_dir, &mut |_| {
+            wormtouch::mechanics::Control::Continue
+        })
+        .map(|(lib, _)| std::sync::Arc::new(lib))
+        .map_err(|e| format!("mechanics of scene A: {e}"))
+    });
+    tui::run_replay(
+        recording,
+        rig,
+        start,
+        scene,
+        origin,
+        compare,
+        provider,
+        Some(fit_library),
+    )?;
     Ok(ExitCode::SUCCESS)
 }
 

@@ -128,6 +128,14 @@ pub trait SweepSource {
     fn realization_seed(&self, _series: usize) -> Option<u64> {
         None
     }
+    /// Replay: what a channel fit of series `series` needs: its included sweeps (stimulus
+    /// and leak-subtracted current) and the deformation libraries; or why it cannot be fit.
+    fn fit_input(
+        &self,
+        _series: usize,
+    ) -> Result<(crate::fit::channels::FitData, super::fitting::LibraryFn), String> {
+        Err("fitting is for recordings (the replay view)".into())
+    }
 }
 
 /// A prediction ready to draw: the result and its decimation pyramids.
@@ -350,6 +358,8 @@ pub struct App {
     filtered: Option<TraceData>,
     /// Peaks of the recorded current, measured on its moving average.
     filtered_peaks: Vec<PeakMark>,
+    /// The channel fit running (`F`), if any.
+    pub fit_job: Option<super::fitting::FitJob>,
 }
 
 impl App {
@@ -390,6 +400,7 @@ impl App {
             help_max_scroll: std::cell::Cell::new(u16::MAX),
             filtered: None,
             filtered_peaks: Vec::new(),
+            fit_job: None,
         };
         if app.source.kind() == ViewKind::Live {
             app.playing = true;
@@ -663,6 +674,7 @@ impl App {
 
     /// Advances the replay clock by `elapsed` wall time (live: takes in the stream).
     pub fn tick(&mut self, elapsed: Duration) {
+        self.poll_fit();
         if self.source.kind() == ViewKind::Live {
             let changed = self.source.poll(&mut self.sweep);
             // A scene sent to the stream's predictor: its progress is slot A's state.
@@ -908,6 +920,7 @@ impl App {
                     self.message = Some(format!("{moved}{}{qc}", self.series_name()));
                 }
             }
+            Action::FitChannels => self.start_or_cancel_fit(),
             Action::ToggleExclusion => {
                 self.message = Some(
                     match self.source.toggle_exclusion(self.series, self.sweep_index) {
@@ -1118,6 +1131,63 @@ impl App {
                 }
                 None => self.quit = true,
             }
+        }
+    }
+
+    /// `F`: starts a channel fit of the series on screen with scene A, or cancels the one
+    /// running.
+    fn start_or_cancel_fit(&mut self) {
+        if let Some(job) = self.fit_job.take() {
+            job.cancel();
+            self.message = Some(format!("fit of {} cancelled", job.series_name));
+            return;
+        }
+        let (data, library) = match self.source.fit_input(self.series) {
+            Ok(x) => x,
+            Err(e) => {
+                self.message = Some(format!("cannot fit: {e}"));
+                return;
+            }
+        };
+        let mut scene = self.model_a.scene.clone();
+        if let Some(seed) = self.source.realization_seed(self.series) {
+            scene.channels.seed = seed;
+        }
+        let job =
+            super::fitting::FitJob::start(scene, data, library, self.series, self.series_name());
+        self.message = Some(job.status());
+        self.fit_job = Some(job);
+    }
+
+    /// Takes in a finished fit: scene A becomes the fitted scene (predicted again), the
+    /// scene before it becomes B, and the comparison is shown; while it runs, its progress
+    /// is the status line.
+    fn poll_fit(&mut self) {
+        let Some(job) = self.fit_job.as_mut() else {
+            return;
+        };
+        let Some(result) = job.take() else {
+            self.message = Some(job.status());
+            return;
+        };
+        let name = job.series_name.clone();
+        self.fit_job = None;
+        match result {
+            Ok(fit) => {
+                let before = self.model_a.scene.clone();
+                let mut fitted = fit.scene.clone();
+                fitted.channels.realizations = before.channels.realizations;
+                fitted.channels.seed = before.channels.seed;
+                self.model_a.scene = fitted;
+                self.model_a.origin = Some(format!("fitted to {name}"));
+                self.model_b.scene = before;
+                self.model_b.origin = Some("before the fit".into());
+                self.compare = true;
+                self.request(Slot::A);
+                self.request(Slot::B);
+                self.message = Some(super::fitting::summary(&fit));
+            }
+            Err(e) => self.message = Some(format!("fit of {name} failed: {e}")),
         }
     }
 

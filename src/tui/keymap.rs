@@ -52,6 +52,8 @@ pub enum Action {
     NextSeries,
     /// Previous series.
     PrevSeries,
+    /// Replay: fit the channel parameters to the series on screen (again: cancel).
+    FitChannels,
     /// Replay: mark the sweep on screen excluded (or included again) in the recording's
     /// `.exclude` sidecar, which `qc`, `measure` and `predict` honour.
     ToggleExclusion,
@@ -222,6 +224,13 @@ pub const KEYMAP: &[Binding] = &[
         Action::ToggleExclusion,
         "x",
         "replay: exclude / include this sweep (.exclude)",
+    ),
+    bind(
+        Main,
+        Char('F'),
+        Action::FitChannels,
+        "F",
+        "replay: fit the channels to this series (scene A → fit, B → before; F cancels)",
     ),
     bind(
         Main,

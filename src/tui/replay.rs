@@ -81,6 +81,8 @@ pub struct RecordingSource {
     qc: std::collections::HashMap<(usize, usize, usize), super::data::QcView>,
     /// Predict each series with the realization seed its metadata records.
     cell_seeds: bool,
+    /// The libraries of a channel fit (`F`); none: fitting is not offered.
+    fit_library: Option<super::fitting::LibraryFn>,
 }
 
 impl RecordingSource {
@@ -101,6 +103,7 @@ impl RecordingSource {
             rig,
             qc,
             cell_seeds: false,
+            fit_library: None,
         }
     }
 
@@ -109,6 +112,12 @@ impl RecordingSource {
     /// the recording's own scene, not for a scene the user chose.
     pub fn with_cell_seeds(mut self, on: bool) -> Self {
         self.cell_seeds = on;
+        self
+    }
+
+    /// Offers the channel fit (`F`), with its deformation libraries from `library`.
+    pub fn with_fit_library(mut self, library: super::fitting::LibraryFn) -> Self {
+        self.fit_library = Some(library);
         self
     }
 
@@ -317,6 +326,33 @@ impl SweepSource for RecordingSource {
 
     fn series_cell(&self, series: usize) -> Option<(usize, usize)> {
         self.index.get(series).map(|&(g, s)| (g + 1, s + 1))
+    }
+
+    fn fit_input(
+        &self,
+        series: usize,
+    ) -> Result<(crate::fit::channels::FitData, super::fitting::LibraryFn), String> {
+        let library = self
+            .fit_library
+            .clone()
+            .ok_or("this view has no mechanics to fit with")?;
+        let &(g, s) = self.index.get(series).ok_or("no such series")?;
+        let path = std::path::Path::new(&self.recording.path);
+        let exclusions = crate::analysis::Exclusions::load_for(&self.recording, path)
+            .map_err(|e| e.to_string())?;
+        let address = crate::sources::SeriesAddress {
+            cell: g + 1,
+            series: s + 1,
+        };
+        let data = crate::fit::channels::FitData::from_recording(
+            &self.recording,
+            &path.display().to_string(),
+            &[address],
+            &self.rig,
+            &exclusions,
+        )
+        .map_err(|e| e.to_string())?;
+        Ok((data, library))
     }
 
     fn realization_seed(&self, series: usize) -> Option<u64> {

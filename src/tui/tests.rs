@@ -1362,3 +1362,99 @@ mod view_tools {
         assert!(screen(&draw(&app, 80, 24)).contains("Keys of the replay view"));
     }
 }
+
+/// `F` in the replay view fits the channels to the series on screen off the UI thread:
+/// the status line shows its progress, and when it ends scene A is the fitted scene (the
+/// same numbers as `fit::channels::fit_channels` on the same data and options), scene B the
+/// scene before, the comparison is on and both are predicted; `F` again cancels a fit, and
+/// a view without a recording says why it cannot fit.
+#[test]
+fn fit_key_fits_the_series_and_shows_the_fit_beside_the_scene_before() {
+    use crate::channels::synthetic::Dimple;
+    use crate::fit::channels::{ChannelFitOptions, FitMode, FitProgress, fit_channels};
+    let lib = Arc::new(Dimple::default().library(10.0, 21));
+    let shared = Arc::clone(&lib);
+    let library: super::fitting::LibraryFn = Arc::new(move |_, _| Ok(Arc::clone(&shared)));
+    let rec = recording();
+    let src = RecordingSource::new(rec.clone(), RecordingRig::plain(RigSettings::default()))
+        .with_fit_library(library);
+    let mut scene = Scene::default();
+    scene.channels.realizations = 2;
+    let mut app = App::new(Box::new(src), scene.clone(), None);
+    settle(&mut app);
+    app.apply(Action::FitChannels);
+    assert!(app.fit_job.is_some());
+    assert!(
+        app.message
+            .as_deref()
+            .unwrap_or("")
+            .starts_with("fitting cell 1 series 1"),
+        "{:?}",
+        app.message
+    );
+    // F again cancels; a third F starts over.
+    app.apply(Action::FitChannels);
+    assert!(app.fit_job.is_none());
+    assert!(app.message.as_deref().unwrap_or("").contains("cancelled"));
+    app.apply(Action::FitChannels);
+    let started = Instant::now();
+    while app.fit_job.is_some() {
+        assert!(
+            started.elapsed() < Duration::from_secs(300),
+            "the fit never ended"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+        app.tick(Duration::from_millis(20));
+    }
+    let message = app.message.clone().unwrap_or_default();
+    assert!(message.starts_with("fitted: g0 "), "{message}");
+    // The same fit, run directly.
+    let data = crate::fit::channels::FitData::from_recording(
+        &rec,
+        "synthetic.mcap",
+        &[crate::sources::SeriesAddress { cell: 1, series: 1 }],
+        &RecordingRig::plain(RigSettings::default()),
+        &crate::analysis::Exclusions::empty("x".into()),
+    )
+    .unwrap();
+    let w_max = (data.max_depth_um() * 1.02).max(0.5);
+    let options = ChannelFitOptions {
+        mode: FitMode::Ensemble,
+        realizations: 2,
+        ensemble: crate::channels::EnsembleOptions {
+            max_depth_um: Some(w_max),
+            ..ChannelFitOptions::fit_ensemble()
+        },
+        ..ChannelFitOptions::default()
+    };
+    let direct = fit_channels(&scene, &lib, &data, &options, &FitProgress::default()).unwrap();
+    assert_eq!(app.model_a.scene.channels.g0, direct.scene.channels.g0);
+    assert_eq!(
+        app.model_a.scene.channels.tau_ms,
+        direct.scene.channels.tau_ms
+    );
+    assert_ne!(app.model_a.scene.channels.g0, scene.channels.g0);
+    assert_eq!(app.model_a.scene.channels.realizations, 2);
+    assert_eq!(app.model_b.scene, scene);
+    assert!(app.compare);
+    let slots: Vec<Slot> = app.outbox.iter().map(|r| r.slot).collect();
+    assert!(
+        slots.contains(&Slot::A) && slots.contains(&Slot::B),
+        "{slots:?}"
+    );
+    // Scene A is now unsaved: `w` would save the fit.
+    assert!(!app.unsaved().is_empty());
+    // A view without recordings cannot fit, and says so.
+    let mut plain = replay_app(true);
+    plain.apply(Action::FitChannels);
+    assert!(plain.fit_job.is_none());
+    assert!(
+        plain
+            .message
+            .as_deref()
+            .unwrap_or("")
+            .starts_with("cannot fit"),
+        "{:?}",
+        plain.message
+    );
+}
