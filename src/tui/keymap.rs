@@ -230,7 +230,7 @@ pub const KEYMAP: &[Binding] = &[
         Char('F'),
         Action::FitChannels,
         "F",
-        "replay: fit the channels to this series (scene A → fit, B → before; F cancels)",
+        "replay: fit the channels to this series (again: cancel)",
     ),
     bind(
         Main,
@@ -457,7 +457,7 @@ pub fn applies_in(action: Action, view: ViewKind) -> bool {
     match action {
         Action::Faster | Action::Slower | Action::ToggleCompare => view != Live,
         Action::NextSweep | Action::PrevSweep => view != Live,
-        Action::NextSeries | Action::PrevSeries => view == Replay,
+        Action::NextSeries | Action::PrevSeries | Action::FitChannels => view == Replay,
         Action::NextSegment
         | Action::PrevSegment
         | Action::NextSegmentField
