@@ -406,3 +406,117 @@ pub fn combine(
         stimulus_source: data.stimulus_source.clone(),
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fit::channels::FitSweep;
+
+    fn fit(realization: u64, values: Vec<f64>, at_bound: Vec<Option<Bound>>) -> RealizationFit {
+        RealizationFit {
+            realization,
+            count: 1,
+            standard_errors: vec![Some(0.1); values.len()],
+            values,
+            at_bound,
+            converged: true,
+            reason: "converged".into(),
+            evaluations: 10,
+            rms_residual_pa: 1.0,
+            correlation_lags: 0,
+            covariance_note: None,
+        }
+    }
+
+    fn data() -> FitData {
+        FitData {
+            sweeps: vec![FitSweep {
+                label: "s".into(),
+                key: (1, 1, 1),
+                sample_rate_hz: 1e4,
+                depth_um: vec![0.0; 10],
+                recorded_pa: vec![0.0; 10],
+                baseline_samples: 2,
+                leak_pa: 0.0,
+            }],
+            ..FitData::default()
+        }
+    }
+
+    /// The combination across realizations: the mean, the SD, the prediction interval
+    /// `mean ± t₀.₉₇₅,N−1 √((1 + 1/N) SD² + SE²)` (t₀.₉₇₅,₂ = 4.3027), clipped to the
+    /// bounds; a parameter at a bound in a realization is counted and warned about;
+    /// realizations that did not converge are left out of the mean.
+    #[test]
+    fn realizations_combine_into_a_prediction_interval_and_bounds_are_flagged() {
+        let free = [FitParam::G0, FitParam::A];
+        let mut failed = fit(3, vec![100.0, 0.5], vec![None, None]);
+        failed.converged = false;
+        let fits = vec![
+            fit(0, vec![7.0, 0.4], vec![None, None]),
+            fit(1, vec![7.2, 1.0], vec![None, Some(Bound::Upper)]),
+            fit(2, vec![7.4, 0.7], vec![None, None]),
+            failed,
+        ];
+        let out = combine(
+            &Scene::default(),
+            &free,
+            &[7.2, 0.5],
+            fits,
+            &data(),
+            FitMode::PerRealization,
+        )
+        .unwrap();
+        assert_eq!(out.converged, 3);
+        let g0 = &out.estimates[0];
+        assert!((g0.value - 7.2).abs() < 1e-12);
+        assert!((g0.spread - 0.2).abs() < 1e-12);
+        let half = 4.302_652_729_911_275 * ((1.0 + 1.0 / 3.0) * 0.04 + 0.01f64).sqrt();
+        let (lo, hi) = g0.interval.unwrap();
+        assert!((lo - (7.2 - half)).abs() < 1e-6 && (hi - (7.2 + half)).abs() < 1e-6);
+        let a = &out.estimates[1];
+        assert_eq!(a.at_bound, 1);
+        assert_eq!(a.interval.unwrap().0, 0.0, "clipped at the lower bound");
+        assert!(a.interval.unwrap().1 <= 1.0);
+        let warnings = out.bound_warnings();
+        assert_eq!(warnings.len(), 1, "{warnings:?}");
+        assert!(warnings[0].starts_with("a ended at a bound ([0, 1]) in 1 of 3"));
+        assert_eq!(out.scene.channels.g0, g0.value);
+        // None converged: an error naming the first reason.
+        let mut none = fit(0, vec![7.0, 0.4], vec![None, None]);
+        none.converged = false;
+        none.reason = "stopped: the evaluation limit".into();
+        let err = combine(
+            &Scene::default(),
+            &free,
+            &[7.2, 0.5],
+            vec![none],
+            &data(),
+            FitMode::PerRealization,
+        )
+        .unwrap_err();
+        assert!(err.to_string().contains("evaluation limit"), "{err}");
+    }
+
+    /// The lags counted: none for white residuals, about the filter's memory for
+    /// residuals smoothed by a moving average of 5 samples (autocorrelation 1 − ℓ/5).
+    #[test]
+    fn correlation_lags_follow_the_residuals_memory() {
+        let mut d = data();
+        d.sweeps[0].recorded_pa = vec![0.0; 4000];
+        let mut state = 12345u64;
+        let mut uniform = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let white: Vec<f64> = (0..4000).map(|_| uniform()).collect();
+        assert_eq!(correlation_lags(&white, &d), 0);
+        let smooth: Vec<f64> = (0..4000)
+            .map(|i| (0..5).map(|k| white[(i + k) % 4000]).sum::<f64>() / 5.0)
+            .collect();
+        // ρ_ℓ = 1 − ℓ/5 > 0.05 for ℓ ≤ 4.
+        assert_eq!(correlation_lags(&smooth, &d), 4);
+    }
+}
