@@ -169,6 +169,30 @@ fn truth(seed: u64, rng: &mut ChaCha8Rng) -> Scene {
 
 const FREE: [FitParam; 3] = [FitParam::G0, FitParam::G1, FitParam::Tau];
 
+/// Fits [`FREE`] from the base scene of `seed`, `realizations` realizations in `mode`.
+fn fit(
+    seed: u64,
+    lib: &Arc<DeformationLibrary>,
+    data: &FitData,
+    mode: FitMode,
+    realizations: usize,
+) -> wormtouch::fit::channels::ChannelFit {
+    let options = ChannelFitOptions {
+        free: FREE.to_vec(),
+        mode,
+        realizations,
+        ..ChannelFitOptions::default()
+    };
+    fit_channels(
+        &base_scene(seed),
+        lib,
+        data,
+        &options,
+        &FitProgress::default(),
+    )
+    .expect("fit")
+}
+
 /// ≥ 20 synthetic recordings made by the model's ensemble mean (4 realizations, as the demo
 /// averages 8), with the demo's noise: the ensemble fit's 95 % interval covers each true
 /// parameter in ≥ 90 % of them, and the standard errors match the estimates' actual scatter
@@ -192,20 +216,7 @@ fn ensemble_fit_recovers_known_parameters_within_its_intervals() {
         let truth = truth(seed, &mut rng);
         let rec = recording(&truth, &lib, 0, 4, 1000 + k as u64, 1.0);
         let data = data_of(&rec);
-        let options = ChannelFitOptions {
-            free: FREE.to_vec(),
-            mode: FitMode::Ensemble,
-            realizations: 4,
-            ..ChannelFitOptions::default()
-        };
-        let fit = fit_channels(
-            &base_scene(seed),
-            &lib,
-            &data,
-            &options,
-            &FitProgress::default(),
-        )
-        .expect("fit");
+        let fit = fit(seed, &lib, &data, FitMode::Ensemble, 4);
         assert_eq!(fit.converged, 1, "recording {k}: {:?}", fit.realizations);
         for (j, p) in FREE.iter().enumerate() {
             let e = &fit.estimates[j];
@@ -248,20 +259,7 @@ fn ensemble_fit_recovers_noise_free_parameters() {
         let seed = 400 + k;
         let truth = truth(seed, &mut rng);
         let data = data_of(&recording(&truth, &lib, 0, 4, 0, 0.0));
-        let options = ChannelFitOptions {
-            free: FREE.to_vec(),
-            mode: FitMode::Ensemble,
-            realizations: 4,
-            ..ChannelFitOptions::default()
-        };
-        let fit = fit_channels(
-            &base_scene(seed),
-            &lib,
-            &data,
-            &options,
-            &FitProgress::default(),
-        )
-        .expect("fit");
+        let fit = fit(seed, &lib, &data, FitMode::Ensemble, 4);
         assert_eq!(fit.converged, 1, "{:?}", fit.realizations);
         for (j, p) in FREE.iter().enumerate() {
             let t = p.get(&truth.channels);
@@ -288,20 +286,7 @@ fn per_realization_fit_recovers_the_cell_with_its_own_population() {
     let seed = 300;
     let truth = truth(seed, &mut rng);
     let data = data_of(&recording(&truth, &lib, 1, 1, 0, 0.0));
-    let options = ChannelFitOptions {
-        free: FREE.to_vec(),
-        mode: FitMode::PerRealization,
-        realizations: 2,
-        ..ChannelFitOptions::default()
-    };
-    let fit = fit_channels(
-        &base_scene(seed),
-        &lib,
-        &data,
-        &options,
-        &FitProgress::default(),
-    )
-    .expect("fit");
+    let fit = fit(seed, &lib, &data, FitMode::PerRealization, 2);
     assert_eq!(fit.realizations.len(), 2);
     let (other, own) = (&fit.realizations[0], &fit.realizations[1]);
     assert!(own.converged, "{}", own.reason);
