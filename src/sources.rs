@@ -1,6 +1,7 @@
 //! Recordings in memory, whatever file they came from.
 //!
-//! Both readers (MCAP sessions in `mcap_session` and Patchmaster bundles in `heka`) produce a
+//! Every reader (MCAP sessions in `mcap_session`, Patchmaster bundles in `heka`, NWB files in
+//! `nwb`) produces a
 //! [`Recording`]: groups → series → sweeps → traces, with every trace's samples scaled to
 //! SI units (A, V) and tagged with its role ([`TraceKind`]). QC, response measurement, the
 //! prediction pipeline and the TUI read only this model.
@@ -13,6 +14,7 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 
 pub mod mcap_session;
+pub mod nwb;
 mod open;
 
 pub use open::{OpenError, open_recording};
@@ -25,6 +27,8 @@ pub enum SourceFormat {
     Mcap,
     /// A HEKA Patchmaster `.dat` bundle.
     Patchmaster,
+    /// An NWB 2.x file (HDF5) with the icephys tables, as `wormtouch export` writes it.
+    Nwb,
     /// Samples that arrived over the serial line.
     Serial,
     /// Synthesized in memory (tests, demo generation).

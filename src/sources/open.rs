@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use super::Recording;
 use super::heka::{self, HekaOptions};
 use super::mcap_session::{self, SessionError};
+use super::nwb;
 
 /// Why a file could not be opened as a recording.
 #[derive(Debug, thiserror::Error)]
@@ -22,7 +23,8 @@ pub enum OpenError {
     /// The first bytes match no format wormtouch reads.
     #[error(
         "{}: unsupported format: starts with {found} (expected an MCAP session, magic \
-         89 4d 43 41 50 30 0d 0a, or a Patchmaster bundle, \"DAT1\"/\"DAT2\")",
+         89 4d 43 41 50 30 0d 0a, a Patchmaster bundle, \"DAT1\"/\"DAT2\", or an NWB file, \
+         HDF5 magic 89 48 44 46 0d 0a 1a 0a)",
         path.display()
     )]
     UnsupportedFormat {
@@ -37,12 +39,17 @@ pub enum OpenError {
     /// A Patchmaster bundle that failed to read.
     #[error(transparent)]
     Patchmaster(#[from] heka::OpenError),
+    /// An NWB (HDF5) file that failed to read.
+    #[error(transparent)]
+    Nwb(#[from] nwb::ReadError),
 }
 
 /// Reads a recording, choosing the reader from the file's first bytes: MCAP magic →
 /// [`mcap_session::read_session`]; `DAT2` (or the unbundled `DAT1`/`DATA`, which the
 /// Patchmaster reader refuses with a message saying what to do) → [`heka::open`] with the
-/// default [`HekaOptions`] (0.418 V/µm, samples as stored); anything else is
+/// default [`HekaOptions`] (0.418 V/µm, samples as stored); the HDF5 signature →
+/// [`nwb::read_nwb`] (NWB files with the icephys tables, as `wormtouch export` writes them);
+/// anything else is
 /// [`OpenError::UnsupportedFormat`].
 pub fn open_recording(path: &Path) -> Result<Recording, OpenError> {
     let io = |source| OpenError::Io {
@@ -57,6 +64,9 @@ pub fn open_recording(path: &Path) -> Result<Recording, OpenError> {
         .map_err(io)?;
     if head.as_slice() == mcap::MAGIC {
         return Ok(mcap_session::read_session(path)?);
+    }
+    if head.as_slice() == nwb::h5::HDF5_SIGNATURE {
+        return Ok(nwb::read_nwb(path)?);
     }
     if heka::looks_like_patchmaster(&head) {
         return Ok(heka::open(path, &HekaOptions::default())?);
