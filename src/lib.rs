@@ -17,6 +17,7 @@
 pub mod analysis;
 pub mod channels;
 pub mod demo;
+pub mod export;
 pub mod figures;
 pub mod fit;
 pub mod mechanics;

@@ -420,6 +420,21 @@ impl NwbWriter {
         Ok(())
     }
 
+    /// Writes the text dataset `/general/<name>` (an NWBFile's free-text fields:
+    /// `stimulus`, `data_collection`, `notes`, …); empty text writes nothing.
+    pub fn set_general_text(&mut self, name: &str, text: &str) -> Result<(), WriteError> {
+        if text.is_empty() {
+            return Ok(());
+        }
+        let h5 = self.h5();
+        if h5.exists(&join("/general", name)) {
+            return Err(self.invalid(format!("/general/{name}: written twice")));
+        }
+        let general = h5.group("/general")?;
+        h5.dataset_str(&general, name, text)?;
+        Ok(())
+    }
+
     /// Adds a processing module `/processing/<name>`.
     pub fn add_module(&mut self, name: &str, description: &str) -> Result<(), WriteError> {
         let h5 = self.h5();

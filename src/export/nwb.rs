@@ -1,0 +1,922 @@
+//! Recordings of one cell or one worm → one NWB file (`wormtouch export --nwb`).
+//!
+//! Each input (Patchmaster bundle or MCAP session) is read with its rig
+//! (`stimulus::read_recording`), written sweep by sweep and dropped before the next is read,
+//! so memory holds one input and one sweep's samples, never the output. Each cell (group)
+//! gets an IntracellularElectrode; each series a row of the SequentialRecordingsTable (its
+//! protocol as `stimulus_type`, its amplifier state in extra columns); each sweep a row of
+//! the SimultaneousRecordingsTable with one IntracellularRecordingsTable row: the current
+//! as a VoltageClampSeries (the voltage as a CurrentClampSeries in current clamp) and the
+//! piezo command as its stimulus. The photodiode (volts, and µm where calibrated), other
+//! traces and the DA outputs rebuilt from the stimulus description go in as TimeSeries.
+//! `docs/nwb.md` lists every name.
+
+mod analyses;
+pub mod session;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+pub use analyses::{Analyses, MODULE, PredictedRow, SweepRef};
+
+use crate::analysis::{
+    DetectParams, MetadataSheet, PeakParams, QcSettings, is_current_clamp, measure_sweep,
+    qc_recording,
+};
+use crate::predict::Prediction;
+use crate::rig::{RigCalibration, RigSettings, TraceLayout};
+use crate::sources::nwb::layout::{self, nwb_unit, uuid4};
+use crate::sources::nwb::table::{Column, ColumnData};
+use crate::sources::nwb::{
+    AttrValue, DeviceInfo, ElectrodeInfo, FileInfo, NwbWriter, PatchClamp, Place, RecordingRow,
+    SeriesData, SeriesKind, WriteError, WriteReport,
+};
+use crate::sources::{Recording, Series, Sweep, Trace, TraceKind};
+use crate::stimulus::{self, Drive, ReadError, RecordingRig};
+
+/// Device names.
+const AMPLIFIER: &str = "amplifier";
+const PIEZO: &str = "piezo_stimulator";
+const PHOTODIODE: &str = "photodiode";
+
+/// Predicts the current of one sweep's depth; the CLI's model (scene, cached library).
+pub trait SweepPredictor {
+    /// The prediction for `depth_um` sampled at `rate_hz`.
+    fn predict(&mut self, depth_um: &[f64], rate_hz: f64) -> Result<Prediction, String>;
+    /// The scene's key, its TOML (every default filled in) and where it came from.
+    fn scene(&self) -> (String, String, String);
+}
+
+/// What an export reads and adds.
+#[derive(Default)]
+pub struct ExportOptions<'a> {
+    /// A rig profile (`--rig`) and its file's text, stored in the file.
+    pub rig_profile: Option<(RigSettings, PathBuf, String)>,
+    /// `--trace` overrides.
+    pub trace_overrides: Option<TraceLayout>,
+    /// The scene's rig (the fallback when neither profile nor recording has one).
+    pub scene_rig: RigSettings,
+    /// The lab's metadata sheet.
+    pub sheet: Option<&'a MetadataSheet>,
+    /// QC with these settings (`--qc`).
+    pub qc: Option<QcSettings>,
+    /// Measure the responses (`--measure`).
+    pub measure: bool,
+    /// Predict every sweep (`--predict`).
+    pub predictor: Option<&'a mut dyn SweepPredictor>,
+}
+
+/// A sweep left out, and why.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SkippedSweep {
+    /// The input file.
+    pub file: String,
+    /// `cell.series.sweep` in the input, from 1.
+    pub sweep: String,
+    /// Why.
+    pub why: String,
+}
+
+/// What an export wrote.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ExportReport {
+    /// The inputs, in order.
+    pub inputs: Vec<String>,
+    /// The NWB file's counts.
+    pub written: WriteReport,
+    /// Cells (electrodes), series and sweeps written.
+    pub cells: usize,
+    /// Series written.
+    pub series: usize,
+    /// Sweeps written.
+    pub sweeps: usize,
+    /// Partial or unreadable sweeps left out, named.
+    pub skipped: Vec<SkippedSweep>,
+    /// Sweeps without a stimulus the model or the measurement could use (`cell.series.sweep: why`).
+    pub no_stimulus: Vec<String>,
+    /// QC rows (sweeps, series), measured responses and predicted sweeps stored.
+    pub analyses: AnalysisCounts,
+    /// Warnings (missing metadata that archives require, readers' warnings).
+    pub warnings: Vec<String>,
+    /// Where the session start time came from.
+    pub session_start_time: String,
+}
+
+/// Rows of the analysis tables.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct AnalysisCounts {
+    /// QC rows of sweeps.
+    pub qc_sweeps: usize,
+    /// QC rows of series.
+    pub qc_series: usize,
+    /// Measured responses.
+    pub measured_responses: usize,
+    /// Predicted sweeps.
+    pub predicted_sweeps: usize,
+}
+
+/// Why an export failed (nothing is left at the output then).
+#[derive(Debug, thiserror::Error)]
+pub enum ExportError {
+    /// An input could not be read.
+    #[error(transparent)]
+    Read(#[from] ReadError),
+    /// The NWB file could not be written.
+    #[error(transparent)]
+    Write(#[from] WriteError),
+    /// An input cannot be exported.
+    #[error("{file}: {what}")]
+    Input {
+        /// The input.
+        file: String,
+        /// What is wrong.
+        what: String,
+    },
+}
+
+/// A name usable in an HDF5 path: ASCII letters, digits and `_`.
+fn sanitize(text: &str) -> String {
+    let s: String = text
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
+        .collect();
+    let s = s.trim_matches('_').to_string();
+    if s.is_empty() { "trace".into() } else { s }
+}
+
+/// Why a sweep cannot be written whole, if it cannot: no traces, an empty trace, traces of
+/// different lengths (a sweep cut off mid-write), or a non-finite sample.
+pub fn partial_reason(sweep: &Sweep) -> Option<String> {
+    if sweep.traces.is_empty() {
+        return Some("no traces".into());
+    }
+    if let Some(t) = sweep.traces.iter().find(|t| t.samples.is_empty()) {
+        return Some(format!("trace {:?} has no samples", t.label));
+    }
+    let span = |t: &Trace| t.samples.len() as f64 * t.sample_interval_s;
+    let longest = sweep.traces.iter().map(span).fold(0.0, f64::max);
+    if let Some(t) = sweep
+        .traces
+        .iter()
+        .find(|t| span(t) < longest - 0.5 * t.sample_interval_s)
+    {
+        return Some(format!(
+            "partial: trace {:?} covers {:.4} s of the sweep's {:.4} s ({} samples)",
+            t.label,
+            span(t),
+            longest,
+            t.samples.len()
+        ));
+    }
+    for t in &sweep.traces {
+        if let Some(i) = t.samples.iter().position(|v| !v.is_finite()) {
+            return Some(format!("trace {:?} sample {i} is {}", t.label, t.samples[i]));
+        }
+    }
+    None
+}
+
+/// Exports `inputs` (one cell or one worm) to `out` (module docs).
+pub fn export_nwb(
+    inputs: &[PathBuf],
+    out: &Path,
+    options: ExportOptions<'_>,
+) -> Result<ExportReport, ExportError> {
+    let Some(first_path) = inputs.first() else {
+        return Err(ExportError::Input {
+            file: out.display().to_string(),
+            what: "no input files".into(),
+        });
+    };
+    let ExportOptions {
+        rig_profile,
+        trace_overrides,
+        scene_rig,
+        sheet,
+        qc,
+        measure,
+        mut predictor,
+    } = options;
+    let profile = rig_profile.as_ref().map(|(r, _, _)| r);
+    let read = |p: &Path| stimulus::read_recording(p, profile, trace_overrides.as_ref(), &scene_rig);
+
+    let mut warnings = Vec::new();
+    let (first, first_rig) = read(first_path)?;
+    let (start, start_origin) = session::start_time_unix_s(&first, first_path);
+    let start_unix = start.unwrap_or(0.0);
+    let session_start = session::iso8601_utc(start_unix);
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs_f64())
+        .unwrap_or(0.0);
+    let fields = sheet
+        .and_then(|s| {
+            first
+                .groups
+                .iter()
+                .find_map(|g| s.row_for(first_path, &g.label))
+                .map(|row| session::SheetFields::of_row(s, row))
+        })
+        .unwrap_or_default();
+    if sheet.is_some() && fields == session::SheetFields::default() {
+        warnings.push(format!(
+            "--metadata: no row for {} (by File and Cell ID, docs/measure.md): subject and lab \
+             fields are not filled",
+            first_path.display()
+        ));
+    }
+    let subject = session::subject(first_path, &fields, &mut warnings);
+    let mut metadata: BTreeMap<String, String> = first
+        .metadata
+        .iter()
+        .filter(|(k, _)| !k.starts_with("rig."))
+        .map(|(k, v)| (k.clone(), v.clone()))
+        .collect();
+    let calibration = RigCalibration {
+        settings: first_rig.settings.clone(),
+        photodiode: first_rig.photodiode.clone(),
+    };
+    for (k, v) in calibration.to_metadata() {
+        metadata.insert(format!("rig.{k}"), v);
+    }
+    let data_collection = rig_text(&first_rig, rig_profile.as_ref());
+    let info = FileInfo {
+        identifier: uuid4(),
+        session_description: format!(
+            "Patch-clamp recordings from C. elegans touch receptor neurons under mechanical \
+             stimulation (piezo-driven probe), exported by wormtouch from {}",
+            inputs
+                .iter()
+                .map(|p| p.file_name().map_or_else(|| p.display().to_string(), |n| n.to_string_lossy().to_string()))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+        session_start_time: session_start.clone(),
+        file_create_date: session::iso8601_utc(now),
+        experimenter: fields.experimenter.iter().cloned().collect(),
+        lab: fields.lab.clone(),
+        institution: fields.institution.clone(),
+        experiment_description: None,
+        stimulus_notes: None,
+        data_collection: Some(data_collection),
+        keywords: vec![
+            "C. elegans".into(),
+            "touch receptor neuron".into(),
+            "mechanotransduction".into(),
+            "patch clamp".into(),
+        ],
+        subject: Some(subject),
+        wormtouch_metadata: serde_json::to_string(&metadata).unwrap_or_else(|_| "{}".into()),
+        sources: inputs.iter().map(|p| p.display().to_string()).collect(),
+    };
+    let mut w = NwbWriter::create(out, &info)?;
+    let (amp_name, manufacturer) = session::amplifier(&first);
+    w.add_device(&DeviceInfo {
+        name: AMPLIFIER.into(),
+        description: format!("patch-clamp amplifier: {amp_name}"),
+        manufacturer,
+    })?;
+    w.add_device(&DeviceInfo {
+        name: PIEZO.into(),
+        description: format!(
+            "piezo stack driving the stimulus probe: {} V/um command gain, {}-pole {} Hz \
+             command filter, {} deg from vertical",
+            first_rig.settings.volts_per_um,
+            first_rig.settings.command_filter_poles,
+            first_rig.settings.command_filter_hz,
+            first_rig.settings.mounting_angle_deg
+        ),
+        manufacturer: None,
+    })?;
+    w.add_device(&DeviceInfo {
+        name: PHOTODIODE.into(),
+        description: "photodiode reading the probe's motion (volts; calibrated to um where \
+                      the recording carries a calibration)"
+            .into(),
+        manufacturer: None,
+    })?;
+    let analyses_on = qc.is_some() || measure || predictor.is_some();
+    if analyses_on {
+        w.add_module(
+            MODULE,
+            "wormtouch analyses of the intracellular recordings: QC against the inclusion \
+             criteria, measured responses, predicted currents",
+        )?;
+    }
+
+    let mut st = State {
+        cells: 0,
+        series: 0,
+        sweeps: 0,
+        sweep_number: 0,
+        skipped: Vec::new(),
+        no_stimulus: Vec::new(),
+        analyses: Analyses::default(),
+        seq_meta: Vec::new(),
+        sim_labels: Vec::new(),
+        protocols: Vec::new(),
+        next_offset_s: 0.0,
+    };
+    let predicting = predictor.is_some();
+    if let Some(p) = predictor.as_ref() {
+        let (key, toml, origin) = p.scene();
+        st.analyses.set_scene(key, toml, origin);
+    }
+    let mut pending = Some((first, first_rig));
+    for (i, input) in inputs.iter().enumerate() {
+        let (rec, rig) = match pending.take() {
+            Some(r) => r,
+            None => read(input)?,
+        };
+        warnings.extend(rec.warnings.iter().map(|m| format!("{}: {m}", input.display())));
+        // Inputs after the first start at their own start time when both are known, else
+        // after the previous input's last sweep.
+        let offset_s = match (start, session::start_time_unix_s(&rec, input)) {
+            (Some(s0), (Some(t), origin)) if i > 0 && t >= s0 && !origin.contains("modification") => {
+                (t - s0).max(st.next_offset_s)
+            }
+            _ if i == 0 => 0.0,
+            _ => st.next_offset_s,
+        };
+        let p = predictor.as_mut().map(|p| &mut **p as &mut dyn SweepPredictor);
+        export_recording(&mut w, &rec, &rig, input, offset_s, &mut st, qc.as_ref(), measure, p)?;
+        st.protocols.extend(protocol_notes(&rec, input));
+    }
+    if st.sweeps == 0 {
+        return Err(ExportError::Input {
+            file: first_path.display().to_string(),
+            what: format!(
+                "nothing to export: no whole sweep ({} left out{})",
+                st.skipped.len(),
+                st.skipped
+                    .first()
+                    .map(|s| format!(", e.g. {}: {}", s.sweep, s.why))
+                    .unwrap_or_default()
+            ),
+        });
+    }
+    w.set_general_text("stimulus", &st.protocols.join("\n\n"))?;
+    let (rs, cs, hold, meta): (Vec<f64>, Vec<f64>, Vec<f64>, Vec<String>) = st.seq_meta.iter().cloned().fold(
+        (vec![], vec![], vec![], vec![]),
+        |mut acc, (a, b, c, d)| {
+            acc.0.push(a);
+            acc.1.push(b);
+            acc.2.push(c);
+            acc.3.push(d);
+            acc
+        },
+    );
+    w.set_sequential_columns(vec![
+        Column::new(layout::COL_RS, "Series resistance the amplifier reports, MOhm (NaN: unknown)", ColumnData::F64(rs)),
+        Column::new(layout::COL_CSLOW, "C-slow compensation, pF (NaN: unknown)", ColumnData::F64(cs)),
+        Column::new(layout::COL_HOLDING, "Holding potential, mV (NaN: unknown)", ColumnData::F64(hold)),
+        Column::new(layout::COL_SERIES_METADATA, "The series' metadata as the input stores it (JSON object)", ColumnData::Text(meta)),
+    ]);
+    w.set_simultaneous_columns(vec![Column::new(
+        "sweep",
+        "cell.series.sweep of the sweep in the export's numbering (from 1; sweeps as numbered in the input)",
+        ColumnData::Text(st.sim_labels.clone()),
+    )]);
+    if analyses_on {
+        for t in st.analyses.tables(qc.is_some(), measure, predicting) {
+            w.write_table(MODULE, &t)?;
+        }
+    }
+    let (qs, qr, m, p) = st.analyses.counts();
+    let written = w.finish()?;
+    Ok(ExportReport {
+        inputs: inputs.iter().map(|p| p.display().to_string()).collect(),
+        written,
+        cells: st.cells,
+        series: st.series,
+        sweeps: st.sweeps,
+        skipped: st.skipped,
+        no_stimulus: st.no_stimulus,
+        analyses: AnalysisCounts {
+            qc_sweeps: qs,
+            qc_series: qr,
+            measured_responses: m,
+            predicted_sweeps: p,
+        },
+        warnings,
+        session_start_time: format!("{session_start} ({start_origin} of {})", first_path.display()),
+    })
+}
+
+/// What is carried from input to input.
+struct State {
+    cells: usize,
+    series: usize,
+    sweeps: usize,
+    sweep_number: u32,
+    skipped: Vec<SkippedSweep>,
+    no_stimulus: Vec<String>,
+    analyses: Analyses,
+    /// Per sequential row: Rs, C-slow, holding (NaN unknown), metadata JSON.
+    seq_meta: Vec<(f64, f64, f64, String)>,
+    sim_labels: Vec<String>,
+    protocols: Vec<String>,
+    next_offset_s: f64,
+}
+
+/// The rig text stored as `general/data_collection`.
+fn rig_text(rig: &RecordingRig, profile: Option<&(RigSettings, PathBuf, String)>) -> String {
+    let mut text = match profile {
+        Some((_, path, toml)) => format!("rig profile {} (--rig):\n{toml}\n", path.display()),
+        None => format!(
+            "rig settings from {}:\n",
+            match rig.origin {
+                stimulus::RigOrigin::Profile => "a rig profile",
+                stimulus::RigOrigin::Recording => "the recording",
+                stimulus::RigOrigin::Scene => "the scene (the paper's rig unless the scene sets one)",
+            }
+        ),
+    };
+    let cal = RigCalibration {
+        settings: rig.settings.clone(),
+        photodiode: rig.photodiode.clone(),
+    };
+    text.push_str("settings in force (rig.* keys, docs/rig.md):\n");
+    for (k, v) in cal.to_metadata() {
+        text.push_str(&format!("{k} = {v}\n"));
+    }
+    text
+}
+
+/// The protocol files of a recording, as text for `general/stimulus`.
+fn protocol_notes(rec: &Recording, file: &Path) -> Vec<String> {
+    let attachments = session::protocol_attachments(file);
+    if !attachments.is_empty() {
+        return attachments
+            .into_iter()
+            .map(|(name, text)| format!("{} attachment {name}:\n{text}", file.display()))
+            .collect();
+    }
+    rec.all_series()
+        .map(|(g, s)| {
+            let outputs = s.metadata.get("pgf_outputs").map(String::as_str).unwrap_or("not described");
+            format!(
+                "{} cell {} series {:?}: protocol {:?}; stimulus outputs: {outputs}",
+                file.display(),
+                g + 1,
+                s.label,
+                s.metadata.get("protocol").unwrap_or(&s.label)
+            )
+        })
+        .collect()
+}
+
+#[allow(clippy::too_many_arguments)] // one recording's worth of state, passed down once
+fn export_recording(
+    w: &mut NwbWriter,
+    rec: &Recording,
+    rig: &RecordingRig,
+    input: &Path,
+    offset_s: f64,
+    st: &mut State,
+    qc: Option<&QcSettings>,
+    measure: bool,
+    mut predictor: Option<&mut dyn SweepPredictor>,
+) -> Result<(), ExportError> {
+    let file = input.display().to_string();
+    let predicting = predictor.is_some();
+    let qc_rows = qc.map(|s| qc_recording(rec, s)).unwrap_or_default();
+    let sources = serde_json::to_string(&BTreeMap::from([("file", file.clone())])).unwrap_or_default();
+    let mut last_end = offset_s;
+    for (g, group) in rec.groups.iter().enumerate() {
+        if group.series.iter().all(|s| s.sweeps.is_empty()) {
+            continue;
+        }
+        st.cells += 1;
+        let cell = st.cells;
+        let electrode = format!("electrode{cell}");
+        w.add_electrode(&ElectrodeInfo {
+            name: electrode.clone(),
+            description: format!(
+                "patch pipette on cell {:?} (cell {} of {file})",
+                group.label,
+                g + 1
+            ),
+            device: AMPLIFIER.into(),
+            cell_id: Some(group.label.clone()),
+            attrs: vec![("wormtouch_source".into(), sources.clone())],
+        })?;
+        let mut series_no = 0;
+        for (s, series) in group.series.iter().enumerate() {
+            let mut sims = Vec::new();
+            let cc = is_current_clamp(series);
+            series_no += 1;
+            let seq_index = st.seq_meta.len();
+            for (k, sweep) in series.sweeps.iter().enumerate() {
+                let input_at = format!("{}.{}.{}", g + 1, s + 1, k + 1);
+                if let Some(why) = partial_reason(sweep) {
+                    st.skipped.push(SkippedSweep {
+                        file: file.clone(),
+                        sweep: input_at,
+                        why,
+                    });
+                    continue;
+                }
+                let at = SweepRef {
+                    cell,
+                    series: series_no,
+                    sweep: k + 1,
+                    row: st.sim_labels.len(),
+                };
+                let key = format!("{}.{}.{}", at.cell, at.series, at.sweep);
+                let names = format!("c{}_s{}_w{}", at.cell, at.series, at.sweep);
+                let ctx = SweepCtx {
+                    electrode: &electrode,
+                    series,
+                    sweep,
+                    key: &key,
+                    names: &names,
+                    start_s: offset_s + sweep.start_s,
+                    number: st.sweep_number,
+                    current_clamp: cc,
+                };
+                let recording = write_sweep(w, rig, &ctx)?;
+                let r = w.add_recording(recording);
+                sims.push(w.add_simultaneous(&[r])?);
+                st.sim_labels.push(key.clone());
+                st.sweep_number += 1;
+                st.sweeps += 1;
+                let end = offset_s
+                    + sweep.start_s
+                    + sweep.traces.iter().map(|t| t.t0_s + t.duration_s()).fold(0.0, f64::max);
+                last_end = last_end.max(end);
+                if let Some(row) = qc_rows
+                    .iter()
+                    .find(|q| q.cell == g + 1 && q.series == s + 1 && q.sweep == Some(k + 1))
+                {
+                    st.analyses.qc_sweep(at, row.clone());
+                }
+                if measure || predicting {
+                    let p = predictor.as_mut().map(|p| &mut **p as &mut dyn SweepPredictor);
+                    let sweep_at = SweepAt { at, file: &file, names: &names, start_s: offset_s + sweep.start_s };
+                    analyse_sweep(w, rig, series, sweep, &sweep_at, measure, p, st)?;
+                }
+            }
+            if sims.is_empty() {
+                continue;
+            }
+            let seq = w.add_sequential(&sims, &series.label)?;
+            debug_assert_eq!(seq, seq_index);
+            st.series += 1;
+            let a = &series.amplifier;
+            st.seq_meta.push((
+                a.series_resistance_mohm.unwrap_or(f64::NAN),
+                a.c_slow_pf.unwrap_or(f64::NAN),
+                a.holding_mv.unwrap_or(f64::NAN),
+                serde_json::to_string(&series.metadata).unwrap_or_else(|_| "{}".into()),
+            ));
+            if let Some(row) = qc_rows
+                .iter()
+                .find(|q| q.cell == g + 1 && q.series == s + 1 && q.sweep.is_none())
+            {
+                let mut row = row.clone();
+                row.cell = cell;
+                row.series = series_no;
+                st.analyses.qc_series(seq, row);
+            }
+        }
+    }
+    st.next_offset_s = (last_end + 1.0).ceil();
+    Ok(())
+}
+
+/// One sweep's names and numbers.
+struct SweepCtx<'a> {
+    electrode: &'a str,
+    series: &'a Series,
+    sweep: &'a Sweep,
+    key: &'a str,
+    names: &'a str,
+    start_s: f64,
+    number: u32,
+    current_clamp: bool,
+}
+
+/// Writes one sweep's TimeSeries; returns its IntracellularRecordingsTable row.
+fn write_sweep(w: &mut NwbWriter, rig: &RecordingRig, c: &SweepCtx<'_>) -> Result<RecordingRow, ExportError> {
+    let response_kind = if c.current_clamp { TraceKind::Voltage } else { TraceKind::Current };
+    let response_index = c
+        .sweep
+        .traces
+        .iter()
+        .position(|t| t.kind == response_kind && t.unit == if c.current_clamp { "V" } else { "A" });
+    let stimulus_index = c.sweep.traces.iter().position(|t| t.kind == TraceKind::Command);
+    let patch = PatchClamp {
+        electrode: c.electrode.to_string(),
+        stimulus_description: c.series.label.clone(),
+        sweep_number: c.number,
+        gain: 1.0,
+    };
+    let common = |t: &Trace, index: usize, kind: &str| -> Vec<(String, AttrValue)> {
+        vec![
+            (layout::ATTR_SWEEP.into(), AttrValue::Text(c.key.to_string())),
+            (layout::ATTR_LABEL.into(), AttrValue::Text(t.label.clone())),
+            (layout::ATTR_KIND.into(), AttrValue::Text(kind.to_string())),
+            (layout::ATTR_UNIT.into(), AttrValue::Text(t.unit.clone())),
+            (layout::ATTR_T0.into(), AttrValue::Number(t.t0_s)),
+            (layout::ATTR_SWEEP_START.into(), AttrValue::Number(c.sweep.start_s)),
+            (layout::ATTR_SWEEP_LABEL.into(), AttrValue::Text(c.sweep.label.clone())),
+            (layout::ATTR_TRACE_INDEX.into(), AttrValue::Number(index as f64)),
+        ]
+    };
+    let mut used: Vec<String> = Vec::new();
+    let mut name_for = |base: String| -> String {
+        let mut name = base.clone();
+        let mut n = 2;
+        while used.contains(&name) {
+            name = format!("{base}_{n}");
+            n += 1;
+        }
+        used.push(name.clone());
+        name
+    };
+    let mut response: Option<(String, usize)> = None;
+    let mut stimulus: Option<(String, usize)> = None;
+    let mut first_written: Option<(String, usize)> = None;
+    for (index, t) in c.sweep.traces.iter().enumerate() {
+        let kind_name = crate::sources::mcap_session::kind_name(t.kind);
+        let name = name_for(format!("{}_{}_{}", c.names, kind_name, sanitize(&t.label)));
+        let is_response = Some(index) == response_index;
+        let is_stimulus = Some(index) == stimulus_index;
+        let (place, kind, patch_clamp, description) = if is_response && !c.current_clamp {
+            (
+                Place::Acquisition,
+                SeriesKind::VoltageClamp {
+                    capacitance_slow_f: c.series.amplifier.c_slow_pf.map(|p| p * 1e-12),
+                    series_resistance_ohm: c.series.amplifier.series_resistance_mohm.map(|r| r * 1e6),
+                },
+                Some(patch.clone()),
+                format!(
+                    "membrane current in voltage clamp (trace {:?}; holding {} mV)",
+                    t.label,
+                    c.series.amplifier.holding_mv.map_or("unknown".into(), |v| v.to_string())
+                ),
+            )
+        } else if is_response {
+            (
+                Place::Acquisition,
+                SeriesKind::CurrentClamp,
+                Some(patch.clone()),
+                format!("membrane potential in current clamp (trace {:?})", t.label),
+            )
+        } else if is_stimulus {
+            (
+                Place::Presentation,
+                SeriesKind::Plain,
+                None,
+                format!(
+                    "piezo stack command (trace {:?}), {} V per um of stack travel",
+                    t.label, rig.settings.volts_per_um
+                ),
+            )
+        } else {
+            let what = match t.kind {
+                TraceKind::Photodiode => "photodiode reading of the probe's motion",
+                TraceKind::Voltage => "membrane potential monitor",
+                TraceKind::Current => "current monitor",
+                TraceKind::Command => "command",
+                TraceKind::Other => "recorded trace",
+            };
+            (Place::Acquisition, SeriesKind::Plain, None, format!("{what} (trace {:?})", t.label))
+        };
+        let path = w.write_series(&SeriesData {
+            name,
+            place,
+            kind,
+            patch_clamp,
+            data: &t.samples,
+            unit: nwb_unit(&t.unit).to_string(),
+            conversion: 1.0,
+            offset: 0.0,
+            rate_hz: t.sample_rate_hz(),
+            starting_time_s: c.start_s + t.t0_s,
+            description,
+            comments: format!("wormtouch sweep {} ({:?})", c.key, c.sweep.label),
+            attrs: common(t, index, kind_name),
+        })?;
+        if first_written.is_none() {
+            first_written = Some((path.clone(), t.samples.len()));
+        }
+        if is_response {
+            response = Some((path.clone(), t.samples.len()));
+        }
+        if is_stimulus {
+            stimulus = Some((path.clone(), t.samples.len()));
+        }
+        if t.kind == TraceKind::Photodiode && rig.photodiode.is_some() {
+            let at = format!("sweep {}", c.key);
+            if let Ok(depth) = stimulus::sweep_stimulus(c.series, c.sweep, rig, Drive::Photodiode, &at) {
+                let name = name_for(format!("{}_photodiode_um_{}", c.names, sanitize(&t.label)));
+                w.write_series(&SeriesData {
+                    name,
+                    place: Place::Acquisition,
+                    kind: SeriesKind::Plain,
+                    patch_clamp: None,
+                    data: &depth.depth_um,
+                    unit: "meters".into(),
+                    conversion: 1e-6,
+                    offset: 0.0,
+                    rate_hz: depth.sample_rate_hz,
+                    starting_time_s: c.start_s + depth.t0_s,
+                    description: format!(
+                        "the probe's axial motion from photodiode trace {:?} through the \
+                         recording's calibration (data in um)",
+                        t.label
+                    ),
+                    comments: format!("wormtouch sweep {}", c.key),
+                    attrs: common(t, index, "photodiode-um"),
+                })?;
+            }
+        }
+    }
+    let dt = c.sweep.traces.first().map_or(1e-4, |t| t.sample_interval_s);
+    for o in &c.sweep.rebuilt {
+        let kind = match (o.amplifier_command, o.unit.as_str()) {
+            (true, "V") => SeriesKind::VoltageClampStimulus,
+            (true, "A") => SeriesKind::CurrentClampStimulus,
+            _ => SeriesKind::Plain,
+        };
+        let pc = if matches!(kind, SeriesKind::Plain) { None } else { Some(patch.clone()) };
+        let is_stim_da = rig.settings.stimulator_dac_channel == Some(o.dac_channel) && !o.amplifier_command;
+        let name = name_for(format!("{}_rebuilt_da{}", c.names, o.dac_channel.max(0)));
+        let mut attrs = vec![
+            (layout::ATTR_SWEEP.into(), AttrValue::Text(c.key.to_string())),
+            (layout::ATTR_KIND.into(), AttrValue::Text("rebuilt".into())),
+            (layout::ATTR_UNIT.into(), AttrValue::Text(o.unit.clone())),
+            (layout::ATTR_DAC.into(), AttrValue::Number(o.dac_channel as f64)),
+            (layout::ATTR_POSITION.into(), AttrValue::Number(o.position as f64)),
+            (layout::ATTR_AMP_COMMAND.into(), AttrValue::Number(if o.amplifier_command { 1.0 } else { 0.0 })),
+        ];
+        attrs.push((layout::ATTR_SWEEP_START.into(), AttrValue::Number(c.sweep.start_s)));
+        let path = w.write_series(&SeriesData {
+            name,
+            place: Place::Presentation,
+            kind,
+            patch_clamp: pc,
+            data: &o.samples,
+            unit: nwb_unit(&o.unit).to_string(),
+            conversion: 1.0,
+            offset: 0.0,
+            rate_hz: 1.0 / dt,
+            starting_time_s: c.start_s,
+            description: format!(
+                "DA channel {} output rebuilt from the stimulus description{}",
+                o.dac_channel,
+                if o.amplifier_command { " (the amplifier's command)" } else { "" }
+            ),
+            comments: format!("wormtouch sweep {}", c.key),
+            attrs,
+        })?;
+        if stimulus.is_none() && is_stim_da {
+            stimulus = Some((path, o.samples.len()));
+        }
+    }
+    // No current (or voltage, in current clamp) trace: the first trace stands in, so the
+    // sweep is still a recording of the tables.
+    let Some(response) = response.or(first_written) else {
+        return Err(ExportError::Input {
+            file: c.key.to_string(),
+            what: "a sweep without traces reached the writer".into(),
+        });
+    };
+    Ok(RecordingRow {
+        electrode: c.electrode.to_string(),
+        stimulus,
+        response,
+    })
+}
+
+/// Where an analysed sweep is: its table reference, input file, name prefix and session
+/// time of its start, s.
+struct SweepAt<'a> {
+    at: SweepRef,
+    file: &'a str,
+    names: &'a str,
+    start_s: f64,
+}
+
+/// Measures and predicts one sweep, as `measure` and `predict --recording` do.
+#[allow(clippy::too_many_arguments)] // the sweep, where it is and what to add
+fn analyse_sweep(
+    w: &mut NwbWriter,
+    rig: &RecordingRig,
+    series: &Series,
+    sweep: &Sweep,
+    place: &SweepAt<'_>,
+    measure: bool,
+    predictor: Option<&mut dyn SweepPredictor>,
+    st: &mut State,
+) -> Result<(), ExportError> {
+    let (at, file, names) = (place.at, place.file, place.names);
+    let where_ = format!("{file}: cell {} series {} sweep {}", at.cell, at.series, at.sweep);
+    if measure {
+        match stimulus::sweep_stimulus(series, sweep, rig, Drive::Command, &where_) {
+            Ok(stim) => {
+                let current = sweep.trace(TraceKind::Current).filter(|t| t.unit == "A");
+                match current {
+                    Some(current) => {
+                        let pa: Vec<f64> = current.samples.iter().map(|v| v * 1e12).collect();
+                        let m = measure_sweep(
+                            &stim.depth_um,
+                            stim.sample_rate_hz,
+                            &pa,
+                            current.sample_rate_hz(),
+                            &DetectParams::default(),
+                            &PeakParams::default(),
+                        )
+                        .map_err(|e| ExportError::Input {
+                            file: file.to_string(),
+                            what: format!("cell {} series {} sweep {}: measurement: {e}", at.cell, at.series, at.sweep),
+                        })?;
+                        for (n, (s, r)) in m.stimuli.into_iter().zip(m.measurement.responses).enumerate() {
+                            st.analyses.measured(at, s, r, n + 1);
+                        }
+                    }
+                    None => st.no_stimulus.push(format!("{}: no current trace in A to measure", at_text(at))),
+                }
+            }
+            Err(e) => st.no_stimulus.push(format!("{}: {e}", at_text(at))),
+        }
+    }
+    if let Some(p) = predictor {
+        let drive = rig.default_drive();
+        match stimulus::sweep_stimulus(series, sweep, rig, drive, &where_) {
+            Ok(stim) => {
+                let pred = p.predict(&stim.depth_um, stim.sample_rate_hz).map_err(|e| ExportError::Input {
+                    file: file.to_string(),
+                    what: format!("cell {} series {} sweep {}: prediction: {e}", at.cell, at.series, at.sweep),
+                })?;
+                if let Some(i) = pred
+                    .current_mean_pa
+                    .iter()
+                    .chain(&pred.current_sd_pa)
+                    .position(|v| !v.is_finite())
+                {
+                    return Err(ExportError::Input {
+                        file: file.to_string(),
+                        what: format!("cell {} series {} sweep {}: the prediction has a non-finite value at {i}", at.cell, at.series, at.sweep),
+                    });
+                }
+                let start = place.start_s + stim.t0_s;
+                let mut write = |suffix: &str, data: &[f64], what: &str| {
+                    w.write_series(&SeriesData {
+                        name: format!("{names}_predicted_{suffix}"),
+                        place: Place::Processing(MODULE.into()),
+                        kind: SeriesKind::Plain,
+                        patch_clamp: None,
+                        data,
+                        unit: "amperes".into(),
+                        conversion: 1e-12,
+                        offset: 0.0,
+                        rate_hz: pred.sample_rate_hz,
+                        starting_time_s: start,
+                        description: format!(
+                            "{what} of the current predicted for sweep {} over {} realizations (data in pA)",
+                            at_text(at),
+                            pred.realizations
+                        ),
+                        comments: format!("scene {}", pred.scene_key),
+                        attrs: vec![(layout::ATTR_SWEEP.into(), AttrValue::Text(at_text(at)))],
+                    })
+                };
+                let mean = write("mean", &pred.current_mean_pa, "mean")?;
+                let sd = write("sd", &pred.current_sd_pa, "SD across realizations")?;
+                let peak_pa = pred
+                    .current_mean_pa
+                    .iter()
+                    .copied()
+                    .fold(0.0f64, |m, v| if v.abs() > m.abs() { v } else { m });
+                st.analyses.predicted(PredictedRow {
+                    at,
+                    mean: (mean, pred.current_mean_pa.len()),
+                    sd,
+                    drive: match drive {
+                        Drive::Command => "command".into(),
+                        Drive::Photodiode => "photodiode".into(),
+                    },
+                    realizations: pred.realizations,
+                    clamped_samples: pred.clamped_samples,
+                    peak_pa,
+                });
+            }
+            Err(e) => {
+                let note = format!("{}: {e}", at_text(at));
+                if !st.no_stimulus.contains(&note) {
+                    st.no_stimulus.push(note);
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+fn at_text(at: SweepRef) -> String {
+    format!("{}.{}.{}", at.cell, at.series, at.sweep)
+}
