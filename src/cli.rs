@@ -5,6 +5,7 @@ pub mod calibrate;
 pub mod convert;
 pub mod demo;
 pub mod device_sim;
+pub mod export;
 pub mod figures;
 pub mod fit;
 pub mod inspect;

@@ -46,6 +46,8 @@ enum Command {
     Measure(cli::measure::MeasureArgs),
     /// Convert a Patchmaster bundle (or one group/series) into an MCAP session, verified bit for bit.
     Convert(cli::convert::ConvertArgs),
+    /// Export recordings of one cell or worm to NWB 2.x (icephys tables, metadata, analyses).
+    Export(cli::export::ExportArgs),
     /// Fit the photodiode calibration (µm per volt) from a series of known steps.
     Calibrate(cli::calibrate::CalibrateArgs),
     /// Play a protocol as the rig's acquisition board would, over a pseudo-terminal or port.
@@ -70,6 +72,7 @@ fn main() -> ExitCode {
     let result = match command {
         Command::Scene(args) => cli::scene::run(args),
         Command::Convert(args) => cli::convert::run(args),
+        Command::Export(args) => cli::export::run(args),
         Command::Protocol(args) => cli::protocol::run(args),
         Command::Qc(args) => cli::qc::run(args),
         Command::Measure(args) => cli::measure::run(args),

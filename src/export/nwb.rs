@@ -258,7 +258,7 @@ pub fn export_nwb(
         experimenter: fields.experimenter.iter().cloned().collect(),
         lab: fields.lab.clone(),
         institution: fields.institution.clone(),
-        experiment_description: None,
+        experiment_description: fields.experiment.clone(),
         stimulus_notes: None,
         data_collection: Some(data_collection),
         keywords: vec![
@@ -358,7 +358,7 @@ pub fn export_nwb(
         });
     }
     w.set_general_text("stimulus", &st.protocols.join("\n\n"))?;
-    let (rs, cs, hold, meta): (Vec<f64>, Vec<f64>, Vec<f64>, Vec<String>) = st.seq_meta.iter().cloned().fold(
+    let (rs, cs, hold, meta): (Vec<f64>, Vec<f64>, Vec<f64>, Vec<Vec<String>>) = st.seq_meta.iter().cloned().fold(
         (vec![], vec![], vec![], vec![]),
         |mut acc, (a, b, c, d)| {
             acc.0.push(a);
@@ -372,7 +372,7 @@ pub fn export_nwb(
         Column::new(layout::COL_RS, "Series resistance the amplifier reports, MOhm (NaN: unknown)", ColumnData::F64(rs)),
         Column::new(layout::COL_CSLOW, "C-slow compensation, pF (NaN: unknown)", ColumnData::F64(cs)),
         Column::new(layout::COL_HOLDING, "Holding potential, mV (NaN: unknown)", ColumnData::F64(hold)),
-        Column::new(layout::COL_SERIES_METADATA, "The series' metadata as the input stores it (JSON object)", ColumnData::Text(meta)),
+        Column::new(layout::COL_SERIES_METADATA, "The series' metadata as the input stores it, one key=value per entry", ColumnData::TextList(meta)),
     ]);
     w.set_simultaneous_columns(vec![Column::new(
         "sweep",
@@ -381,7 +381,7 @@ pub fn export_nwb(
     )]);
     if analyses_on {
         for t in st.analyses.tables(qc.is_some(), measure, predicting) {
-            w.write_table(MODULE, &t)?;
+            w.add_table(MODULE, t)?;
         }
     }
     let (qs, qr, m, p) = st.analyses.counts();
@@ -414,8 +414,8 @@ struct State {
     skipped: Vec<SkippedSweep>,
     no_stimulus: Vec<String>,
     analyses: Analyses,
-    /// Per sequential row: Rs, C-slow, holding (NaN unknown), metadata JSON.
-    seq_meta: Vec<(f64, f64, f64, String)>,
+    /// Per sequential row: Rs, C-slow, holding (NaN unknown), metadata as `key=value`.
+    seq_meta: Vec<(f64, f64, f64, Vec<String>)>,
     sim_labels: Vec<String>,
     protocols: Vec<String>,
     next_offset_s: f64,
@@ -482,7 +482,15 @@ fn export_recording(
 ) -> Result<(), ExportError> {
     let file = input.display().to_string();
     let predicting = predictor.is_some();
-    let qc_rows = qc.map(|s| qc_recording(rec, s)).unwrap_or_default();
+    let qc_rows = qc
+        .map(|s| {
+            let settings = QcSettings {
+                volts_per_um: rig.settings.volts_per_um,
+                ..s.clone()
+            };
+            qc_recording(rec, &settings)
+        })
+        .unwrap_or_default();
     let sources = serde_json::to_string(&BTreeMap::from([("file", file.clone())])).unwrap_or_default();
     let mut last_end = offset_s;
     for (g, group) in rec.groups.iter().enumerate() {
@@ -570,7 +578,7 @@ fn export_recording(
                 a.series_resistance_mohm.unwrap_or(f64::NAN),
                 a.c_slow_pf.unwrap_or(f64::NAN),
                 a.holding_mv.unwrap_or(f64::NAN),
-                serde_json::to_string(&series.metadata).unwrap_or_else(|_| "{}".into()),
+                series.metadata.iter().map(|(k, v)| format!("{k}={v}")).collect(),
             ));
             if let Some(row) = qc_rows
                 .iter()

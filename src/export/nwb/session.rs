@@ -75,7 +75,7 @@ pub fn c_elegans_sex(value: &str) -> Option<&'static str> {
 
 /// What the sheet says about the subject and the session, by column (matched as
 /// `MetadataSheet::column` does: `Strain`, `Age`, `Stage`, `Sex`, `Genotype`, `Worm`,
-/// `Lab`, `Institution`, `Experimenter`).
+/// `Lab`, `Institution`, `Experimenter`, `Experiment`).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct SheetFields {
     /// Strain (`Strain`).
@@ -96,6 +96,8 @@ pub struct SheetFields {
     pub institution: Option<String>,
     /// Experimenter (`Experimenter`, `Recorded by`).
     pub experimenter: Option<String>,
+    /// What the experiment was (`Experiment`, `Experiment description`).
+    pub experiment: Option<String>,
 }
 
 impl SheetFields {
@@ -126,6 +128,7 @@ impl SheetFields {
             lab: get(&["lab"]),
             institution: get(&["institution"]),
             experimenter: get(&["experimenter", "recorded by"]),
+            experiment: get(&["experiment", "experiment description"]),
         }
     }
 }

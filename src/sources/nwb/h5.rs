@@ -58,7 +58,13 @@ pub const SAMPLE_CHUNK: usize = 16_384;
 impl H5File {
     /// Creates (truncating) the file at `path`.
     pub fn create(path: &Path) -> H5Result<H5File> {
-        let name = path.display().to_string();
+        Self::create_named(path, &path.display().to_string())
+    }
+
+    /// Creates (truncating) the file at `path`, named `name` in errors (a temporary file
+    /// named after the file it becomes).
+    pub fn create_named(path: &Path, name: &str) -> H5Result<H5File> {
+        let name = name.to_string();
         let file = File::create(path).map_err(|e| H5Error {
             file: name.clone(),
             object: "/".into(),

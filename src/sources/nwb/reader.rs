@@ -119,7 +119,18 @@ pub fn read_nwb(file: &Path) -> Result<Recording, ReadError> {
     let cslow = optional_f64(layout::COL_CSLOW)?;
     let holding = optional_f64(layout::COL_HOLDING)?;
     let series_meta = if h5.exists(&seq(layout::COL_SERIES_METADATA)) {
-        Some(h5.read_str_array(&seq(layout::COL_SERIES_METADATA), MAX_ELEMENTS)?)
+        let flat = h5.read_str_array(&seq(layout::COL_SERIES_METADATA), MAX_ELEMENTS)?;
+        let rows = ragged_index(&h5, path::SEQUENTIAL, layout::COL_SERIES_METADATA, flat.len(), &format)?;
+        Some(
+            rows.into_iter()
+                .map(|r| {
+                    flat[r]
+                        .iter()
+                        .filter_map(|kv| kv.split_once('=').map(|(k, v)| (k.to_string(), v.to_string())))
+                        .collect::<BTreeMap<String, String>>()
+                })
+                .collect::<Vec<_>>(),
+        )
     } else {
         None
     };
@@ -177,15 +188,7 @@ pub fn read_nwb(file: &Path) -> Result<Recording, ReadError> {
             )?);
         }
         let nan_none = |v: &Option<Vec<f64>>| v.as_ref().map(|v| v[s]).filter(|x| x.is_finite());
-        let metadata = match &series_meta {
-            Some(m) => serde_json::from_str(&m[s]).map_err(|e| {
-                format(format!(
-                    "sequential_recordings row {s}: {}: {e}",
-                    layout::COL_SERIES_METADATA
-                ))
-            })?,
-            None => BTreeMap::new(),
-        };
+        let metadata = series_meta.as_ref().map(|m| m[s].clone()).unwrap_or_default();
         let series = Series {
             label: protocols[s].clone(),
             sweeps,
@@ -222,6 +225,31 @@ pub fn read_nwb(file: &Path) -> Result<Recording, ReadError> {
     })
 }
 
+/// The value ranges of the rows of a ragged column `col` of `table` that holds `values`
+/// values: its VectorIndex `<col>_index`, checked.
+fn ragged_index(
+    h5: &H5File,
+    table: &str,
+    col: &str,
+    values: usize,
+    format: &dyn Fn(String) -> ReadError,
+) -> Result<Vec<std::ops::Range<usize>>, ReadError> {
+    let index = h5.read_i64_array(&join(table, &format!("{col}_index")), MAX_ELEMENTS)?;
+    let mut rows = Vec::with_capacity(index.len());
+    let mut start = 0usize;
+    for (r, &end) in index.iter().enumerate() {
+        let end = usize::try_from(end).ok().filter(|&e| e >= start && e <= values);
+        let Some(end) = end else {
+            return Err(format(format!(
+                "{table}: {col}_index row {r} is out of order or past the {values} values"
+            )));
+        };
+        rows.push(start..end);
+        start = end;
+    }
+    Ok(rows)
+}
+
 /// The rows of a ragged DynamicTableRegion column `col` of `table`, each index checked
 /// against `target_rows`.
 fn ragged(
@@ -232,19 +260,11 @@ fn ragged(
     format: &dyn Fn(String) -> ReadError,
 ) -> Result<Vec<Vec<usize>>, ReadError> {
     let data = h5.read_i64_array(&join(table, col), MAX_ELEMENTS)?;
-    let index = h5.read_i64_array(&join(table, &format!("{col}_index")), MAX_ELEMENTS)?;
-    let mut rows = Vec::with_capacity(index.len());
-    let mut start = 0usize;
-    for (r, &end) in index.iter().enumerate() {
-        let end = usize::try_from(end).ok().filter(|&e| e >= start && e <= data.len());
-        let Some(end) = end else {
-            return Err(format(format!(
-                "{table}: {col}_index row {r} is out of order or past the {} values",
-                data.len()
-            )));
-        };
-        let mut row = Vec::with_capacity(end - start);
-        for &i in &data[start..end] {
+    let ranges = ragged_index(h5, table, col, data.len(), format)?;
+    let mut rows = Vec::with_capacity(ranges.len());
+    for (r, range) in ranges.into_iter().enumerate() {
+        let mut row = Vec::with_capacity(range.len());
+        for &i in &data[range] {
             match usize::try_from(i).ok().filter(|&i| i < target_rows) {
                 Some(i) => row.push(i),
                 None => {
@@ -255,7 +275,6 @@ fn ragged(
             }
         }
         rows.push(row);
-        start = end;
     }
     Ok(rows)
 }

@@ -265,6 +265,7 @@ pub struct NwbWriter {
     simultaneous_columns: Vec<Column>,
     sequential_columns: Vec<Column>,
     modules: Vec<String>,
+    tables: Vec<(String, Table)>,
     series: usize,
     samples: u64,
 }
@@ -290,7 +291,7 @@ impl NwbWriter {
     /// and `info`.
     pub fn create(out: &Path, info: &FileInfo) -> Result<NwbWriter, WriteError> {
         let temp = temp_path(out);
-        let h5 = H5File::create(&temp)?;
+        let h5 = H5File::create_named(&temp, &format!("{} (being written)", out.display()))?;
         let mut w = NwbWriter {
             h5: Some(h5),
             out: out.to_path_buf(),
@@ -301,6 +302,7 @@ impl NwbWriter {
             simultaneous_columns: Vec::new(),
             sequential_columns: Vec::new(),
             modules: Vec::new(),
+            tables: Vec::new(),
             series: 0,
             samples: 0,
         };
@@ -568,20 +570,27 @@ impl NwbWriter {
         self.sequential_columns = columns;
     }
 
-    /// Writes a DynamicTable into the processing module `module`; returns its path.
-    pub fn write_table(&mut self, module: &str, table: &Table) -> Result<String, WriteError> {
+    /// Adds a DynamicTable to the processing module `module`, written by
+    /// [`NwbWriter::finish`] after the icephys tables (its regions may point into them);
+    /// returns the path it will have.
+    pub fn add_table(&mut self, module: &str, table: Table) -> Result<String, WriteError> {
         if !self.modules.iter().any(|m| m == module) {
             return Err(self.invalid(format!("table {}: no processing module {module}", table.name)));
         }
-        let h5 = self.h5();
-        let parent_path = join(path::PROCESSING, module);
-        let parent = h5.group(&parent_path)?;
-        Ok(write_table(h5, &parent, &parent_path, table, 0)?)
+        let at = join(&join(path::PROCESSING, module), &table.name);
+        self.tables.push((module.to_string(), table));
+        Ok(at)
     }
 
     /// Writes the icephys tables, closes the file and renames it over the output.
     pub fn finish(mut self) -> Result<WriteReport, WriteError> {
         self.write_icephys_tables()?;
+        let h5 = self.h5();
+        for (module, table) in &self.tables {
+            let parent_path = join(path::PROCESSING, module);
+            let parent = h5.group(&parent_path)?;
+            write_table(h5, &parent, &parent_path, table, 0)?;
+        }
         let recordings = self.recordings.len();
         let simultaneous = self.simultaneous.len();
         let sequential = self.sequential.len();
