@@ -368,12 +368,21 @@ pub fn export_nwb(
             acc
         },
     );
-    w.set_sequential_columns(vec![
+    let any_meta = meta.iter().any(|m| !m.is_empty());
+    let mut seq_columns = vec![
         Column::new(layout::COL_RS, "Series resistance the amplifier reports, MOhm (NaN: unknown)", ColumnData::F64(rs)),
         Column::new(layout::COL_CSLOW, "C-slow compensation, pF (NaN: unknown)", ColumnData::F64(cs)),
         Column::new(layout::COL_HOLDING, "Holding potential, mV (NaN: unknown)", ColumnData::F64(hold)),
-        Column::new(layout::COL_SERIES_METADATA, "The series' metadata as the input stores it, one key=value per entry", ColumnData::TextList(meta)),
-    ]);
+    ];
+    // A ragged column with no values at all is left out (readers index its first value).
+    if any_meta {
+        seq_columns.push(Column::new(
+            layout::COL_SERIES_METADATA,
+            "The series' metadata as the input stores it, one key=value per entry",
+            ColumnData::TextList(meta),
+        ));
+    }
+    w.set_sequential_columns(seq_columns);
     w.set_simultaneous_columns(vec![Column::new(
         "sweep",
         "cell.series.sweep of the sweep in the export's numbering (from 1; sweeps as numbered in the input)",

@@ -95,7 +95,8 @@ impl Analyses {
         )
     }
 
-    /// The tables to write (those with rows, and the scene when there are predictions).
+    /// The tables to write: those with rows (an empty table is left out), and the scene
+    /// when there are predictions.
     pub fn tables(&self, qc: bool, measure: bool, predict: bool) -> Vec<Table> {
         let mut out = Vec::new();
         let sweep_cols = |refs: Vec<SweepRef>| {
@@ -192,7 +193,7 @@ impl Analyses {
                  stimulus (mean and SD over realizations)",
                 cols,
             ));
-            if let Some((key, toml, origin)) = &self.scene {
+            if let Some((key, toml, origin)) = self.scene.as_ref().filter(|_| !rows.is_empty()) {
                 out.push(Table::dynamic(
                     "prediction_scene",
                     "The scene (mechanics, neuron, channels, rig) the predictions were made with",
@@ -204,6 +205,7 @@ impl Analyses {
                 ));
             }
         }
+        out.retain(|t| t.rows() > 0);
         out
     }
 }
@@ -219,6 +221,6 @@ fn qc_columns<'a>(rows: impl Iterator<Item = &'a QcRow> + Clone) -> Vec<Column> 
         Column::new("current_clamp", "Recorded in current clamp (the criteria do not apply)", b(|q| q.current_clamp)),
         Column::new("judged", "Whether the criteria were applied", b(|q| q.judged)),
         Column::new("pass", "Whether every criterion was checked and met", b(|q| q.pass)),
-        Column::new("reasons", "Why not (empty when passing)", ColumnData::TextList(rows.map(|q| q.reasons.clone()).collect())),
+        Column::new("reasons", "Why not, reasons separated by '; ' (empty when passing)", ColumnData::Text(rows.map(|q| q.reasons.join("; ")).collect())),
     ]
 }
