@@ -234,12 +234,8 @@ pub fn export_nwb(
         .filter(|(k, _)| !k.starts_with("rig."))
         .map(|(k, v)| (k.clone(), v.clone()))
         .collect();
-    let calibration = RigCalibration {
-        settings: first_rig.settings.clone(),
-        photodiode: first_rig.photodiode.clone(),
-    };
-    for (k, v) in calibration.to_metadata() {
-        metadata.insert(format!("rig.{k}"), v);
+    for (k, v) in stored_rig(&first, &first_rig) {
+        metadata.insert(k, v);
     }
     let data_collection = rig_text(&first_rig, rig_profile.as_ref());
     let info = FileInfo {
@@ -428,6 +424,34 @@ struct State {
     sim_labels: Vec<String>,
     protocols: Vec<String>,
     next_offset_s: f64,
+}
+
+/// The `rig.*` metadata that reads back as `rig` (`RigCalibration::of_recording`): its
+/// settings and photodiode calibration; a gain-only photodiode calibration (offset found
+/// per sweep at rest) as the recording's own bare gain key.
+fn stored_rig(recording: &Recording, rig: &RecordingRig) -> BTreeMap<String, String> {
+    const BARE_GAIN: &str = "rig.photodiode_volts_per_um";
+    let gain_only = rig.photodiode.as_ref().is_some_and(|c| !c.offset_v.is_finite());
+    let calibration = RigCalibration {
+        settings: rig.settings.clone(),
+        photodiode: if gain_only { None } else { rig.photodiode.clone() },
+    };
+    let mut map: BTreeMap<String, String> = calibration
+        .to_metadata()
+        .into_iter()
+        .map(|(k, v)| (format!("rig.{k}"), v))
+        .collect();
+    if gain_only {
+        let bare = recording.metadata.get(BARE_GAIN).cloned().or_else(|| {
+            rig.photodiode
+                .as_ref()
+                .map(|c| (1.0 / c.axial_um_per_volt).to_string())
+        });
+        if let Some(v) = bare {
+            map.insert(BARE_GAIN.into(), v);
+        }
+    }
+    map
 }
 
 /// The rig text stored as `general/data_collection`.
@@ -754,6 +778,7 @@ fn write_sweep(w: &mut NwbWriter, rig: &RecordingRig, c: &SweepCtx<'_>) -> Resul
         }
     }
     let dt = c.sweep.traces.first().map_or(1e-4, |t| t.sample_interval_s);
+    let mut amplifier_stimulus: Option<(String, usize)> = None;
     for o in &c.sweep.rebuilt {
         let kind = match (o.amplifier_command, o.unit.as_str()) {
             (true, "V") => SeriesKind::VoltageClampStimulus,
@@ -761,6 +786,11 @@ fn write_sweep(w: &mut NwbWriter, rig: &RecordingRig, c: &SweepCtx<'_>) -> Resul
             _ => SeriesKind::Plain,
         };
         let pc = if matches!(kind, SeriesKind::Plain) { None } else { Some(patch.clone()) };
+        let is_amp_stimulus = match kind {
+            SeriesKind::VoltageClampStimulus => !c.current_clamp,
+            SeriesKind::CurrentClampStimulus => c.current_clamp,
+            _ => false,
+        };
         let is_stim_da = rig.settings.stimulator_dac_channel == Some(o.dac_channel) && !o.amplifier_command;
         let name = name_for(format!("{}_rebuilt_da{}", c.names, o.dac_channel.max(0)));
         let mut attrs = vec![
@@ -792,9 +822,15 @@ fn write_sweep(w: &mut NwbWriter, rig: &RecordingRig, c: &SweepCtx<'_>) -> Resul
             attrs,
         })?;
         if stimulus.is_none() && is_stim_da {
-            stimulus = Some((path, o.samples.len()));
+            stimulus = Some((path.clone(), o.samples.len()));
+        }
+        if amplifier_stimulus.is_none() && is_amp_stimulus {
+            amplifier_stimulus = Some((path, o.samples.len()));
         }
     }
+    // Without a piezo command (recorded or rebuilt), the recording's stimulus is the
+    // amplifier's own command, rebuilt from the stimulus description.
+    let stimulus = stimulus.or(amplifier_stimulus);
     // No current (or voltage, in current clamp) trace: the first trace stands in, so the
     // sweep is still a recording of the tables.
     let Some(response) = response.or(first_written) else {
