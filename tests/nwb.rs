@@ -142,16 +142,28 @@ fn expectation(
     let mut cells = Vec::new();
     for (g, group) in orig.groups.iter().enumerate() {
         let c = g + 1;
-        cells.push(serde_json::json!({"electrode": format!("electrode{c}"), "cell_id": group.label}));
+        cells.push(
+            serde_json::json!({"electrode": format!("electrode{c}"), "cell_id": group.label}),
+        );
         for (s, series) in group.series.iter().enumerate() {
             let cc = is_current_clamp(series);
             let mut keys = Vec::new();
             for (w, sweep) in series.sweeps.iter().enumerate() {
                 let key = format!("{c}.{}.{}", s + 1, w + 1);
                 let prefix = format!("c{c}_s{}_w{}", s + 1, w + 1);
-                let (kind, unit) = if cc { (TraceKind::Voltage, "V") } else { (TraceKind::Current, "A") };
-                let response = sweep.traces.iter().position(|t| t.kind == kind && t.unit == unit);
-                let stimulus = sweep.traces.iter().position(|t| t.kind == TraceKind::Command);
+                let (kind, unit) = if cc {
+                    (TraceKind::Voltage, "V")
+                } else {
+                    (TraceKind::Current, "A")
+                };
+                let response = sweep
+                    .traces
+                    .iter()
+                    .position(|t| t.kind == kind && t.unit == unit);
+                let stimulus = sweep
+                    .traces
+                    .iter()
+                    .position(|t| t.kind == TraceKind::Command);
                 let mut used: Vec<String> = Vec::new();
                 let mut traces = Vec::new();
                 let (mut response_name, mut stimulus_name) = (None, None);
@@ -306,7 +318,12 @@ fn pynwb_check(nwb: &Path, json: &Path, bin: &Path) -> Option<String> {
 }
 
 /// Exports `input` with the sheet (and `extra`), reads it back both ways, checks both.
-fn export_and_check(input: &Path, rig: Option<&Path>, extra: &[&str], subject: serde_json::Value) -> serde_json::Value {
+fn export_and_check(
+    input: &Path,
+    rig: Option<&Path>,
+    extra: &[&str],
+    subject: serde_json::Value,
+) -> serde_json::Value {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out.nwb");
     let sheet = sheet();
@@ -320,7 +337,10 @@ fn export_and_check(input: &Path, rig: Option<&Path>, extra: &[&str], subject: s
     let report = export(&[input], &out, &args);
     assert!(report["skipped"].as_array().unwrap().is_empty(), "{report}");
     let warnings = report["warnings"].to_string();
-    assert!(!warnings.contains("subject"), "the sheet gives age and sex: {warnings}");
+    assert!(
+        !warnings.contains("subject"),
+        "the sheet gives age and sex: {warnings}"
+    );
     let (orig, orig_rig) = original(input, rig);
     // Read back by wormtouch with no --rig: the file carries the rig it was exported with.
     let (back, back_rig) = read_recording(&out, None, None, &RigSettings::default()).unwrap();
@@ -333,7 +353,12 @@ fn export_and_check(input: &Path, rig: Option<&Path>, extra: &[&str], subject: s
         .to_metadata()
     };
     assert_eq!(cal(&orig_rig), cal(&back_rig), "the rig read back");
-    let sweeps: usize = orig.groups.iter().flat_map(|g| &g.series).map(|s| s.sweeps.len()).sum();
+    let sweeps: usize = orig
+        .groups
+        .iter()
+        .flat_map(|g| &g.series)
+        .map(|s| s.sweeps.len())
+        .sum();
     assert_eq!(report["sweeps"], sweeps);
     let (json, bin) = expectation(&orig, &orig_rig, input, subject, &report, dir.path());
     if let Some(line) = pynwb_check(&out, &json, &bin) {
@@ -355,9 +380,20 @@ fn demo_session_exports_and_reads_back() {
         subject("demo worm 1", "TU2769", "P3D", "XX"),
     );
     // The demo attaches its protocols and is photodiode-calibrated (µm series written).
-    assert!(report["analyses"]["qc_sweeps"].as_u64().unwrap() > 0, "{report}");
-    assert!(report["analyses"]["measured_responses"].as_u64().unwrap() > 0, "{report}");
-    assert!(report["session_start_time"].as_str().unwrap().contains("modification time"));
+    assert!(
+        report["analyses"]["qc_sweeps"].as_u64().unwrap() > 0,
+        "{report}"
+    );
+    assert!(
+        report["analyses"]["measured_responses"].as_u64().unwrap() > 0,
+        "{report}"
+    );
+    assert!(
+        report["session_start_time"]
+            .as_str()
+            .unwrap()
+            .contains("modification time")
+    );
 }
 
 #[test]
@@ -374,7 +410,10 @@ fn public_patchmaster_bundles_export_and_read_back() {
             subject(worm, "unknown", "P3D", "XX"),
         );
         assert!(
-            report["session_start_time"].as_str().unwrap().contains("the file's start time"),
+            report["session_start_time"]
+                .as_str()
+                .unwrap()
+                .contains("the file's start time"),
             "{name}: {report}"
         );
     }
@@ -413,7 +452,10 @@ fn trn_fixture_exports_qc_measurements_and_predictions() {
 fn two_inputs_of_one_worm_are_one_file_in_time_order() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("worm.nwb");
-    let (le, be) = (repo("tests/data/heka/trn_rig_le.dat"), repo("tests/data/heka/trn_rig_be.dat"));
+    let (le, be) = (
+        repo("tests/data/heka/trn_rig_le.dat"),
+        repo("tests/data/heka/trn_rig_be.dat"),
+    );
     let rig = repo("rigs/goodman-lab.toml");
     let report = export(&[&le, &be], &out, &["--rig", rig.to_str().unwrap()]);
     assert_eq!(report["cells"], 4, "{report}");
@@ -422,14 +464,27 @@ fn two_inputs_of_one_worm_are_one_file_in_time_order() {
     let (orig, _) = original(&le, Some(&rig));
     // Both bundles hold the same recording (one byte order each) and say the same start
     // time, so the second follows the first's last sweep, on the next whole second.
-    let last = orig.groups.iter().flat_map(|g| &g.series).flat_map(|s| &s.sweeps).last().unwrap();
+    let last = orig
+        .groups
+        .iter()
+        .flat_map(|g| &g.series)
+        .flat_map(|s| &s.sweeps)
+        .last()
+        .unwrap();
     let end = last.start_s + last.traces[0].duration_s();
     let second = &back.groups[2].series[0].sweeps[0];
-    assert_eq!(second.start_s, orig.groups[0].series[0].sweeps[0].start_s, "sweep starts are per input");
+    assert_eq!(
+        second.start_s, orig.groups[0].series[0].sweeps[0].start_s,
+        "sweep starts are per input"
+    );
     // The session time of the second input's first current sample: the starting_time of
     // its VoltageClampSeries.
     let dataset_start = hdf5_start(&out, "/acquisition/c3_s1_w1_current_Imon_1");
-    assert_eq!(dataset_start, (end + 1.0).ceil() + second.start_s, "second input placed after the first");
+    assert_eq!(
+        dataset_start,
+        (end + 1.0).ceil() + second.start_s,
+        "second input placed after the first"
+    );
     assert_same_recording(
         &Recording {
             groups: orig.groups.iter().chain(&orig.groups).cloned().collect(),
@@ -451,7 +506,11 @@ fn partial_sweep_is_left_out_named_and_counted() {
     let mut rec = open_recording(&repo("recordings/demo.mcap")).unwrap();
     // Cut the current of cell 1 series 1 sweep 3 short, as a recording stopped mid-write.
     let sweep = &mut rec.groups[0].series[0].sweeps[2];
-    let current = sweep.traces.iter_mut().find(|t| t.kind == TraceKind::Current).unwrap();
+    let current = sweep
+        .traces
+        .iter_mut()
+        .find(|t| t.kind == TraceKind::Current)
+        .unwrap();
     current.samples.truncate(2500);
     let input = dir.path().join("cut.mcap");
     write_recording(&input, &rec, &[], SessionCompression::Zstd).unwrap();
@@ -466,17 +525,37 @@ fn partial_sweep_is_left_out_named_and_counted() {
     let skipped = report["skipped"].as_array().unwrap();
     assert_eq!(skipped.len(), 1, "{report}");
     assert_eq!(skipped[0]["sweep"], "1.1.3");
-    assert!(skipped[0]["why"].as_str().unwrap().contains("partial"), "{report}");
-    let total: usize = reread.groups.iter().flat_map(|g| &g.series).map(|s| s.sweeps.len()).sum();
+    assert!(
+        skipped[0]["why"].as_str().unwrap().contains("partial"),
+        "{report}"
+    );
+    let total: usize = reread
+        .groups
+        .iter()
+        .flat_map(|g| &g.series)
+        .map(|s| s.sweeps.len())
+        .sum();
     assert_eq!(report["sweeps"], total - 1);
     let back = open_recording(&out).unwrap();
-    let labels: Vec<&str> = back.groups[0].series[0].sweeps.iter().map(|w| w.label.as_str()).collect();
+    let labels: Vec<&str> = back.groups[0].series[0]
+        .sweeps
+        .iter()
+        .map(|w| w.label.as_str())
+        .collect();
     assert!(!labels.contains(&cut.label.as_str()), "{labels:?}");
     assert_eq!(labels.len(), reread.groups[0].series[0].sweeps.len() - 1);
     // The text summary names and counts it too.
-    let (ok, stdout, _) = run(&["export", input.to_str().unwrap(), "--nwb", out.to_str().unwrap()]);
+    let (ok, stdout, _) = run(&[
+        "export",
+        input.to_str().unwrap(),
+        "--nwb",
+        out.to_str().unwrap(),
+    ]);
     assert!(ok);
-    assert!(stdout.contains("1 sweep left out") && stdout.contains("1.1.3"), "{stdout}");
+    assert!(
+        stdout.contains("1 sweep left out") && stdout.contains("1.1.3"),
+        "{stdout}"
+    );
 }
 
 #[test]
@@ -485,9 +564,17 @@ fn bad_input_is_a_clear_error_and_leaves_no_output() {
     let junk = dir.path().join("notes.txt");
     std::fs::write(&junk, b"not a recording").unwrap();
     let out = dir.path().join("out.nwb");
-    let (ok, _, stderr) = run(&["export", junk.to_str().unwrap(), "--nwb", out.to_str().unwrap()]);
+    let (ok, _, stderr) = run(&[
+        "export",
+        junk.to_str().unwrap(),
+        "--nwb",
+        out.to_str().unwrap(),
+    ]);
     assert!(!ok);
-    assert!(stderr.contains("notes.txt") && stderr.contains("unsupported format"), "{stderr}");
+    assert!(
+        stderr.contains("notes.txt") && stderr.contains("unsupported format"),
+        "{stderr}"
+    );
     assert!(!out.exists());
     // A good first input and a bad second one: the error names the second, and neither the
     // output nor its temporary file is left.
@@ -501,15 +588,32 @@ fn bad_input_is_a_clear_error_and_leaves_no_output() {
     ]);
     assert!(!ok);
     assert!(stderr.contains("notes.txt"), "{stderr}");
-    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
-    assert_eq!(left, vec![std::ffi::OsString::from("notes.txt")], "{left:?}");
+    let left: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(
+        left,
+        vec![std::ffi::OsString::from("notes.txt")],
+        "{left:?}"
+    );
     // An existing output is kept when the export fails.
     std::fs::write(&out, b"previous").unwrap();
-    let (ok, _, _) = run(&["export", junk.to_str().unwrap(), "--nwb", out.to_str().unwrap()]);
+    let (ok, _, _) = run(&[
+        "export",
+        junk.to_str().unwrap(),
+        "--nwb",
+        out.to_str().unwrap(),
+    ]);
     assert!(!ok);
     assert_eq!(std::fs::read(&out).unwrap(), b"previous");
     // An unwritable place.
-    let (ok, _, stderr) = run(&["export", demo.to_str().unwrap(), "--nwb", "/nonexistent-dir/x.nwb"]);
+    let (ok, _, stderr) = run(&[
+        "export",
+        demo.to_str().unwrap(),
+        "--nwb",
+        "/nonexistent-dir/x.nwb",
+    ]);
     assert!(!ok);
     assert!(stderr.contains("/nonexistent-dir/x.nwb"), "{stderr}");
 }
@@ -540,7 +644,13 @@ fn inspect_qc_and_the_replay_source_read_the_export() {
     };
     assert_eq!(structure(&a), structure(&b));
     // QC reads the same holding currents from the export as from the bundle.
-    let qa = json(&["qc", input.to_str().unwrap(), "--rig", rig.to_str().unwrap(), "--json"]);
+    let qa = json(&[
+        "qc",
+        input.to_str().unwrap(),
+        "--rig",
+        rig.to_str().unwrap(),
+        "--json",
+    ]);
     let qb = json(&["qc", out.to_str().unwrap(), "--json"]);
     let rows = |q: &serde_json::Value| {
         let mut r = q.clone();
@@ -556,6 +666,11 @@ fn inspect_qc_and_the_replay_source_read_the_export() {
     let mut sa = RecordingSource::new(orig, orig_rig);
     let mut sb = RecordingSource::new(back, back_rig);
     for k in 0..5 {
-        assert_eq!(sa.load(0, k).drive_um, sb.load(0, k).drive_um, "sweep {}", k + 1);
+        assert_eq!(
+            sa.load(0, k).drive_um,
+            sb.load(0, k).drive_um,
+            "sweep {}",
+            k + 1
+        );
     }
 }

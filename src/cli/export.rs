@@ -90,7 +90,11 @@ impl SweepPredictor for Model {
     }
 
     fn scene(&self) -> (String, String, String) {
-        (self.scene.key(), self.scene.to_toml_string(), self.origin.clone())
+        (
+            self.scene.key(),
+            self.scene.to_toml_string(),
+            self.origin.clone(),
+        )
     }
 }
 
@@ -117,11 +121,16 @@ pub fn run(args: ExportArgs) -> anyhow::Result<ExitCode> {
     let mut model = if args.predict {
         let first = &args.inputs[0];
         let plain = wormtouch::sources::open_recording(first)?;
-        let (mut scene, origin) = super::replay::replay_scene(args.scene.as_deref(), first, &plain)?;
+        let (mut scene, origin) =
+            super::replay::replay_scene(args.scene.as_deref(), first, &plain)?;
         if args.realizations > 0 {
             scene.channels.realizations = args.realizations;
         }
-        scene.validate(if args.scene.is_some() { "--scene" } else { "<scene>" })?;
+        scene.validate(if args.scene.is_some() {
+            "--scene"
+        } else {
+            "<scene>"
+        })?;
         Some(Model {
             scene,
             origin: origin.label(),

@@ -172,7 +172,10 @@ pub fn partial_reason(sweep: &Sweep) -> Option<String> {
     }
     for t in &sweep.traces {
         if let Some(i) = t.samples.iter().position(|v| !v.is_finite()) {
-            return Some(format!("trace {:?} sample {i} is {}", t.label, t.samples[i]));
+            return Some(format!(
+                "trace {:?} sample {i} is {}",
+                t.label, t.samples[i]
+            ));
         }
     }
     None
@@ -200,7 +203,8 @@ pub fn export_nwb(
         mut predictor,
     } = options;
     let profile = rig_profile.as_ref().map(|(r, _, _)| r);
-    let read = |p: &Path| stimulus::read_recording(p, profile, trace_overrides.as_ref(), &scene_rig);
+    let read =
+        |p: &Path| stimulus::read_recording(p, profile, trace_overrides.as_ref(), &scene_rig);
 
     let mut warnings = Vec::new();
     let (first, first_rig) = read(first_path)?;
@@ -245,7 +249,10 @@ pub fn export_nwb(
              stimulation (piezo-driven probe), exported by wormtouch from {}",
             inputs
                 .iter()
-                .map(|p| p.file_name().map_or_else(|| p.display().to_string(), |n| n.to_string_lossy().to_string()))
+                .map(|p| p.file_name().map_or_else(
+                    || p.display().to_string(),
+                    |n| n.to_string_lossy().to_string()
+                ))
                 .collect::<Vec<_>>()
                 .join(", ")
         ),
@@ -326,18 +333,36 @@ pub fn export_nwb(
             Some(r) => r,
             None => read(input)?,
         };
-        warnings.extend(rec.warnings.iter().map(|m| format!("{}: {m}", input.display())));
+        warnings.extend(
+            rec.warnings
+                .iter()
+                .map(|m| format!("{}: {m}", input.display())),
+        );
         // Inputs after the first start at their own start time when both are known, else
         // after the previous input's last sweep.
         let offset_s = match (start, session::start_time_unix_s(&rec, input)) {
-            (Some(s0), (Some(t), origin)) if i > 0 && t >= s0 && !origin.contains("modification") => {
+            (Some(s0), (Some(t), origin))
+                if i > 0 && t >= s0 && !origin.contains("modification") =>
+            {
                 (t - s0).max(st.next_offset_s)
             }
             _ if i == 0 => 0.0,
             _ => st.next_offset_s,
         };
-        let p = predictor.as_mut().map(|p| &mut **p as &mut dyn SweepPredictor);
-        export_recording(&mut w, &rec, &rig, input, offset_s, &mut st, qc.as_ref(), measure, p)?;
+        let p = predictor
+            .as_mut()
+            .map(|p| &mut **p as &mut dyn SweepPredictor);
+        export_recording(
+            &mut w,
+            &rec,
+            &rig,
+            input,
+            offset_s,
+            &mut st,
+            qc.as_ref(),
+            measure,
+            p,
+        )?;
         st.protocols.extend(protocol_notes(&rec, input));
     }
     if st.sweeps == 0 {
@@ -354,21 +379,34 @@ pub fn export_nwb(
         });
     }
     w.set_general_text("stimulus", &st.protocols.join("\n\n"))?;
-    let (rs, cs, hold, meta): (Vec<f64>, Vec<f64>, Vec<f64>, Vec<Vec<String>>) = st.seq_meta.iter().cloned().fold(
-        (vec![], vec![], vec![], vec![]),
-        |mut acc, (a, b, c, d)| {
+    let (rs, cs, hold, meta): (Vec<f64>, Vec<f64>, Vec<f64>, Vec<Vec<String>>) = st
+        .seq_meta
+        .iter()
+        .cloned()
+        .fold((vec![], vec![], vec![], vec![]), |mut acc, (a, b, c, d)| {
             acc.0.push(a);
             acc.1.push(b);
             acc.2.push(c);
             acc.3.push(d);
             acc
-        },
-    );
+        });
     let any_meta = meta.iter().any(|m| !m.is_empty());
     let mut seq_columns = vec![
-        Column::new(layout::COL_RS, "Series resistance the amplifier reports, MOhm (NaN: unknown)", ColumnData::F64(rs)),
-        Column::new(layout::COL_CSLOW, "C-slow compensation, pF (NaN: unknown)", ColumnData::F64(cs)),
-        Column::new(layout::COL_HOLDING, "Holding potential, mV (NaN: unknown)", ColumnData::F64(hold)),
+        Column::new(
+            layout::COL_RS,
+            "Series resistance the amplifier reports, MOhm (NaN: unknown)",
+            ColumnData::F64(rs),
+        ),
+        Column::new(
+            layout::COL_CSLOW,
+            "C-slow compensation, pF (NaN: unknown)",
+            ColumnData::F64(cs),
+        ),
+        Column::new(
+            layout::COL_HOLDING,
+            "Holding potential, mV (NaN: unknown)",
+            ColumnData::F64(hold),
+        ),
     ];
     // A ragged column with no values at all is left out (readers index its first value).
     if any_meta {
@@ -406,7 +444,10 @@ pub fn export_nwb(
             predicted_sweeps: p,
         },
         warnings,
-        session_start_time: format!("{session_start} ({start_origin} of {})", first_path.display()),
+        session_start_time: format!(
+            "{session_start} ({start_origin} of {})",
+            first_path.display()
+        ),
     })
 }
 
@@ -431,10 +472,17 @@ struct State {
 /// per sweep at rest) as the recording's own bare gain key.
 fn stored_rig(recording: &Recording, rig: &RecordingRig) -> BTreeMap<String, String> {
     const BARE_GAIN: &str = "rig.photodiode_volts_per_um";
-    let gain_only = rig.photodiode.as_ref().is_some_and(|c| !c.offset_v.is_finite());
+    let gain_only = rig
+        .photodiode
+        .as_ref()
+        .is_some_and(|c| !c.offset_v.is_finite());
     let calibration = RigCalibration {
         settings: rig.settings.clone(),
-        photodiode: if gain_only { None } else { rig.photodiode.clone() },
+        photodiode: if gain_only {
+            None
+        } else {
+            rig.photodiode.clone()
+        },
     };
     let mut map: BTreeMap<String, String> = calibration
         .to_metadata()
@@ -463,7 +511,8 @@ fn rig_text(rig: &RecordingRig, profile: Option<&(RigSettings, PathBuf, String)>
             match rig.origin {
                 stimulus::RigOrigin::Profile => "a rig profile",
                 stimulus::RigOrigin::Recording => "the recording",
-                stimulus::RigOrigin::Scene => "the scene (the paper's rig unless the scene sets one)",
+                stimulus::RigOrigin::Scene =>
+                    "the scene (the paper's rig unless the scene sets one)",
             }
         ),
     };
@@ -489,7 +538,11 @@ fn protocol_notes(rec: &Recording, file: &Path) -> Vec<String> {
     }
     rec.all_series()
         .map(|(g, s)| {
-            let outputs = s.metadata.get("pgf_outputs").map(String::as_str).unwrap_or("not described");
+            let outputs = s
+                .metadata
+                .get("pgf_outputs")
+                .map(String::as_str)
+                .unwrap_or("not described");
             format!(
                 "{} cell {} series {:?}: protocol {:?}; stimulus outputs: {outputs}",
                 file.display(),
@@ -524,7 +577,8 @@ fn export_recording(
             qc_recording(rec, &settings)
         })
         .unwrap_or_default();
-    let sources = serde_json::to_string(&BTreeMap::from([("file", file.clone())])).unwrap_or_default();
+    let sources =
+        serde_json::to_string(&BTreeMap::from([("file", file.clone())])).unwrap_or_default();
     let mut last_end = offset_s;
     for (g, group) in rec.groups.iter().enumerate() {
         if group.series.iter().all(|s| s.sweeps.is_empty()) {
@@ -586,7 +640,11 @@ fn export_recording(
                 st.sweeps += 1;
                 let end = offset_s
                     + sweep.start_s
-                    + sweep.traces.iter().map(|t| t.t0_s + t.duration_s()).fold(0.0, f64::max);
+                    + sweep
+                        .traces
+                        .iter()
+                        .map(|t| t.t0_s + t.duration_s())
+                        .fold(0.0, f64::max);
                 last_end = last_end.max(end);
                 if let Some(row) = qc_rows
                     .iter()
@@ -595,8 +653,15 @@ fn export_recording(
                     st.analyses.qc_sweep(at, row.clone());
                 }
                 if measure || predicting {
-                    let p = predictor.as_mut().map(|p| &mut **p as &mut dyn SweepPredictor);
-                    let sweep_at = SweepAt { at, file: &file, names: &names, start_s: offset_s + sweep.start_s };
+                    let p = predictor
+                        .as_mut()
+                        .map(|p| &mut **p as &mut dyn SweepPredictor);
+                    let sweep_at = SweepAt {
+                        at,
+                        file: &file,
+                        names: &names,
+                        start_s: offset_s + sweep.start_s,
+                    };
                     analyse_sweep(w, rig, series, sweep, &sweep_at, measure, p, st)?;
                 }
             }
@@ -611,7 +676,11 @@ fn export_recording(
                 a.series_resistance_mohm.unwrap_or(f64::NAN),
                 a.c_slow_pf.unwrap_or(f64::NAN),
                 a.holding_mv.unwrap_or(f64::NAN),
-                series.metadata.iter().map(|(k, v)| format!("{k}={v}")).collect(),
+                series
+                    .metadata
+                    .iter()
+                    .map(|(k, v)| format!("{k}={v}"))
+                    .collect(),
             ));
             if let Some(row) = qc_rows
                 .iter()
@@ -641,14 +710,25 @@ struct SweepCtx<'a> {
 }
 
 /// Writes one sweep's TimeSeries; returns its IntracellularRecordingsTable row.
-fn write_sweep(w: &mut NwbWriter, rig: &RecordingRig, c: &SweepCtx<'_>) -> Result<RecordingRow, ExportError> {
-    let response_kind = if c.current_clamp { TraceKind::Voltage } else { TraceKind::Current };
-    let response_index = c
+fn write_sweep(
+    w: &mut NwbWriter,
+    rig: &RecordingRig,
+    c: &SweepCtx<'_>,
+) -> Result<RecordingRow, ExportError> {
+    let response_kind = if c.current_clamp {
+        TraceKind::Voltage
+    } else {
+        TraceKind::Current
+    };
+    let response_index =
+        c.sweep.traces.iter().position(|t| {
+            t.kind == response_kind && t.unit == if c.current_clamp { "V" } else { "A" }
+        });
+    let stimulus_index = c
         .sweep
         .traces
         .iter()
-        .position(|t| t.kind == response_kind && t.unit == if c.current_clamp { "V" } else { "A" });
-    let stimulus_index = c.sweep.traces.iter().position(|t| t.kind == TraceKind::Command);
+        .position(|t| t.kind == TraceKind::Command);
     let patch = PatchClamp {
         electrode: c.electrode.to_string(),
         stimulus_description: c.series.label.clone(),
@@ -657,14 +737,26 @@ fn write_sweep(w: &mut NwbWriter, rig: &RecordingRig, c: &SweepCtx<'_>) -> Resul
     };
     let common = |t: &Trace, index: usize, kind: &str| -> Vec<(String, AttrValue)> {
         vec![
-            (layout::ATTR_SWEEP.into(), AttrValue::Text(c.key.to_string())),
+            (
+                layout::ATTR_SWEEP.into(),
+                AttrValue::Text(c.key.to_string()),
+            ),
             (layout::ATTR_LABEL.into(), AttrValue::Text(t.label.clone())),
             (layout::ATTR_KIND.into(), AttrValue::Text(kind.to_string())),
             (layout::ATTR_UNIT.into(), AttrValue::Text(t.unit.clone())),
             (layout::ATTR_T0.into(), AttrValue::Number(t.t0_s)),
-            (layout::ATTR_SWEEP_START.into(), AttrValue::Number(c.sweep.start_s)),
-            (layout::ATTR_SWEEP_LABEL.into(), AttrValue::Text(c.sweep.label.clone())),
-            (layout::ATTR_TRACE_INDEX.into(), AttrValue::Number(index as f64)),
+            (
+                layout::ATTR_SWEEP_START.into(),
+                AttrValue::Number(c.sweep.start_s),
+            ),
+            (
+                layout::ATTR_SWEEP_LABEL.into(),
+                AttrValue::Text(c.sweep.label.clone()),
+            ),
+            (
+                layout::ATTR_TRACE_INDEX.into(),
+                AttrValue::Number(index as f64),
+            ),
         ]
     };
     let mut used: Vec<String> = Vec::new();
@@ -691,13 +783,20 @@ fn write_sweep(w: &mut NwbWriter, rig: &RecordingRig, c: &SweepCtx<'_>) -> Resul
                 Place::Acquisition,
                 SeriesKind::VoltageClamp {
                     capacitance_slow_f: c.series.amplifier.c_slow_pf.map(|p| p * 1e-12),
-                    series_resistance_ohm: c.series.amplifier.series_resistance_mohm.map(|r| r * 1e6),
+                    series_resistance_ohm: c
+                        .series
+                        .amplifier
+                        .series_resistance_mohm
+                        .map(|r| r * 1e6),
                 },
                 Some(patch.clone()),
                 format!(
                     "membrane current in voltage clamp (trace {:?}; holding {} mV)",
                     t.label,
-                    c.series.amplifier.holding_mv.map_or("unknown".into(), |v| v.to_string())
+                    c.series
+                        .amplifier
+                        .holding_mv
+                        .map_or("unknown".into(), |v| v.to_string())
                 ),
             )
         } else if is_response {
@@ -725,7 +824,12 @@ fn write_sweep(w: &mut NwbWriter, rig: &RecordingRig, c: &SweepCtx<'_>) -> Resul
                 TraceKind::Command => "command",
                 TraceKind::Other => "recorded trace",
             };
-            (Place::Acquisition, SeriesKind::Plain, None, format!("{what} (trace {:?})", t.label))
+            (
+                Place::Acquisition,
+                SeriesKind::Plain,
+                None,
+                format!("{what} (trace {:?})", t.label),
+            )
         };
         let path = w.write_series(&SeriesData {
             name,
@@ -753,7 +857,9 @@ fn write_sweep(w: &mut NwbWriter, rig: &RecordingRig, c: &SweepCtx<'_>) -> Resul
         }
         if t.kind == TraceKind::Photodiode && rig.photodiode.is_some() {
             let at = format!("sweep {}", c.key);
-            if let Ok(depth) = stimulus::sweep_stimulus(c.series, c.sweep, rig, Drive::Photodiode, &at) {
+            if let Ok(depth) =
+                stimulus::sweep_stimulus(c.series, c.sweep, rig, Drive::Photodiode, &at)
+            {
                 let name = name_for(format!("{}_photodiode_um_{}", c.names, sanitize(&t.label)));
                 w.write_series(&SeriesData {
                     name,
@@ -785,23 +891,43 @@ fn write_sweep(w: &mut NwbWriter, rig: &RecordingRig, c: &SweepCtx<'_>) -> Resul
             (true, "A") => SeriesKind::CurrentClampStimulus,
             _ => SeriesKind::Plain,
         };
-        let pc = if matches!(kind, SeriesKind::Plain) { None } else { Some(patch.clone()) };
+        let pc = if matches!(kind, SeriesKind::Plain) {
+            None
+        } else {
+            Some(patch.clone())
+        };
         let is_amp_stimulus = match kind {
             SeriesKind::VoltageClampStimulus => !c.current_clamp,
             SeriesKind::CurrentClampStimulus => c.current_clamp,
             _ => false,
         };
-        let is_stim_da = rig.settings.stimulator_dac_channel == Some(o.dac_channel) && !o.amplifier_command;
+        let is_stim_da =
+            rig.settings.stimulator_dac_channel == Some(o.dac_channel) && !o.amplifier_command;
         let name = name_for(format!("{}_rebuilt_da{}", c.names, o.dac_channel.max(0)));
         let mut attrs = vec![
-            (layout::ATTR_SWEEP.into(), AttrValue::Text(c.key.to_string())),
+            (
+                layout::ATTR_SWEEP.into(),
+                AttrValue::Text(c.key.to_string()),
+            ),
             (layout::ATTR_KIND.into(), AttrValue::Text("rebuilt".into())),
             (layout::ATTR_UNIT.into(), AttrValue::Text(o.unit.clone())),
-            (layout::ATTR_DAC.into(), AttrValue::Number(o.dac_channel as f64)),
-            (layout::ATTR_POSITION.into(), AttrValue::Number(o.position as f64)),
-            (layout::ATTR_AMP_COMMAND.into(), AttrValue::Number(if o.amplifier_command { 1.0 } else { 0.0 })),
+            (
+                layout::ATTR_DAC.into(),
+                AttrValue::Number(o.dac_channel as f64),
+            ),
+            (
+                layout::ATTR_POSITION.into(),
+                AttrValue::Number(o.position as f64),
+            ),
+            (
+                layout::ATTR_AMP_COMMAND.into(),
+                AttrValue::Number(if o.amplifier_command { 1.0 } else { 0.0 }),
+            ),
         ];
-        attrs.push((layout::ATTR_SWEEP_START.into(), AttrValue::Number(c.sweep.start_s)));
+        attrs.push((
+            layout::ATTR_SWEEP_START.into(),
+            AttrValue::Number(c.sweep.start_s),
+        ));
         let path = w.write_series(&SeriesData {
             name,
             place: Place::Presentation,
@@ -816,7 +942,11 @@ fn write_sweep(w: &mut NwbWriter, rig: &RecordingRig, c: &SweepCtx<'_>) -> Resul
             description: format!(
                 "DA channel {} output rebuilt from the stimulus description{}",
                 o.dac_channel,
-                if o.amplifier_command { " (the amplifier's command)" } else { "" }
+                if o.amplifier_command {
+                    " (the amplifier's command)"
+                } else {
+                    ""
+                }
             ),
             comments: format!("wormtouch sweep {}", c.key),
             attrs,
@@ -868,7 +998,10 @@ fn analyse_sweep(
     st: &mut State,
 ) -> Result<(), ExportError> {
     let (at, file, names) = (place.at, place.file, place.names);
-    let where_ = format!("{file}: cell {} series {} sweep {}", at.cell, at.series, at.sweep);
+    let where_ = format!(
+        "{file}: cell {} series {} sweep {}",
+        at.cell, at.series, at.sweep
+    );
     if measure {
         match stimulus::sweep_stimulus(series, sweep, rig, Drive::Command, &where_) {
             Ok(stim) => {
@@ -886,13 +1019,23 @@ fn analyse_sweep(
                         )
                         .map_err(|e| ExportError::Input {
                             file: file.to_string(),
-                            what: format!("cell {} series {} sweep {}: measurement: {e}", at.cell, at.series, at.sweep),
+                            what: format!(
+                                "cell {} series {} sweep {}: measurement: {e}",
+                                at.cell, at.series, at.sweep
+                            ),
                         })?;
-                        for (n, (s, r)) in m.stimuli.into_iter().zip(m.measurement.responses).enumerate() {
+                        for (n, (s, r)) in m
+                            .stimuli
+                            .into_iter()
+                            .zip(m.measurement.responses)
+                            .enumerate()
+                        {
                             st.analyses.measured(at, s, r, n + 1);
                         }
                     }
-                    None => st.no_stimulus.push(format!("{}: no current trace in A to measure", at_text(at))),
+                    None => st
+                        .no_stimulus
+                        .push(format!("{}: no current trace in A to measure", at_text(at))),
                 }
             }
             Err(e) => st.no_stimulus.push(format!("{}: {e}", at_text(at))),
@@ -902,10 +1045,15 @@ fn analyse_sweep(
         let drive = rig.default_drive();
         match stimulus::sweep_stimulus(series, sweep, rig, drive, &where_) {
             Ok(stim) => {
-                let pred = p.predict(&stim.depth_um, stim.sample_rate_hz).map_err(|e| ExportError::Input {
-                    file: file.to_string(),
-                    what: format!("cell {} series {} sweep {}: prediction: {e}", at.cell, at.series, at.sweep),
-                })?;
+                let pred = p
+                    .predict(&stim.depth_um, stim.sample_rate_hz)
+                    .map_err(|e| ExportError::Input {
+                        file: file.to_string(),
+                        what: format!(
+                            "cell {} series {} sweep {}: prediction: {e}",
+                            at.cell, at.series, at.sweep
+                        ),
+                    })?;
                 if let Some(i) = pred
                     .current_mean_pa
                     .iter()
@@ -914,7 +1062,10 @@ fn analyse_sweep(
                 {
                     return Err(ExportError::Input {
                         file: file.to_string(),
-                        what: format!("cell {} series {} sweep {}: the prediction has a non-finite value at {i}", at.cell, at.series, at.sweep),
+                        what: format!(
+                            "cell {} series {} sweep {}: the prediction has a non-finite value at {i}",
+                            at.cell, at.series, at.sweep
+                        ),
                     });
                 }
                 let start = place.start_s + stim.t0_s;
@@ -972,4 +1123,64 @@ fn analyse_sweep(
 
 fn at_text(at: SweepRef) -> String {
     format!("{}.{}.{}", at.cell, at.series, at.sweep)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn trace(label: &str, n: usize, dt: f64) -> Trace {
+        Trace {
+            label: label.into(),
+            unit: "V".into(),
+            kind: TraceKind::Other,
+            sample_interval_s: dt,
+            t0_s: 0.0,
+            samples: vec![0.0; n],
+        }
+    }
+
+    fn sweep(traces: Vec<Trace>) -> Sweep {
+        Sweep {
+            label: "s".into(),
+            start_s: 0.0,
+            traces,
+            rebuilt: vec![],
+            gaps: vec![],
+        }
+    }
+
+    #[test]
+    fn partial_sweeps_are_told_from_whole_ones() {
+        assert_eq!(
+            partial_reason(&sweep(vec![trace("a", 100, 1e-4), trace("b", 100, 1e-4)])),
+            None
+        );
+        // Same span at another rate is whole.
+        assert_eq!(
+            partial_reason(&sweep(vec![trace("a", 100, 1e-4), trace("b", 50, 2e-4)])),
+            None
+        );
+        let why =
+            partial_reason(&sweep(vec![trace("a", 100, 1e-4), trace("b", 60, 1e-4)])).unwrap();
+        assert!(
+            why.starts_with("partial: trace \"b\"") && why.contains("60 samples"),
+            "{why}"
+        );
+        assert!(
+            partial_reason(&sweep(vec![trace("a", 0, 1e-4)]))
+                .unwrap()
+                .contains("no samples")
+        );
+        assert_eq!(partial_reason(&sweep(vec![])).as_deref(), Some("no traces"));
+        let mut t = trace("a", 10, 1e-4);
+        t.samples[3] = f64::NAN;
+        assert!(
+            partial_reason(&sweep(vec![t]))
+                .unwrap()
+                .contains("sample 3 is NaN")
+        );
+        assert_eq!(sanitize("I-mon (pA)"), "I_mon__pA");
+        assert_eq!(sanitize("--"), "trace");
+    }
 }

@@ -71,7 +71,13 @@ impl Analyses {
     }
 
     /// The measured response to the `number`-th (from 1) stimulus of a sweep.
-    pub fn measured(&mut self, at: SweepRef, stimulus: DetectedStimulus, response: Response, number: usize) {
+    pub fn measured(
+        &mut self,
+        at: SweepRef,
+        stimulus: DetectedStimulus,
+        response: Response,
+        number: usize,
+    ) {
         self.measured.push((at, stimulus, response, number));
     }
 
@@ -109,18 +115,35 @@ impl Analyses {
                         rows: refs.iter().map(|r| r.row as i64).collect(),
                     },
                 ),
-                Column::new("cell", "Cell, from 1 (electrode cell_id order)", ColumnData::I64(refs.iter().map(|r| r.cell as i64).collect())),
-                Column::new("series", "Series within the cell, from 1", ColumnData::I64(refs.iter().map(|r| r.series as i64).collect())),
-                Column::new("sweep", "Sweep within the series, from 1, as numbered in the input", ColumnData::I64(refs.iter().map(|r| r.sweep as i64).collect())),
+                Column::new(
+                    "cell",
+                    "Cell, from 1 (electrode cell_id order)",
+                    ColumnData::I64(refs.iter().map(|r| r.cell as i64).collect()),
+                ),
+                Column::new(
+                    "series",
+                    "Series within the cell, from 1",
+                    ColumnData::I64(refs.iter().map(|r| r.series as i64).collect()),
+                ),
+                Column::new(
+                    "sweep",
+                    "Sweep within the series, from 1, as numbered in the input",
+                    ColumnData::I64(refs.iter().map(|r| r.sweep as i64).collect()),
+                ),
             ]
         };
         if qc {
             let rows = &self.qc_sweeps;
             let mut cols = sweep_cols(rows.iter().map(|(r, _)| *r).collect());
             cols.extend(qc_columns(rows.iter().map(|(_, q)| q)));
-            let f = |g: fn(&QcRow) -> f64| ColumnData::F64(rows.iter().map(|(_, q)| g(q)).collect());
+            let f =
+                |g: fn(&QcRow) -> f64| ColumnData::F64(rows.iter().map(|(_, q)| g(q)).collect());
             cols.push(Column::new("baseline_from_ms", "Start of the baseline window the holding current was measured in, ms from the sweep start", f(|q| q.baseline.as_ref().map_or(f64::NAN, |b| b.from_ms))));
-            cols.push(Column::new("baseline_to_ms", "End of the baseline window, ms from the sweep start", f(|q| q.baseline.as_ref().map_or(f64::NAN, |b| b.to_ms))));
+            cols.push(Column::new(
+                "baseline_to_ms",
+                "End of the baseline window, ms from the sweep start",
+                f(|q| q.baseline.as_ref().map_or(f64::NAN, |b| b.to_ms)),
+            ));
             out.push(Table::dynamic(
                 "qc_sweeps",
                 "wormtouch QC of each voltage-clamp sweep against the inclusion criteria \
@@ -138,8 +161,16 @@ impl Analyses {
                         rows: rows.iter().map(|(s, _)| *s as i64).collect(),
                     },
                 ),
-                Column::new("cell", "Cell, from 1", ColumnData::I64(rows.iter().map(|(_, q)| q.cell as i64).collect())),
-                Column::new("series", "Series within the cell, from 1", ColumnData::I64(rows.iter().map(|(_, q)| q.series as i64).collect())),
+                Column::new(
+                    "cell",
+                    "Cell, from 1",
+                    ColumnData::I64(rows.iter().map(|(_, q)| q.cell as i64).collect()),
+                ),
+                Column::new(
+                    "series",
+                    "Series within the cell, from 1",
+                    ColumnData::I64(rows.iter().map(|(_, q)| q.series as i64).collect()),
+                ),
             ];
             cols.extend(qc_columns(rows.iter().map(|(_, q)| q)));
             out.push(Table::dynamic(
@@ -155,20 +186,81 @@ impl Analyses {
             let f = |g: &dyn Fn(&DetectedStimulus, &Response) -> f64| {
                 ColumnData::F64(rows.iter().map(|(_, s, r, _)| g(s, r)).collect())
             };
-            cols.push(Column::new("stimulus", "Stimulus number within the sweep, from 1", ColumnData::I64(rows.iter().map(|r| r.3 as i64).collect())));
-            cols.push(Column::new("kind", "step, ramp, sine-onset or sine-offset", ColumnData::Text(rows.iter().map(|(_, s, ..)| s.kind.name().to_string()).collect())));
-            cols.push(Column::new("start_ms", "Start of the stimulus, ms from the sweep start", f(&|s, _| s.start_ms)));
-            cols.push(Column::new("stop_ms", "End of the stimulus, ms from the sweep start", f(&|s, _| s.stop_ms)));
-            cols.push(Column::new("size_um", "Size of the movement, um (positive: indenting)", f(&|s, _| s.size_um)));
-            cols.push(Column::new("position_um", "Position after the movement, um", f(&|s, _| s.position_um)));
-            cols.push(Column::new("velocity_um_per_s", "Size over duration, um/s", f(&|s, _| s.velocity_um_per_s)));
-            cols.push(Column::new("detected", "Whether a peak above threshold was found", ColumnData::Bool(rows.iter().map(|(_, _, r, _)| r.detected).collect())));
+            cols.push(Column::new(
+                "stimulus",
+                "Stimulus number within the sweep, from 1",
+                ColumnData::I64(rows.iter().map(|r| r.3 as i64).collect()),
+            ));
+            cols.push(Column::new(
+                "kind",
+                "step, ramp, sine-onset or sine-offset",
+                ColumnData::Text(
+                    rows.iter()
+                        .map(|(_, s, ..)| s.kind.name().to_string())
+                        .collect(),
+                ),
+            ));
+            cols.push(Column::new(
+                "start_ms",
+                "Start of the stimulus, ms from the sweep start",
+                f(&|s, _| s.start_ms),
+            ));
+            cols.push(Column::new(
+                "stop_ms",
+                "End of the stimulus, ms from the sweep start",
+                f(&|s, _| s.stop_ms),
+            ));
+            cols.push(Column::new(
+                "size_um",
+                "Size of the movement, um (positive: indenting)",
+                f(&|s, _| s.size_um),
+            ));
+            cols.push(Column::new(
+                "position_um",
+                "Position after the movement, um",
+                f(&|s, _| s.position_um),
+            ));
+            cols.push(Column::new(
+                "velocity_um_per_s",
+                "Size over duration, um/s",
+                f(&|s, _| s.velocity_um_per_s),
+            ));
+            cols.push(Column::new(
+                "detected",
+                "Whether a peak above threshold was found",
+                ColumnData::Bool(rows.iter().map(|(_, _, r, _)| r.detected).collect()),
+            ));
             cols.push(Column::new("peak_pa", "Peak of the smoothed, leak-subtracted current, pA, sign kept (0 when not detected)", f(&|_, r| r.peak_pa)));
-            cols.push(Column::new("t_peak_ms", "Stimulus start to peak, ms (NaN: none)", f(&|s, r| r.peak_time_ms.map_or(f64::NAN, |t| t - s.start_ms))));
-            cols.push(Column::new("tau_act_ms", "Stimulus start to first half-maximum, ms (NaN: none)", f(&|_, r| opt(r.activation_ms))));
-            cols.push(Column::new("t_half_ms", "Peak to first fall to half, ms (NaN: none)", f(&|_, r| opt(r.decay_half_ms))));
-            cols.push(Column::new("tau_decay_ms", "Single-exponential decay time constant, ms (NaN: no converged fit)", f(&|_, r| r.decay_fit.as_ref().filter(|d| d.converged).map_or(f64::NAN, |d| d.tau))));
-            cols.push(Column::new("charge_pc", "Charge from the stimulus start to its end + 150 ms, pC", f(&|_, r| r.charge_pc)));
+            cols.push(Column::new(
+                "t_peak_ms",
+                "Stimulus start to peak, ms (NaN: none)",
+                f(&|s, r| r.peak_time_ms.map_or(f64::NAN, |t| t - s.start_ms)),
+            ));
+            cols.push(Column::new(
+                "tau_act_ms",
+                "Stimulus start to first half-maximum, ms (NaN: none)",
+                f(&|_, r| opt(r.activation_ms)),
+            ));
+            cols.push(Column::new(
+                "t_half_ms",
+                "Peak to first fall to half, ms (NaN: none)",
+                f(&|_, r| opt(r.decay_half_ms)),
+            ));
+            cols.push(Column::new(
+                "tau_decay_ms",
+                "Single-exponential decay time constant, ms (NaN: no converged fit)",
+                f(&|_, r| {
+                    r.decay_fit
+                        .as_ref()
+                        .filter(|d| d.converged)
+                        .map_or(f64::NAN, |d| d.tau)
+                }),
+            ));
+            cols.push(Column::new(
+                "charge_pc",
+                "Charge from the stimulus start to its end + 150 ms, pC",
+                f(&|_, r| r.charge_pc),
+            ));
             out.push(Table::dynamic(
                 "measured_responses",
                 "wormtouch measure: the lab's measurement of each stimulus' response \
@@ -179,14 +271,50 @@ impl Analyses {
         if predict {
             let rows = &self.predicted;
             let mut cols = sweep_cols(rows.iter().map(|r| r.at).collect());
-            cols.push(Column::new("mean", "The predicted current's mean over realizations (a TimeSeries of this module)", ColumnData::TimeSeries(rows.iter().map(|r| (0, r.mean.1 as i32, r.mean.0.clone())).collect())));
-            cols.push(Column::new("sd", "The SD across realizations (a TimeSeries of this module)", ColumnData::TimeSeries(rows.iter().map(|r| (0, r.mean.1 as i32, r.sd.clone())).collect())));
-            cols.push(Column::new("drive", "What gave the model's depth: command or photodiode", ColumnData::Text(rows.iter().map(|r| r.drive.clone()).collect())));
-            cols.push(Column::new("realizations", "Realizations averaged", ColumnData::I64(rows.iter().map(|r| r.realizations as i64).collect())));
-            cols.push(Column::new("clamped_samples", "Depth samples clamped to the deformation library's range", ColumnData::I64(rows.iter().map(|r| r.clamped_samples as i64).collect())));
-            cols.push(Column::new("peak_pa", "Largest |mean current|, pA, sign kept", ColumnData::F64(rows.iter().map(|r| r.peak_pa).collect())));
+            cols.push(Column::new(
+                "mean",
+                "The predicted current's mean over realizations (a TimeSeries of this module)",
+                ColumnData::TimeSeries(
+                    rows.iter()
+                        .map(|r| (0, r.mean.1 as i32, r.mean.0.clone()))
+                        .collect(),
+                ),
+            ));
+            cols.push(Column::new(
+                "sd",
+                "The SD across realizations (a TimeSeries of this module)",
+                ColumnData::TimeSeries(
+                    rows.iter()
+                        .map(|r| (0, r.mean.1 as i32, r.sd.clone()))
+                        .collect(),
+                ),
+            ));
+            cols.push(Column::new(
+                "drive",
+                "What gave the model's depth: command or photodiode",
+                ColumnData::Text(rows.iter().map(|r| r.drive.clone()).collect()),
+            ));
+            cols.push(Column::new(
+                "realizations",
+                "Realizations averaged",
+                ColumnData::I64(rows.iter().map(|r| r.realizations as i64).collect()),
+            ));
+            cols.push(Column::new(
+                "clamped_samples",
+                "Depth samples clamped to the deformation library's range",
+                ColumnData::I64(rows.iter().map(|r| r.clamped_samples as i64).collect()),
+            ));
+            cols.push(Column::new(
+                "peak_pa",
+                "Largest |mean current|, pA, sign kept",
+                ColumnData::F64(rows.iter().map(|r| r.peak_pa).collect()),
+            ));
             let key = self.scene.as_ref().map(|s| s.0.clone()).unwrap_or_default();
-            cols.push(Column::new("scene_key", "Key of the scene (a row of prediction_scene)", ColumnData::Text(rows.iter().map(|_| key.clone()).collect())));
+            cols.push(Column::new(
+                "scene_key",
+                "Key of the scene (a row of prediction_scene)",
+                ColumnData::Text(rows.iter().map(|_| key.clone()).collect()),
+            ));
             out.push(Table::dynamic(
                 "predicted_currents",
                 "The current predicted by the model of Sanzeni et al. 2019 for each sweep's \
@@ -198,9 +326,21 @@ impl Analyses {
                     "prediction_scene",
                     "The scene (mechanics, neuron, channels, rig) the predictions were made with",
                     vec![
-                        Column::new("scene_key", "SHA-256 of the scene's canonical JSON", ColumnData::Text(vec![key.clone()])),
-                        Column::new("scene_toml", "The scene with every default filled in, TOML", ColumnData::Text(vec![toml.clone()])),
-                        Column::new("origin", "Where the scene came from", ColumnData::Text(vec![origin.clone()])),
+                        Column::new(
+                            "scene_key",
+                            "SHA-256 of the scene's canonical JSON",
+                            ColumnData::Text(vec![key.clone()]),
+                        ),
+                        Column::new(
+                            "scene_toml",
+                            "The scene with every default filled in, TOML",
+                            ColumnData::Text(vec![toml.clone()]),
+                        ),
+                        Column::new(
+                            "origin",
+                            "Where the scene came from",
+                            ColumnData::Text(vec![origin.clone()]),
+                        ),
                     ],
                 ));
             }
@@ -212,15 +352,44 @@ impl Analyses {
 
 /// The QC columns shared by the sweep and series tables.
 fn qc_columns<'a>(rows: impl Iterator<Item = &'a QcRow> + Clone) -> Vec<Column> {
-    let f = |g: fn(&QcRow) -> Option<f64>| ColumnData::F64(rows.clone().map(|q| opt(g(q))).collect());
+    let f =
+        |g: fn(&QcRow) -> Option<f64>| ColumnData::F64(rows.clone().map(|q| opt(g(q))).collect());
     let b = |g: fn(&QcRow) -> bool| ColumnData::Bool(rows.clone().map(g).collect());
     vec![
-        Column::new("holding_current_pa", "Holding current, pA (NaN: unknown)", f(|q| q.holding_current_pa)),
-        Column::new("holding_potential_mv", "Holding potential, mV (NaN: unknown)", f(|q| q.holding_potential_mv)),
-        Column::new("series_resistance_mohm", "Series resistance, MOhm (NaN: unknown)", f(|q| q.series_resistance_mohm)),
-        Column::new("current_clamp", "Recorded in current clamp (the criteria do not apply)", b(|q| q.current_clamp)),
-        Column::new("judged", "Whether the criteria were applied", b(|q| q.judged)),
-        Column::new("pass", "Whether every criterion was checked and met", b(|q| q.pass)),
-        Column::new("reasons", "Why not, reasons separated by '; ' (empty when passing)", ColumnData::Text(rows.map(|q| q.reasons.join("; ")).collect())),
+        Column::new(
+            "holding_current_pa",
+            "Holding current, pA (NaN: unknown)",
+            f(|q| q.holding_current_pa),
+        ),
+        Column::new(
+            "holding_potential_mv",
+            "Holding potential, mV (NaN: unknown)",
+            f(|q| q.holding_potential_mv),
+        ),
+        Column::new(
+            "series_resistance_mohm",
+            "Series resistance, MOhm (NaN: unknown)",
+            f(|q| q.series_resistance_mohm),
+        ),
+        Column::new(
+            "current_clamp",
+            "Recorded in current clamp (the criteria do not apply)",
+            b(|q| q.current_clamp),
+        ),
+        Column::new(
+            "judged",
+            "Whether the criteria were applied",
+            b(|q| q.judged),
+        ),
+        Column::new(
+            "pass",
+            "Whether every criterion was checked and met",
+            b(|q| q.pass),
+        ),
+        Column::new(
+            "reasons",
+            "Why not, reasons separated by '; ' (empty when passing)",
+            ColumnData::Text(rows.map(|q| q.reasons.join("; ")).collect()),
+        ),
     ]
 }

@@ -45,7 +45,10 @@ fn civil_from_days(z: i64) -> (i64, u32, u32) {
 /// (Patchmaster's root `StartTime`), else its first series' time, else the file's
 /// modification time (MCAP sessions store none).
 pub fn start_time_unix_s(recording: &Recording, file: &Path) -> (Option<f64>, &'static str) {
-    let parse = |v: Option<&String>| v.and_then(|t| t.parse::<f64>().ok()).filter(|t| t.is_finite());
+    let parse = |v: Option<&String>| {
+        v.and_then(|t| t.parse::<f64>().ok())
+            .filter(|t| t.is_finite())
+    };
     if let Some(t) = parse(recording.metadata.get("start_time_unix_s")) {
         return (Some(t), "the file's start time");
     }
@@ -60,7 +63,10 @@ pub fn start_time_unix_s(recording: &Recording, file: &Path) -> (Option<f64>, &'
         .ok()
         .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
         .map(|d| d.as_secs_f64());
-    (modified, "the file's modification time (it stores no start time)")
+    (
+        modified,
+        "the file's modification time (it stores no start time)",
+    )
 }
 
 /// The NWB sex of a metadata-sheet value for C. elegans (`XX` hermaphrodite, `XO` male), or
@@ -136,11 +142,7 @@ impl SheetFields {
 /// The subject of an export of `first` (its file, read as `recording`): the sheet's fields
 /// where given, *C. elegans*, the worm's id (the sheet's, else the file's stem), and
 /// warnings for what NWB archives require and the export does not know.
-pub fn subject(
-    file: &Path,
-    fields: &SheetFields,
-    warnings: &mut Vec<String>,
-) -> SubjectInfo {
+pub fn subject(file: &Path, fields: &SheetFields, warnings: &mut Vec<String>) -> SubjectInfo {
     let sex = match fields.sex.as_deref() {
         Some(v) => match c_elegans_sex(v) {
             Some(s) => Some(s.to_string()),
@@ -248,7 +250,10 @@ mod tests {
         // `date -u -d @1559649600.25`.
         assert_eq!(iso8601_utc(0.0), "1970-01-01T00:00:00+00:00");
         assert_eq!(iso8601_utc(951_782_400.0), "2000-02-29T00:00:00+00:00");
-        assert_eq!(iso8601_utc(1_559_649_600.25), "2019-06-04T12:00:00.250000+00:00");
+        assert_eq!(
+            iso8601_utc(1_559_649_600.25),
+            "2019-06-04T12:00:00.250000+00:00"
+        );
         assert_eq!(iso8601_utc(-1.0), "1969-12-31T23:59:59+00:00");
     }
 

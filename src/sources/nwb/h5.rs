@@ -10,9 +10,9 @@
 
 use std::path::Path;
 
-use hdf5_metno as hdf5;
 use hdf5::types::{TypeDescriptor, VarLenAscii, VarLenUnicode};
 use hdf5::{Dataset, File, Group, Location, ObjectReference, ObjectReference1, ReferencedObject};
+use hdf5_metno as hdf5;
 
 /// Why an HDF5 operation failed: the file, the object (an HDF5 path) and what went wrong.
 #[derive(Debug, thiserror::Error)]
@@ -115,7 +115,11 @@ impl H5File {
     pub fn exists(&self, path: &str) -> bool {
         let mut at = String::new();
         for part in path.split('/').filter(|p| !p.is_empty()) {
-            let parent = if at.is_empty() { "/".to_string() } else { at.clone() };
+            let parent = if at.is_empty() {
+                "/".to_string()
+            } else {
+                at.clone()
+            };
             at = format!("{at}/{part}");
             match self.file.group(&parent) {
                 Ok(g) if g.link_exists(part) => {}
@@ -379,7 +383,9 @@ impl H5File {
             .and_then(|t| t.to_descriptor())
             .map_err(|e| self.err(&object, e))?;
         let text = match dtype {
-            TypeDescriptor::VarLenUnicode => attr.read_scalar::<VarLenUnicode>().map(|s| s.to_string()),
+            TypeDescriptor::VarLenUnicode => {
+                attr.read_scalar::<VarLenUnicode>().map(|s| s.to_string())
+            }
             TypeDescriptor::VarLenAscii => attr.read_scalar::<VarLenAscii>().map(|s| s.to_string()),
             other => return Err(self.err(&object, format!("is {other}, expected a string"))),
         };
@@ -437,7 +443,9 @@ impl H5File {
             .and_then(|t| t.to_descriptor())
             .map_err(|e| self.err(path, e))?;
         let text = match dtype {
-            TypeDescriptor::VarLenUnicode => d.read_scalar::<VarLenUnicode>().map(|s| s.to_string()),
+            TypeDescriptor::VarLenUnicode => {
+                d.read_scalar::<VarLenUnicode>().map(|s| s.to_string())
+            }
             TypeDescriptor::VarLenAscii => d.read_scalar::<VarLenAscii>().map(|s| s.to_string()),
             other => return Err(self.err(path, format!("is {other}, expected a string"))),
         };
@@ -503,9 +511,12 @@ impl H5File {
         if d.size() == 0 {
             return Ok(Vec::new());
         }
-        let raw = d
-            .read_raw::<TimeSeriesRef>()
-            .map_err(|e| self.err(path, format!("cannot read as (idx_start, count, timeseries): {e}")))?;
+        let raw = d.read_raw::<TimeSeriesRef>().map_err(|e| {
+            self.err(
+                path,
+                format!("cannot read as (idx_start, count, timeseries): {e}"),
+            )
+        })?;
         raw.iter()
             .enumerate()
             .map(|(i, r)| {
@@ -537,9 +548,10 @@ impl H5File {
         match r.dereference(&root) {
             Ok(ReferencedObject::Group(g)) => Ok(g.name()),
             Ok(ReferencedObject::Dataset(d)) => Ok(d.name()),
-            Ok(ReferencedObject::Datatype(_)) => {
-                Err(self.err(object, "points to a named datatype, expected a group or dataset"))
-            }
+            Ok(ReferencedObject::Datatype(_)) => Err(self.err(
+                object,
+                "points to a named datatype, expected a group or dataset",
+            )),
             Err(e) => Err(self.err(object, format!("dangling reference: {e}"))),
         }
     }
@@ -553,7 +565,10 @@ impl H5File {
         if shape[0] > limit {
             return Err(self.err(
                 path,
-                format!("holds {} elements, more than the {limit} this reader accepts", shape[0]),
+                format!(
+                    "holds {} elements, more than the {limit} this reader accepts",
+                    shape[0]
+                ),
             ));
         }
         Ok(())

@@ -58,7 +58,9 @@ pub fn read_nwb(file: &Path) -> Result<Recording, ReadError> {
         what,
     };
     let root = h5.root()?;
-    let ty = h5.read_attr_str(&root, "neurodata_type").unwrap_or_default();
+    let ty = h5
+        .read_attr_str(&root, "neurodata_type")
+        .unwrap_or_default();
     if ty != "NWBFile" {
         return Err(format(format!(
             "an HDF5 file, but not NWB: the root's neurodata_type is {ty:?}, expected \"NWBFile\""
@@ -78,7 +80,10 @@ pub fn read_nwb(file: &Path) -> Result<Recording, ReadError> {
     } else {
         BTreeMap::new()
     };
-    metadata.insert("nwb_version".into(), h5.read_attr_str(&root, "nwb_version").unwrap_or_default());
+    metadata.insert(
+        "nwb_version".into(),
+        h5.read_attr_str(&root, "nwb_version").unwrap_or_default(),
+    );
     for key in ["identifier", "session_start_time", "session_description"] {
         if let Ok(v) = h5.read_str(&format!("/{key}")) {
             metadata.insert(format!("nwb.{key}"), v);
@@ -98,7 +103,13 @@ pub fn read_nwb(file: &Path) -> Result<Recording, ReadError> {
             electrodes.len()
         )));
     }
-    let simultaneous = ragged(&h5, path::SIMULTANEOUS, "recordings", responses.len(), &format)?;
+    let simultaneous = ragged(
+        &h5,
+        path::SIMULTANEOUS,
+        "recordings",
+        responses.len(),
+        &format,
+    )?;
     let sequential = ragged(
         &h5,
         path::SEQUENTIAL,
@@ -120,13 +131,22 @@ pub fn read_nwb(file: &Path) -> Result<Recording, ReadError> {
     let holding = optional_f64(layout::COL_HOLDING)?;
     let series_meta = if h5.exists(&seq(layout::COL_SERIES_METADATA)) {
         let flat = h5.read_str_array(&seq(layout::COL_SERIES_METADATA), MAX_ELEMENTS)?;
-        let rows = ragged_index(&h5, path::SEQUENTIAL, layout::COL_SERIES_METADATA, flat.len(), &format)?;
+        let rows = ragged_index(
+            &h5,
+            path::SEQUENTIAL,
+            layout::COL_SERIES_METADATA,
+            flat.len(),
+            &format,
+        )?;
         Some(
             rows.into_iter()
                 .map(|r| {
                     flat[r]
                         .iter()
-                        .filter_map(|kv| kv.split_once('=').map(|(k, v)| (k.to_string(), v.to_string())))
+                        .filter_map(|kv| {
+                            kv.split_once('=')
+                                .map(|(k, v)| (k.to_string(), v.to_string()))
+                        })
                         .collect::<BTreeMap<String, String>>()
                 })
                 .collect::<Vec<_>>(),
@@ -139,7 +159,10 @@ pub fn read_nwb(file: &Path) -> Result<Recording, ReadError> {
         (layout::COL_RS, rs.as_ref().map(Vec::len)),
         (layout::COL_CSLOW, cslow.as_ref().map(Vec::len)),
         (layout::COL_HOLDING, holding.as_ref().map(Vec::len)),
-        (layout::COL_SERIES_METADATA, series_meta.as_ref().map(Vec::len)),
+        (
+            layout::COL_SERIES_METADATA,
+            series_meta.as_ref().map(Vec::len),
+        ),
     ] {
         if let Some(n) = n.filter(|&n| n != sequential.len()) {
             return Err(format(format!(
@@ -173,7 +196,9 @@ pub fn read_nwb(file: &Path) -> Result<Recording, ReadError> {
             .and_then(|r| r.first())
             .copied();
         let Some(first) = first else {
-            return Err(format(format!("sequential_recordings row {s}: no recordings")));
+            return Err(format(format!(
+                "sequential_recordings row {s}: no recordings"
+            )));
         };
         let electrode = &electrodes[first];
         let mut sweeps = Vec::new();
@@ -188,7 +213,10 @@ pub fn read_nwb(file: &Path) -> Result<Recording, ReadError> {
             )?);
         }
         let nan_none = |v: &Option<Vec<f64>>| v.as_ref().map(|v| v[s]).filter(|x| x.is_finite());
-        let metadata = series_meta.as_ref().map(|m| m[s].clone()).unwrap_or_default();
+        let metadata = series_meta
+            .as_ref()
+            .map(|m| m[s].clone())
+            .unwrap_or_default();
         let series = Series {
             label: protocols[s].clone(),
             sweeps,
@@ -238,7 +266,9 @@ fn ragged_index(
     let mut rows = Vec::with_capacity(index.len());
     let mut start = 0usize;
     for (r, &end) in index.iter().enumerate() {
-        let end = usize::try_from(end).ok().filter(|&e| e >= start && e <= values);
+        let end = usize::try_from(end)
+            .ok()
+            .filter(|&e| e >= start && e <= values);
         let Some(end) = end else {
             return Err(format(format!(
                 "{table}: {col}_index row {r} is out of order or past the {values} values"
@@ -440,4 +470,76 @@ fn read_samples(
         }
     }
     Ok((samples, rate, starting, si_unit(&unit).to_string()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sources::nwb::table::{Column, ColumnData, Table, write_table};
+
+    fn file_with(build: impl FnOnce(&H5File)) -> (tempfile::TempDir, std::path::PathBuf) {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("x.nwb");
+        let h5 = H5File::create(&p).unwrap();
+        build(&h5);
+        h5.close().unwrap();
+        (dir, p)
+    }
+
+    #[test]
+    fn an_hdf5_file_that_is_not_nwb_is_named_as_such() {
+        let (_d, p) = file_with(|h5| {
+            let root = h5.root().unwrap();
+            h5.attr_str(&root, "neurodata_type", "Something").unwrap();
+        });
+        let e = crate::sources::open_recording(&p).unwrap_err().to_string();
+        assert!(e.contains("not NWB") && e.contains("\"Something\""), "{e}");
+    }
+
+    #[test]
+    fn nwb_without_icephys_tables_says_what_is_missing() {
+        let (_d, p) = file_with(|h5| {
+            let root = h5.root().unwrap();
+            h5.attr_str(&root, "neurodata_type", "NWBFile").unwrap();
+        });
+        let e = read_nwb(&p).unwrap_err().to_string();
+        assert!(e.contains("without the icephys tables"), "{e}");
+        assert!(e.contains("x.nwb"), "{e}");
+    }
+
+    #[test]
+    fn a_ragged_index_past_its_values_is_refused() {
+        let (_d, p) = file_with(|h5| {
+            let g = h5.create_group("/t").unwrap();
+            // A valid table, then its index overwritten to claim more values than exist.
+            let t = Table::dynamic(
+                "tab",
+                "d",
+                vec![Column::new(
+                    "c",
+                    "d",
+                    ColumnData::RegionList {
+                        table: "/t".into(),
+                        rows: vec![vec![0, 1]],
+                    },
+                )],
+            );
+            write_table(h5, &g, "/t", &t, 0).unwrap();
+            let tab = h5.group("/t/tab").unwrap();
+            tab.unlink("c_index").unwrap();
+            h5.dataset_array(&tab, "c_index", &[5u64]).unwrap();
+        });
+        let h5 = H5File::open(&p).unwrap();
+        let format = |what: String| ReadError::Format {
+            path: "x".into(),
+            what,
+        };
+        let e = ragged(&h5, "/t/tab", "c", 10, &format)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("c_index row 0") && e.contains("past the 2 values"),
+            "{e}"
+        );
+    }
 }

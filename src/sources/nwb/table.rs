@@ -204,7 +204,11 @@ fn write_column(h5: &H5File, g: &Group, table_path: &str, c: &Column) -> H5Resul
         let name = format!("{}_index", c.name);
         let i = h5.dataset_array(g, &name, &ends)?;
         type_attrs(h5, &i, "VectorIndex", "hdmf-common")?;
-        h5.attr_str(&i, "description", &format!("Index for VectorData '{}'", c.name))?;
+        h5.attr_str(
+            &i,
+            "description",
+            &format!("Index for VectorData '{}'", c.name),
+        )?;
         h5.attr_ref(&i, "target", &join(table_path, &c.name))?;
     }
     Ok(())

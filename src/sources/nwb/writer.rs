@@ -281,7 +281,10 @@ impl Drop for NwbWriter {
 
 /// The temporary file an export to `out` writes before renaming it.
 pub fn temp_path(out: &Path) -> PathBuf {
-    let mut name = out.file_name().map(|n| n.to_os_string()).unwrap_or_default();
+    let mut name = out
+        .file_name()
+        .map(|n| n.to_os_string())
+        .unwrap_or_default();
     name.push(format!(".partial-{}", std::process::id()));
     out.with_file_name(name)
 }
@@ -335,7 +338,13 @@ impl NwbWriter {
         h5.dataset_str(&root, "session_description", &info.session_description)?;
         h5.dataset_ascii(&root, "session_start_time", &info.session_start_time)?;
         h5.dataset_ascii(&root, "timestamps_reference_time", &info.session_start_time)?;
-        for g in ["acquisition", "analysis", "processing", "stimulus", "general"] {
+        for g in [
+            "acquisition",
+            "analysis",
+            "processing",
+            "stimulus",
+            "general",
+        ] {
             h5.create_group(&format!("/{g}"))?;
         }
         for g in ["presentation", "templates"] {
@@ -486,7 +495,9 @@ impl NwbWriter {
             (k, Some(pc)) if k.is_patch_clamp() => {
                 let electrode = join(path::ICEPHYS, &pc.electrode);
                 if !h5.exists(&electrode) {
-                    return Err(self.invalid(format!("{at}: electrode {} was not added", pc.electrode)));
+                    return Err(
+                        self.invalid(format!("{at}: electrode {} was not added", pc.electrode))
+                    );
                 }
                 h5.attr_str(&g, "stimulus_description", &pc.stimulus_description)?;
                 h5.attr_num(&g, "sweep_number", pc.sweep_number)?;
@@ -536,7 +547,9 @@ impl NwbWriter {
     /// returns its index.
     pub fn add_simultaneous(&mut self, recordings: &[usize]) -> Result<usize, WriteError> {
         if let Some(&r) = recordings.iter().find(|&&r| r >= self.recordings.len()) {
-            return Err(self.invalid(format!("simultaneous recording names recording {r}, which does not exist")));
+            return Err(self.invalid(format!(
+                "simultaneous recording names recording {r}, which does not exist"
+            )));
         }
         self.simultaneous
             .push(recordings.iter().map(|&r| r as i64).collect());
@@ -551,7 +564,9 @@ impl NwbWriter {
         stimulus_type: &str,
     ) -> Result<usize, WriteError> {
         if let Some(&r) = simultaneous.iter().find(|&&r| r >= self.simultaneous.len()) {
-            return Err(self.invalid(format!("sequential recording names simultaneous recording {r}, which does not exist")));
+            return Err(self.invalid(format!(
+                "sequential recording names simultaneous recording {r}, which does not exist"
+            )));
         }
         self.sequential.push(SequentialRow {
             simultaneous: simultaneous.iter().map(|&r| r as i64).collect(),
@@ -575,7 +590,10 @@ impl NwbWriter {
     /// returns the path it will have.
     pub fn add_table(&mut self, module: &str, table: Table) -> Result<String, WriteError> {
         if !self.modules.iter().any(|m| m == module) {
-            return Err(self.invalid(format!("table {}: no processing module {module}", table.name)));
+            return Err(self.invalid(format!(
+                "table {}: no processing module {module}",
+                table.name
+            )));
         }
         let at = join(&join(path::PROCESSING, module), &table.name);
         self.tables.push((module.to_string(), table));
@@ -624,8 +642,16 @@ impl NwbWriter {
             return Err(self.invalid("nothing to export: no sweep was written"));
         }
         for (what, columns, rows) in [
-            ("simultaneous", &self.simultaneous_columns, self.simultaneous.len()),
-            ("sequential", &self.sequential_columns, self.sequential.len()),
+            (
+                "simultaneous",
+                &self.simultaneous_columns,
+                self.simultaneous.len(),
+            ),
+            (
+                "sequential",
+                &self.sequential_columns,
+                self.sequential.len(),
+            ),
         ] {
             if let Some(c) = columns.iter().find(|c| c.data.len() != rows) {
                 return Err(self.invalid(format!(
@@ -659,7 +685,9 @@ impl NwbWriter {
             .map(|r| join(path::ICEPHYS, &r.electrode))
             .collect();
         if let Some(e) = electrode_refs.iter().find(|e| !h5.exists(e)) {
-            return Err(self.invalid(format!("a recording names electrode {e}, which was not added")));
+            return Err(self.invalid(format!(
+                "a recording names electrode {e}, which was not added"
+            )));
         }
         let electrodes_table = Table {
             name: "electrodes".into(),
@@ -691,14 +719,20 @@ impl NwbWriter {
                 "stimuli",
                 "IntracellularStimuliTable",
                 "Table for storing intracellular stimulus related metadata.",
-                ("stimulus", "Column storing the reference to the recorded stimulus for the recording (rows)"),
+                (
+                    "stimulus",
+                    "Column storing the reference to the recorded stimulus for the recording (rows)",
+                ),
                 stimuli,
             ),
             (
                 "responses",
                 "IntracellularResponsesTable",
                 "Table for storing intracellular response related metadata.",
-                ("response", "Column storing the reference to the recorded response for the recording (rows)"),
+                (
+                    "response",
+                    "Column storing the reference to the recorded response for the recording (rows)",
+                ),
                 responses,
             ),
         ] {
@@ -736,13 +770,22 @@ impl NwbWriter {
                 "Column with references to one or more rows in the SimultaneousRecordingsTable table",
                 ColumnData::RegionList {
                     table: path::SIMULTANEOUS.to_string(),
-                    rows: self.sequential.iter().map(|s| s.simultaneous.clone()).collect(),
+                    rows: self
+                        .sequential
+                        .iter()
+                        .map(|s| s.simultaneous.clone())
+                        .collect(),
                 },
             ),
             Column::new(
                 "stimulus_type",
                 "Column storing the type of stimulus used for the sequential recording",
-                ColumnData::Text(self.sequential.iter().map(|s| s.stimulus_type.clone()).collect()),
+                ColumnData::Text(
+                    self.sequential
+                        .iter()
+                        .map(|s| s.stimulus_type.clone())
+                        .collect(),
+                ),
             ),
         ];
         seq_columns.extend(self.sequential_columns.iter().cloned());
