@@ -33,7 +33,7 @@ fn session(megabytes: f64) -> Recording {
     // this 16-bit quantized noise, so the file comes out near `megabytes`.
     let sweeps = ((3.3 * megabytes * 1e6) / (4.0 * 8.0 * n as f64)).ceil() as usize;
     let mut rng = ChaCha8Rng::seed_from_u64(17);
-    let noise = Normal::new(0.0, 300.0).unwrap_or_else(|_| unreachable!());
+    let noise: Normal<f64> = Normal::new(0.0, 300.0).unwrap_or_else(|_| unreachable!());
     let mut trace = |label: &str, unit: &str, kind: TraceKind, scale: f64| Trace {
         label: label.into(),
         unit: unit.into(),
@@ -41,7 +41,7 @@ fn session(megabytes: f64) -> Recording {
         sample_interval_s: 1.0 / RATE_HZ,
         t0_s: 0.0,
         samples: (0..n)
-            .map(|_| (noise.sample(&mut rng) as f64).round() * scale)
+            .map(|_| noise.sample(&mut rng).round() * scale)
             .collect(),
     };
     let sweeps: Vec<Sweep> = (0..sweeps)

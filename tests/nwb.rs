@@ -4,6 +4,7 @@
 //!   and compared with what the input's own reader reads, sample for sample;
 //! * read by pynwb (`tests/py/nwb_check.py`): samples, rates and starting times against
 //!   the input's, the icephys tables' links, pynwb's validator and nwbinspector;
+//!
 //! plus partial sweeps (left out, named, counted) and bad input (a clear error, no output).
 
 use std::io::Write as _;
