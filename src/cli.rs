@@ -8,6 +8,7 @@ pub mod device_sim;
 pub mod export;
 pub mod figures;
 pub mod fit;
+pub mod fit_channels;
 pub mod inspect;
 pub mod live;
 pub mod measure;
