@@ -675,3 +675,47 @@ fn inspect_qc_and_the_replay_source_read_the_export() {
         );
     }
 }
+
+#[test]
+fn excluded_sweeps_are_stored_marked_and_not_analysed() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("demo.mcap");
+    std::fs::copy(repo("recordings/demo.mcap"), &input).unwrap();
+    std::fs::write(dir.path().join("demo.mcap.exclude"), "1.1.2 # seal lost\n").unwrap();
+    let out = dir.path().join("demo.nwb");
+    let report = export(&[&input], &out, &["--qc"]);
+    assert_eq!(report["excluded_sweeps"], 1, "{report}");
+    let sweeps = report["sweeps"].as_u64().unwrap();
+    assert_eq!(
+        report["analyses"]["qc_sweeps"].as_u64().unwrap(),
+        sweeps - 1,
+        "{report}"
+    );
+    let h5 = wormtouch::sources::nwb::h5::H5File::open(&out).unwrap();
+    let sim = "/general/intracellular_ephys/simultaneous_recordings";
+    let reasons = h5
+        .read_str_array(&format!("{sim}/exclusion_reason"), 1000)
+        .unwrap();
+    let labels = h5.read_str_array(&format!("{sim}/sweep"), 1000).unwrap();
+    assert_eq!(labels[1], "1.1.2");
+    assert_eq!(reasons[1], "seal lost");
+    assert!(
+        reasons
+            .iter()
+            .enumerate()
+            .all(|(i, r)| i == 1 || r.is_empty())
+    );
+    // The sweep itself is in the file, whole.
+    let back = open_recording(&out).unwrap();
+    assert_eq!(back.groups[0].series[0].sweeps.len(), 10);
+    // A sidecar naming a sweep the recording lacks is bad input.
+    std::fs::write(dir.path().join("demo.mcap.exclude"), "1.1.99\n").unwrap();
+    let (ok, _, stderr) = run(&[
+        "export",
+        input.to_str().unwrap(),
+        "--nwb",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!ok);
+    assert!(stderr.contains("1.1.99"), "{stderr}");
+}

@@ -193,6 +193,12 @@ pub fn run(args: ExportArgs) -> anyhow::Result<ExitCode> {
             println!("  {} {}: {}", s.file, s.sweep, s.why);
         }
     }
+    if report.excluded_sweeps > 0 {
+        println!(
+            "{} set aside by the .exclude sidecar: stored and marked (simultaneous_recordings.excluded), not analysed",
+            count(report.excluded_sweeps, "sweep")
+        );
+    }
     let a = &report.analyses;
     if args.qc || args.measure || args.predict {
         println!(

@@ -22,8 +22,8 @@ use serde::Serialize;
 pub use analyses::{Analyses, MODULE, PredictedRow, SweepRef};
 
 use crate::analysis::{
-    DetectParams, MetadataSheet, PeakParams, QcSettings, is_current_clamp, measure_sweep,
-    qc_recording,
+    DetectParams, Exclusions, MetadataSheet, PeakParams, QcSettings, SweepKey, is_current_clamp,
+    measure_sweep, qc_recording,
 };
 use crate::predict::Prediction;
 use crate::rig::{RigCalibration, RigSettings, TraceLayout};
@@ -94,6 +94,8 @@ pub struct ExportReport {
     pub sweeps: usize,
     /// Partial or unreadable sweeps left out, named.
     pub skipped: Vec<SkippedSweep>,
+    /// Sweeps the inputs' `.exclude` sidecars set aside: written and marked, not analysed.
+    pub excluded_sweeps: usize,
     /// Sweeps without a stimulus the model or the measurement could use (`cell.series.sweep: why`).
     pub no_stimulus: Vec<String>,
     /// QC rows (sweeps, series), measured responses and predicted sweeps stored.
@@ -319,6 +321,9 @@ pub fn export_nwb(
         analyses: Analyses::default(),
         seq_meta: Vec::new(),
         sim_labels: Vec::new(),
+        sim_excluded: Vec::new(),
+        sim_exclusion_reasons: Vec::new(),
+        excluded: 0,
         protocols: Vec::new(),
         next_offset_s: 0.0,
     };
@@ -341,12 +346,10 @@ pub fn export_nwb(
         // Inputs after the first start at their own start time when both are known, else
         // after the previous input's last sweep.
         let offset_s = match (start, session::start_time_unix_s(&rec, input)) {
-            (Some(s0), (Some(t), origin))
-                if i > 0 && t >= s0 && !origin.contains("modification") =>
-            {
+            _ if i == 0 => 0.0,
+            (Some(s0), (Some(t), source)) if source.is_stored() && t >= s0 => {
                 (t - s0).max(st.next_offset_s)
             }
-            _ if i == 0 => 0.0,
             _ => st.next_offset_s,
         };
         let p = predictor
@@ -417,11 +420,23 @@ pub fn export_nwb(
         ));
     }
     w.set_sequential_columns(seq_columns);
-    w.set_simultaneous_columns(vec![Column::new(
-        "sweep",
-        "cell.series.sweep of the sweep in the export's numbering (from 1; sweeps as numbered in the input)",
-        ColumnData::Text(st.sim_labels.clone()),
-    )]);
+    w.set_simultaneous_columns(vec![
+        Column::new(
+            "sweep",
+            "cell.series.sweep of the sweep in the export's numbering (from 1; sweeps as numbered in the input)",
+            ColumnData::Text(st.sim_labels.clone()),
+        ),
+        Column::new(
+            "excluded",
+            "The lab set the sweep aside (the input's .exclude sidecar, docs/measure.md); it is not analysed",
+            ColumnData::Bool(st.sim_excluded.clone()),
+        ),
+        Column::new(
+            "exclusion_reason",
+            "Why, as the sidecar says (empty: not excluded or no reason given)",
+            ColumnData::Text(st.sim_exclusion_reasons.clone()),
+        ),
+    ]);
     if analyses_on {
         for t in st.analyses.tables(qc.is_some(), measure, predicting) {
             w.add_table(MODULE, t)?;
@@ -436,6 +451,7 @@ pub fn export_nwb(
         series: st.series,
         sweeps: st.sweeps,
         skipped: st.skipped,
+        excluded_sweeps: st.excluded,
         no_stimulus: st.no_stimulus,
         analyses: AnalysisCounts {
             qc_sweeps: qs,
@@ -445,7 +461,8 @@ pub fn export_nwb(
         },
         warnings,
         session_start_time: format!(
-            "{session_start} ({start_origin} of {})",
+            "{session_start} ({} of {})",
+            start_origin.describe(),
             first_path.display()
         ),
     })
@@ -463,6 +480,9 @@ struct State {
     /// Per sequential row: Rs, C-slow, holding (NaN unknown), metadata as `key=value`.
     seq_meta: Vec<(f64, f64, f64, Vec<String>)>,
     sim_labels: Vec<String>,
+    sim_excluded: Vec<bool>,
+    sim_exclusion_reasons: Vec<String>,
+    excluded: usize,
     protocols: Vec<String>,
     next_offset_s: f64,
 }
@@ -568,6 +588,10 @@ fn export_recording(
 ) -> Result<(), ExportError> {
     let file = input.display().to_string();
     let predicting = predictor.is_some();
+    let exclusions = Exclusions::load_for(rec, input).map_err(|e| ExportError::Input {
+        file: file.clone(),
+        what: format!("sweep exclusions: {e}"),
+    })?;
     let qc_rows = qc
         .map(|s| {
             let settings = QcSettings {
@@ -636,6 +660,21 @@ fn export_recording(
                 let r = w.add_recording(recording);
                 sims.push(w.add_simultaneous(&[r])?);
                 st.sim_labels.push(key.clone());
+                let excluded = exclusions.is_excluded(g + 1, s + 1, k + 1);
+                st.sim_excluded.push(excluded);
+                st.sim_exclusion_reasons.push(
+                    exclusions
+                        .reason(SweepKey {
+                            cell: g + 1,
+                            series: s + 1,
+                            sweep: k + 1,
+                        })
+                        .unwrap_or_default()
+                        .to_string(),
+                );
+                if excluded {
+                    st.excluded += 1;
+                }
                 st.sweep_number += 1;
                 st.sweeps += 1;
                 let end = offset_s
@@ -646,6 +685,9 @@ fn export_recording(
                         .map(|t| t.t0_s + t.duration_s())
                         .fold(0.0, f64::max);
                 last_end = last_end.max(end);
+                if excluded {
+                    continue; // set aside by the lab: stored and marked, not analysed
+                }
                 if let Some(row) = qc_rows
                     .iter()
                     .find(|q| q.cell == g + 1 && q.series == s + 1 && q.sweep == Some(k + 1))

@@ -41,32 +41,55 @@ fn civil_from_days(z: i64) -> (i64, u32, u32) {
     (if m <= 2 { y + 1 } else { y }, m, d)
 }
 
-/// When a recording started, Unix s, and where that came from: the file's own start time
-/// (Patchmaster's root `StartTime`), else its first series' time, else the file's
-/// modification time (MCAP sessions store none).
-pub fn start_time_unix_s(recording: &Recording, file: &Path) -> (Option<f64>, &'static str) {
+/// Where a recording's start time came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StartSource {
+    /// The file's own start time (Patchmaster's root `StartTime`).
+    File,
+    /// The time of its first series.
+    FirstSeries,
+    /// The file's modification time: the file stores none (MCAP sessions).
+    Modified,
+}
+
+impl StartSource {
+    /// Whether the time is one the recording states (not the file system's).
+    pub fn is_stored(self) -> bool {
+        self != StartSource::Modified
+    }
+
+    /// In words, for the report.
+    pub fn describe(self) -> &'static str {
+        match self {
+            StartSource::File => "the file's start time",
+            StartSource::FirstSeries => "the first series' start time",
+            StartSource::Modified => "the file's modification time (it stores no start time)",
+        }
+    }
+}
+
+/// When a recording started, Unix s, and where that came from: the file's own start time,
+/// else its first series' time, else the file's modification time.
+pub fn start_time_unix_s(recording: &Recording, file: &Path) -> (Option<f64>, StartSource) {
     let parse = |v: Option<&String>| {
         v.and_then(|t| t.parse::<f64>().ok())
             .filter(|t| t.is_finite())
     };
     if let Some(t) = parse(recording.metadata.get("start_time_unix_s")) {
-        return (Some(t), "the file's start time");
+        return (Some(t), StartSource::File);
     }
     let first_series = recording
         .all_series()
         .find_map(|(_, s)| parse(s.metadata.get("series_time_unix_s")));
     if let Some(t) = first_series {
-        return (Some(t), "the first series' start time");
+        return (Some(t), StartSource::FirstSeries);
     }
     let modified = std::fs::metadata(file)
         .and_then(|m| m.modified())
         .ok()
         .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
         .map(|d| d.as_secs_f64());
-    (
-        modified,
-        "the file's modification time (it stores no start time)",
-    )
+    (modified, StartSource::Modified)
 }
 
 /// The NWB sex of a metadata-sheet value for C. elegans (`XX` hermaphrodite, `XO` male), or
