@@ -211,6 +211,13 @@ pub fn export_nwb(
     let mut warnings = Vec::new();
     let (first, first_rig) = read(first_path)?;
     let (start, start_origin) = session::start_time_unix_s(&first, first_path);
+    if start.is_none() {
+        warnings.push(format!(
+            "{}: no start time (none stored, no modification time): the session starts at \
+             1970-01-01T00:00:00+00:00",
+            first_path.display()
+        ));
+    }
     let start_unix = start.unwrap_or(0.0);
     let session_start = session::iso8601_utc(start_unix);
     let now = std::time::SystemTime::now()
@@ -247,8 +254,7 @@ pub fn export_nwb(
     let info = FileInfo {
         identifier: uuid4(),
         session_description: format!(
-            "Patch-clamp recordings from C. elegans touch receptor neurons under mechanical \
-             stimulation (piezo-driven probe), exported by wormtouch from {}",
+            "Patch-clamp recordings of C. elegans neurons, exported by wormtouch from {}",
             inputs
                 .iter()
                 .map(|p| p.file_name().map_or_else(
@@ -268,9 +274,8 @@ pub fn export_nwb(
         data_collection: Some(data_collection),
         keywords: vec![
             "C. elegans".into(),
-            "touch receptor neuron".into(),
-            "mechanotransduction".into(),
             "patch clamp".into(),
+            "intracellular electrophysiology".into(),
         ],
         subject: Some(subject),
         wormtouch_metadata: serde_json::to_string(&metadata).unwrap_or_else(|_| "{}".into()),
