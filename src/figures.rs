@@ -21,6 +21,7 @@ pub mod fig7;
 pub mod fig8;
 pub mod fig9;
 pub mod plot;
+pub mod stats;
 pub mod workprecision;
 
 use std::path::{Path, PathBuf};

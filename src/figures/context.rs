@@ -58,6 +58,10 @@ const PROTOCOLS: &[(&str, &str)] = &[
         "no_pre_indent_steps.toml",
         include_str!("../../protocols/no_pre_indent_steps.toml"),
     ),
+    (
+        "pre_indent_to_rest.toml",
+        include_str!("../../protocols/pre_indent_to_rest.toml"),
+    ),
 ];
 
 /// Shared state of a figure run.

@@ -10,17 +10,22 @@ use crate::predict::Prediction;
 /// times, so movements that the trace-based peak finder would merge (a pre-step and the
 /// step from it) are kept apart.
 pub fn window_peak(p: &Prediction, from_ms: f64, to_ms: f64) -> f64 {
-    let per_ms = p.sample_rate_hz * 1e-3;
-    let n = p.current_mean_pa.len();
+    window_peak_of(&p.current_mean_pa, p.sample_rate_hz, from_ms, to_ms)
+}
+
+/// [`window_peak`] of one current trace, pA at `rate_hz`.
+pub fn window_peak_of(current_pa: &[f64], rate_hz: f64, from_ms: f64, to_ms: f64) -> f64 {
+    let per_ms = rate_hz * 1e-3;
+    let n = current_pa.len();
     let idx = |ms: f64| ((ms * per_ms).round().max(0.0) as usize).min(n);
     let (a, b) = (idx(from_ms), idx(to_ms));
     let base_from = idx(from_ms - 5.0);
     let base = if a > base_from {
-        p.current_mean_pa[base_from..a].iter().sum::<f64>() / (a - base_from) as f64
+        current_pa[base_from..a].iter().sum::<f64>() / (a - base_from) as f64
     } else {
-        p.current_mean_pa.first().copied().unwrap_or(0.0)
+        current_pa.first().copied().unwrap_or(0.0)
     };
-    let extreme = p.current_mean_pa[a..b.max(a)]
+    let extreme = current_pa[a..b.max(a)]
         .iter()
         .map(|i| i - base)
         .fold(0.0f64, |m, d| if d.abs() > m.abs() { d } else { m });

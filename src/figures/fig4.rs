@@ -3,64 +3,127 @@
 //! of the deformation profile that explains the difference.
 
 use super::fig2::{PROFILE_HALF_WIDTH_UM, depth_index, inner_profile};
-use super::fig3::window_peak;
+use super::fig3::window_peak_of;
+use super::stats::{DECIDED_SE, Paired, mean_trace, peaks_in, realization_currents};
 use super::{Check, Figure, FigureContext, FigureError, Mark, Panel, Series};
 use crate::scene::{ChannelModel, Scene};
 
 /// On- and off-peaks (inward, pA) of the relative steps Δ = 1..5 µm, pre-indented by 5 µm
-/// and from rest, for one channel model: (Δ, pre on, std on, pre off, std off).
+/// and from rest, for one channel model, with the paired differences over the same
+/// populations ([`Paired`]: realization k of every stimulus is the same worm).
 #[derive(Debug, Clone, PartialEq)]
 pub struct PreIndentPeaks {
     /// Relative displacements Δ, µm.
     pub relative_um: Vec<f64>,
-    /// On-peaks of the pre-indented steps (5 → 5 + Δ).
+    /// On-peaks of the mean current of the pre-indented steps (5 → 5 + Δ).
     pub pre_on_pa: Vec<f64>,
-    /// On-peaks of the matched steps from rest (0 → Δ).
+    /// On-peaks of the mean current of the matched steps from rest (0 → Δ).
     pub std_on_pa: Vec<f64>,
-    /// Off-peaks of the pre-indented steps (5 + Δ → 5).
+    /// Per-realization on-peaks, pre-indented minus matched, one per Δ.
+    pub on_diff: Vec<Paired>,
+    /// Off-peaks of the pre-indented steps, whose off-step goes from 5 + Δ to rest
+    /// (`pre_indent_to_rest.toml`).
     pub pre_off_pa: Vec<f64>,
-    /// Off-peaks of the matched steps (Δ → 0).
+    /// Off-peaks of the standard steps to the same total depth 5 + Δ, back to rest after
+    /// the same 300 ms hold (`steps_1_to_10um.toml`): the identical off-step.
     pub std_off_pa: Vec<f64>,
+    /// On-peaks of those standard steps to 5 + Δ (panel B's standard points beyond 5 µm).
+    pub std_total_on_pa: Vec<f64>,
+    /// Per-realization off-peaks, pre-indented minus standard, one per Δ.
+    pub off_diff: Vec<Paired>,
 }
 
-/// Predicts the two protocol families (`pre_indent_steps`, `no_pre_indent_steps`) for
-/// `scene` and collects their peaks. Both families step at 600 ms and back at 900 ms.
+/// Predicts the protocol families for `scene` and collects their peaks: the pre-indented
+/// steps that return to rest (`pre_indent_to_rest`: pre-step at 100 ms, on at 600 ms,
+/// off to rest at 900 ms), the matched steps from rest (`no_pre_indent_steps`: on at 600
+/// ms) and the standard steps to the same total depths (`steps_1_to_10um`: on at 100 ms,
+/// off to rest at 400 ms). Every realization's current is kept, so each comparison is
+/// paired over the same populations.
 pub fn pre_indent_peaks(
     ctx: &mut FigureContext,
     scene: &Scene,
     tag: &str,
 ) -> Result<PreIndentPeaks, FigureError> {
-    let (pre, rate) = ctx.sweeps(scene, "pre_indent_steps.toml")?;
-    let (std, rate_s) = ctx.sweeps(scene, "no_pre_indent_steps.toml")?;
+    let (pre, rate) = ctx.sweeps(scene, "pre_indent_to_rest.toml")?;
+    let (matched, rate_m) = ctx.sweeps(scene, "no_pre_indent_steps.toml")?;
+    let (steps, rate_s) = ctx.sweeps(scene, "steps_1_to_10um.toml")?;
     let mut out = PreIndentPeaks {
         relative_um: Vec::new(),
         pre_on_pa: Vec::new(),
         std_on_pa: Vec::new(),
+        on_diff: Vec::new(),
         pre_off_pa: Vec::new(),
         std_off_pa: Vec::new(),
+        std_total_on_pa: Vec::new(),
+        off_diff: Vec::new(),
     };
-    for (k, (wp, ws)) in pre.iter().zip(&std).enumerate() {
+    for (k, (wp, wm)) in pre.iter().zip(&matched).enumerate() {
         let d = k as f64 + 1.0;
-        let p = ctx.predict(
+        // steps_1_to_10um's sweep j steps to j + 1 µm: 5 + Δ is sweep 4 + Δ.
+        let ws = steps.get(k + 5).ok_or_else(|| FigureError::Protocol {
+            name: "steps_1_to_10um.toml".into(),
+            message: format!("no sweep to {} µm", d + 5.0),
+        })?;
+        let p = realization_currents(
+            ctx,
             scene,
             wp,
             rate,
+            None,
             &format!("fig4 {tag} pre-indented Δ = {d} µm"),
         )?;
-        let s = ctx.predict(
+        let m = realization_currents(
+            ctx,
+            scene,
+            wm,
+            rate_m,
+            None,
+            &format!("fig4 {tag} standard Δ = {d} µm"),
+        )?;
+        let s = realization_currents(
+            ctx,
             scene,
             ws,
             rate_s,
-            &format!("fig4 {tag} standard Δ = {d} µm"),
+            None,
+            &format!("fig4 {tag} standard to {} µm", d + 5.0),
         )?;
+        let (pm, mm, sm) = (mean_trace(&p), mean_trace(&m), mean_trace(&s));
         out.relative_um.push(d);
-        out.pre_on_pa.push(window_peak(&p, 600.0, 900.0));
-        out.std_on_pa.push(window_peak(&s, 600.0, 900.0));
-        out.pre_off_pa.push(window_peak(&p, 900.0, 1200.0));
-        out.std_off_pa.push(window_peak(&s, 900.0, 1200.0));
+        out.pre_on_pa.push(window_peak_of(&pm, rate, 600.0, 900.0));
+        out.std_on_pa
+            .push(window_peak_of(&mm, rate_m, 600.0, 900.0));
+        out.on_diff.push(Paired::of(
+            &peaks_in(&p, rate, 600.0, 900.0),
+            &peaks_in(&m, rate_m, 600.0, 900.0),
+        ));
+        out.pre_off_pa
+            .push(window_peak_of(&pm, rate, 900.0, 1400.0));
+        out.std_off_pa
+            .push(window_peak_of(&sm, rate_s, 400.0, 600.0));
+        out.std_total_on_pa
+            .push(window_peak_of(&sm, rate_s, 100.0, 400.0));
+        out.off_diff.push(Paired::of(
+            &peaks_in(&p, rate, 900.0, 1400.0),
+            &peaks_in(&s, rate_s, 400.0, 600.0),
+        ));
     }
     Ok(out)
 }
+
+/// Largest relative off-peak difference |pre − std| / std over the relative steps.
+pub fn off_mismatch(p: &PreIndentPeaks) -> f64 {
+    p.pre_off_pa
+        .iter()
+        .zip(&p.std_off_pa)
+        .map(|(a, b)| (a - b).abs() / b.abs().max(1e-12))
+        .fold(0.0, f64::max)
+}
+
+/// Tolerance of Fig 4C: the off-peaks of the identical off-steps agree within this
+/// fraction (the paper's "statistically indistinguishable"; the model, with adaptation
+/// complete after 300 ms, gives the same current to well below it).
+pub const OFF_TOLERANCE: f64 = 0.02;
 
 /// Builds Fig 4.
 pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
@@ -91,20 +154,15 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
             .unzip();
         profiles.push(Series::new(label, y, dz, Mark::Line, [4, 1][c]));
     }
-    let above = full
-        .pre_on_pa
-        .iter()
-        .zip(&full.std_on_pa)
-        .filter(|(p, s)| p > s)
-        .count();
-    let off_ratio = full
-        .pre_off_pa
-        .iter()
-        .zip(&full.std_off_pa)
-        .map(|(p, s)| p / s.max(1e-12))
-        .fold((f64::INFINITY, 0.0f64), |(lo, hi), r| {
-            (lo.min(r), hi.max(r))
-        });
+    // D: decided only where the paired difference lies beyond DECIDED_SE standard errors.
+    let above = full.on_diff.iter().filter(|p| p.positive()).count();
+    let diffs = |v: &[Paired]| {
+        v.iter()
+            .map(|p| format!("{} (z {:.1})", p.text(2), p.z()))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let off_worst = off_mismatch(&full);
     // Half width of |Δz| (where it falls to half its value under the bead).
     let half_width = |s: &Series| -> f64 {
         let u0 = s.y.first().copied().unwrap_or(0.0).abs();
@@ -120,15 +178,42 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
             .collect::<Vec<_>>()
             .join(", ")
     };
+    let n_real = ctx.options.realizations;
     let checks = vec![
+        Check {
+            name: "Fig 4C: off-currents of identical off-steps (5 + Δ → 0 µm, pre-indented and \
+                   standard, Δ = 1–5 µm)"
+                .into(),
+            reference: "Fig 4C caption: \"Off-currents are statistically indistinguishable, as \
+                        expected since off-steps are identical and adaptation erased the memory \
+                        of the pre-step\""
+                .into(),
+            tolerance: format!(
+                "|pre − standard| / standard ≤ {:.0} % at every Δ",
+                OFF_TOLERANCE * 100.0
+            ),
+            measured: format!(
+                "largest {:.2} %; pre {} pA, standard {} pA; paired pre − standard {} pA",
+                off_worst * 100.0,
+                fmt(&full.pre_off_pa),
+                fmt(&full.std_off_pa),
+                diffs(&full.off_diff)
+            ),
+            passed: off_worst <= OFF_TOLERANCE,
+        },
         Check {
             name: "Fig 4D: pre-indented on-current above the matched step (Δ = 1–5 µm)".into(),
             reference: "Fig 4D (stronger response for pre-indented stimuli)".into(),
-            tolerance: "all 5 relative steps".into(),
+            tolerance: format!(
+                "all 5 relative steps, each paired difference over the {n_real} realizations \
+                 beyond {DECIDED_SE} standard errors"
+            ),
             measured: format!(
-                "{above}/5; pre {} pA, standard {} pA",
+                "{above}/5 decided; pre {} pA, standard {} pA (peaks of the mean); paired pre − \
+                 standard {} pA",
                 fmt(&full.pre_on_pa),
-                fmt(&full.std_on_pa)
+                fmt(&full.std_on_pa),
+                diffs(&full.on_diff)
             ),
             passed: above == full.pre_on_pa.len() && above > 0,
         },
@@ -143,25 +228,38 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
     let caption = format!(
         "Paper Fig 4 shows that a step from a 5 µm pre-indentation evokes a larger on-current than \
          the same relative step from rest (D), because the added deformation spreads wider along \
-         the neuron (E); off-currents are alike (C), and the mean-field model of Eastwood et al. \
-         2015 (dotted) misses the difference since it has no spatial integration. Here ({n} \
-         realizations, preset {preset}): on-peaks pre-indented {pre} pA against standard {std} pA \
-         ({above}/5 above); off-peak ratio pre/standard {lo:.2}–{hi:.2} (the shipped protocol's \
-         off-step returns to the 5 µm pre-indentation, 5 + Δ → 5, where the paper's returns to \
-         rest, so C compares different off-steps; identical off-steps, 10 → 0 µm after 0 → 5 → 10 \
-         and after 0 → 10, give the same off-current: tests/channels); half width of Δz for a 3 µm \
-         relative step {hw_pre:.1} µm pre-indented vs {hw_std:.1} µm from rest. Mean-field on-peaks: \
-         pre {mfp} pA, standard {mfs} pA (the reconstruction in channels, not the paper's code).",
-        n = ctx.options.realizations,
+         the neuron (E); off-currents of the identical off-steps are alike (C), and the mean-field \
+         model of Eastwood et al. 2015 (dashed) misses the difference since it has no spatial \
+         integration. Here ({n} realizations, preset {preset}; pre-indented: 0 → 5 µm at 100 ms, \
+         → 5 + Δ at 600 ms, → 0 at 900 ms): on-peaks pre-indented {pre} pA against standard {std} \
+         pA, {above}/5 decided above (paired differences over the same populations, mean ± SE: \
+         {on_d} pA). C: the pre-indented off-step 5 + Δ → 0 against the standard step to the same \
+         total depth 5 + Δ µm, each after 300 ms at that depth: off-peaks {pre_off} against \
+         {std_off} pA, at most {off_worst:.2} % apart (paired {off_d} pA): adaptation leaves no \
+         memory of the pre-step. Half width of Δz for a 3 µm relative step {hw_pre:.1} µm \
+         pre-indented vs {hw_std:.1} µm from rest. Mean-field on-peaks: pre {mfp} pA, standard \
+         {mfs} pA (the reconstruction in channels, not the paper's code). B's standard points \
+         beyond 5 µm are the steps to 6–10 µm from rest: {std_tot} pA.",
+        n = n_real,
         preset = ctx.options.preset,
         pre = fmt(&full.pre_on_pa),
         std = fmt(&full.std_on_pa),
-        lo = off_ratio.0,
-        hi = off_ratio.1,
+        on_d = diffs(&full.on_diff),
+        pre_off = fmt(&full.pre_off_pa),
+        std_off = fmt(&full.std_off_pa),
+        off_worst = off_worst * 100.0,
+        off_d = diffs(&full.off_diff),
         mfp = fmt(&mf.pre_on_pa),
         mfs = fmt(&mf.std_on_pa),
+        std_tot = fmt(&full.std_total_on_pa),
     );
-    let on_std_total = d.clone();
+    let on_std_total: Vec<f64> = d.iter().chain(total.iter()).copied().collect();
+    let std_total_on: Vec<f64> = full
+        .std_on_pa
+        .iter()
+        .chain(&full.std_total_on_pa)
+        .copied()
+        .collect();
     Ok(Figure {
         id: "fig4",
         title: "Pre-indented against standard steps (Fig 4B–E)".into(),
@@ -172,13 +270,7 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
                 x_label: "total displacement (µm)".into(),
                 y_label: "−I_on (pA)".into(),
                 series: vec![
-                    Series::new(
-                        "standard",
-                        on_std_total.clone(),
-                        full.std_on_pa.clone(),
-                        Mark::Points,
-                        1,
-                    ),
+                    Series::new("standard", on_std_total, std_total_on, Mark::Points, 1),
                     Series::new(
                         "pre-indented",
                         total.clone(),
@@ -188,14 +280,14 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
                     ),
                     Series::new(
                         "MF standard",
-                        on_std_total,
+                        d.clone(),
                         mf.std_on_pa.clone(),
                         Mark::Dashed,
                         1,
                     ),
                     Series::new(
                         "MF pre-indented",
-                        total,
+                        total.clone(),
                         mf.pre_on_pa.clone(),
                         Mark::Dashed,
                         4,
@@ -204,22 +296,22 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
                 ..Panel::default()
             },
             Panel {
-                title: "C  off-current against relative displacement".into(),
-                x_label: "relative displacement (µm)".into(),
+                title: "C  off-current, off-step 5 + Δ → 0 µm".into(),
+                x_label: "total displacement before the off-step (µm)".into(),
                 y_label: "−I_off (pA)".into(),
                 series: vec![
                     Series::new(
                         "standard",
-                        d.clone(),
+                        total.clone(),
                         full.std_off_pa.clone(),
                         Mark::Points,
                         1,
                     ),
                     Series::new(
                         "pre-indented",
-                        d.clone(),
+                        total.clone(),
                         full.pre_off_pa.clone(),
-                        Mark::Points,
+                        Mark::Line,
                         4,
                     ),
                 ],

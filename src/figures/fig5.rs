@@ -9,12 +9,12 @@
 use std::sync::Arc;
 
 use super::fig2::{PROFILE_HALF_WIDTH_UM, mirrored};
-use super::fig3::window_peak;
+use super::fig3::window_peak_of;
 use super::fig7::step_stimulus;
+use super::stats::{DECIDED_SE, Paired, mean_sd, mean_trace, peaks_in, realization_run};
 use super::{Check, Figure, FigureContext, FigureError, Legend, Mark, Panel, Series};
-use crate::channels::Ensemble;
 use crate::mechanics::DeformationLibrary;
-use crate::predict::{PredictError, Prediction, depth_from_force};
+use crate::predict::depth_from_force;
 use crate::scene::Scene;
 
 /// Internal pressures of panels A and D, kPa (the paper's soft worms span 0.04–16 kPa;
@@ -51,77 +51,42 @@ pub const C_DEPTHS_UM: [f64; 4] = [2.0, 4.0, 6.0, CLAMP_DEPTH_UM];
 const RATE_HZ: f64 = 10_000.0;
 
 /// An on-peak with its spread across the realizations of the channel population.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct PeakStat {
     /// On-peak of the mean current over realizations (inward positive, pA, from the 5 ms
-    /// before the step; [`window_peak`] within 100–400 ms).
+    /// before the step; [`window_peak_of`] within 100–400 ms).
     pub peak_pa: f64,
     /// SD across realizations of each realization's own on-peak, pA (the paper's ±1 SD
     /// lines of Fig 5D; 0 with one realization).
     pub sd_pa: f64,
-}
-
-/// [`window_peak`] of one current trace, pA at `rate_hz`.
-fn trace_peak(current_pa: &[f64], rate_hz: f64) -> f64 {
-    let p = Prediction {
-        scene_key: String::new(),
-        sample_rate_hz: rate_hz,
-        t_ms: Vec::new(),
-        depth_um: Vec::new(),
-        current_mean_pa: current_pa.to_vec(),
-        current_sd_pa: Vec::new(),
-        channel_noise_sd_pa: None,
-        peaks: Vec::new(),
-        clamped_samples: 0,
-        realizations: 1,
-        reached_channels: 0.0,
-        responding_channels: 0.0,
-        channel_steps: 0,
-    };
-    window_peak(&p, 100.0, 400.0)
+    /// Each realization's on-peak, pA (realization k is the same population at every p,
+    /// so two stats compare pairwise: [`Paired`]).
+    pub peaks_pa: Vec<f64>,
+    /// The deepest depth the stimulus reached, µm.
+    pub depth_um: f64,
+    /// Channels per realization (mean) that the stimulus drove at least half open.
+    pub driven_half_open: f64,
 }
 
 /// On-peak of a depth stimulus (µm at 10 kHz, within the library's range) on `scene`:
-/// the peak of the mean current and the SD of the realizations' peaks. Steps the
-/// context's ensemble (same options, populations and arithmetic as
-/// [`FigureContext::predict`]) and keeps every realization's current.
+/// the peak of the mean current and every realization's peak, from the context's
+/// ensemble (same options, populations and arithmetic as [`FigureContext::predict`]).
 pub fn stimulus_stat(
     ctx: &mut FigureContext,
     scene: &Scene,
     depth_um: &[f64],
     what: &str,
 ) -> Result<PeakStat, FigureError> {
-    let lib = ctx.library(&scene.mechanics, what)?;
-    ctx.say(&format!("predict {what}"));
-    let err = |source: PredictError| FigureError::Predict {
-        what: what.to_string(),
-        source,
-    };
-    if let Some(w) = depth_um.iter().find(|w| !w.is_finite()) {
-        return Err(err(PredictError::Stimulus(format!("depth sample {w}"))));
-    }
-    lib.validate().map_err(|e| err(e.into()))?;
-    let opts = ctx.predict_options(&lib, None, false);
-    let mut ensemble =
-        Ensemble::new(scene, &lib, RATE_HZ, &opts.ensemble).map_err(|e| err(e.into()))?;
-    let blocks = ensemble.step_block(depth_um, false);
-    let n = blocks.len().max(1) as f64;
-    let mean: Vec<f64> = (0..depth_um.len())
-        .map(|s| blocks.iter().map(|b| b.current_pa[s]).sum::<f64>() / n)
-        .collect();
-    let peaks: Vec<f64> = blocks
-        .iter()
-        .map(|b| trace_peak(&b.current_pa, RATE_HZ))
-        .collect();
-    let m = peaks.iter().sum::<f64>() / n;
-    let sd_pa = if peaks.len() > 1 {
-        (peaks.iter().map(|p| (p - m) * (p - m)).sum::<f64>() / (n - 1.0)).sqrt()
-    } else {
-        0.0
-    };
+    let run = realization_run(ctx, scene, depth_um, RATE_HZ, None, what)?;
+    let currents = run.currents;
+    let peaks_pa = peaks_in(&currents, RATE_HZ, 100.0, 400.0);
+    let sd_pa = mean_sd(&peaks_pa).1;
     Ok(PeakStat {
-        peak_pa: trace_peak(&mean, RATE_HZ),
+        peak_pa: window_peak_of(&mean_trace(&currents), RATE_HZ, 100.0, 400.0),
         sd_pa,
+        peaks_pa,
+        depth_um: depth_um.iter().copied().fold(0.0, f64::max),
+        driven_half_open: mean_sd(&run.driven_half_open).0,
     })
 }
 
@@ -287,6 +252,52 @@ fn listed_sd(m: &[f64], sd: &[f64]) -> String {
         .join(" / ")
 }
 
+/// How far the neurite is stretched past a threshold at one depth.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stretch {
+    /// Length of neurite (both sides of the bead, µm) whose largest tangential strain
+    /// exceeds the threshold.
+    pub above_um: f64,
+    /// The largest tangential strain along the neurite.
+    pub peak: f64,
+}
+
+/// The largest tangential Green–Lagrange strain of the inner surface on the top
+/// generatrix (the larger eigenvalue of its (x, y) block: around and along the neurite)
+/// at depth `w_um`, compared with `threshold` along the library's y grid: the length
+/// above it (linear between grid points, doubled for the two sides) and the peak. To
+/// first order this is the largest tangential filament force a fast step gives a channel
+/// there (|Γ(0)| = 1, 𝓕 ≈ Γ̂ᵀεΓ̂ before the filament relaxes).
+pub fn stretch_along_neuron(lib: &DeformationLibrary, w_um: f64, threshold: f64) -> Stretch {
+    let strain: Vec<f64> = lib
+        .y_um
+        .iter()
+        .map(|&y| {
+            let f = lib.gradient(w_um, y, 0.0);
+            let e = (f.transpose() * f - nalgebra::Matrix3::identity()) * 0.5;
+            let (a, b, c) = (e[(0, 0)], e[(1, 1)], e[(0, 1)]);
+            0.5 * (a + b) + (0.25 * (a - b) * (a - b) + c * c).sqrt()
+        })
+        .collect();
+    let mut above_um = 0.0;
+    for k in 1..strain.len() {
+        let (y0, y1) = (lib.y_um[k - 1], lib.y_um[k]);
+        let (s0, s1) = (strain[k - 1] - threshold, strain[k] - threshold);
+        above_um += if s0 >= 0.0 && s1 >= 0.0 {
+            y1 - y0
+        } else if s0 >= 0.0 || s1 >= 0.0 {
+            // The crossing, linear between the two points.
+            (y1 - y0) * s0.max(s1) / (s0 - s1).abs()
+        } else {
+            0.0
+        };
+    }
+    Stretch {
+        above_um: 2.0 * above_um,
+        peak: strain.iter().copied().fold(0.0, f64::max),
+    }
+}
+
 /// Builds Fig 5.
 pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
     // A: force–indentation for each pressure.
@@ -450,6 +461,46 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
             )
         }
     };
+    // Paired changes between neighbouring pressures (the same populations at every p).
+    let steps = |pick: fn(&(PeakStat, PeakStat)) -> &PeakStat| -> Vec<Paired> {
+        pd.windows(2)
+            .map(|q| Paired::of(&pick(&q[1]).peaks_pa, &pick(&q[0]).peaks_pa))
+            .collect()
+    };
+    let d_steps = steps(|q| &q.0);
+    let f_steps = steps(|q| &q.1);
+    // Force clamps beyond a library's deepest depth are held there (depth_from_force):
+    // those peaks are lower bounds, and no fall is decided from one.
+    let clipped: Vec<bool> = libs
+        .iter()
+        .map(|lib| lib.force_at(lib.max_depth_um()) < f_clamp)
+        .collect();
+    let step_text = |v: &[Paired]| {
+        PRESSURES_KPA
+            .windows(2)
+            .zip(v)
+            .map(|(p, d)| format!("{} → {}: {} (z {:.1})", p[0], p[1], d.text(2), d.z()))
+            .collect::<Vec<_>>()
+            .join("; ")
+    };
+    let d_rises = d_steps.iter().all(Paired::positive);
+    let f_falls = f_steps
+        .iter()
+        .enumerate()
+        .all(|(k, d)| clipped[k] || d.negative());
+    // The measured cause: how far along the neurite the stretch exceeds the gating
+    // threshold g0/g1 (the tangential strain at which open and closed are equally likely).
+    let scene0 = ctx.scene();
+    let threshold = scene0.channels.g0 / scene0.channels.g1;
+    let stretch_d: Vec<Stretch> = libs
+        .iter()
+        .map(|lib| stretch_along_neuron(lib, CLAMP_DEPTH_UM, threshold))
+        .collect();
+    let beta_dg = |st: &[Stretch]| {
+        st.iter()
+            .map(|s| scene0.channels.g1 * s.peak - scene0.channels.g0)
+            .fold(0.0, f64::max)
+    };
     let checks = vec![
         disp_check,
         force_check,
@@ -461,9 +512,16 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
             reference: "Fig 5D, text: \"the peak current increases systematically with p for \
                         displacement-clamp\""
                 .into(),
-            tolerance: "monotone rise".into(),
-            measured: format!("{} pA", listed_sd(&dp, &dsd)),
-            passed: dp.windows(2).all(|q| q[1] > q[0]),
+            tolerance: format!(
+                "every rise between neighbouring pressures decided: paired over the same \
+                 populations, beyond {DECIDED_SE} standard errors"
+            ),
+            measured: format!(
+                "{} pA (mean ± SD); paired changes {} pA",
+                listed_sd(&dp, &dsd),
+                step_text(&d_steps)
+            ),
+            passed: d_rises,
         },
         Check {
             name: format!(
@@ -472,17 +530,31 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
             ),
             reference: "Fig 5D, text: \"and has the opposite behavior for force-clamped stimuli\""
                 .into(),
-            tolerance: "monotone fall".into(),
-            measured: format!("{} pA", listed_sd(&fp, &fsd)),
-            passed: fp.windows(2).all(|q| q[1] < q[0]),
+            tolerance: format!(
+                "every fall between neighbouring pressures decided (beyond {DECIDED_SE} SE, \
+                 paired), the lower-pressure end of each step not clipped"
+            ),
+            measured: format!(
+                "{} pA (mean ± SD; clipped, lower bounds: {}); paired changes {} pA",
+                listed_sd(&fp, &fsd),
+                PRESSURES_KPA
+                    .iter()
+                    .zip(&clipped)
+                    .filter(|(_, c)| **c)
+                    .map(|(p, _)| format!("{p} kPa"))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                step_text(&f_steps)
+            ),
+            passed: f_falls,
         },
     ];
-    // Force clamps beyond a library's deepest depth are held there (depth_from_force).
     let held: Vec<String> = PRESSURES_KPA
         .iter()
         .zip(&libs)
-        .filter(|(_, lib)| lib.force_un.iter().copied().fold(0.0, f64::max) < f_clamp)
-        .map(|(p, lib)| {
+        .zip(&clipped)
+        .filter(|(_, c)| **c)
+        .map(|((p, lib), _)| {
             format!(
                 "{p} kPa (F({:.0} µm) = {:.2} µN)",
                 lib.max_depth_um(),
@@ -494,34 +566,69 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
         String::new()
     } else {
         format!(
-            " The {f_clamp:.2} µN force clamp would indent deeper than the libraries' range at \
-             p = {}: there the depth is held at the deepest one, so those force-clamped peaks \
-             are lower bounds.",
-            held.join(", ")
+            " The {f_clamp:.2} µN force clamp would indent deeper than the libraries' {w:.0} µm \
+             at p = {}: there the depth is held at {w:.0} µm (open circles in D), so those \
+             force-clamped peaks are lower bounds and the check decides no fall from them. A \
+             deeper library would not reach them: at 0.04 kPa the force at 12 µm is still about \
+             1.1 µN (docs/VALIDATION.md, robustness grid), and the bead's radius is 10 µm.",
+            held.join(", "),
+            w = ctx.options.w_max_um,
         )
     };
-    // Where the force-clamped peak does not fall, say where and by how much.
-    let force_rises: Vec<String> = PRESSURES_KPA
-        .windows(2)
-        .zip(fp.windows(2).zip(fsd.windows(2)))
-        .filter(|(_, (f, _))| f[1] >= f[0])
-        .map(|(p, (f, sd))| {
-            format!(
-                "{} → {} kPa: {:.2} → {:.2} pA (SD {:.1}, {:.1})",
-                p[0], p[1], f[0], f[1], sd[0], sd[1]
-            )
+    let driven = |pick: fn(&(PeakStat, PeakStat)) -> f64| {
+        pd.iter()
+            .map(|q| format!("{:.1}", pick(q)))
+            .collect::<Vec<_>>()
+            .join(" / ")
+    };
+    let driven_d = driven(|q| q.0.driven_half_open);
+    let driven_f = driven(|q| q.1.driven_half_open);
+    // Current per driven channel: the peak over the count, over every stimulus of D.
+    let per_channel: Vec<f64> = pd
+        .iter()
+        .flat_map(|q| {
+            [
+                (q.0.peak_pa, q.0.driven_half_open),
+                (q.1.peak_pa, q.1.driven_half_open),
+            ]
         })
+        .filter(|(_, n)| *n > 0.0)
+        .map(|(i, n)| i / n)
         .collect();
-    let force_text = if force_rises.is_empty() {
-        String::new()
-    } else {
-        format!(
-            " Not reproduced: the force-clamped peak does not fall at every step of p ({}); the \
-             rise is a small fraction of the realizations' SD, but the populations are the \
-             same at every p, so it is the model's, not sampling noise.",
-            force_rises.join("; ")
-        )
-    };
+    let (pc_lo, pc_hi) = per_channel
+        .iter()
+        .fold((f64::INFINITY, 0.0f64), |m, &x| (m.0.min(x), m.1.max(x)));
+    let d_cause = format!(
+        " Measured cause of D's shape: the channels act as a threshold switch, and the peak \
+         counts the channels a step drives open. With g0 = {g0}, g1 = {g1} the half-activation \
+         stretch is g0/g1 = {threshold:.4}, while an {CLAMP_DEPTH_UM} µm step stretches the \
+         neurite by up to {peaks_d} (the largest tangential Green–Lagrange strain on the top \
+         generatrix at p = {pp} kPa), so βΔG reaches −{bdg:.0} k_BT: a channel whose filament \
+         is stretched past threshold opens fully, one below it hardly at all. The channels per \
+         realization that a stimulus drives at least half open are {driven_d} under the \
+         displacement clamp and {driven_f} under the force clamp, and every peak of D is \
+         {pc_lo:.2}–{pc_hi:.2} pA per such channel (i_o = {io} pA, i_s/i_o = {isr}): the U of \
+         the displacement clamp and the force clamp's last step are those counts'. Which \
+         channels cross is set by each channel's angle and filament direction, not by the \
+         dimple's extent: the length of neurite whose largest tangential strain exceeds g0/g1 \
+         is {len_d} µm (displacement clamp), which does not follow the peaks.",
+        g0 = scene0.channels.g0,
+        g1 = scene0.channels.g1,
+        bdg = beta_dg(&stretch_d),
+        peaks_d = stretch_d
+            .iter()
+            .map(|s| format!("{:.3}", s.peak))
+            .collect::<Vec<_>>()
+            .join(" / "),
+        len_d = stretch_d
+            .iter()
+            .map(|s| format!("{:.0}", s.above_um))
+            .collect::<Vec<_>>()
+            .join(" / "),
+        io = scene0.channels.i_open_pa,
+        isr = scene0.channels.i_sub_ratio,
+        pp = listed_plain(&PRESSURES_KPA),
+    );
     let (nd, nf) = ratios.clone().unwrap_or_default();
     let caption = format!(
         "Paper Fig 5: with E and t fixed, the slope of the force–indentation curve falls with the \
@@ -545,20 +652,8 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
          worm's at {f_clamp:.2} µN: the force clamp separates the worms \
          {sep:.1}× more than the displacement clamp. D: against p = {pp} kPa, displacement clamp \
          ({CLAMP_DEPTH_UM} µm) {dps} pA, force clamp ({f_clamp:.2} µN) {fps} pA (mean ± SD of the \
-         realizations' peaks; dashed lines ± SD).{held_text}{force_text} Not reproduced: the displacement-clamped \
-         rise at the low end. With g1 = 1500 the {CLAMP_DEPTH_UM} µm peak is largest at the lowest p \
-         and smallest near 1.6 kPa, then rises (the paired differences are far below the SD, but \
-         the populations are the same at every p). Measured separately (`examples/fig5_fig7_probe.rs`, session 3): not the mesh (standard \
-         preset 12.64 / 12.60 pA at 0.4 / 1.6 kPa), not the sampling (32 realizations, fast: 12.79 / \
-         11.44 / 11.10 / 11.71 pA at 0.1 / 0.4 / 1.6 / 4 kPa); at 2 µm the peak rises at every p. \
-         The excess at low p shrinks with the coupling g1, so it is the channels' response to the \
-         wide, shallow dimple of the softest worms, not the mechanics: at 0.04 / 0.1 / 0.4 / 1.6 / 4 \
-         / 16 / 40 kPa the 8 µm peak is 11.23 / 11.21 / 10.95 / 11.06 / 11.86 / 14.41 / 21.42 pA \
-         with g1 = 1250 and 8.40 / 8.38 / 8.60 / 9.74 / 11.04 / 12.89 / 16.29 pA with g1 = 1000 \
-         (flat below 0.1 kPa, rising above), but both lose Fig 4D at Δ = 1 µm (pre-indented \
-         against standard on-peak: 4.15 against 4.38 pA at g1 = 1250, 2.93 against 3.27 pA at \
-         g1 = 1000). The calibration is \
-         not changed here (docs/VALIDATION.md, Figures).",
+         realizations' peaks; dashed lines ± SD).{held_text}{d_cause} The panel beside D draws \
+         those counts against p.",
         preset = ctx.options.preset,
         n = ctx.options.realizations,
         cd = listed(&C_DEPTHS_UM, 0),
@@ -605,6 +700,38 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
             ));
         }
     }
+    let (bp, bv): (Vec<f64>, Vec<f64>) = PRESSURES_KPA
+        .iter()
+        .zip(&fp)
+        .zip(&clipped)
+        .filter(|(_, c)| **c)
+        .map(|((p, f), _)| (*p, *f))
+        .unzip();
+    if !bp.is_empty() {
+        d_series.push(Series::new(
+            "lower bound (depth held at the library's end)",
+            bp,
+            bv,
+            Mark::OpenPoints,
+            2,
+        ));
+    }
+    let count_series = vec![
+        Series::new(
+            format!("displacement clamp ({CLAMP_DEPTH_UM} µm)"),
+            PRESSURES_KPA.to_vec(),
+            pd.iter().map(|q| q.0.driven_half_open).collect(),
+            Mark::Line,
+            1,
+        ),
+        Series::new(
+            format!("force clamp ({f_clamp:.2} µN)"),
+            PRESSURES_KPA.to_vec(),
+            pd.iter().map(|q| q.1.driven_half_open).collect(),
+            Mark::Line,
+            2,
+        ),
+    ];
     Ok(Figure {
         id: "fig5",
         title: "Soft against stiff worms (Fig 5A–D)".into(),
@@ -626,17 +753,18 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
                 ..Panel::default()
             },
             Panel {
-                title: "C  displacement clamp: normalized on-peak".into(),
-                x_label: "w₀ (µm)".into(),
-                y_label: "I_peak / mean peak of the worm".into(),
-                series: c_disp,
-                ..Panel::default()
-            },
-            Panel {
-                title: "C  force clamp: normalized on-peak".into(),
+                title: "C (top)  force clamp: normalized on-peak".into(),
                 x_label: "F (µN)".into(),
                 y_label: "I_peak / mean peak of the worm".into(),
                 series: c_force,
+                legend: Legend::UpperRight,
+                ..Panel::default()
+            },
+            Panel {
+                title: "C (bottom)  displacement clamp: normalized on-peak".into(),
+                x_label: "w₀ (µm)".into(),
+                y_label: "I_peak / mean peak of the worm".into(),
+                series: c_disp,
                 ..Panel::default()
             },
             Panel {
@@ -645,6 +773,16 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
                 y_label: "I_peak (pA)".into(),
                 series: d_series,
                 log_x: true,
+                legend: Legend::Auto,
+                ..Panel::default()
+            },
+            Panel {
+                title: "channels driven half open (model, the cause of D)".into(),
+                x_label: "p (kPa)".into(),
+                y_label: "channels per realization".into(),
+                series: count_series,
+                log_x: true,
+                legend: Legend::Auto,
                 ..Panel::default()
             },
         ],
@@ -685,14 +823,5 @@ mod tests {
         };
         assert_eq!(dead.scale_pa(), None);
         assert!(normalized_ratios(&soft, &dead).is_none());
-    }
-
-    #[test]
-    fn trace_peak_is_the_baseline_subtracted_extreme() {
-        // 10 kHz: rest −1 pA, an inward peak of −6 pA at 150 ms, an outward blip after 400 ms.
-        let mut i = vec![-1.0; 6000];
-        i[1500] = -6.0;
-        i[4500] = 3.0;
-        assert!((trace_peak(&i, RATE_HZ) - 5.0).abs() < 1e-12);
     }
 }

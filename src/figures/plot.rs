@@ -31,6 +31,8 @@ pub enum Mark {
     Dashed,
     /// Filled circles.
     Points,
+    /// Open circles (bounds: values known only to lie above or below the point).
+    OpenPoints,
 }
 
 /// One curve of a panel.
@@ -89,12 +91,17 @@ pub struct Panel {
 /// Where a panel's legend goes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Legend {
-    /// Upper left (upper right on log y axes).
+    /// Below the axes, off the data (the default: a legend inside the axes hides data
+    /// wherever the curves happen to run).
     #[default]
     Auto,
-    /// Lower right, for curves that start at the top.
+    /// Inside the axes, upper left.
+    UpperLeft,
+    /// Inside the axes, upper right.
+    UpperRight,
+    /// Inside the axes, lower right, for curves that start at the top.
     LowerRight,
-    /// Middle right, for curves that dip in the middle.
+    /// Inside the axes, middle right, for curves that dip in the middle.
     MiddleRight,
 }
 
@@ -142,7 +149,95 @@ fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
+/// Rows of the legend drawn below a panel's axes (two entries a row).
+fn legend_rows(p: &Panel) -> usize {
+    let n = p.series.iter().filter(|s| !s.label.is_empty()).count();
+    if p.legend == Legend::Auto {
+        n.div_ceil(2)
+    } else {
+        0
+    }
+}
+
+/// Text sizes, pixels. All even: plotters places each glyph at `(size / 2 + top) as i32`,
+/// which for an odd size truncates digits (whose top lies above the midline) and points
+/// (below it) in opposite directions, so a decimal point floats one pixel above the
+/// baseline and reads as "·".
+const TITLE_PX: f64 = 18.0;
+const AXIS_PX: f64 = 14.0;
+const TICK_PX: f64 = 14.0;
+const LEGEND_PX: f64 = 12.0;
+
+/// Height of one legend row below the axes, pixels.
+const LEGEND_ROW_PX: u32 = 16;
+
+/// A tick label: the shortest decimal form with `digits` decimals at most, never "-0".
+pub fn tick_label(v: f64, digits: usize) -> String {
+    let s = format!("{v:.digits$}");
+    let s = if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s
+    };
+    if s == "-0" {
+        "0".into()
+    } else {
+        s.replace('-', "−")
+    }
+}
+
+/// Decimals that resolve ticks spaced about `(hi − lo)/10` apart.
+fn tick_digits(lo: f64, hi: f64) -> usize {
+    let step = ((hi - lo).abs() / 10.0).max(1e-12);
+    (-step.log10().floor()).clamp(0.0, 6.0) as usize
+}
+
+fn draw_legend_below<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    p: &Panel,
+) -> Result<(), String> {
+    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    let (w, _) = area.dim_in_pixel();
+    let col_w = (w as i32 - 70) / 2;
+    let font = ("sans-serif", LEGEND_PX).into_font().color(&BLACK);
+    for (k, s) in p.series.iter().filter(|s| !s.label.is_empty()).enumerate() {
+        let x = 62 + (k % 2) as i32 * col_w;
+        let y = (k / 2) as i32 * LEGEND_ROW_PX as i32 + 8;
+        let c = color(s.color);
+        let style = ShapeStyle::from(&c).stroke_width(2);
+        match s.mark {
+            Mark::Points => area
+                .draw(&Circle::new((x + 8, y), 3, c.filled()))
+                .map_err(e)?,
+            Mark::OpenPoints => area.draw(&Circle::new((x + 8, y), 3, style)).map_err(e)?,
+            Mark::Dashed => {
+                area.draw(&PathElement::new(vec![(x, y), (x + 6, y)], style))
+                    .map_err(e)?;
+                area.draw(&PathElement::new(vec![(x + 10, y), (x + 16, y)], style))
+                    .map_err(e)?
+            }
+            Mark::Line => area
+                .draw(&PathElement::new(vec![(x, y), (x + 16, y)], style))
+                .map_err(e)?,
+        }
+        area.draw(&Text::new(s.label.clone(), (x + 22, y - 6), font.clone()))
+            .map_err(e)?;
+    }
+    Ok(())
+}
+
 fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> Result<(), String> {
+    let rows = legend_rows(p) as u32;
+    if rows > 0 {
+        let (_, h) = area.dim_in_pixel();
+        let (top, bottom) = area.split_vertically(h.saturating_sub(rows * LEGEND_ROW_PX + 4));
+        draw_axes(&top, p)?;
+        return draw_legend_below(&bottom, p);
+    }
+    draw_axes(area, p)
+}
+
+fn draw_axes<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> Result<(), String> {
     let pts: Vec<Vec<(f64, f64)>> = p
         .series
         .iter()
@@ -152,7 +247,7 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> R
     let (y0, y1) = range(pts.iter().flatten().map(|q| q.1));
     let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
     let mut chart = ChartBuilder::on(area)
-        .caption(&p.title, ("sans-serif", 18))
+        .caption(&p.title, ("sans-serif", TITLE_PX))
         .margin(8)
         .x_label_area_size(38)
         .y_label_area_size(58)
@@ -168,12 +263,17 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> R
     } else {
         p.y_label.clone()
     };
+    let (xd, yd) = (tick_digits(x0, x1), tick_digits(y0, y1));
+    let fx = move |v: &f64| tick_label(*v, xd);
+    let fy = move |v: &f64| tick_label(*v, yd);
     chart
         .configure_mesh()
         .x_desc(lx)
         .y_desc(ly)
-        .label_style(("sans-serif", 13))
-        .axis_desc_style(("sans-serif", 14))
+        .x_label_formatter(&fx)
+        .y_label_formatter(&fy)
+        .label_style(("sans-serif", TICK_PX))
+        .axis_desc_style(("sans-serif", AXIS_PX))
         .light_line_style(RGBColor(235, 235, 235))
         .draw()
         .map_err(e)?;
@@ -196,13 +296,17 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> R
             Mark::Points => chart
                 .draw_series(q.into_iter().map(|pt| Circle::new(pt, 3, c.filled())))
                 .map_err(e)?,
+            Mark::OpenPoints => chart
+                .draw_series(q.into_iter().map(|pt| Circle::new(pt, 4, style)))
+                .map_err(e)?,
         };
-        if !s.label.is_empty() {
+        if !s.label.is_empty() && p.legend != Legend::Auto {
             any_label = true;
             let mark = s.mark;
             anno.label(s.label.clone())
                 .legend(move |(x, y)| match mark {
                     Mark::Points => Circle::new((x + 8, y), 3, c.filled()).into_dyn(),
+                    Mark::OpenPoints => Circle::new((x + 8, y), 3, style).into_dyn(),
                     _ => PathElement::new(vec![(x, y), (x + 16, y)], style).into_dyn(),
                 });
         }
@@ -210,17 +314,14 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> R
     if any_label {
         chart
             .configure_series_labels()
-            .label_font(("sans-serif", 12))
+            .label_font(("sans-serif", LEGEND_PX))
             .background_style(WHITE.mix(0.85))
             .border_style(RGBColor(200, 200, 200))
-            .position(if p.legend == Legend::LowerRight {
-                SeriesLabelPosition::LowerRight
-            } else if p.legend == Legend::MiddleRight {
-                SeriesLabelPosition::MiddleRight
-            } else if p.log_y {
-                SeriesLabelPosition::UpperRight
-            } else {
-                SeriesLabelPosition::UpperLeft
+            .position(match p.legend {
+                Legend::LowerRight => SeriesLabelPosition::LowerRight,
+                Legend::MiddleRight => SeriesLabelPosition::MiddleRight,
+                Legend::UpperRight => SeriesLabelPosition::UpperRight,
+                Legend::UpperLeft | Legend::Auto => SeriesLabelPosition::UpperLeft,
             })
             .draw()
             .map_err(e)?;
@@ -316,5 +417,45 @@ mod tests {
         assert_eq!(&png[1..4], b"PNG");
         let svg = std::fs::read_to_string(&files[1]).unwrap();
         assert!(svg.contains("<svg") && svg.contains("line"));
+    }
+
+    /// The lowest dark pixel row of `text` drawn at a fixed position, `size` px.
+    fn lowest_row(text: &str, size: f64) -> Option<u32> {
+        register_font();
+        let (w, h) = (40u32, 40u32);
+        let mut buf = vec![255u8; (w * h * 3) as usize];
+        {
+            let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+            let font = ("sans-serif", size).into_font().color(&BLACK);
+            root.draw(&Text::new(text.to_string(), (5, 5), font))
+                .unwrap();
+            root.present().unwrap();
+        }
+        (0..h)
+            .rev()
+            .find(|&y| (0..w).any(|x| buf[((y * w + x) * 3) as usize] < 160))
+    }
+
+    #[test]
+    fn decimal_points_sit_on_the_digits_baseline() {
+        for size in [TITLE_PX, AXIS_PX, TICK_PX, LEGEND_PX] {
+            let (dot, one) = (lowest_row(".", size), lowest_row("1", size));
+            assert!(
+                dot.is_some() && dot == one,
+                "{size} px: '.' ends on row {dot:?}, '1' on {one:?}"
+            );
+        }
+        // The odd size plotters mis-places (why every size above is even).
+        assert_ne!(lowest_row(".", 13.0), lowest_row("1", 13.0));
+    }
+
+    #[test]
+    fn tick_labels_are_short_and_never_negative_zero() {
+        assert_eq!(tick_label(-0.0001, 1), "0");
+        assert_eq!(tick_label(1.50, 2), "1.5");
+        assert_eq!(tick_label(100.0, 0), "100");
+        assert_eq!(tick_label(-2.5, 1), "−2.5");
+        assert_eq!(tick_digits(0.0, 10.0), 0);
+        assert_eq!(tick_digits(0.0, 0.5), 2);
     }
 }
