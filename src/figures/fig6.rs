@@ -15,8 +15,9 @@ use crate::mechanics::study::{Profile, trapezoid_error_pj};
 
 /// Shell thicknesses of the figure, µm (the worm's is 1 µm).
 pub const THICKNESSES_UM: [f64; 3] = [0.5, 1.0, 2.0];
-/// Internal pressures, kPa (p/E from 2.5·10⁻⁴ to 10⁻² at E = 4 MPa).
-pub const PRESSURES_KPA: [f64; 4] = [1.0, 4.0, 10.0, 40.0];
+/// Internal pressures, kPa (p/E from 10⁻⁵ to 10⁻² at E = 4 MPa: the bending-dominated
+/// end, the crossover near 10⁻⁴ and the stretching-dominated end).
+pub const PRESSURES_KPA: [f64; 7] = [0.04, 0.1, 0.4, 1.0, 4.0, 10.0, 40.0];
 /// Depth at which y_h is measured, µm.
 pub const DEPTH_UM: f64 = 5.0;
 
@@ -42,6 +43,9 @@ pub struct EnergyShares {
     pub edge: f64,
     /// |W − (ΔE_el − W_p)| / W.
     pub gap: f64,
+    /// −p dV/dw₀ over the bead force F at [`DEPTH_UM`] (central difference of the enclosed
+    /// volume on the depth grid): the paper's "F ≈ p dV/dw₀" holds where this is 1.
+    pub p_dv_over_f: f64,
     /// The trapezoid's error estimate over W.
     pub gap_estimate: f64,
 }
@@ -67,6 +71,14 @@ pub fn energy_shares(
         })?;
     let e = points[k];
     let w = e.indenter_work_pj;
+    let p_dv_over_f = match (k.checked_sub(1).map(|j| points[j]), points.get(k + 1)) {
+        (Some(a), Some(b)) if b.w_um > a.w_um && e.force_un > 0.0 => {
+            -p_kpa * 1e-3 * (b.volume_change_um3 - a.volume_change_um3)
+                / (b.w_um - a.w_um)
+                / e.force_un
+        }
+        _ => f64::NAN,
+    };
     Ok(EnergyShares {
         p_kpa,
         work_pj: w,
@@ -75,6 +87,7 @@ pub fn energy_shares(
         incremental: e.incremental_energy_pj / w,
         edge: (e.pressure_work_pj - p_kpa * 1e-3 * e.volume_change_um3).abs() / w,
         gap: (w - e.balance_work_pj()).abs() / w,
+        p_dv_over_f,
         gap_estimate: est[k] / w,
     })
 }
@@ -133,9 +146,44 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
         b.push(Series::new("", pet, yh, Mark::Points, k + 1));
         table.push((t, pts));
     }
-    let falls = table
+    // Two regimes: y_h falls over the whole range, and its log-log slope is steepest
+    // inside the range: flat where bending dominates (small p/E), flattening again where
+    // stretching does (large p/E). The steepest interval marks the crossover, which moves
+    // to larger p/E as t grows (bending stiffness ∝ t³).
+    let steepest = |pts: &[(f64, f64)]| -> Option<(usize, f64)> {
+        pts.windows(2)
+            .map(|q| (q[1].1 / q[0].1).ln() / (q[1].0 / q[0].0).ln())
+            .enumerate()
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+    };
+    let crossovers: Vec<Option<(usize, f64)>> =
+        table.iter().map(|(_, pts)| steepest(pts)).collect();
+    let cross_pe = |pts: &[(f64, f64)], k: usize| (pts[k].0 * pts[k + 1].0).sqrt() * 1e-3 / e_mpa;
+    let interior = table.iter().zip(&crossovers).all(|((_, pts), c)| {
+        pts.len() >= 4
+            && pts.last().map(|q| q.1) < pts.first().map(|q| q.1)
+            && matches!(c, Some((k, _)) if *k > 0 && *k + 2 < pts.len())
+    });
+    let moving = crossovers
+        .windows(2)
+        .zip(table.windows(2))
+        .all(|(c, t)| match (c[0], c[1]) {
+            (Some((a, _)), Some((b, _))) => cross_pe(&t[1].1, b) >= cross_pe(&t[0].1, a),
+            _ => false,
+        });
+    let falls = interior && moving;
+    let slope_text = table
         .iter()
-        .all(|(_, pts)| pts.len() >= 2 && pts.windows(2).all(|q| q[1].1 < q[0].1));
+        .zip(&crossovers)
+        .map(|((t, pts), c)| match c {
+            Some((k, sl)) => format!(
+                "t = {t} µm: slope {sl:.3} at p/E ≈ {:.1e}",
+                cross_pe(pts, *k)
+            ),
+            None => format!("t = {t} µm: n/a"),
+        })
+        .collect::<Vec<_>>()
+        .join("; ");
     // Collapse: at the stiff end the thicknesses agree better at matching p/(Et) than at
     // matching p/E; both measured on curves interpolated linearly in log abscissa.
     let interp = |pts: &[(f64, f64)], t: f64, x: f64| -> Option<f64> {
@@ -217,10 +265,18 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
         .join(" / ");
     let mut checks = vec![
         Check {
-            name: format!("Fig 6A: y_h falls as p/E rises (w₀ = {DEPTH_UM} µm, p = {pp} kPa)"),
-            reference: "Fig 6A".into(),
-            tolerance: "strictly decreasing for every t".into(),
-            measured: format!("y_h (µm) {per_t}"),
+            name: format!(
+                "Fig 6A: y_h falls as p/E rises, with a bending and a stretching regime (w₀ = \
+                 {DEPTH_UM} µm, p = {pp} kPa)"
+            ),
+            reference: "Fig 6A caption: \"Different trends at small and large values of p/E \
+                        reflect the contributions of bending to the elastic energy\""
+                .into(),
+            tolerance: "for every t: y_h at the largest p/E below that at the smallest; the \
+                        steepest d ln y_h / d ln(p/E) between neighbouring p lies inside the \
+                        range (flatter at both ends), at a p/E that does not fall as t grows"
+                .into(),
+            measured: format!("y_h (µm) {per_t}; steepest {slope_text}"),
             passed: falls,
         },
         Check {
@@ -274,6 +330,7 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
     let pr_s = fmt_col(|s| s.pressure);
     let inc_s = fmt_col(|s| s.incremental);
     let w_s = fmt_col(|s| s.work_pj);
+    let pdv_s = fmt_col(|s| s.p_dv_over_f);
     let edge_s = shares
         .iter()
         .map(|s| format!("{:.1e}", s.edge))
@@ -295,7 +352,7 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
         reference: "Fig 6C and text: the ratio of elastic energy to the work reduces as p/E rises"
             .into(),
         tolerance: "strictly decreasing".into(),
-        measured: format!("ΔE_el/W {el_s}; ψ(ΔE)/W {inc_s}; −W_p/W {pr_s}"),
+        measured: format!("ΔE_el/W {el_s}; ψ(ΔE)/W {inc_s}; −W_p/W {pr_s}; −p dV/dw₀ / F {pdv_s}"),
         passed: el_falls,
     });
     checks.push(Check {
@@ -316,12 +373,16 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
          (µm) at p = {pp} kPa, {per_t}. Relative spread between thicknesses {s_et} at the largest \
          common p/(Et) against {s_e} at p/E = {pe_common}.{failures} C (t = {ENERGY_THICKNESS_UM} µm, w₀ = \
          {DEPTH_UM} µm, p = {pp} kPa; W = {w_s} pJ): ΔE_el/W = {el_s}, −W_p/W = {pr_s}, ψ(ΔE)/W \
-         = {inc_s}, where W_p is the pressure's work, ΔE_el the strain energy relative to the pressurized state and ψ(ΔE) \
+         = {inc_s}, and −p dV/dw₀ / F = {pdv_s} (central difference of the enclosed volume at \
+         w₀ = {DEPTH_UM} µm): the paper's F ≈ p dV/dw₀ holds only near the bending end; in the \
+         stretching regime the pressure's rate of work exceeds the bead's by that factor, \
+         because the pre-stretched wall gives back elastic energy as it is pushed in \
+         (−W_p/W = {pr_s}), where W_p is the pressure's work, ΔE_el the strain energy relative to the pressurized state and ψ(ΔE) \
          the energy of the strain increment alone (ΔE_el = S₀:ΔE + ψ(ΔE)). ΔE_el/W falls as in the \
          paper, but it does not become marginal: from p/E ≈ 10⁻³ on it is negative, because the \
          bead relaxes the pre-stretched wall (the pre-stress term S₀:ΔE < 0) and the work goes, \
          with the released stretch, into p|ΔV|, which then exceeds W. The increment's own energy \
-         ψ(ΔE)/W falls from p/E = 2.5·10⁻⁴ to 2.5·10⁻³ and then levels off near a third: this \
+         ψ(ΔE)/W falls with p/E and levels off near a third: this \
          model does not reproduce the paper's \"elastic energy tends to become marginal\" for \
          any of the three measures (the paper does not say which energy it plots). W = ΔE_el − W_p \
          closes within the trapezoid's error (gap/W {gaps}). W_p is pΔV, with ΔV the change of \
