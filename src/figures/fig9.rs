@@ -8,9 +8,10 @@
 //! model. Panels B–C (fit errors against the Fig 3 data) need the recordings and are not
 //! drawn.
 
-use super::fig3::window_peak;
+use super::fig3::{window_peak, window_peak_of};
 use super::fig7::step_stimulus;
-use super::{Check, Figure, FigureContext, FigureError, Legend, Mark, Panel, Series};
+use super::stats::{DECIDED_SE, Paired, mean_trace, peaks_in, realization_currents};
+use super::{Check, Figure, FigureContext, FigureError, Mark, Panel, Series};
 use crate::predict::{Prediction, Predictor};
 use crate::scene::{ChannelModel, Scene};
 
@@ -23,8 +24,9 @@ pub const CV_DEPTHS_UM: [f64; 5] = [2.0, 4.0, 6.0, 8.0, 10.0];
 pub const BEAD_POSITIONS_UM: [f64; 9] = [-40.0, -20.0, -10.0, 0.0, 10.0, 20.0, 40.0, 60.0, 100.0];
 /// Bead position of panel G, µm (few channels stimulated).
 pub const FEW_CHANNELS_POSITION_UM: f64 = -10.0;
-/// Single populations (seeds) of panel G's asymmetry statistic.
-pub const SINGLE_POPULATIONS: u64 = 8;
+/// Single populations of panel G's asymmetry statistic (at least; the run's realizations if more):
+/// enough that the paired comparison between the models is decided.
+pub const SINGLE_POPULATIONS: u64 = 64;
 
 const MODELS: [(ChannelModel, &str, usize); 2] = [
     (ChannelModel::Symmetric, "symmetric", 0),
@@ -160,8 +162,18 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
     let mut on_a = [0.0; 2];
     let mut off_a = [0.0; 2];
     let mut peak_k = [0usize; 2];
+    let mut a_real = Vec::new();
     for (m, (model, name, color)) in MODELS.iter().enumerate() {
         let scene = with_model(&base, *model);
+        let c = realization_currents(
+            ctx,
+            &scene,
+            &w,
+            10_000.0,
+            None,
+            &format!("fig9 {name} step"),
+        )?;
+        a_real.push(peaks_in(&c, 10_000.0, 100.0, 400.0));
         let p = ctx.predict(&scene, &w, 10_000.0, &format!("fig9 {name} step"))?;
         on_a[m] = window_peak(&p, 100.0, 400.0);
         off_a[m] = window_peak(&p, 400.0, 600.0);
@@ -210,64 +222,111 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
         reach.push(half);
         e.push(Series::new(*name, x, y, Mark::Line, *color));
     }
-    // F: on-peak as the bead slides along the neuron.
+    // F and G: the bead slides along the neuron. Every realization is its own population
+    // (positions, angles, filaments), so one ensemble gives F's mean on-peak and G's
+    // spread of single populations' on/off differences, ⟨(I_on − I_off)²⟩^½ (the paper's
+    // measure), from the same runs.
     let mut f = Vec::new();
     let mut f_peaks = Vec::new();
-    for (model, name, color) in MODELS {
+    let mut g_rms = Vec::new();
+    let mut rms = vec![Vec::new(); 2];
+    // Per model, the squared on/off differences of each population at the few-channel
+    // position (for the paired comparison between the models).
+    let mut few_sq: Vec<Vec<f64>> = vec![Vec::new(); 2];
+    let n_pop = ctx.options.realizations.max(SINGLE_POPULATIONS as usize);
+    for (m, (model, name, color)) in MODELS.iter().enumerate() {
         let mut v = Vec::new();
         for &s in &BEAD_POSITIONS_UM {
-            v.push(on_off_at(ctx, model, s, None, None)?.0);
+            let mut scene = with_model(&base, *model);
+            scene.neuron.cell_body_offset_um = s;
+            let c = realization_currents(
+                ctx,
+                &scene,
+                &w,
+                10_000.0,
+                Some(n_pop),
+                &format!("fig9 {name} bead at {s} µm"),
+            )?;
+            v.push(window_peak_of(&mean_trace(&c), 10_000.0, 100.0, 400.0));
+            let on = peaks_in(&c, 10_000.0, 100.0, 400.0);
+            let off = peaks_in(&c, 10_000.0, 400.0, 600.0);
+            let sq: Vec<f64> = on
+                .iter()
+                .zip(&off)
+                .map(|(a, b)| (a - b) * (a - b))
+                .collect();
+            rms[m].push((sq.iter().sum::<f64>() / sq.len().max(1) as f64).sqrt());
+            if s == FEW_CHANNELS_POSITION_UM {
+                few_sq[m] = sq;
+            }
         }
         f.push(Series::new(
-            name,
+            *name,
             BEAD_POSITIONS_UM.to_vec(),
             v.clone(),
             Mark::Line,
-            color,
+            *color,
+        ));
+        g_rms.push(Series::new(
+            *name,
+            BEAD_POSITIONS_UM.to_vec(),
+            rms[m].clone(),
+            Mark::Line,
+            *color,
         ));
         f_peaks.push(v);
     }
-    // G: single populations with few channels stimulated.
+    let few_k = BEAD_POSITIONS_UM
+        .iter()
+        .position(|&s| s == FEW_CHANNELS_POSITION_UM)
+        .unwrap_or(0);
+    let few_diff = Paired::of(&few_sq[1], &few_sq[0]);
+    // G's traces: one population (realization 1 of seed 1) per model.
     let mut g = Vec::new();
-    let mut asym = [0.0f64; 2];
-    for (m, (model, name, color)) in MODELS.iter().enumerate() {
-        let mut sum = 0.0;
-        let mut used = 0usize;
-        for seed in 1..=SINGLE_POPULATIONS {
-            let (on, off, p) =
-                on_off_at(ctx, *model, FEW_CHANNELS_POSITION_UM, Some(1), Some(seed))?;
-            if on.abs() + off.abs() > 1e-6 {
-                sum += (on.abs() - off.abs()).abs() / (on.abs() + off.abs());
-                used += 1;
-            }
-            if seed == 1 {
-                let (t, i): (Vec<f64>, Vec<f64>) = p
-                    .t_ms
-                    .iter()
-                    .zip(&p.current_mean_pa)
-                    .step_by(5)
-                    .map(|(&t, &i)| (t, i))
-                    .unzip();
-                g.push(Series::new(
-                    format!("{name} (one population)"),
-                    t,
-                    i,
-                    Mark::Line,
-                    *color,
-                ));
-            }
-        }
-        asym[m] = sum / used.max(1) as f64;
+    for (model, name, color) in MODELS.iter() {
+        let (_, _, p) = on_off_at(ctx, *model, FEW_CHANNELS_POSITION_UM, Some(1), Some(1))?;
+        let (t, i): (Vec<f64>, Vec<f64>) = p
+            .t_ms
+            .iter()
+            .zip(&p.current_mean_pa)
+            .step_by(5)
+            .map(|(&t, &i)| (t, i))
+            .unzip();
+        g.push(Series::new(
+            format!("{name} (one population)"),
+            t,
+            i,
+            Mark::Line,
+            *color,
+        ));
     }
+    let a_diff = Paired::of(&a_real[1], &a_real[0]);
+    let stim_t: Vec<f64> = (0..w.len()).map(|i| i as f64 / 10.0).collect();
+    let stimulus = |title: &str| Panel {
+        title: title.into(),
+        x_label: "t (ms)".into(),
+        y_label: "w₀ (µm)".into(),
+        series: vec![Series::new("", stim_t.clone(), w.clone(), Mark::Line, 0)],
+        ..Panel::default()
+    };
     let checks = vec![
         Check {
             name: format!(
                 "Fig 9A: directional mean on-peak below symmetric ({STEP_DEPTH_UM} µm step, same i_o)"
             ),
             reference: "Fig 9A (Eq 13 underestimates the mean current)".into(),
-            tolerance: "directional < symmetric".into(),
-            measured: format!("symmetric {:.1} pA, directional {:.1} pA", on_a[0], on_a[1]),
-            passed: on_a[1] < on_a[0],
+            tolerance: format!(
+                "directional < symmetric, paired over the same populations beyond {DECIDED_SE} SE"
+            ),
+            measured: format!(
+                "symmetric {:.1} pA, directional {:.1} pA; paired directional − symmetric {} pA \
+                 (z {:.1})",
+                on_a[0],
+                on_a[1],
+                a_diff.text(2),
+                a_diff.z()
+            ),
+            passed: a_diff.negative(),
         },
         Check {
             name: "Fig 9D: CV of the on-peak larger for directional channels (2–10 µm)".into(),
@@ -282,17 +341,26 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
         },
         Check {
             name: format!(
-                "Fig 9G: on/off asymmetry of single populations, bead {FEW_CHANNELS_POSITION_UM} µm from the end"
+                "Fig 9G: on/off asymmetry ⟨(I_on − I_off)²⟩^½ of single populations, bead \
+                 {FEW_CHANNELS_POSITION_UM} µm from the end"
             ),
-            reference: "Fig 9G (larger asymmetry for directional channels when few are stimulated)"
+            reference: "Fig 9G (the standard deviation ⟨(I_on − I_off)²⟩^½ between the peak \
+                        responses at onset and offset, averaged over the distributions of the \
+                        channels; larger for directional channels when few are stimulated)"
                 .into(),
-            tolerance: "directional > symmetric (mean |on − off|/(on + off) over populations)"
-                .into(),
+            tolerance: format!(
+                "directional above symmetric: the paired difference of (I_on − I_off)² over \
+                 the same {n_pop} populations beyond {DECIDED_SE} SE"
+            ),
             measured: format!(
-                "symmetric {:.3}, directional {:.3} ({SINGLE_POPULATIONS} populations)",
-                asym[0], asym[1]
+                "symmetric {:.2} pA, directional {:.2} pA; paired difference of the squares \
+                 {} pA² (z {:.1})",
+                rms[0][few_k],
+                rms[1][few_k],
+                few_diff.text(2),
+                few_diff.z()
             ),
-            passed: asym[1] > asym[0],
+            passed: few_diff.positive(),
         },
     ];
     let caption = format!(
@@ -309,9 +377,10 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
          the peak); the conducting fraction falls halfway to rest at {r0:.0} µm (symmetric) and \
          {r1:.0} µm (directional) from the bead's axis; on-peak with the bead at {pos} µm from \
          the neuron's end: symmetric {f0} pA, directional {f1} pA; with the bead \
-         {FEW_CHANNELS_POSITION_UM} µm beyond the end, the mean on/off asymmetry of \
-         {SINGLE_POPULATIONS} single populations is {a0:.3} (symmetric) and {a1:.3} \
-         (directional). G plots population 1. The fast preset keeps the point (the comparison \
+         {FEW_CHANNELS_POSITION_UM} µm beyond the end, ⟨(I_on − I_off)²⟩^½ over {n_pop} \
+         single populations is {a0:.2} pA (symmetric) and {a1:.2} pA (directional); against \
+         the bead's position ({pos} µm) it is symmetric {q0} pA, directional {q1} pA. G plots \
+         one population's current. The fast preset keeps the point (the comparison \
          shares one library).",
         preset = ctx.options.preset,
         n = ctx.options.realizations,
@@ -329,8 +398,10 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
         pos = listed(&BEAD_POSITIONS_UM, 0),
         f0 = listed(&f_peaks[0], 1),
         f1 = listed(&f_peaks[1], 1),
-        a0 = asym[0],
-        a1 = asym[1],
+        a0 = rms[0][few_k],
+        a1 = rms[1][few_k],
+        q0 = listed(&rms[0], 2),
+        q1 = listed(&rms[1], 2),
     );
     Ok(Figure {
         id: "fig9",
@@ -342,7 +413,15 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
                 x_label: "t (ms)".into(),
                 y_label: "I (pA)".into(),
                 series: a,
-                legend: Legend::LowerRight,
+                ..Panel::default()
+            },
+            Panel {
+                title: format!(
+                    "G  one population, bead {FEW_CHANNELS_POSITION_UM} µm beyond the end"
+                ),
+                x_label: "t (ms)".into(),
+                y_label: "I (pA)".into(),
+                series: g,
                 ..Panel::default()
             },
             Panel {
@@ -359,6 +438,8 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
                 series: e,
                 ..Panel::default()
             },
+            stimulus("A  stimulus"),
+            stimulus("G  stimulus"),
             Panel {
                 title: "F  on-peak against bead position".into(),
                 x_label: "bead from the neuron's end (µm)".into(),
@@ -367,17 +448,14 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
                 ..Panel::default()
             },
             Panel {
-                title: format!(
-                    "G  one population, bead {FEW_CHANNELS_POSITION_UM} µm beyond the end"
-                ),
-                x_label: "t (ms)".into(),
-                y_label: "I (pA)".into(),
-                series: g,
-                legend: Legend::LowerRight,
+                title: "G  on/off asymmetry of single populations".into(),
+                x_label: "bead from the neuron's end (µm)".into(),
+                y_label: "⟨(I_on − I_off)²⟩^½ (pA)".into(),
+                series: g_rms,
                 ..Panel::default()
             },
         ],
-        columns: 3,
+        columns: 4,
         checks,
     })
 }
