@@ -4,6 +4,8 @@
 //!   mechanics' tolerance (15 %) for w₀ = 2–10 µm;
 //! - Fig 4D: a relative step from a 5 µm pre-indentation gives a larger on-current than
 //!   the same step from rest for every Δ = 1–5 µm;
+//! - Fig 4C: the off-step 5 + Δ → 0 after the pre-indentation gives the off-current of the
+//!   standard step to 5 + Δ µm within 2 % (the paper: identical off-steps, memory erased);
 //! - Fig 7D: the on-peak of an 8 µm step rises with the bead radius (5 → 10 µm);
 //! - Appendix 13: the on-peak and its half-decay time rise with τ (0.7, 1.4, 5.6 ms);
 //! - Fig 5C: displacement-clamped peaks of soft (1.6 kPa) and stiff (40 kPa) worms are
@@ -15,11 +17,22 @@
 //! - Fig 8B–C: the sorted diagonal strain matches the eigenvalues within 10 %; the axial
 //!   filament's force reverses between onset and offset with a similar size;
 //! - Fig 9A: directional channels give a smaller mean on-peak than symmetric ones;
+//! - Fig 5D's cause: every displacement- and force-clamped peak is 1–2.5 |i_o| per channel
+//!   driven half open (the channels switch), and the force clamps beyond a library's range
+//!   are found (lower bounds);
+//! - Fig 7C: F/F(8 µm) of R_b = 3, 5, 10 µm within 0.05 over 0–8 µm, and the R_b = 3 µm
+//!   snap where the CalculiX peer deck has it (tests/data/calculix/rb3_snap.json): the
+//!   first fall within 0.5 µm of CalculiX's, our forces before it within 2 % of CalculiX's;
+//! - Fig 8C1: the circumferential filament's x·ŵ1 of opposite signs at the end of the
+//!   onset and offset edges;
+//! - Fig 3 text: the sine response is at 2f (2f amplitude above 1f at 10, 50, 500 Hz) and
+//!   smaller at 500 Hz than at 50 Hz;
 //! - the figure group renders PNG + SVG and its captions.
 
 use nalgebra::Vector3;
 use wormtouch::figures::{
-    self, FigureContext, FigureOptions, appendix13, fig2, fig4, fig5, fig6, fig7, fig8, fig9, plot,
+    self, FigureContext, FigureOptions, appendix13, fig2, fig3, fig4, fig5, fig6, fig7, fig8, fig9,
+    plot,
 };
 use wormtouch::scene::ChannelModel;
 use wormtouch::scene::MeshPreset;
@@ -76,8 +89,41 @@ fn figure_numbers_behind_figs_2_to_9_and_app13() {
             "Δ {}: pre-indented {pre} pA vs standard {std} pA",
             k + 1
         );
+        // Fig 4C: the same off-step 5 + Δ → 0 after the pre-indentation and after the
+        // standard step to 5 + Δ: the same off-current.
+        let (po, so) = (peaks.pre_off_pa[k], peaks.std_off_pa[k]);
+        assert!(
+            so > 0.0 && (po - so).abs() <= 0.02 * so,
+            "Δ {}: off-peaks pre-indented {po} pA, standard {so} pA",
+            k + 1
+        );
     }
+    assert!(fig4::off_mismatch(&peaks) <= fig4::OFF_TOLERANCE);
     assert_eq!(ctx.solves, 1, "fig4 reuses the stiff worm's library");
+
+    // Fig 3's sines: at 2f, and smaller at 500 Hz than at 50 Hz.
+    let fr = fig3::frequency_response(&mut ctx, &scene, &[10.0, 50.0, 500.0]).expect("sines");
+    eprintln!(
+        "fig3 sines (f, 2f pA, 1f pA, phase °): {:?}",
+        fr.iter()
+            .map(|p| (p.f_hz, p.amp_2f_pa, p.amp_1f_pa, p.phase_2f_deg))
+            .collect::<Vec<_>>()
+    );
+    for p in &fr {
+        assert!(
+            p.amp_2f_pa > 1.5 * p.amp_1f_pa && p.amp_2f_pa > 0.0,
+            "{} Hz: 2f {} pA, 1f {} pA",
+            p.f_hz,
+            p.amp_2f_pa,
+            p.amp_1f_pa
+        );
+    }
+    assert!(fr[2].amp_2f_pa < fr[1].amp_2f_pa, "{fr:?}");
+    assert!(
+        fr[2].phase_2f_deg < fr[0].phase_2f_deg,
+        "the lag grows: {fr:?}"
+    );
+    assert_eq!(ctx.solves, 1);
 
     // Fig 7D: rise with bead radius at 4 µm (at 8 µm the channels under the bead saturate
     // and the stiff worm's peak falls from R_b = 5 to 10 µm, 28.5 → 27.0 pA on fast).
@@ -144,6 +190,41 @@ fn figure_numbers_behind_figs_2_to_9_and_app13() {
     assert!(nd.iter().all(|r| (0.5..=2.0).contains(r)), "{nd:?}");
     assert!(nf.iter().all(|r| *r > 2.0), "{nf:?}");
 
+    // Fig 5D's cause: the peak counts the channels driven half open (each 1–2.5 |i_o|;
+    // i_o = 1.6 pA open, i_s = 0.71 i_o), under both clamps and both worms.
+    let io = scene.channels.i_open_pa.abs();
+    for (what, st) in [
+        (
+            "soft, displacement",
+            fig5::displacement_stat(&mut ctx, &soft_scene, 8.0).unwrap(),
+        ),
+        (
+            "stiff, displacement",
+            fig5::displacement_stat(&mut ctx, &stiff_scene, 8.0).unwrap(),
+        ),
+        (
+            "soft, force",
+            fig5::force_stat(&mut ctx, &soft_scene, &soft, f).unwrap(),
+        ),
+        (
+            "stiff, force",
+            fig5::force_stat(&mut ctx, &stiff_scene, &stiff, f).unwrap(),
+        ),
+    ] {
+        let per = st.peak_pa / st.driven_half_open.max(1e-9);
+        assert!(
+            st.driven_half_open >= 1.0 && (1.0 * io..=2.5 * io).contains(&per),
+            "{what}: {} pA over {} channels",
+            st.peak_pa,
+            st.driven_half_open
+        );
+    }
+    assert!(!fig5::clamp_is_clipped(&soft, f) && !fig5::clamp_is_clipped(&stiff, f));
+    assert!(fig5::clamp_is_clipped(
+        &soft,
+        1.2 * soft.force_at(soft.max_depth_um())
+    ));
+
     // Fig 6A: y_h falls with p (t = 1 µm: the same scenes as Fig 5).
     let yh_soft = fig6::half_width_um(&mut ctx, fig5::SOFT_KPA, 1.0).unwrap();
     let yh_stiff = fig6::half_width_um(&mut ctx, fig5::STIFF_KPA, 1.0).unwrap();
@@ -182,6 +263,21 @@ fn figure_numbers_behind_figs_2_to_9_and_app13() {
         on * off < 0.0 && (0.5..=2.0).contains(&(off.abs() / on.abs())),
         "on {on}, off {off}"
     );
+    // 8C1: the circumferential filament, opposite signs once each edge is over (during the
+    // edge the non-monotone hoop strain gives an overshoot of one sign at both).
+    let xc = fig8::filament_response(&stiff, &w, 10_000.0, 1.0, 0.0, Vector3::x(), 1.4);
+    let held = w[half - 1];
+    let on_end = fig8::edge_end(&w, 100, held, held);
+    let off_end = fig8::edge_end(&w, half, 0.0, held);
+    assert!(
+        on_end > 100 && on_end < half && off_end > half,
+        "{on_end} {off_end}"
+    );
+    let (c_on, c_off) = (xc[on_end][0], xc[off_end][0]);
+    assert!(
+        c_on * c_off < 0.0,
+        "x·ŵ1 at the ends of the edges: {c_on}, {c_off}"
+    );
     // 8C: "orthogonal filaments generate negligible forces" (below a tenth of the axial's).
     let xo = fig8::filament_response(&stiff, &w, 10_000.0, 1.0, 0.0, Vector3::z(), 1.4);
     let fo = xo.iter().map(|q| q[0].hypot(q[1])).fold(0.0f64, f64::max);
@@ -197,4 +293,50 @@ fn figure_numbers_behind_figs_2_to_9_and_app13() {
         "on-peaks symmetric {s_on}, directional {d_on}"
     );
     assert_eq!(ctx.solves, 3);
+
+    // Fig 7C at a fixed w₀, and the R_b = 3 µm snap against the CalculiX peer deck.
+    let mut curves = Vec::new();
+    for rb in fig7::BEAD_RADII_UM {
+        let mut m = scene.mechanics.clone();
+        m.bead_radius_um = rb;
+        let lib = ctx.library(&m, "R_b").unwrap();
+        curves.push((rb, lib.w_um.clone(), lib.force_un.clone()));
+    }
+    let spread = fig7::normalized_force_spread(&curves, fig7::NORM_DEPTH_UM).unwrap();
+    assert!(spread.spread <= 0.05, "{spread:?}");
+    let snap = fig7::first_snap(&curves[0].1, &curves[0].2).expect("R_b = 3 µm snaps");
+    let ccx: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("tests/data/calculix/rb3_snap.json"),
+        )
+        .unwrap(),
+    )
+    .unwrap();
+    let ccx_f: Vec<(f64, f64)> = ccx["runs"]["s2s_h1.0"]["force_un"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| (p[0].as_f64().unwrap(), p[1].as_f64().unwrap()))
+        .collect();
+    let (cw, cf): (Vec<f64>, Vec<f64>) = ccx_f.iter().copied().unzip();
+    let ccx_snap = fig7::first_snap(&cw, &cf).expect("CalculiX snaps");
+    eprintln!("R_b = 3 µm snap: ours {snap:?}, CalculiX {ccx_snap:?}");
+    assert!(
+        (snap.after_um - ccx_snap.after_um).abs() <= 0.5,
+        "ours {snap:?}, CalculiX {ccx_snap:?}"
+    );
+    let drop = |s: &fig7::Snap| 1.0 - s.force_after_un / s.force_before_un;
+    assert!((0.02..0.15).contains(&drop(&snap)), "{snap:?}");
+    let lib3 = &curves[0];
+    for &(w, f) in ccx_f.iter().filter(|q| q.0 >= 2.0 && q.0 <= 7.0) {
+        let k = lib3.1.iter().position(|&x| (x - w).abs() < 1e-9);
+        if let Some(k) = k {
+            assert!(
+                (lib3.2[k] / f - 1.0).abs() < 0.02,
+                "w0 {w}: ours {} µN, CalculiX {f} µN",
+                lib3.2[k]
+            );
+        }
+    }
 }

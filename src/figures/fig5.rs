@@ -252,6 +252,12 @@ fn listed_sd(m: &[f64], sd: &[f64]) -> String {
         .join(" / ")
 }
 
+/// Whether a force clamp to `force_un` lies beyond the library's deepest depth, where the
+/// depth is held there ([`depth_from_force`]) and the peak is only a lower bound.
+pub fn clamp_is_clipped(lib: &DeformationLibrary, force_un: f64) -> bool {
+    lib.force_at(lib.max_depth_um()) < force_un
+}
+
 /// How far the neurite is stretched past a threshold at one depth.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Stretch {
@@ -473,7 +479,7 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
     // those peaks are lower bounds, and no fall is decided from one.
     let clipped: Vec<bool> = libs
         .iter()
-        .map(|lib| lib.force_at(lib.max_depth_um()) < f_clamp)
+        .map(|lib| clamp_is_clipped(lib, f_clamp))
         .collect();
     let step_text = |v: &[Paired]| {
         PRESSURES_KPA
