@@ -24,8 +24,9 @@ pub struct FiguresArgs {
     /// Mesh preset of the mechanics (fast, standard, fine, reference).
     #[arg(long, default_value = "fast")]
     pub preset: MeshPreset,
-    /// Realizations of the channel population per prediction.
-    #[arg(long, default_value_t = 8)]
+    /// Realizations of the channel population per prediction (64: enough that the paired
+    /// comparisons behind the checks are decided beyond 2 standard errors).
+    #[arg(long, default_value_t = 64)]
     pub realizations: usize,
     /// Cache directory for deformation libraries (default: $WORMTOUCH_CACHE, else the
     /// user's cache directory).

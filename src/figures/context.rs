@@ -17,7 +17,9 @@ use crate::scene::{MechanicsScene, MeshPreset, Scene};
 pub struct FigureOptions {
     /// Mesh preset of every mechanics scene.
     pub preset: MeshPreset,
-    /// Realizations of the channel population per prediction.
+    /// Realizations of the channel population per prediction (64 by default: with 8, the
+    /// paired differences behind Fig 4D at Δ = 1–2 µm and Fig 5D's force clamp above 16 kPa
+    /// lie within 2 standard errors of zero).
     pub realizations: usize,
     /// Where deformation libraries are cached.
     pub cache_dir: PathBuf,
@@ -29,7 +31,7 @@ impl Default for FigureOptions {
     fn default() -> Self {
         FigureOptions {
             preset: MeshPreset::Fast,
-            realizations: 8,
+            realizations: 64,
             cache_dir: mechanics::cache::cache_dir(None),
             w_max_um: 10.0,
         }

@@ -6,7 +6,9 @@
 //! Comparisons between stimuli are paired over the same channel populations
 //! ([`super::stats`]): realization k of every stimulus is the same worm.
 
-use super::stats::{DECIDED_SE, Paired, mean_sd, mean_trace, peaks_in, realization_currents};
+use super::stats::{
+    DECIDED_SE, Paired, mean_sd, mean_trace, peaks_in, realization_currents, sd_trace,
+};
 use super::{Check, Figure, FigureContext, FigureError, Mark, Panel, Series};
 use crate::predict::Prediction;
 use crate::scene::Scene;
@@ -46,6 +48,18 @@ fn decimate(t: &[f64], v: &[f64], k: usize) -> (Vec<f64>, Vec<f64>) {
         .step_by(k.max(1))
         .map(|(&a, &b)| (a, b))
         .unzip()
+}
+
+/// Dashed mean ± 1 SD lines (unlabelled) of a trace, every fifth sample.
+fn sd_lines(t: &[f64], mean: &[f64], sd: &[f64], color: usize) -> Vec<Series> {
+    [1.0, -1.0]
+        .into_iter()
+        .map(|sign| {
+            let v: Vec<f64> = mean.iter().zip(sd).map(|(m, s)| m + sign * s).collect();
+            let (tt, vv) = decimate(t, &v, 5);
+            Series::new("", tt, vv, Mark::Dashed, color)
+        })
+        .collect()
 }
 
 /// Sine frequencies of the frequency response, Hz.
@@ -497,7 +511,7 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
         caption,
         panels: vec![
             Panel {
-                title: "A  step responses".into(),
+                title: "A  step responses (10 µm ± SD dashed)".into(),
                 x_label: "t (ms)".into(),
                 y_label: "I (pA)".into(),
                 series: step_series,
@@ -511,7 +525,7 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
                 ..Panel::default()
             },
             Panel {
-                title: "B  ramp responses".into(),
+                title: "B  ramp responses (3790 µm/s ± SD dashed)".into(),
                 x_label: "t (ms)".into(),
                 y_label: "I (pA)".into(),
                 series: ramp_series,

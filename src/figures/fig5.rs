@@ -613,8 +613,8 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
          is stretched past threshold opens fully, one below it hardly at all. The channels per \
          realization that a stimulus drives at least half open are {driven_d} under the \
          displacement clamp and {driven_f} under the force clamp, and every peak of D is \
-         {pc_lo:.2}–{pc_hi:.2} pA per such channel (i_o = {io} pA, i_s/i_o = {isr}): the U of \
-         the displacement clamp and the force clamp's last step are those counts'. Which \
+         {pc_lo:.2}–{pc_hi:.2} pA per such channel (i_o = {io} pA, i_s/i_o = {isr}): both curves \
+         have the shape of those counts. Which \
          channels cross is set by each channel's angle and filament direction, not by the \
          dimple's extent: the length of neurite whose largest tangential strain exceeds g0/g1 \
          is {len_d} µm (displacement clamp), which does not follow the peaks.",
