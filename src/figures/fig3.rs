@@ -288,6 +288,10 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
             Mark::Line,
             c + 1,
         ));
+        if k == 9 {
+            // The paper's dot-dashed ±1 SD lines, for the largest step.
+            step_series.extend(sd_lines(&t, &mean, &sd_trace(&cur), c + 1));
+        }
         let (tt, d) = decimate(&t, w, 5);
         step_stim.push(Series::new("", tt, d, Mark::Line, c + 1));
     }
@@ -321,6 +325,9 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
             Mark::Line,
             k + 1,
         ));
+        if k + 1 == ramps.len() {
+            ramp_series.extend(sd_lines(&t, &mean, &sd_trace(&cur), k + 1));
+        }
         let (tt, d) = decimate(&t, w, 5);
         ramp_stim.push(Series::new("", tt, d, Mark::Line, k + 1));
     }
