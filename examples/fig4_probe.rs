@@ -19,6 +19,7 @@ fn main() -> anyhow::Result<()> {
         realizations: std::env::var("N").map_or(8, |v| v.parse().unwrap()),
         cache_dir: dir.clone(),
         w_max_um: 10.0,
+        scene: None,
     };
     let mut ctx = FigureContext::new(opts, &mut quiet);
     let mut scene = ctx.scene();

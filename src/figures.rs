@@ -22,6 +22,7 @@ pub mod fig8;
 pub mod fig9;
 pub mod plot;
 pub mod stats;
+pub mod validation;
 pub mod workprecision;
 
 use std::path::{Path, PathBuf};

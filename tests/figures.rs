@@ -43,6 +43,7 @@ fn options(dir: &std::path::Path) -> FigureOptions {
         realizations: 2,
         cache_dir: dir.to_path_buf(),
         w_max_um: 10.0,
+        scene: None,
     }
 }
 

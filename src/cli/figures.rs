@@ -28,6 +28,10 @@ pub struct FiguresArgs {
     /// comparisons behind the checks are decided beyond 2 standard errors).
     #[arg(long, default_value_t = 64)]
     pub realizations: usize,
+    /// Scene file every figure starts from (default: the stiff worm), e.g.
+    /// scenes/soft_worm.toml; its preset and realizations are the run's.
+    #[arg(long)]
+    pub scene: Option<PathBuf>,
     /// Cache directory for deformation libraries (default: $WORMTOUCH_CACHE, else the
     /// user's cache directory).
     #[arg(long)]
@@ -35,6 +39,11 @@ pub struct FiguresArgs {
     /// Print one JSON document (files, captions, checks) on stdout.
     #[arg(long)]
     pub json: bool,
+    /// Rewrite the generated `figures` region of this Markdown file (between the lines
+    /// `<!-- generated:figures begin -->` and `<!-- generated:figures end -->`) with every
+    /// check this run measured: docs/VALIDATION.md.
+    #[arg(long)]
+    pub validation: Option<PathBuf>,
     /// Exit 1 when any reproduction check differs from the paper (without it, the
     /// differences are listed and the command exits 0 once every figure is written).
     #[arg(long)]
@@ -54,6 +63,10 @@ pub fn run(args: FiguresArgs) -> anyhow::Result<ExitCode> {
         preset: args.preset,
         realizations: args.realizations,
         cache_dir: cache::cache_dir(args.cache.as_deref()),
+        scene: match &args.scene {
+            Some(p) => Some(wormtouch::scene::Scene::from_file(p)?),
+            None => None,
+        },
         ..FigureOptions::default()
     };
     let bar = ProgressBar::new(selected.len() as u64);
@@ -124,6 +137,28 @@ pub fn run(args: FiguresArgs) -> anyhow::Result<ExitCode> {
             files.len(),
             args.out.display()
         );
+    }
+    if let Some(doc) = &args.validation {
+        let text = std::fs::read_to_string(doc)
+            .with_context(|| format!("reading {}", doc.display()))?;
+        let command = format!(
+            "wormtouch figures --out {} --preset {} --realizations {}{}{} --validation {}",
+            args.out.display(),
+            args.preset,
+            args.realizations,
+            args.scene
+                .as_ref()
+                .map(|s| format!(" --scene {}", s.display()))
+                .unwrap_or_default(),
+            args.only
+                .as_deref()
+                .map(|o| format!(" --only {o}"))
+                .unwrap_or_default(),
+            doc.display()
+        );
+        let body = figures::validation::figures_section(&made, &command);
+        let new = figures::validation::replace_region(&text, "figures", &body, &doc.display().to_string())?;
+        std::fs::write(doc, new).with_context(|| format!("writing {}", doc.display()))?;
     }
     let checks: usize = made.iter().map(|f| f.checks.len()).sum();
     if !failed.is_empty() {

@@ -25,6 +25,10 @@ pub struct FigureOptions {
     pub cache_dir: PathBuf,
     /// Deepest depth of every library, µm (one value, so figures share the cache).
     pub w_max_um: f64,
+    /// The scene every figure starts from (`None`: the default stiff worm); its mesh
+    /// preset and realizations are replaced by the run's. Figures that vary p, t or R_b
+    /// (Figs 5–7) vary them from this scene.
+    pub scene: Option<Scene>,
 }
 
 impl Default for FigureOptions {
@@ -34,6 +38,7 @@ impl Default for FigureOptions {
             realizations: 64,
             cache_dir: mechanics::cache::cache_dir(None),
             w_max_um: 10.0,
+            scene: None,
         }
     }
 }
@@ -92,9 +97,10 @@ impl<'a> FigureContext<'a> {
         (self.progress)(message);
     }
 
-    /// The default scene with the run's preset and realizations.
+    /// The run's scene ([`FigureOptions::scene`], else the default stiff worm) with the
+    /// run's preset and realizations.
     pub fn scene(&self) -> Scene {
-        let mut s = Scene::default();
+        let mut s = self.options.scene.clone().unwrap_or_default();
         s.mechanics.preset = self.options.preset;
         s.channels.realizations = self.options.realizations;
         s
