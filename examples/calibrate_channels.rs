@@ -6,6 +6,7 @@
 //! fraction, the 10 µm step's on/off peaks and half-decay time, the pre-indentation gain
 //! (5 → 10 µm against 0 → 5 µm), the dominant frequency of the answer to a 100 Hz sine,
 //! and the peaks of ramps to 8 µm at three speeds.
+//! `P_KPA=1.6` runs the same grid on the soft worm (scenes/soft_worm.toml).
 
 use std::sync::Arc;
 
@@ -48,6 +49,11 @@ fn main() -> anyhow::Result<()> {
     let realizations: usize = args.get(2).map_or(Ok(16), |s| s.parse())?;
     let mut scene = Scene::default();
     scene.mechanics.preset = preset;
+    // P_KPA: the internal pressure of the calibration (default the stiff worm's 40 kPa;
+    // 1.6 for the soft worm of scenes/soft_worm.toml).
+    if let Ok(p) = std::env::var("P_KPA") {
+        scene.mechanics.pressure_kpa = p.parse()?;
+    }
     scene.channels.realizations = realizations;
     let dir = cache::cache_dir(None);
     let (lib, _) =

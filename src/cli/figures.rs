@@ -139,8 +139,8 @@ pub fn run(args: FiguresArgs) -> anyhow::Result<ExitCode> {
         );
     }
     if let Some(doc) = &args.validation {
-        let text = std::fs::read_to_string(doc)
-            .with_context(|| format!("reading {}", doc.display()))?;
+        let text =
+            std::fs::read_to_string(doc).with_context(|| format!("reading {}", doc.display()))?;
         let command = format!(
             "wormtouch figures --out {} --preset {} --realizations {}{}{} --validation {}",
             args.out.display(),
@@ -157,7 +157,12 @@ pub fn run(args: FiguresArgs) -> anyhow::Result<ExitCode> {
             doc.display()
         );
         let body = figures::validation::figures_section(&made, &command);
-        let new = figures::validation::replace_region(&text, "figures", &body, &doc.display().to_string())?;
+        let new = figures::validation::replace_region(
+            &text,
+            "figures",
+            &body,
+            &doc.display().to_string(),
+        )?;
         std::fs::write(doc, new).with_context(|| format!("writing {}", doc.display()))?;
     }
     let checks: usize = made.iter().map(|f| f.checks.len()).sum();

@@ -41,7 +41,12 @@ pub fn markers(name: &str) -> (String, String) {
 
 /// `text` with the lines between the markers of region `name` replaced by `body` (which
 /// gets a trailing newline if it lacks one). `file` names the document in errors.
-pub fn replace_region(text: &str, name: &str, body: &str, file: &str) -> Result<String, RegionError> {
+pub fn replace_region(
+    text: &str,
+    name: &str,
+    body: &str,
+    file: &str,
+) -> Result<String, RegionError> {
     let (begin, end) = markers(name);
     let find = |marker: &str| -> Result<usize, RegionError> {
         let mut hits = text.match_indices(marker).map(|(k, _)| k);
@@ -155,11 +160,22 @@ mod tests {
     #[test]
     fn missing_or_disordered_markers_name_the_file() {
         let e = replace_region("no markers", "figures", "b", "docs/V.md").unwrap_err();
-        assert!(e.to_string().contains("docs/V.md") && e.to_string().contains("generated:figures begin"), "{e}");
+        assert!(
+            e.to_string().contains("docs/V.md")
+                && e.to_string().contains("generated:figures begin"),
+            "{e}"
+        );
         let rev = "<!-- generated:x end -->\n<!-- generated:x begin -->\n";
-        assert!(matches!(replace_region(rev, "x", "b", "f").unwrap_err(), RegionError::Disordered { .. }));
-        let twice = "<!-- generated:x begin -->\n<!-- generated:x begin -->\n<!-- generated:x end -->\n";
-        assert!(matches!(replace_region(twice, "x", "b", "f").unwrap_err(), RegionError::Disordered { .. }));
+        assert!(matches!(
+            replace_region(rev, "x", "b", "f").unwrap_err(),
+            RegionError::Disordered { .. }
+        ));
+        let twice =
+            "<!-- generated:x begin -->\n<!-- generated:x begin -->\n<!-- generated:x end -->\n";
+        assert!(matches!(
+            replace_region(twice, "x", "b", "f").unwrap_err(),
+            RegionError::Disordered { .. }
+        ));
     }
 
     #[test]
