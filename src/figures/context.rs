@@ -17,21 +17,28 @@ use crate::scene::{MechanicsScene, MeshPreset, Scene};
 pub struct FigureOptions {
     /// Mesh preset of every mechanics scene.
     pub preset: MeshPreset,
-    /// Realizations of the channel population per prediction.
+    /// Realizations of the channel population per prediction (64 by default: with 8, the
+    /// paired differences behind Fig 4D at Δ = 1–2 µm and Fig 5D's force clamp above 16 kPa
+    /// lie within 2 standard errors of zero).
     pub realizations: usize,
     /// Where deformation libraries are cached.
     pub cache_dir: PathBuf,
     /// Deepest depth of every library, µm (one value, so figures share the cache).
     pub w_max_um: f64,
+    /// The scene every figure starts from (`None`: the default stiff worm); its mesh
+    /// preset and realizations are replaced by the run's. Figures that vary p, t or R_b
+    /// (Figs 5–7) vary them from this scene.
+    pub scene: Option<Scene>,
 }
 
 impl Default for FigureOptions {
     fn default() -> Self {
         FigureOptions {
             preset: MeshPreset::Fast,
-            realizations: 8,
+            realizations: 64,
             cache_dir: mechanics::cache::cache_dir(None),
             w_max_um: 10.0,
+            scene: None,
         }
     }
 }
@@ -57,6 +64,10 @@ const PROTOCOLS: &[(&str, &str)] = &[
     (
         "no_pre_indent_steps.toml",
         include_str!("../../protocols/no_pre_indent_steps.toml"),
+    ),
+    (
+        "pre_indent_to_rest.toml",
+        include_str!("../../protocols/pre_indent_to_rest.toml"),
     ),
 ];
 
@@ -86,9 +97,10 @@ impl<'a> FigureContext<'a> {
         (self.progress)(message);
     }
 
-    /// The default scene with the run's preset and realizations.
+    /// The run's scene ([`FigureOptions::scene`], else the default stiff worm) with the
+    /// run's preset and realizations.
     pub fn scene(&self) -> Scene {
-        let mut s = Scene::default();
+        let mut s = self.options.scene.clone().unwrap_or_default();
         s.mechanics.preset = self.options.preset;
         s.channels.realizations = self.options.realizations;
         s
