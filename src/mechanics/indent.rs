@@ -24,8 +24,8 @@ use super::energy;
 use super::mesh::{SectorMesh, graded_edges};
 use super::pressurize::{ElementChoice, NoStressGeometry, TubeLoads, end_load, find_no_stress};
 use super::solver::{
-    Control, FaceLoad, Model, NewtonParams, Progress, SolveError, SolveReport, State, StepReport,
-    Workspace, newton,
+    Control, FaceLoad, Model, NewtonOutcome, NewtonParams, Progress, SolveError, SolveReport,
+    State, StepReport, TimeSplit, Workspace, newton,
 };
 use crate::scene::{Ends, Gluing, MechanicsScene, MeshPreset};
 
@@ -320,36 +320,45 @@ impl IndentationModel {
             })
         };
         let out = newton(&model, &mut ws, &mut state, params, &mut prog);
-        if out.stopped {
+        let stats = out.stats();
+        let partial = |report: &SolveReport, ws: &Workspace| {
+            let mut r = report.clone();
+            r.time.add(&ws.time);
+            r
+        };
+        if let NewtonOutcome::Stopped(_) = out {
             return Err(SolveError::Stopped {
                 stage: "pressurize",
                 load: scene.pressure_kpa,
-            });
-        }
-        if out.non_finite {
-            return Err(SolveError::NonFinite {
-                stage: "pressurize",
-                load: scene.pressure_kpa,
-                step: 0,
-                iter: out.iterations,
+                report: Box::new(partial(&report, &ws)),
             });
         }
         report.steps.push(StepReport {
             stage: "pressurize",
             load: scene.pressure_kpa,
-            iterations: out.iterations,
-            residual_un: out.residual_un,
-            converged: out.converged,
+            iterations: stats.iterations,
+            residual_un: stats.residual_un,
+            converged: out.converged(),
             active_contacts: 0,
         });
-        if !out.converged {
+        if let NewtonOutcome::Failed { cause, .. } = out {
+            return Err(cause.into_error(
+                "pressurize",
+                scene.pressure_kpa,
+                0,
+                stats.iterations,
+                partial(&report, &ws),
+            ));
+        }
+        if !out.converged() {
             return Err(SolveError::NoConvergence {
                 stage: "pressurize",
                 load: scene.pressure_kpa,
                 step: 0,
                 increment: 0.0,
-                iters: out.iterations,
-                residual: out.residual_un,
+                iters: stats.iterations,
+                residual: stats.residual_un,
+                report: Box::new(partial(&report, &ws)),
             });
         }
         let _ = t_eq;
@@ -470,22 +479,24 @@ impl IndentationModel {
                 &self.params,
                 &mut prog,
             );
-            if out.stopped {
+            let stats = out.stats();
+            if let NewtonOutcome::Stopped(_) = out {
                 return Err(SolveError::Stopped {
                     stage: "indent",
                     load: next,
+                    report: Box::new(self.partial_report(&time0)),
                 });
             }
             let active = self.state.active.iter().filter(|a| **a).count();
             self.report.steps.push(StepReport {
                 stage: "indent",
                 load: next,
-                iterations: out.iterations,
-                residual_un: out.residual_un,
-                converged: out.converged,
+                iterations: stats.iterations,
+                residual_un: stats.residual_un,
+                converged: out.converged(),
                 active_contacts: active,
             });
-            if out.converged {
+            if out.converged() {
                 self.previous = Some((saved, self.depth_um));
                 self.depth_um = next;
                 self.n_steps += 1;
@@ -497,15 +508,17 @@ impl IndentationModel {
                 cuts += 1;
                 inc *= 0.5;
                 if cuts > self.params.max_cuts {
-                    if out.non_finite {
-                        return Err(SolveError::NonFinite {
-                            stage: "indent",
-                            load: next,
+                    let report = self.partial_report(&time0);
+                    if let NewtonOutcome::Failed { cause, .. } = out {
+                        return Err(cause.into_error(
+                            "indent",
+                            next,
                             step,
-                            iter: out.iterations,
-                        });
+                            stats.iterations,
+                            report,
+                        ));
                     }
-                    let reason = if out.indefinite {
+                    let reason = if stats.indefinite {
                         format!(
                             "the tangent stiffness is not positive definite there even with the \
                              bead held: the indentation stiffness vanishes (the equilibrium \
@@ -522,9 +535,10 @@ impl IndentationModel {
                         converged_um: self.depth_um,
                         step,
                         increment: inc * 2.0,
-                        iters: out.iterations,
-                        residual: out.residual_un,
+                        iters: stats.iterations,
+                        residual: stats.residual_un,
                         reason,
+                        report: Box::new(report),
                     });
                 }
             }
@@ -534,6 +548,14 @@ impl IndentationModel {
         self.report.time.add(&t);
         self.report.wall_s += t0.elapsed().as_secs_f64();
         Ok(())
+    }
+
+    /// The convergence record so far, with the time since the indentation's start
+    /// `time0` (a snapshot of the workspace's counters).
+    fn partial_report(&self, time0: &TimeSplit) -> SolveReport {
+        let mut r = self.report.clone();
+        r.time.add(&self.ws.time.since(time0));
+        r
     }
 
     /// Where the contact is: (active nodes, largest polar angle of an active node on the
@@ -562,13 +584,13 @@ impl IndentationModel {
     /// How many times the Cholesky factorization of the tangent failed (not positive
     /// definite) and the solver fell back to LU, since the model was built.
     pub fn lu_fallbacks(&self) -> usize {
-        self.ws.lu_fallbacks
+        self.ws.lu_fallbacks()
     }
 
     /// Of [`IndentationModel::lu_fallbacks`], how many were solved with the shifted
     /// (regularized) tangent `K + μ D` instead of LU.
     pub fn regularized_solves(&self) -> usize {
-        self.ws.regularized
+        self.ws.regularized()
     }
 
     /// What the CalculiX export needs: the model, the pressurized state, the pressurized

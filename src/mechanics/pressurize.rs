@@ -21,8 +21,8 @@ use super::element::{Svk, deformation_gradient_at};
 use super::mesh::SectorMesh;
 use super::reference;
 use super::solver::{
-    Control, FaceLoad, Model, NewtonParams, Progress, SolveError, SolveReport, State, StepReport,
-    Workspace, newton,
+    Control, FaceLoad, Model, NewtonOutcome, NewtonParams, Progress, SolveError, SolveReport,
+    State, StepReport, Workspace, newton,
 };
 
 /// Element family and through-thickness resolution shared by ring and indentation models.
@@ -309,21 +309,28 @@ pub fn pressurize_ring_from(
             })
         };
         let out = newton(&model, &mut ws, &mut s, params, &mut prog);
-        if out.stopped {
+        let stats = out.stats();
+        let partial = |report: &SolveReport, ws: &Workspace| {
+            let mut r = report.clone();
+            r.time = ws.time.since(&time0);
+            r
+        };
+        if let NewtonOutcome::Stopped(_) = out {
             return Err(SolveError::Stopped {
                 stage: "pressurize",
                 load: load_kpa,
+                report: Box::new(partial(&report, &ws)),
             });
         }
         report.steps.push(StepReport {
             stage: "pressurize",
             load: load_kpa,
-            iterations: out.iterations,
-            residual_un: out.residual_un,
-            converged: out.converged,
+            iterations: stats.iterations,
+            residual_un: stats.residual_un,
+            converged: out.converged(),
             active_contacts: 0,
         });
-        if out.converged {
+        if out.converged() {
             done = next;
             step += 1;
             if cuts == 0 {
@@ -334,13 +341,24 @@ pub fn pressurize_ring_from(
             cuts += 1;
             inc *= 0.5;
             if cuts > params.max_cuts {
+                let report = partial(&report, &ws);
+                if let NewtonOutcome::Failed { cause, .. } = out {
+                    return Err(cause.into_error(
+                        "pressurize",
+                        load_kpa,
+                        step,
+                        stats.iterations,
+                        report,
+                    ));
+                }
                 return Err(SolveError::NoConvergence {
                     stage: "pressurize",
                     load: load_kpa,
                     step,
                     increment: inc * 2.0 * loads.inner_mpa * 1e3,
-                    iters: out.iterations,
-                    residual: out.residual_un,
+                    iters: stats.iterations,
+                    residual: stats.residual_un,
+                    report: Box::new(report),
                 });
             }
         }
@@ -536,6 +554,7 @@ pub fn find_no_stress(
                 increment: 0.0,
                 iters: it,
                 residual: f[0].abs().max(f[1].abs()),
+                report: Box::new(report),
             });
         }
         // Jacobian by forward differences
@@ -557,6 +576,7 @@ pub fn find_no_stress(
                 increment: 0.0,
                 iters: it,
                 residual: f[0].abs().max(f[1].abs()),
+                report: Box::new(report),
             });
         }
         let dx0 = (f[0] * jac[1][1] - f[1] * jac[0][1]) / det;

@@ -19,7 +19,7 @@
 
 use super::duo::DisjointSlice;
 use faer::dyn_stack::{MemBuffer, MemStack};
-use faer::linalg::cholesky::llt::factor::{cholesky_in_place, cholesky_in_place_scratch};
+use faer::linalg::cholesky::llt::factor::{LltError, cholesky_in_place, cholesky_in_place_scratch};
 use faer::linalg::matmul::matmul;
 use faer::linalg::matmul::triangular::{BlockStructure, matmul as triangular_matmul};
 use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
@@ -64,6 +64,28 @@ struct Scratch {
     /// A second copy of a top supernode's block (thread 1 gathers its updates there).
     block: Vec<f64>,
     stack: MemBuffer,
+}
+
+/// Where a numeric Cholesky factorization stopped: the column, in the factor's
+/// elimination order, whose pivot was not positive (the matrix is not positive
+/// definite) or not finite.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct PivotFailure {
+    /// Column of the failing pivot (0-based, in elimination order).
+    pub column: usize,
+    /// The pivot was NaN or infinite rather than ≤ 0.
+    pub non_finite: bool,
+}
+
+impl std::fmt::Display for PivotFailure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let what = if self.non_finite {
+            "not finite"
+        } else {
+            "not positive"
+        };
+        write!(f, "pivot {} is {what}", self.column)
+    }
 }
 
 /// The lower triangle of the (permuted) matrix to factor, CSC with sorted rows.
@@ -226,9 +248,10 @@ impl TreeLlt {
     }
 
     /// Numeric factorization of `a` (the lower triangle, in the structure's order) into
-    /// `l` (faer's supernodal value layout). False where a pivot is not positive (the
-    /// matrix is not positive definite) or a value is not finite.
-    pub fn factor(&mut self, a: LowerCsc<'_>, l: &mut [f64]) -> bool {
+    /// `l` (faer's supernodal value layout). Fails at the first pivot (in the order the
+    /// plan factors them) that is not positive (the matrix is not positive definite) or
+    /// not finite; where both threads fail, the one with the lower column is reported.
+    pub fn factor(&mut self, a: LowerCsc<'_>, l: &mut [f64]) -> Result<(), PivotFailure> {
         assert_eq!(l.len(), *self.val_ptr.last().unwrap_or(&0));
         assert_eq!(a.col_ptr.len(), self.n + 1);
         let blocks = DisjointSlice::new(l);
@@ -249,19 +272,19 @@ impl TreeLlt {
             || plan.factor_bin(0, a, blocks, s0),
             || plan.factor_bin(1, a, blocks, s1),
         );
-        if !(ok0 && ok1) {
-            return false;
+        match (ok0, ok1) {
+            (Ok(()), Ok(())) => {}
+            (Err(e), Ok(())) | (Ok(()), Err(e)) => return Err(e),
+            (Err(e0), Err(e1)) => return Err(if e0.column <= e1.column { e0 } else { e1 }),
         }
         // Phase 2: the top, in order; both bins are complete.
         for s in 0..plan.bin.len() {
             if plan.bin[s] != TOP {
                 continue;
             }
-            if !plan.factor_top(s, a, blocks, s0, s1) {
-                return false;
-            }
+            plan.factor_top(s, a, blocks, s0, s1)?;
         }
-        true
+        Ok(())
     }
 }
 
@@ -284,7 +307,7 @@ impl Plan<'_> {
         a: LowerCsc<'_>,
         blocks: &DisjointSlice,
         scr: &mut Scratch,
-    ) -> bool {
+    ) -> Result<(), PivotFailure> {
         for s in 0..self.bin.len() {
             if self.bin[s] != b {
                 continue;
@@ -298,11 +321,9 @@ impl Plan<'_> {
                 self.update(s, d, ls, blocks, &scr.local, &mut scr.product);
             }
             self.clear_local(s, &mut scr.local);
-            if !self.finish(s, ls, scr) {
-                return false;
-            }
+            self.finish(s, ls, scr)?;
         }
-        true
+        Ok(())
     }
 
     fn factor_top(
@@ -312,7 +333,7 @@ impl Plan<'_> {
         blocks: &DisjointSlice,
         s0: &mut Scratch,
         s1: &mut Scratch,
-    ) -> bool {
+    ) -> Result<(), PivotFailure> {
         let range = self.val_ptr[s]..self.val_ptr[s + 1];
         let len = range.len();
         // SAFETY: phase 2 runs after both bins; block s is written only here, and the
@@ -463,32 +484,36 @@ impl Plan<'_> {
     }
 
     /// Dense Cholesky of block s's diagonal part and the solve for the rows below.
-    fn finish(&self, s: usize, ls: &mut [f64], scr: &mut Scratch) -> bool {
+    fn finish(&self, s: usize, ls: &mut [f64], scr: &mut Scratch) -> Result<(), PivotFailure> {
         let (w, m, _) = self.shape(s);
         let lm = MatMut::from_column_major_slice_mut(ls, m, w);
         let (mut top, bot) = lm.split_at_row_mut(w);
-        if top
+        if let Some(k) = top
             .rb()
             .diagonal()
             .column_vector()
             .iter()
-            .any(|v| !v.is_finite())
+            .position(|v| !v.is_finite())
         {
-            return false;
+            return Err(PivotFailure {
+                column: self.begin[s] + k,
+                non_finite: true,
+            });
         }
-        if cholesky_in_place(
+        if let Err(LltError::NonPositivePivot { index }) = cholesky_in_place(
             top.rb_mut(),
             Default::default(),
             Par::Seq,
             MemStack::new(&mut scr.stack),
             Default::default(),
-        )
-        .is_err()
-        {
-            return false;
+        ) {
+            return Err(PivotFailure {
+                column: self.begin[s] + index,
+                non_finite: false,
+            });
         }
         solve_lower_triangular_in_place(top.rb(), bot.transpose_mut(), Par::Seq);
-        true
+        Ok(())
     }
 }
 
@@ -635,7 +660,7 @@ mod tests {
             row_idx: &lri,
             values: &lv,
         };
-        assert!(tree.factor(a, &mut l_tree));
+        tree.factor(a, &mut l_tree).expect("positive definite");
         let scale = l_faer.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         let diff = l_faer
             .iter()
@@ -647,7 +672,7 @@ mod tests {
         );
         // twice in a row (buffers reused) gives the same bits
         let mut again = vec![0.0; sym.len_val()];
-        assert!(tree.factor(a, &mut again));
+        tree.factor(a, &mut again).expect("positive definite");
         assert!(
             again
                 .iter()
@@ -663,10 +688,20 @@ mod tests {
                 row_idx: &lri,
                 values: &bad,
             };
-            assert!(!tree.factor(a, &mut l_tree), "column {col}");
+            let failure = tree
+                .factor(a, &mut l_tree)
+                .expect_err("not positive definite");
+            assert_eq!(
+                failure,
+                PivotFailure {
+                    column: col,
+                    non_finite: false
+                },
+                "column {col}"
+            );
         }
         // and the factor is still right afterwards
-        assert!(tree.factor(a, &mut l_tree));
+        tree.factor(a, &mut l_tree).expect("positive definite");
         assert!(
             l_tree
                 .iter()

@@ -1,0 +1,201 @@
+//! The bead's contact in Newton's system: the active-set update and the contact forces
+//! λ of a state ([`contact_step`]), and the elimination of the active constraints from
+//! the tangent system (`x = T y + t`: tangent `Tᵀ K T`, right-hand side `Tᵀ (b − K t)`).
+//! The rigid sphere itself (gap, normal, curvature) is `mechanics::contact`.
+
+use std::time::Instant;
+
+use super::Workspace;
+use super::model::{FIXED, Model, State};
+
+/// One active contact node, as eliminated from Newton's system.
+/// One active contact node, as eliminated from Newton's system.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Eliminated {
+    /// Slot of the node among the contact candidates.
+    pub node_slot: usize,
+    /// Dependent equation and the node's other free equations with their coefficients.
+    pub d: usize,
+    pub others: [(usize, f64); 2],
+    pub n_others: usize,
+    /// Offset of the dependent increment: −g / n_d.
+    pub offset: f64,
+}
+
+impl Workspace {
+    /// Adds the contact Hessian `−λ (I − n nᵀ)/|x − c|` of the active nodes to the tangent,
+    /// then eliminates their constraints: tangent `Tᵀ K T`, right-hand side
+    /// `Tᵀ (rhs − K t)`, identity rows for the dependent equations.
+    // Index loops over the node's coupled components read clearer than iterators here.
+    #[allow(clippy::needless_range_loop)]
+    pub(super) fn eliminate(
+        &mut self,
+        model: &Model,
+        s: &State,
+        elim: &[Eliminated],
+        rhs: &mut [f64],
+    ) {
+        let t0 = Instant::now();
+        let Some(ct) = &model.contact else { return };
+        for e in elim {
+            let node = ct.nodes[e.node_slot];
+            let ev = ct.evaluate(model.position(s, node));
+            let lam = s.lam[e.node_slot];
+            let slots = &self.pattern.contact_map[e.node_slot];
+            for i in 0..3 {
+                for k in 0..3 {
+                    let p = slots[i][k];
+                    if p != FIXED {
+                        self.values[p as usize] -= lam * ev.curvature[i][k];
+                    }
+                }
+            }
+        }
+        // rhs − K t (original columns d)
+        for e in elim {
+            for p in self.pattern.col_ptr[e.d]..self.pattern.col_ptr[e.d + 1] {
+                rhs[self.pattern.row_idx[p]] -= self.values[p] * e.offset;
+            }
+        }
+        // column operations: K T
+        for e in elim {
+            let (pd, len) = (
+                self.pattern.col_ptr[e.d],
+                self.pattern.col_ptr[e.d + 1] - self.pattern.col_ptr[e.d],
+            );
+            for &(eq, a) in &e.others[..e.n_others] {
+                let pe = self.pattern.col_ptr[eq];
+                for k in 0..len {
+                    self.values[pe + k] += a * self.values[pd + k];
+                }
+            }
+        }
+        // row operations: Tᵀ (K T), and Tᵀ on the right-hand side
+        for e in elim {
+            let (pd, len) = (
+                self.pattern.col_ptr[e.d],
+                self.pattern.col_ptr[e.d + 1] - self.pattern.col_ptr[e.d],
+            );
+            for &(eq, a) in &e.others[..e.n_others] {
+                let pe = self.pattern.col_ptr[eq];
+                for k in 0..len {
+                    let (td, te) = (
+                        self.pattern.transpose[pd + k],
+                        self.pattern.transpose[pe + k],
+                    );
+                    self.values[te] += a * self.values[td];
+                }
+                rhs[eq] += a * rhs[e.d];
+            }
+        }
+        // identity rows and columns for the dependent equations
+        for e in elim {
+            for p in self.pattern.col_ptr[e.d]..self.pattern.col_ptr[e.d + 1] {
+                let t = self.pattern.transpose[p];
+                self.values[p] = 0.0;
+                self.values[t] = 0.0;
+                if self.pattern.row_idx[p] == e.d {
+                    self.values[p] = 1.0;
+                }
+            }
+            rhs[e.d] = 0.0;
+        }
+        self.time.contact_s += t0.elapsed().as_secs_f64();
+    }
+
+    /// The right-hand side part of [`Workspace::eliminate`] with the kept (pre-elimination)
+    /// tangent `saved`: `Tᵀ (rhs − K t)`, zero for the dependent equations.
+    pub(super) fn eliminate_rhs_only(&mut self, elim: &[Eliminated], rhs: &mut [f64]) {
+        let t0 = Instant::now();
+        for e in elim {
+            for p in self.pattern.col_ptr[e.d]..self.pattern.col_ptr[e.d + 1] {
+                rhs[self.pattern.row_idx[p]] -= self.saved[p] * e.offset;
+            }
+        }
+        for e in elim {
+            for &(eq, a) in &e.others[..e.n_others] {
+                rhs[eq] += a * rhs[e.d];
+            }
+        }
+        for e in elim {
+            rhs[e.d] = 0.0;
+        }
+        self.time.contact_s += t0.elapsed().as_secs_f64();
+    }
+}
+
+/// Active-set bookkeeping for the state `s` with residual `r` (no contact forces):
+/// updates λ of active nodes, returns the eliminated constraints, the equilibrium
+/// residual with the contact forces applied (`r − Σ λ n`, dependent rows zeroed), the
+/// largest violation of the contact conditions (µm), and whether the set changed.
+pub(super) fn contact_step(
+    model: &Model,
+    s: &mut State,
+    r: &[f64],
+    update_set: bool,
+    gap_tol: f64,
+    force_tol: f64,
+) -> (Vec<Eliminated>, Vec<f64>, f64, bool) {
+    let mut rc = r.to_vec();
+    let mut elim = Vec::new();
+    let mut violation: f64 = 0.0;
+    let mut changed = false;
+    let Some(ct) = &model.contact else {
+        return (elim, rc, 0.0, false);
+    };
+    for (l, &node) in ct.nodes.iter().enumerate() {
+        let ev = ct.evaluate(model.position(s, node));
+        let n = ev.normal;
+        // dependent component: the free one with the largest |n_c|
+        let mut d = None;
+        for c in 0..3 {
+            let eq = model.dof[3 * node + c];
+            if eq != FIXED && d.is_none_or(|(_, best): (usize, usize)| n[c].abs() > n[best].abs()) {
+                d = Some((eq as usize, c));
+            }
+        }
+        let Some((d_eq, dc)) = d else { continue };
+        if n[dc].abs() < 1e-3 {
+            continue;
+        }
+        let lam = r[d_eq] / n[dc];
+        if update_set {
+            if s.active[l] && lam < -10.0 * force_tol {
+                s.active[l] = false;
+                changed = true;
+            } else if !s.active[l] && ev.gap_um < -gap_tol {
+                s.active[l] = true;
+                changed = true;
+            }
+        }
+        if !s.active[l] {
+            s.lam[l] = 0.0;
+            violation = violation.max(-ev.gap_um);
+            continue;
+        }
+        s.lam[l] = lam;
+        violation = violation.max(ev.gap_um.abs());
+        let mut others = [(0usize, 0.0f64); 2];
+        let mut k = 0;
+        for c in 0..3 {
+            let eq = model.dof[3 * node + c];
+            if eq == FIXED {
+                continue;
+            }
+            rc[eq as usize] -= lam * n[c];
+            if c != dc {
+                others[k] = (eq as usize, -n[c] / n[dc]);
+                k += 1;
+            }
+        }
+        rc[d_eq] = 0.0;
+        elim.push(Eliminated {
+            node_slot: l,
+            d: d_eq,
+            others,
+            n_others: k,
+            offset: -ev.gap_um / n[dc],
+        });
+    }
+    (elim, rc, violation, changed)
+}
