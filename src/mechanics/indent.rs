@@ -190,6 +190,7 @@ impl IndentationModel {
         observer: &mut dyn FnMut(Progress) -> Control,
     ) -> Result<IndentationModel, SolveError> {
         check_scene(scene)?;
+        params.validate()?;
         if !mp.quarter && scene.ends == Ends::Plugged {
             return Err(SolveError::Invalid(
                 "the half model supports free ends only".into(),

@@ -212,6 +212,7 @@ pub fn pressurize_ring_from(
     observer: &mut dyn FnMut(Progress) -> Control,
 ) -> Result<RingState, SolveError> {
     let t_wall = Instant::now();
+    params.validate()?;
     if !(r_in0_um > 0.0 && r_out0_um > r_in0_um && r_out0_um.is_finite()) {
         return Err(SolveError::Invalid(format!(
             "ring radii r_in0 = {r_in0_um}, r_out0 = {r_out0_um} µm: expected 0 < r_in0 < r_out0"

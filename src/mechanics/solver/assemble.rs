@@ -257,3 +257,103 @@ fn face_pressure(
 fn skew(v: [f64; 3]) -> [[f64; 3]; 3] {
     [[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]]
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::testing::{rel_diff, tube, wobble};
+    use super::*;
+
+    /// The inner pressure's resultant on the quarter tube is `p R L` along x and along z
+    /// (the projected areas), exactly: the faces' projections are the rectangle their
+    /// edge nodes span, and Gauss integrates the polynomial integrand exactly.
+    #[test]
+    fn pressure_resultant_is_p_times_projected_area() {
+        for order in [1, 2] {
+            let p = 0.01;
+            let m = tube(order, p, false);
+            let s = m.zero_state();
+            let (mut fx, mut fy, mut fz) = (0.0, 0.0, 0.0);
+            for face in &m.loads[0].faces {
+                let (f, _) = face_pressure(&m, &s, face, p, false);
+                for a in 0..face.len() {
+                    fx += f[3 * a];
+                    fy += f[3 * a + 1];
+                    fz += f[3 * a + 2];
+                }
+            }
+            let expected = p * 12.0 * 4.0;
+            assert!((fx - expected).abs() < 1e-13, "order {order}: fx {fx}");
+            assert!((fz - expected).abs() < 1e-13, "order {order}: fz {fz}");
+            assert!(fy.abs() < 1e-13, "order {order}: fy {fy}");
+        }
+    }
+
+    /// The assembled tangent is the derivative of the assembled residual (central
+    /// differences at a deformed state, follower pressure included).
+    #[test]
+    fn tangent_is_the_derivative_of_the_residual() {
+        let m = tube(2, 0.02, false);
+        let mut ws = Workspace::new(&m).expect("workspace");
+        let mut s = m.zero_state();
+        s.u = wobble(&m, 0.2);
+        let n = m.n_u;
+        let mut r = vec![0.0; n];
+        assert!(ws.assemble(&m, &s, &mut r, true));
+        let k = ws.values.clone();
+        let h = 1e-6;
+        let (mut rp, mut rm) = (vec![0.0; n], vec![0.0; n]);
+        let mut worst: f64 = 0.0;
+        let kmax = k.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        for j in (0..n).step_by(7) {
+            let k_dof = m.dof.iter().position(|&e| e as usize == j).expect("dof");
+            let (node, c) = (k_dof / 3, k_dof % 3);
+            let mut sp = s.clone();
+            sp.u[node][c] += h;
+            let mut sm = s.clone();
+            sm.u[node][c] -= h;
+            assert!(ws.assemble(&m, &sp, &mut rp, false));
+            assert!(ws.assemble(&m, &sm, &mut rm, false));
+            let mut col = vec![0.0; n];
+            for q in ws.pattern.col_ptr[j]..ws.pattern.col_ptr[j + 1] {
+                col[ws.pattern.row_idx[q]] = k[q];
+            }
+            for i in 0..n {
+                let fd = (rp[i] - rm[i]) / (2.0 * h);
+                worst = worst.max((fd - col[i]).abs());
+            }
+        }
+        assert!(
+            worst < 1e-6 * kmax,
+            "max |K − FD| = {worst:.3e} (|K| {kmax:.3e})"
+        );
+    }
+
+    /// The coloured parallel assembly gives what the chunked one gives.
+    #[test]
+    fn coloured_and_chunked_assembly_agree() {
+        let m = tube(2, 0.02, false);
+        let mut ws = Workspace::new(&m).expect("workspace");
+        assert!(ws.pattern.colors.is_some());
+        let mut s = m.zero_state();
+        s.u = wobble(&m, 0.2);
+        let mut r1 = vec![0.0; m.n_u];
+        assert!(ws.assemble(&m, &s, &mut r1, true));
+        let k1 = ws.values.clone();
+        ws.pattern.colors = None;
+        let mut r2 = vec![0.0; m.n_u];
+        assert!(ws.assemble(&m, &s, &mut r2, true));
+        assert!(rel_diff(&r1, &r2) < 1e-13);
+        assert!(rel_diff(&k1, &ws.values) < 1e-13);
+    }
+
+    #[test]
+    fn a_non_finite_state_is_reported() {
+        let m = tube(1, 0.02, false);
+        let mut ws = Workspace::new(&m).expect("workspace");
+        let mut s = m.zero_state();
+        s.u[5][1] = f64::NAN;
+        let mut r = vec![0.0; m.n_u];
+        assert!(!ws.assemble(&m, &s, &mut r, false));
+        assert!(!ws.assemble(&m, &s, &mut r, true));
+    }
+}

@@ -199,3 +199,134 @@ pub(super) fn contact_step(
     }
     (elim, rc, violation, changed)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::super::contact::SphereContact;
+    use super::super::testing::{dense, dense_solve, rel_diff, tube};
+    use super::*;
+
+    /// A pressurized linear tube with a bead of radius 5 µm pressed 0.1 µm into the
+    /// outer node at φ = 0, y = 2 µm, off its axis in y so the normal is oblique.
+    fn pressed() -> (Model, State) {
+        let mut m = tube(1, 0.01, false);
+        let outer: Vec<usize> = (0..m.mesh.n_nodes())
+            .filter(|&n| n % m.mesh.n_r == m.mesh.n_r - 1)
+            .collect();
+        m.contact = Some(SphereContact {
+            nodes: outer,
+            radius_um: 5.0,
+            centre: [0.0, 2.3, 13.0 + (25.0f64 - 0.09).sqrt() - 0.1],
+        });
+        let s = m.zero_state();
+        (m, s)
+    }
+
+    #[test]
+    fn a_penetrating_node_becomes_active_with_its_reaction() {
+        let (m, mut s) = pressed();
+        let mut ws = Workspace::new(&m).expect("workspace");
+        let mut r = vec![0.0; m.n_u];
+        assert!(ws.assemble(&m, &s, &mut r, false));
+        let (elim, rc, violation, changed) = contact_step(&m, &mut s, &r, true, 1e-6, 1e-6);
+        assert!(changed);
+        assert_eq!(elim.len(), 1);
+        assert_eq!(s.active.iter().filter(|a| **a).count(), 1);
+        let ct = m.contact.as_ref().expect("contact");
+        let node = ct.nodes[elim[0].node_slot];
+        let x = m.mesh.coords[node];
+        assert_eq!((x[0], x[1], x[2]), (0.0, 2.0, 13.0));
+        let ev = ct.evaluate(x);
+        assert!((violation + ev.gap_um).abs() < 1e-15 && ev.gap_um < -0.05);
+        // the dependent equation is z (the largest normal component), the reaction
+        // balances it, and the reduced residual has no component there
+        assert_eq!(elim[0].d, m.dof[3 * node + 2] as usize);
+        let lam = s.lam[elim[0].node_slot];
+        assert!((lam * ev.normal[2] - r[elim[0].d]).abs() < 1e-15);
+        assert_eq!(rc[elim[0].d], 0.0);
+        // without the set update nothing changes
+        let mut s2 = m.zero_state();
+        let (e2, _, _, c2) = contact_step(&m, &mut s2, &r, false, 1e-6, 1e-6);
+        assert!(e2.is_empty() && !c2);
+    }
+
+    /// The eliminated system gives the step of the saddle-point (KKT) system
+    /// `[K_c N; Nᵀ 0] [Δx; μ] = [b; −g]` with the contact curvature in `K_c`, solved densely.
+    #[test]
+    fn elimination_matches_the_kkt_system() {
+        let (m, mut s) = pressed();
+        let mut ws = Workspace::new(&m).expect("workspace");
+        let n = m.n_u;
+        let mut r = vec![0.0; n];
+        assert!(ws.assemble(&m, &s, &mut r, true));
+        let (elim, _, _, _) = contact_step(&m, &mut s, &r, true, 1e-6, 1e-6);
+        let ct = m.contact.as_ref().expect("contact");
+        let e = elim[0];
+        let node = ct.nodes[e.node_slot];
+        let ev = ct.evaluate(m.position(&s, node));
+        let lam = s.lam[e.node_slot];
+        // the reference: dense K with the curvature term, bordered by the constraint
+        let (cp, ri, v) = ws.parts();
+        let k = dense(n, cp, ri, v);
+        let mut b = r.iter().map(|x| -x).collect::<Vec<f64>>();
+        let eqs: Vec<(usize, usize)> = (0..3)
+            .filter(|&c| m.dof[3 * node + c] != FIXED)
+            .map(|c| (c, m.dof[3 * node + c] as usize))
+            .collect();
+        for &(c, eq) in &eqs {
+            b[eq] += lam * ev.normal[c];
+        }
+        let nk = n + 1;
+        let mut kkt = vec![0.0; nk * nk];
+        for i in 0..n {
+            kkt[i * nk..i * nk + n].copy_from_slice(&k[i * n..(i + 1) * n]);
+        }
+        for &(ci, ei) in &eqs {
+            for &(ck, ek) in &eqs {
+                kkt[ei * nk + ek] -= lam * ev.curvature[ci][ck];
+            }
+            kkt[ei * nk + n] = ev.normal[ci];
+            kkt[n * nk + ei] = ev.normal[ci];
+        }
+        let mut rhs = b.clone();
+        rhs.push(-ev.gap_um);
+        let reference = dense_solve(kkt, rhs);
+        // the eliminated system, solved densely, then the dependent increment rebuilt
+        let mut dx = b;
+        ws.eliminate(&m, &s, &elim, &mut dx);
+        let (cp, ri, v) = ws.parts();
+        let mut y = dense_solve(dense(n, cp, ri, v), dx);
+        let mut dep = e.offset;
+        for &(eq, a) in &e.others[..e.n_others] {
+            dep += a * y[eq];
+        }
+        y[e.d] = dep;
+        let d = rel_diff(&y, &reference[..n]);
+        assert!(d < 1e-9, "eliminated vs KKT: {d:.2e}");
+        // the linearized constraint holds
+        let moved: f64 = eqs.iter().map(|&(c, eq)| ev.normal[c] * y[eq]).sum();
+        assert!((moved + ev.gap_um).abs() < 1e-12);
+    }
+
+    /// The right-hand side alone, with the kept (pre-elimination) tangent, is what the
+    /// full elimination gives on the right-hand side.
+    #[test]
+    fn rhs_only_elimination_matches_the_full_one() {
+        let (m, mut s) = pressed();
+        let mut ws = Workspace::new(&m).expect("workspace");
+        let mut r = vec![0.0; m.n_u];
+        assert!(ws.assemble(&m, &s, &mut r, true));
+        ws.saved.clone_from(&ws.values);
+        let (elim, _, _, _) = contact_step(&m, &mut s, &r, true, 1e-6, 1e-6);
+        // no curvature (λ = 0 would drop it): compare with the curvature-free elimination
+        for l in s.lam.iter_mut() {
+            *l = 0.0;
+        }
+        let b: Vec<f64> = r.iter().map(|x| -x).collect();
+        let mut full = b.clone();
+        ws.eliminate(&m, &s, &elim, &mut full);
+        let mut only = b;
+        ws.eliminate_rhs_only(&elim, &mut only);
+        assert!(rel_diff(&only, &full) < 1e-14);
+    }
+}

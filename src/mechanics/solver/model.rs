@@ -142,3 +142,54 @@ pub(crate) fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
         a[0] * b[1] - a[1] * b[0],
     ]
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::testing::tube;
+    use super::*;
+
+    /// The linear test tube has 2 × 3 × 3 nodes; three symmetry planes fix one
+    /// component of 6 nodes each.
+    #[test]
+    fn dofs_are_numbered_once_and_tied_dofs_share_one_equation() {
+        let m = tube(1, 0.0, false);
+        assert_eq!(m.mesh.n_nodes(), 18);
+        assert_eq!(m.dof.iter().filter(|&&e| e == FIXED).count(), 18);
+        assert_eq!(m.n_u, 54 - 18);
+        let mut seen = vec![0; m.n_u];
+        for &e in m.dof.iter().filter(|&&e| e != FIXED) {
+            seen[e as usize] += 1;
+        }
+        assert!(seen.iter().all(|&c| c == 1));
+        // the far end's 6 axial dofs become one equation
+        let t = tube(1, 0.0, true);
+        assert_eq!(t.n_u, 54 - 18 - 5);
+        let mut seen = vec![0; t.n_u];
+        for &e in t.dof.iter().filter(|&&e| e != FIXED) {
+            seen[e as usize] += 1;
+        }
+        assert_eq!(seen.iter().filter(|&&c| c == 6).count(), 1);
+        assert_eq!(seen.iter().filter(|&&c| c == 1).count(), t.n_u - 1);
+    }
+
+    #[test]
+    fn position_adds_the_displacement() {
+        let m = tube(1, 0.0, false);
+        let mut s = m.zero_state();
+        s.u[3] = [0.5, -0.25, 1.0];
+        let x = m.mesh.coords[3];
+        assert_eq!(m.position(&s, 3), [x[0] + 0.5, x[1] - 0.25, x[2] + 1.0]);
+    }
+
+    #[test]
+    fn cross_is_the_right_handed_product() {
+        assert_eq!(cross([1.0, 0.0, 0.0], [0.0, 1.0, 0.0]), [0.0, 0.0, 1.0]);
+        let (a, b) = ([1.0, 2.0, 3.0], [-2.0, 0.5, 4.0]);
+        let c = cross(a, b);
+        let dot = |u: [f64; 3], v: [f64; 3]| u[0] * v[0] + u[1] * v[1] + u[2] * v[2];
+        assert_eq!(dot(a, c), 0.0);
+        assert_eq!(dot(b, c), 0.0);
+        // |a × b|² = |a|²|b|² − (a·b)²
+        assert!((dot(c, c) - (dot(a, a) * dot(b, b) - dot(a, b).powi(2))).abs() < 1e-12);
+    }
+}

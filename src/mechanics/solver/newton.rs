@@ -522,3 +522,180 @@ fn apply(model: &Model, base: &[[f64; 3]], dx: &[f64], alpha: f64, s: &mut State
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::super::reference::Lame;
+    use super::super::testing::tube;
+    use super::*;
+
+    fn run(m: &Model, params: &NewtonParams) -> (NewtonOutcome, State, Vec<f64>) {
+        let mut ws = Workspace::new(m).expect("workspace");
+        let mut s = m.zero_state();
+        let mut residuals = Vec::new();
+        let out = newton(m, &mut ws, &mut s, params, &mut |_, r| {
+            residuals.push(r);
+            Control::Continue
+        });
+        (out, s, residuals)
+    }
+
+    /// A small inner pressure on the tube with free ends: the inner surface moves out by
+    /// Lamé's u_r(R_i) (Eq 19). One quadratic element through the wall and two over the
+    /// quarter circle: the discretization error is well under 1 %.
+    #[test]
+    fn pressurized_tube_matches_lame() {
+        let p = 1e-4;
+        let m = tube(2, p, false);
+        let (out, s, _) = run(&m, &NewtonParams::default());
+        assert!(out.converged(), "{out:?}");
+        let lame = Lame {
+            r_in_um: 12.0,
+            r_out_um: 13.0,
+            p_mpa: p,
+            e_mpa: 4.0,
+            nu: 0.3,
+        };
+        let expected = lame.radial_displacement_um(12.0);
+        for node in (0..m.mesh.n_nodes()).filter(|n| n % m.mesh.n_r == 0) {
+            let x = m.mesh.coords[node];
+            let u = s.u[node];
+            let ur = (x[0] * u[0] + x[2] * u[2]) / 12.0;
+            assert!(
+                (ur / expected - 1.0).abs() < 0.01,
+                "node {node}: u_r {ur} vs Lamé {expected}"
+            );
+        }
+    }
+
+    /// Full Newton (the full, non-symmetric tangent by LU, refreshed every iteration)
+    /// converges quadratically: each residual, relative to the first, is at most about
+    /// the square of the one before. (With the symmetrized tangent of the Cholesky path
+    /// the follower pressure's non-symmetric part is dropped and convergence is linear.)
+    #[test]
+    fn full_newton_converges_quadratically() {
+        let mut m = tube(2, 0.05, false);
+        m.symmetric = false;
+        let params = NewtonParams {
+            reuse_tangent: false,
+            ..NewtonParams::default()
+        };
+        let (out, _, res) = run(&m, &params);
+        assert!(out.converged(), "{out:?}");
+        let rel: Vec<f64> = res.iter().map(|r| r / res[0]).collect();
+        assert!(rel.len() >= 3, "{rel:?}");
+        let mut checked = 0;
+        for w in rel.windows(2).skip(1) {
+            if w[0] < 1e-2 && w[1] > 1e-14 {
+                assert!(w[1] <= 10.0 * w[0] * w[0], "{rel:?}");
+                checked += 1;
+            }
+        }
+        assert!(checked >= 1, "no iteration in the quadratic range: {rel:?}");
+    }
+
+    #[test]
+    fn the_observer_stops_the_solve() {
+        let m = tube(1, 0.01, false);
+        let mut ws = Workspace::new(&m).expect("workspace");
+        let mut s = m.zero_state();
+        let out = newton(
+            &m,
+            &mut ws,
+            &mut s,
+            &NewtonParams::default(),
+            &mut |_, _| Control::Stop,
+        );
+        assert!(matches!(
+            out,
+            NewtonOutcome::Stopped(NewtonStats { iterations: 0, .. })
+        ));
+    }
+
+    #[test]
+    fn a_non_finite_load_fails_at_the_residual() {
+        let m = tube(1, f64::NAN, false);
+        let (out, _, _) = run(&m, &NewtonParams::default());
+        assert_eq!(
+            out,
+            NewtonOutcome::Failed {
+                stats: NewtonStats {
+                    iterations: 0,
+                    residual_un: f64::INFINITY,
+                    indefinite: false
+                },
+                cause: NewtonFailure::NonFinite(NewtonStep::Residual)
+            }
+        );
+        let e = NewtonFailure::NonFinite(NewtonStep::Residual).into_error(
+            "pressurize",
+            1.0,
+            2,
+            3,
+            SolveReport::default(),
+        );
+        assert!(matches!(
+            e,
+            SolveError::NonFinite {
+                step: 2,
+                iter: 3,
+                ..
+            }
+        ));
+        assert!(
+            e.to_string()
+                .contains("non-finite value in the residual assembly")
+        );
+        assert!(e.report().is_some());
+    }
+
+    #[test]
+    fn the_iteration_budget_ends_the_solve() {
+        let m = tube(2, 0.05, false);
+        let params = NewtonParams {
+            max_iters: 1,
+            ..NewtonParams::default()
+        };
+        let (out, _, res) = run(&m, &params);
+        assert!(matches!(
+            out,
+            NewtonOutcome::NotConverged(NewtonStats { iterations: 1, .. })
+        ));
+        assert_eq!(res.len(), 2);
+    }
+
+    #[test]
+    fn settings_out_of_range_are_named() {
+        assert!(NewtonParams::default().validate().is_ok());
+        let bad = NewtonParams {
+            refresh_every: 0,
+            ..NewtonParams::default()
+        };
+        let msg = bad.validate().expect_err("zero").to_string();
+        assert!(msg.contains("refresh_every = 0"), "{msg}");
+        let bad = NewtonParams {
+            shift_grow: 0.5,
+            ..NewtonParams::default()
+        };
+        let msg = bad.validate().expect_err("shrinking growth").to_string();
+        assert!(msg.contains("shift_grow = 0.5"), "{msg}");
+    }
+
+    /// The defaults serialize as the eight settings did before the tuning constants
+    /// became fields, so the cache keys of default solves are unchanged; a changed tuning
+    /// field enters the key.
+    #[test]
+    fn default_tuning_fields_stay_out_of_the_key_text() {
+        let text = serde_json::to_string(&NewtonParams::default()).expect("json");
+        assert_eq!(
+            text,
+            r#"{"force_tol":1e-6,"disp_tol":1e-6,"max_iters":25,"max_cuts":8,"line_search":true,"reuse_tangent":true,"regularize":true,"max_iters_indefinite":100}"#
+        );
+        let changed = NewtonParams {
+            fast_ratio: 0.5,
+            ..NewtonParams::default()
+        };
+        let text = serde_json::to_string(&changed).expect("json");
+        assert!(text.ends_with(r#","fast_ratio":0.5}"#), "{text}");
+    }
+}

@@ -223,3 +223,75 @@ fn color_elements(elements: &[Vec<usize>], n_nodes: usize) -> Vec<Vec<usize>> {
     }
     colors
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::testing::tube;
+    use super::*;
+
+    #[test]
+    fn transpose_positions_swap_row_and_column() {
+        let m = tube(2, 0.0, false);
+        let p = Pattern::new(&m).expect("pattern");
+        let col_of = |q: usize| p.col_ptr.partition_point(|&c| c <= q) - 1;
+        for q in 0..p.nnz() {
+            let t = p.transpose[q];
+            assert_eq!(p.transpose[t], q);
+            assert_eq!(p.row_idx[t], col_of(q));
+            assert_eq!(col_of(t), p.row_idx[q]);
+        }
+        // the upper triangle holds the diagonal and half the rest
+        assert_eq!(p.up_row_idx.len(), (p.nnz() + p.n) / 2);
+    }
+
+    /// Every entry of an element's block points at (its row's equation, its column's).
+    #[test]
+    fn element_maps_point_at_their_equations() {
+        let m = tube(2, 0.0, false);
+        let p = Pattern::new(&m).expect("pattern");
+        let col_of = |q: usize| p.col_ptr.partition_point(|&c| c <= q) - 1;
+        for (conn, map) in m.mesh.elements.iter().zip(&p.elem_map) {
+            let nd = 3 * conn.len();
+            for a in 0..nd {
+                for b in 0..nd {
+                    let (ea, eb) = (
+                        m.dof[3 * conn[a / 3] + a % 3],
+                        m.dof[3 * conn[b / 3] + b % 3],
+                    );
+                    let pos = map[a * nd + b];
+                    if ea == FIXED || eb == FIXED {
+                        assert_eq!(pos, FIXED);
+                    } else {
+                        assert_eq!(p.row_idx[pos as usize], ea as usize);
+                        assert_eq!(col_of(pos as usize), eb as usize);
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn colours_partition_elements_without_shared_nodes() {
+        let m = tube(2, 0.0, false);
+        let p = Pattern::new(&m).expect("pattern");
+        let colors = p.colors.as_ref().expect("untied dofs are coloured");
+        let mut count = vec![0; m.mesh.elements.len()];
+        for c in colors {
+            let mut used = vec![false; m.mesh.n_nodes()];
+            for &e in c {
+                count[e] += 1;
+                for &n in &m.mesh.elements[e] {
+                    assert!(!std::mem::replace(&mut used[n], true), "node {n} twice");
+                }
+            }
+        }
+        assert!(count.iter().all(|&c| c == 1));
+        // 2 × 2 × 1 elements that all share the middle edge: four colours
+        assert_eq!(colors.len(), 4);
+        // tied dofs: no colouring (two elements far apart share the tied equation)
+        let t = tube(2, 0.0, true);
+        assert!(Pattern::new(&t).expect("pattern").colors.is_none());
+        assert!(!injective_dofs(&t.dof, t.n_u));
+        assert!(injective_dofs(&m.dof, m.n_u));
+    }
+}

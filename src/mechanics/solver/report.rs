@@ -272,3 +272,84 @@ pub enum Control {
 pub fn no_observer() -> impl FnMut(Progress) -> Control {
     |_| Control::Continue
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn step(load: f64, iterations: usize, residual_un: f64, converged: bool) -> StepReport {
+        StepReport {
+            stage: "indent",
+            load,
+            iterations,
+            residual_un,
+            converged,
+            active_contacts: 0,
+        }
+    }
+
+    #[test]
+    fn report_sums_iterations_and_takes_the_largest_converged_residual() {
+        let mut r = SolveReport {
+            steps: vec![step(1.0, 4, 1e-7, true), step(2.0, 25, 5.0, false)],
+            ..SolveReport::default()
+        };
+        assert_eq!(r.iterations(), 29);
+        assert_eq!(r.max_residual_un(), 1e-7);
+        assert!(!r.converged());
+        r.absorb(&SolveReport {
+            steps: vec![step(1.5, 3, 2e-7, true)],
+            time: TimeSplit {
+                tangents: 2,
+                ..TimeSplit::default()
+            },
+            wall_s: 0.5,
+        });
+        assert!(r.converged());
+        assert_eq!((r.iterations(), r.max_residual_un()), (32, 2e-7));
+        assert_eq!((r.time.tangents, r.wall_s), (2, 0.5));
+    }
+
+    #[test]
+    fn time_split_since_undoes_add() {
+        let a = TimeSplit {
+            assembly_s: 1.0,
+            factorizations: 3,
+            reuses: 2,
+            ..TimeSplit::default()
+        };
+        let mut b = a;
+        let d = TimeSplit {
+            assembly_s: 0.5,
+            contact_s: 0.25,
+            factorizations: 4,
+            ..TimeSplit::default()
+        };
+        b.add(&d);
+        assert_eq!(b.since(&a), d);
+    }
+
+    #[test]
+    fn errors_of_a_running_solve_carry_the_report() {
+        let report = SolveReport {
+            steps: vec![step(1.0, 4, 1e-7, true)],
+            ..SolveReport::default()
+        };
+        let e = SolveError::Stopped {
+            stage: "indent",
+            load: 1.0,
+            report: Box::new(report.clone()),
+        };
+        assert_eq!(e.report(), Some(&report));
+        assert!(SolveError::Invalid("x".into()).report().is_none());
+        let setup = SolveError::Setup {
+            factorization: "Cholesky",
+            message: "out of memory".into(),
+        };
+        let msg = setup.to_string();
+        assert!(
+            msg.contains("symbolic Cholesky analysis") && !msg.contains("LU"),
+            "{msg}"
+        );
+    }
+}

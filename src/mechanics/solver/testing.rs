@@ -52,3 +52,63 @@ pub(super) fn mul(a: &[f64], x: &[f64]) -> Vec<f64> {
         .map(|i| (0..n).map(|j| a[i * n + j] * x[j]).sum())
         .collect()
 }
+
+/// Solves the dense row-major `a x = b` by Gaussian elimination with partial pivoting.
+pub(super) fn dense_solve(mut a: Vec<f64>, mut b: Vec<f64>) -> Vec<f64> {
+    let n = b.len();
+    for k in 0..n {
+        let p = (k..n)
+            .max_by(|&i, &j| a[i * n + k].abs().total_cmp(&a[j * n + k].abs()))
+            .expect("non-empty");
+        if p != k {
+            for j in 0..n {
+                a.swap(k * n + j, p * n + j);
+            }
+            b.swap(k, p);
+        }
+        let d = a[k * n + k];
+        assert!(d != 0.0, "singular at {k}");
+        for i in k + 1..n {
+            let f = a[i * n + k] / d;
+            if f != 0.0 {
+                for j in k..n {
+                    a[i * n + j] -= f * a[k * n + j];
+                }
+                b[i] -= f * b[k];
+            }
+        }
+    }
+    let mut x = vec![0.0; n];
+    for k in (0..n).rev() {
+        let s: f64 = (k + 1..n).map(|j| a[k * n + j] * x[j]).sum();
+        x[k] = (b[k] - s) / a[k * n + k];
+    }
+    x
+}
+
+/// Largest |a − b| over the largest |b| (0 where b is 0).
+pub(super) fn rel_diff(a: &[f64], b: &[f64]) -> f64 {
+    let scale = b.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let d = a
+        .iter()
+        .zip(b)
+        .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+    if scale > 0.0 { d / scale } else { d }
+}
+
+/// A smooth displacement field of amplitude `amp` µm (not symmetric in any plane).
+pub(super) fn wobble(model: &Model, amp: f64) -> Vec<[f64; 3]> {
+    model
+        .mesh
+        .coords
+        .iter()
+        .map(|c| {
+            let (x, y, z) = (c[0], c[1], c[2]);
+            [
+                amp * (0.2 * y + 0.1 * z).sin(),
+                amp * 0.7 * (0.3 * x - 0.1 * y).cos(),
+                amp * (0.015 * x * y).sin(),
+            ]
+        })
+        .collect()
+}
