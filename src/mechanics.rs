@@ -58,7 +58,7 @@ pub fn load_or_build(
     observer: &mut dyn FnMut(Progress) -> Control,
 ) -> Result<(DeformationLibrary, Option<SolveReport>), SolveError> {
     let params = LibraryParams::default();
-    let key = cache_key(scene, w_max_um, &params);
+    let key = cache_key(scene, w_max_um, &params)?;
     let file = cache::cache_file(cache_dir, &key);
     if let Ok(lib) = cache::read(&file)
         && lib.scene_key == key

@@ -22,6 +22,7 @@ use crate::channels::{ChainState, Ensemble, EnsembleError, EnsembleOptions};
 use crate::mechanics::{DeformationLibrary, LibraryError};
 use crate::scene::Scene;
 
+pub mod live;
 pub mod peaks;
 pub mod speed;
 

@@ -32,8 +32,9 @@ use wormtouch::sources::serial::{LiveMessage, LiveStream, ReaderEnd, ReaderOptio
 use wormtouch::tui::live::{LiveEvent, RecordRequest, RecruitmentSnapshot, StreamEnd};
 use wormtouch::tui::provider::profile_from_library;
 
-mod predict_stage;
-use predict_stage::{PredictSetup, PredictStage, ThreadedStage};
+use wormtouch::predict::live::{
+    LibraryFn, PredictSetup, PredictStage, SceneChanges, SceneSink, StageEvent, ThreadedStage,
+};
 
 /// Arguments of `wormtouch live`.
 #[derive(Args, Debug)]
@@ -337,21 +338,37 @@ fn run_interactive(
     let (scene_tx, scene_rx) = std::sync::mpsc::channel::<Scene>();
     let scene_changes = stage.library().is_some().then(|| {
         let status_tx = events.clone();
-        let status: predict_stage::SceneSink = Arc::new(move |ev| {
-            let _ = status_tx.try_send(ev);
+        let status: SceneSink = Arc::new(move |ev| match ev {
+            StageEvent::SceneProgress { stage, fraction } => {
+                let _ = status_tx.try_send(LiveEvent::SceneProgress { stage, fraction });
+            }
+            StageEvent::SceneApplied {
+                what,
+                from_t_s,
+                library,
+                neuron_angle_rad,
+            } => {
+                let _ = status_tx.try_send(LiveEvent::SceneApplied { what, from_t_s });
+                // The profile panel follows the new scene's mechanics.
+                let table = profile_from_library(&library, neuron_angle_rad);
+                let _ = status_tx.try_send(LiveEvent::Profile(Arc::new(table)));
+            }
+            StageEvent::SceneFailed(why) => {
+                let _ = status_tx.try_send(LiveEvent::SceneFailed(why));
+            }
         });
         let synthetic = args
             .synthetic_library
             .then(|| stage.library().cloned())
             .flatten();
         let (max_depth_um, cache) = (args.max_depth_um, args.cache.clone());
-        let library: predict_stage::LibraryFn = Arc::new(move |scene, progress| {
+        let library: LibraryFn = Arc::new(move |scene, progress| {
             if let Some(lib) = &synthetic {
                 return Ok(lib.clone()); // --synthetic-library: one library for every scene
             }
             scene_library(scene, max_depth_um, cache.as_deref(), progress)
         });
-        predict_stage::SceneChanges::new(scene_rx, library, status)
+        SceneChanges::new(scene_rx, library, status)
     });
     let scene_tx = scene_changes.is_some().then_some(scene_tx);
     stage.scene_changes = scene_changes;

@@ -107,7 +107,11 @@ impl<'a> FigureContext<'a> {
             &m,
             self.options.w_max_um,
             &mechanics::LibraryParams::default(),
-        );
+        )
+        .map_err(|source| FigureError::Mechanics {
+            scene: label.to_string(),
+            source,
+        })?;
         if let Some(lib) = self.libraries.get(&key) {
             return Ok(lib.clone());
         }
@@ -151,7 +155,12 @@ impl<'a> FigureContext<'a> {
         let mut m = scene.clone();
         m.preset = self.options.preset;
         let params = mechanics::LibraryParams::default();
-        let key = mechanics::cache_key(&m, self.options.w_max_um, &params);
+        let key = mechanics::cache_key(&m, self.options.w_max_um, &params).map_err(|source| {
+            FigureError::Mechanics {
+                scene: label.to_string(),
+                source,
+            }
+        })?;
         let lib_file = mechanics::cache::cache_file(&self.options.cache_dir, &key);
         // The energy file's name carries the energy accounting's version, so points
         // computed before a change of it are recomputed, not read.

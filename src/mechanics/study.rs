@@ -139,7 +139,7 @@ pub fn solve_scene(
         });
     }
     let library = DeformationLibrary {
-        scene_key: cache_key(scene, w_max_um, params),
+        scene_key: cache_key(scene, w_max_um, params)?,
         w_um,
         phi_rad,
         y_um,
@@ -229,17 +229,25 @@ fn bulk_modulus_kpa(
 }
 
 /// Cache key: hash of the mechanics scene, the code version, w_max and the library
-/// parameters (hex SHA-256).
-pub fn cache_key(scene: &MechanicsScene, w_max_um: f64, params: &LibraryParams) -> String {
+/// parameters (hex SHA-256). Fails (rather than hashing an empty text, which would give
+/// every such scene one key) where the scene or the parameters do not serialize.
+pub fn cache_key(
+    scene: &MechanicsScene,
+    w_max_um: f64,
+    params: &LibraryParams,
+) -> Result<String, SolveError> {
     use sha2::{Digest, Sha256};
+    let json = |what: &str, v: Result<String, serde_json::Error>| {
+        v.map_err(|e| SolveError::Invalid(format!("cache key: the {what} do not serialize: {e}")))
+    };
     let text = format!(
         "{}|{}|{:.6}|{}",
-        serde_json::to_string(scene).unwrap_or_default(),
+        json("mechanics settings", serde_json::to_string(scene))?,
         MECHANICS_CODE_VERSION,
         w_max_um,
-        serde_json::to_string(params).unwrap_or_default()
+        json("library parameters", serde_json::to_string(params))?
     );
-    hex::encode(Sha256::digest(text.as_bytes()))
+    Ok(hex::encode(Sha256::digest(text.as_bytes())))
 }
 
 /// The energy balance of an indentation at one depth, all relative to the pressurized
