@@ -280,23 +280,26 @@ where
 /// A slice shared by the two halves of a [`join`] (or the threads of any fork) that
 /// touch disjoint parts of it: the element assembly adds at distinct positions, the tree
 /// factorization writes distinct supernode blocks and reads finished ones.
-pub(crate) struct DisjointSlice {
+/// It holds the exclusive borrow of the slice (`'a`), so the slice cannot be used or
+/// freed while it is shared.
+pub(crate) struct DisjointSlice<'a> {
     ptr: *mut f64,
     len: usize,
+    _borrow: std::marker::PhantomData<&'a mut [f64]>,
 }
 
 // SAFETY: every access goes through the unsafe methods below, whose callers guarantee
 // that no position is written by one thread while another accesses it.
-unsafe impl Sync for DisjointSlice {}
-unsafe impl Send for DisjointSlice {}
+unsafe impl Sync for DisjointSlice<'_> {}
+unsafe impl Send for DisjointSlice<'_> {}
 
-impl DisjointSlice {
-    /// Shares `v` for the lifetime of the returned value's use (the borrow of `v` is held
-    /// by the caller's scope).
-    pub fn new(v: &mut [f64]) -> DisjointSlice {
+impl<'a> DisjointSlice<'a> {
+    /// Shares `v` while the returned value lives (it keeps `v` mutably borrowed).
+    pub fn new(v: &'a mut [f64]) -> DisjointSlice<'a> {
         DisjointSlice {
             ptr: v.as_mut_ptr(),
             len: v.len(),
+            _borrow: std::marker::PhantomData,
         }
     }
 

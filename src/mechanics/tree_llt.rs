@@ -305,7 +305,7 @@ impl Plan<'_> {
         &self,
         b: u8,
         a: LowerCsc<'_>,
-        blocks: &DisjointSlice,
+        blocks: &DisjointSlice<'_>,
         scr: &mut Scratch,
     ) -> Result<(), PivotFailure> {
         for s in 0..self.bin.len() {
@@ -330,7 +330,7 @@ impl Plan<'_> {
         &self,
         s: usize,
         a: LowerCsc<'_>,
-        blocks: &DisjointSlice,
+        blocks: &DisjointSlice<'_>,
         s0: &mut Scratch,
         s1: &mut Scratch,
     ) -> Result<(), PivotFailure> {
@@ -425,7 +425,7 @@ impl Plan<'_> {
         s: usize,
         d: usize,
         ls: &mut [f64],
-        blocks: &DisjointSlice,
+        blocks: &DisjointSlice<'_>,
         local: &[usize],
         product: &mut [f64],
     ) {

@@ -4,8 +4,6 @@
 //! of everything before it; all fields little-endian. Parsing checks every length against
 //! the bytes present before it reads, so any byte string yields a packet or a typed error.
 
-use crc::{CRC_32_ISO_HDLC, Crc};
-
 use crate::sources::TraceKind;
 
 /// The protocol version this code speaks (byte 0 of every packet).
@@ -61,8 +59,11 @@ pub mod marker_code {
 }
 
 /// The CRC of the protocol: CRC-32/ISO-HDLC (poly 0x04C11DB7 reflected, init and xor-out
-/// 0xFFFFFFFF; check value of "123456789" is 0xCBF43926), as zlib's `crc32`.
-pub const CRC: Crc<u32> = Crc::<u32>::new(&CRC_32_ISO_HDLC);
+/// 0xFFFFFFFF; check value of "123456789" is 0xCBF43926), as zlib's `crc32` — the CRC
+/// MCAP uses too, so one crate (`crc32fast`) computes both.
+pub fn crc32(bytes: &[u8]) -> u32 {
+    crc32fast::hash(bytes)
+}
 
 /// Channel kind codes of a channel descriptor, mapped to [`TraceKind`].
 pub fn channel_kind_code(kind: TraceKind) -> u8 {
@@ -367,7 +368,7 @@ impl Packet {
                 out.extend_from_slice(&[0, 0]);
             }
         }
-        let crc = CRC.checksum(&out[start..]);
+        let crc = crc32(&out[start..]);
         out.extend_from_slice(&crc.to_le_bytes());
         Ok(())
     }
@@ -403,7 +404,7 @@ impl Packet {
             raw[body_len + 2],
             raw[body_len + 3],
         ]);
-        let computed = CRC.checksum(&raw[..body_len]);
+        let computed = crc32(&raw[..body_len]);
         if stored != computed {
             return Err(FrameError::Crc { stored, computed });
         }
@@ -587,7 +588,7 @@ mod tests {
     #[test]
     fn crc_check_value() {
         // The catalogue check value of CRC-32/ISO-HDLC.
-        assert_eq!(CRC.checksum(b"123456789"), 0xCBF4_3926);
+        assert_eq!(crc32(b"123456789"), 0xCBF4_3926);
     }
 
     #[test]
@@ -652,7 +653,7 @@ mod tests {
         // Change the kind to samples and fix up the CRC: the payload no longer fits.
         raw[1] = kind::SAMPLES;
         let n = raw.len() - CRC_LEN;
-        let crc = CRC.checksum(&raw[..n]).to_le_bytes();
+        let crc = crc32(&raw[..n]).to_le_bytes();
         raw[n..].copy_from_slice(&crc);
         let err = Packet::parse(&raw).unwrap_err().to_string();
         assert!(err.contains("sample_format"), "{err}");
