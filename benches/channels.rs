@@ -6,6 +6,9 @@
 //! the finite-element mechanics; `wormtouch bench channels` runs the same on the default
 //! scene's library and also measures the fast settings' error.
 
+// Test, bench and probe code may panic: a failed expectation is the report.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use std::sync::Arc;
 
 use criterion::{Criterion, criterion_group, criterion_main};

@@ -6,6 +6,9 @@
 //! direct solve at 1.6 kPa (the pooled soft worm) on 10 depths with 3 % noise. And the
 //! channel fit of the demo's step family (`fit_channels`).
 
+// Test, bench and probe code may panic: a failed expectation is the report.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use criterion::{Criterion, criterion_group, criterion_main};
 use wormtouch::fit::grid::{self, force_curve};
 use wormtouch::fit::pressure::fit_pressure;

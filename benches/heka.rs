@@ -3,6 +3,9 @@
 //!
 //! Run: `cargo bench --bench heka` (criterion prints time per bundle and Melem/s).
 
+// Test, bench and probe code may panic: a failed expectation is the report.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use wormtouch::sources::heka::{self, HekaOptions};
 

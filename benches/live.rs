@@ -5,6 +5,9 @@
 //! `cargo bench --bench live`. The end-to-end lag over a pseudo-terminal is measured by
 //! the ignored test `long_run_drops_nothing` (see docs/live.md).
 
+// Test, bench and probe code may panic: a failed expectation is the report.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use std::hint::black_box;
 use std::sync::Arc;
 

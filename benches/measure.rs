@@ -7,6 +7,9 @@
 //! element). Memory stays flat because files are read one at a time (docs/measure.md gives
 //! the max RSS for 10 and 100 copies, from `/usr/bin/time -v`).
 
+// Test, bench and probe code may panic: a failed expectation is the report.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 
 const COPIES: usize = 100;

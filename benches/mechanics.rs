@@ -4,6 +4,9 @@
 //! last one the reference; `fast,standard,reference` is the table of docs/VALIDATION.md,
 //! also printed by `wormtouch bench mech --presets fast,standard,reference`).
 
+// Test, bench and probe code may panic: a failed expectation is the report.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use criterion::{Criterion, criterion_group, criterion_main};
 use wormtouch::mechanics::element::Svk;
 use wormtouch::mechanics::solver::no_observer;

@@ -3,6 +3,9 @@
 //!
 //! `cargo bench --bench readers`. The sessions are generated in a temporary directory.
 
+// Test, bench and probe code may panic: a failed expectation is the report.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use std::hint::black_box;
 use std::path::Path;
 

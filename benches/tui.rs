@@ -5,6 +5,9 @@
 //!
 //! Run: `cargo bench --bench tui`.
 
+// Test, bench and probe code may panic: a failed expectation is the report.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use std::collections::BTreeMap;
 use std::hint::black_box;
 

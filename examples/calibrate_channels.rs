@@ -7,6 +7,9 @@
 //! (5 → 10 µm against 0 → 5 µm), the dominant frequency of the answer to a 100 Hz sine,
 //! and the peaks of ramps to 8 µm at three speeds.
 
+// Test, bench and probe code may panic: a failed expectation is the report.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use std::sync::Arc;
 
 use wormtouch::channels::{GatingParams, resting_g0};

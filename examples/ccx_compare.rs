@@ -10,6 +10,9 @@
 //! all its threads). Fails with a clear message when `ccx` is not installed
 //! (`apt-get install calculix-ccx`).
 
+// Test, bench and probe code may panic: a failed expectation is the report.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use std::path::PathBuf;
 use std::process::Command;
 use std::time::Instant;

@@ -6,6 +6,10 @@
 //! (realizations, 16), `mode` (exact|tabulated, tabulated), `tol` (local error, 1e-6),
 //! `budget` (pA, 0.01), `dormancy` (pA per channel, the default), `only` (a substring of
 //! the stimulus names), `speed` (realizations of a throughput run on 2 threads, 0: none).
+
+// Test, bench and probe code may panic: a failed expectation is the report.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use std::sync::Arc;
 
 use wormtouch::channels::{ChainMode, EnsembleOptions};

@@ -5,6 +5,10 @@
 //! `standard`, the default scene's real library of that mesh preset is loaded from (or
 //! built into) the cache (`WORMTOUCH_CACHE`); with `dimple`, the analytic dimple.
 //! `fast` settings: [`EnsembleOptions::fast`] (error budget and tabulated chain).
+
+// Test, bench and probe code may panic: a failed expectation is the report.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use std::sync::Arc;
 
 use wormtouch::channels::synthetic::Dimple;

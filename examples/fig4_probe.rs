@@ -6,6 +6,9 @@
 //! `[N=8] cargo run --release --example fig4_probe -- [g0=7.2] [g1=1500] [tau=1.4]`
 //! (the fast-preset library is cached in /tmp/wormtouch-fig4-probe).
 
+// Test, bench and probe code may panic: a failed expectation is the report.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use wormtouch::figures::{FigureContext, FigureOptions, fig4};
 use wormtouch::predict::{PeakKind, PredictOptions, predict_sweep};
 use wormtouch::rig::CommandFilter;

@@ -8,6 +8,9 @@
 //! `[G1=1500] cargo run --release --example fig5_fig7_probe -- fig5|fig4|fig7 [PRESET] [N]
 //! [p,p,...]` (the libraries go to the default figure cache).
 
+// Test, bench and probe code may panic: a failed expectation is the report.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use wormtouch::figures::{FigureContext, FigureOptions, fig5, fig7};
 use wormtouch::predict::speed::cpu_time_s;
 use wormtouch::scene::MeshPreset;

@@ -9,6 +9,10 @@
 //! filaments (γ − 1 of ŵ1, ŵ2; the tangential components of the ŵ3 one) at w0 = 2–8 µm,
 //! y = 0–9 µm, from the library's stored (one-sided) F on φ = 0; "sym": the ŵ3 filament's
 //! components as the library reads F (its mirror-symmetric part).
+
+// Test, bench and probe code may panic: a failed expectation is the report.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use nalgebra::{Matrix3, Vector3};
 use wormtouch::channels::frame::carried_filament;
 use wormtouch::mechanics::solver::no_observer;

@@ -4,6 +4,9 @@
 //!
 //! `cargo run --release --example fit_channels_probe -- [realization]`
 
+// Test, bench and probe code may panic: a failed expectation is the report.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use std::sync::Arc;
 use std::time::Instant;
 

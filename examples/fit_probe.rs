@@ -5,6 +5,9 @@
 //! `cargo run --release --example fit_probe -- [fast|standard] [per_decade,...] [interval,...]`
 //! (defaults: fast, 4,8; every interval). Grids are cached under `$WORMTOUCH_CACHE`.
 
+// Test, bench and probe code may panic: a failed expectation is the report.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use wormtouch::fit::grid::{self, GridSpec};
 use wormtouch::mechanics::{Control, cache};
 use wormtouch::scene::{MechanicsScene, MeshPreset};

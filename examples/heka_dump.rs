@@ -1,4 +1,8 @@
 //! Prints what the Patchmaster reader makes of a bundle (a debugging aid).
+
+// Test, bench and probe code may panic: a failed expectation is the report.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 fn main() {
     let path = std::env::args().nth(1).expect("usage: heka_dump FILE.dat");
     let rec = wormtouch::sources::heka::open(std::path::Path::new(&path), &Default::default())

@@ -1,5 +1,9 @@
 //! Probe of one mechanics library solve: per-step Newton iterations, the time split and
 //! the process CPU time (getrusage). `cargo run --release --example mech_probe -- fast 1.0`
+
+// Test, bench and probe code may panic: a failed expectation is the report.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use wormtouch::mechanics::solver::no_observer;
 use wormtouch::mechanics::{LibraryParams, solve_scene};
 use wormtouch::scene::{MechanicsScene, MeshPreset};

@@ -1,6 +1,9 @@
 //! `wormtouch fit pressure` end to end: bad input exits 2 with a message naming the file
 //! and line; a fit on a small fast grid prints JSON with the interval and draws the plot.
 
+// Test, bench and probe code may panic: a failed expectation is the report.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use std::process::Command;
 
 fn run(args: &[&str], cache: &std::path::Path) -> std::process::Output {

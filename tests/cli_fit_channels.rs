@@ -3,6 +3,9 @@
 //! writes a fitted scene that `predict` reads back and the plot; bad input exits 2 with a
 //! message, and a fit that cannot converge exits 1 saying so.
 
+// Test, bench and probe code may panic: a failed expectation is the report.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use std::path::Path;
 use std::process::Command;
 

@@ -1,6 +1,9 @@
 //! `wormtouch mech --json`: one JSON document with the keys of issue 3, exit code 0; a bad
 //! scene value exits 2 with a message naming the key.
 
+// Test, bench and probe code may panic: a failed expectation is the report.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use std::process::Command;
 
 #[test]

@@ -17,6 +17,9 @@
 //! - Fig 9A: directional channels give a smaller mean on-peak than symmetric ones;
 //! - the figure group renders PNG + SVG and its captions.
 
+// Test, bench and probe code may panic: a failed expectation is the report.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use nalgebra::Vector3;
 use wormtouch::figures::{
     self, FigureContext, FigureOptions, appendix13, fig2, fig4, fig5, fig6, fig7, fig8, fig9, plot,

@@ -8,6 +8,9 @@
 //! leak subtraction) and fitted from the paper's means. The mechanics is the analytic
 //! dimple library (`channels::synthetic`), so no finite-element solve is waited for.
 
+// Test, bench and probe code may panic: a failed expectation is the report.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use std::collections::BTreeMap;
 use std::sync::Arc;
 

@@ -7,6 +7,9 @@
 //! decade, shared by every test of this file) whose interpolation error is below 0.5 %
 //! (measured in docs/fit.md), well under the noise.
 
+// Test, bench and probe code may panic: a failed expectation is the report.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use std::sync::OnceLock;
 
 use rand::{RngExt, SeedableRng};

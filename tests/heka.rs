@@ -4,6 +4,9 @@
 //! `tests/data/heka/trn_rig_*.dat` (written by `support/heka_writer.rs`), read back in both
 //! byte orders, checked against its truth and cross-read by pyheka (`py/heka_cross.py`).
 
+// Test, bench and probe code may panic: a failed expectation is the report.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 #[path = "support/heka_writer.rs"]
 mod heka_writer;
 

@@ -1,6 +1,9 @@
 //! End-to-end tests of the live path with the real binary over pseudo-terminals:
 //! `wormtouch device-sim --pty` → `wormtouch live --headless`. No hardware.
 
+// Test, bench and probe code may panic: a failed expectation is the report.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};

@@ -1,6 +1,10 @@
 //! The live prediction stage (`wormtouch::predict::live`) through its public API:
 //! snapshots at 20 Hz of device time, the threaded stage equal to the synchronous one,
 //! and the scene swap exact at the block boundary it reports.
+
+// Test, bench and probe code may panic: a failed expectation is the report.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 

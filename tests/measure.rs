@@ -4,6 +4,9 @@
 //! a malformed metadata sheet; a batch goes on past a bad file. Sweep exclusions are
 //! honoured by `measure`, `qc` and `predict --recording`.
 
+// Test, bench and probe code may panic: a failed expectation is the report.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 

@@ -2,6 +2,9 @@
 //! trapezoid over the contact force, against `ΔE_el − p ΔV` from the element integrals
 //! and the enclosed volume. Coarse mesh, seconds.
 
+// Test, bench and probe code may panic: a failed expectation is the report.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use wormtouch::mechanics::solver::no_observer;
 use wormtouch::mechanics::study::{EnergyPoint, trapezoid_error_pj};
 use wormtouch::mechanics::{ElementChoice, LibraryParams, MeshParams, NewtonParams, solve_scene};

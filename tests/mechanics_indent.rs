@@ -6,6 +6,9 @@
 //! check and the full robustness grid are `#[ignore]`d:
 //! `cargo test --release --test mechanics_indent -- --ignored --nocapture`.
 
+// Test, bench and probe code may panic: a failed expectation is the report.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use std::sync::OnceLock;
 use std::time::Instant;
 

@@ -3,6 +3,9 @@
 //! St Venant–Kirchhoff tube (a 1D radial boundary-value problem solved here by shooting,
 //! independent of the finite elements) at p/E = 0.01.
 
+// Test, bench and probe code may panic: a failed expectation is the report.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use wormtouch::mechanics::element::Svk;
 use wormtouch::mechanics::reference::{Lame, eq23_forward};
 use wormtouch::mechanics::solver::no_observer;

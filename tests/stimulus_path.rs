@@ -2,6 +2,9 @@
 //! converter and the library's `stimulus::sweep_stimulus` give the model identical input for
 //! the same sweep.
 
+// Test, bench and probe code may panic: a failed expectation is the report.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 

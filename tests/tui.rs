@@ -2,6 +2,9 @@
 //! the MCAP session writer; keys pressed, the screen read back, and the terminal restored
 //! after quitting (alternate screen left, canonical mode and echo back on).
 
+// Test, bench and probe code may panic: a failed expectation is the report.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::process::Command;

@@ -173,11 +173,14 @@ impl RelaxingRest {
                     .map_or(0, |col| col + 1)
             })
             .collect();
-        let mut powers = vec![step.clone()];
+        // step^(2^k), k = 0..=48, each the square of the one before
+        let mut powers = Vec::with_capacity(49);
+        let mut last = step.clone();
         for _ in 0..48 {
-            let last = powers.last().expect("one power");
-            powers.push(matmul(last, last, dim));
+            let next = matmul(&last, &last, dim);
+            powers.push(std::mem::replace(&mut last, next));
         }
+        powers.push(last);
         let span_pa = [0.0, i_open_pa, i_sub_pa]
             .iter()
             .fold(f64::NEG_INFINITY, |m, v| m.max(*v))

@@ -417,7 +417,10 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
         super::print_json(&serde_json::Value::Object(doc))?;
     } else {
         for (name, v) in &doc {
-            if name == "files" || name == "channels_speed" || name == "fit" || name == "fit_channels"
+            if name == "files"
+                || name == "channels_speed"
+                || name == "fit"
+                || name == "fit_channels"
             {
                 continue;
             }

@@ -5,6 +5,9 @@
 //! about 12 s each on one core) are built once and cached under Cargo's per-target temp
 //! dir, so reruns reuse them.
 
+// Test code may panic: a failed expectation is the report.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use std::path::PathBuf;
 use std::sync::{Arc, OnceLock};
 

@@ -1,6 +1,9 @@
 //! Public-CLI tests of the foundation commands: `protocol show`, `inspect`, `qc`, `convert`
 //! and `calibrate`.
 
+// Test code may panic: a failed expectation is the report.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 mod cli_calibrate;
 mod cli_convert;
 mod cli_inspect;

@@ -718,7 +718,7 @@ mod tests {
         let p = Pattern::new(&m).expect("pattern");
         let n = p.n;
         let perm: Vec<usize> = (0..n).map(|k| (k * 7 + 3) % n).collect();
-        assert!(n % 7 != 0, "7 must be coprime to n = {n}");
+        assert!(!n.is_multiple_of(7), "7 must be coprime to n = {n}");
         let mut inv = vec![0; n];
         for (k, &e) in perm.iter().enumerate() {
             inv[e] = k;
