@@ -10,8 +10,8 @@
 //! Library code never prints: progress goes to the context's callback.
 
 pub mod appendix13;
-pub mod appendix2;
-pub mod context;
+pub(crate) mod appendix2;
+pub(crate) mod context;
 pub mod fig2;
 pub mod fig3;
 pub mod fig4;

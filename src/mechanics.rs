@@ -10,15 +10,15 @@
 
 pub mod cache;
 pub mod ccx;
-pub mod contact;
+pub(crate) mod contact;
 mod duo;
 pub mod element;
-pub mod energy;
-pub mod indent;
-pub mod library;
-pub mod mesh;
+pub(crate) mod energy;
+pub(crate) mod indent;
+pub(crate) mod library;
+pub(crate) mod mesh;
 pub(crate) mod ordering;
-pub mod pressurize;
+pub(crate) mod pressurize;
 pub mod reference;
 pub mod solver;
 pub mod study;

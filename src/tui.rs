@@ -11,20 +11,20 @@
 //! Entry points: [`run_replay`], [`run_preview`], [`run_live`]; [`ensure_terminal`] says
 //! what to do instead when there is no terminal.
 
-pub mod app;
+pub(crate) mod app;
 pub mod bridge;
-pub mod chart;
-pub mod data;
-pub mod keymap;
+pub(crate) mod chart;
+pub(crate) mod data;
+pub(crate) mod keymap;
 pub mod live;
-pub mod model;
-pub mod preview;
-pub mod prompt;
+pub(crate) mod model;
+pub(crate) mod preview;
+pub(crate) mod prompt;
 pub mod provider;
 pub mod pyramid;
 pub mod render;
 pub mod replay;
-pub mod scene_edit;
+pub(crate) mod scene_edit;
 pub mod terminal;
 pub mod worker;
 

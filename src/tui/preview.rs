@@ -136,11 +136,6 @@ impl ProtocolSource {
         }
     }
 
-    /// The protocol as edited so far.
-    pub fn protocol(&self) -> &Protocol {
-        &self.protocol
-    }
-
     /// Whether the protocol as edited reads back from its file form (every sweep of the
     /// family within the rig's travel, durations positive, …); the refusal otherwise.
     fn check(&self) -> Result<(), String> {
