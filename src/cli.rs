@@ -76,6 +76,23 @@ pub fn library_with_progress(
     Ok((library, report.is_none()))
 }
 
+/// Where the deformation libraries are cached: one flag for every command that needs a
+/// library.
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct CacheArgs {
+    /// Cache directory of deformation libraries (default: $WORMTOUCH_CACHE, else the
+    /// user's cache directory); a library missing there is computed and stored.
+    #[arg(long = "cache", value_name = "CACHE")]
+    pub dir: Option<std::path::PathBuf>,
+}
+
+impl CacheArgs {
+    /// The directory given with `--cache`, if any.
+    pub fn dir(&self) -> Option<&std::path::Path> {
+        self.dir.as_deref()
+    }
+}
+
 /// How a command reads a recording's traces: the rig profile and per-run overrides
 /// (`docs/rig.md`).
 #[derive(clap::Args, Debug, Clone, Default)]

@@ -19,15 +19,14 @@ pub struct DemoArgs {
     /// Print one JSON document.
     #[arg(long)]
     pub json: bool,
-    /// Mechanics cache directory for the demo scene's deformation library (default:
-    /// `$WORMTOUCH_CACHE`, else the user's cache directory); solved there if missing.
-    #[arg(long)]
-    pub cache: Option<PathBuf>,
+    /// The deformation library cache (`--cache DIR`).
+    #[command(flatten)]
+    pub cache: super::CacheArgs,
 }
 
 /// Runs `wormtouch demo`.
 pub fn run(args: DemoArgs) -> anyhow::Result<ExitCode> {
-    let cache = wormtouch::mechanics::cache::cache_dir(args.cache.as_deref());
+    let cache = wormtouch::mechanics::cache::cache_dir(args.cache.dir());
     let summary = write_demo(&args.out, args.seed, &cache)?;
     if args.json {
         super::print_json(&serde_json::json!({

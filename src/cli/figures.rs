@@ -27,10 +27,9 @@ pub struct FiguresArgs {
     /// Realizations of the channel population per prediction.
     #[arg(long, default_value_t = 8)]
     pub realizations: usize,
-    /// Cache directory for deformation libraries (default: $WORMTOUCH_CACHE, else the
-    /// user's cache directory).
-    #[arg(long)]
-    pub cache: Option<PathBuf>,
+    /// The deformation library cache (`--cache DIR`).
+    #[command(flatten)]
+    pub cache: super::CacheArgs,
     /// Print one JSON document (files, captions, checks) on stdout.
     #[arg(long)]
     pub json: bool,
@@ -52,7 +51,7 @@ pub fn run(args: FiguresArgs) -> anyhow::Result<ExitCode> {
     let options = FigureOptions {
         preset: args.preset,
         realizations: args.realizations,
-        cache_dir: cache::cache_dir(args.cache.as_deref()),
+        cache_dir: cache::cache_dir(args.cache.dir()),
         ..FigureOptions::default()
     };
     let bar = ProgressBar::new(selected.len() as u64);

@@ -107,9 +107,9 @@ pub struct ChannelsArgs {
     /// current directory).
     #[arg(long, value_name = "FILE")]
     pub save_scene: Option<PathBuf>,
-    /// Cache directory for the deformation library.
-    #[arg(long)]
-    pub cache: Option<PathBuf>,
+    /// The deformation library cache (`--cache DIR`).
+    #[command(flatten)]
+    pub cache: super::CacheArgs,
 }
 
 /// Arguments of `wormtouch fit pressure`.
@@ -145,9 +145,9 @@ struct PressureArgs {
     /// Draw the fitted curve over the data to this PNG (an SVG is written beside it).
     #[arg(long, value_name = "OUT.png")]
     plot: Option<PathBuf>,
-    /// Cache directory (default: $WORMTOUCH_CACHE, else the user's cache directory).
-    #[arg(long)]
-    cache: Option<PathBuf>,
+    /// The deformation library cache (`--cache DIR`).
+    #[command(flatten)]
+    cache: super::CacheArgs,
 }
 
 fn parse_free(s: &str) -> Result<FreeParams, String> {
@@ -212,7 +212,7 @@ fn run_pressure(args: PressureArgs) -> anyhow::Result<ExitCode> {
         ..GridSpec::default()
     };
     spec.validate(&mech)?;
-    let dir = cache::cache_dir(args.cache.as_deref());
+    let dir = cache::cache_dir(args.cache.dir());
     let (grid, cached) = grid_with_progress(&mech, &spec, &dir)?;
     let opts = FitOptions {
         free: args.free,

@@ -75,7 +75,7 @@ pub fn run(args: ChannelsArgs) -> anyhow::Result<ExitCode> {
         scene.channels.seed = seed;
     }
     let w_max = (data.max_depth_um() * 1.02).max(0.5);
-    let (library, cached) = super::library_with_progress(&scene, w_max, args.cache.as_deref())?;
+    let (library, cached) = super::library_with_progress(&scene, w_max, args.cache.dir())?;
     let library = Arc::new(library);
     let options = ChannelFitOptions {
         free: free.clone(),

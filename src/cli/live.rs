@@ -70,9 +70,9 @@ pub struct LiveArgs {
     /// Realizations of the channel ensemble (overrides the scene's).
     #[arg(long)]
     pub realizations: Option<usize>,
-    /// Cache directory of deformation libraries (default: the user's cache directory).
-    #[arg(long)]
-    pub cache: Option<PathBuf>,
+    /// The deformation library cache (`--cache DIR`).
+    #[command(flatten)]
+    pub cache: super::CacheArgs,
     /// Deepest indentation the prediction covers, µm.
     #[arg(long, default_value_t = 12.0)]
     pub max_depth_um: f64,
@@ -140,7 +140,7 @@ fn prediction_setup(args: &LiveArgs, scene: &Scene) -> anyhow::Result<Option<Pre
     let library = if args.synthetic_library {
         Dimple::default().library(args.max_depth_um, 49)
     } else {
-        super::library_with_progress(scene, args.max_depth_um, args.cache.as_deref())?.0
+        super::library_with_progress(scene, args.max_depth_um, args.cache.dir())?.0
     };
     let library = Arc::new(library);
     // The fast settings (error budget, tabulated chain): see docs/channels.md.
@@ -361,7 +361,7 @@ fn run_interactive(
             .synthetic_library
             .then(|| stage.library().cloned())
             .flatten();
-        let (max_depth_um, cache) = (args.max_depth_um, args.cache.clone());
+        let (max_depth_um, cache) = (args.max_depth_um, args.cache.dir.clone());
         let library: LibraryFn = Arc::new(move |scene, progress| {
             if let Some(lib) = &synthetic {
                 return Ok(lib.clone()); // --synthetic-library: one library for every scene

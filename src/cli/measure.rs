@@ -65,9 +65,9 @@ pub struct MeasureArgs {
     /// Write current–depth, charge–depth and on/off-ratio plots (PNG and SVG) here.
     #[arg(long, value_name = "DIR")]
     pub plots: Option<PathBuf>,
-    /// Cache directory for the deformation library (--scene).
-    #[arg(long)]
-    pub cache: Option<PathBuf>,
+    /// The deformation library cache (`--cache DIR`).
+    #[command(flatten)]
+    pub cache: super::CacheArgs,
 }
 
 /// What one response measured.
@@ -321,7 +321,7 @@ pub fn run(args: MeasureArgs) -> anyhow::Result<ExitCode> {
                     ensemble: wormtouch::channels::EnsembleOptions::fast(),
                     variance: false,
                 },
-                cache: args.cache.clone(),
+                cache: args.cache.dir.clone(),
             })
         }
         None => None,

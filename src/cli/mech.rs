@@ -28,10 +28,9 @@ pub struct MechArgs {
     /// Print one JSON document on stdout.
     #[arg(long)]
     pub json: bool,
-    /// Cache directory for the deformation library (default: $WORMTOUCH_CACHE, else the
-    /// user's cache directory).
-    #[arg(long)]
-    pub cache: Option<PathBuf>,
+    /// The deformation library cache (`--cache DIR`).
+    #[command(flatten)]
+    pub cache: super::CacheArgs,
 }
 
 /// Runs `wormtouch mech`.
@@ -70,7 +69,7 @@ pub fn run(args: MechArgs) -> anyhow::Result<ExitCode> {
     let result = mechanics::solve_scene(&m, w_max, &params, &mut observer)
         .with_context(|| format!("mechanics of scene {}", m_name(&args)))?;
     bar.finish_and_clear();
-    let dir = cache::cache_dir(args.cache.as_deref());
+    let dir = cache::cache_dir(args.cache.dir());
     let file = cache::cache_file(&dir, &result.library.scene_key);
     // A cache that cannot be written is not fatal for a report; say so on stderr.
     if let Err(e) = cache::write(&file, &result.library) {

@@ -84,10 +84,9 @@ pub struct PredictArgs {
     /// current_sd_pa).
     #[arg(long)]
     pub csv: Option<PathBuf>,
-    /// Cache directory for the deformation library (default: $WORMTOUCH_CACHE, else the
-    /// user's cache directory).
-    #[arg(long)]
-    pub cache: Option<PathBuf>,
+    /// The deformation library cache (`--cache DIR`).
+    #[command(flatten)]
+    pub cache: super::CacheArgs,
 }
 
 /// One stimulus to predict: a sweep's depth (or force) at its sample rate.
@@ -224,7 +223,7 @@ pub fn run(args: PredictArgs) -> anyhow::Result<ExitCode> {
     // stimuli share one cached library.
     let w_max = (w_max + 0.5).ceil().max(1.0);
     let mech_started = Instant::now();
-    let (library, cached) = super::library_with_progress(&scene, w_max, args.cache.as_deref())?;
+    let (library, cached) = super::library_with_progress(&scene, w_max, args.cache.dir())?;
     let mechanics_wall_s = mech_started.elapsed().as_secs_f64();
     let library = Arc::new(library);
     let options = PredictOptions {

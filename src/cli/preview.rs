@@ -21,10 +21,9 @@ pub struct PreviewArgs {
     /// Second scene to compare with (`c` in the view); default: the scene at 1.6 kPa.
     #[arg(long)]
     pub compare: Option<PathBuf>,
-    /// Cache directory of deformation libraries (default: $WORMTOUCH_CACHE, else the
-    /// user's cache directory).
-    #[arg(long)]
-    pub cache: Option<PathBuf>,
+    /// The deformation library cache (`--cache DIR`).
+    #[command(flatten)]
+    pub cache: super::CacheArgs,
 }
 
 /// Runs `wormtouch preview`.
@@ -36,7 +35,7 @@ pub fn run(args: PreviewArgs) -> anyhow::Result<ExitCode> {
         .map(|p| load_scene(Some(p)))
         .transpose()?;
     let protocol = Protocol::from_file_with_rig(&args.protocol, &scene.rig)?;
-    let provider = tui::provider::default_provider(args.cache.as_deref());
+    let provider = tui::provider::default_provider(args.cache.dir());
     let origin = match &args.scene {
         Some(path) => tui::SceneOrigin::File(super::replay::file_name(path)),
         None => tui::SceneOrigin::Default(String::new()),

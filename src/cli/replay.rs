@@ -30,10 +30,9 @@ pub struct ReplayArgs {
     /// Second scene to compare with (`c` in the view); default: the scene at 1.6 kPa.
     #[arg(long)]
     pub compare: Option<PathBuf>,
-    /// Cache directory of deformation libraries (default: $WORMTOUCH_CACHE, else the
-    /// user's cache directory).
-    #[arg(long)]
-    pub cache: Option<PathBuf>,
+    /// The deformation library cache (`--cache DIR`).
+    #[command(flatten)]
+    pub cache: super::CacheArgs,
 }
 
 /// The demo session, built into the binary so that a bare `wormtouch` works from any
@@ -149,7 +148,7 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<ExitCode> {
         .addresses()
         .position(|a| a == address)
         .unwrap_or(0);
-    let provider = tui::provider::default_provider(args.cache.as_deref());
+    let provider = tui::provider::default_provider(args.cache.dir());
     tui::run_replay(recording, rig, start, scene, origin, compare, provider)?;
     Ok(ExitCode::SUCCESS)
 }
@@ -164,7 +163,7 @@ pub fn run_demo() -> anyhow::Result<ExitCode> {
         rig: super::RigArgs::default(),
         scene: None,
         compare: None,
-        cache: None,
+        cache: super::CacheArgs::default(),
     })
     .context("replaying the demo session")
 }
