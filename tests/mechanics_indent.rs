@@ -17,7 +17,7 @@ use wormtouch::mechanics::reference::eq12_force_un;
 use wormtouch::mechanics::solver::no_observer;
 use wormtouch::mechanics::{
     ElementChoice, IndentationModel, LibraryParams, MechanicsResult, MeshParams, NewtonParams,
-    load_or_build, solve_scene,
+    SolveError, load_or_build, solve_scene,
 };
 use wormtouch::scene::{MechanicsScene, MeshPreset};
 
@@ -269,7 +269,18 @@ fn quarter_model_matches_half_model() {
     }
 }
 
-fn robustness_case(p: f64, rb: f64, w_max: f64, mesh: Option<MeshParams>) {
+/// What a robustness case must give.
+#[derive(Clone, Copy, PartialEq)]
+enum Expect {
+    /// A valid library, finite forces, largest at the deepest point.
+    Library,
+    /// A library as above, or `SolveError::NoEquilibrium` (the equilibrium path loses
+    /// stability; the error names the scene, the depth and why): the full grid's corners
+    /// whose outcome is not pinned down.
+    LibraryOrNoEquilibrium,
+}
+
+fn robustness_case(p: f64, rb: f64, w_max: f64, mesh: Option<MeshParams>, expect: Expect) {
     let scene = MechanicsScene {
         pressure_kpa: p,
         bead_radius_um: rb,
@@ -287,35 +298,42 @@ fn robustness_case(p: f64, rb: f64, w_max: f64, mesh: Option<MeshParams>) {
                 r.library.validate().is_ok(),
                 "p {p} R_b {rb}: invalid library"
             );
-            assert!(r.library.force_un.iter().all(|f| f.is_finite()));
+            let f = &r.library.force_un;
+            assert!(f.iter().all(|f| f.is_finite()));
+            // Deepest is strongest; on the way it may dip where the path loses stability
+            // (80 kPa, 3 µm bead: 8.13 → 7.68 µN between 5 and 6 µm, the collapse of
+            // issue 3).
+            let last = *f.last().unwrap();
+            assert!(
+                last > 0.0 && f.iter().all(|&x| x <= last),
+                "p {p} R_b {rb}: force not largest at the deepest point: {f:?}"
+            );
             eprintln!(
                 "p {p:5} kPa R_b {rb:4}: F({w_max}) = {:.4} µN",
-                r.library.force_un.last().unwrap()
+                f.last().unwrap()
             );
         }
-        Err(e) => {
+        Err(e @ SolveError::NoEquilibrium { .. }) if expect == Expect::LibraryOrNoEquilibrium => {
             let msg = e.to_string();
             eprintln!("p {p:5} kPa R_b {rb:4}: {msg}");
-            assert!(
-                msg.contains("load")
-                    || msg.contains("input")
-                    || msg.contains("no equilibrium at w0"),
-                "unclear error: {msg}"
-            );
+            assert!(msg.contains(&format!("R_b = {rb} µm")), "{msg}");
+            assert!(e.report().is_some_and(|r| !r.steps.is_empty()), "{msg}");
         }
+        Err(e) => panic!("p {p} R_b {rb}: {e}"),
     }
 }
 
-/// Robustness, cheap subset: the extremes of pressure with the smallest bead to 12 µm.
+/// Robustness, cheap subset: the extremes of pressure with the smallest bead to 12 µm
+/// both give a library (F(12 µm) = 1.06 µN at 0 kPa, 21.4 µN at 80 kPa on the coarse mesh).
 #[test]
-fn robustness_extremes_converge_or_fail_clearly() {
+fn robustness_extremes_converge() {
     for p in [0.0, 80.0] {
         let scene = MechanicsScene {
             pressure_kpa: p,
             bead_radius_um: 3.0,
             ..MechanicsScene::default()
         };
-        robustness_case(p, 3.0, 12.0, Some(coarse(&scene)));
+        robustness_case(p, 3.0, 12.0, Some(coarse(&scene)), Expect::Library);
     }
 }
 
@@ -325,7 +343,7 @@ fn robustness_extremes_converge_or_fail_clearly() {
 fn robustness_full_grid() {
     for p in [0.0, 0.04, 1.6, 16.0, 40.0, 80.0] {
         for rb in [3.0, 5.0, 10.0] {
-            robustness_case(p, rb, 12.0, None);
+            robustness_case(p, rb, 12.0, None, Expect::LibraryOrNoEquilibrium);
         }
     }
 }
@@ -388,7 +406,8 @@ fn cache_round_trip() {
 
 proptest! {
     #![proptest_config(ProptestConfig { cases: 4, ..ProptestConfig::default() })]
-    /// Random scenes in range: a result with finite numbers or a typed error; never NaN.
+    /// Random scenes in range: a result with finite numbers, or no equilibrium (said so);
+    /// never NaN, never another error.
     #[test]
     fn random_scenes_give_finite_results(
         p in 0.0f64..80.0,
@@ -412,7 +431,14 @@ proptest! {
                 prop_assert!(r.bulk_modulus_kpa.is_finite());
                 prop_assert!(r.profiles.iter().all(|p| p.uz_um.iter().all(|u| u.is_finite())));
             }
-            Err(err) => prop_assert!(!err.to_string().is_empty()),
+            // In range, the one acceptable failure is an equilibrium path that loses
+            // stability, said as such with the record of the solve; anything else fails.
+            Err(err @ SolveError::NoEquilibrium { .. }) => {
+                let names_bead = err.to_string().contains(&format!("R_b = {rb} µm"));
+                prop_assert!(names_bead, "{}", err);
+                prop_assert!(err.report().is_some_and(|r| !r.steps.is_empty()));
+            }
+            Err(err) => prop_assert!(false, "unexpected error: {err}"),
         }
     }
 }

@@ -4,6 +4,9 @@
 //! solves `K x = b` by Cholesky of the symmetrized tangent, by Cholesky of a shifted
 //! `K + μ D` where `K` is indefinite, or by LU, and keeps the last numeric factor for
 //! reuse (modified Newton).
+//!
+//! Over 800 lines with its tests (about 200: every solve path checked against a dense
+//! solve); the code itself is about 630.
 
 use std::time::Instant;
 
