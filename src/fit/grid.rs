@@ -261,18 +261,25 @@ const FORMAT: &str = "wormtouch force grid 1";
 const MAGIC: &[u8; 8] = b"WTFGRID\x01";
 
 /// The cache key of a scene's grid: SHA-256 of the mechanics scene with p set to 0, the
-/// mechanics code version, the Newton settings and the spec.
-pub fn grid_key(scene: &MechanicsScene, spec: &GridSpec) -> String {
+/// mechanics code version, the Newton settings and the spec. Fails (rather than hashing an
+/// empty text) where one of them does not serialize.
+pub fn grid_key(scene: &MechanicsScene, spec: &GridSpec) -> Result<String, GridError> {
     use sha2::{Digest, Sha256};
     let mut s = scene.clone();
     s.pressure_kpa = 0.0;
+    let json = |what: &str, v: Result<String, serde_json::Error>| {
+        v.map_err(|e| GridError::Spec(format!("cache key: the {what} do not serialize: {e}")))
+    };
     let text = format!(
         "{FORMAT}|{}|{MECHANICS_CODE_VERSION}|{}|{}",
-        serde_json::to_string(&s).unwrap_or_default(),
-        serde_json::to_string(&NewtonParams::default()).unwrap_or_default(),
-        serde_json::to_string(spec).unwrap_or_default(),
+        json("mechanics settings", serde_json::to_string(&s))?,
+        json(
+            "Newton settings",
+            serde_json::to_string(&NewtonParams::default())
+        )?,
+        json("grid settings", serde_json::to_string(spec))?,
     );
-    hex::encode(Sha256::digest(text.as_bytes()))
+    Ok(hex::encode(Sha256::digest(text.as_bytes())))
 }
 
 /// The grid's file in a cache directory.
@@ -312,7 +319,7 @@ impl ForceGrid {
         }
         ForceGrid::from_parts(Stored {
             format: FORMAT.into(),
-            key: grid_key(scene, spec),
+            key: grid_key(scene, spec)?,
             spec: *spec,
             youngs_modulus_mpa: scene.youngs_modulus_mpa,
             p_kpa,
@@ -534,7 +541,7 @@ pub fn load_or_build(
     observer: &mut dyn FnMut(GridProgress) -> Control,
 ) -> Result<(ForceGrid, bool), GridError> {
     spec.validate(scene)?;
-    let key = grid_key(scene, spec);
+    let key = grid_key(scene, spec)?;
     let file = grid_file(cache_dir, &key);
     if let Ok(bytes) = std::fs::read(&file)
         && let Ok(g) = ForceGrid::decode(&bytes)
