@@ -8,6 +8,9 @@
 //! and the peaks of ramps to 8 µm at three speeds.
 //! `P_KPA=1.6` runs the same grid on the soft worm (scenes/soft_worm.toml).
 
+// Test, bench and probe code may panic: a failed expectation is the report.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use std::sync::Arc;
 
 use wormtouch::channels::{GatingParams, resting_g0};

@@ -10,15 +10,15 @@
 
 pub mod cache;
 pub mod ccx;
-pub mod contact;
+pub(crate) mod contact;
 mod duo;
 pub mod element;
-pub mod energy;
-pub mod indent;
-pub mod library;
-pub mod mesh;
+pub(crate) mod energy;
+pub(crate) mod indent;
+pub(crate) mod library;
+pub(crate) mod mesh;
 pub(crate) mod ordering;
-pub mod pressurize;
+pub(crate) mod pressurize;
 pub mod reference;
 pub mod solver;
 pub mod study;
@@ -58,7 +58,7 @@ pub fn load_or_build(
     observer: &mut dyn FnMut(Progress) -> Control,
 ) -> Result<(DeformationLibrary, Option<SolveReport>), SolveError> {
     let params = LibraryParams::default();
-    let key = cache_key(scene, w_max_um, &params);
+    let key = cache_key(scene, w_max_um, &params)?;
     let file = cache::cache_file(cache_dir, &key);
     if let Ok(lib) = cache::read(&file)
         && lib.scene_key == key

@@ -29,6 +29,9 @@
 //!   smaller at 500 Hz than at 50 Hz;
 //! - the figure group renders PNG + SVG and its captions.
 
+// Test, bench and probe code may panic: a failed expectation is the report.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use nalgebra::Vector3;
 use wormtouch::figures::{
     self, FigureContext, FigureOptions, appendix13, fig2, fig3, fig4, fig5, fig6, fig7, fig8, fig9,

@@ -32,10 +32,9 @@ pub struct FiguresArgs {
     /// scenes/soft_worm.toml; its preset and realizations are the run's.
     #[arg(long)]
     pub scene: Option<PathBuf>,
-    /// Cache directory for deformation libraries (default: $WORMTOUCH_CACHE, else the
-    /// user's cache directory).
-    #[arg(long)]
-    pub cache: Option<PathBuf>,
+    /// The deformation library cache (`--cache DIR`).
+    #[command(flatten)]
+    pub cache: super::CacheArgs,
     /// Print one JSON document (files, captions, checks) on stdout.
     #[arg(long)]
     pub json: bool,
@@ -62,7 +61,7 @@ pub fn run(args: FiguresArgs) -> anyhow::Result<ExitCode> {
     let options = FigureOptions {
         preset: args.preset,
         realizations: args.realizations,
-        cache_dir: cache::cache_dir(args.cache.as_deref()),
+        cache_dir: cache::cache_dir(args.cache.dir()),
         scene: match &args.scene {
             Some(p) => Some(wormtouch::scene::Scene::from_file(p)?),
             None => None,
