@@ -11,6 +11,9 @@
 //! peak resident memory (`getrusage(RUSAGE_CHILDREN)`) is the export's alone. Prints the
 //! session's size, samples, the NWB file's size, wall time and the child's peak RSS.
 
+// Test, bench and probe code may panic: a failed expectation is the report.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;

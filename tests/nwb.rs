@@ -7,6 +7,9 @@
 //!
 //! plus partial sweeps (left out, named, counted) and bad input (a clear error, no output).
 
+// Test, bench and probe code may panic: a failed expectation is the report.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::Command;

@@ -313,9 +313,17 @@ impl NwbWriter {
         Ok(w)
     }
 
-    fn h5(&self) -> &H5File {
-        // Present from `create` until `finish` consumes the writer.
-        self.h5.as_ref().expect("NwbWriter used after finish")
+    /// The open file: present from `create` until `finish` consumes the writer.
+    fn h5(&self) -> H5Result<&H5File> {
+        self.h5.as_ref().ok_or_else(|| self.closed())
+    }
+
+    fn closed(&self) -> H5Error {
+        H5Error {
+            file: self.out.display().to_string(),
+            object: "/".to_string(),
+            what: "the NWB writer was used after it finished".to_string(),
+        }
     }
 
     fn invalid(&self, what: impl std::fmt::Display) -> WriteError {
@@ -326,7 +334,7 @@ impl NwbWriter {
     }
 
     fn write_file_info(&mut self, info: &FileInfo) -> H5Result<()> {
-        let h5 = self.h5();
+        let h5 = self.h5()?;
         let root = h5.root()?;
         type_attrs(h5, &root, "NWBFile", "core")?;
         h5.attr_str(&root, "nwb_version", NWB_VERSION)?;
@@ -397,7 +405,7 @@ impl NwbWriter {
 
     /// Adds a device under `/general/devices`.
     pub fn add_device(&mut self, device: &DeviceInfo) -> Result<(), WriteError> {
-        let h5 = self.h5();
+        let h5 = self.h5()?;
         let g = h5.create_group(&join(path::DEVICES, &device.name))?;
         type_attrs(h5, &g, "Device", "core")?;
         h5.attr_str(&g, "description", &device.description)?;
@@ -410,7 +418,7 @@ impl NwbWriter {
     /// Adds an intracellular electrode (linked to its device) under
     /// `/general/intracellular_ephys`.
     pub fn add_electrode(&mut self, electrode: &ElectrodeInfo) -> Result<(), WriteError> {
-        let h5 = self.h5();
+        let h5 = self.h5()?;
         let device = join(path::DEVICES, &electrode.device);
         if !h5.exists(&device) {
             return Err(self.invalid(format!(
@@ -437,7 +445,7 @@ impl NwbWriter {
         if text.is_empty() {
             return Ok(());
         }
-        let h5 = self.h5();
+        let h5 = self.h5()?;
         if h5.exists(&join("/general", name)) {
             return Err(self.invalid(format!("/general/{name}: written twice")));
         }
@@ -448,7 +456,7 @@ impl NwbWriter {
 
     /// Adds a processing module `/processing/<name>`.
     pub fn add_module(&mut self, name: &str, description: &str) -> Result<(), WriteError> {
-        let h5 = self.h5();
+        let h5 = self.h5()?;
         let g = h5.create_group(&join(path::PROCESSING, name))?;
         type_attrs(h5, &g, "ProcessingModule", "core")?;
         h5.attr_str(&g, "description", description)?;
@@ -475,7 +483,7 @@ impl NwbWriter {
         if let Some(i) = s.data.iter().position(|v| !v.is_finite()) {
             return Err(self.invalid(format!("{at}: sample {i} is {}", s.data[i])));
         }
-        let h5 = self.h5();
+        let h5 = self.h5()?;
         if h5.exists(&at) {
             return Err(self.invalid(format!("{at}: written twice")));
         }
@@ -603,7 +611,7 @@ impl NwbWriter {
     /// Writes the icephys tables, closes the file and renames it over the output.
     pub fn finish(mut self) -> Result<WriteReport, WriteError> {
         self.write_icephys_tables()?;
-        let h5 = self.h5();
+        let h5 = self.h5()?;
         for (module, table) in &self.tables {
             let parent_path = join(path::PROCESSING, module);
             let parent = h5.group(&parent_path)?;
@@ -612,7 +620,9 @@ impl NwbWriter {
         let recordings = self.recordings.len();
         let simultaneous = self.simultaneous.len();
         let sequential = self.sequential.len();
-        let h5 = self.h5.take().expect("NwbWriter finished twice");
+        let Some(h5) = self.h5.take() else {
+            return Err(self.closed().into());
+        };
         if let Err(e) = h5.close() {
             let _ = std::fs::remove_file(&self.temp);
             return Err(e.into());
@@ -661,7 +671,7 @@ impl NwbWriter {
                 )));
             }
         }
-        let h5 = self.h5();
+        let h5 = self.h5()?;
         let n = self.recordings.len();
         // The IntracellularRecordingsTable: an AlignedDynamicTable with three category
         // tables and no columns of its own.
