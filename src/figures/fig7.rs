@@ -221,8 +221,12 @@ pub fn peak_curve(
                     .realization_peaks_pa
                     .push(peaks_in(&c, 10_000.0, 100.0, 400.0));
             }
+            // A bead the mechanics cannot indent that deep (Newton does not converge, or no
+            // equilibrium exists at the next load step) is left out and named in the caption.
             Err(FigureError::Mechanics {
-                source: crate::mechanics::SolveError::NoConvergence { .. },
+                source:
+                    crate::mechanics::SolveError::NoConvergence { .. }
+                    | crate::mechanics::SolveError::NoEquilibrium { .. },
                 ..
             }) => curve.left_out_um.push(rb),
             Err(e) => return Err(e),
