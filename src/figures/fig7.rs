@@ -366,7 +366,7 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
              paper's F_max) this snap lowers that curve's F_max and lifts all its points: \
              spread {} over 0–{w_common:.0} µm, which is why C normalizes at a fixed w₀. The \
              snap is the mechanics', not our solver's: the CalculiX peer deck \
-             (../shared/peer/calculix, C3D8I, the bead meshed to 110° from the pole, `--Rb 3`; \
+             (`peer/calculix` in the shared reference set, C3D8I, the bead meshed to 110° from the pole, `--Rb 3`; \
              tests/data/calculix/rb3_snap.json) follows the same branch with surface-to-surface \
              contact and snaps between 7.75 and 8.0 µm, 9.65 → 9.15 µN (−5.2 %), within 0.5 % \
              of our forces before it; with node-to-surface contact it loses convergence at \
