@@ -161,19 +161,25 @@ fn base_scene(seed: u64) -> Scene {
     scene
 }
 
-/// Truths around the base: g0 ± 0.6, g1 and τ × [0.75, 1.33].
-fn truth(seed: u64, rng: &mut ChaCha8Rng) -> Scene {
+/// Truths around the base: g0 ± 0.6, g1 and τ × [0.75, 1.33]; with `rates` also r_cs and
+/// r_so × [0.75, 1.33].
+fn truth(seed: u64, rng: &mut ChaCha8Rng, rates: bool) -> Scene {
     let mut s = base_scene(seed);
     s.channels.g0 += rng.random_range(-0.6..0.6);
     s.channels.g1 *= rng.random_range(0.75f64..1.33).max(0.75);
     s.channels.tau_ms *= rng.random_range(0.75f64..1.33).max(0.75);
+    if rates {
+        s.channels.r_cs_per_ms *= rng.random_range(0.75f64..1.33).max(0.75);
+        s.channels.r_so_per_ms *= rng.random_range(0.75f64..1.33).max(0.75);
+    }
     s
 }
 
 const FREE: [FitParam; 3] = [FitParam::G0, FitParam::G1, FitParam::Tau];
 
-/// Fits [`FREE`] from the base scene of `seed`, `realizations` realizations in `mode`.
-fn fit(
+/// Fits `free` from the base scene of `seed`, `realizations` realizations in `mode`.
+fn fit_free(
+    free: &[FitParam],
     seed: u64,
     lib: &Arc<DeformationLibrary>,
     data: &FitData,
@@ -181,7 +187,7 @@ fn fit(
     realizations: usize,
 ) -> wormtouch::fit::channels::ChannelFit {
     let options = ChannelFitOptions {
-        free: FREE.to_vec(),
+        free: free.to_vec(),
         mode,
         realizations,
         ..ChannelFitOptions::default()
@@ -196,32 +202,36 @@ fn fit(
     .expect("fit")
 }
 
+/// Fits [`FREE`] from the base scene of `seed`, `realizations` realizations in `mode`.
+fn fit(
+    seed: u64,
+    lib: &Arc<DeformationLibrary>,
+    data: &FitData,
+    mode: FitMode,
+    realizations: usize,
+) -> wormtouch::fit::channels::ChannelFit {
+    fit_free(&FREE, seed, lib, data, mode, realizations)
+}
+
 /// ≥ 20 synthetic recordings made by the model's ensemble mean (4 realizations, as the demo
-/// averages 8), with the demo's noise: the ensemble fit's 95 % interval covers each true
-/// parameter in ≥ 90 % of them, and the standard errors match the estimates' actual scatter
-/// (the RMS of (estimate − truth)/SE lies in [0.6, 1.6]).
-///
-/// Ignored: it FAILS today (issue 15 stays open). Measured: g0 18/20 (RMS z 1.17), g1
-/// 13/20 (RMS z 1.69); the estimates are least-squares minima (a tolerance of 1e-12 gives
-/// the same ones) and noise-free data are recovered exactly (the tests below), so it is the
-/// interval: the Jacobian's (Wald) interval under-covers along the g1–τ ridge.
-/// `cargo test --release --test fit_channels -- --ignored --nocapture`
-#[test]
-#[ignore]
-fn ensemble_fit_recovers_known_parameters_within_its_intervals() {
+/// averages 8), with the demo's noise, truths drawn around the start (and r_cs, r_so too
+/// when `rates`), fitted with `free` free: the ensemble fit's 95 % interval covers each
+/// true parameter in ≥ 90 % of them, and the standard errors match the estimates' actual
+/// scatter (the RMS of (estimate − truth)/SE lies in [0.6, 1.6]).
+fn coverage(free: &[FitParam], rates: bool, rng_seed: u64) {
     let lib = library();
-    let mut rng = ChaCha8Rng::seed_from_u64(15);
+    let mut rng = ChaCha8Rng::seed_from_u64(rng_seed);
     let recordings = 20;
-    let mut covered = [0usize; FREE.len()];
-    let mut z2 = [0.0f64; FREE.len()];
+    let mut covered = vec![0usize; free.len()];
+    let mut z2 = vec![0.0f64; free.len()];
     for k in 0..recordings {
         let seed = 100 + k as u64;
-        let truth = truth(seed, &mut rng);
+        let truth = truth(seed, &mut rng, rates);
         let rec = recording(&truth, &lib, 0, 4, 1000 + k as u64, 1.0);
         let data = data_of(&rec);
-        let fit = fit(seed, &lib, &data, FitMode::Ensemble, 4);
+        let fit = fit_free(free, seed, &lib, &data, FitMode::Ensemble, 4);
         assert_eq!(fit.converged, 1, "recording {k}: {:?}", fit.realizations);
-        for (j, p) in FREE.iter().enumerate() {
+        for (j, p) in free.iter().enumerate() {
             let e = &fit.estimates[j];
             let true_value = p.get(&truth.channels);
             let se = e.standard_error.expect("standard error");
@@ -236,7 +246,7 @@ fn ensemble_fit_recovers_known_parameters_within_its_intervals() {
             }
         }
     }
-    for (j, p) in FREE.iter().enumerate() {
+    for (j, p) in free.iter().enumerate() {
         let rms_z = (z2[j] / recordings as f64).sqrt();
         eprintln!("{p}: covered {}/{recordings}, RMS z {rms_z:.3}", covered[j]);
         assert!(
@@ -251,6 +261,19 @@ fn ensemble_fit_recovers_known_parameters_within_its_intervals() {
     }
 }
 
+/// Coverage of the default free set (g0, g1, τ, r_cs, r_so), the five the CLI fits.
+/// `cargo test --release --test fit_channels -- --nocapture` prints the counts.
+#[test]
+fn ensemble_fit_covers_the_default_free_parameters() {
+    coverage(&FitParam::DEFAULT_FREE, true, 15);
+}
+
+/// Coverage of g0, g1 and τ alone (the g1–τ ridge without the rates to share it).
+#[test]
+fn ensemble_fit_covers_g0_g1_and_tau() {
+    coverage(&FREE, false, 15);
+}
+
 /// Noise-free data made by the model's ensemble mean at known parameters away from the
 /// start are recovered by the ensemble fit to 1e-4 (relative), with every realization's
 /// fit converged.
@@ -260,7 +283,7 @@ fn ensemble_fit_recovers_noise_free_parameters() {
     let mut rng = ChaCha8Rng::seed_from_u64(40);
     for k in 0..3u64 {
         let seed = 400 + k;
-        let truth = truth(seed, &mut rng);
+        let truth = truth(seed, &mut rng, false);
         let data = data_of(&recording(&truth, &lib, 0, 4, 0, 0.0));
         let fit = fit(seed, &lib, &data, FitMode::Ensemble, 4);
         assert_eq!(fit.converged, 1, "{:?}", fit.realizations);
@@ -287,7 +310,7 @@ fn per_realization_fit_recovers_the_cell_with_its_own_population() {
     let lib = library();
     let mut rng = ChaCha8Rng::seed_from_u64(150);
     let seed = 300;
-    let truth = truth(seed, &mut rng);
+    let truth = truth(seed, &mut rng, false);
     let data = data_of(&recording(&truth, &lib, 1, 1, 0, 0.0));
     let fit = fit(seed, &lib, &data, FitMode::PerRealization, 2);
     assert_eq!(fit.realizations.len(), 2);

@@ -26,7 +26,7 @@ pub mod params;
 pub mod summary;
 
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 
 use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt, TerminationReason};
 use nalgebra::{DMatrix, DVector, Dyn, Owned};
@@ -147,7 +147,7 @@ pub enum ChannelFitError {
 }
 
 /// Progress of a running fit, shared with a progress bar.
-#[derive(Debug, Default)]
+#[derive(Debug)]
 pub struct FitProgress {
     /// Residual evaluations done (Jacobian columns included), over all realizations.
     pub evaluations: AtomicUsize,
@@ -155,6 +155,68 @@ pub struct FitProgress {
     pub realizations_done: AtomicUsize,
     /// Set by the caller to stop the fit.
     pub cancel: AtomicBool,
+    /// The optimizer's own residual evaluations (what its evaluation limit counts).
+    pub optimizer_evaluations: AtomicUsize,
+    /// The most optimizer evaluations the fit may make, summed over its problems (set when
+    /// the fit starts; 0 before).
+    pub evaluation_limit: AtomicUsize,
+    /// Least-squares problems the fit solves (realizations, or 1 in ensemble mode).
+    pub problems: AtomicUsize,
+    /// Least-squares problems finished.
+    pub problems_done: AtomicUsize,
+    /// The lowest RMS residual met so far, pA, as `f64` bits (infinite before the first).
+    best_rms_bits: AtomicU64,
+}
+
+impl Default for FitProgress {
+    fn default() -> Self {
+        FitProgress {
+            evaluations: AtomicUsize::new(0),
+            realizations_done: AtomicUsize::new(0),
+            cancel: AtomicBool::new(false),
+            optimizer_evaluations: AtomicUsize::new(0),
+            evaluation_limit: AtomicUsize::new(0),
+            problems: AtomicUsize::new(0),
+            problems_done: AtomicUsize::new(0),
+            best_rms_bits: AtomicU64::new(f64::INFINITY.to_bits()),
+        }
+    }
+}
+
+impl FitProgress {
+    /// The lowest RMS residual met so far, pA (None before the first evaluation).
+    pub fn best_rms_pa(&self) -> Option<f64> {
+        let v = f64::from_bits(self.best_rms_bits.load(Ordering::Relaxed));
+        v.is_finite().then_some(v)
+    }
+
+    /// Records an evaluation's RMS residual, keeping the lowest.
+    fn offer_rms(&self, rms_pa: f64) {
+        if !rms_pa.is_finite() {
+            return;
+        }
+        let _ = self
+            .best_rms_bits
+            .fetch_update(Ordering::Relaxed, Ordering::Relaxed, |bits| {
+                (rms_pa < f64::from_bits(bits)).then_some(rms_pa.to_bits())
+            });
+    }
+
+    /// The fraction of the fit done, in [0, 1], for a progress bar: each finished problem
+    /// counts whole; the running ones by their evaluations against the optimizer's limit
+    /// (an upper bound: a fit usually converges well before it, and the bar then jumps).
+    pub fn fraction(&self) -> f64 {
+        let problems = self.problems.load(Ordering::Relaxed);
+        if problems == 0 {
+            return 0.0;
+        }
+        let done = self.problems_done.load(Ordering::Relaxed).min(problems);
+        let limit = self.evaluation_limit.load(Ordering::Relaxed).max(1);
+        let per_problem = limit as f64 / problems as f64;
+        let used = self.optimizer_evaluations.load(Ordering::Relaxed) as f64;
+        let running = (used - done as f64 * per_problem).max(0.0) / limit as f64;
+        ((done as f64 / problems as f64) + running).clamp(0.0, 1.0)
+    }
 }
 
 /// The optimizer's view of one realization's objective, in internal coordinates.
@@ -192,8 +254,15 @@ impl LeastSquaresProblem<f64, Dyn, Dyn> for Problem<'_, '_> {
         }
         let x = self.x(u);
         self.progress.evaluations.fetch_add(1, Ordering::Relaxed);
+        self.progress
+            .optimizer_evaluations
+            .fetch_add(1, Ordering::Relaxed);
         match self.objective.residuals(&x) {
-            Ok(r) => self.residuals = Some(r),
+            Ok(r) => {
+                let ss: f64 = r.iter().map(|v| v * v).sum();
+                self.progress.offer_rms((ss / r.len().max(1) as f64).sqrt());
+                self.residuals = Some(r)
+            }
             Err(e) => {
                 self.error.get_or_insert(e);
                 self.residuals = None;
@@ -323,6 +392,11 @@ pub fn fit_channels(
         FitMode::PerRealization => (0..options.realizations as u64).map(|r| (r, 1)).collect(),
         FitMode::Ensemble => vec![(0, options.realizations)],
     };
+    progress.problems.store(problems.len(), Ordering::Relaxed);
+    progress.evaluation_limit.store(
+        problems.len() * options.patience.max(1) * (options.free.len() + 1),
+        Ordering::Relaxed,
+    );
     let fits: Vec<Result<RealizationFit, EvalError>> = problems
         .into_par_iter()
         .map(|(first, count)| {
@@ -367,6 +441,7 @@ pub fn fit_channels(
             progress
                 .realizations_done
                 .fetch_add(count, Ordering::Relaxed);
+            progress.problems_done.fetch_add(1, Ordering::Relaxed);
             fit
         })
         .collect();

@@ -1,5 +1,5 @@
 //! A channel fit started from the replay view (`F`): `fit::channels` on the series on
-//! screen, off the UI thread, with its progress in the status bar and a cancel (`F` again,
+//! screen, off the UI thread, with a progress bar under the status bar and a cancel (`F` again,
 //! or leaving the app).
 //!
 //! The view fits what it overlays: the mean current of scene A's realizations (at most
@@ -84,14 +84,31 @@ impl FitJob {
         self.handle.as_ref().is_none_or(JoinHandle::is_finished)
     }
 
-    /// The status-bar line while it runs.
+    /// The status-bar line while it runs (the counts are on the progress bar).
     pub fn status(&self) -> String {
         format!(
-            "fitting {} ({} sweeps, mean of {} realizations): {} model evaluations, {:.0} s · F cancels",
+            "fitting {} ({} sweeps, mean of {} realizations) · F cancels",
+            self.series_name, self.sweeps, self.realizations,
+        )
+    }
+
+    /// The fraction of the fit done, for the progress bar (see [`FitProgress::fraction`]).
+    pub fn fraction(&self) -> f64 {
+        self.progress.fraction()
+    }
+
+    /// The progress bar's label: the model evaluations against the optimizer's limit, the
+    /// lowest RMS residual so far and the time.
+    pub fn gauge_label(&self) -> String {
+        let rms = self
+            .progress
+            .best_rms_pa()
+            .map_or_else(|| "—".to_string(), |v| format!("{v:.2} pA"));
+        format!(
+            "fit {}: {} of at most {} evaluations · best RMS {rms} · {:.0} s",
             self.series_name,
-            self.sweeps,
-            self.realizations,
-            self.progress.evaluations.load(Ordering::Relaxed),
+            self.progress.optimizer_evaluations.load(Ordering::Relaxed),
+            self.progress.evaluation_limit.load(Ordering::Relaxed),
             self.started.elapsed().as_secs_f64()
         )
     }

@@ -8,7 +8,7 @@ use ratatui::Frame;
 use ratatui::layout::{Constraint, Layout, Rect};
 use ratatui::style::{Color, Modifier, Style, Stylize};
 use ratatui::text::{Line, Span};
-use ratatui::widgets::{Block, Clear, Paragraph, Wrap};
+use ratatui::widgets::{Block, Clear, Gauge, Paragraph, Wrap};
 
 use super::app::{App, Baseline, ModelSlot, ModelState, ReadyPrediction, ViewKind};
 use super::chart::{BandSnapshot, ChartSnapshot, Marker, SeriesSnapshot, auto_range, plot_area};
@@ -76,13 +76,23 @@ pub fn regions_with_status(area: Rect, status_rows: u16) -> Regions {
 pub fn draw(app: &App, frame: &mut Frame) {
     let area = frame.area();
     let status = status_lines(app, area.width);
-    let r = regions_with_status(area, status.len() as u16);
+    let gauge_rows = u16::from(app.fit_job.is_some());
+    let r = regions_with_status(area, status.len() as u16 + gauge_rows);
     frame.render_widget(title_bar(app, area.width), r.title);
     frame.render_widget(&indentation_chart(app, r.indentation), r.indentation);
     frame.render_widget(&current_chart(app, r.current), r.current);
     frame.render_widget(&profile_chart(app, r.profile), r.profile);
     frame.render_widget(&recruitment_chart(app, r.recruitment), r.recruitment);
-    frame.render_widget(Paragraph::new(status), r.status);
+    match &app.fit_job {
+        Some(job) if r.status.height > 1 => {
+            let [lines, bar] =
+                Layout::vertical([Constraint::Fill(1), Constraint::Length(1)]).areas(r.status);
+            frame.render_widget(Paragraph::new(status), lines);
+            frame.render_widget(fit_gauge(job), bar);
+        }
+        Some(job) => frame.render_widget(fit_gauge(job), r.status),
+        None => frame.render_widget(Paragraph::new(status), r.status),
+    }
     if app.editor.is_some() && !app.help {
         draw_editor(app, frame);
     }
@@ -92,6 +102,15 @@ pub fn draw(app: &App, frame: &mut Frame) {
     if app.prompt.is_some() {
         draw_prompt(app, frame);
     }
+}
+
+/// The progress bar of a running channel fit (`F`): the fraction done, with what it
+/// has evaluated, the best RMS residual so far and the time.
+fn fit_gauge(job: &super::fitting::FitJob) -> Gauge<'static> {
+    Gauge::default()
+        .gauge_style(Style::default().fg(Color::Cyan).bg(Color::DarkGray))
+        .ratio(job.fraction())
+        .label(job.gauge_label())
 }
 
 /// Display width of `text`, terminal cells.

@@ -1398,14 +1398,32 @@ fn fit_key_fits_the_series_and_shows_the_fit_beside_the_scene_before() {
     assert!(app.message.as_deref().unwrap_or("").contains("cancelled"));
     app.apply(Action::FitChannels);
     let started = Instant::now();
+    let mut last_fraction = 0.0;
+    let mut bar_seen = false;
     while app.fit_job.is_some() {
         assert!(
             started.elapsed() < Duration::from_secs(300),
             "the fit never ended"
         );
+        // The progress bar under the status bar: a fraction that never goes back, and
+        // the evaluations against the optimizer's limit.
+        if let Some(job) = &app.fit_job {
+            let f = job.fraction();
+            assert!(
+                (0.0..=1.0).contains(&f) && f >= last_fraction,
+                "{f} after {last_fraction}"
+            );
+            last_fraction = f;
+            let text = screen(&draw(&app, 160, 48));
+            if text.contains("evaluations · best RMS") {
+                bar_seen = true;
+                assert!(text.contains("fit cell 1 series 1"), "{text}");
+            }
+        }
         std::thread::sleep(Duration::from_millis(20));
         app.tick(Duration::from_millis(20));
     }
+    assert!(bar_seen, "the fit's progress bar was never drawn");
     let message = app.message.clone().unwrap_or_default();
     assert!(message.starts_with("fitted: g0 "), "{message}");
     // The same fit, run directly.

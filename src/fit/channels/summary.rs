@@ -9,11 +9,14 @@
 //! `s² (JᵀJ)⁻¹` assumes noise of one variance at every sample, uncorrelated; a patch
 //! recording has neither: the channel noise grows with the open channels, so it is largest
 //! exactly during the responses that carry the information, and the amplifier's filter and
-//! any misfit correlate neighbouring samples. Synthetic recoveries with the demo's noise
-//! (tests/fit_channels.rs) cover the truth at the nominal rate with the sandwich and not
-//! with `s² (JᵀJ)⁻¹`. L is the number of leading lags at which the residuals'
-//! autocorrelation exceeds 0.05 (at most 200; 0 for white noise). A parameter at a bound is
-//! held there: it has no standard error, and the others' come from the remaining columns.
+//! any misfit correlate neighbouring samples. The columns in B are the leak-adjusted ones
+//! of [`leak_adjusted_columns`]: the recording is leak-subtracted by the mean of each
+//! sweep's first samples, so those samples' noise reaches every residual of the sweep. L is
+//! the number of leading lags at which the residuals' autocorrelation exceeds 0.05 (at most
+//! 200; 0 for white noise). A parameter at a bound is held there: it has no standard error,
+//! and the others' come from the remaining columns. Synthetic recoveries with the demo's
+//! noise (tests/fit_channels.rs) cover the truth at the nominal rate with this covariance;
+//! without the leak adjustment the intervals of g1 covered 13 of 20.
 //!
 //! **Across realizations.** A cell has one population, unknown; each realization is a
 //! draw of it, and each realization's estimate is what the data say under that draw. The
@@ -200,6 +203,41 @@ pub fn correlation_lags(residuals: &[f64], data: &FitData) -> usize {
     MAX_LAG
 }
 
+/// The columns through which each RECORDED sample's noise reaches the estimate: the
+/// Jacobian's columns, less, in each sweep's leak window, that sweep's column sum spread
+/// over the window's samples.
+///
+/// The recording is leak-subtracted by the mean of its first samples (the leak window of
+/// [`FitData`]), so one sample's noise e_t enters every residual of its sweep: its own
+/// residual, and, when t lies in the window, all of them through the subtracted mean. At
+/// the truth the residuals are `−(e_t − ē_window)`, and the score `Jᵀr` is
+/// `−Σ_t (j_t − 1[t ∈ window] Σ_s j_s / n_window) e_t`: these adjusted columns carry
+/// independent noise, so they belong in the sandwich's middle. With the plain columns the
+/// window's mean — one number shared by a whole sweep, whose noise over a response of
+/// hundreds of samples outweighs the samples' own — would be counted as if it averaged
+/// away (the intervals came out 1.7× too narrow in g1 on synthetic recordings).
+pub fn leak_adjusted_columns(columns: &[Vec<f64>], data: &FitData) -> Vec<Vec<f64>> {
+    let ranges = sweep_ranges(data);
+    columns
+        .iter()
+        .map(|col| {
+            let mut out = col.clone();
+            for (range, sweep) in ranges.iter().zip(&data.sweeps) {
+                let n = sweep.baseline_samples.clamp(1, range.len().max(1));
+                if range.is_empty() {
+                    continue;
+                }
+                let total: f64 = col[range.clone()].iter().sum();
+                let share = total / n as f64;
+                for v in &mut out[range.start..range.start + n] {
+                    *v -= share;
+                }
+            }
+            out
+        })
+        .collect()
+}
+
 /// The Newey–West middle matrix B (row-major, k × k) of the columns `columns` (one per
 /// parameter) and residuals `r`, with `lags` Bartlett-weighted lags, within sweeps.
 fn sandwich_middle(
@@ -287,7 +325,8 @@ pub fn realization_fit(
         }
         match spd_inverse(&jtj, k) {
             Some(inv) => {
-                let cols: Vec<&[f64]> = interior.iter().map(|&j| columns[j].as_slice()).collect();
+                let adjusted = leak_adjusted_columns(&columns, objective.data());
+                let cols: Vec<&[f64]> = interior.iter().map(|&j| adjusted[j].as_slice()).collect();
                 let b = sandwich_middle(&cols, &r, &sweep_ranges(objective.data()), lags);
                 let scale = m as f64 / (m - k) as f64;
                 for (a, &j) in interior.iter().enumerate() {
@@ -518,5 +557,67 @@ mod tests {
             .collect();
         // ρ_ℓ = 1 − ℓ/5 > 0.05 for ℓ ≤ 4.
         assert_eq!(correlation_lags(&smooth, &d), 4);
+    }
+
+    /// The leak-adjusted sandwich gives the variance the estimate really has. A linear
+    /// one-parameter model `θ g_t` (a step response after the leak window) fitted to
+    /// leak-subtracted data `e_t − ē_window` (white noise of SD σ, θ = 0): over 20 000 noise
+    /// draws the closed-form least-squares estimate scatters with the variance
+    /// `σ² Σ g̃² / (Σ g²)²` of the adjusted columns, within Monte-Carlo error; the plain
+    /// columns' `σ² / Σ g²` is too small by the share the window's mean adds.
+    #[test]
+    fn leak_adjusted_sandwich_matches_the_estimates_scatter() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let (n, window, sigma) = (200usize, 30usize, 1.5f64);
+        let g: Vec<f64> = (0..n)
+            .map(|t| if (40..140).contains(&t) { 1.0 } else { 0.0 })
+            .collect();
+        let sweep = FitSweep {
+            label: "s".into(),
+            key: (1, 1, 1),
+            sample_rate_hz: 10_000.0,
+            depth_um: vec![0.0; n],
+            recorded_pa: vec![0.0; n],
+            baseline_samples: window,
+            leak_pa: 0.0,
+        };
+        let data = FitData {
+            sweeps: vec![sweep.clone(), sweep],
+            ..FitData::default()
+        };
+        let column: Vec<f64> = g.iter().chain(&g).copied().collect();
+        let jtj: f64 = column.iter().map(|v| v * v).sum();
+        let flat = vec![sigma; 2 * n];
+        let ranges = sweep_ranges(&data);
+        let adjusted = leak_adjusted_columns(std::slice::from_ref(&column), &data);
+        let b_adjusted = sandwich_middle(&[&adjusted[0]], &flat, &ranges, 0)[0];
+        let b_plain = sandwich_middle(&[&column], &flat, &ranges, 0)[0];
+        let var_adjusted = b_adjusted / (jtj * jtj);
+        let var_plain = b_plain / (jtj * jtj);
+        // Monte Carlo: θ̂ = Σ g y / Σ g² with y the leak-subtracted noise.
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let normal = Normal::new(0.0, sigma).expect("normal");
+        let draws = 20_000;
+        let mut sum2 = 0.0;
+        for _ in 0..draws {
+            let mut num = 0.0;
+            for _ in 0..2 {
+                let e: Vec<f64> = (0..n).map(|_| normal.sample(&mut rng)).collect();
+                let mean = e[..window].iter().sum::<f64>() / window as f64;
+                num += g.iter().zip(&e).map(|(g, e)| g * (e - mean)).sum::<f64>();
+            }
+            sum2 += (num / jtj).powi(2);
+        }
+        let var_mc = sum2 / draws as f64;
+        // Monte-Carlo SE of a variance: var √(2/draws) = 1 %.
+        assert!(
+            (var_adjusted / var_mc - 1.0).abs() < 0.04,
+            "adjusted {var_adjusted} vs Monte Carlo {var_mc}"
+        );
+        assert!(
+            var_plain / var_mc < 0.5,
+            "the plain columns ({var_plain}) should miss most of the window's share ({var_mc})"
+        );
     }
 }
