@@ -23,6 +23,7 @@ fn main() -> anyhow::Result<()> {
         cache_dir: dir.clone(),
         w_max_um: 10.0,
         scene: None,
+        ..FigureOptions::default()
     };
     let mut ctx = FigureContext::new(opts, &mut quiet);
     let mut scene = ctx.scene();

@@ -34,6 +34,7 @@ fn main() -> anyhow::Result<()> {
         cache_dir: wormtouch::mechanics::cache::cache_dir(None),
         w_max_um: 10.0,
         scene: None,
+        ..FigureOptions::default()
     };
     let mut ctx = FigureContext::new(opts, &mut say);
     let t0 = std::time::Instant::now();

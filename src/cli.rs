@@ -94,6 +94,29 @@ impl CacheArgs {
     }
 }
 
+/// How the channel ensemble is stepped: the error-budgeted settings by default, the exact
+/// ones with `--exact` (one flag for every command that predicts a current).
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct ChannelArgs {
+    /// Step the channels exactly (every skipping rule at its tolerance, the exact chain
+    /// propagator) instead of the default error-budgeted settings, whose mean current is
+    /// within 0.01 pA per realization of the exact one (docs/channels.md) and several
+    /// times faster.
+    #[arg(long)]
+    pub exact: bool,
+}
+
+impl ChannelArgs {
+    /// The ensemble settings the flag selects.
+    pub fn ensemble(&self) -> wormtouch::channels::EnsembleOptions {
+        if self.exact {
+            wormtouch::channels::EnsembleOptions::default()
+        } else {
+            wormtouch::channels::EnsembleOptions::fast()
+        }
+    }
+}
+
 /// How a command reads a recording's traces: the rig profile and per-run overrides
 /// (`docs/rig.md`).
 #[derive(clap::Args, Debug, Clone, Default)]

@@ -47,6 +47,7 @@ fn options(dir: &std::path::Path) -> FigureOptions {
         cache_dir: dir.to_path_buf(),
         w_max_um: 10.0,
         scene: None,
+        ..FigureOptions::default()
     }
 }
 

@@ -35,6 +35,9 @@ pub struct FiguresArgs {
     /// The deformation library cache (`--cache DIR`).
     #[command(flatten)]
     pub cache: super::CacheArgs,
+    /// Channel stepping: error-budgeted by default, `--exact` for the exact settings.
+    #[command(flatten)]
+    pub channels: super::ChannelArgs,
     /// Print one JSON document (files, captions, checks) on stdout.
     #[arg(long)]
     pub json: bool,
@@ -66,6 +69,7 @@ pub fn run(args: FiguresArgs) -> anyhow::Result<ExitCode> {
             Some(p) => Some(wormtouch::scene::Scene::from_file(p)?),
             None => None,
         },
+        ensemble: args.channels.ensemble(),
         ..FigureOptions::default()
     };
     let bar = ProgressBar::new(selected.len() as u64);

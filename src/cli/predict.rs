@@ -87,6 +87,9 @@ pub struct PredictArgs {
     /// The deformation library cache (`--cache DIR`).
     #[command(flatten)]
     pub cache: super::CacheArgs,
+    /// Channel stepping: error-budgeted by default, `--exact` for the exact settings.
+    #[command(flatten)]
+    pub channels: super::ChannelArgs,
 }
 
 /// One stimulus to predict: a sweep's depth (or force) at its sample rate.
@@ -228,7 +231,7 @@ pub fn run(args: PredictArgs) -> anyhow::Result<ExitCode> {
     let library = Arc::new(library);
     let options = PredictOptions {
         variance: args.variance,
-        ..PredictOptions::default()
+        ensemble: args.channels.ensemble(),
     };
     let mut sweeps = Vec::with_capacity(stimuli.len());
     for s in &stimuli {

@@ -24,6 +24,9 @@ pub struct PreviewArgs {
     /// The deformation library cache (`--cache DIR`).
     #[command(flatten)]
     pub cache: super::CacheArgs,
+    /// Channel stepping: error-budgeted by default, `--exact` for the exact settings.
+    #[command(flatten)]
+    pub channels: super::ChannelArgs,
 }
 
 /// Runs `wormtouch preview`.
@@ -35,7 +38,7 @@ pub fn run(args: PreviewArgs) -> anyhow::Result<ExitCode> {
         .map(|p| load_scene(Some(p)))
         .transpose()?;
     let protocol = Protocol::from_file_with_rig(&args.protocol, &scene.rig)?;
-    let provider = tui::provider::default_provider(args.cache.dir());
+    let provider = tui::provider::default_provider(args.cache.dir(), args.channels.ensemble());
     let origin = match &args.scene {
         Some(path) => tui::SceneOrigin::File(super::replay::file_name(path)),
         None => tui::SceneOrigin::Default(String::new()),

@@ -33,6 +33,9 @@ pub struct ReplayArgs {
     /// The deformation library cache (`--cache DIR`).
     #[command(flatten)]
     pub cache: super::CacheArgs,
+    /// Channel stepping: error-budgeted by default, `--exact` for the exact settings.
+    #[command(flatten)]
+    pub channels: super::ChannelArgs,
 }
 
 /// The demo session, built into the binary so that a bare `wormtouch` works from any
@@ -148,7 +151,7 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<ExitCode> {
         .addresses()
         .position(|a| a == address)
         .unwrap_or(0);
-    let provider = tui::provider::default_provider(args.cache.dir());
+    let provider = tui::provider::default_provider(args.cache.dir(), args.channels.ensemble());
     let cache_dir = wormtouch::mechanics::cache::cache_dir(args.cache.dir());
     let fit_library: tui::fitting::LibraryFn = std::sync::Arc::new(move |mech, w_max_um| {
         wormtouch::mechanics::load_or_build(mech, w_max_um, &cache_dir, &mut |_| {
@@ -181,6 +184,7 @@ pub fn run_demo() -> anyhow::Result<ExitCode> {
         scene: None,
         compare: None,
         cache: super::CacheArgs::default(),
+        channels: super::ChannelArgs::default(),
     })
     .context("replaying the demo session")
 }

@@ -7,6 +7,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use super::FigureError;
+use crate::channels::EnsembleOptions;
 use crate::mechanics::{self, Control, DeformationLibrary, Progress};
 use crate::predict::{PredictOptions, Prediction, predict_sweep};
 use crate::protocol::Protocol;
@@ -29,6 +30,10 @@ pub struct FigureOptions {
     /// preset and realizations are replaced by the run's. Figures that vary p, t or R_b
     /// (Figs 5–7) vary them from this scene.
     pub scene: Option<Scene>,
+    /// How the channel ensemble is stepped (its realization count and depth range are set
+    /// per prediction): the error-budgeted [`EnsembleOptions::fast`] by default, within
+    /// 0.01 pA per realization of the exact settings (`figures --exact`).
+    pub ensemble: EnsembleOptions,
 }
 
 impl Default for FigureOptions {
@@ -39,6 +44,7 @@ impl Default for FigureOptions {
             cache_dir: mechanics::cache::cache_dir(None),
             w_max_um: 10.0,
             scene: None,
+            ensemble: EnsembleOptions::fast(),
         }
     }
 }
@@ -284,7 +290,10 @@ impl<'a> FigureContext<'a> {
         realizations: Option<usize>,
         variance: bool,
     ) -> PredictOptions {
-        let mut opts = PredictOptions::default();
+        let mut opts = PredictOptions {
+            ensemble: self.options.ensemble.clone(),
+            ..PredictOptions::default()
+        };
         opts.ensemble.realizations = Some(realizations.unwrap_or(self.options.realizations));
         opts.ensemble.max_depth_um = Some(lib.max_depth_um());
         opts.variance = variance;

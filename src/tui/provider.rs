@@ -16,6 +16,7 @@ use super::model::{
     Control, ModelError, ModelInput, ModelProgress, ModelResult, PredictionProvider, ProfileTable,
     Recruitment,
 };
+use crate::channels::EnsembleOptions;
 use crate::mechanics::DeformationLibrary;
 use crate::predict::{PredictOptions, Predictor};
 use crate::scene::MechanicsScene;
@@ -63,15 +64,27 @@ pub struct SanzeniModel<L: LibrarySource> {
     libraries: L,
     /// Libraries already in memory, by mechanics key and depth range.
     memo: HashMap<(String, u64), Arc<DeformationLibrary>>,
+    /// How the channel ensemble is stepped (realization count and seed come from the
+    /// scene).
+    ensemble: EnsembleOptions,
 }
 
 impl<L: LibrarySource> SanzeniModel<L> {
-    /// The model over a library source.
+    /// The model over a library source, stepping the channels with the error-budgeted
+    /// settings of [`EnsembleOptions::fast`].
     pub fn new(libraries: L) -> Self {
         SanzeniModel {
             libraries,
             memo: HashMap::new(),
+            ensemble: EnsembleOptions::fast(),
         }
+    }
+
+    /// The same model stepping the channels with `ensemble` (e.g. the exact settings of
+    /// `--exact`).
+    pub fn with_ensemble(mut self, ensemble: EnsembleOptions) -> Self {
+        self.ensemble = ensemble;
+        self
     }
 }
 
@@ -156,7 +169,10 @@ impl<L: LibrarySource> PredictionProvider for SanzeniModel<L> {
             scene,
             Arc::clone(&lib),
             input.sample_rate_hz,
-            PredictOptions::default(),
+            PredictOptions {
+                ensemble: self.ensemble.clone(),
+                variance: false,
+            },
         )
         .map_err(|e| ModelError::Failed(format!("channels: {e}")))?;
         // The resting current: a copy of the fresh ensemble started (adapted) at depth 0.
@@ -265,9 +281,12 @@ impl LibrarySource for CachedMechanics {
 /// say why there is no model (shown in the status bar; the views work without one).
 pub fn default_provider(
     cache_dir: Option<&std::path::Path>,
+    ensemble: EnsembleOptions,
 ) -> Result<Box<dyn PredictionProvider>, String> {
     let cache_dir = crate::mechanics::cache::cache_dir(cache_dir);
-    Ok(Box::new(SanzeniModel::new(CachedMechanics { cache_dir })))
+    Ok(Box::new(
+        SanzeniModel::new(CachedMechanics { cache_dir }).with_ensemble(ensemble),
+    ))
 }
 
 #[cfg(test)]

@@ -18,6 +18,7 @@ use wormtouch::scene::{MeshPreset, Scene};
 
 mod behaviours;
 mod cli;
+mod fast_default;
 
 const RATE: f64 = 10_000.0;
 /// Library depth: 11 µm, what `wormtouch predict` asks for a 10 µm protocol.
