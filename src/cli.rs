@@ -9,6 +9,7 @@ pub mod export;
 pub mod figures;
 pub mod fit;
 pub mod fit_channels;
+pub mod gather;
 pub mod inspect;
 pub mod live;
 pub mod measure;
@@ -19,6 +20,7 @@ pub mod protocol;
 pub mod qc;
 pub mod replay;
 pub mod scene;
+pub mod sweep;
 
 /// An error and its causes on one line: `outer: inner: innermost`.
 pub fn one_line(err: &anyhow::Error) -> String {

@@ -15,6 +15,7 @@
 #![warn(missing_docs)]
 
 pub mod analysis;
+pub mod atomic;
 pub mod channels;
 pub mod demo;
 pub mod export;
@@ -27,4 +28,5 @@ pub mod rig;
 pub mod scene;
 pub mod sources;
 pub mod stimulus;
+pub mod sweep;
 pub mod tui;

@@ -62,6 +62,11 @@ enum Command {
     Scene(cli::scene::SceneArgs),
     /// Fit the model to measurements: `fit pressure DATA` (p, optionally E, per worm).
     Fit(cli::fit::FitArgs),
+    /// Run a plan's grid of scenes × protocols, or list of recordings: locally on every
+    /// core, one --task, or as a Slurm job array (--slurm); docs/sweep.md.
+    Sweep(cli::sweep::SweepArgs),
+    /// Merge a sweep's shards into one JSON/CSV table and plot; list failed tasks.
+    Gather(cli::gather::GatherArgs),
 }
 
 fn main() -> ExitCode {
@@ -88,6 +93,8 @@ fn main() -> ExitCode {
         Command::Figures(args) => cli::figures::run(args),
         Command::Bench(args) => cli::bench::run(args),
         Command::Fit(args) => cli::fit::run(args),
+        Command::Sweep(args) => cli::sweep::run(args),
+        Command::Gather(args) => cli::gather::run(args),
     };
     finish(result)
 }

@@ -51,21 +51,35 @@ pub fn build_library(
 
 /// Loads the scene's library from `cache_dir` if present (and valid), else builds it with
 /// default [`LibraryParams`] and stores it. The report is `None` for a cache hit.
+///
+/// Processes that share the cache build each library once: the first takes the lock file
+/// `<key>.wtlib.lock`, the others wait for its library ([`crate::atomic::build_once`]);
+/// the file is written atomically.
 pub fn load_or_build(
     scene: &MechanicsScene,
     w_max_um: f64,
     cache_dir: &Path,
     observer: &mut dyn FnMut(Progress) -> Control,
 ) -> Result<(DeformationLibrary, Option<SolveReport>), SolveError> {
+    use crate::atomic::{BuildOnceError, Origin, build_once};
     let params = LibraryParams::default();
     let key = cache_key(scene, w_max_um, &params)?;
     let file = cache::cache_file(cache_dir, &key);
-    if let Ok(lib) = cache::read(&file)
-        && lib.scene_key == key
-    {
-        return Ok((lib, None));
+    let mut report = None;
+    let load = || cache::read(&file).ok().filter(|lib| lib.scene_key == key);
+    let build = || {
+        build_library(scene, w_max_um, &params, observer).map(|(lib, r)| {
+            report = Some(r);
+            lib
+        })
+    };
+    let store = |lib: &DeformationLibrary| {
+        cache::write(&file, lib).map_err(|e| SolveError::Cache(e.to_string()))
+    };
+    match build_once(&file, load, build, store) {
+        Ok((lib, Origin::Loaded)) => Ok((lib, None)),
+        Ok((lib, Origin::Built)) => Ok((lib, report)),
+        Err(BuildOnceError::Build(e)) => Err(e),
+        Err(e) => Err(SolveError::Cache(e.to_string())),
     }
-    let (lib, report) = build_library(scene, w_max_um, &params, observer)?;
-    cache::write(&file, &lib).map_err(|e| SolveError::Cache(e.to_string()))?;
-    Ok((lib, Some(report)))
 }

@@ -259,6 +259,23 @@ impl Predictor {
     }
 }
 
+/// An upper bound on the depth a force of `force_un` needs, µm (how deep a force-clamp
+/// stimulus's library must reach): Eq 12 of the paper inverted, with a
+/// 50 % margin, capped at 20 µm (the force curve itself comes from the library).
+pub fn depth_bound_for_force_um(scene: &Scene, force_un: f64) -> f64 {
+    let m = &scene.mechanics;
+    let r = m.mid_radius_um();
+    // F = 0.76 p R w (1 + 2.1 Rb/R)(1 + 0.66 w/R), p in kPa → 1e-3 µN/µm².
+    let k = 0.76 * m.pressure_kpa.max(0.04) * 1e-3 * r * (1.0 + 2.1 * m.bead_radius_um / r);
+    let (a, b, c) = (k * 0.66 / r, k, -force_un.max(0.0));
+    let w = if a > 0.0 {
+        (-b + (b * b - 4.0 * a * c).sqrt()) / (2.0 * a)
+    } else {
+        -c / b
+    };
+    (1.5 * w).clamp(0.5, 20.0)
+}
+
 /// Depths for bead forces, µm, through the library's force–indentation curve (clamped to
 /// its range; non-finite forces read as 0).
 pub fn depth_from_force(library: &DeformationLibrary, force_un: &[f64]) -> Vec<f64> {

@@ -214,9 +214,10 @@ pub fn run(args: PredictArgs) -> anyhow::Result<ExitCode> {
         .iter()
         .map(|s| match s.clamp {
             Clamp::Displacement => s.values.iter().fold(0.0f64, |m, &v| m.max(v)),
-            Clamp::Force => {
-                depth_bound_for_force(&scene, s.values.iter().fold(0.0f64, |m, &v| m.max(v)))
-            }
+            Clamp::Force => wormtouch::predict::depth_bound_for_force_um(
+                &scene,
+                s.values.iter().fold(0.0f64, |m, &v| m.max(v)),
+            ),
         })
         .fold(0.0f64, f64::max);
     // At least 0.5 µm of margin (filter overshoot), rounded up to whole µm so that nearby
@@ -297,22 +298,6 @@ pub fn run(args: PredictArgs) -> anyhow::Result<ExitCode> {
         print_summary(&out)?;
     }
     Ok(ExitCode::SUCCESS)
-}
-
-/// An upper bound on the depth a force needs, µm: Eq 12 of the paper inverted, with a
-/// 50 % margin, capped at 20 µm (the force curve itself comes from the library).
-fn depth_bound_for_force(scene: &Scene, force_un: f64) -> f64 {
-    let m = &scene.mechanics;
-    let r = m.mid_radius_um();
-    // F = 0.76 p R w (1 + 2.1 Rb/R)(1 + 0.66 w/R), p in kPa → 1e-3 µN/µm².
-    let k = 0.76 * m.pressure_kpa.max(0.04) * 1e-3 * r * (1.0 + 2.1 * m.bead_radius_um / r);
-    let (a, b, c) = (k * 0.66 / r, k, -force_un.max(0.0));
-    let w = if a > 0.0 {
-        (-b + (b * b - 4.0 * a * c).sqrt()) / (2.0 * a)
-    } else {
-        -c / b
-    };
-    (1.5 * w).clamp(0.5, 20.0)
 }
 
 fn from_protocol(path: &Path, rig: &RigSettings) -> anyhow::Result<Vec<Stimulus>> {

@@ -559,12 +559,7 @@ fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), GridError> {
         path: path.display().to_string(),
         message: e.to_string(),
     };
-    if let Some(dir) = path.parent() {
-        std::fs::create_dir_all(dir).map_err(err)?;
-    }
-    let tmp = path.with_extension(format!("tmp{}", std::process::id()));
-    std::fs::write(&tmp, bytes).map_err(err)?;
-    std::fs::rename(&tmp, path).map_err(err)
+    crate::atomic::write_atomic(path, bytes).map_err(err)
 }
 
 /// The interpolation error at the geometric midpoint between two grid pressures, against

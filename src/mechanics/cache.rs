@@ -5,7 +5,8 @@
 //! (n_w), gradient (n_w·n_φ·n_y·9). Every length is checked against the bytes present
 //! before anything is allocated; a file that does not match is treated as absent (and
 //! rebuilt). Writing goes through a temporary file and a rename, so a reader never sees a
-//! half-written library.
+//! half-written library; [`super::load_or_build`] takes a lock file so that processes
+//! sharing the cache build each library once.
 
 use std::path::{Path, PathBuf};
 
@@ -171,19 +172,15 @@ pub fn read(path: &Path) -> Result<DeformationLibrary, CacheError> {
     decode(&bytes, &shown)
 }
 
-/// Writes a library atomically (temporary file, then rename).
+/// Writes a library atomically ([`crate::atomic::write_atomic`]: a temporary file unique
+/// to the process and call, then a rename), so concurrent writers never interleave.
 pub fn write(path: &Path, lib: &DeformationLibrary) -> Result<(), CacheError> {
     let shown = path.display().to_string();
     let io = |source| CacheError::Io {
         path: shown.clone(),
         source,
     };
-    if let Some(dir) = path.parent() {
-        std::fs::create_dir_all(dir).map_err(io)?;
-    }
-    let tmp = path.with_extension(format!("tmp{}", std::process::id()));
-    std::fs::write(&tmp, encode(lib)).map_err(io)?;
-    std::fs::rename(&tmp, path).map_err(io)
+    crate::atomic::write_atomic(path, &encode(lib)).map_err(io)
 }
 
 #[cfg(test)]
