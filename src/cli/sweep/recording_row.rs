@@ -158,7 +158,12 @@ pub fn run(
                 ("ok", Some(fit)) => fit
                     .estimates
                     .into_iter()
-                    .map(|mut r| {
+                    .map(|r| {
+                        // The parameter's name first, then its estimate.
+                        let (mut first, rest): (Vec<_>, Vec<_>) =
+                            r.0.into_iter().partition(|(k, _)| k == "param");
+                        first.extend(rest);
+                        let mut r = Record(first);
                         r.push("converged", fit.converged);
                         r.push("realizations", fit.realizations.len());
                         r.push("rms_residual_pa", fit.rms_residual_pa);
