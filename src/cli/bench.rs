@@ -20,6 +20,10 @@ pub enum Which {
     Channels,
     /// The pressure fit on a cached grid, and the channel fit of the demo's step family.
     Fit,
+    /// `wormtouch predict` as a whole process on every shipped displacement protocol, 64
+    /// realizations, warm cache: the real-time factor of the default (error-budgeted) and
+    /// the exact channel settings.
+    Predict,
     /// All of them.
     All,
 }
@@ -47,6 +51,13 @@ after the ensemble is built.
 The fast-settings table: per stimulus (the bench step, every displacement sweep of the
 shipped protocols), the largest |ΔI| of the fast settings against the exact default, pA,
 beside the largest response, and the CPU time of each, 16 realizations.
+
+The predict table (`predict`, `all`): `wormtouch predict --protocol P --realizations 64`
+run as a child process on every shipped displacement protocol, after one run that fills
+the library cache. stimulus s: the protocol's sweeps end to end; default s: the median
+wall time of three runs with the default (error-budgeted) channel settings; --exact s: one
+run with the exact settings; RTF: stimulus seconds per wall second of the whole process
+(start, library read, prediction, JSON output). The slowest protocol is named.
 
 The work–precision tables (`mechanics`, `channels`): what was run (mesh preset, step
 tolerance), its wall time, its error against the reference run, and details. Mechanics:
@@ -91,6 +102,9 @@ pub struct BenchArgs {
     /// Skip the channel work–precision study (throughput and error tables only).
     #[arg(long)]
     pub no_workprecision: bool,
+    /// The deformation library cache of `predict`'s runs (`--cache DIR`).
+    #[command(flatten)]
+    pub cache: super::CacheArgs,
 }
 
 /// The channel throughput (1, 16, 64 realizations; exact default and fast settings) and
@@ -362,6 +376,123 @@ fn fit_channels_speed() -> anyhow::Result<serde_json::Value> {
     Ok(serde_json::json!({ "sweeps": data.sweeps.len(), "samples": data.samples(), "runs": runs }))
 }
 
+/// Runs this executable's `predict` on `protocol` with `realizations` realizations (and
+/// `--exact` when `exact`), its output discarded; the wall time of the whole process.
+fn predict_process(
+    protocol: &std::path::Path,
+    realizations: usize,
+    exact: bool,
+    cache: Option<&std::path::Path>,
+) -> anyhow::Result<f64> {
+    let exe = std::env::current_exe().context("finding the wormtouch executable")?;
+    let mut cmd = std::process::Command::new(exe);
+    cmd.arg("predict")
+        .arg("--protocol")
+        .arg(protocol)
+        .arg("--realizations")
+        .arg(realizations.to_string())
+        .arg("--json")
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped());
+    if exact {
+        cmd.arg("--exact");
+    }
+    if let Some(dir) = cache {
+        cmd.arg("--cache").arg(dir);
+    }
+    let t = std::time::Instant::now();
+    let out = cmd
+        .output()
+        .with_context(|| format!("running predict on {}", protocol.display()))?;
+    let wall_s = t.elapsed().as_secs_f64();
+    if !out.status.success() {
+        anyhow::bail!(
+            "predict on {} failed ({}): {}",
+            protocol.display(),
+            out.status,
+            String::from_utf8_lossy(&out.stderr).trim()
+        );
+    }
+    Ok(wall_s)
+}
+
+/// The whole-process real-time factor of `predict` (seconds of stimulus per second of
+/// wall time) on every displacement protocol of [`ERROR_PROTOCOLS`], 64 realizations,
+/// after a first run that fills the library cache: three runs with the default settings
+/// (median) and one with `--exact`.
+///
+/// [`ERROR_PROTOCOLS`]: wormtouch::predict::speed::ERROR_PROTOCOLS
+fn predict_speed(args: &BenchArgs) -> anyhow::Result<serde_json::Value> {
+    use wormtouch::protocol::Protocol;
+    const REALIZATIONS: usize = 64;
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("protocols");
+    let cache = args.cache.dir();
+    println!(
+        "predict, whole process, {REALIZATIONS} realizations, warm cache, {} threads:",
+        rayon::current_num_threads()
+    );
+    println!(
+        "  {:<22} {:>10} {:>12} {:>9} {:>12} {:>9}",
+        "protocol", "stimulus s", "default s", "RTF", "--exact s", "RTF"
+    );
+    let mut rows = Vec::new();
+    for name in wormtouch::predict::speed::ERROR_PROTOCOLS {
+        let path = dir.join(format!("{name}.toml"));
+        let protocol = Protocol::from_file(&path)
+            .with_context(|| format!("reading {}", path.display()))?;
+        let stimulus_s: f64 = protocol
+            .sweeps()
+            .iter()
+            .map(|s| s.command.len() as f64 / s.sample_rate_hz)
+            .sum();
+        predict_process(&path, REALIZATIONS, false, cache)?;
+        let mut walls: Vec<f64> = (0..3)
+            .map(|_| predict_process(&path, REALIZATIONS, false, cache))
+            .collect::<anyhow::Result<_>>()?;
+        walls.sort_by(f64::total_cmp);
+        let default_s = walls[1];
+        let exact_s = predict_process(&path, REALIZATIONS, true, cache)?;
+        println!(
+            "  {:<22} {:>10.2} {:>12.2} {:>9.1} {:>12.2} {:>9.1}",
+            name,
+            stimulus_s,
+            default_s,
+            stimulus_s / default_s,
+            exact_s,
+            stimulus_s / exact_s
+        );
+        rows.push(serde_json::json!({
+            "protocol": name,
+            "stimulus_s": stimulus_s,
+            "default_wall_s": default_s,
+            "default_runs_s": walls,
+            "default_rtf": stimulus_s / default_s,
+            "exact_wall_s": exact_s,
+            "exact_rtf": stimulus_s / exact_s,
+        }));
+    }
+    let slowest = rows
+        .iter()
+        .min_by(|a, b| {
+            let f = |v: &serde_json::Value| v["default_rtf"].as_f64().unwrap_or(f64::INFINITY);
+            f(a).total_cmp(&f(b))
+        })
+        .cloned();
+    if let Some(s) = &slowest {
+        println!(
+            "  slowest: {} at RTF {:.1} (default settings)",
+            s["protocol"].as_str().unwrap_or(""),
+            s["default_rtf"].as_f64().unwrap_or(0.0)
+        );
+    }
+    Ok(serde_json::json!({
+        "realizations": REALIZATIONS,
+        "threads": rayon::current_num_threads(),
+        "rows": rows,
+        "slowest": slowest,
+    }))
+}
+
 /// Runs `wormtouch bench`.
 pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
     let out_dir = args.out.clone().unwrap_or_else(|| PathBuf::from("."));
@@ -385,6 +516,9 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
             &out_dir.join("workprecision_channels"),
         )?);
         doc.insert("channels".into(), serde_json::to_value(&pts)?);
+    }
+    if matches!(args.which, Which::Predict | Which::All) {
+        doc.insert("predict".into(), predict_speed(&args)?);
     }
     if matches!(args.which, Which::Fit | Which::All) {
         doc.insert("fit".into(), fit_speed()?);
@@ -421,6 +555,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
                 || name == "channels_speed"
                 || name == "fit"
                 || name == "fit_channels"
+                || name == "predict"
             {
                 continue;
             }

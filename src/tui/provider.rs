@@ -363,9 +363,9 @@ mod tests {
             &depth,
             rate,
             &PredictOptions {
-                ensemble: crate::channels::EnsembleOptions {
+                ensemble: EnsembleOptions {
                     max_depth_um: Some(8.0),
-                    ..Default::default()
+                    ..EnsembleOptions::fast()
                 },
                 ..Default::default()
             },
