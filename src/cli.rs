@@ -124,16 +124,16 @@ impl ChannelArgs {
 #[derive(clap::Args, Debug, Clone, Default)]
 pub struct RigArgs {
     /// Rig profile: a TOML file with a `[rig]` table (`rigs/*.toml`, or a scene) that sets
-    /// the command gain (V/µm), which trace is the current, the command and the photodiode,
-    /// whether the recorded command is an already-filtered efference copy, and the DA
-    /// channel that drives the stimulator. Without it: the rig the recording stores, else
+    /// the command gain (V/µm), which trace is the current, the command, the photodiode and
+    /// the force, whether the recorded command is an already-filtered efference copy, and
+    /// the DA channel that drives the stimulator. Without it: the rig the recording stores, else
     /// the scene's `[rig]`, else the paper's rig (0.418 V/µm, roles guessed from labels).
     #[arg(long, value_name = "FILE")]
     pub rig: Option<std::path::PathBuf>,
     /// Which trace plays which role, by position from 1 or by label, overriding the
     /// profile: `current=1,command=2,photodiode=3`; `ROLE=none` says the rig records no
     /// such trace; `ROLE=N:UNIT` sets the unit it must carry (default A for the current,
-    /// V otherwise).
+    /// N for the force, V otherwise).
     #[arg(long, value_name = "ROLE=N,...")]
     pub trace: Option<String>,
 }

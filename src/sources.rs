@@ -3,7 +3,7 @@
 //! Every reader (MCAP sessions in `mcap_session`, Patchmaster bundles in `heka`, NWB files in
 //! `nwb`) produces a
 //! [`Recording`]: groups → series → sweeps → traces, with every trace's samples scaled to
-//! SI units (A, V) and tagged with its role ([`TraceKind`]). QC, response measurement, the
+//! SI units (A, V, N) and tagged with its role ([`TraceKind`]). QC, response measurement, the
 //! prediction pipeline and the TUI read only this model.
 
 pub mod convert;
@@ -17,7 +17,7 @@ pub mod mcap_session;
 pub mod nwb;
 mod open;
 
-pub use open::{OpenError, open_recording};
+pub use open::{OpenError, format_of, open_recording, sniff_format};
 
 /// Which file format a recording was read from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -47,6 +47,9 @@ pub enum TraceKind {
     Current,
     /// Membrane voltage, V.
     Voltage,
+    /// Force on the probe, N (a force transducer's or a calibrated cantilever's reading;
+    /// under force clamp, the clamped force).
+    Force,
     /// Anything else (kept, shown, not interpreted).
     Other,
 }

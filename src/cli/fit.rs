@@ -1,5 +1,6 @@
 //! `wormtouch fit`: fit the model to measurements. `fit pressure DATA`: the internal
-//! pressure p of a worm (optionally E) from a force–indentation series, with a 95 %
+//! pressure p of a worm (optionally E) from a force–indentation series (a CSV, or the
+//! force trace of a recording read at the plateau of each held step), with a 95 %
 //! profile-likelihood interval, through a cached grid of curves over p. `fit channels REC`:
 //! the channel model's gating parameters from a recorded current, per realization of the
 //! population, then averaged (docs/fit.md).
@@ -7,17 +8,20 @@
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use anyhow::Context;
+use anyhow::{Context, bail};
 use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
+use wormtouch::analysis::Exclusions;
 use wormtouch::figures::{Legend, Mark, Panel, Series, plot};
 use wormtouch::fit::grid::{self, GridProgress};
 use wormtouch::fit::pressure::fit_pressure;
 use wormtouch::fit::{
-    FitError, FitOptions, ForceData, ForceGrid, FreeParams, GridSpec, PressureFit,
+    FitError, FitOptions, ForceData, ForceGrid, FreeParams, GridSpec, PlateauParams, PressureFit,
+    RecordedForce,
 };
 use wormtouch::mechanics::{Control, cache};
 use wormtouch::scene::{MeshPreset, Scene};
+use wormtouch::sources::{SeriesAddress, open_recording, sniff_format};
 
 /// Arguments of `wormtouch fit`.
 #[derive(Args, Debug)]
@@ -28,10 +32,14 @@ pub struct FitArgs {
 
 #[derive(Subcommand, Debug)]
 enum FitCommand {
-    /// Fit the internal pressure p (optionally E) to a force–indentation CSV.
+    /// Fit the internal pressure p (optionally E) to a force–indentation series.
     ///
     /// DATA is a CSV with the header `w_um,force_un` or `w_um,force_un,sd_un` (depth from
-    /// first contact, bead force, and optionally each force's SD). The other mechanics
+    /// first contact, bead force, and optionally each force's SD), or a recording (MCAP
+    /// session, Patchmaster bundle, NWB file: by extension or by its first bytes) with a
+    /// force trace (unit N): each held step of each included sweep of --series gives one
+    /// point, the mean depth and force over the last half of the hold where the depth is
+    /// steady, both counted from the rest before the first step. The other mechanics
     /// come from the scene (default: the paper's stiff worm, standard mesh). The first fit
     /// of a scene solves a grid of force–indentation curves over p (log-spaced,
     /// 0.04–80 kPa by default) and caches it; later fits take well under a second.
@@ -115,9 +123,25 @@ pub struct ChannelsArgs {
 /// Arguments of `wormtouch fit pressure`.
 #[derive(Args, Debug)]
 struct PressureArgs {
-    /// Force–indentation CSV: `w_um,force_un[,sd_un]`.
+    /// Force–indentation CSV (`w_um,force_un[,sd_un]`) or a recording with a force trace.
     data: PathBuf,
-    /// Scene file (TOML) for the other mechanics; default the stiff-worm scene.
+    /// Of a recording: the series to read, `S` (within --cell) or `G.S`; repeat to pool
+    /// several series of one worm (default 1.1).
+    #[arg(long, value_name = "S|G.S")]
+    series: Vec<String>,
+    /// Of a recording: the cell (Patchmaster group) of a bare --series S, from 1
+    /// (default 1).
+    #[arg(long, alias = "group", value_name = "G")]
+    cell: Option<usize>,
+    /// Of a recording: how its traces are read (`--trace force=N` names the force trace).
+    #[command(flatten)]
+    rig: super::RigArgs,
+    /// Of a recording: what gives the depth (default: the photodiode when the recording
+    /// carries a fitted photodiode calibration, else the command).
+    #[arg(long, value_enum)]
+    drive: Option<super::predict::Drive>,
+    /// Scene file (TOML) for the other mechanics; default the scene a recording attaches,
+    /// else the stiff-worm scene.
     #[arg(long)]
     scene: Option<PathBuf>,
     /// Mesh preset (fast, standard, fine, reference); overrides the scene's.
@@ -175,16 +199,94 @@ pub fn run(args: FitArgs) -> anyhow::Result<ExitCode> {
     }
 }
 
+/// Whether DATA is a recording: by its extension (`.mcap`, `.dat`, `.nwb`), else by its
+/// first bytes; anything else is read as CSV.
+fn is_recording(path: &Path) -> bool {
+    let ext = path
+        .extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase());
+    match ext.as_deref() {
+        Some("csv") => false,
+        Some("mcap" | "dat" | "nwb") => true,
+        _ => sniff_format(path).is_some(),
+    }
+}
+
+/// The force–indentation series of a recording (docs/fit.md, "From a recording"), and
+/// the scene to fit it with.
+fn read_recording_data(args: &PressureArgs) -> anyhow::Result<(RecordedForce, Scene, String)> {
+    let cell = args.cell.unwrap_or(1);
+    if cell == 0 {
+        bail!("--cell 0: cells are counted from 1");
+    }
+    let addresses: Vec<SeriesAddress> = if args.series.is_empty() {
+        vec![SeriesAddress { cell, series: 1 }]
+    } else {
+        args.series
+            .iter()
+            .map(|t| SeriesAddress::parse(t, cell).map_err(|e| anyhow::anyhow!("--series {e}")))
+            .collect::<anyhow::Result<_>>()?
+    };
+    if let Some(path) = &args.scene {
+        Scene::from_file(path)?; // bad input before the recording is read
+    }
+    let file = args.data.display().to_string();
+    let plain = open_recording(&args.data)?;
+    let (scene, origin) = super::replay::replay_scene(args.scene.as_deref(), &args.data, &plain)?;
+    drop(plain);
+    let (recording, rig) = args.rig.read(&args.data, &scene.rig)?;
+    let exclusions = Exclusions::load_for(&recording, &args.data)?;
+    let drive = args
+        .drive
+        .map_or(rig.default_drive(), wormtouch::stimulus::Drive::from);
+    let recorded = ForceData::from_recording(
+        &recording,
+        &file,
+        &addresses,
+        &rig,
+        drive,
+        &exclusions,
+        &PlateauParams::default(),
+    )?;
+    Ok((recorded, scene, origin.label()))
+}
+
 fn run_pressure(args: PressureArgs) -> anyhow::Result<ExitCode> {
-    let scene = match &args.scene {
-        Some(path) => Scene::from_file(path)?,
-        None => Scene::default(),
+    let recording = is_recording(&args.data);
+    if !recording {
+        let given: Vec<&str> = [
+            (!args.series.is_empty(), "--series"),
+            (args.cell.is_some(), "--cell"),
+            (args.rig.rig.is_some(), "--rig"),
+            (args.rig.trace.is_some(), "--trace"),
+            (args.drive.is_some(), "--drive"),
+        ]
+        .into_iter()
+        .filter_map(|(g, name)| g.then_some(name))
+        .collect();
+        if !given.is_empty() {
+            bail!(
+                "{}: {} read a recording, and this is a CSV (a recording is an MCAP session, \
+                 a Patchmaster bundle or an NWB file)",
+                args.data.display(),
+                given.join(", ")
+            );
+        }
+    }
+    let (data, recorded, scene, scene_origin) = if recording {
+        let (r, scene, origin) = read_recording_data(&args)?;
+        (r.data.clone(), Some(r), scene, Some(origin))
+    } else {
+        let scene = match &args.scene {
+            Some(path) => Scene::from_file(path)?,
+            None => Scene::default(),
+        };
+        (ForceData::from_file(&args.data)?, None, scene, None)
     };
     let mut mech = scene.mechanics.clone();
     if let Some(p) = args.preset {
         mech.preset = p;
     }
-    let data = ForceData::from_file(&args.data)?;
     if args.free == FreeParams::PE && mech.atmospheric_kpa != 0.0 {
         anyhow::bail!(
             "--free p,E needs atmospheric_kpa = 0 (the scene has {} kPa): the grid's E scaling holds only when every pressure scales with E",
@@ -241,6 +343,7 @@ fn run_pressure(args: PressureArgs) -> anyhow::Result<ExitCode> {
                     "status": status,
                     "message": e.to_string(),
                     "data": data.source,
+                    "recording": recorded.as_ref().map(recording_doc),
                     "grid": grid_doc,
                 }))?;
             }
@@ -256,16 +359,85 @@ fn run_pressure(args: PressureArgs) -> anyhow::Result<ExitCode> {
         super::print_json(&serde_json::json!({
             "status": "ok",
             "fit": fit,
+            "recording": recorded.as_ref().map(|r| {
+                let mut doc = recording_doc(r);
+                doc["scene"] = serde_json::json!(scene_origin);
+                doc
+            }),
             "grid": grid_doc,
             "files": files.iter().map(|f| f.display().to_string()).collect::<Vec<_>>(),
         }))?;
     } else {
         print_human(&data, &fit, &grid, cached, &mech.preset.to_string());
+        if let Some(r) = &recorded {
+            print_points(r, &fit, scene_origin.as_deref().unwrap_or("default scene"));
+        }
         for f in &files {
             println!("wrote {}", f.display());
         }
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// What was read from a recording: each point with its sweep and plateau window, the
+/// holds and sweeps that gave none, the depth and force sources.
+fn recording_doc(r: &RecordedForce) -> serde_json::Value {
+    serde_json::json!({
+        "depth_source": r.depth_source,
+        "force_trace": r.force_trace,
+        "points": r.points.iter().map(|p| serde_json::json!({
+            "sweep": p.sweep,
+            "cell": p.key.0,
+            "series": p.key.1,
+            "sweep_number": p.key.2,
+            "hold": p.plateau.hold,
+            "window_ms": [p.plateau.start_ms, p.plateau.end_ms],
+            "samples": p.plateau.samples,
+            "w_um": p.plateau.depth_um,
+            "force_un": p.plateau.force_n * 1e6,
+            "force_sd_un": p.plateau.force_sd_n * 1e6,
+            "drift_um": p.plateau.drift_um,
+        })).collect::<Vec<_>>(),
+        "skipped_holds": r.skipped.iter().map(|s| serde_json::json!({
+            "sweep": s.sweep,
+            "hold": s.hold.hold,
+            "window_ms": [s.hold.start_ms, s.hold.end_ms],
+            "reason": s.hold.reason,
+        })).collect::<Vec<_>>(),
+        "left_out": r.left_out.iter().map(|(sweep, reason)| serde_json::json!({
+            "sweep": sweep,
+            "reason": reason,
+        })).collect::<Vec<_>>(),
+    })
+}
+
+fn print_points(r: &RecordedForce, fit: &PressureFit, scene: &str) {
+    println!(
+        "recording: depth from the {}, force from trace {:?}; {scene}",
+        r.depth_source, r.force_trace
+    );
+    println!("  sweep                       hold  window ms        w µm    F µN   fit µN");
+    for (p, f) in r.points.iter().zip(&fit.fitted_un) {
+        println!(
+            "  {:<27} {:>4}  {:>6.1}–{:<6.1} {:>8.3} {:>7.4} {:>8.4}",
+            p.sweep,
+            p.plateau.hold,
+            p.plateau.start_ms,
+            p.plateau.end_ms,
+            p.plateau.depth_um,
+            p.plateau.force_n * 1e6,
+            f
+        );
+    }
+    for s in &r.skipped {
+        println!(
+            "  skipped {} hold {}: {}",
+            s.sweep, s.hold.hold, s.hold.reason
+        );
+    }
+    for (sweep, reason) in &r.left_out {
+        println!("  left out {sweep}: {reason}");
+    }
 }
 
 fn grid_with_progress(

@@ -869,6 +869,7 @@ fn write_sweep(
                 TraceKind::Voltage => "membrane potential monitor",
                 TraceKind::Current => "current monitor",
                 TraceKind::Command => "command",
+                TraceKind::Force => "force on the probe",
                 TraceKind::Other => "recorded trace",
             };
             (

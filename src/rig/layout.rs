@@ -4,7 +4,8 @@
 //! (`sources::heka::guess_trace_kind`). A rig that labels its traces otherwise — the lab's
 //! analysis code picks them by position: 1 = probe current (A), 2 = the stimulus command's
 //! efference copy (V), 3 = the photodiode (V) — says so in its profile's `[rig.traces]`
-//! table or with `--trace current=1,command=2,photodiode=3`, and [`apply_layout`] re-tags
+//! table or with `--trace current=1,command=2,photodiode=3` (a force transducer's trace,
+//! unit N, is `force=4` or `force=LABEL`), and [`apply_layout`] re-tags
 //! the recording's traces accordingly, checking each chosen trace's unit against its role.
 
 use serde::{Deserialize, Serialize};
@@ -22,15 +23,18 @@ pub enum TraceRole {
     Photodiode,
     /// The membrane voltage, V.
     Voltage,
+    /// The force on the probe, N (what `fit pressure` reads from a recording).
+    Force,
 }
 
 impl TraceRole {
     /// All roles, in the order they are listed.
-    pub const ALL: [TraceRole; 4] = [
+    pub const ALL: [TraceRole; 5] = [
         TraceRole::Current,
         TraceRole::Command,
         TraceRole::Photodiode,
         TraceRole::Voltage,
+        TraceRole::Force,
     ];
 
     /// The role's name in profiles and on the command line.
@@ -40,6 +44,7 @@ impl TraceRole {
             TraceRole::Command => "command",
             TraceRole::Photodiode => "photodiode",
             TraceRole::Voltage => "voltage",
+            TraceRole::Force => "force",
         }
     }
 
@@ -47,6 +52,7 @@ impl TraceRole {
     pub fn default_unit(self) -> &'static str {
         match self {
             TraceRole::Current => "A",
+            TraceRole::Force => "N",
             _ => "V",
         }
     }
@@ -58,6 +64,7 @@ impl TraceRole {
             TraceRole::Command => TraceKind::Command,
             TraceRole::Photodiode => TraceKind::Photodiode,
             TraceRole::Voltage => TraceKind::Voltage,
+            TraceRole::Force => TraceKind::Force,
         }
     }
 }
@@ -73,7 +80,8 @@ pub struct TraceSpec {
     /// Label of the trace as the file stores it.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub label: Option<String>,
-    /// Unit the trace must carry (default: `A` for the current, `V` otherwise).
+    /// Unit the trace must carry (default: `A` for the current, `N` for the force, `V`
+    /// otherwise).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub unit: Option<String>,
     /// The rig records no trace of this role (a guessed one is ignored).
@@ -117,6 +125,9 @@ pub struct TraceLayout {
     /// The membrane voltage.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub voltage: Option<TraceSpec>,
+    /// The force on the probe.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub force: Option<TraceSpec>,
 }
 
 impl TraceLayout {
@@ -132,6 +143,7 @@ impl TraceLayout {
             TraceRole::Command => self.command.as_ref(),
             TraceRole::Photodiode => self.photodiode.as_ref(),
             TraceRole::Voltage => self.voltage.as_ref(),
+            TraceRole::Force => self.force.as_ref(),
         }
     }
 
@@ -141,6 +153,7 @@ impl TraceLayout {
             TraceRole::Command => &mut self.command,
             TraceRole::Photodiode => &mut self.photodiode,
             TraceRole::Voltage => &mut self.voltage,
+            TraceRole::Force => &mut self.force,
         }
     }
 
@@ -244,7 +257,7 @@ pub fn parse_trace_overrides(text: &str) -> Result<TraceLayout, LayoutError> {
             .find(|r| r.name() == role.trim())
             .ok_or_else(|| {
                 syntax(format!(
-                    "unknown role {:?}: expected current, command, photodiode or voltage",
+                    "unknown role {:?}: expected current, command, photodiode, voltage or force",
                     role.trim()
                 ))
             })?;
@@ -492,6 +505,37 @@ mod tests {
             "{e}"
         );
         assert!(e.contains("unit is \"V\" where \"A\" was expected"), "{e}");
+    }
+
+    #[test]
+    fn the_force_role_takes_a_trace_in_newtons_by_label_or_position() {
+        let mut rec = recording(vec![
+            trace("Imon", "A", TraceKind::Current),
+            trace("stim", "V", TraceKind::Command),
+            trace("Adc-2", "N", TraceKind::Other),
+        ]);
+        let layout = parse_trace_overrides("force=adc-2").unwrap();
+        assert_eq!(layout.to_overrides(), "force=adc-2");
+        apply_layout(&mut rec, &layout).unwrap();
+        assert_eq!(
+            kinds(&rec),
+            vec![TraceKind::Current, TraceKind::Command, TraceKind::Force]
+        );
+        // A force role on a trace in volts is refused: N is the default unit of the role.
+        let mut rec = recording(vec![
+            trace("Imon", "A", TraceKind::Current),
+            trace("Force", "V", TraceKind::Other),
+        ]);
+        let e = apply_layout(&mut rec, &parse_trace_overrides("force=2").unwrap())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("is the force by the rig profile") && e.contains("where \"N\""),
+            "{e}"
+        );
+        // The profile's TOML names the role `force`.
+        let l: TraceLayout = toml::from_str("force = { label = \"Force\" }").unwrap();
+        assert_eq!(l.force.unwrap().label.as_deref(), Some("Force"));
     }
 
     #[test]

@@ -3,10 +3,10 @@
 use std::io::Read;
 use std::path::{Path, PathBuf};
 
-use super::Recording;
 use super::heka::{self, HekaOptions};
 use super::mcap_session::{self, SessionError};
 use super::nwb;
+use super::{Recording, SourceFormat};
 
 /// Why a file could not be opened as a recording.
 #[derive(Debug, thiserror::Error)]
@@ -44,6 +44,33 @@ pub enum OpenError {
     Nwb(#[from] nwb::ReadError),
 }
 
+/// The recording format the first bytes of a file announce (MCAP magic, the HDF5
+/// signature of NWB, a Patchmaster bundle's `DAT1`/`DAT2`/`DATA`), or `None`: the
+/// dispatch of [`open_recording`], for commands that take either a recording or a table.
+pub fn format_of(head: &[u8]) -> Option<SourceFormat> {
+    if head.starts_with(mcap::MAGIC) {
+        Some(SourceFormat::Mcap)
+    } else if head.starts_with(&nwb::h5::HDF5_SIGNATURE) {
+        Some(SourceFormat::Nwb)
+    } else if heka::looks_like_patchmaster(head) {
+        Some(SourceFormat::Patchmaster)
+    } else {
+        None
+    }
+}
+
+/// Whether the file at `path` is a recording by its first bytes ([`format_of`]); `None`
+/// when it cannot be read (the caller's own reader then says why).
+pub fn sniff_format(path: &Path) -> Option<SourceFormat> {
+    let mut head = Vec::with_capacity(8);
+    std::fs::File::open(path)
+        .ok()?
+        .take(8)
+        .read_to_end(&mut head)
+        .ok()?;
+    format_of(&head)
+}
+
 /// Reads a recording, choosing the reader from the file's first bytes: MCAP magic →
 /// [`mcap_session::read_session`]; `DAT2` (or the unbundled `DAT1`/`DATA`, which the
 /// Patchmaster reader refuses with a message saying what to do) → [`heka::open`] with the
@@ -62,14 +89,13 @@ pub fn open_recording(path: &Path) -> Result<Recording, OpenError> {
         .take(8)
         .read_to_end(&mut head)
         .map_err(io)?;
-    if head.as_slice() == mcap::MAGIC {
-        return Ok(mcap_session::read_session(path)?);
-    }
-    if head.as_slice() == nwb::h5::HDF5_SIGNATURE {
-        return Ok(nwb::read_nwb(path)?);
-    }
-    if heka::looks_like_patchmaster(&head) {
-        return Ok(heka::open(path, &HekaOptions::default())?);
+    match format_of(&head) {
+        Some(SourceFormat::Mcap) => return Ok(mcap_session::read_session(path)?),
+        Some(SourceFormat::Nwb) => return Ok(nwb::read_nwb(path)?),
+        Some(SourceFormat::Patchmaster) => {
+            return Ok(heka::open(path, &HekaOptions::default())?);
+        }
+        _ => {}
     }
     let found = if head.is_empty() {
         "nothing (empty file)".to_string()
@@ -102,6 +128,10 @@ mod tests {
         std::fs::write(&p, b"").unwrap();
         let msg = open_recording(&p).unwrap_err().to_string();
         assert!(msg.contains("empty file"), "{msg}");
+        assert_eq!(sniff_format(&p), None);
+        assert_eq!(format_of(b"DAT2\0\0\0\0"), Some(SourceFormat::Patchmaster));
+        assert_eq!(format_of(mcap::MAGIC), Some(SourceFormat::Mcap));
+        assert_eq!(format_of(b"w_um,force_un"), None);
         let missing = dir.path().join("none.mcap");
         assert!(matches!(
             open_recording(&missing),

@@ -156,6 +156,43 @@ fn both_byte_orders_read_to_the_same_recording() {
 }
 
 #[test]
+fn a_trace_stored_in_newtons_reads_as_the_force() {
+    // The fixture with its photodiode traces' TrYUnit (byte 96 of the 424-byte trace
+    // record, label at byte 4) rewritten from "V" to "N": a force transducer on that ADC.
+    let original = read_fixture("trn_rig_le.dat", &HekaOptions::default());
+    let mut bytes = std::fs::read(data("heka/trn_rig_le.dat")).unwrap();
+    let mut label = [0u8; 32];
+    label[..2].copy_from_slice(b"PD");
+    let mut patched = 0;
+    let mut at = 0;
+    while let Some(k) = bytes[at..].windows(32).position(|w| w == label) {
+        let start = at + k - 4;
+        let unit = start + 96;
+        if bytes[unit..unit + 8] == *b"V\0\0\0\0\0\0\0" && bytes[start + 120] == b's' {
+            bytes[unit] = b'N';
+            patched += 1;
+        }
+        at += k + 32;
+    }
+    assert!(patched > 0, "no PD trace record found");
+    let rec = heka::read_bundle(&bytes, "force.dat", &HekaOptions::default()).unwrap();
+    let mut forces = 0;
+    for (g, go) in rec.groups.iter().zip(&original.groups) {
+        for (s, so) in g.series.iter().zip(&go.series) {
+            for (w, wo) in s.sweeps.iter().zip(&so.sweeps) {
+                let f = w.trace(TraceKind::Force).expect("the PD trace, now in N");
+                let pd = wo.trace(TraceKind::Photodiode).unwrap();
+                assert_eq!((f.label.as_str(), f.unit.as_str()), ("PD", "N"));
+                assert!(w.trace(TraceKind::Photodiode).is_none());
+                assert_eq!(f.samples, pd.samples);
+                forces += 1;
+            }
+        }
+    }
+    assert_eq!(forces, patched);
+}
+
+#[test]
 fn tree_and_amplifier_state_are_the_truth() {
     let truth = truth();
     for (_, name) in FILES {

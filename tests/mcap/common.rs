@@ -94,6 +94,15 @@ pub fn rich_recording() -> Recording {
                         0.0,
                         awkward(300, seed + 4),
                     ));
+                    // A force transducer's trace (N) gets its own kind and topic.
+                    traces.push(trace(
+                        TraceKind::Force,
+                        "Force",
+                        "N",
+                        1e-4,
+                        0.0,
+                        awkward(n, seed + 5),
+                    ));
                 }
                 sweeps.push(Sweep {
                     label: format!("sweep {}", w + 1),

@@ -42,6 +42,7 @@ fn python_reader_decodes_a_wormtouch_session() {
         ("/command", TraceKind::Command, "stim"),
         ("/current", TraceKind::Current, "Imon"),
         ("/other", TraceKind::Other, "temp probe"),
+        ("/force", TraceKind::Force, "Force"),
     ] {
         let samples: Vec<f64> = rec
             .groups

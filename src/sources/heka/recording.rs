@@ -28,14 +28,18 @@ const DEFAULT_C_SLOW_F: f64 = 1e-12;
 
 /// Guesses the role of a trace from its label, unit and `TrDataKind` bits.
 ///
-/// The rule, in order (case-insensitive): a label containing `stim`, `piezo`, `cmd` or
+/// The rule, in order (labels case-insensitive): unit `N` (newtons: nothing else on a rig
+/// is measured in them, so the label does not matter) is the probe's [`TraceKind::Force`];
+/// a label containing `stim`, `piezo`, `cmd` or
 /// `command` is the piezo [`TraceKind::Command`]; one containing `photo`, `diode`, or
 /// starting with `pd` is the [`TraceKind::Photodiode`]; unit `A` (or the Imon bit) is
 /// [`TraceKind::Current`]; unit `V` with the Vmon bit or a label starting with `v` is the
 /// membrane [`TraceKind::Voltage`]; anything else is [`TraceKind::Other`].
 pub fn guess_trace_kind(label: &str, unit: &str, data_kind: u16) -> TraceKind {
     let l = label.to_ascii_lowercase();
-    if ["stim", "piezo", "cmd", "command"]
+    if unit == "N" {
+        TraceKind::Force
+    } else if ["stim", "piezo", "cmd", "command"]
         .iter()
         .any(|k| l.contains(k))
     {
@@ -662,6 +666,10 @@ mod tests {
             TraceKind::Photodiode
         );
         assert_eq!(guess_trace_kind("Temp", "°C", 0), TraceKind::Other);
+        assert_eq!(guess_trace_kind("Force", "N", 0), TraceKind::Force);
+        assert_eq!(guess_trace_kind("Adc-3", "N", 0), TraceKind::Force);
+        assert_eq!(guess_trace_kind("force cmd", "N", 0), TraceKind::Force);
+        assert_eq!(guess_trace_kind("Force", "V", 0), TraceKind::Other);
         assert_eq!(guess_trace_kind("Adc-2", "V", 0), TraceKind::Other);
     }
 }

@@ -42,6 +42,7 @@ pub fn kind_topic(kind: TraceKind) -> &'static str {
         TraceKind::Photodiode => "/photodiode",
         TraceKind::Current => "/current",
         TraceKind::Voltage => "/voltage",
+        TraceKind::Force => "/force",
         TraceKind::Other => "/other",
     }
 }
@@ -53,6 +54,7 @@ pub fn kind_name(kind: TraceKind) -> &'static str {
         TraceKind::Photodiode => "photodiode",
         TraceKind::Current => "current",
         TraceKind::Voltage => "voltage",
+        TraceKind::Force => "force",
         TraceKind::Other => "other",
     }
 }
@@ -64,6 +66,7 @@ pub fn parse_kind(name: &str) -> Option<TraceKind> {
         "photodiode" => TraceKind::Photodiode,
         "current" => TraceKind::Current,
         "voltage" => TraceKind::Voltage,
+        "force" => TraceKind::Force,
         "other" => TraceKind::Other,
         _ => return None,
     })
@@ -73,6 +76,7 @@ pub fn parse_kind(name: &str) -> Option<TraceKind> {
 pub fn default_unit(kind: TraceKind) -> &'static str {
     match kind {
         TraceKind::Current => "A",
+        TraceKind::Force => "N",
         _ => "V",
     }
 }
@@ -84,7 +88,7 @@ pub struct TraceSpec {
     pub kind: TraceKind,
     /// Label (e.g. `Imon`, `stim`, `PD`).
     pub label: String,
-    /// SI unit of the samples (`A`, `V`).
+    /// SI unit of the samples (`A`, `V`, `N`).
     pub unit: String,
 }
 

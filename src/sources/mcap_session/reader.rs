@@ -92,7 +92,7 @@ pub(crate) fn channel_role(
     let kind = match meta.get("kind") {
         Some(k) => parse_kind(k).ok_or_else(|| {
             bad(format!(
-                "channel metadata kind = {k:?}, expected command, photodiode, current, voltage or other"
+                "channel metadata kind = {k:?}, expected command, photodiode, current, voltage, force or other"
             ))
         })?,
         None => {

@@ -71,6 +71,7 @@ pub fn nwb_unit(unit: &str) -> &str {
         "m" => "meters",
         "Ohm" | "Ω" => "ohms",
         "F" => "farads",
+        "N" => "newtons",
         other => other,
     }
 }
@@ -84,6 +85,7 @@ pub fn si_unit(unit: &str) -> &str {
         "meters" => "m",
         "ohms" => "Ohm",
         "farads" => "F",
+        "newtons" => "N",
         other => other,
     }
 }
@@ -125,7 +127,7 @@ mod tests {
 
     #[test]
     fn units_map_both_ways() {
-        for u in ["A", "V", "s", "m", "F"] {
+        for u in ["A", "V", "s", "m", "F", "N"] {
             assert_eq!(si_unit(nwb_unit(u)), u);
         }
         assert_eq!(nwb_unit("um"), "um");

@@ -73,6 +73,7 @@ pub fn channel_kind_code(kind: TraceKind) -> u8 {
         TraceKind::Photodiode => 2,
         TraceKind::Current => 3,
         TraceKind::Voltage => 4,
+        TraceKind::Force => 5,
     }
 }
 
@@ -83,6 +84,7 @@ pub fn channel_kind_from_code(code: u8) -> TraceKind {
         2 => TraceKind::Photodiode,
         3 => TraceKind::Current,
         4 => TraceKind::Voltage,
+        5 => TraceKind::Force,
         _ => TraceKind::Other,
     }
 }
