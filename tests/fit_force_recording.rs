@@ -317,6 +317,7 @@ fn a_force_step_session_at_a_known_pressure_is_read_back_and_fitted() {
     // The human output names each point's sweep.
     let out = run(&args[..args.len() - 1], dir.path());
     let text = String::from_utf8_lossy(&out.stdout);
+    eprintln!("{text}");
     assert_eq!(out.status.code(), Some(0), "{text}");
     assert!(text.contains("cell 1, series 1, sweep 3"), "{text}");
     assert!(
