@@ -4,8 +4,10 @@
 //!
 //! 1. **Holds.** The depth's transitions are found as `measure` finds stimuli
 //!    ([`detect_stimuli`], the lab's `newStepFind`); a hold runs from the end of one
-//!    transition to the start of the next (or the sweep's end). The stretch after a sine's
-//!    onset is an oscillation, not a hold.
+//!    transition to the start of the next (or the sweep's end). A pause shorter than
+//!    [`PlateauParams::min_hold_ms`] is part of the movement (the detector splits the
+//!    filtered rise of a large step into two transitions 0.5 ms apart); the stretch after
+//!    a sine's onset is an oscillation, not a hold.
 //! 2. **Rest.** The samples before the first transition are the rest: the probe at first
 //!    contact. Their mean depth is the zero of the depths (depth counts from first
 //!    contact) and their mean force the zero of the forces (the transducer's offset).
@@ -33,7 +35,9 @@ use crate::analysis::{AnalysisError, DetectParams, StimulusKind, detect_stimuli}
 pub struct PlateauParams {
     /// Fraction of each hold, at its end, that is averaged (0 < f ≤ 1).
     pub window_fraction: f64,
-    /// Shortest hold that is read, ms.
+    /// Shortest hold, ms: a pause between transitions shorter than this is part of the
+    /// movement (the detector splits the filtered rise of a large step into two
+    /// transitions 0.5 ms apart).
     pub min_hold_ms: f64,
     /// Shortest rest before the first transition, ms (the transition detector estimates
     /// its noise over the first `detect.noise_window_ms`, so a step inside that window is
@@ -69,7 +73,8 @@ impl Default for PlateauParams {
 /// One plateau: the steady state of one hold.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Plateau {
-    /// Which hold of the sweep, from 1 (every hold counts, read or not).
+    /// Which hold of the sweep, from 1 (every hold of at least `min_hold_ms` counts, read
+    /// or not).
     pub hold: usize,
     /// Start of the averaged window, ms from the first sample.
     pub start_ms: f64,
@@ -239,30 +244,28 @@ pub fn find_plateaus(
         plateaus: Vec::new(),
         skipped: Vec::new(),
     };
+    let mut hold = 0;
     for (k, t) in transitions.iter().enumerate() {
-        let hold = k + 1;
         let start = (index(t.stop_ms) + 1).min(n);
         let end = transitions
             .get(k + 1)
             .map_or(n, |next| index(next.start_ms));
+        if end <= start || ms(end - start) < p.min_hold_ms {
+            // Part of the movement (the detector can split one filtered rise into two
+            // runs a fraction of a ms apart), or the tail of the sweep.
+            continue;
+        }
+        hold += 1;
         let mut skip = |reason: String| {
             out.skipped.push(SkippedHold {
                 hold,
                 start_ms: ms(start),
-                end_ms: ms(end.max(start)),
+                end_ms: ms(end),
                 reason,
             });
         };
         if t.kind == StimulusKind::SineOnset {
             skip("an oscillation (a sine), not a hold".into());
-            continue;
-        }
-        if end <= start || ms(end - start) < p.min_hold_ms {
-            skip(format!(
-                "held {:.2} ms, shorter than {} ms",
-                ms(end.saturating_sub(start)),
-                p.min_hold_ms
-            ));
             continue;
         }
         let len = end - start;
@@ -457,10 +460,10 @@ mod tests {
         let force = vec![0.0; depth.len()];
         let r = find_plateaus(&depth, &force, RATE, &[], &PlateauParams::default()).unwrap();
         assert!(r.plateaus.is_empty(), "{r:?}");
-        assert!(r.skipped[0].reason.contains("shorter than 5 ms"), "{r:?}");
-        assert!(
-            r.skipped.iter().any(|s| s.reason.contains("oscillation")),
-            "{r:?}"
-        );
+        // The 2 ms pause at 3 µm is part of the movement: the first hold is the rest after.
+        assert!(r.skipped[0].reason.contains("at rest"), "{r:?}");
+        assert!((r.skipped[0].start_ms - 22.0).abs() < 1.0, "{r:?}");
+        assert_eq!(r.skipped[1].reason, "an oscillation (a sine), not a hold");
+        assert_eq!(r.skipped.len(), 3, "{r:?}");
     }
 }
