@@ -98,7 +98,12 @@ pub(crate) fn channel_role(
         None => {
             let base = channel.topic.trim_start_matches('/');
             let base = base.split('/').next().unwrap_or(base);
-            parse_kind(base).unwrap_or(TraceKind::Other)
+            // No kind given: the topic names it, else a channel in newtons is a force.
+            parse_kind(base).unwrap_or(if meta.get("unit").map(String::as_str) == Some("N") {
+                TraceKind::Force
+            } else {
+                TraceKind::Other
+            })
         }
     };
     let label = meta.get("label").cloned().unwrap_or_else(|| {
@@ -819,4 +824,58 @@ pub(crate) fn assemble(path: &Path, mut c: Collected) -> Result<Recording, Sessi
         metadata,
         warnings,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use std::collections::BTreeMap;
+
+    use super::*;
+
+    fn role(topic: &str, meta: &[(&str, &str)]) -> ChannelRole {
+        let channel = mcap::records::Channel {
+            id: 1,
+            schema_id: 1,
+            topic: topic.into(),
+            message_encoding: schema::PROTOBUF.into(),
+            metadata: meta
+                .iter()
+                .map(|(k, v)| (k.to_string(), v.to_string()))
+                .collect::<BTreeMap<_, _>>(),
+        };
+        let data = schema::descriptor_set_bytes();
+        let schema = Some((
+            schema::SAMPLE_BLOCK_SCHEMA,
+            schema::PROTOBUF,
+            data.as_slice(),
+        ));
+        channel_role(&channel, schema).unwrap()
+    }
+
+    fn kind(r: ChannelRole) -> TraceKind {
+        match r {
+            ChannelRole::Trace(t) => t.kind,
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn a_force_channel_is_named_by_kind_topic_or_unit() {
+        assert_eq!(kind(role("/x", &[("kind", "force")])), TraceKind::Force);
+        let r = role("/force", &[]);
+        match &r {
+            ChannelRole::Trace(t) => {
+                assert_eq!((t.label.as_str(), t.unit.as_str()), ("force", "N"))
+            }
+            other => panic!("{other:?}"),
+        }
+        assert_eq!(kind(r), TraceKind::Force);
+        assert_eq!(kind(role("/adc3", &[("unit", "N")])), TraceKind::Force);
+        assert_eq!(kind(role("/adc3", &[("unit", "V")])), TraceKind::Other);
+        // A kind that says otherwise wins over the unit.
+        assert_eq!(
+            kind(role("/adc3", &[("kind", "other"), ("unit", "N")])),
+            TraceKind::Other
+        );
+    }
 }

@@ -374,6 +374,8 @@ fn read_sweep(
             "" => match ty.as_str() {
                 "VoltageClampSeries" => TraceKind::Current,
                 "CurrentClampSeries" => TraceKind::Voltage,
+                // A series in newtons is a force, whatever wrote it.
+                _ if unit == "N" => TraceKind::Force,
                 _ => TraceKind::Other,
             },
             k => crate::sources::mcap_session::parse_kind(k).unwrap_or(TraceKind::Other),
