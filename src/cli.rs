@@ -96,6 +96,28 @@ impl CacheArgs {
     }
 }
 
+/// The series a fit reads: each `--series` (`S` within `cell`, or `G.S`), or series 1 of
+/// `cell` (default 1) when none is given.
+pub fn series_addresses(
+    series: &[String],
+    cell: Option<usize>,
+) -> anyhow::Result<Vec<wormtouch::sources::SeriesAddress>> {
+    let cell = cell.unwrap_or(1);
+    if cell == 0 {
+        anyhow::bail!("--cell 0: cells are counted from 1");
+    }
+    if series.is_empty() {
+        return Ok(vec![wormtouch::sources::SeriesAddress { cell, series: 1 }]);
+    }
+    series
+        .iter()
+        .map(|t| {
+            wormtouch::sources::SeriesAddress::parse(t, cell)
+                .map_err(|e| anyhow::anyhow!("--series {e}"))
+        })
+        .collect()
+}
+
 /// How the channel ensemble is stepped: the error-budgeted settings by default, the exact
 /// ones with `--exact` (one flag for every command that predicts a current).
 #[derive(clap::Args, Debug, Clone, Default)]

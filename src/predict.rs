@@ -341,7 +341,17 @@ pub fn predict_sweep(
         let deepest = depth_um.iter().fold(0.0f64, |m, &w| m.max(w));
         options.ensemble.max_depth_um = Some(deepest);
     }
-    let mut predictor = Predictor::new(scene, library, sample_rate_hz, options)?;
+    let predictor = Predictor::new(scene, library, sample_rate_hz, options)?;
+    Ok(predict_from(predictor, depth_um))
+}
+
+/// The prediction of `depth_um` (µm per sample, at the rate `predictor` was built for) by
+/// a fresh `predictor` (one nothing has been pushed to). Several sweeps of one scene and
+/// rate can each take a clone of one predictor, so the populations and their depth tables
+/// are built once: each clone starts exactly as a new predictor does. Its depth tables
+/// should cover the deepest sweep (`max_depth_um`); deeper samples are clamped.
+pub fn predict_from(mut predictor: Predictor, depth_um: &[f64]) -> Prediction {
+    let sample_rate_hz = predictor.sample_rate_hz();
     let block = predictor.push(depth_um);
     let realizations = predictor.ensemble().realizations();
     let reached = realizations
@@ -359,7 +369,7 @@ pub fn predict_sweep(
         .map(|i| i as f64 * 1000.0 / sample_rate_hz)
         .collect();
     let peaks = find_peaks(&block.depth_um, &block.current_mean_pa, sample_rate_hz);
-    Ok(Prediction {
+    Prediction {
         scene_key: predictor.scene_key().to_string(),
         sample_rate_hz,
         t_ms,
@@ -373,7 +383,7 @@ pub fn predict_sweep(
         reached_channels: reached,
         responding_channels: responding,
         channel_steps,
-    })
+    }
 }
 
 #[cfg(test)]

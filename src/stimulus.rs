@@ -485,7 +485,9 @@ fn check_finite(samples: &[f64], at: &str, what: &'static str) -> Result<(), Sti
     }
 }
 
-fn trace_list(sweep: &Sweep) -> String {
+/// The sweep's traces in words (`Imon [A], stim [V]`), for messages that say what a sweep
+/// records instead of what was looked for.
+pub(crate) fn trace_list(sweep: &Sweep) -> String {
     if sweep.traces.is_empty() {
         return "none".into();
     }

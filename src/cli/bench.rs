@@ -427,19 +427,27 @@ fn predict_speed(args: &BenchArgs) -> anyhow::Result<serde_json::Value> {
     const REALIZATIONS: usize = 64;
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("protocols");
     let cache = args.cache.dir();
-    println!(
+    // The table goes to stderr under --json, so stdout is the JSON document alone.
+    let say = |line: String| {
+        if args.json {
+            eprintln!("{line}");
+        } else {
+            println!("{line}");
+        }
+    };
+    say(format!(
         "predict, whole process, {REALIZATIONS} realizations, warm cache, {} threads:",
         rayon::current_num_threads()
-    );
-    println!(
+    ));
+    say(format!(
         "  {:<22} {:>10} {:>12} {:>9} {:>12} {:>9}",
         "protocol", "stimulus s", "default s", "RTF", "--exact s", "RTF"
-    );
+    ));
     let mut rows = Vec::new();
     for name in wormtouch::predict::speed::ERROR_PROTOCOLS {
         let path = dir.join(format!("{name}.toml"));
-        let protocol = Protocol::from_file(&path)
-            .with_context(|| format!("reading {}", path.display()))?;
+        let protocol =
+            Protocol::from_file(&path).with_context(|| format!("reading {}", path.display()))?;
         let stimulus_s: f64 = protocol
             .sweeps()
             .iter()
@@ -452,7 +460,7 @@ fn predict_speed(args: &BenchArgs) -> anyhow::Result<serde_json::Value> {
         walls.sort_by(f64::total_cmp);
         let default_s = walls[1];
         let exact_s = predict_process(&path, REALIZATIONS, true, cache)?;
-        println!(
+        say(format!(
             "  {:<22} {:>10.2} {:>12.2} {:>9.1} {:>12.2} {:>9.1}",
             name,
             stimulus_s,
@@ -460,7 +468,7 @@ fn predict_speed(args: &BenchArgs) -> anyhow::Result<serde_json::Value> {
             stimulus_s / default_s,
             exact_s,
             stimulus_s / exact_s
-        );
+        ));
         rows.push(serde_json::json!({
             "protocol": name,
             "stimulus_s": stimulus_s,
@@ -479,11 +487,11 @@ fn predict_speed(args: &BenchArgs) -> anyhow::Result<serde_json::Value> {
         })
         .cloned();
     if let Some(s) = &slowest {
-        println!(
+        say(format!(
             "  slowest: {} at RTF {:.1} (default settings)",
             s["protocol"].as_str().unwrap_or(""),
             s["default_rtf"].as_f64().unwrap_or(0.0)
-        );
+        ));
     }
     Ok(serde_json::json!({
         "realizations": REALIZATIONS,

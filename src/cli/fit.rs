@@ -21,7 +21,7 @@ use wormtouch::fit::{
 };
 use wormtouch::mechanics::{Control, cache};
 use wormtouch::scene::{MeshPreset, Scene};
-use wormtouch::sources::{SeriesAddress, open_recording, sniff_format};
+use wormtouch::sources::{open_recording, sniff_format};
 
 /// Arguments of `wormtouch fit`.
 #[derive(Args, Debug)]
@@ -215,18 +215,7 @@ fn is_recording(path: &Path) -> bool {
 /// The force–indentation series of a recording (docs/fit.md, "From a recording"), and
 /// the scene to fit it with.
 fn read_recording_data(args: &PressureArgs) -> anyhow::Result<(RecordedForce, Scene, String)> {
-    let cell = args.cell.unwrap_or(1);
-    if cell == 0 {
-        bail!("--cell 0: cells are counted from 1");
-    }
-    let addresses: Vec<SeriesAddress> = if args.series.is_empty() {
-        vec![SeriesAddress { cell, series: 1 }]
-    } else {
-        args.series
-            .iter()
-            .map(|t| SeriesAddress::parse(t, cell).map_err(|e| anyhow::anyhow!("--series {e}")))
-            .collect::<anyhow::Result<_>>()?
-    };
+    let addresses = super::series_addresses(&args.series, args.cell)?;
     if let Some(path) = &args.scene {
         Scene::from_file(path)?; // bad input before the recording is read
     }

@@ -18,7 +18,7 @@ use wormtouch::fit::channels::{
     ChannelFit, ChannelFitError, ChannelFitOptions, FitData, FitParam, FitProgress, fit_channels,
     predicted_sweeps,
 };
-use wormtouch::sources::{SeriesAddress, open_recording};
+use wormtouch::sources::open_recording;
 
 use super::fit::ChannelsArgs;
 
@@ -28,18 +28,7 @@ pub fn run(args: ChannelsArgs) -> anyhow::Result<ExitCode> {
     if !(1..=256).contains(&args.realizations) {
         bail!("--realizations {}: expected 1 to 256", args.realizations);
     }
-    let cell = args.cell.unwrap_or(1);
-    if cell == 0 {
-        bail!("--cell 0: cells are counted from 1");
-    }
-    let addresses: Vec<SeriesAddress> = if args.series.is_empty() {
-        vec![SeriesAddress { cell, series: 1 }]
-    } else {
-        args.series
-            .iter()
-            .map(|t| SeriesAddress::parse(t, cell).map_err(|e| anyhow::anyhow!("--series {e}")))
-            .collect::<anyhow::Result<_>>()?
-    };
+    let addresses = super::series_addresses(&args.series, args.cell)?;
     if addresses.iter().any(|a| a.cell != addresses[0].cell) {
         bail!("--series: every series of one fit must belong to one cell (one population)");
     }

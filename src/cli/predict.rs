@@ -11,7 +11,7 @@ use std::time::Instant;
 use anyhow::{Context, bail};
 use clap::{Args, ValueEnum};
 use serde::Serialize;
-use wormtouch::predict::{Peak, PredictOptions, depth_from_force, predict_sweep};
+use wormtouch::predict::{Peak, PredictOptions, Predictor, depth_from_force, predict_from};
 use wormtouch::protocol::{Clamp, Protocol};
 use wormtouch::rig::RigSettings;
 use wormtouch::scene::Scene;
@@ -235,6 +235,7 @@ pub fn run(args: PredictArgs) -> anyhow::Result<ExitCode> {
         ensemble: args.channels.ensemble(),
     };
     let mut sweeps = Vec::with_capacity(stimuli.len());
+    let mut templates: Vec<((u64, u64), Predictor)> = Vec::new();
     for s in &stimuli {
         let t = Instant::now();
         let depth = match s.clamp {
@@ -249,14 +250,29 @@ pub fn run(args: PredictArgs) -> anyhow::Result<ExitCode> {
             }
             _ => std::borrow::Cow::Borrowed(&scene),
         };
-        let p = predict_sweep(
-            &sweep_scene,
-            library.clone(),
-            &depth,
-            s.sample_rate_hz,
-            &options,
-        )
-        .with_context(|| format!("{source}: {}", s.label))?;
+        if depth.iter().any(|w| !w.is_finite()) {
+            anyhow::bail!(
+                "{source}: {}: a depth sample is not a finite number",
+                s.label
+            );
+        }
+        // One predictor per seed and rate, cloned for each sweep: the 64 populations and
+        // their depth tables (to the library's depth) are built once, not per sweep.
+        let key = (sweep_scene.channels.seed, s.sample_rate_hz.to_bits());
+        let template = match templates.iter().position(|(k, _)| *k == key) {
+            Some(i) => &templates[i].1,
+            None => {
+                let predictor = Predictor::new(&sweep_scene, library.clone(), s.sample_rate_hz, {
+                    let mut o = options.clone();
+                    o.ensemble.max_depth_um = Some(library.max_depth_um());
+                    o
+                })
+                .with_context(|| format!("{source}: {}", s.label))?;
+                templates.push((key, predictor));
+                &templates[templates.len() - 1].1
+            }
+        };
+        let p = predict_from(template.clone(), &depth);
         sweeps.push(SweepOut {
             sweep: s.label.clone(),
             clamp: s.clamp,

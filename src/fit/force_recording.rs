@@ -14,7 +14,7 @@ use serde::Serialize;
 use super::data::ForceData;
 use super::plateau::{Plateau, PlateauError, PlateauParams, SkippedHold, find_plateaus};
 use crate::analysis::{Exclusions, SweepKey};
-use crate::sources::{Recording, SeriesAddress, Sweep, TraceKind};
+use crate::sources::{Recording, SeriesAddress, TraceKind};
 use crate::stimulus::{Drive, RecordingRig, StimulusError, sweep_stimulus};
 
 /// Where one point of a recorded series came from.
@@ -106,18 +106,6 @@ pub enum ForceRecordingError {
     },
 }
 
-fn trace_list(sweep: &Sweep) -> String {
-    if sweep.traces.is_empty() {
-        return "none".into();
-    }
-    sweep
-        .traces
-        .iter()
-        .map(|t| format!("{} [{}]", t.label, t.unit))
-        .collect::<Vec<_>>()
-        .join(", ")
-}
-
 impl ForceData {
     /// The force–indentation series of the included sweeps of each of `series` of
     /// `recording` (named `file` in messages): depth by `drive` on `rig`, force from the
@@ -172,7 +160,7 @@ impl ForceData {
                 let force = sweep.trace(TraceKind::Force).ok_or_else(|| {
                     ForceRecordingError::NoForceTrace {
                         at: at.clone(),
-                        traces: trace_list(sweep),
+                        traces: crate::stimulus::trace_list(sweep),
                     }
                 })?;
                 if force.unit != "N" {
@@ -279,7 +267,7 @@ mod tests {
 
     use super::*;
     use crate::rig::RigSettings;
-    use crate::sources::{AmplifierState, Group, Series, SourceFormat, Trace};
+    use crate::sources::{AmplifierState, Group, Series, SourceFormat, Sweep, Trace};
 
     const RATE: f64 = 10_000.0;
 
