@@ -11,6 +11,18 @@ use indicatif::ProgressBar;
 use wormtouch::figures::{plot, workprecision};
 use wormtouch::scene::MeshPreset;
 
+/// Prints a line of a benchmark's table: to stdout, or to stderr under `--json` (stdout is
+/// then the JSON document alone).
+macro_rules! table {
+    ($json:expr, $($arg:tt)*) => {
+        if $json {
+            eprintln!($($arg)*)
+        } else {
+            println!($($arg)*)
+        }
+    };
+}
+
 /// Which benchmark.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum Which {
@@ -147,11 +159,14 @@ fn channels_speed(args: &BenchArgs) -> anyhow::Result<serde_json::Value> {
     };
     let w = bench_step();
     let mut rows = Vec::new();
-    println!(
+    table!(
+        args.json,
         "channel throughput, 10 µm step, 500 ms at 10 kHz, {} library ({:?}):",
-        args.channels_library, args.channels_preset
+        args.channels_library,
+        args.channels_preset
     );
-    println!(
+    table!(
+        args.json,
         "  {:<6} {:>4} {:>8}  {:>8} {:>8}  {:>8} {:>8}  {:>9} {:>9}  {:>7}",
         "mode",
         "real",
@@ -169,7 +184,8 @@ fn channels_speed(args: &BenchArgs) -> anyhow::Result<serde_json::Value> {
             let mut sc = scene.clone();
             sc.channels.realizations = n;
             let r = throughput(label, &sc, library.clone(), &w, 10_000.0, o, t)?;
-            println!(
+            table!(
+                args.json,
                 "  {:<6} {:>4} {:>8}  {:>8.3} {:>8.3}  {:>8.2} {:>8.2}  {:>9.2} {:>9.2}  {:>7.1}",
                 label,
                 n,
@@ -221,18 +237,24 @@ fn channels_speed(args: &BenchArgs) -> anyhow::Result<serde_json::Value> {
             )?);
         }
     }
-    println!(
+    table!(
+        args.json,
         "fast settings (budget {} pA/realization, tabulated) vs exact default, 16 realizations:",
         EnsembleOptions::fast().error_budget_pa
     );
     for e in &errors {
-        println!(
+        table!(
+            args.json,
             "  {:<28} max |ΔI| {:>9.2e} pA of response {:>7.2} pA; CPU {:>6.3} → {:>6.3} s",
-            e.stimulus, e.max_abs_error_pa, e.max_response_pa, e.reference_cpu_s, e.fast_cpu_s
+            e.stimulus,
+            e.max_abs_error_pa,
+            e.max_response_pa,
+            e.reference_cpu_s,
+            e.fast_cpu_s
         );
     }
     let worst = errors.iter().fold(0.0f64, |m, e| m.max(e.max_abs_error_pa));
-    println!("  worst max |ΔI| {worst:.2e} pA");
+    table!(args.json, "  worst max |ΔI| {worst:.2e} pA");
     Ok(serde_json::json!({ "throughput": rows, "fast_error": errors, "worst_error_pa": worst }))
 }
 
@@ -240,7 +262,7 @@ fn channels_speed(args: &BenchArgs) -> anyhow::Result<serde_json::Value> {
 /// on the `fast` mesh (built first if absent), a direct solve at 1.6 kPa on 10 depths as the
 /// data, five timed runs of read-the-cached-grid + fit, and the grid's interpolation error
 /// at the midpoints of three pressure intervals (near 0.1, 1.6 and 40 kPa).
-fn fit_speed() -> anyhow::Result<serde_json::Value> {
+fn fit_speed(json: bool) -> anyhow::Result<serde_json::Value> {
     use std::time::Instant;
     use wormtouch::fit::grid::{self, force_curve};
     use wormtouch::fit::pressure::fit_pressure;
@@ -286,16 +308,21 @@ fn fit_speed() -> anyhow::Result<serde_json::Value> {
     let pick = |p: f64| g.p_kpa.iter().rposition(|&q| q <= p).unwrap_or(0);
     let intervals = [pick(0.1), pick(1.6), pick(40.0)];
     let errs = grid::midpoint_errors(&g, &scene, &intervals, &mut |_| Control::Continue)?;
-    println!(
+    table!(
+        json,
         "fit: grid {} in {grid_s:.2} s; read grid + fit p: median {:.4} s (max {:.4} s, 5 runs); p = {p_kpa:.4} kPa for data at 1.6 kPa",
         if cached { "read" } else { "built" },
         walls[2],
         walls[4]
     );
     for e in &errs {
-        println!(
+        table!(
+            json,
             "  interpolation at p = {:.4} kPa: {:.2e} at grid depths, {:.2e} at depth midpoints ≥ 1 µm, {:.2e} below 1 µm",
-            e.p_kpa, e.max_rel_at_grid_depths, e.max_rel_at_mid_depths, e.max_rel_shallow
+            e.p_kpa,
+            e.max_rel_at_grid_depths,
+            e.max_rel_at_mid_depths,
+            e.max_rel_shallow
         );
     }
     Ok(serde_json::json!({
@@ -312,7 +339,7 @@ fn fit_speed() -> anyhow::Result<serde_json::Value> {
 /// series 1: 10 sweeps, 60 000 samples), 8 realizations, the 5 default free parameters,
 /// from the paper's means, per realization (the paper's method) and of the ensemble mean;
 /// the library read from the cache (built first if absent). One timed run of each.
-fn fit_channels_speed() -> anyhow::Result<serde_json::Value> {
+fn fit_channels_speed(json: bool) -> anyhow::Result<serde_json::Value> {
     use std::time::Instant;
     use wormtouch::analysis::Exclusions;
     use wormtouch::fit::channels::{
@@ -352,7 +379,8 @@ fn fit_channels_speed() -> anyhow::Result<serde_json::Value> {
         let evaluations = progress
             .evaluations
             .load(std::sync::atomic::Ordering::Relaxed);
-        println!(
+        table!(
+            json,
             "fit channels ({mode}): {} sweeps, {} samples, 8 realizations, {} free: {wall_s:.1} s, {evaluations} model evaluations ({:.1} ms each per realization), {}/{} converged, RMS {:.3} pA",
             fit.sweeps,
             fit.samples,
@@ -427,22 +455,21 @@ fn predict_speed(args: &BenchArgs) -> anyhow::Result<serde_json::Value> {
     const REALIZATIONS: usize = 64;
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("protocols");
     let cache = args.cache.dir();
-    // The table goes to stderr under --json, so stdout is the JSON document alone.
-    let say = |line: String| {
-        if args.json {
-            eprintln!("{line}");
-        } else {
-            println!("{line}");
-        }
-    };
-    say(format!(
+    table!(
+        args.json,
         "predict, whole process, {REALIZATIONS} realizations, warm cache, {} threads:",
         rayon::current_num_threads()
-    ));
-    say(format!(
+    );
+    table!(
+        args.json,
         "  {:<22} {:>10} {:>12} {:>9} {:>12} {:>9}",
-        "protocol", "stimulus s", "default s", "RTF", "--exact s", "RTF"
-    ));
+        "protocol",
+        "stimulus s",
+        "default s",
+        "RTF",
+        "--exact s",
+        "RTF"
+    );
     let mut rows = Vec::new();
     for name in wormtouch::predict::speed::ERROR_PROTOCOLS {
         let path = dir.join(format!("{name}.toml"));
@@ -460,7 +487,8 @@ fn predict_speed(args: &BenchArgs) -> anyhow::Result<serde_json::Value> {
         walls.sort_by(f64::total_cmp);
         let default_s = walls[1];
         let exact_s = predict_process(&path, REALIZATIONS, true, cache)?;
-        say(format!(
+        table!(
+            args.json,
             "  {:<22} {:>10.2} {:>12.2} {:>9.1} {:>12.2} {:>9.1}",
             name,
             stimulus_s,
@@ -468,7 +496,7 @@ fn predict_speed(args: &BenchArgs) -> anyhow::Result<serde_json::Value> {
             stimulus_s / default_s,
             exact_s,
             stimulus_s / exact_s
-        ));
+        );
         rows.push(serde_json::json!({
             "protocol": name,
             "stimulus_s": stimulus_s,
@@ -487,11 +515,12 @@ fn predict_speed(args: &BenchArgs) -> anyhow::Result<serde_json::Value> {
         })
         .cloned();
     if let Some(s) = &slowest {
-        say(format!(
+        table!(
+            args.json,
             "  slowest: {} at RTF {:.1} (default settings)",
             s["protocol"].as_str().unwrap_or(""),
             s["default_rtf"].as_f64().unwrap_or(0.0)
-        ));
+        );
     }
     Ok(serde_json::json!({
         "realizations": REALIZATIONS,
@@ -529,8 +558,8 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
         doc.insert("predict".into(), predict_speed(&args)?);
     }
     if matches!(args.which, Which::Fit | Which::All) {
-        doc.insert("fit".into(), fit_speed()?);
-        doc.insert("fit_channels".into(), fit_channels_speed()?);
+        doc.insert("fit".into(), fit_speed(args.json)?);
+        doc.insert("fit_channels".into(), fit_channels_speed(args.json)?);
     }
     if matches!(args.which, Which::Mech | Which::All) {
         let b = bar.clone();
