@@ -19,6 +19,12 @@ mod cli;
 #[derive(Parser, Debug)]
 #[command(name = "wormtouch", version, about, long_about)]
 struct Cli {
+    /// Threads of the model's parallel work (the mechanics' assembly and factorization,
+    /// the channel realizations, the fits' Jacobian columns), given before the command:
+    /// `wormtouch --threads 4 predict ...`. Default: one per core. With 1 everything runs
+    /// on the calling thread; results do not depend on the count (docs/ARCHITECTURE.md).
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u16).range(1..=1024))]
+    threads: Option<u16>,
     /// Without a subcommand: the replay view of the demo session (recordings/demo.mcap).
     #[command(subcommand)]
     command: Option<Command>,
@@ -71,6 +77,14 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    if let Some(n) = cli.threads
+        && let Err(e) = rayon::ThreadPoolBuilder::new()
+            .num_threads(usize::from(n))
+            .build_global()
+    {
+        eprintln!("wormtouch: error: --threads {n}: {e}");
+        return ExitCode::from(2);
+    }
     let Some(command) = cli.command else {
         return finish(cli::replay::run_demo());
     };
