@@ -30,7 +30,10 @@ pub use pressurize::{
     ElementChoice, NoStressGeometry, RingState, RingWorkspace, TubeLoads, find_no_stress,
     pressurize_ring, pressurize_ring_from,
 };
-pub use solver::{Control, NewtonParams, Progress, SolveError, SolveReport, StepReport, TimeSplit};
+pub use solver::{
+    Control, Factorization, LuVariant, NewtonParams, Progress, SolveError, SolveReport, StepReport,
+    TimeSplit,
+};
 pub use study::{LibraryParams, MechanicsResult, Profile, cache_key, solve_scene};
 
 use std::path::Path;

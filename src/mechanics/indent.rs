@@ -249,6 +249,8 @@ impl IndentationModel {
             .collect();
         let mesh = SectorMesh::new(mp.element.order, &r_edges, &phi_edges, &y_edges);
         let mut model = Model::new(mesh, mat, mp.element.rule(), e * t * t, t)?;
+        model.factorization = params.factorization;
+        model.lu_variant = params.lu_variant;
         let (n_r, n_phi) = (model.mesh.n_r, model.mesh.n_phi);
         let quarter = mp.quarter;
         let gluing = scene.gluing;
@@ -848,25 +850,26 @@ mod tests {
     /// Measurement probe of the two-thread factorization (docs/mechanics.md, "Two threads
     /// along the elimination tree"): numeric factorization + solve of the pressurized
     /// tangent, 40 repetitions, with faer's sequential factorization and with the tree
-    /// schedule, on `fast` and `standard`. It switches `WORMTOUCH_MECH_PAR`, so run it
-    /// alone: `cargo test --release --lib probe_tree_factor -- --ignored --nocapture`
+    /// schedule, on `fast` and `standard` (`NewtonParams::factorization`):
+    /// `cargo test --release --lib probe_tree_factor -- --ignored --nocapture`
     #[test]
     #[ignore]
     fn probe_tree_factor() {
         for preset in [MeshPreset::Fast, MeshPreset::Standard] {
-            for mode in ["seq", "tree"] {
-                // SAFETY: an ignored probe run on its own (no other thread reads the
-                // environment meanwhile).
-                unsafe { std::env::set_var("WORMTOUCH_MECH_PAR", mode) };
+            for mode in [
+                crate::mechanics::Factorization::Sequential,
+                crate::mechanics::Factorization::Tree,
+            ] {
+                let params = NewtonParams {
+                    factorization: mode,
+                    ..NewtonParams::default()
+                };
                 let scene = MechanicsScene {
                     preset,
                     ..MechanicsScene::default()
                 };
                 let mp = MeshParams::for_preset(preset, &scene);
-                let mut m =
-                    IndentationModel::new(&scene, &mp, &NewtonParams::default(), &mut |_| {
-                        Control::Continue
-                    })
+                let mut m = IndentationModel::new(&scene, &mp, &params, &mut |_| Control::Continue)
                     .unwrap();
                 let n = m.model.n_u;
                 let mut r = vec![0.0; n];
@@ -883,7 +886,7 @@ mod tests {
                 }
                 ms.sort_by(f64::total_cmp);
                 eprintln!(
-                    "{preset} {mode}: {:?}, {:?} Mflop per thread: factor + solve median {:.2} ms \
+                    "{preset} {mode:?}: {:?}, {:?} Mflop per thread: factor + solve median {:.2} ms \
                      (min {:.2})",
                     m.ws.factor_info(),
                     m.ws.factor_flops_per_thread().map(|f| (f * 1e-6).round()),
@@ -892,8 +895,6 @@ mod tests {
                 );
             }
         }
-        // SAFETY: as above.
-        unsafe { std::env::remove_var("WORMTOUCH_MECH_PAR") };
     }
 
     /// Measurement probe of the sparse Cholesky (docs/mechanics.md, "Sparse

@@ -234,6 +234,8 @@ pub fn pressurize_ring_from(
     let mesh = SectorMesh::new(element.order, &r_edges, &phi_edges, &y_edges);
     let e_mpa = mat.mu_mpa * 2.0 * (1.0 + mat.lambda_mpa / (2.0 * (mat.lambda_mpa + mat.mu_mpa)));
     let mut model = Model::new(mesh, mat, element.rule(), e_mpa * t0 * t0, t0)?;
+    model.factorization = params.factorization;
+    model.lu_variant = params.lu_variant;
     // The slice is short, so the follower pressure's non-symmetric end terms matter: LU.
     model.symmetric = false;
     let (n_r, n_phi, n_y) = (model.mesh.n_r, model.mesh.n_phi, model.mesh.n_y);

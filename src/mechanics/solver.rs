@@ -22,7 +22,7 @@ mod report;
 #[cfg(test)]
 mod testing;
 
-pub use newton::NewtonParams;
+pub use newton::{Factorization, LuVariant, NewtonParams};
 pub use report::{Control, Progress, SolveError, SolveReport, StepReport, TimeSplit, no_observer};
 
 pub(crate) use factor::FactorError;

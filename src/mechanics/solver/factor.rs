@@ -193,7 +193,7 @@ impl CholeskyPlan {
         if let Some(nd) = super::super::ordering::nested_dissection(&model.mesh, &model.dof, n) {
             candidates.push((nd, "nested dissection"));
         }
-        let mode = factor_mode();
+        let mode = factor_mode(model);
         let mut best: Option<(f64, SymbolicCholesky<usize>, Vec<usize>, &'static str)> = None;
         let mut best_tree: Option<TreeLlt> = None;
         for (perm, name) in candidates {
@@ -331,8 +331,8 @@ impl CholeskyPlan {
 /// Sparse LU of the full (non-symmetric) tangent, for the ring slice: symbolic analysis
 /// once, numeric factor and scratch kept, sequential (the ring has ~450 equations; the
 /// global rayon parallelism and fresh buffers of faer's high-level `Lu` cost more than
-/// the factorization). `WORMTOUCH_MECH_LU=supernodal|simplicial` forces faer's variant
-/// (for measurements; by default faer chooses by its flop ratio).
+/// the factorization). `NewtonParams::lu_variant` forces faer's variant (for
+/// measurements; by default faer chooses by its flop ratio).
 struct LuPlan {
     symbolic: SymbolicLu<usize>,
     numeric: NumericLu<usize, f64>,
@@ -341,11 +341,14 @@ struct LuPlan {
 }
 
 impl LuPlan {
-    fn new(full: SymbolicSparseColMatRef<'_, usize>) -> Result<Self, String> {
-        let threshold = match std::env::var("WORMTOUCH_MECH_LU").as_deref() {
-            Ok("supernodal") => SupernodalThreshold::FORCE_SUPERNODAL,
-            Ok("simplicial") => SupernodalThreshold::FORCE_SIMPLICIAL,
-            _ => SupernodalThreshold::AUTO,
+    fn new(
+        full: SymbolicSparseColMatRef<'_, usize>,
+        variant: super::newton::LuVariant,
+    ) -> Result<Self, String> {
+        let threshold = match variant {
+            super::newton::LuVariant::Supernodal => SupernodalThreshold::FORCE_SUPERNODAL,
+            super::newton::LuVariant::Simplicial => SupernodalThreshold::FORCE_SIMPLICIAL,
+            super::newton::LuVariant::Auto => SupernodalThreshold::AUTO,
         };
         let symbolic = factorize_symbolic_lu(
             full,
@@ -434,14 +437,15 @@ enum FactorMode {
     Rayon,
 }
 
-/// `WORMTOUCH_MECH_PAR=tree|seq|rayon` overrides the default (for measurements).
-fn factor_mode() -> FactorMode {
-    match std::env::var("WORMTOUCH_MECH_PAR").as_deref() {
-        Ok("seq") => FactorMode::Seq,
-        Ok("rayon") => FactorMode::Rayon,
-        Ok("tree") => FactorMode::Tree,
-        _ if rayon::current_num_threads() >= 2 => FactorMode::Tree,
-        _ => FactorMode::Seq,
+/// The factorization mode `model` asks for ([`super::newton::Factorization`]).
+fn factor_mode(model: &Model) -> FactorMode {
+    use super::newton::Factorization;
+    match model.factorization {
+        Factorization::Sequential => FactorMode::Seq,
+        Factorization::Rayon => FactorMode::Rayon,
+        Factorization::Tree => FactorMode::Tree,
+        Factorization::Auto if rayon::current_num_threads() >= 2 => FactorMode::Tree,
+        Factorization::Auto => FactorMode::Seq,
     }
 }
 
@@ -470,6 +474,8 @@ pub(super) struct Factors {
     symmetric: bool,
     /// The symbolic LU, made on first use where the model is symmetric.
     lu: Option<LuPlan>,
+    /// faer's LU variant of that symbolic LU (the model's).
+    lu_variant: super::newton::LuVariant,
     /// The last numeric factorization; `None` after a new tangent is assembled.
     kept: Option<NumericFactor>,
     /// Factorizations whose tangent was not positive definite (Cholesky failed): solved
@@ -487,6 +493,7 @@ impl Factors {
             l_values: Vec::new(),
             symmetric: model.symmetric,
             lu: None,
+            lu_variant: model.lu_variant,
             kept: None,
             lu_fallbacks: 0,
             regularized: 0,
@@ -507,9 +514,11 @@ impl Factors {
             f.chol = Some(plan);
         } else {
             f.lu = Some(
-                LuPlan::new(pattern.full_ref()).map_err(|message| SolveError::Setup {
-                    factorization: "LU",
-                    message,
+                LuPlan::new(pattern.full_ref(), model.lu_variant).map_err(|message| {
+                    SolveError::Setup {
+                        factorization: "LU",
+                        message,
+                    }
                 })?,
             );
         }
@@ -625,7 +634,10 @@ impl Factors {
                     self.lu_fallbacks += 1;
                 }
                 if self.lu.is_none() {
-                    self.lu = Some(LuPlan::new(pattern.full_ref()).map_err(FactorError::Lu)?);
+                    self.lu = Some(
+                        LuPlan::new(pattern.full_ref(), self.lu_variant)
+                            .map_err(FactorError::Lu)?,
+                    );
                 }
                 // SAFETY: the full pattern was validated when the workspace was made.
                 let full = unsafe {

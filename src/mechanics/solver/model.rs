@@ -38,6 +38,10 @@ pub(crate) struct Model {
     pub length_scale_um: f64,
     /// Factor the symmetrized tangent by Cholesky (true) or the full tangent by LU.
     pub symmetric: bool,
+    /// How the Cholesky factorization runs (from [`super::NewtonParams`]).
+    pub factorization: super::newton::Factorization,
+    /// faer's LU variant (from [`super::NewtonParams`]).
+    pub lu_variant: super::newton::LuVariant,
 }
 
 /// The state: total displacement of every node from the stress-free configuration, and
@@ -82,6 +86,8 @@ impl Model {
             force_scale_un,
             length_scale_um,
             symmetric: true,
+            factorization: super::newton::Factorization::Auto,
+            lu_variant: super::newton::LuVariant::Auto,
         })
     }
 

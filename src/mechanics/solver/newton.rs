@@ -83,6 +83,41 @@ pub struct NewtonParams {
     /// tangent is diagonally dominant).
     #[serde(skip_serializing_if = "is_default_max_shift_tries")]
     pub max_shift_tries: usize,
+    /// How the Cholesky factorization runs (default: the two-thread elimination-tree
+    /// schedule where the thread pool has two threads, else sequential). A measurement
+    /// choice: the answers agree to rounding, so it is not part of the cache key.
+    #[serde(skip)]
+    pub factorization: Factorization,
+    /// faer's LU variant for the non-symmetric ring slice (default: faer's choice by its
+    /// flop ratio). A measurement choice, not part of the cache key.
+    #[serde(skip)]
+    pub lu_variant: LuVariant,
+}
+
+/// How the numeric Cholesky factorization runs ([`NewtonParams::factorization`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Factorization {
+    /// The tree schedule where rayon's pool has at least two threads, else sequential.
+    #[default]
+    Auto,
+    /// Two threads along the elimination tree.
+    Tree,
+    /// faer's numeric factorization, sequential.
+    Sequential,
+    /// faer's numeric factorization with rayon's pool inside its dense kernels.
+    Rayon,
+}
+
+/// faer's sparse LU variant ([`NewtonParams::lu_variant`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum LuVariant {
+    /// faer's choice by its flop ratio.
+    #[default]
+    Auto,
+    /// Supernodal.
+    Supernodal,
+    /// Simplicial.
+    Simplicial,
 }
 
 impl Default for NewtonParams {
@@ -105,6 +140,8 @@ impl Default for NewtonParams {
             shift_shrink: 0.1,
             shift_grow: 10.0,
             max_shift_tries: 40,
+            factorization: Factorization::Auto,
+            lu_variant: LuVariant::Auto,
         }
     }
 }
