@@ -2,7 +2,7 @@
 //! docs/fit.md), as the command runs it — read the cached grid and fit — and the fit alone.
 //! The grid (the default 28 curves, 0.04–80 kPa, 0–12 µm, on the `fast` mesh, or the
 //! preset of `$WORMTOUCH_BENCH_FIT_PRESET`) is built once into
-//! `$WORMTOUCH_CACHE` (default: the user's cache directory) before timing; the data are a
+//! the user's cache directory before timing; the data are a
 //! direct solve at 1.6 kPa (the pooled soft worm) on 10 depths with 3 % noise. And the
 //! channel fit of the demo's step family (`fit_channels`).
 
@@ -75,7 +75,7 @@ fn fit(c: &mut Criterion) {
 
 /// The channel fit of issue 15's target (< 60 s on 2 cores): the demo session's 10-sweep
 /// step family, 8 realizations fitted one at a time, the 5 default free parameters, from
-/// the paper's means; the demo scene's library from `$WORMTOUCH_CACHE` (built first if
+/// the paper's means; the demo scene's library from the user's cache directory (built first if
 /// absent). Ten samples of one whole fit: a few minutes.
 fn fit_channels(c: &mut Criterion) {
     use std::sync::Arc;

@@ -1,7 +1,7 @@
 //! Calibration of g0 and g1 on the real mechanics (docs/channels.md, "Calibration").
 //!
 //! `cargo run --release --example calibrate_channels -- [PRESET] [REALIZATIONS]`
-//! builds (or loads from `$WORMTOUCH_CACHE`/the user cache) the default scene's library at
+//! builds (or loads from the user's cache directory) the default scene's library at
 //! the given preset (default `fast`), then for a grid of (g0, g1) prints the resting open
 //! fraction, the 10 µm step's on/off peaks and half-decay time, the pre-indentation gain
 //! (5 → 10 µm against 0 → 5 µm), the dominant frequency of the answer to a 100 Hz sine,

@@ -1,6 +1,6 @@
 //! Channel settings probe: the error and the work of one set of ensemble options against
 //! the exact default, on the bench step and every displacement sweep of the shipped
-//! protocols, default scene on its cached `standard` library (`WORMTOUCH_CACHE`).
+//! protocols, default scene on its cached `standard` library (the user's cache directory).
 //!
 //! `cargo run --release --example channels_probe -- [key=value …]` with keys `real`
 //! (realizations, 16), `mode` (exact|tabulated, tabulated), `tol` (local error, 1e-6),

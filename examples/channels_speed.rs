@@ -3,7 +3,7 @@
 //! (getrusage), the real-time factor of a 500 ms, 10 kHz, 10 µm step stimulus, and ns per
 //! channel-step (every channel × samples, and stepped channels × samples). With `fast` or
 //! `standard`, the default scene's real library of that mesh preset is loaded from (or
-//! built into) the cache (`WORMTOUCH_CACHE`); with `dimple`, the analytic dimple.
+//! built into) the user's cache directory; with `dimple`, the analytic dimple.
 //! `fast` settings: [`EnsembleOptions::fast`] (error budget and tabulated chain).
 
 // Test, bench and probe code may panic: a failed expectation is the report.

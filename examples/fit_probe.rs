@@ -3,7 +3,7 @@
 //! pressures, with direct solves there (at the grid depths and halfway between them).
 //!
 //! `cargo run --release --example fit_probe -- [fast|standard] [per_decade,...] [interval,...]`
-//! (defaults: fast, 4,8; every interval). Grids are cached under `$WORMTOUCH_CACHE`.
+//! (defaults: fast, 4,8; every interval). Grids are cached in the user's cache directory.
 
 // Test, bench and probe code may panic: a failed expectation is the report.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]

@@ -85,7 +85,7 @@ pub fn library_with_progress(
 pub struct CacheArgs {
     /// Cache directory of deformation libraries (default: $WORMTOUCH_CACHE, else the
     /// user's cache directory); a library missing there is computed and stored.
-    #[arg(long = "cache", value_name = "CACHE")]
+    #[arg(long = "cache", value_name = "CACHE", env = "WORMTOUCH_CACHE")]
     pub dir: Option<std::path::PathBuf>,
 }
 

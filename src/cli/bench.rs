@@ -114,7 +114,8 @@ pub struct BenchArgs {
     /// Skip the channel work–precision study (throughput and error tables only).
     #[arg(long)]
     pub no_workprecision: bool,
-    /// The deformation library cache of `predict`'s runs (`--cache DIR`).
+    /// The deformation library (and force grid) cache of the fit and predict benchmarks
+    /// (`--cache DIR`).
     #[command(flatten)]
     pub cache: super::CacheArgs,
 }
@@ -135,7 +136,7 @@ fn channels_speed(args: &BenchArgs) -> anyhow::Result<serde_json::Value> {
     let w_max = 10.0;
     let library = Arc::new(match args.channels_library.as_str() {
         "dimple" => Dimple::default().library(w_max + 1.0, 23),
-        "scene" => super::library_with_progress(&scene, w_max + 1.0, None)?.0,
+        "scene" => super::library_with_progress(&scene, w_max + 1.0, args.cache.dir())?.0,
         other => anyhow::bail!("--channels-library {other:?}: expected scene or dimple"),
     });
     let threads = if args.threads == 0 {
@@ -262,7 +263,7 @@ fn channels_speed(args: &BenchArgs) -> anyhow::Result<serde_json::Value> {
 /// on the `fast` mesh (built first if absent), a direct solve at 1.6 kPa on 10 depths as the
 /// data, five timed runs of read-the-cached-grid + fit, and the grid's interpolation error
 /// at the midpoints of three pressure intervals (near 0.1, 1.6 and 40 kPa).
-fn fit_speed(json: bool) -> anyhow::Result<serde_json::Value> {
+fn fit_speed(json: bool, cache: Option<&std::path::Path>) -> anyhow::Result<serde_json::Value> {
     use std::time::Instant;
     use wormtouch::fit::grid::{self, force_curve};
     use wormtouch::fit::pressure::fit_pressure;
@@ -275,7 +276,7 @@ fn fit_speed(json: bool) -> anyhow::Result<serde_json::Value> {
         ..MechanicsScene::default()
     };
     let spec = GridSpec::default();
-    let dir = cache::cache_dir(None);
+    let dir = cache::cache_dir(cache);
     eprintln!(
         "fit: force grid (fast, {} curves)",
         spec.pressures_kpa().len()
@@ -339,7 +340,10 @@ fn fit_speed(json: bool) -> anyhow::Result<serde_json::Value> {
 /// series 1: 10 sweeps, 60 000 samples), 8 realizations, the 5 default free parameters,
 /// from the paper's means, per realization (the paper's method) and of the ensemble mean;
 /// the library read from the cache (built first if absent). One timed run of each.
-fn fit_channels_speed(json: bool) -> anyhow::Result<serde_json::Value> {
+fn fit_channels_speed(
+    json: bool,
+    cache: Option<&std::path::Path>,
+) -> anyhow::Result<serde_json::Value> {
     use std::time::Instant;
     use wormtouch::analysis::Exclusions;
     use wormtouch::fit::channels::{
@@ -359,7 +363,7 @@ fn fit_channels_speed(json: bool) -> anyhow::Result<serde_json::Value> {
         &exclusions,
     )?;
     let w_max = (data.max_depth_um() * 1.02).max(0.5);
-    let (library, _) = super::library_with_progress(&scene, w_max, None)?;
+    let (library, _) = super::library_with_progress(&scene, w_max, cache)?;
     let library = std::sync::Arc::new(library);
     let mut runs = Vec::new();
     for mode in [FitMode::PerRealization, FitMode::Ensemble] {
@@ -558,8 +562,11 @@ pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
         doc.insert("predict".into(), predict_speed(&args)?);
     }
     if matches!(args.which, Which::Fit | Which::All) {
-        doc.insert("fit".into(), fit_speed(args.json)?);
-        doc.insert("fit_channels".into(), fit_channels_speed(args.json)?);
+        doc.insert("fit".into(), fit_speed(args.json, args.cache.dir())?);
+        doc.insert(
+            "fit_channels".into(),
+            fit_channels_speed(args.json, args.cache.dir())?,
+        );
     }
     if matches!(args.which, Which::Mech | Which::All) {
         let b = bar.clone();

@@ -183,7 +183,10 @@ pub fn run_demo() -> anyhow::Result<ExitCode> {
         rig: super::RigArgs::default(),
         scene: None,
         compare: None,
-        cache: super::CacheArgs::default(),
+        // Not parsed by clap, so its environment default is read here.
+        cache: super::CacheArgs {
+            dir: std::env::var_os("WORMTOUCH_CACHE").map(PathBuf::from),
+        },
         channels: super::ChannelArgs::default(),
     })
     .context("replaying the demo session")

@@ -37,14 +37,12 @@ pub enum CacheError {
     },
 }
 
-/// The cache directory: `explicit`, else `$WORMTOUCH_CACHE`, else the user's cache
-/// directory + `wormtouch`, else `./.wormtouch-cache`.
+/// The cache directory: `explicit`, else the user's cache directory + `wormtouch`, else
+/// `./.wormtouch-cache`. The library reads no environment variable: the command line's
+/// `--cache` takes `$WORMTOUCH_CACHE` as its default (`cli::CacheArgs`).
 pub fn cache_dir(explicit: Option<&Path>) -> PathBuf {
     if let Some(p) = explicit {
         return p.to_path_buf();
-    }
-    if let Some(p) = std::env::var_os("WORMTOUCH_CACHE") {
-        return PathBuf::from(p);
     }
     dirs::cache_dir()
         .map(|d| d.join("wormtouch"))

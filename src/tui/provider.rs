@@ -277,7 +277,8 @@ impl LibrarySource for CachedMechanics {
 }
 
 /// The provider the interactive commands use: the full model, libraries cached in
-/// `cache_dir` (else `$WORMTOUCH_CACHE`, else the user's cache directory). `Err` would
+/// `cache_dir` (else the user's cache directory; the command line passes `--cache` or
+/// `$WORMTOUCH_CACHE`). `Err` would
 /// say why there is no model (shown in the status bar; the views work without one).
 pub fn default_provider(
     cache_dir: Option<&std::path::Path>,
