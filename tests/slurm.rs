@@ -12,7 +12,7 @@ mod support;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use support::{gathered, gathered_csv, said, tiny_plan, wormtouch};
+use support::{gathered, gathered_csv, said, sweep, tiny_plan, wormtouch};
 
 /// Why Slurm cannot be used here, if it cannot.
 fn slurm_missing() -> Option<String> {
@@ -48,15 +48,15 @@ fn a_four_task_array_gathers_to_the_local_run() {
     let dir = tempfile::tempdir().unwrap();
     let plan = tiny_plan(dir.path());
     let cluster = dir.path().join("cluster");
-    let o = wormtouch([
-        "sweep".as_ref(),
-        plan.as_os_str(),
-        "--out".as_ref(),
-        cluster.as_os_str(),
-        "--slurm".as_ref(),
-        "--sbatch".as_ref(),
-        "--time=00:10:00".as_ref(),
-    ]);
+    let o = sweep(
+        &plan,
+        &cluster,
+        &[
+            "--slurm".as_ref(),
+            "--sbatch".as_ref(),
+            "--time=00:10:00".as_ref(),
+        ],
+    );
     assert!(o.status.success(), "{}", said(&o));
     let script = cluster.join("sweep.sbatch");
     assert!(

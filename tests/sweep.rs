@@ -11,7 +11,7 @@ mod support;
 
 use std::sync::Arc;
 
-use support::{gathered, gathered_csv, repo, said, tiny_plan, wormtouch};
+use support::{gathered, gathered_csv, repo, said, sweep, tiny_plan, wormtouch};
 use wormtouch::channels::EnsembleOptions;
 use wormtouch::channels::synthetic::Dimple;
 use wormtouch::predict::{PeakKind, PredictOptions, predict_sweep};
@@ -23,25 +23,21 @@ fn a_local_run_equals_every_task_alone_then_gather_and_the_library_directly() {
     let dir = tempfile::tempdir().unwrap();
     let plan = tiny_plan(dir.path());
     let local = dir.path().join("local");
-    let o = wormtouch([
-        "sweep".as_ref(),
-        plan.as_os_str(),
-        "--out".as_ref(),
-        local.as_os_str(),
-    ]);
+    let o = sweep(&plan, &local, &[]);
     assert!(o.status.success(), "{}", said(&o));
     let split = dir.path().join("split");
     for k in 0..4 {
-        let o = wormtouch([
-            "sweep".as_ref(),
-            plan.as_os_str(),
-            "--out".as_ref(),
-            split.as_os_str(),
-            "--task".as_ref(),
-            k.to_string().as_ref(),
-            "--threads".as_ref(),
-            "1".as_ref(),
-        ]);
+        let task = k.to_string();
+        let o = sweep(
+            &plan,
+            &split,
+            &[
+                "--task".as_ref(),
+                task.as_ref(),
+                "--threads".as_ref(),
+                "1".as_ref(),
+            ],
+        );
         assert!(o.status.success(), "task {k}: {}", said(&o));
     }
     let o = wormtouch(["gather".as_ref(), split.as_os_str()]);
@@ -133,12 +129,7 @@ fn a_failed_task_is_listed_with_its_error_and_its_command() {
     )
     .unwrap();
     let out = dir.path().join("out");
-    let o = wormtouch([
-        "sweep".as_ref(),
-        plan.as_os_str(),
-        "--out".as_ref(),
-        out.as_os_str(),
-    ]);
+    let o = sweep(&plan, &out, &[]);
     assert_eq!(o.status.code(), Some(1), "{}", said(&o));
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(
@@ -174,7 +165,6 @@ fn a_failed_task_is_listed_with_its_error_and_its_command() {
     assert_eq!(g["missing"][0]["task"], 0);
     assert!(g["records"].as_array().unwrap().is_empty());
 }
-
 /// Splits a command line quoted by `shell_quote` (plain words and '...' words).
 fn shell_words(s: &str) -> Vec<String> {
     let mut out = Vec::new();
@@ -201,7 +191,6 @@ fn shell_words(s: &str) -> Vec<String> {
     }
     out
 }
-
 #[test]
 fn concurrent_tasks_sharing_a_cache_build_one_library_and_agree_with_a_local_run() {
     let dir = tempfile::tempdir().unwrap();
@@ -210,7 +199,7 @@ fn concurrent_tasks_sharing_a_cache_build_one_library_and_agree_with_a_local_run
         &plan,
         format!(
             "kind = \"predict\"\nprotocols = [{:?}]\n[set]\n\"mechanics.preset\" = \"fast\"\n\
-             \"channels.realizations\" = 1\n[grid]\n\"channels.seed\" = [1, 2, 3]\n",
+        \"channels.realizations\" = 1\n[grid]\n\"channels.seed\" = [1, 2, 3]\n",
             repo("protocols/steps_1_to_10um.toml").display().to_string()
         ),
     )
@@ -218,13 +207,7 @@ fn concurrent_tasks_sharing_a_cache_build_one_library_and_agree_with_a_local_run
     let cache = dir.path().join("cache");
     let out = dir.path().join("tasks");
     // The manifest first (as --slurm writes it), then three tasks at once.
-    let o = wormtouch([
-        "sweep".as_ref(),
-        plan.as_os_str(),
-        "--out".as_ref(),
-        out.as_os_str(),
-        "--slurm".as_ref(),
-    ]);
+    let o = sweep(&plan, &out, &["--slurm".as_ref()]);
     assert!(o.status.success(), "{}", said(&o));
     let children: Vec<_> = (0..3)
         .map(|k| {
@@ -266,14 +249,7 @@ fn concurrent_tasks_sharing_a_cache_build_one_library_and_agree_with_a_local_run
     assert!(o.status.success(), "{}", said(&o));
     // A local run on the same cache loads that library and gives the same table.
     let local = dir.path().join("local");
-    let o = wormtouch([
-        "sweep".as_ref(),
-        plan.as_os_str(),
-        "--out".as_ref(),
-        local.as_os_str(),
-        "--cache".as_ref(),
-        cache.as_os_str(),
-    ]);
+    let o = sweep(&plan, &local, &["--cache".as_ref(), cache.as_os_str()]);
     assert!(o.status.success(), "{}", said(&o));
     assert_eq!(gathered_csv(&local), gathered_csv(&out));
     assert_eq!(std::fs::read_dir(&cache).unwrap().count(), 1);
@@ -284,15 +260,15 @@ fn slurm_mode_writes_an_array_over_every_row_and_tasks_check_their_plan() {
     let dir = tempfile::tempdir().unwrap();
     let plan = tiny_plan(dir.path());
     let out = dir.path().join("s");
-    let o = wormtouch([
-        "sweep".as_ref(),
-        plan.as_os_str(),
-        "--out".as_ref(),
-        out.as_os_str(),
-        "--slurm".as_ref(),
-        "--sbatch".as_ref(),
-        "--time=00:05:00".as_ref(),
-    ]);
+    let o = sweep(
+        &plan,
+        &out,
+        &[
+            "--slurm".as_ref(),
+            "--sbatch".as_ref(),
+            "--time=00:05:00".as_ref(),
+        ],
+    );
     assert!(o.status.success(), "{}", said(&o));
     assert!(String::from_utf8_lossy(&o.stdout).contains("sbatch "));
     let script = std::fs::read_to_string(out.join("sweep.sbatch")).unwrap();
@@ -310,14 +286,7 @@ fn slurm_mode_writes_an_array_over_every_row_and_tasks_check_their_plan() {
     assert_eq!(o.status.code(), Some(1));
     assert_eq!(gathered(&out)["missing"].as_array().unwrap().len(), 4);
     // A task beyond the plan, and a changed plan, are refused with what and where.
-    let o = wormtouch([
-        "sweep".as_ref(),
-        plan.as_os_str(),
-        "--out".as_ref(),
-        out.as_os_str(),
-        "--task".as_ref(),
-        "4".as_ref(),
-    ]);
+    let o = sweep(&plan, &out, &["--task".as_ref(), "4".as_ref()]);
     assert_eq!(o.status.code(), Some(2));
     assert!(
         String::from_utf8_lossy(&o.stderr).contains("--task 4: "),
@@ -328,14 +297,7 @@ fn slurm_mode_writes_an_array_over_every_row_and_tasks_check_their_plan() {
         .unwrap()
         .replace("[1, 2]", "[1, 2, 3]");
     std::fs::write(&plan, text).unwrap();
-    let o = wormtouch([
-        "sweep".as_ref(),
-        plan.as_os_str(),
-        "--out".as_ref(),
-        out.as_os_str(),
-        "--task".as_ref(),
-        "0".as_ref(),
-    ]);
+    let o = sweep(&plan, &out, &["--task".as_ref(), "0".as_ref()]);
     assert_eq!(o.status.code(), Some(2));
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(

@@ -41,6 +41,18 @@ where
         .unwrap()
 }
 
+/// `wormtouch sweep PLAN --out OUT EXTRA...`.
+pub fn sweep(plan: &Path, out: &Path, extra: &[&std::ffi::OsStr]) -> Output {
+    let mut args: Vec<&std::ffi::OsStr> = vec![
+        "sweep".as_ref(),
+        plan.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+    ];
+    args.extend_from_slice(extra);
+    wormtouch(args)
+}
+
 /// stdout and stderr of a run, for assertion messages.
 pub fn said(o: &Output) -> String {
     format!(
