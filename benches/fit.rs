@@ -96,7 +96,7 @@ fn fit_channels(c: &mut Criterion) {
         &exclusions,
     )
     .expect("fit data");
-    let w_max = data.max_depth_um() * 1.02;
+    let w_max = data.library_depth_um();
     let (library, _) = wormtouch::mechanics::load_or_build(
         &scene.mechanics,
         w_max,

@@ -307,11 +307,26 @@ impl Ensemble {
             scene.channels.seed = seed;
         }
         let c = &scene.channels;
-        let max_depth_um = options
+        // The table's nodes are whole multiples of the depth step from 0: the library's
+        // depths (multiples of its own step) are then nodes too, and γ(w0), which follows
+        // the library piecewise between its depths, is represented exactly at its kinks.
+        // A range ending between multiples (a sweep's deepest sample, 1.00027 µm after the
+        // rig filter's overshoot) would stretch the spacing and cut the kinks: 0.08 pA on a
+        // 1 µm step (docs/VALIDATION.md). So the range is rounded up to a multiple.
+        let requested = options
             .max_depth_um
             .unwrap_or(f64::INFINITY)
             .min(library.max_depth_um())
             .max(0.0);
+        let step = options.depth_step_um;
+        let max_depth_um = if step.is_finite() && step > 0.0 {
+            // 1e-9 absorbs a range that is a multiple up to rounding (10.2 / 0.1).
+            ((requested / step - 1e-9).ceil() * step)
+                .min(library.max_depth_um())
+                .max(requested)
+        } else {
+            requested
+        };
         let n_nodes = ((max_depth_um / options.depth_step_um).ceil() as usize).max(1) + 1;
         if n_nodes > 100_000 {
             return bad(

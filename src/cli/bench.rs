@@ -362,7 +362,7 @@ fn fit_channels_speed(
         &rig,
         &exclusions,
     )?;
-    let w_max = (data.max_depth_um() * 1.02).max(0.5);
+    let w_max = data.library_depth_um();
     let (library, _) = super::library_with_progress(&scene, w_max, cache)?;
     let library = std::sync::Arc::new(library);
     let mut runs = Vec::new();

@@ -63,7 +63,7 @@ pub fn run(args: ChannelsArgs) -> anyhow::Result<ExitCode> {
     if let Some(seed) = cell_seed {
         scene.channels.seed = seed;
     }
-    let w_max = (data.max_depth_um() * 1.02).max(0.5);
+    let w_max = data.library_depth_um();
     let (library, cached) = super::library_with_progress(&scene, w_max, args.cache.dir())?;
     let library = Arc::new(library);
     let options = ChannelFitOptions {

@@ -55,7 +55,7 @@ impl FitJob {
         let progress = Arc::new(FitProgress::default());
         let shared = Arc::clone(&progress);
         let handle = std::thread::spawn(move || {
-            let w_max = (data.max_depth_um() * 1.02).max(0.5);
+            let w_max = data.library_depth_um();
             let lib = library(&scene.mechanics, w_max)?;
             let options = ChannelFitOptions {
                 mode: FitMode::Ensemble,

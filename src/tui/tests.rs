@@ -1435,7 +1435,7 @@ fn fit_key_fits_the_series_and_shows_the_fit_beside_the_scene_before() {
         &crate::analysis::Exclusions::empty("x".into()),
     )
     .unwrap();
-    let w_max = (data.max_depth_um() * 1.02).max(0.5);
+    let w_max = data.library_depth_um();
     let options = ChannelFitOptions {
         mode: FitMode::Ensemble,
         realizations: 2,

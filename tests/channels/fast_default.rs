@@ -66,3 +66,46 @@ fn fast_settings_stay_within_their_budget_on_the_shipped_protocols() {
     }
     assert_eq!(families, ERROR_PROTOCOLS.len());
 }
+
+/// The channels' depth table does not depend on where its range ends: the 1 µm step of
+/// `steps_1_to_10um` through the rig's filter (deepest sample 1.00027 µm), default scene,
+/// 64 realizations, `standard` library, exact settings, predicted with tables to the
+/// sweep's deepest sample and to the library's 11 µm gives the same current bit for bit,
+/// within 5e-3 pA of a table ten times finer (the discretization reference). A range
+/// ending between multiples of the step once stretched the node spacing off the library's
+/// depths and cost 0.08 pA on this step.
+#[test]
+fn the_depth_table_is_the_same_wherever_its_range_ends() {
+    let mut scene = wormtouch::scene::Scene::default();
+    scene.channels.realizations = 64;
+    let lib = super::library_of(&scene);
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("protocols");
+    let protocol =
+        Protocol::from_file_with_rig(&dir.join("steps_1_to_10um.toml"), &scene.rig).unwrap();
+    let sweep = &protocol.sweeps()[0];
+    let w = sweep.motion(&scene.rig).unwrap();
+    let deepest = w.iter().fold(0.0f64, |m, &v| m.max(v));
+    assert!(
+        deepest > 1.0 && deepest < 1.01,
+        "the filter's overshoot: {deepest}"
+    );
+    let run = |max_um: f64, step_um: f64| {
+        let mut o = PredictOptions::default();
+        o.ensemble.max_depth_um = Some(max_um);
+        o.ensemble.depth_step_um = step_um;
+        wormtouch::predict::predict_sweep(&scene, lib.clone(), &w, sweep.sample_rate_hz, &o)
+            .unwrap()
+            .current_mean_pa
+    };
+    let own = run(deepest, 0.1);
+    let library = run(lib.max_depth_um(), 0.1);
+    let fine = run(lib.max_depth_um(), 0.01);
+    assert_eq!(own, library);
+    let worst = library
+        .iter()
+        .zip(&fine)
+        .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+    let response = fine.iter().fold(0.0f64, |m, v| m.max((v - fine[0]).abs()));
+    assert!(response > 1.0, "the 1 µm step's response: {response} pA");
+    assert!(worst <= 5e-3, "table step 0.1 against 0.01 µm: {worst} pA");
+}

@@ -79,6 +79,13 @@ impl FitData {
             .fold(0.0f64, |m, &w| m.max(w))
     }
 
+    /// The depth a fit's deformation library reaches, µm: the deepest sample plus 0.5 µm,
+    /// rounded up to a whole µm, as `predict` asks for (so a fit shares `predict`'s cached
+    /// library, and the library's depths stay whole multiples of the channels' depth step).
+    pub fn library_depth_um(&self) -> f64 {
+        (self.max_depth_um() + 0.5).ceil().max(1.0)
+    }
+
     /// The included sweeps of the series at each of `series` of `recording` (named
     /// `file` in messages), their stimulus by the command on `rig`.
     pub fn from_recording(
