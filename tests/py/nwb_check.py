@@ -73,8 +73,11 @@ def main():
     from datetime import datetime, timezone
 
     want_start = datetime.fromtimestamp(expect["session_start_unix_s"], tz=timezone.utc)
+    # Both sides are rounded to the microsecond (the file's ISO 8601 resolution): ours from
+    # unix_s * 1e6, Python's from the float's exact value, so they may differ by one
+    # microsecond where the time lies within rounding of a half microsecond.
     check(
-        abs((nwb.session_start_time - want_start).total_seconds()) < 1e-6,
+        abs((nwb.session_start_time - want_start).total_seconds()) < 1.5e-6,
         f"session_start_time {nwb.session_start_time.isoformat()} != {want_start.isoformat()}",
     )
     subj = nwb.subject
