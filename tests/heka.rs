@@ -10,6 +10,8 @@
 #[path = "support/heka_writer.rs"]
 mod heka_writer;
 
+#[path = "support/python.rs"]
+mod python;
 #[path = "heka/trn_fixture.rs"]
 mod trn_fixture;
 

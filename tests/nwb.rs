@@ -10,6 +10,9 @@
 // Test, bench and probe code may panic: a failed expectation is the report.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
+#[path = "support/python.rs"]
+mod python;
+
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -108,25 +111,13 @@ fn sanitize(label: &str) -> String {
     if s.is_empty() { "trace".into() } else { s }
 }
 
-/// Whether python3 with pynwb and nwbinspector is there. Missing, the cross-read is skipped
-/// with a notice — except under CI (`CI` set), where `.ci/setup` installs them.
+/// Whether python3 with pynwb and nwbinspector is there (skipped with a notice if not,
+/// except under CI).
 fn pynwb_ready() -> bool {
-    let out = Command::new("python3")
-        .args(["-c", "import numpy, pynwb, nwbinspector"])
-        .output();
-    let ok = out.as_ref().map(|o| o.status.success()).unwrap_or(false);
-    if !ok {
-        let why = match &out {
-            Ok(o) => String::from_utf8_lossy(&o.stderr).trim().to_string(),
-            Err(e) => format!("python3: {e}"),
-        };
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "CI is set but python3 with pynwb and nwbinspector (.ci/requirements.txt) is missing: {why}"
-        );
-        eprintln!("NOTICE: skipping the pynwb cross-read: pynwb/nwbinspector not found: {why}");
-    }
-    ok
+    python::python_ready(
+        "import numpy, pynwb, nwbinspector",
+        "pynwb and nwbinspector",
+    )
 }
 
 /// Writes what `nwb_check.py` compares the file with: names, rates, starting times and

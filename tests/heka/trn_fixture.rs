@@ -510,31 +510,13 @@ fn inspect_reads_both_fixtures() {
 
 const SCRIPT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/py/heka_cross.py");
 
-/// Whether python3 with pyheka (and numpy) is there. Missing, the check is skipped with a
-/// notice — except under CI (`CI` set), where `.ci/setup` installs `.ci/requirements.txt`
-/// and a missing reader is a failure.
+/// Whether python3 with pyheka (and numpy) is there (skipped with a notice if not, except
+/// under CI).
 fn pyheka_ready() -> bool {
-    let out = Command::new("python3")
-        .args([
-            "-c",
-            "import numpy, pyheka; from pyheka.pyheka import Bundle",
-        ])
-        .output();
-    let ok = out.as_ref().map(|o| o.status.success()).unwrap_or(false);
-    if !ok {
-        let why = match &out {
-            Ok(o) => String::from_utf8_lossy(&o.stderr).trim().to_string(),
-            Err(e) => format!("python3: {e}"),
-        };
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "CI is set but python3 with pyheka (.ci/requirements.txt) is missing: {why}"
-        );
-        eprintln!(
-            "NOTICE: skipping the pyheka cross-read: python3 with pyheka (.ci/requirements.txt) not found: {why}"
-        );
-    }
-    ok
+    crate::python::python_ready(
+        "import numpy, pyheka; from pyheka.pyheka import Bundle",
+        "pyheka",
+    )
 }
 
 /// What our reader reads, for the script: the tree as JSON, and every sample (f64,
