@@ -59,10 +59,7 @@ impl Workspace {
         }
         // column operations: K T
         for e in elim {
-            let (pd, len) = (
-                self.pattern.col_ptr[e.d],
-                self.pattern.col_ptr[e.d + 1] - self.pattern.col_ptr[e.d],
-            );
+            let (pd, len) = self.pattern.column_span(e.d);
             for &(eq, a) in &e.others[..e.n_others] {
                 let pe = self.pattern.col_ptr[eq];
                 for k in 0..len {
@@ -72,10 +69,7 @@ impl Workspace {
         }
         // row operations: Tᵀ (K T), and Tᵀ on the right-hand side
         for e in elim {
-            let (pd, len) = (
-                self.pattern.col_ptr[e.d],
-                self.pattern.col_ptr[e.d + 1] - self.pattern.col_ptr[e.d],
-            );
+            let (pd, len) = self.pattern.column_span(e.d);
             for &(eq, a) in &e.others[..e.n_others] {
                 let pe = self.pattern.col_ptr[eq];
                 for k in 0..len {

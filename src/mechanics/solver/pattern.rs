@@ -37,6 +37,12 @@ pub(super) struct Pattern {
 }
 
 impl Pattern {
+    /// Where column `c` starts in `row_idx` (and the values), and how many entries it has.
+    #[inline]
+    pub fn column_span(&self, c: usize) -> (usize, usize) {
+        (self.col_ptr[c], self.col_ptr[c + 1] - self.col_ptr[c])
+    }
+
     /// The pattern of `model`'s tangent: every pair of equations of nodes that share an
     /// element. Fails where the pattern is not structurally symmetric (a dof map that
     /// ties equations inconsistently).
