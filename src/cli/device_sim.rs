@@ -68,6 +68,24 @@ pub struct DeviceSimArgs {
     /// Device clock at the first sample, s (boards count from their boot).
     #[arg(long, default_value_t = 0.0)]
     pub clock_start: f64,
+    /// With `--pty`: also make PATH a symbolic link to the terminal, and print it instead
+    /// of the terminal's own path. It is removed when the board drops off and re-pointed at
+    /// the new terminal when it comes back, as `/dev/serial/by-id/…` follows a re-plugged
+    /// board.
+    #[arg(long, requires = "pty", value_name = "PATH")]
+    pub link: Option<PathBuf>,
+    /// Drop off the line this long after the start, s: the port closes as in an unplug,
+    /// and the protocol plays on unheard.
+    #[arg(long, value_name = "S")]
+    pub drop_at: Option<f64>,
+    /// Come back this long after dropping off, s: a new pseudo-terminal (found through
+    /// `--link`); the samples acquired while away are lost. Without it the board stays away.
+    #[arg(long, requires = "drop_at", value_name = "S")]
+    pub back_after: Option<f64>,
+    /// Come back rebooted: the clock restarts at `--clock-start`, the sequence at 0, and
+    /// the end-of-session count covers only what was sent since.
+    #[arg(long, requires = "back_after")]
+    pub reboot: bool,
     /// Write what was sent and corrupted to this file (JSON) when done.
     #[arg(long)]
     pub report: Option<PathBuf>,
@@ -92,11 +110,42 @@ struct Report<'a> {
     protocol: String,
     sample_rate_hz: f64,
     sweeps: usize,
-    /// Why streaming ended: `done`, `stop-after`, `reader-closed`, `signal`.
+    /// Why streaming ended: `done`, `stop-after`, `reader-closed`, `signal`, `dropped`
+    /// (dropped off the line for good).
     ended: &'static str,
     wall_s: f64,
+    /// The drop off the line (`--drop-at`), when there was one.
+    outage: Option<OutageReport>,
     #[serde(flatten)]
     sim: &'a SimReport,
+}
+
+/// What happened while the board was off the line.
+#[derive(Debug, Clone, Default, Serialize)]
+struct OutageReport {
+    /// Stream time at which it dropped off, s.
+    dropped_at_s: f64,
+    /// Stream time at which it was heard again (a reader had the new terminal open), s.
+    back_at_s: Option<f64>,
+    /// Where it came back.
+    back_on: Option<String>,
+    /// Samples per channel acquired while away, never sent.
+    lost_samples: u64,
+    /// Samples per channel sent before it dropped off.
+    samples_before: u64,
+    /// Whether it came back rebooted.
+    rebooted: bool,
+}
+
+/// Where the board stands with respect to `--drop-at`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Line {
+    /// Not dropped yet (or never will).
+    Up,
+    /// Back on a new terminal, discarding what was acquired before this stream time.
+    CatchingUp(Duration),
+    /// Back and streaming (or no drop asked for).
+    Done,
 }
 
 static SIGNALLED: AtomicBool = AtomicBool::new(false);
@@ -123,6 +172,8 @@ fn install_signal_handlers() -> anyhow::Result<()> {
 enum Sink {
     Pty { master: OwnedFd },
     Port(Box<dyn serialport::SerialPort>),
+    /// Off the line (dropped).
+    Closed,
 }
 
 impl Sink {
@@ -139,6 +190,10 @@ impl Sink {
                 Ok(())
             }
             Sink::Port(port) => port.write_all(bytes),
+            Sink::Closed => Err(std::io::Error::new(
+                std::io::ErrorKind::NotConnected,
+                "off the line",
+            )),
         }
     }
 
@@ -160,9 +215,18 @@ impl Sink {
                         .revents()
                         .is_some_and(|r| r.contains(PollFlags::POLLHUP))
             }
-            Sink::Port(_) => false,
+            Sink::Port(_) | Sink::Closed => false,
         }
     }
+}
+
+/// Points `link` at `target` (replacing what was there in one rename).
+fn relink(link: &std::path::Path, target: &str) -> anyhow::Result<()> {
+    let tmp = link.with_extension(format!("link-{}", std::process::id()));
+    let _ = std::fs::remove_file(&tmp);
+    std::os::unix::fs::symlink(target, &tmp)
+        .with_context(|| format!("linking {} to {target}", tmp.display()))?;
+    std::fs::rename(&tmp, link).with_context(|| format!("linking {}", link.display()))
 }
 
 fn open_pty() -> anyhow::Result<(OwnedFd, String)> {
@@ -224,8 +288,27 @@ pub fn run(args: DeviceSimArgs) -> anyhow::Result<ExitCode> {
         (Sink::Port(port), path.clone())
     } else {
         let (master, path) = open_pty()?;
-        (Sink::Pty { master }, path)
+        match &args.link {
+            Some(link) => {
+                relink(link, &path)?;
+                (Sink::Pty { master }, link.display().to_string())
+            }
+            None => (Sink::Pty { master }, path),
+        }
     };
+    for (flag, v) in [("--drop-at", args.drop_at), ("--back-after", args.back_after)] {
+        if let Some(v) = v
+            && !(v >= 0.0 && v.is_finite())
+        {
+            bail!("{flag} must be a non-negative number of seconds, found {v}");
+        }
+    }
+    let drop_at = args.drop_at.map(Duration::from_secs_f64);
+    let back_after = args.back_after.map(Duration::from_secs_f64);
+    let mut line = if drop_at.is_some() { Line::Up } else { Line::Done };
+    let mut outage: Option<OutageReport> = None;
+    // Samples of the simulator's account already either written or discarded.
+    let mut accounted = 0u64;
     if !args.json {
         let mut out = std::io::stdout().lock();
         writeln!(out, "{port_name}")?;
@@ -250,7 +333,8 @@ pub fn run(args: DeviceSimArgs) -> anyhow::Result<ExitCode> {
 
     let started = Instant::now();
     let stop_after = args.stop_after.map(Duration::from_secs_f64);
-    let clock0 = sim.device_time_ns();
+    // Stream time of a sample: its device time less this (moved when the board reboots).
+    let clock0 = std::cell::Cell::new(i128::from(sim.device_time_ns()));
     let mut ended = "done";
     let mut buf = Vec::new();
     let spp = args.samples_per_packet;
@@ -263,11 +347,85 @@ pub fn run(args: DeviceSimArgs) -> anyhow::Result<ExitCode> {
                 return Ok(None);
             }
             // Pace: bytes leave when the last sample in them has been acquired.
-            let due = Duration::from_nanos(sim.device_time_ns() - clock0);
+            let due_ns = i128::from(sim.device_time_ns()) - clock0.get();
+            let due = Duration::from_nanos(u64::try_from(due_ns.max(0)).unwrap_or(u64::MAX));
             if let Some(limit) = stop_after
                 && due > limit
             {
                 return Ok(Some("stop-after"));
+            }
+            if line == Line::Up && drop_at.is_some_and(|d| due > d) {
+                // Off the line: the port closes; the protocol plays on unheard.
+                let samples_before = accounted;
+                sink = Sink::Closed;
+                if let Some(link) = &args.link {
+                    let _ = std::fs::remove_file(link);
+                }
+                let mut report = OutageReport {
+                    dropped_at_s: started.elapsed().as_secs_f64(),
+                    samples_before,
+                    rebooted: args.reboot,
+                    ..OutageReport::default()
+                };
+                eprintln!("device-sim: dropped off the line at {:.2} s", report.dropped_at_s);
+                let Some(back) = back_after else {
+                    outage = Some(report);
+                    return Ok(Some("dropped"));
+                };
+                let away = Instant::now();
+                while away.elapsed() < back {
+                    if SIGNALLED.load(Ordering::SeqCst) {
+                        outage = Some(report);
+                        return Ok(Some("signal"));
+                    }
+                    std::thread::sleep(Duration::from_millis(5));
+                }
+                let (master, path) = open_pty()?;
+                if let Some(link) = &args.link {
+                    relink(link, &path)?;
+                }
+                sink = Sink::Pty { master };
+                eprintln!("device-sim: back on {path}");
+                let waiting = Instant::now();
+                while !args.no_wait && sink.reader_absent() {
+                    if SIGNALLED.load(Ordering::SeqCst) {
+                        outage = Some(report);
+                        return Ok(Some("signal"));
+                    }
+                    if waiting.elapsed() > Duration::from_secs(60) {
+                        outage = Some(report);
+                        return Ok(Some("reader-closed"));
+                    }
+                    std::thread::sleep(Duration::from_millis(5));
+                }
+                std::thread::sleep(Duration::from_millis(100));
+                report.back_on = Some(path);
+                outage = Some(report);
+                line = Line::CatchingUp(started.elapsed());
+            }
+            if let Line::CatchingUp(until) = line {
+                if due < until {
+                    // Acquired while away: never heard.
+                    if let Some(o) = outage.as_mut() {
+                        o.lost_samples += sim.report().samples_sent - accounted;
+                    }
+                    accounted = sim.report().samples_sent;
+                    buf.clear();
+                    return Ok(None);
+                }
+                if let Some(o) = outage.as_mut() {
+                    o.back_at_s = Some(due.as_secs_f64());
+                    o.lost_samples += sim.report().samples_sent - accounted;
+                }
+                accounted = sim.report().samples_sent;
+                buf.clear();
+                line = Line::Done;
+                if args.reboot {
+                    // It comes back rebooted: a new clock from here on.
+                    sim.reboot();
+                    clock0.set(i128::from(sim.device_time_ns()) - due_ns);
+                }
+                return Ok(None);
             }
             if let Some(wait) = due.checked_sub(started.elapsed()) {
                 std::thread::sleep(wait);
@@ -286,6 +444,7 @@ pub fn run(args: DeviceSimArgs) -> anyhow::Result<ExitCode> {
             }
             buf.clear();
             sent = sim.report().clone();
+            accounted = sent.samples_sent;
             Ok(None)
         };
 
@@ -294,7 +453,7 @@ pub fn run(args: DeviceSimArgs) -> anyhow::Result<ExitCode> {
         let dt = dt_ns as u64;
         for (k, sweep) in plan.sweeps.iter().enumerate() {
             // Rest at 0 V until the sweep is due (sweeps never overlap).
-            let now_ns = sim.device_time_ns() - clock0;
+            let now_ns = u64::try_from(i128::from(sim.device_time_ns()) - clock0.get()).unwrap_or(0);
             let due_ns = (sweep.t0_s * 1e9).round() as u64;
             let rest = (due_ns.saturating_sub(now_ns) / dt) as usize;
             if let Some(why) = play_rest(&mut sim, rest, spp, &mut buf, &mut send)? {
@@ -358,6 +517,7 @@ pub fn run(args: DeviceSimArgs) -> anyhow::Result<ExitCode> {
         sweeps: plan.sweeps.len(),
         ended,
         wall_s: started.elapsed().as_secs_f64(),
+        outage,
         sim: &sent,
     };
     eprintln!(
@@ -378,6 +538,9 @@ pub fn run(args: DeviceSimArgs) -> anyhow::Result<ExitCode> {
         super::print_json(&report)?;
     }
     drop(sink);
+    if let Some(link) = &args.link {
+        let _ = std::fs::remove_file(link);
+    }
     Ok(ExitCode::SUCCESS)
 }
 

@@ -28,7 +28,9 @@ use wormtouch::sources::live::{
     LiveOptions, LiveReport, LiveSession, McapRecorder, SessionRecorder, run_session_observed,
 };
 use wormtouch::sources::mcap_session::{SCENE_ATTACHMENT, SessionAttachment, SessionInfo};
-use wormtouch::sources::serial::{LiveMessage, LiveStream, ReaderEnd, ReaderOptions, packet};
+use wormtouch::sources::serial::{
+    LiveMessage, LiveStream, ReaderEnd, ReaderOptions, ReconnectOptions, packet,
+};
 use wormtouch::tui::live::{LiveEvent, RecordRequest, RecruitmentSnapshot, StreamEnd};
 use wormtouch::tui::provider::profile_from_library;
 
@@ -86,6 +88,20 @@ pub struct LiveArgs {
     /// Longest time between flushes of the recording, ms (what a kill can lose).
     #[arg(long, default_value_t = 500)]
     pub flush_ms: u64,
+    /// When the port vanishes (board unplugged or reset), wait this long for it to come
+    /// back, s: the session stays open and the recording goes on with the lost span marked
+    /// as a gap. The same path is reopened, or the port with the same USB serial number.
+    /// 0: end the session at once (exit 1).
+    #[arg(long, default_value_t = 180.0, value_name = "S")]
+    pub reconnect_timeout: f64,
+    /// Report a board that sends nothing for this long as waited for, s (it streams
+    /// continuously, rest included). 0: never.
+    #[arg(long, default_value_t = 1.0, value_name = "S")]
+    pub silence_s: f64,
+    /// Overwrite the `--record` file if it exists (without it, an existing file is
+    /// refused: a session in progress is never overwritten).
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// The JSON document of `live --headless --json`.
@@ -130,7 +146,57 @@ fn validate(args: &LiveArgs) -> anyhow::Result<()> {
     if !args.headless && args.json {
         bail!("--json needs --headless");
     }
+    for (flag, v) in [
+        ("--reconnect-timeout", args.reconnect_timeout),
+        ("--silence-s", args.silence_s),
+    ] {
+        if !(v >= 0.0 && v.is_finite() && v <= 1e6) {
+            bail!("{flag} must be a number of seconds in 0..=1e6, found {v}");
+        }
+    }
+    if let Some(path) = &args.record
+        && path.exists()
+        && !args.force
+    {
+        bail!(
+            "--record {}: the file exists (a session in progress is never overwritten); \
+             choose another name, or add --force to replace it",
+            path.display()
+        );
+    }
     Ok(())
+}
+
+/// The reader's settings from the arguments.
+fn reader_options(args: &LiveArgs) -> ReaderOptions {
+    ReaderOptions {
+        silence: Duration::from_secs_f64(args.silence_s),
+        reconnect: (args.reconnect_timeout > 0.0).then(|| ReconnectOptions {
+            timeout: Duration::from_secs_f64(args.reconnect_timeout),
+            ..ReconnectOptions::default()
+        }),
+        ..ReaderOptions::default()
+    }
+}
+
+/// One line on stderr when the board goes away or comes back (headless).
+fn print_link_change(msg: &LiveMessage, port: &str) {
+    match msg {
+        LiveMessage::Waiting { why } => {
+            eprintln!("wormtouch: live: waiting for the board on {port} ({why})");
+        }
+        LiveMessage::Back { after, reopened } => match reopened {
+            Some(path) => eprintln!(
+                "wormtouch: live: the board is back after {:.1} s (reopened {path})",
+                after.as_secs_f64()
+            ),
+            None => eprintln!(
+                "wormtouch: live: the board is sending again after {:.1} s",
+                after.as_secs_f64()
+            ),
+        },
+        _ => {}
+    }
 }
 
 fn prediction_setup(args: &LiveArgs, scene: &Scene) -> anyhow::Result<Option<PredictSetup>> {
@@ -185,7 +251,7 @@ pub fn run(args: LiveArgs) -> anyhow::Result<ExitCode> {
         .build()
         .context("starting the async runtime")?;
     let mut stream = runtime.block_on(async {
-        LiveStream::open(&args.port, args.baud, args.queue, ReaderOptions::default())
+        LiveStream::open(&args.port, args.baud, args.queue, reader_options(&args))
     })?;
     let mut recorder = match &args.record {
         Some(path) => Some(open_recorder(path, &args, &rig)?),
@@ -236,7 +302,7 @@ pub fn run(args: LiveArgs) -> anyhow::Result<ExitCode> {
             &mut stream.rx,
             runtime.handle(),
             stopping,
-            &mut |_, _| {},
+            &mut |msg, _| print_link_change(msg, &args.port),
         );
         drop(session);
         if let Some(back) = threaded.into_inner() {
@@ -563,6 +629,12 @@ fn forward(events: &SyncSender<LiveEvent>, msg: &LiveMessage) {
                 t_s: m.t_ns as f64 * 1e-9,
             });
         }
+        LiveMessage::Waiting { why } => {
+            let _ = events.try_send(LiveEvent::Link(Some(why.clone())));
+        }
+        LiveMessage::Back { .. } => {
+            let _ = events.try_send(LiveEvent::Link(None));
+        }
         LiveMessage::Ended { end, .. } => {
             let _ = events.try_send(LiveEvent::Ended(stream_end(end)));
         }
@@ -608,6 +680,16 @@ fn stats_lines(r: &LiveReport) -> Vec<(String, String)> {
         ),
         ("resyncs".into(), st.frame.resyncs.to_string()),
         (
+            "board".into(),
+            match r.status {
+                wormtouch::sources::live::LinkStatus::Waiting => "waiting for the board".into(),
+                wormtouch::sources::live::LinkStatus::Streaming if r.outages > 0 => {
+                    format!("streaming (away {}×, {:.1} s)", r.outages, r.waited_s)
+                }
+                wormtouch::sources::live::LinkStatus::Streaming => "streaming".into(),
+            },
+        ),
+        (
             "dropped_samples".into(),
             r.stats.dropped_samples.to_string(),
         ),
@@ -639,6 +721,17 @@ fn print_human(s: &Summary<'_>) {
         st.frame.frames, st.frame.crc_errors, st.frame.malformed, st.frame.resyncs
     );
     println!("dropped samples (queue full) {}", r.stats.dropped_samples);
+    if r.outages > 0 {
+        println!(
+            "board away {} time(s), {:.1} s in all; port reopened {} time(s); {} samples lost \
+             ({} of them measured on this computer's clock after a board reboot)",
+            r.outages,
+            r.waited_s,
+            r.reconnects,
+            st.lost_samples,
+            st.estimated_lost_samples
+        );
+    }
     let ms = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.3} ms"));
     println!(
         "prediction ({}) lag p50 {}  p99 {}  max {}",

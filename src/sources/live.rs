@@ -249,6 +249,43 @@ pub struct LiveReport {
     pub device: Option<String>,
     /// Device time of the first and last sample seen, ns.
     pub device_time_ns: Option<(u64, u64)>,
+    /// `streaming`, or `waiting for the board` while it is gone or silent.
+    pub status: LinkStatus,
+    /// Times the board went away or fell silent and was waited for.
+    pub outages: u64,
+    /// Times the port was reopened after it vanished.
+    pub reconnects: u64,
+    /// Seconds spent waiting for the board, in all.
+    pub waited_s: f64,
+    /// The outages, oldest first (the first [`MAX_OUTAGES_LISTED`]).
+    pub outage_log: Vec<Outage>,
+}
+
+/// Whether the board is streaming.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum LinkStatus {
+    /// Blocks are coming.
+    #[serde(rename = "streaming")]
+    Streaming,
+    /// The port vanished or nothing came for a while: the session is open, waiting.
+    #[serde(rename = "waiting for the board")]
+    Waiting,
+}
+
+/// Most outages listed in [`LiveReport::outage_log`] (all are counted).
+pub const MAX_OUTAGES_LISTED: usize = 100;
+
+/// One stretch without the board.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Outage {
+    /// What happened (`serial port lost: …`, `no data for 1.0 s`).
+    pub why: String,
+    /// Seconds into the session it began (the host's clock).
+    pub at_s: f64,
+    /// How long it lasted, s (`None` while it lasts, or when the session ended in it).
+    pub lasted_s: Option<f64>,
+    /// The port reopened, when it was.
+    pub reopened: Option<String>,
 }
 
 /// The consumer side of a live session.
@@ -265,6 +302,7 @@ pub struct LiveSession<'a> {
     last_sweep: Option<(u64, u32)>,
     options: LiveOptions,
     lag: LagHistogram,
+    started: Instant,
     last_flush: Instant,
     dirty: bool,
     draining: bool,
@@ -287,6 +325,7 @@ impl<'a> LiveSession<'a> {
             last_sweep: None,
             options,
             lag: LagHistogram::default(),
+            started: Instant::now(),
             last_flush: Instant::now(),
             dirty: false,
             draining: false,
@@ -307,6 +346,11 @@ impl<'a> LiveSession<'a> {
                 unpredicted_blocks: 0,
                 device: None,
                 device_time_ns: None,
+                status: LinkStatus::Streaming,
+                outages: 0,
+                reconnects: 0,
+                waited_s: 0.0,
+                outage_log: Vec::new(),
             },
         }
     }
@@ -388,6 +432,43 @@ impl<'a> LiveSession<'a> {
             }
             LiveMessage::DeviceInfo(d) => self.report.device = Some(d.name),
             LiveMessage::Stats(s) => self.report.stats = s,
+            LiveMessage::Waiting { why } => {
+                // A silence that turns into a lost port is one outage.
+                if self.report.status == LinkStatus::Streaming {
+                    self.report.outages += 1;
+                    if self.report.outage_log.len() < MAX_OUTAGES_LISTED {
+                        self.report.outage_log.push(Outage {
+                            why,
+                            at_s: self.started.elapsed().as_secs_f64(),
+                            lasted_s: None,
+                            reopened: None,
+                        });
+                    }
+                } else if let Some(last) = self.report.outage_log.last_mut()
+                    && last.lasted_s.is_none()
+                {
+                    last.why = why;
+                }
+                self.report.status = LinkStatus::Waiting;
+                // What was written before the break is made durable now.
+                if self.dirty {
+                    self.flush();
+                }
+            }
+            LiveMessage::Back { after, reopened } => {
+                self.report.status = LinkStatus::Streaming;
+                self.report.waited_s += after.as_secs_f64();
+                if reopened.is_some() {
+                    self.report.reconnects += 1;
+                }
+                if self.report.outages as usize <= MAX_OUTAGES_LISTED
+                    && let Some(last) = self.report.outage_log.last_mut()
+                    && last.lasted_s.is_none()
+                {
+                    last.lasted_s = Some(after.as_secs_f64());
+                    last.reopened = reopened;
+                }
+            }
             LiveMessage::Ended { end, stats } => {
                 self.report.stats = stats;
                 if let ReaderEnd::Finished { device_time_ns, .. } = &end

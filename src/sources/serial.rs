@@ -11,6 +11,8 @@
 //!   stamped with device time ([`SampleBlock`]).
 //! * [`read_stream`] / [`SerialPortReader`]: tokio, over a serial port or any `AsyncRead`,
 //!   publishing [`LiveMessage`]s on a bounded channel (what the live TUI consumes).
+//! * [`read_stream_reopening`] / [`ReconnectOptions`]: the same stream across an unplug
+//!   (the port reopened by path, or by USB serial number through [`usb`]).
 //! * [`Simulator`]: the board, for `wormtouch device-sim` and the tests.
 //!
 //! Memory is bounded everywhere: the decoder holds at most one maximal frame
@@ -23,6 +25,7 @@ pub mod packet;
 mod port;
 mod sim;
 mod stream;
+pub mod usb;
 
 pub use decoder::{Decoded, DecoderStats, FrameDecoder};
 pub use packet::{
@@ -30,7 +33,7 @@ pub use packet::{
 };
 pub use port::{
     LiveMessage, LiveStream, MAX_PENDING_MESSAGES, PortError, ReaderEnd, ReaderOptions,
-    ReaderStats, SerialPortReader, read_stream,
+    ReaderStats, ReconnectOptions, SerialPortReader, read_stream, read_stream_reopening,
 };
 pub use sim::{MAX_LISTED_SEQS, SimConfig, SimConfigError, SimReport, Simulator};
 pub use stream::{ChannelBlock, SampleBlock, StreamDecoder, StreamEvent, StreamStats};

@@ -79,6 +79,9 @@ pub enum LiveEvent {
     Profile(Arc<ProfileTable>),
     /// The channels' state at one instant (sent at a bounded rate, e.g. ≤ 20 Hz).
     Snapshot(RecruitmentSnapshot),
+    /// The board went away or fell silent (`Some(why)`: the session waits for it), or is
+    /// back (`None`).
+    Link(Option<String>),
     /// The stream ended, and how.
     Ended(StreamEnd),
     /// The recording started (`file`) or stopped (`None`), with a line for the status.
@@ -196,6 +199,8 @@ pub struct LiveSource {
     sweep: Option<u32>,
     stats: Vec<(String, String)>,
     ended: Option<StreamEnd>,
+    /// Why the board is waited for, while it is.
+    waiting: Option<String>,
     /// Where recording requests go (`None`: the view cannot record).
     record_tx: Option<Sender<RecordRequest>>,
     /// The file being recorded, as the session last said.
@@ -242,6 +247,7 @@ impl LiveSource {
             sweep: None,
             stats: Vec::new(),
             ended: None,
+            waiting: None,
             record_tx: None,
             recording: None,
             record_note: None,
@@ -369,7 +375,11 @@ impl LiveSource {
                 }
                 self.snapshots.push_back(snap);
             }
-            LiveEvent::Ended(end) => self.ended = Some(end),
+            LiveEvent::Ended(end) => {
+                self.ended = Some(end);
+                self.waiting = None;
+            }
+            LiveEvent::Link(waiting) => self.waiting = waiting,
             LiveEvent::Recording { file, note } => {
                 self.recording = file;
                 self.record_note = Some(note);
@@ -506,6 +516,9 @@ impl SweepSource for LiveSource {
         if let Some(e) = &self.ended {
             parts.insert(0, e.status());
         }
+        if let Some(why) = &self.waiting {
+            parts.insert(0, format!("waiting for the board: {why}"));
+        }
         if parts.is_empty() {
             parts.push(format!(
                 "waiting for the stream ({} events)",
@@ -535,6 +548,12 @@ impl SweepSource for LiveSource {
     fn live_state(&self, frozen: bool) -> Option<String> {
         if let Some(end) = &self.ended {
             return Some(end.header());
+        }
+        if self.waiting.is_some() {
+            return Some(match &self.recording {
+                Some(file) => format!("● REC {file} │ ⌛ waiting for the board"),
+                None => "⌛ waiting for the board".to_string(),
+            });
         }
         let view = if frozen {
             if self.recording.is_some() {

@@ -263,3 +263,69 @@ fn indexed_seek_returns_the_blocks_of_the_window() {
     assert_eq!(cur2.len(), 2);
     assert!(same_bits(&cur2[0].1.samples, &all[20_000..21_000]));
 }
+
+/// Power lost at any instant of the last flushes: the file cut at every byte offset of
+/// its last flushed chunk keeps every sample of every flush that was complete on
+/// disk at that offset (the file sizes the OS reported after each flush), bit for bit, and
+/// never fails to open.
+#[test]
+fn cut_at_every_offset_of_the_last_flushes_keeps_every_earlier_flush() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("power-lost.mcap");
+    let mut w = SessionWriter::create(&path, &live_info()).unwrap();
+    w.mark_sweep(&SweepMark {
+        group: 0,
+        series: 0,
+        sweep: 0,
+        label: "sweep 1".into(),
+        start_ns: 0,
+        end_ns: 0,
+    })
+    .unwrap();
+    let (dt_ns, block) = (100_000u64, 200usize);
+    let mut all = Vec::new();
+    // (file length after the flush, samples flushed by then)
+    let mut flushed: Vec<(u64, usize)> = Vec::new();
+    for k in 0..8 {
+        let samples = awkward(block, k as u64 * block as u64);
+        for kind in [TraceKind::Command, TraceKind::Current] {
+            w.write_block(kind, k as u64 * block as u64 * dt_ns, dt_ns, &samples)
+                .unwrap();
+        }
+        all.extend_from_slice(&samples);
+        w.flush().unwrap();
+        flushed.push((std::fs::metadata(&path).unwrap().len(), all.len()));
+    }
+    let bytes = std::fs::read(&path).unwrap();
+    std::mem::forget(w); // never finished: the power went
+    assert_eq!(bytes.len() as u64, flushed.last().unwrap().0);
+    let from = flushed[flushed.len() - 2].0 as usize;
+    let cut = dir.path().join("cut.mcap");
+    let mut checked = 0;
+    for offset in from..=bytes.len() {
+        std::fs::write(&cut, &bytes[..offset]).unwrap();
+        let rec = read_session(&cut)
+            .unwrap_or_else(|e| panic!("cut at {offset} of {}: {e}", bytes.len()));
+        let got: Vec<f64> = rec
+            .all_series()
+            .flat_map(|(_, s)| s.sweeps.iter())
+            .filter_map(|s| s.trace(TraceKind::Current))
+            .flat_map(|t| t.samples.iter().copied())
+            .collect();
+        let owed = flushed
+            .iter()
+            .filter(|(len, _)| *len as usize <= offset)
+            .map(|(_, n)| *n)
+            .max()
+            .unwrap_or(0);
+        assert!(
+            got.len() >= owed && got.len() <= all.len(),
+            "cut at {offset}: {} samples, {owed} flushed before it",
+            got.len()
+        );
+        assert!(same_bits(&got, &all[..got.len()]), "cut at {offset}");
+        checked += 1;
+    }
+    eprintln!("{checked} cut offsets checked");
+    assert!(checked > 500, "{checked} offsets");
+}

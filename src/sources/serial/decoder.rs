@@ -86,6 +86,17 @@ impl FrameDecoder {
         }
     }
 
+    /// The byte stream starts again (the port was reopened): a frame cut off by the break
+    /// is discarded, and bytes before the next delimiter count as a reader joining
+    /// mid-frame, not as an error. The counters carry on.
+    pub fn restart(&mut self) {
+        self.frame.clear();
+        self.overflowed = false;
+        self.seen_delimiter = false;
+        self.out_of_lock = false;
+        self.frame_start = self.stats.bytes;
+    }
+
     /// The counters so far.
     pub fn stats(&self) -> &DecoderStats {
         &self.stats

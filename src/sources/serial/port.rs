@@ -160,6 +160,19 @@ pub enum LiveMessage {
     DeviceInfo(DeviceInfoPacket),
     /// A snapshot of the statistics (about every `stats_every`).
     Stats(ReaderStats),
+    /// The board is gone (the port vanished) or silent: the session stays open and the
+    /// reader waits for it ([`ReaderOptions::reconnect`]).
+    Waiting {
+        /// What happened: `serial port lost: …` or `no data for 1.0 s`.
+        why: String,
+    },
+    /// The board is back: bytes again, on the same open port or on the port reopened.
+    Back {
+        /// How long it was away (from the last byte, or from the loss of the port).
+        after: Duration,
+        /// The port reopened (`None`: the same open port started sending again).
+        reopened: Option<String>,
+    },
     /// The last message: why the reader stopped, and the final statistics.
     Ended {
         /// Why.
@@ -190,6 +203,12 @@ pub struct ReaderOptions {
     pub read_buffer: usize,
     /// Interval between [`LiveMessage::Stats`] snapshots.
     pub stats_every: Duration,
+    /// A board that sends nothing this long is reported as waited for
+    /// ([`LiveMessage::Waiting`]; it streams continuously, rest included). Zero: never.
+    pub silence: Duration,
+    /// What to do when the port vanishes; `None`: the stream ends
+    /// ([`ReaderEnd::PortLost`]).
+    pub reconnect: Option<ReconnectOptions>,
 }
 
 impl Default for ReaderOptions {
@@ -197,6 +216,27 @@ impl Default for ReaderOptions {
         ReaderOptions {
             read_buffer: 4096,
             stats_every: Duration::from_millis(200),
+            silence: Duration::from_secs(1),
+            reconnect: None,
+        }
+    }
+}
+
+/// Reopening a port that vanished (a board unplugged or reset).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReconnectOptions {
+    /// Longest wait for it to come back; then the stream ends with
+    /// [`ReaderEnd::PortLost`].
+    pub timeout: Duration,
+    /// Time between attempts to reopen it.
+    pub retry_every: Duration,
+}
+
+impl Default for ReconnectOptions {
+    fn default() -> Self {
+        ReconnectOptions {
+            timeout: Duration::from_secs(180),
+            retry_every: Duration::from_millis(100),
         }
     }
 }
@@ -267,26 +307,58 @@ fn publish(
 /// [`LiveMessage::Ended`] (after the port is done) waits for room.
 /// Returns the reason it stopped and the final statistics (also sent as `Ended`).
 pub async fn read_stream<R: AsyncRead + Unpin>(
-    mut source: R,
+    source: R,
+    tx: mpsc::Sender<LiveMessage>,
+    stop: watch::Receiver<bool>,
+    options: ReaderOptions,
+) -> (ReaderEnd, ReaderStats) {
+    let no_reopen: Option<fn() -> Result<(R, String), String>> = None;
+    read_stream_reopening(source, no_reopen, tx, stop, options).await
+}
+
+/// [`read_stream`], and when the source ends or fails and `reopen` is given with
+/// [`ReaderOptions::reconnect`] set, the stream stays open: the reader says
+/// [`LiveMessage::Waiting`], calls `reopen` (the new source and what it opened) every
+/// `retry_every` until it succeeds, then says [`LiveMessage::Back`] and decodes on: the
+/// sequence and the clock are followed across the break, so what the board sent meanwhile
+/// is a counted gap. Past `timeout` it ends with [`ReaderEnd::PortLost`]. A silence of
+/// [`ReaderOptions::silence`] is reported the same way, without reopening.
+pub async fn read_stream_reopening<R, F>(
+    source: R,
+    mut reopen: Option<F>,
     tx: mpsc::Sender<LiveMessage>,
     mut stop: watch::Receiver<bool>,
     options: ReaderOptions,
-) -> (ReaderEnd, ReaderStats) {
+) -> (ReaderEnd, ReaderStats)
+where
+    R: AsyncRead + Unpin,
+    F: FnMut() -> Result<(R, String), String>,
+{
+    let mut source = Some(source);
     let mut decoder = StreamDecoder::new();
     let mut buf = vec![0u8; options.read_buffer.max(64)];
     let mut events = Vec::new();
     let mut stats = ReaderStats::default();
     let mut last_stats = Instant::now();
     let mut pending = VecDeque::new();
+    let mut last_byte = Instant::now();
+    // Since when the board is waited for (silent or gone).
+    let mut waiting: Option<Instant> = None;
+    let silence = options.silence;
     let end = 'read: loop {
         if *stop.borrow() {
             break ReaderEnd::Stopped;
         }
-        let n = tokio::select! {
-            read = source.read(&mut buf) => match read {
-                Ok(0) => break ReaderEnd::PortLost { message: "end of file (the device closed the port)".into() },
-                Ok(n) => n,
-                Err(e) => break ReaderEnd::PortLost { message: e.to_string() },
+        let Some(port) = source.as_mut() else {
+            break ReaderEnd::PortLost {
+                message: "no port".into(),
+            };
+        };
+        let read = tokio::select! {
+            read = port.read(&mut buf) => match read {
+                Ok(0) => Err("end of file (the device closed the port)".to_string()),
+                Ok(n) => Ok(n),
+                Err(e) => Err(e.to_string()),
             },
             changed = stop.changed() => {
                 if changed.is_err() || *stop.borrow() {
@@ -294,9 +366,87 @@ pub async fn read_stream<R: AsyncRead + Unpin>(
                 }
                 continue;
             }
+            () = tokio::time::sleep_until((last_byte + silence).into()),
+                if waiting.is_none() && !silence.is_zero() =>
+            {
+                waiting = Some(last_byte);
+                let why = format!("no data for {:.1} s", silence.as_secs_f64());
+                if let Err(Closed) = publish(&tx, &mut pending, LiveMessage::Waiting { why }, &mut stats) {
+                    break ReaderEnd::ConsumerGone;
+                }
+                continue;
+            }
+        };
+        let n = match read {
+            Ok(n) => n,
+            Err(message) => {
+                let (Some(reopen), Some(policy)) = (reopen.as_mut(), options.reconnect.as_ref())
+                else {
+                    break ReaderEnd::PortLost { message };
+                };
+                if policy.timeout.is_zero() {
+                    break ReaderEnd::PortLost { message };
+                }
+                // Close it first: the port is opened for exclusive access.
+                source = None;
+                let since = *waiting.get_or_insert_with(Instant::now);
+                let lost_at = Instant::now();
+                let why = format!("serial port lost: {message}");
+                if let Err(Closed) =
+                    publish(&tx, &mut pending, LiveMessage::Waiting { why }, &mut stats)
+                {
+                    break ReaderEnd::ConsumerGone;
+                }
+                loop {
+                    if lost_at.elapsed() >= policy.timeout {
+                        break 'read ReaderEnd::PortLost {
+                            message: format!(
+                                "{message}; the board did not come back within {:.0} s",
+                                policy.timeout.as_secs_f64()
+                            ),
+                        };
+                    }
+                    if tx.is_closed() {
+                        break 'read ReaderEnd::ConsumerGone;
+                    }
+                    tokio::select! {
+                        () = tokio::time::sleep(policy.retry_every) => {}
+                        changed = stop.changed() => {
+                            if changed.is_err() || *stop.borrow() {
+                                break 'read ReaderEnd::Stopped;
+                            }
+                        }
+                    }
+                    if let Ok((port, what)) = reopen() {
+                        source = Some(port);
+                        decoder.restart();
+                        waiting = None;
+                        last_byte = Instant::now();
+                        let back = LiveMessage::Back {
+                            after: since.elapsed(),
+                            reopened: Some(what),
+                        };
+                        if let Err(Closed) = publish(&tx, &mut pending, back, &mut stats) {
+                            break 'read ReaderEnd::ConsumerGone;
+                        }
+                        break;
+                    }
+                }
+                continue;
+            }
         };
         let arrived = Instant::now();
-        decoder.feed(&buf[..n], &mut events);
+        last_byte = arrived;
+        if let Some(since) = waiting.take() {
+            let back = LiveMessage::Back {
+                after: since.elapsed(),
+                reopened: None,
+            };
+            if let Err(Closed) = publish(&tx, &mut pending, back, &mut stats) {
+                break ReaderEnd::ConsumerGone;
+            }
+        }
+        decoder.feed_at(&buf[..n], arrived, &mut events);
         let mut finished = None;
         for event in events.drain(..) {
             let msg = match event {
@@ -334,6 +484,7 @@ pub async fn read_stream<R: AsyncRead + Unpin>(
             let _ = tx.try_send(LiveMessage::Stats(stats.clone()));
         }
     };
+    drop(source);
     stats.stream = decoder.stats();
     // The reader is done: now it may wait for room.
     for msg in pending.drain(..) {
@@ -366,6 +517,10 @@ pub struct LiveStream {
 impl LiveStream {
     /// Opens the serial port at `path` and starts reading it on the current tokio runtime;
     /// the channel holds up to `capacity` messages.
+    ///
+    /// With [`ReaderOptions::reconnect`], a port that vanishes is reopened when it comes
+    /// back: the same path, or else the port of the same USB serial number where the
+    /// system names one (`/sys/class/tty`, see [`super::usb`]).
     pub fn open(
         path: &str,
         baud: u32,
@@ -373,7 +528,42 @@ impl LiveStream {
         options: ReaderOptions,
     ) -> Result<LiveStream, PortError> {
         let reader = SerialPortReader::open(path, baud)?;
-        Ok(Self::spawn(reader, capacity, options))
+        let serial = super::usb::usb_serial_number(
+            std::path::Path::new(path),
+            std::path::Path::new(super::usb::SYS_ROOT),
+        );
+        let path = path.to_string();
+        let reopen = move || -> Result<(SerialPortReader, String), String> {
+            match SerialPortReader::open(&path, baud) {
+                Ok(r) => Ok((r, path.clone())),
+                Err(e) => {
+                    let by_serial = serial.as_deref().and_then(|s| {
+                        super::usb::find_by_usb_serial(
+                            s,
+                            std::path::Path::new(super::usb::SYS_ROOT),
+                            std::path::Path::new("/dev"),
+                        )
+                    });
+                    let Some(other) = by_serial else {
+                        return Err(e.to_string());
+                    };
+                    let other = other.display().to_string();
+                    SerialPortReader::open(&other, baud)
+                        .map(|r| (r, other))
+                        .map_err(|e| e.to_string())
+                }
+            }
+        };
+        let (tx, rx) = mpsc::channel(capacity.max(1));
+        let (stop, stop_rx) = watch::channel(false);
+        let task = tokio::spawn(read_stream_reopening(
+            reader,
+            Some(reopen),
+            tx,
+            stop_rx,
+            options,
+        ));
+        Ok(LiveStream { rx, task, stop })
     }
 
     /// Starts reading any byte source (a pty, a file, a socket) on the current runtime.

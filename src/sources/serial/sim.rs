@@ -110,6 +110,8 @@ pub struct SimReport {
     pub end_t_ns: u64,
     /// Bytes written, including the start delimiter.
     pub bytes: u64,
+    /// Reboots ([`Simulator::reboot`]): the clock and the sequence restarted.
+    pub reboots: u64,
 }
 
 /// The simulated board.
@@ -125,6 +127,9 @@ pub struct Simulator {
     bad_run: bool,
     corrupt_run: bool,
     started: bool,
+    /// `report.samples_sent` at the last reboot: the end packet counts from there, as a
+    /// rebooted board has forgotten what it sent before.
+    samples_at_boot: u64,
     report: SimReport,
 }
 
@@ -180,6 +185,7 @@ impl Simulator {
             bad_run: false,
             corrupt_run: false,
             started: false,
+            samples_at_boot: 0,
             report: SimReport::default(),
             cfg,
         })
@@ -203,6 +209,20 @@ impl Simulator {
             self.report.bytes += 1;
             self.emit_info(out);
         }
+    }
+
+    /// The board reboots (a reset, or power lost with the USB cable): samples queued and
+    /// not yet sent are lost, the clock restarts at the configured start, the sequence at
+    /// 0, and the next bytes are a fresh boot (delimiter, device info). Its end-of-session
+    /// count then covers only what it sent since.
+    pub fn reboot(&mut self) {
+        self.pending_cmd.clear();
+        self.pending_pd.clear();
+        self.seq = 0;
+        self.t_ns = self.cfg.clock_start_ns;
+        self.started = false;
+        self.samples_at_boot = self.report.samples_sent;
+        self.report.reboots += 1;
     }
 
     /// Queues samples (command and photodiode, V); full packets are appended to `out`.
@@ -260,7 +280,7 @@ impl Simulator {
         let packet = Packet::End(EndPacket {
             seq: self.seq,
             t_ns: self.t_ns,
-            samples_sent: self.report.samples_sent,
+            samples_sent: self.report.samples_sent - self.samples_at_boot,
             reason: end_reason::PROTOCOL_FINISHED,
         });
         self.report.end_packets_sent += 1;

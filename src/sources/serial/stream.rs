@@ -101,6 +101,13 @@ pub struct StreamStats {
     pub lost_samples: u64,
     /// Times the sequence number repeated or went backwards (device reset).
     pub device_resets: u64,
+    /// Times the device clock went backwards (a board that rebooted) and its samples were
+    /// re-aligned onto the session's time line, after the samples before them.
+    pub clock_realignments: u64,
+    /// Samples per channel of `lost_samples` that were measured on the host's clock, not
+    /// the device's: the span a rebooted board was away, from the arrival times of the
+    /// packets on either side of it (within a few ms; the device clock cannot say).
+    pub estimated_lost_samples: u64,
     /// Samples per channel the board says it sent (from its end-of-session packet;
     /// `None` until one arrives). Then `samples + lost_samples == samples_sent`.
     pub samples_sent: Option<u64>,
@@ -110,6 +117,12 @@ pub struct StreamStats {
 const MAX_FORWARD_JUMP: u32 = 1 << 30;
 
 /// The stream decoder: bytes in, [`StreamEvent`]s out, [`StreamStats`] kept.
+///
+/// Times it hands on are on the session's time line: the device clock, plus an offset
+/// that is zero until the board's clock goes backwards (it rebooted). Then the offset is
+/// chosen so the new samples follow the old ones after the span the board was away, as
+/// measured on the host's clock, and every later time (samples, markers, the end) is
+/// shifted by it: sweeps never overlap, and the span is a gap like any other.
 #[derive(Debug, Default)]
 pub struct StreamDecoder {
     frames: FrameDecoder,
@@ -117,6 +130,10 @@ pub struct StreamDecoder {
     last_seq: Option<u32>,
     next_t0_ns: Option<u64>,
     last_dt_ns: Option<u64>,
+    /// Added to the device clock to place it on the session's time line, ns.
+    clock_offset_ns: i128,
+    /// When the last samples packet arrived (the host's clock).
+    last_arrival: Option<std::time::Instant>,
     stats: StreamStats,
 }
 
@@ -133,19 +150,62 @@ impl StreamDecoder {
         s
     }
 
-    /// Feeds a chunk of the stream; appends completed events to `out`.
+    /// Feeds a chunk of the stream that arrived now; appends completed events to `out`.
     pub fn feed(&mut self, chunk: &[u8], out: &mut Vec<StreamEvent>) {
-        self.decoded.clear();
-        self.frames.feed(chunk, &mut self.decoded);
-        for item in self.decoded.drain(..) {
+        self.feed_at(chunk, std::time::Instant::now(), out);
+    }
+
+    /// The port was reopened: a frame cut off by the break is dropped; the sequence and
+    /// the clock are followed on, so what was lost meanwhile is counted as a gap.
+    pub fn restart(&mut self) {
+        self.frames.restart();
+    }
+
+    /// A device time on the session's time line: a clock that went backwards (a
+    /// rebooted board) is re-aligned first, from `arrived` and the arrival of the last
+    /// samples packet; `own_ns` is how long the packet's own samples took to acquire
+    /// (0 for a marker), since a packet leaves the board after its last sample.
+    fn session_time(&mut self, device_ns: u64, own_ns: u64, arrived: std::time::Instant) -> u64 {
+        let mapped = i128::from(device_ns) + self.clock_offset_ns;
+        if let (Some(expected), Some(dt)) = (self.next_t0_ns, self.last_dt_ns)
+            && mapped + i128::from(dt / 2) < i128::from(expected)
+        {
+            let away_ns = self
+                .last_arrival
+                .map_or(0, |at| arrived.saturating_duration_since(at).as_nanos());
+            let away_ns = i128::try_from(away_ns).unwrap_or(i128::MAX) - i128::from(own_ns);
+            let dt = i128::from(dt.max(1));
+            let lost = ((away_ns + dt / 2) / dt).max(0);
+            self.clock_offset_ns = i128::from(expected) + lost * dt - i128::from(device_ns);
+            self.stats.clock_realignments += 1;
+            self.stats.estimated_lost_samples += u64::try_from(lost).unwrap_or(u64::MAX);
+        }
+        let t = i128::from(device_ns) + self.clock_offset_ns;
+        u64::try_from(t.max(0)).unwrap_or(u64::MAX)
+    }
+
+    /// Feeds a chunk of the stream that arrived at `arrived` (the host's clock, used only
+    /// to re-align a rebooted board); appends completed events to `out`.
+    pub fn feed_at(
+        &mut self,
+        chunk: &[u8],
+        arrived: std::time::Instant,
+        out: &mut Vec<StreamEvent>,
+    ) {
+        let mut decoded = std::mem::take(&mut self.decoded);
+        decoded.clear();
+        self.frames.feed(chunk, &mut decoded);
+        for item in decoded.drain(..) {
             let Decoded::Packet(packet) = item else {
                 continue;
             };
             track_seq(&mut self.stats, &mut self.last_seq, packet.seq());
             match packet {
-                Packet::Samples(p) => {
+                Packet::Samples(mut p) => {
                     let n = p.samples_per_channel() as u64;
                     let dt = u64::from(p.dt_ns);
+                    p.t0_ns = self.session_time(p.t0_ns, n * dt, arrived);
+                    self.last_arrival = Some(arrived);
                     if let Some(expected) = self.next_t0_ns
                         && p.t0_ns > expected
                     {
@@ -157,7 +217,8 @@ impl StreamDecoder {
                     self.stats.samples += n;
                     out.push(StreamEvent::Samples(SampleBlock::from_packet(&p)));
                 }
-                Packet::Marker(m) => {
+                Packet::Marker(mut m) => {
+                    m.t_ns = self.session_time(m.t_ns, 0, arrived);
                     self.stats.markers += 1;
                     // A sweep start is the time of the sweep's first sample: before any
                     // samples arrived, samples lost after it are counted from there.
@@ -167,12 +228,14 @@ impl StreamDecoder {
                     out.push(StreamEvent::Marker(m));
                 }
                 Packet::DeviceInfo(d) => out.push(StreamEvent::DeviceInfo(d)),
-                Packet::End(e) => {
+                Packet::End(mut e) => {
+                    e.t_ns = self.session_time(e.t_ns, 0, arrived);
                     end_session(&mut self.stats, self.next_t0_ns, self.last_dt_ns, &e);
                     out.push(StreamEvent::End(e));
                 }
             }
         }
+        self.decoded = decoded;
     }
 }
 
