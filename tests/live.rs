@@ -66,7 +66,7 @@ fn spawn_sim(protocol: &Path, extra: &[&str]) -> (Child, String) {
         .read_line(&mut line)
         .expect("pty path");
     let path = line.trim().to_string();
-    assert!(path.starts_with("/dev/"), "device-sim printed {line:?}");
+    assert!(path.starts_with('/'), "device-sim printed {line:?}");
     (child, path)
 }
 
@@ -237,6 +237,8 @@ fn unplugged_port_is_reported() {
         "5",
         "--json",
         "--no-predict",
+        "--reconnect-timeout",
+        "0",
         "--record",
         mcap.to_str().unwrap(),
     ]);
@@ -696,4 +698,299 @@ fn live_view_freezes_while_recording_and_applies_a_scene_edit() {
         recorded >= later,
         "file holds {recorded} samples, the view counted {later}"
     );
+}
+
+/// One 3 s sweep: 0.5 s at rest, a 2 s step to 5 µm, 0.5 s back at rest.
+fn write_one_long_sweep(dir: &Path) -> PathBuf {
+    let path = dir.join("one-long-sweep.toml");
+    std::fs::write(
+        &path,
+        r#"name = "one long step"
+sample_rate_hz = 10000
+[[segment]]
+kind = "hold"
+depth_um = 0.0
+duration_ms = 500.0
+[[segment]]
+kind = "step"
+to_um = 5.0
+duration_ms = 2000.0
+[[segment]]
+kind = "step"
+to_um = 0.0
+duration_ms = 500.0
+"#,
+    )
+    .unwrap();
+    path
+}
+
+/// The samples of the recording's only sweep (command trace) and the first gap's range.
+fn one_sweep(rec: &Recording) -> (Vec<f64>, Vec<std::ops::Range<usize>>) {
+    let sweeps: Vec<_> = rec
+        .all_series()
+        .flat_map(|(_, s)| s.sweeps.iter())
+        .collect();
+    assert_eq!(sweeps.len(), 1, "one sweep in the recording");
+    let cmd = sweeps[0].trace(TraceKind::Command).unwrap();
+    (cmd.samples.clone(), sweeps[0].gap_ranges(cmd))
+}
+
+/// The board drops off the line mid-sweep (its port closes, as an unplug) and comes back
+/// 0.5 s later on a new terminal behind the same link, its clock running on: `live` keeps
+/// the session open, says it is waiting, reopens the link, and records into the same file.
+/// The span away is one marked gap: received + lost = the board's count exactly, and every
+/// received sample sits at its device time with the value sent.
+#[test]
+fn a_board_that_drops_off_and_comes_back_is_one_session() {
+    let dir = tempfile::tempdir().unwrap();
+    let protocol = write_one_long_sweep(dir.path());
+    let report = dir.path().join("sim.json");
+    let mcap = dir.path().join("replugged.mcap");
+    let link = dir.path().join("board");
+    let (mut sim, port) = spawn_sim(
+        &protocol,
+        &[
+            "--link",
+            link.to_str().unwrap(),
+            "--drop-at",
+            "1.0",
+            "--back-after",
+            "0.5",
+            "--linger",
+            "0.1",
+            "--report",
+            report.to_str().unwrap(),
+        ],
+    );
+    assert_eq!(port, link.display().to_string());
+    let (out, stats) = live(&[
+        "--port",
+        &port,
+        "--headless",
+        "--duration",
+        "20",
+        "--json",
+        "--no-predict",
+        "--record",
+        mcap.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(err.contains("waiting for the board"), "{err}");
+    assert!(err.contains("the board is back"), "{err}");
+    assert!(err.contains("protocol finished"), "{err}");
+    assert!(wait_with_timeout(&mut sim, Duration::from_secs(10)).success());
+    let sent = read_json(&report);
+    assert_eq!(sent["ended"], "done", "{sent}");
+    let away = u(&sent["outage"], "lost_samples");
+    assert!(away >= 4000, "{sent}");
+    assert_eq!(stats["end"]["reason"], "finished", "{stats}");
+    assert_eq!(stats["status"], "streaming");
+    assert_eq!(u(&stats, "outages"), 1);
+    assert_eq!(u(&stats, "reconnects"), 1);
+    assert_eq!(u(&stats, "clock_realignments"), 0);
+    let (received, lost) = (u(&stats, "samples"), u(&stats, "lost_samples"));
+    let board = u(&sent, "samples_sent");
+    assert_eq!(received + lost, board, "every sample of the board accounted for");
+    // What was away, and at most a few packets still in the terminal when it closed.
+    assert!(lost >= away && lost <= away + 300, "lost {lost}, away {away}");
+    assert_eq!(u(&stats, "recorded_samples"), received);
+    assert_eq!(u(&stats, "recorded_gap_samples"), lost);
+
+    let rec = read_session(&mcap).unwrap();
+    assert!(rec.warnings.is_empty(), "{:?}", rec.warnings);
+    let (samples, gaps) = one_sweep(&rec);
+    assert_eq!(samples.len() as u64, board, "the sweep keeps its full length");
+    assert_eq!(gaps.len(), 1, "{gaps:?}");
+    assert_eq!(gaps[0].len() as u64, lost);
+    assert_eq!(check_recording_against_protocol(&rec, &protocol, 1), received);
+}
+
+/// The board comes back rebooted: its clock restarts at 0 and its sequence at 0. The
+/// reader recognises it, places the new samples after the span it was away (measured on
+/// the host's clock, within 20 ms), and the sweep carries on in the same file: samples
+/// before the break match the protocol at their index, those after it at their index less
+/// the estimate's error.
+#[test]
+fn a_rebooted_board_is_realigned_onto_the_session() {
+    let dir = tempfile::tempdir().unwrap();
+    let protocol = write_one_long_sweep(dir.path());
+    let report = dir.path().join("sim.json");
+    let mcap = dir.path().join("rebooted.mcap");
+    let link = dir.path().join("board");
+    let (mut sim, port) = spawn_sim(
+        &protocol,
+        &[
+            "--link",
+            link.to_str().unwrap(),
+            "--drop-at",
+            "1.0",
+            "--back-after",
+            "0.5",
+            "--reboot",
+            "--clock-start",
+            "5",
+            "--linger",
+            "0.1",
+            "--report",
+            report.to_str().unwrap(),
+        ],
+    );
+    let (out, stats) = live(&[
+        "--port",
+        &port,
+        "--headless",
+        "--duration",
+        "20",
+        "--json",
+        "--no-predict",
+        "--record",
+        mcap.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(wait_with_timeout(&mut sim, Duration::from_secs(10)).success());
+    let sent = read_json(&report);
+    assert_eq!(sent["outage"]["rebooted"], true, "{sent}");
+    assert_eq!(u(&stats, "clock_realignments"), 1, "{stats}");
+    assert!(u(&stats, "device_resets") >= 1, "{stats}");
+    let received = u(&stats, "samples");
+    let total = u(&sent, "samples_sent"); // the simulator's own account, across the reboot
+    // The board's end packet counts only what it sent since it rebooted.
+    assert!(u(&stats, "samples_sent") < total, "{stats}");
+    let truly_lost = total - received;
+    let estimated = u(&stats, "estimated_lost_samples");
+    let error = estimated as i64 - truly_lost as i64;
+    assert!(error.abs() <= 200, "estimated {estimated}, lost {truly_lost}");
+    assert_eq!(u(&stats, "lost_samples"), estimated);
+
+    let rec = read_session(&mcap).unwrap();
+    assert!(rec.warnings.is_empty(), "{:?}", rec.warnings);
+    let (samples, gaps) = one_sweep(&rec);
+    assert_eq!(gaps.len(), 1, "{gaps:?}");
+    assert_eq!(gaps[0].len() as u64, estimated);
+    let rig = RigSettings::default();
+    let want = &Protocol::from_file(&protocol).unwrap().sweeps()[0];
+    let expected = |i: i64| {
+        usize::try_from(i)
+            .ok()
+            .and_then(|i| want.command.get(i))
+            .map_or(0.0, |um| um * rig.volts_per_um)
+    };
+    let mut checked = 0u64;
+    for (i, &v) in samples.iter().enumerate() {
+        if gaps[0].contains(&i) {
+            continue;
+        }
+        let at = if i >= gaps[0].end { i as i64 - error } else { i as i64 };
+        assert!(
+            (v - expected(at)).abs() <= LSB_V / 2.0 + 1e-12,
+            "sample {i}: {v} V, sent {} V",
+            expected(at)
+        );
+        checked += 1;
+    }
+    assert_eq!(checked, received);
+}
+
+/// A board that never comes back: the session waits `--reconnect-timeout`, then ends with
+/// exit 1 and a message that says so; the recording is closed with every sample received.
+#[test]
+fn a_board_that_stays_away_ends_the_session_after_the_timeout() {
+    let dir = tempfile::tempdir().unwrap();
+    let protocol = write_one_long_sweep(dir.path());
+    let report = dir.path().join("sim.json");
+    let mcap = dir.path().join("gone.mcap");
+    let link = dir.path().join("board");
+    let (mut sim, port) = spawn_sim(
+        &protocol,
+        &[
+            "--link",
+            link.to_str().unwrap(),
+            "--drop-at",
+            "0.6",
+            "--report",
+            report.to_str().unwrap(),
+        ],
+    );
+    let started = Instant::now();
+    let (out, stats) = live(&[
+        "--port",
+        &port,
+        "--headless",
+        "--duration",
+        "20",
+        "--json",
+        "--no-predict",
+        "--reconnect-timeout",
+        "1",
+        "--record",
+        mcap.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("did not come back within 1 s"), "{err}");
+    assert!(started.elapsed() < Duration::from_secs(10), "ended at the timeout");
+    assert_eq!(stats["end"]["reason"], "port-lost");
+    assert_eq!(stats["status"], "waiting for the board");
+    assert_eq!(stats["recording_closed"], true);
+    assert!(wait_with_timeout(&mut sim, Duration::from_secs(10)).success());
+    assert_eq!(read_json(&report)["ended"], "dropped");
+    let rec = read_session(&mcap).unwrap();
+    assert!(rec.warnings.is_empty(), "{:?}", rec.warnings);
+    assert_eq!(
+        check_recording_against_protocol(&rec, &protocol, 1),
+        u(&stats, "samples")
+    );
+}
+
+/// `--record` onto an existing file is refused before anything is opened (exit 2), and the
+/// file is left as it was; `--force` replaces it.
+#[test]
+fn recording_onto_an_existing_file_is_refused_without_force() {
+    let dir = tempfile::tempdir().unwrap();
+    let mcap = dir.path().join("earlier.mcap");
+    std::fs::write(&mcap, b"an earlier session").unwrap();
+    let out = Command::new(BIN)
+        .args(["live", "--port", "/dev/null", "--headless", "--no-predict", "--record"])
+        .arg(&mcap)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("exists") && err.contains("--force"), "{err}");
+    assert!(err.contains("earlier.mcap"), "{err}");
+    assert_eq!(std::fs::read(&mcap).unwrap(), b"an earlier session");
+}
+
+/// A recording that cannot be created (a read-only directory; for root, who may write
+/// anywhere, a path under /proc) is refused at start with a message naming it (exit 2).
+#[test]
+fn an_unwritable_recording_is_refused_at_start() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = tempfile::tempdir().unwrap();
+    let ro = dir.path().join("read-only");
+    std::fs::create_dir(&ro).unwrap();
+    std::fs::set_permissions(&ro, std::fs::Permissions::from_mode(0o555)).unwrap();
+    let writable = std::fs::write(ro.join("probe"), b"").is_ok();
+    let target = if writable {
+        PathBuf::from("/proc/wormtouch-live-test.mcap")
+    } else {
+        ro.join("session.mcap")
+    };
+    let protocol = write_protocol(dir.path());
+    let (mut sim, port) = spawn_sim(&protocol, &["--hold-open", "5"]);
+    let out = Command::new(BIN)
+        .args(["live", "--port", &port, "--headless", "--no-predict", "--record"])
+        .arg(&target)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains(&*target.to_string_lossy()), "{err}");
+    assert!(err.contains("cannot create"), "{err}");
+    let _ = sim.kill();
+    let _ = sim.wait();
+    std::fs::set_permissions(&ro, std::fs::Permissions::from_mode(0o755)).unwrap();
 }
