@@ -994,3 +994,83 @@ fn an_unwritable_recording_is_refused_at_start() {
     let _ = sim.wait();
     std::fs::set_permissions(&ro, std::fs::Permissions::from_mode(0o755)).unwrap();
 }
+
+/// A disk that fills mid-session (a 64 KiB tmpfs, where this machine allows mounting one):
+/// the recording stops with the system's error, the session goes on to its end, the exit
+/// status is 1, and the file on the full disk opens with every sample it holds equal to
+/// the sample sent, up to at least the last flush before the disk filled.
+#[test]
+fn a_full_disk_keeps_what_was_flushed() {
+    let dir = tempfile::tempdir().unwrap();
+    let mnt = dir.path().join("small-disk");
+    std::fs::create_dir(&mnt).unwrap();
+    let mounted = Command::new("mount")
+        .args(["-t", "tmpfs", "-o", "size=64k", "tmpfs"])
+        .arg(&mnt)
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !mounted {
+        eprintln!(
+            "a_full_disk_keeps_what_was_flushed: cannot mount a tmpfs here (not root?); \
+             the recorder's error path is tested in sources::live"
+        );
+        assert!(std::env::var_os("CI").is_none(), "CI runs as root and mounts");
+        return;
+    }
+    struct Unmount(PathBuf);
+    impl Drop for Unmount {
+        fn drop(&mut self) {
+            let _ = Command::new("umount").arg(&self.0).status();
+        }
+    }
+    let _guard = Unmount(mnt.clone());
+    let protocol = write_long_protocol(dir.path(), 3);
+    let report = dir.path().join("sim.json");
+    let mcap = mnt.join("full.mcap");
+    let (mut sim, port) = spawn_sim(
+        &protocol,
+        &["--noise", "0.01", "--linger", "0.1", "--report", report.to_str().unwrap()],
+    );
+    let (out, stats) = live(&[
+        "--port",
+        &port,
+        "--headless",
+        "--duration",
+        "20",
+        "--json",
+        "--no-predict",
+        "--flush-ms",
+        "100",
+        "--record",
+        mcap.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(wait_with_timeout(&mut sim, Duration::from_secs(10)).success());
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert_eq!(stats["end"]["reason"], "finished", "the session went on: {stats}");
+    let why = stats["recording_error"].as_str().unwrap_or_default();
+    assert!(why.contains("full.mcap") && why.contains("space"), "{why}");
+    assert!(err.contains("recording failed"), "{err}");
+    let recorded = u(&stats, "recorded_samples");
+    assert!(recorded < u(&stats, "samples"), "the disk filled: {stats}");
+    let rec = read_session(&mcap).unwrap();
+    // The photodiode carries noise: the command is checked, sample by sample.
+    let rig = RigSettings::default();
+    let proto = Protocol::from_file(&protocol).unwrap().sweeps();
+    let mut kept = 0u64;
+    for (k, sweep) in rec.all_series().flat_map(|(_, s)| s.sweeps.iter()).enumerate() {
+        let cmd = sweep.trace(TraceKind::Command).unwrap();
+        let filled = sweep.gap_ranges(cmd);
+        for (i, &v) in cmd.samples.iter().enumerate() {
+            if filled.iter().any(|r| r.contains(&i)) {
+                continue;
+            }
+            let c = proto[k].command.get(i).map_or(0.0, |um| um * rig.volts_per_um);
+            assert!((v - c).abs() <= LSB_V / 2.0 + 1e-12, "sweep {k} sample {i}");
+            kept += 1;
+        }
+    }
+    eprintln!("full disk: {kept} of {recorded} recorded samples kept on the 64 KiB disk");
+    // 100 ms flushes: at most the last one's samples and the chunk in the making are lost.
+    assert!(kept > 0 && kept + 3000 >= recorded, "{kept} of {recorded}");
+}

@@ -7,9 +7,13 @@
 //! runs without a terminal and prints statistics (`--json`: one document); without
 //! `--headless` the terminal's live view (`tui::run_live`) shows the stream.
 //!
+//! A port that vanishes is reopened when the board comes back (`--reconnect-timeout`): the
+//! session, and its recording, go on with the span away marked as a gap.
+//!
 //! Exit codes: 0 when the session ran to its end (duration, SIGINT/SIGTERM, quit); 1 when
-//! the port vanished mid-session (the recording is closed cleanly and the report says so);
-//! 2 on bad input (a port that cannot be opened, a bad scene, an unwritable recording).
+//! the port vanished mid-session and did not come back in time, or the recording failed
+//! (a full disk; what was flushed before is in the file); 2 on bad input (a port that
+//! cannot be opened, a bad scene, an unwritable or existing recording).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -346,7 +350,7 @@ pub fn run(args: LiveArgs) -> anyhow::Result<ExitCode> {
     if let Some(err) = &report.stage_error {
         eprintln!("wormtouch: live: prediction stopped: {err}");
     }
-    Ok(match &report.end {
+    let end_code = match &report.end {
         Some(ReaderEnd::Finished { why, .. }) => {
             eprintln!("wormtouch: live: {why}: the board ended the session");
             ExitCode::SUCCESS
@@ -364,6 +368,13 @@ pub fn run(args: LiveArgs) -> anyhow::Result<ExitCode> {
             ExitCode::from(1)
         }
         _ => ExitCode::SUCCESS,
+    };
+    // A recording that failed (a full disk) is a failed session, whatever the stream did:
+    // what was flushed before the failure is in the file.
+    Ok(if report.recording_error.is_some() {
+        ExitCode::from(1)
+    } else {
+        end_code
     })
 }
 

@@ -91,9 +91,26 @@ pub enum SessionErrorKind {
     /// The writer was asked to do something the layout cannot hold.
     #[error("{0}")]
     InvalidInput(String),
-    /// The MCAP library refused a write.
-    #[error("writing MCAP: {0}")]
+    /// The MCAP library refused a write (the message carries the system's cause, e.g.
+    /// `No space left on device`).
+    #[error("writing MCAP: {}", with_causes(.0))]
     Write(#[source] mcap::McapError),
+}
+
+/// An error's message followed by its causes' (the MCAP library's I/O error says only
+/// that a write failed; its source says why).
+fn with_causes(e: &dyn std::error::Error) -> String {
+    let mut text = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        let more = c.to_string();
+        if !text.contains(&more) {
+            text.push_str(": ");
+            text.push_str(&more);
+        }
+        cause = c.source();
+    }
+    text
 }
 
 /// An error reading or writing an MCAP session, naming the file.
