@@ -792,19 +792,33 @@ fn a_board_that_drops_off_and_comes_back_is_one_session() {
     assert_eq!(u(&stats, "clock_realignments"), 0);
     let (received, lost) = (u(&stats, "samples"), u(&stats, "lost_samples"));
     let board = u(&sent, "samples_sent");
-    assert_eq!(received + lost, board, "every sample of the board accounted for");
+    assert_eq!(
+        received + lost,
+        board,
+        "every sample of the board accounted for"
+    );
     // What was away, and at most a few packets still in the terminal when it closed.
-    assert!(lost >= away && lost <= away + 300, "lost {lost}, away {away}");
+    assert!(
+        lost >= away && lost <= away + 300,
+        "lost {lost}, away {away}"
+    );
     assert_eq!(u(&stats, "recorded_samples"), received);
     assert_eq!(u(&stats, "recorded_gap_samples"), lost);
 
     let rec = read_session(&mcap).unwrap();
     assert!(rec.warnings.is_empty(), "{:?}", rec.warnings);
     let (samples, gaps) = one_sweep(&rec);
-    assert_eq!(samples.len() as u64, board, "the sweep keeps its full length");
+    assert_eq!(
+        samples.len() as u64,
+        board,
+        "the sweep keeps its full length"
+    );
     assert_eq!(gaps.len(), 1, "{gaps:?}");
     assert_eq!(gaps[0].len() as u64, lost);
-    assert_eq!(check_recording_against_protocol(&rec, &protocol, 1), received);
+    assert_eq!(
+        check_recording_against_protocol(&rec, &protocol, 1),
+        received
+    );
 }
 
 /// The board comes back rebooted: its clock restarts at 0 and its sequence at 0. The
@@ -862,7 +876,10 @@ fn a_rebooted_board_is_realigned_onto_the_session() {
     let truly_lost = total - received;
     let estimated = u(&stats, "estimated_lost_samples");
     let error = estimated as i64 - truly_lost as i64;
-    assert!(error.abs() <= 200, "estimated {estimated}, lost {truly_lost}");
+    assert!(
+        error.abs() <= 200,
+        "estimated {estimated}, lost {truly_lost}"
+    );
     assert_eq!(u(&stats, "lost_samples"), estimated);
 
     let rec = read_session(&mcap).unwrap();
@@ -883,7 +900,11 @@ fn a_rebooted_board_is_realigned_onto_the_session() {
         if gaps[0].contains(&i) {
             continue;
         }
-        let at = if i >= gaps[0].end { i as i64 - error } else { i as i64 };
+        let at = if i >= gaps[0].end {
+            i as i64 - error
+        } else {
+            i as i64
+        };
         assert!(
             (v - expected(at)).abs() <= LSB_V / 2.0 + 1e-12,
             "sample {i}: {v} V, sent {} V",
@@ -931,7 +952,10 @@ fn a_board_that_stays_away_ends_the_session_after_the_timeout() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{err}");
     assert!(err.contains("did not come back within 1 s"), "{err}");
-    assert!(started.elapsed() < Duration::from_secs(10), "ended at the timeout");
+    assert!(
+        started.elapsed() < Duration::from_secs(10),
+        "ended at the timeout"
+    );
     assert_eq!(stats["end"]["reason"], "port-lost");
     assert_eq!(stats["status"], "waiting for the board");
     assert_eq!(stats["recording_closed"], true);
@@ -953,7 +977,14 @@ fn recording_onto_an_existing_file_is_refused_without_force() {
     let mcap = dir.path().join("earlier.mcap");
     std::fs::write(&mcap, b"an earlier session").unwrap();
     let out = Command::new(BIN)
-        .args(["live", "--port", "/dev/null", "--headless", "--no-predict", "--record"])
+        .args([
+            "live",
+            "--port",
+            "/dev/null",
+            "--headless",
+            "--no-predict",
+            "--record",
+        ])
         .arg(&mcap)
         .output()
         .unwrap();
@@ -982,7 +1013,14 @@ fn an_unwritable_recording_is_refused_at_start() {
     let protocol = write_protocol(dir.path());
     let (mut sim, port) = spawn_sim(&protocol, &["--hold-open", "5"]);
     let out = Command::new(BIN)
-        .args(["live", "--port", &port, "--headless", "--no-predict", "--record"])
+        .args([
+            "live",
+            "--port",
+            &port,
+            "--headless",
+            "--no-predict",
+            "--record",
+        ])
         .arg(&target)
         .output()
         .unwrap();
@@ -1014,7 +1052,10 @@ fn a_full_disk_keeps_what_was_flushed() {
             "a_full_disk_keeps_what_was_flushed: cannot mount a tmpfs here (not root?); \
              the recorder's error path is tested in sources::live"
         );
-        assert!(std::env::var_os("CI").is_none(), "CI runs as root and mounts");
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI runs as root and mounts"
+        );
         return;
     }
     struct Unmount(PathBuf);
@@ -1029,7 +1070,14 @@ fn a_full_disk_keeps_what_was_flushed() {
     let mcap = mnt.join("full.mcap");
     let (mut sim, port) = spawn_sim(
         &protocol,
-        &["--noise", "0.01", "--linger", "0.1", "--report", report.to_str().unwrap()],
+        &[
+            "--noise",
+            "0.01",
+            "--linger",
+            "0.1",
+            "--report",
+            report.to_str().unwrap(),
+        ],
     );
     let (out, stats) = live(&[
         "--port",
@@ -1047,7 +1095,10 @@ fn a_full_disk_keeps_what_was_flushed() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(wait_with_timeout(&mut sim, Duration::from_secs(10)).success());
     assert_eq!(out.status.code(), Some(1), "{err}");
-    assert_eq!(stats["end"]["reason"], "finished", "the session went on: {stats}");
+    assert_eq!(
+        stats["end"]["reason"], "finished",
+        "the session went on: {stats}"
+    );
     let why = stats["recording_error"].as_str().unwrap_or_default();
     assert!(why.contains("full.mcap") && why.contains("space"), "{why}");
     assert!(err.contains("recording failed"), "{err}");
@@ -1058,14 +1109,21 @@ fn a_full_disk_keeps_what_was_flushed() {
     let rig = RigSettings::default();
     let proto = Protocol::from_file(&protocol).unwrap().sweeps();
     let mut kept = 0u64;
-    for (k, sweep) in rec.all_series().flat_map(|(_, s)| s.sweeps.iter()).enumerate() {
+    for (k, sweep) in rec
+        .all_series()
+        .flat_map(|(_, s)| s.sweeps.iter())
+        .enumerate()
+    {
         let cmd = sweep.trace(TraceKind::Command).unwrap();
         let filled = sweep.gap_ranges(cmd);
         for (i, &v) in cmd.samples.iter().enumerate() {
             if filled.iter().any(|r| r.contains(&i)) {
                 continue;
             }
-            let c = proto[k].command.get(i).map_or(0.0, |um| um * rig.volts_per_um);
+            let c = proto[k]
+                .command
+                .get(i)
+                .map_or(0.0, |um| um * rig.volts_per_um);
             assert!((v - c).abs() <= LSB_V / 2.0 + 1e-12, "sweep {k} sample {i}");
             kept += 1;
         }

@@ -170,7 +170,9 @@ fn install_signal_handlers() -> anyhow::Result<()> {
 
 /// Where the frames go.
 enum Sink {
-    Pty { master: OwnedFd },
+    Pty {
+        master: OwnedFd,
+    },
     Port(Box<dyn serialport::SerialPort>),
     /// Off the line (dropped).
     Closed,
@@ -296,7 +298,10 @@ pub fn run(args: DeviceSimArgs) -> anyhow::Result<ExitCode> {
             None => (Sink::Pty { master }, path),
         }
     };
-    for (flag, v) in [("--drop-at", args.drop_at), ("--back-after", args.back_after)] {
+    for (flag, v) in [
+        ("--drop-at", args.drop_at),
+        ("--back-after", args.back_after),
+    ] {
         if let Some(v) = v
             && !(v >= 0.0 && v.is_finite())
         {
@@ -305,7 +310,11 @@ pub fn run(args: DeviceSimArgs) -> anyhow::Result<ExitCode> {
     }
     let drop_at = args.drop_at.map(Duration::from_secs_f64);
     let back_after = args.back_after.map(Duration::from_secs_f64);
-    let mut line = if drop_at.is_some() { Line::Up } else { Line::Done };
+    let mut line = if drop_at.is_some() {
+        Line::Up
+    } else {
+        Line::Done
+    };
     let mut outage: Option<OutageReport> = None;
     // Samples of the simulator's account already either written or discarded.
     let mut accounted = 0u64;
@@ -367,7 +376,10 @@ pub fn run(args: DeviceSimArgs) -> anyhow::Result<ExitCode> {
                     rebooted: args.reboot,
                     ..OutageReport::default()
                 };
-                eprintln!("device-sim: dropped off the line at {:.2} s", report.dropped_at_s);
+                eprintln!(
+                    "device-sim: dropped off the line at {:.2} s",
+                    report.dropped_at_s
+                );
                 let Some(back) = back_after else {
                     outage = Some(report);
                     return Ok(Some("dropped"));
@@ -453,7 +465,8 @@ pub fn run(args: DeviceSimArgs) -> anyhow::Result<ExitCode> {
         let dt = dt_ns as u64;
         for (k, sweep) in plan.sweeps.iter().enumerate() {
             // Rest at 0 V until the sweep is due (sweeps never overlap).
-            let now_ns = u64::try_from(i128::from(sim.device_time_ns()) - clock0.get()).unwrap_or(0);
+            let now_ns =
+                u64::try_from(i128::from(sim.device_time_ns()) - clock0.get()).unwrap_or(0);
             let due_ns = (sweep.t0_s * 1e9).round() as u64;
             let rest = (due_ns.saturating_sub(now_ns) / dt) as usize;
             if let Some(why) = play_rest(&mut sim, rest, spp, &mut buf, &mut send)? {

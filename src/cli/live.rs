@@ -736,11 +736,7 @@ fn print_human(s: &Summary<'_>) {
         println!(
             "board away {} time(s), {:.1} s in all; port reopened {} time(s); {} samples lost \
              ({} of them measured on this computer's clock after a board reboot)",
-            r.outages,
-            r.waited_s,
-            r.reconnects,
-            st.lost_samples,
-            st.estimated_lost_samples
+            r.outages, r.waited_s, r.reconnects, st.lost_samples, st.estimated_lost_samples
         );
     }
     let ms = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.3} ms"));

@@ -312,9 +312,12 @@ pub async fn read_stream<R: AsyncRead + Unpin>(
     stop: watch::Receiver<bool>,
     options: ReaderOptions,
 ) -> (ReaderEnd, ReaderStats) {
-    let no_reopen: Option<fn() -> Result<(R, String), String>> = None;
+    let no_reopen: Option<Reopen<R>> = None;
     read_stream_reopening(source, no_reopen, tx, stop, options).await
 }
+
+/// A way to reopen a vanished source: the new source and what was opened, or why not.
+pub type Reopen<R> = fn() -> Result<(R, String), String>;
 
 /// [`read_stream`], and when the source ends or fails and `reopen` is given with
 /// [`ReaderOptions::reconnect`] set, the stream stays open: the reader says
@@ -401,8 +404,8 @@ where
                     if lost_at.elapsed() >= policy.timeout {
                         break 'read ReaderEnd::PortLost {
                             message: format!(
-                                "{message}; the board did not come back within {:.0} s",
-                                policy.timeout.as_secs_f64()
+                                "{message}; the board did not come back within {} s",
+                                (policy.timeout.as_secs_f64() * 1e3).round() / 1e3
                             ),
                         };
                     }

@@ -491,3 +491,132 @@ fn reader_over_any_async_read() {
         assert_eq!(stats.dropped_samples, stats.dropped_blocks * 100);
     });
 }
+
+/// Samples of a sine on both channels, as `capture` sends them.
+fn sine(from: usize, n: usize) -> Vec<f64> {
+    (from..from + n).map(|i| (i as f64 * 0.01).sin()).collect()
+}
+
+#[test]
+fn a_rebooted_board_is_realigned_by_the_host_clock() {
+    let mut sim = Simulator::new(SimConfig {
+        clock_start_ns: 9_000_000_000,
+        ..SimConfig::default()
+    })
+    .unwrap();
+    let (mut before, mut after) = (Vec::new(), Vec::new());
+    sim.push_samples(&sine(0, 1000), &sine(0, 1000), &mut before);
+    sim.reboot();
+    sim.push_samples(&sine(1000, 500), &sine(1000, 500), &mut after);
+    let mut dec = StreamDecoder::new();
+    let mut events = Vec::new();
+    let t = std::time::Instant::now();
+    dec.feed_at(&before, t, &mut events);
+    // The first packet after the reboot arrives 0.3 s after the last one before it, and
+    // holds 100 samples (10 ms) acquired just before it left: 2 900 samples were missed.
+    dec.feed_at(
+        &after,
+        t + std::time::Duration::from_millis(300),
+        &mut events,
+    );
+    let blocks: Vec<&SampleBlock> = events
+        .iter()
+        .filter_map(|e| match e {
+            StreamEvent::Samples(b) => Some(b),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(blocks.len(), 15);
+    assert_eq!(blocks[9].t0_ns, 9_000_000_000 + 900 * 100_000);
+    assert_eq!(blocks[10].t0_ns, 9_000_000_000 + (1000 + 2900) * 100_000);
+    assert!(
+        blocks
+            .windows(2)
+            .skip(10)
+            .all(|w| w[1].t0_ns == w[0].t0_ns + 10_000_000)
+    );
+    let st = dec.stats();
+    assert_eq!(
+        (
+            st.clock_realignments,
+            st.estimated_lost_samples,
+            st.lost_samples
+        ),
+        (1, 2900, 2900)
+    );
+    assert_eq!(st.device_resets, 1);
+    assert_eq!(st.samples, 1500);
+}
+
+#[test]
+fn the_reader_reopens_a_port_that_vanished_and_counts_what_it_missed() {
+    use tokio::io::AsyncWriteExt;
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    let mut sim = Simulator::new(SimConfig::default()).unwrap();
+    let (mut first, mut missed, mut second) = (Vec::new(), Vec::new(), Vec::new());
+    sim.push_samples(&sine(0, 1000), &sine(0, 1000), &mut first);
+    sim.push_samples(&sine(1000, 500), &sine(1000, 500), &mut missed);
+    sim.push_samples(&sine(1500, 1000), &sine(1500, 1000), &mut second);
+    rt.block_on(async {
+        let (mut w1, r1) = tokio::io::duplex(1 << 16);
+        let (mut w2, r2) = tokio::io::duplex(1 << 16);
+        w1.write_all(&first).await.unwrap();
+        drop(w1); // the port vanishes after the first part
+        w2.write_all(&second).await.unwrap();
+        drop(w2); // ... and again after the second
+        let mut later = vec![Ok((r2, "second".to_string()))];
+        let mut attempts = 0;
+        // Absent on the first attempt, back on the second, then never again.
+        let reopen = move || {
+            attempts += 1;
+            if attempts == 1 {
+                return Err("no such device".to_string());
+            }
+            later
+                .pop()
+                .unwrap_or_else(|| Err("no such device".to_string()))
+        };
+        let options = ReaderOptions {
+            reconnect: Some(ReconnectOptions {
+                timeout: std::time::Duration::from_millis(400),
+                retry_every: std::time::Duration::from_millis(20),
+            }),
+            ..ReaderOptions::default()
+        };
+        let (tx, mut rx) = tokio::sync::mpsc::channel(1024);
+        let (_stop, stop_rx) = tokio::sync::watch::channel(false);
+        let task = tokio::spawn(read_stream_reopening(
+            r1,
+            Some(reopen),
+            tx,
+            stop_rx,
+            options,
+        ));
+        let mut log = Vec::new();
+        let mut samples = 0;
+        while let Some(msg) = rx.recv().await {
+            match msg {
+                LiveMessage::Block { block, .. } => samples += block.len(),
+                LiveMessage::Waiting { why } => log.push(format!("waiting: {why}")),
+                LiveMessage::Back { reopened, .. } => log.push(format!("back: {reopened:?}")),
+                LiveMessage::Ended { end, stats } => {
+                    log.push(format!("ended: {end:?}"));
+                    assert_eq!(stats.stream.lost_samples, 500);
+                    assert_eq!(stats.stream.gaps, 1);
+                    assert_eq!(stats.stream.lost_packets, 5);
+                }
+                _ => {}
+            }
+        }
+        assert_eq!(samples, 2000);
+        assert_eq!(log.len(), 4, "{log:?}");
+        assert!(log[0].starts_with("waiting: serial port lost"), "{log:?}");
+        assert_eq!(log[1], "back: Some(\"second\")");
+        assert!(log[2].starts_with("waiting: serial port lost"), "{log:?}");
+        assert!(log[3].contains("did not come back within 0.4 s"), "{log:?}");
+        task.await.unwrap();
+    });
+}

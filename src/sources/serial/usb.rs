@@ -105,7 +105,10 @@ mod tests {
         std::fs::write(dev.join("ttyS0"), "").unwrap();
         assert_eq!(usb_serial_number(&dev.join("ttyS0"), &sys), None);
         assert_eq!(usb_serial_number(&dev.join("ttyACM9"), &sys), None);
-        assert_eq!(usb_serial_number(&dev.join("ttyACM1"), &dir.path().join("x")), None);
+        assert_eq!(
+            usb_serial_number(&dev.join("ttyACM1"), &dir.path().join("x")),
+            None
+        );
     }
 
     #[test]
