@@ -719,6 +719,39 @@ mod live_view {
         );
     }
 
+    /// The board drops off: the header and the status line say the session is waiting for
+    /// it, the data so far stays; when it is back, the header follows the stream again.
+    #[test]
+    fn a_board_that_is_away_is_waited_for_in_the_header() {
+        let (tx, rx) = sync_channel(64);
+        let src = LiveSource::new("/dev/ttyACM0", rx, RigSettings::default(), None);
+        let mut app = App::new(Box::new(src), Scene::default(), None);
+        for ev in block(0) {
+            tx.send(ev).expect("send");
+        }
+        tx.send(LiveEvent::Link(Some(
+            "serial port lost: end of file".into(),
+        )))
+        .expect("send");
+        app.tick(Duration::from_millis(10));
+        let text = screen(&draw(&app, 200, 50));
+        assert!(text.contains("⌛ waiting for the board"), "{text}");
+        assert!(
+            text.contains("waiting for the board: serial port lost: end of file"),
+            "{text}"
+        );
+        assert!((app.duration_s() - 0.1).abs() < 1e-9, "the data so far stays");
+        tx.send(LiveEvent::Link(None)).expect("send");
+        for ev in block(1) {
+            tx.send(ev).expect("send");
+        }
+        app.tick(Duration::from_millis(10));
+        let text = screen(&draw(&app, 200, 50));
+        assert!(!text.contains("waiting for the board"), "{text}");
+        assert!(text.contains("● following"), "{text}");
+        assert!((app.duration_s() - 0.2).abs() < 1e-9);
+    }
+
     fn block(k: usize) -> Vec<LiveEvent> {
         let dt = 1e-4;
         let t0 = 100.0 + k as f64 * 0.1; // device clock starts at 100 s
