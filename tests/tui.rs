@@ -692,3 +692,54 @@ fn small_and_wide_terminals_keep_header_help_and_qc_whole() {
         assert_exited_and_restored(&s);
     }
 }
+
+/// CPU ticks (user + system, all threads) the process has used, from `/proc/PID/stat`.
+fn cpu_ticks(pid: u32) -> Option<u64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // The command name may hold spaces: fields are counted after its closing parenthesis.
+    let rest = &stat[stat.rfind(')')? + 1..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    Some(f.get(11)?.parse::<u64>().ok()? + f.get(12)?.parse::<u64>().ok()?)
+}
+
+/// A view doing nothing uses no core: once the bare `wormtouch`'s background work (the
+/// demo's model) is done, the process uses at most 1 % of one core over 5 s (measured as
+/// CPU ticks of all its threads, so a loaded machine does not change the answer).
+#[test]
+fn an_idle_view_uses_at_most_one_percent_of_a_core() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let bin = env!("CARGO_BIN_EXE_wormtouch");
+    let script = format!(
+        "cd {}; WORMTOUCH_CACHE={} exec {bin}",
+        env!("CARGO_MANIFEST_DIR"),
+        dir.path().display()
+    );
+    let tmux = Tmux::start("idle", "e2e", (160, 45), Duration::from_secs(30), &script);
+    tmux.wait_for("replay │ demo.mcap");
+    let pid: u32 = tmux
+        .run(&["list-panes", "-t", "e2e", "-F", "#{pane_pid}"])
+        .trim()
+        .parse()
+        .expect("pane pid");
+    let hz = 100.0; // USER_HZ on Linux
+    let window = Duration::from_secs(5);
+    let started = std::time::Instant::now();
+    let mut last = f64::INFINITY;
+    // The model computes in the background first; then the view should go quiet.
+    while started.elapsed() < Duration::from_secs(240) {
+        let a = cpu_ticks(pid).expect("process alive");
+        std::thread::sleep(window);
+        let b = cpu_ticks(pid).expect("process alive");
+        last = (b - a) as f64 / hz / window.as_secs_f64();
+        if last <= 0.01 {
+            break;
+        }
+    }
+    eprintln!("idle view: {:.2} % of a core over {window:?}", last * 100.0);
+    assert!(
+        last <= 0.01,
+        "an idle view used {:.1} % of a core",
+        last * 100.0
+    );
+    tmux.keys(&["q"]);
+}

@@ -672,6 +672,19 @@ impl App {
         }
     }
 
+    /// Whether the view changes by itself from frame to frame: a replay playing, a live
+    /// stream, a model or a fit computing (their progress). Otherwise nothing on screen
+    /// moves until a key, a resize or a worker's message, and the event loop need not
+    /// draw (an idle view uses no core).
+    pub fn animating(&self) -> bool {
+        self.playing
+            || self.source.kind() == ViewKind::Live
+            || self.fit_job.is_some()
+            || [&self.model_a, &self.model_b]
+                .iter()
+                .any(|m| matches!(m.state, ModelState::Computing(_)))
+    }
+
     /// Advances the replay clock by `elapsed` wall time (live: takes in the stream).
     pub fn tick(&mut self, elapsed: Duration) {
         self.poll_fit();

@@ -51,8 +51,12 @@ impl Drop for RestoreGuard {
     }
 }
 
-/// Time between frames when nothing happens.
+/// Time between frames while the view animates (a replay playing, a stream, progress).
 const FRAME: Duration = Duration::from_millis(33);
+
+/// Longest wait for a key while nothing moves: the view is redrawn only when something
+/// happened, and at least this often.
+const IDLE_FRAME: Duration = Duration::from_millis(500);
 
 /// Runs the app on the terminal until the user quits. `scene_origin` says where scene A
 /// came from (shown in the status bar).
@@ -99,13 +103,22 @@ fn event_loop(
     let mut terminal = ratatui::try_init()?;
     let _guard = RestoreGuard;
     let mut last = Instant::now();
+    let mut last_draw: Option<Instant> = None;
+    // Something happened since the last frame (a key, a resize, a worker's message).
+    let mut happened = true;
     while !app.quit {
-        pump(&mut app, worker.as_ref(), scene_tx.as_ref());
+        happened |= pump(&mut app, worker.as_ref(), scene_tx.as_ref());
         let now = Instant::now();
         app.tick(now - last);
         last = now;
-        terminal.draw(|f| render::draw(&app, f))?;
-        if event::poll(FRAME)? {
+        let animating = app.animating();
+        if happened || animating || last_draw.is_none_or(|t| t.elapsed() >= IDLE_FRAME) {
+            terminal.draw(|f| render::draw(&app, f))?;
+            last_draw = Some(Instant::now());
+            happened = false;
+        }
+        if event::poll(if animating { FRAME } else { IDLE_FRAME })? {
+            happened = true;
             // Take every pending event before the next frame.
             loop {
                 if let Event::Key(key) = event::read()?
@@ -122,8 +135,10 @@ fn event_loop(
     Ok(())
 }
 
-/// Moves queued requests to the worker and the worker's messages into the app.
-pub fn pump(app: &mut App, worker: Option<&Worker>, scene_tx: Option<&Sender<Scene>>) {
+/// Moves queued requests to the worker and the worker's messages into the app; says
+/// whether anything moved (the view then has something new to draw).
+pub fn pump(app: &mut App, worker: Option<&Worker>, scene_tx: Option<&Sender<Scene>>) -> bool {
+    let mut moved = !app.outbox.is_empty() || !app.scene_updates.is_empty();
     match worker {
         Some(w) => {
             for req in app.outbox.drain(..) {
@@ -131,6 +146,7 @@ pub fn pump(app: &mut App, worker: Option<&Worker>, scene_tx: Option<&Sender<Sce
             }
             while let Ok(msg) = w.messages.try_recv() {
                 app.on_worker(msg);
+                moved = true;
             }
         }
         None => app.outbox.clear(),
@@ -140,4 +156,5 @@ pub fn pump(app: &mut App, worker: Option<&Worker>, scene_tx: Option<&Sender<Sce
             let _ = tx.send(scene);
         }
     }
+    moved
 }
