@@ -736,6 +736,33 @@ fn one_sweep(rec: &Recording) -> (Vec<f64>, Vec<std::ops::Range<usize>>) {
     (cmd.samples.clone(), sweeps[0].gap_ranges(cmd))
 }
 
+/// `live --headless --json --no-predict` on `port`, recording to `mcap`, for up to 20 s,
+/// with `extra` arguments.
+fn record_headless(port: &str, mcap: &Path, extra: &[&str]) -> (Output, Value) {
+    let mut args = vec!["--port", port, "--headless", "--duration", "20", "--json"];
+    args.extend_from_slice(&["--no-predict", "--record", mcap.to_str().unwrap()]);
+    args.extend_from_slice(extra);
+    live(&args)
+}
+
+/// `device-sim` playing `protocol` behind the link `dir/board`, dropping off at `drop_at`
+/// s, with `extra` arguments; its report goes to `dir/sim.json`.
+fn spawn_dropping_sim(
+    protocol: &Path,
+    dir: &Path,
+    drop_at: &str,
+    extra: &[&str],
+) -> (Child, String, PathBuf) {
+    let report = dir.join("sim.json");
+    let link = dir.join("board");
+    let mut args = vec!["--link", link.to_str().unwrap(), "--drop-at", drop_at];
+    args.extend_from_slice(&["--report", report.to_str().unwrap()]);
+    args.extend_from_slice(extra);
+    let (sim, port) = spawn_sim(protocol, &args);
+    assert_eq!(port, link.display().to_string());
+    (sim, port, report)
+}
+
 /// The board drops off the line mid-sweep (its port closes, as an unplug) and comes back
 /// 0.5 s later on a new terminal behind the same link, its clock running on: `live` keeps
 /// the session open, says it is waiting, reopens the link, and records into the same file.
@@ -745,36 +772,14 @@ fn one_sweep(rec: &Recording) -> (Vec<f64>, Vec<std::ops::Range<usize>>) {
 fn a_board_that_drops_off_and_comes_back_is_one_session() {
     let dir = tempfile::tempdir().unwrap();
     let protocol = write_one_long_sweep(dir.path());
-    let report = dir.path().join("sim.json");
     let mcap = dir.path().join("replugged.mcap");
-    let link = dir.path().join("board");
-    let (mut sim, port) = spawn_sim(
+    let (mut sim, port, report) = spawn_dropping_sim(
         &protocol,
-        &[
-            "--link",
-            link.to_str().unwrap(),
-            "--drop-at",
-            "1.0",
-            "--back-after",
-            "0.5",
-            "--linger",
-            "0.1",
-            "--report",
-            report.to_str().unwrap(),
-        ],
+        dir.path(),
+        "1.0",
+        &["--back-after", "0.5", "--linger", "0.1"],
     );
-    assert_eq!(port, link.display().to_string());
-    let (out, stats) = live(&[
-        "--port",
-        &port,
-        "--headless",
-        "--duration",
-        "20",
-        "--json",
-        "--no-predict",
-        "--record",
-        mcap.to_str().unwrap(),
-    ]);
+    let (out, stats) = record_headless(&port, &mcap, &[]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{err}");
     assert!(err.contains("waiting for the board"), "{err}");
@@ -830,16 +835,12 @@ fn a_board_that_drops_off_and_comes_back_is_one_session() {
 fn a_rebooted_board_is_realigned_onto_the_session() {
     let dir = tempfile::tempdir().unwrap();
     let protocol = write_one_long_sweep(dir.path());
-    let report = dir.path().join("sim.json");
     let mcap = dir.path().join("rebooted.mcap");
-    let link = dir.path().join("board");
-    let (mut sim, port) = spawn_sim(
+    let (mut sim, port, report) = spawn_dropping_sim(
         &protocol,
+        dir.path(),
+        "1.0",
         &[
-            "--link",
-            link.to_str().unwrap(),
-            "--drop-at",
-            "1.0",
             "--back-after",
             "0.5",
             "--reboot",
@@ -847,21 +848,9 @@ fn a_rebooted_board_is_realigned_onto_the_session() {
             "5",
             "--linger",
             "0.1",
-            "--report",
-            report.to_str().unwrap(),
         ],
     );
-    let (out, stats) = live(&[
-        "--port",
-        &port,
-        "--headless",
-        "--duration",
-        "20",
-        "--json",
-        "--no-predict",
-        "--record",
-        mcap.to_str().unwrap(),
-    ]);
+    let (out, stats) = record_headless(&port, &mcap, &[]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{err}");
     assert!(wait_with_timeout(&mut sim, Duration::from_secs(10)).success());
@@ -921,34 +910,10 @@ fn a_rebooted_board_is_realigned_onto_the_session() {
 fn a_board_that_stays_away_ends_the_session_after_the_timeout() {
     let dir = tempfile::tempdir().unwrap();
     let protocol = write_one_long_sweep(dir.path());
-    let report = dir.path().join("sim.json");
     let mcap = dir.path().join("gone.mcap");
-    let link = dir.path().join("board");
-    let (mut sim, port) = spawn_sim(
-        &protocol,
-        &[
-            "--link",
-            link.to_str().unwrap(),
-            "--drop-at",
-            "0.6",
-            "--report",
-            report.to_str().unwrap(),
-        ],
-    );
+    let (mut sim, port, report) = spawn_dropping_sim(&protocol, dir.path(), "0.6", &[]);
     let started = Instant::now();
-    let (out, stats) = live(&[
-        "--port",
-        &port,
-        "--headless",
-        "--duration",
-        "20",
-        "--json",
-        "--no-predict",
-        "--reconnect-timeout",
-        "1",
-        "--record",
-        mcap.to_str().unwrap(),
-    ]);
+    let (out, stats) = record_headless(&port, &mcap, &["--reconnect-timeout", "1"]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{err}");
     assert!(err.contains("did not come back within 1 s"), "{err}");
@@ -1079,19 +1044,7 @@ fn a_full_disk_keeps_what_was_flushed() {
             report.to_str().unwrap(),
         ],
     );
-    let (out, stats) = live(&[
-        "--port",
-        &port,
-        "--headless",
-        "--duration",
-        "20",
-        "--json",
-        "--no-predict",
-        "--flush-ms",
-        "100",
-        "--record",
-        mcap.to_str().unwrap(),
-    ]);
+    let (out, stats) = record_headless(&port, &mcap, &["--flush-ms", "100"]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(wait_with_timeout(&mut sim, Duration::from_secs(10)).success());
     assert_eq!(out.status.code(), Some(1), "{err}");
