@@ -6,6 +6,8 @@
 //! * `measure`: stimulus detection from the command and response measurement as the lab's
 //!   analysis does them ([`detect_stimuli`], [`measure_responses`], [`measure_sweep`] on
 //!   plain slices, so recorded and predicted currents go through the same code).
+//! * `peaks`: the exact peak after each movement of a noise-free depth trace, relative to
+//!   the current before it ([`find_peaks`]; what a prediction reports of itself).
 //! * `exclusions`: the sweep-exclusion sidecar beside a recording ([`Exclusions`]).
 //! * `metadata`: the lab's per-cell metadata sheet and `--where` filters ([`MetadataSheet`]).
 //! * `fit`: single-exponential fits by variable projection ([`fit_exponential`]).
@@ -14,6 +16,7 @@ mod exclusions;
 mod fit;
 mod measure;
 mod metadata;
+mod peaks;
 mod qc;
 
 pub use exclusions::{ExclusionError, Exclusions, SweepKey, sidecar_path};
@@ -24,6 +27,7 @@ pub use measure::{
     stimuli_of_sweep, sure_threshold,
 };
 pub use metadata::{MetadataError, MetadataSheet, WhereFilter, normalize_header};
+pub use peaks::{Peak, PeakKind, find_peaks, movements};
 pub use qc::{
     BaselineSource, BaselineWindow, CURRENT_CLAMP_REASON, QcRow, QcSettings, baseline_window,
     holding_current_pa, is_current_clamp, judge, qc_recording, settle_start_ms,

@@ -35,7 +35,7 @@ use crate::mechanics::{self, Control, DeformationLibrary, SolveError};
 use crate::predict::{PredictError, PredictOptions, predict_sweep};
 use crate::protocol::Protocol;
 use crate::rig::RigSettings;
-use crate::scene::{MeshPreset, Scene};
+use crate::scene::{MeshPreset, Scene, SceneError};
 use crate::sources::mcap_session::{
     SessionAttachment, SessionCompression, SessionError, WriteSummary, rig_map, write_recording,
 };
@@ -74,6 +74,9 @@ pub enum DemoError {
     /// Writing the session failed.
     #[error("demo: {0}")]
     Write(#[from] SessionError),
+    /// The demo scene has no key or no TOML text.
+    #[error("demo: {0}")]
+    Scene(#[from] SceneError),
 }
 
 /// The scene the demo's current is predicted with: the default scene on the `fast` mesh
@@ -325,7 +328,7 @@ pub fn demo_recording(
     metadata.insert("synthetic".into(), "true".into());
     metadata.insert("generator".into(), format!("wormtouch demo, seed {seed}"));
     metadata.insert("current_source".into(), CURRENT_SOURCE.into());
-    metadata.insert("model.scene_key".into(), scene.key());
+    metadata.insert("model.scene_key".into(), scene.key()?);
     metadata.insert("model.library_key".into(), library.scene_key.clone());
     metadata.insert("model.preset".into(), scene.mechanics.preset.to_string());
     metadata.insert("model.realizations".into(), DEMO_REALIZATIONS.to_string());
@@ -353,16 +356,16 @@ pub fn demo_recording(
 }
 
 /// The attachments of the demo: each protocol file it played and the demo scene.
-pub fn demo_attachments() -> Vec<SessionAttachment> {
+pub fn demo_attachments() -> Result<Vec<SessionAttachment>, DemoError> {
     let mut out: Vec<SessionAttachment> = [STEPS, PRE_INDENTED, SINES]
         .iter()
         .map(|f| SessionAttachment::toml(f.file, f.text))
         .collect();
     out.push(SessionAttachment::toml(
         "scene.toml",
-        &demo_scene().to_toml_string(),
+        &demo_scene().to_toml_string()?,
     ));
-    out
+    Ok(out)
 }
 
 /// Generates the demo on the library in `cache_dir` (solved there if missing) and writes
@@ -372,7 +375,7 @@ pub fn write_demo(path: &Path, seed: u64, cache_dir: &Path) -> Result<WriteSumma
     Ok(write_recording(
         path,
         &demo_recording(seed, &library)?,
-        &demo_attachments(),
+        &demo_attachments()?,
         SessionCompression::Zstd,
     )?)
 }
@@ -486,7 +489,7 @@ mod tests {
 
     #[test]
     fn protocol_attachments_are_the_shipped_files() {
-        let a = demo_attachments();
+        let a = demo_attachments().unwrap();
         assert_eq!(a.len(), 4);
         let shipped = std::fs::read(concat!(
             env!("CARGO_MANIFEST_DIR"),

@@ -12,7 +12,7 @@
 //! independently and combined in index order, one sample at a time.
 //!
 //! [`predict_sweep`] does the whole-stimulus case, sizing the depth tables to the deepest
-//! depth the stimulus reaches, and finds the on and off [`peaks`].
+//! depth the stimulus reaches, and finds the on and off peaks ([`crate::analysis::find_peaks`]).
 
 use std::sync::Arc;
 
@@ -23,10 +23,10 @@ use crate::mechanics::{DeformationLibrary, LibraryError};
 use crate::scene::Scene;
 
 pub mod live;
-pub mod peaks;
 pub mod speed;
 
-pub use peaks::{Peak, PeakKind, find_peaks};
+/// A prediction's peaks are measured by the analysis stage ([`crate::analysis::find_peaks`]).
+pub use crate::analysis::{Peak, PeakKind, find_peaks};
 
 /// Choices of a prediction that are not part of the scene.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -49,6 +49,9 @@ pub enum PredictError {
     /// The stimulus is unusable.
     #[error("stimulus: {0}")]
     Stimulus(String),
+    /// The scene has no key (it does not serialize).
+    #[error("{0}")]
+    Scene(#[from] crate::scene::SceneError),
 }
 
 /// One block of predicted current.
@@ -114,7 +117,7 @@ impl Predictor {
             sample_rate_hz,
             next_sample: 0,
             sub_ratio: scene.channels.i_sub_ratio,
-            scene_key: scene.key(),
+            scene_key: scene.key()?,
         })
     }
 

@@ -46,6 +46,15 @@ pub enum SceneError {
         /// What was expected, e.g. `expected 0 ≤ pressure_kpa ≤ 200`.
         expected: String,
     },
+    /// The scene (or one of its sections) did not serialize, so it has no key or no TOML
+    /// text: the caller must not compare, cache or write it under a made-up one.
+    #[error("scene: cannot write {what}: {message}")]
+    Serialize {
+        /// What was being written, e.g. `the canonical JSON of the mechanics section`.
+        what: &'static str,
+        /// The serializer's message.
+        message: String,
+    },
 }
 
 /// How the lower part of the body wall is held (MODEL.md section 1).
@@ -437,29 +446,42 @@ impl Scene {
         Ok(())
     }
 
-    /// Hex SHA-256 of the whole scene's canonical JSON: same key, same prediction.
-    pub fn key(&self) -> String {
-        hash_json(self)
+    /// Hex SHA-256 of the whole scene's canonical JSON: same key, same prediction. An
+    /// error if the scene does not serialize.
+    pub fn key(&self) -> Result<String, SceneError> {
+        hash_json(self, "the canonical JSON of the scene")
     }
 
     /// Hex SHA-256 of the mechanics section alone: the deformation library depends on
     /// nothing else (the library covers a patch of angles, so the neuron angle is not in it).
-    pub fn mechanics_key(&self) -> String {
-        hash_json(&self.mechanics)
+    /// An error if the section does not serialize.
+    pub fn mechanics_key(&self) -> Result<String, SceneError> {
+        hash_json(
+            &self.mechanics,
+            "the canonical JSON of the mechanics section",
+        )
     }
 
-    /// The scene as TOML text (for attachments and `--print-scene`).
-    pub fn to_toml_string(&self) -> String {
-        toml::to_string(self).unwrap_or_default()
+    /// The scene as TOML text (for attachments and `--print-scene`); an error if it does
+    /// not serialize as TOML.
+    pub fn to_toml_string(&self) -> Result<String, SceneError> {
+        toml::to_string(self).map_err(|e| SceneError::Serialize {
+            what: "the scene as TOML",
+            message: e.to_string(),
+        })
     }
 }
 
-fn hash_json<T: Serialize>(value: &T) -> String {
-    // serde_json of plain structs is deterministic (fields in declaration order), and
-    // floats print in shortest round-trip form, so equal scenes hash equal.
-    let bytes = serde_json::to_vec(value).unwrap_or_default();
-    let digest = Sha256::digest(&bytes);
-    hex::encode(digest)
+/// Hex SHA-256 of `value`'s JSON. serde_json of plain structs is deterministic (fields in
+/// declaration order) and floats print in shortest round-trip form, so equal scenes hash
+/// equal; a value that does not serialize (a map with non-string keys, a failing custom
+/// `Serialize`) is an error naming `what`, never the hash of an empty input.
+fn hash_json<T: Serialize>(value: &T, what: &'static str) -> Result<String, SceneError> {
+    let bytes = serde_json::to_vec(value).map_err(|e| SceneError::Serialize {
+        what,
+        message: e.to_string(),
+    })?;
+    Ok(hex::encode(Sha256::digest(&bytes)))
 }
 
 #[cfg(test)]
@@ -517,10 +539,10 @@ mod tests {
         );
         // A profile changes the scene key only where it departs from the defaults.
         let mut scene = Scene::default();
-        let key = scene.key();
+        let key = scene.key().unwrap();
         scene.rig = rig("rigs/paper.toml");
         scene.rig.name.clear();
-        assert_eq!(scene.key(), key);
+        assert_eq!(scene.key().unwrap(), key);
         let dir = tempfile::tempdir().unwrap();
         let bare = dir.path().join("bare.toml");
         std::fs::write(&bare, "[mechanics]\npressure_kpa = 1.6\n").unwrap();
@@ -536,11 +558,37 @@ mod tests {
     fn keys_change_with_content() {
         let a = Scene::default();
         let mut b = Scene::default();
-        assert_eq!(a.key(), b.key());
+        let key = |s: &Scene| s.key().unwrap();
+        let mech = |s: &Scene| s.mechanics_key().unwrap();
+        assert_eq!(key(&a), key(&b));
         b.neuron.angle_deg = 10.0;
-        assert_ne!(a.key(), b.key());
-        assert_eq!(a.mechanics_key(), b.mechanics_key());
+        assert_ne!(key(&a), key(&b));
+        assert_eq!(mech(&a), mech(&b));
         b.mechanics.pressure_kpa = 1.6;
-        assert_ne!(a.mechanics_key(), b.mechanics_key());
+        assert_ne!(mech(&a), mech(&b));
+    }
+
+    /// The key is the SHA-256 of the canonical JSON: the digest of the empty input (what
+    /// an unserializable scene used to hash to) is never a key, and a value that does not
+    /// serialize is an error naming what was being hashed.
+    #[test]
+    fn key_is_the_digest_of_the_json_and_a_failure_is_an_error() {
+        let scene = Scene::default();
+        let json = serde_json::to_vec(&scene).unwrap();
+        assert_eq!(scene.key().unwrap(), hex::encode(Sha256::digest(&json)));
+        // SHA-256 of no bytes (FIPS 180-2 test vector).
+        let empty = "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855";
+        assert_ne!(scene.key().unwrap(), empty);
+        let mut bad = std::collections::BTreeMap::new();
+        bad.insert((1u8, 2u8), 3.0f64);
+        match hash_json(&bad, "a test map") {
+            Err(SceneError::Serialize { what, message }) => {
+                assert_eq!(what, "a test map");
+                assert!(message.contains("key must be a string"), "{message}");
+            }
+            other => panic!("expected a serialize error, got {other:?}"),
+        }
+        let text = scene.to_toml_string().unwrap();
+        assert_eq!(Scene::from_toml_str(&text, "<written>").unwrap(), scene);
     }
 }

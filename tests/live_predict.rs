@@ -184,7 +184,10 @@ fn scene_swap_mid_stream_is_exact_at_a_reported_boundary() {
     let mut scene_b = Scene::default();
     scene_b.mechanics.pressure_kpa = 1.6;
     scene_b.channels.seed = 7;
-    assert_ne!(scene_a.mechanics_key(), scene_b.mechanics_key());
+    assert_ne!(
+        scene_a.mechanics_key().unwrap(),
+        scene_b.mechanics_key().unwrap()
+    );
     let mut options = PredictOptions::default();
     options.ensemble.realizations = Some(2);
     let lib_a = Arc::new(Dimple::default().library(10.0, 21));
@@ -301,7 +304,7 @@ fn scene_swap_mid_stream_is_exact_at_a_reported_boundary() {
     // (b) One swap, at the first sample of a block the stream delivered, said so.
     assert_eq!(stage.swaps.len(), 1, "{:?}", stage.swaps);
     let swap = &stage.swaps[0];
-    assert_eq!(swap.scene_key, scene_b.key());
+    assert_eq!(swap.scene_key, scene_b.key().unwrap());
     let k_swap = fed
         .iter()
         .position(|b| b.t0_ns == swap.at_ns)

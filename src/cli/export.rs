@@ -67,6 +67,9 @@ pub struct ExportArgs {
 /// The --predict model: the scene and a library deep enough for the sweeps seen so far.
 struct Model {
     scene: Scene,
+    /// The scene's key and TOML text, written (or failed) once, before any export.
+    scene_key: String,
+    scene_toml: String,
     origin: String,
     library: Option<(Arc<DeformationLibrary>, f64)>,
     options: PredictOptions,
@@ -91,8 +94,8 @@ impl SweepPredictor for Model {
 
     fn scene(&self) -> (String, String, String) {
         (
-            self.scene.key(),
-            self.scene.to_toml_string(),
+            self.scene_key.clone(),
+            self.scene_toml.clone(),
             self.origin.clone(),
         )
     }
@@ -132,6 +135,8 @@ pub fn run(args: ExportArgs) -> anyhow::Result<ExitCode> {
             "<scene>"
         })?;
         Some(Model {
+            scene_key: scene.key()?,
+            scene_toml: scene.to_toml_string()?,
             scene,
             origin: origin.label(),
             library: None,

@@ -351,7 +351,7 @@ fn write_scene(path: &Path, fit: &ChannelFit, file: &str, series: &[String]) -> 
         fit.realizations.len(),
         fit.rms_residual_pa
     );
-    text.push_str(&fit.scene.to_toml_string());
+    text.push_str(&fit.scene.to_toml_string()?);
     let tmp = path.with_extension("toml.tmp");
     std::fs::write(&tmp, &text).with_context(|| format!("cannot write {}", tmp.display()))?;
     std::fs::rename(&tmp, path).with_context(|| format!("cannot write {}", path.display()))?;

@@ -382,16 +382,19 @@ pub fn run(args: MeasureArgs) -> anyhow::Result<ExitCode> {
     out.cells = group_cells(&out.rows, &cell_meta);
     out.pooled = pool(&out.cells);
     out.on_off = on_off(&out.rows);
-    out.prediction = model.as_ref().map(|m| PredictionInfo {
-        scene: args
-            .scene
-            .as_ref()
-            .map(|p| p.display().to_string())
-            .unwrap_or_default(),
-        scene_key: m.scene.key(),
-        realizations: m.scene.channels.realizations,
-        settings: "EnsembleOptions::fast() (0.01 pA/realization error budget, tabulated chain)",
-    });
+    out.prediction = match &model {
+        Some(m) => Some(PredictionInfo {
+            scene: args
+                .scene
+                .as_ref()
+                .map(|p| p.display().to_string())
+                .unwrap_or_default(),
+            scene_key: m.scene.key()?,
+            realizations: m.scene.channels.realizations,
+            settings: "EnsembleOptions::fast() (0.01 pA/realization error budget, tabulated chain)",
+        }),
+        None => None,
+    };
     if let Some(path) = &args.csv {
         write_csv(path, &out.rows)
             .with_context(|| format!("{}: cannot write CSV", path.display()))?;

@@ -25,14 +25,14 @@ pub fn run(args: SceneArgs) -> anyhow::Result<ExitCode> {
     if args.json {
         let doc = serde_json::json!({
             "scene": scene,
-            "key": scene.key(),
-            "mechanics_key": scene.mechanics_key(),
+            "key": scene.key()?,
+            "mechanics_key": scene.mechanics_key()?,
         });
         super::print_json(&doc)?;
     } else {
-        print!("{}", scene.to_toml_string());
-        println!("# key           = {}", scene.key());
-        println!("# mechanics_key = {}", scene.mechanics_key());
+        print!("{}", scene.to_toml_string()?);
+        println!("# key           = {}", scene.key()?);
+        println!("# mechanics_key = {}", scene.mechanics_key()?);
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -225,7 +225,11 @@ impl PredictStage {
             let generation = changes.generation;
             let (tx, rx) = std::sync::mpsc::channel();
             changes.pending = Some(rx);
-            let same_mechanics = scene.mechanics_key() == setup.scene.mechanics_key();
+            // A scene without a mechanics key is prepared afresh, and its predictor reports why.
+            let same_mechanics = matches!(
+                (scene.mechanics_key(), setup.scene.mechanics_key()),
+                (Ok(a), Ok(b)) if a == b
+            );
             let old_library = setup.library.clone();
             let options = setup.options.clone();
             let dt_ns = self.predictor.as_ref().map_or(100_000, |(dt, _)| *dt);
@@ -280,7 +284,7 @@ impl PredictStage {
                             .unwrap_or_default();
                         self.swaps.push(SceneSwap {
                             at_ns,
-                            scene_key: p.setup.scene.key(),
+                            scene_key: p.predictor.scene_key().to_string(),
                         });
                         (changes.status)(StageEvent::SceneApplied {
                             what: format!(

@@ -3,7 +3,7 @@
 //!
 //! A prediction row's records are one per sweep of its protocol: the depth reached and the
 //! on and off peaks of the mean current (relative to the current before each movement,
-//! `predict::find_peaks`). A mech row's records are its force–indentation curve. Neither
+//! `analysis::find_peaks`). A mech row's records are its force–indentation curve. Neither
 //! carries anything that varies from run to run (wall time and whether the library came
 //! from the cache go into the shard's `info`), so the records of a local run and of a
 //! Slurm array are equal.
@@ -15,10 +15,11 @@ use std::time::Instant;
 use super::SweepError;
 use super::plan::{Job, LibrarySource};
 use super::record::Record;
+use crate::analysis::PeakKind;
 use crate::channels::EnsembleOptions;
 use crate::channels::synthetic::Dimple;
 use crate::mechanics::{self, Control, DeformationLibrary};
-use crate::predict::{PeakKind, PredictOptions, depth_from_force, predict_sweep};
+use crate::predict::{PredictOptions, depth_from_force, predict_sweep};
 use crate::protocol::{Clamp, Protocol};
 use crate::scene::{MechanicsScene, Scene};
 

@@ -58,11 +58,11 @@ pub fn measure_peaks(current: &TraceData, drive_um: &[f64], drive_rate_hz: f64) 
 }
 
 /// Times of the stimulus edges of a depth trace sampled at `rate_hz` (t = 0 at its first
-/// sample), s: where each movement of [`crate::predict::peaks::movements`] (the same cut
+/// sample), s: where each movement of [`crate::analysis::movements`] (the same cut
 /// the peak finder makes) starts (its first moved sample) and ends (its last moving
 /// sample), sorted; a step's two edges are one time.
 pub fn stimulus_edges_s(drive_um: &[f64], rate_hz: f64) -> Vec<f64> {
-    let mut t: Vec<f64> = crate::predict::peaks::movements(drive_um)
+    let mut t: Vec<f64> = crate::analysis::movements(drive_um)
         .into_iter()
         .flat_map(|(s, e, _)| [s as f64 / rate_hz, e as f64 / rate_hz])
         .collect();

@@ -192,7 +192,7 @@ fn write_atomic(path: &Path, text: &str) -> Result<PathBuf, String> {
 pub fn save_scene(scene: &Scene, path: &Path) -> Result<PathBuf, String> {
     let text = format!(
         "# wormtouch scene, saved from the terminal app\n{}",
-        scene.to_toml_string()
+        scene.to_toml_string().map_err(|e| e.to_string())?
     );
     let back = Scene::from_toml_str(&text, &path.display().to_string())
         .map_err(|e| format!("the scene does not read back: {e}"))?;
@@ -274,7 +274,7 @@ mod tests {
         // Everything else is the default scene's.
         assert_eq!(back.channels.g1, 1500.0);
         assert_eq!(back.rig.volts_per_um, 0.418);
-        assert_eq!(back.key(), s.key());
+        assert_eq!(back.key().unwrap(), s.key().unwrap());
         // No temporary file is left beside it.
         let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
         assert_eq!(names.len(), 1);

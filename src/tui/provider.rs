@@ -141,7 +141,10 @@ impl<L: LibrarySource> PredictionProvider for SanzeniModel<L> {
     ) -> Result<ModelResult, ModelError> {
         let scene = &input.scene;
         let w_max = depth_range_um(input);
-        let key = (scene.mechanics_key(), w_max.to_bits());
+        let mechanics_key = scene
+            .mechanics_key()
+            .map_err(|e| ModelError::Failed(e.to_string()))?;
+        let key = (mechanics_key, w_max.to_bits());
         let lib = match self.memo.get(&key) {
             Some(lib) => Arc::clone(lib),
             None => {

@@ -57,10 +57,8 @@ pub fn recording_scene(
             let text =
                 std::str::from_utf8(&data).map_err(|e| format!("{origin}: not UTF-8 text: {e}"))?;
             let scene = Scene::from_toml_str(text, &origin).map_err(|e| e.to_string())?;
-            let matches_model_key = recording
-                .metadata
-                .get("model.scene_key")
-                .map(|k| *k == scene.key());
+            let key = scene.key().map_err(|e| format!("{origin}: {e}"))?;
+            let matches_model_key = recording.metadata.get("model.scene_key").map(|k| *k == key);
             return Ok(Some(RecordingScene {
                 scene,
                 matches_model_key,

@@ -270,7 +270,10 @@ fn replay_uses_the_recordings_own_scene_and_cell_seeds() {
     );
     assert_eq!(scene.channels.g1.to_string(), rec.metadata["model.g1"]);
     // Why it matters: the default scene is another model.
-    assert_ne!(scene.mechanics_key(), Scene::default().mechanics_key());
+    assert_ne!(
+        scene.mechanics_key().unwrap(),
+        Scene::default().mechanics_key().unwrap()
+    );
     let seeds: Vec<u64> = rec
         .all_series()
         .map(|(_, s)| s.metadata[REALIZATION_SEED_KEY].parse().expect("seed"))

@@ -49,16 +49,17 @@ pub struct ModelRequest {
 }
 
 impl ModelRequest {
-    /// Cache key: the scene's key plus a hash of the stimulus and its rate.
-    pub fn cache_key(&self) -> String {
+    /// Cache key: the scene's key plus a hash of the stimulus and its rate; an error when
+    /// the scene has no key.
+    pub fn cache_key(&self) -> Result<String, crate::scene::SceneError> {
         let mut h = Sha256::new();
-        h.update(self.input.scene.key().as_bytes());
+        h.update(self.input.scene.key()?.as_bytes());
         h.update(self.input.sample_rate_hz.to_le_bytes());
         h.update([u8::from(self.input.force_clamp)]);
         for v in self.input.depth_um.iter() {
             h.update(v.to_le_bytes());
         }
-        hex::encode(h.finalize())
+        Ok(hex::encode(h.finalize()))
     }
 }
 
@@ -198,7 +199,20 @@ fn worker_loop(
             }
         };
         let (slot, generation) = (request.slot, request.generation);
-        let key = request.cache_key();
+        let key = match request.cache_key() {
+            Ok(key) => key,
+            Err(e) => {
+                let msg = WorkerMsg::Failed {
+                    slot,
+                    generation,
+                    error: e.to_string(),
+                };
+                if tx.send(msg).is_err() {
+                    return;
+                }
+                continue;
+            }
+        };
         if let Some(hit) = cache.get(&key) {
             let msg = WorkerMsg::Done {
                 slot,

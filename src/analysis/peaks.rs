@@ -1,4 +1,16 @@
-//! On and off peaks of a predicted (or recorded) current, located from the stimulus.
+//! On and off peaks of every movement of a noise-free depth trace: the model's own answer,
+//! beside the lab's measurement in [`super::measure`].
+//!
+//! The two answer different questions, so both are here, in the one analysis stage:
+//! [`super::measure_sweep`] is what the lab's analysis reports for a sweep (leak subtracted,
+//! 1 ms smoothing, a SURE detection threshold, on and off = the first and second stimulus
+//! found in a noisy command): it is how a recording and a prediction are compared
+//! (`wormtouch measure`, with `--scene` for the prediction, and the replay view's marks).
+//! [`find_peaks`] is the exact peak of a noise-free current after each movement of the
+//! exact depth the model was given (every step of a staircase, every half-cycle of a sine),
+//! relative to the current just before that movement: what `Prediction::peaks`, `predict`'s
+//! summary, the sweep rows and the behaviour tests report. On a clean step response the
+//! two agree to within the smoothing (`agrees_with_the_lab_measurement_on_a_clean_step`).
 //!
 //! The stimulus is cut into movements: maximal runs of samples in which the depth moves
 //! in one direction, ignoring wiggles smaller than 2 % of the largest movement (filter
@@ -120,6 +132,90 @@ pub fn find_peaks(depth_um: &[f64], current_pa: &[f64], sample_rate_hz: f64) -> 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::analysis::{DetectParams, PeakParams, measure_sweep};
+
+    /// A step 20 → 220 ms (10 kHz) and a noise-free response
+    /// I(t) = −A (e^{−t/τd} − e^{−t/τr}) after each edge: its analytic peak lies at
+    /// t* = τr τd ln(τd/τr) / (τd − τr) with value −A ((τr/τd)^{τr/(τd−τr)} − (τr/τd)^{τd/(τd−τr)}).
+    /// Both measurements find it: `find_peaks` exactly (to the sample), the lab's path to
+    /// within its 1 ms smoothing.
+    #[test]
+    fn agrees_with_the_lab_measurement_on_a_clean_step() {
+        let (rate, n) = (10_000.0, 4000);
+        let (on_at, off_at) = (200usize, 2200usize);
+        let (a, tr, td) = (60.0, 1.0, 8.0); // pA, ms, ms
+        let pulse = |t_ms: f64| {
+            if t_ms < 0.0 {
+                0.0
+            } else {
+                -a * ((-t_ms / td).exp() - (-t_ms / tr).exp())
+            }
+        };
+        let depth: Vec<f64> = (0..n)
+            .map(|i| {
+                if (on_at..off_at).contains(&i) {
+                    5.0
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let current: Vec<f64> = (0..n)
+            .map(|i| {
+                let t = i as f64 * 1e3 / rate;
+                -3.0 + pulse(t - on_at as f64 * 0.1) + 0.5 * pulse(t - off_at as f64 * 0.1)
+            })
+            .collect();
+        let t_star = tr * td * (td / tr).ln() / (td - tr);
+        let r = tr / td;
+        let i_star = -a * (r.powf(tr / (td - tr)) - r.powf(td / (td - tr)));
+        let exact = find_peaks(&depth, &current, rate);
+        assert_eq!(exact.len(), 2, "{exact:?}");
+        assert_eq!(exact[0].kind, PeakKind::On);
+        assert_eq!(exact[1].kind, PeakKind::Off);
+        // The peak sample is within half a sample of t*, its value within the curvature
+        // over that half sample (< 0.1 % here).
+        assert!((exact[0].t_ms - (20.0 + t_star)).abs() <= 0.05, "{exact:?}");
+        assert!(
+            (exact[0].current_pa / i_star - 1.0).abs() < 1e-3,
+            "{exact:?}"
+        );
+        assert!(
+            (exact[1].current_pa / (0.5 * i_star) - 1.0).abs() < 2e-3,
+            "{exact:?}"
+        );
+        let lab = measure_sweep(
+            &depth,
+            rate,
+            &current,
+            rate,
+            &DetectParams::default(),
+            &PeakParams::default(),
+        )
+        .unwrap();
+        let (on, off) = (
+            lab.measurement.on().unwrap(),
+            lab.measurement.off().unwrap(),
+        );
+        assert!(on.detected && off.detected);
+        // 1 ms boxcar of a peak this broad: a few per cent lower, at the same time ± 0.5 ms.
+        assert!(
+            (on.peak_pa / exact[0].current_pa - 1.0).abs() < 0.05,
+            "{on:?}"
+        );
+        assert!(
+            (off.peak_pa / exact[1].current_pa - 1.0).abs() < 0.05,
+            "{off:?}"
+        );
+        assert!(
+            (on.peak_time_ms.unwrap() - exact[0].t_ms).abs() <= 0.5,
+            "{on:?}"
+        );
+        assert!(
+            (off.peak_time_ms.unwrap() - exact[1].t_ms).abs() <= 0.5,
+            "{off:?}"
+        );
+    }
 
     #[test]
     fn step_gives_one_on_and_one_off_peak() {
