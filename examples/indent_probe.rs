@@ -11,8 +11,8 @@
 use wormtouch::mechanics::reference::eq12_force_un;
 use wormtouch::mechanics::solver::no_observer;
 use wormtouch::mechanics::{IndentationModel, MeshParams, NewtonParams};
-use wormtouch::scene::{MechanicsScene, MeshPreset};
 use wormtouch::predict::speed::cpu_time_s as cpu_s;
+use wormtouch::scene::{MechanicsScene, MeshPreset};
 
 fn main() {
     let env = |k: &str, d: f64| {

@@ -153,10 +153,24 @@ pub fn select(only: Option<&str>) -> Result<Vec<(&'static str, Builder)>, Figure
 /// fig6's caption and leaves the others): the files hold every figure group found, in
 /// paper order.
 pub fn write_captions(dir: &Path, figures: &[Figure]) -> Result<Vec<PathBuf>, FigureError> {
-    let mut entries: Vec<serde_json::Value> = std::fs::read(dir.join("captions.json"))
-        .ok()
-        .and_then(|bytes| serde_json::from_slice(&bytes).ok())
-        .unwrap_or_default();
+    // No file yet: no earlier entries. A file that does not read or parse is an error, not
+    // silently replaced with this run's entries alone.
+    let json_path = dir.join("captions.json");
+    let mut entries: Vec<serde_json::Value> = match std::fs::read(&json_path) {
+        Ok(bytes) => serde_json::from_slice(&bytes).map_err(|e| FigureError::Draw {
+            path: json_path.display().to_string(),
+            message: format!(
+                "earlier captions do not parse (remove the file to start afresh): {e}"
+            ),
+        })?,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Vec::new(),
+        Err(source) => {
+            return Err(FigureError::Io {
+                path: json_path.display().to_string(),
+                source,
+            });
+        }
+    };
     for f in figures {
         let entry = serde_json::json!({ "id": f.id, "title": f.title, "caption": f.caption, "checks": f.checks });
         entries.retain(|e| e["id"] != f.id);
@@ -208,12 +222,13 @@ pub fn write_captions(dir: &Path, figures: &[Figure]) -> Result<Vec<PathBuf>, Fi
         })?;
         Ok(path)
     };
+    let json = serde_json::to_string_pretty(&entries).map_err(|e| FigureError::Draw {
+        path: json_path.display().to_string(),
+        message: format!("captions do not serialize: {e}"),
+    })?;
     Ok(vec![
         write("captions.md", md)?,
-        write(
-            "captions.json",
-            serde_json::to_string_pretty(&entries).unwrap_or_default(),
-        )?,
+        write("captions.json", json)?,
     ])
 }
 
@@ -268,6 +283,16 @@ mod tests {
             serde_json::from_slice(&std::fs::read(dir.join("captions.json")).unwrap()).unwrap();
         assert_eq!(json.len(), 2);
         assert_eq!(json[1]["checks"][0]["name"], "fig7 check");
+        // Earlier captions that do not parse are an error naming the file, and stay as
+        // they were.
+        std::fs::write(dir.join("captions.json"), b"[{\"id\": ").unwrap();
+        let e = write_captions(&dir, &[fig("fig2", "two")]).unwrap_err();
+        assert!(matches!(e, FigureError::Draw { .. }), "{e}");
+        assert!(e.to_string().contains("captions.json"), "{e}");
+        assert_eq!(
+            std::fs::read(dir.join("captions.json")).unwrap(),
+            b"[{\"id\": "
+        );
         std::fs::remove_dir_all(&dir).ok();
     }
 }

@@ -65,7 +65,7 @@ pub fn run(args: SweepArgs) -> anyhow::Result<ExitCode> {
         .map(std::path::absolute)
         .transpose()
         .context("--cache")?;
-    let manifest = Manifest::of(&plan, cache_arg.as_deref());
+    let manifest = Manifest::of(&plan, cache_arg.as_deref())?;
     manifest.write_or_check(&out)?;
     let cache_dir = cache::cache_dir(cache_arg.as_deref());
     if args.slurm {
@@ -83,7 +83,7 @@ pub fn run(args: SweepArgs) -> anyhow::Result<ExitCode> {
         let threads = args.threads.unwrap_or(0);
         let pool = pool(threads)?;
         let shard =
-            pool.install(|| run_row(&plan, &out, row, &cache_dir, cache_arg.as_deref(), threads));
+            pool.install(|| run_row(&plan, &out, row, &cache_dir, cache_arg.as_deref(), threads))?;
         shard.write(&out)?;
         return Ok(match shard.status {
             ShardStatus::Ok => {
@@ -158,7 +158,7 @@ fn run_local(
         plan.rows
             .par_iter()
             .map(|row| {
-                let shard = run_row(plan, out, row, cache_dir, cache_arg, per_row);
+                let shard = run_row(plan, out, row, cache_dir, cache_arg, per_row)?;
                 shard.write(out)?;
                 let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
                 let status = match shard.status {
@@ -188,7 +188,8 @@ fn run_local(
     super::gather::gather_and_report(out)
 }
 
-/// Runs one row into its shard; an error becomes a failed shard.
+/// Runs one row into its shard; the row's error becomes a failed shard (an error here is
+/// only a plan without a fingerprint).
 fn run_row(
     plan: &Plan,
     out: &Path,
@@ -196,7 +197,7 @@ fn run_row(
     cache_dir: &Path,
     cache_arg: Option<&Path>,
     threads: usize,
-) -> Shard {
+) -> anyhow::Result<Shard> {
     let started = Instant::now();
     let result = match &row.job {
         Job::Predict { .. } | Job::Mech { .. } => {
@@ -219,16 +220,16 @@ fn run_row(
         info.push("wall_s", started.elapsed().as_secs_f64());
     }
     info.push("host", wormtouch::atomic::lock::host_name());
-    Shard {
+    Ok(Shard {
         format: SHARD_FORMAT.to_string(),
         task: row.task,
         label: row.label.clone(),
-        fingerprint: plan.fingerprint(),
+        fingerprint: plan.fingerprint()?,
         status,
         error,
         records,
         info,
-    }
+    })
 }
 
 fn write_slurm(

@@ -221,11 +221,15 @@ impl Plan {
     }
 
     /// SHA-256 of the rows' canonical JSON: what the manifest and every shard carry, so a
-    /// shard of a changed plan is never gathered with the others.
-    pub fn fingerprint(&self) -> String {
+    /// shard of a changed plan is never gathered with the others. An error if the rows do
+    /// not serialize (never the digest of nothing, which every such plan would share).
+    pub fn fingerprint(&self) -> Result<String, SweepError> {
         use sha2::{Digest, Sha256};
-        let json = serde_json::to_vec(&self.rows).unwrap_or_default();
-        hex::encode(Sha256::digest(&json))
+        let json = serde_json::to_vec(&self.rows).map_err(|e| SweepError::Plan {
+            path: self.path.display().to_string(),
+            message: format!("the rows do not serialize for the plan's fingerprint: {e}"),
+        })?;
+        Ok(hex::encode(Sha256::digest(&json)))
     }
 }
 
@@ -387,7 +391,8 @@ fn scene_rows(
                 .map_err(|m| err(format!("[grid] {m}")))?;
             params.push(Param {
                 key: key.clone(),
-                value: serde_json::to_value(&values[i]).unwrap_or_default(),
+                value: serde_json::to_value(&values[i])
+                    .map_err(|e| err(format!("[grid] {key}: value {i} has no JSON form: {e}")))?,
             });
         }
         let scene_label = label_of(&params);
@@ -613,7 +618,7 @@ channels.realizations = 2
 "#,
         )
         .unwrap();
-        assert_eq!(again.fingerprint(), p.fingerprint());
+        assert_eq!(again.fingerprint().unwrap(), p.fingerprint().unwrap());
     }
 
     #[test]

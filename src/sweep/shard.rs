@@ -48,12 +48,12 @@ pub struct Manifest {
 
 impl Manifest {
     /// The manifest of an expanded plan; `cache` is the sweep's `--cache`.
-    pub fn of(plan: &Plan, cache: Option<&Path>) -> Manifest {
-        Manifest {
+    pub fn of(plan: &Plan, cache: Option<&Path>) -> Result<Manifest, SweepError> {
+        Ok(Manifest {
             format: MANIFEST_FORMAT.to_string(),
             plan: plan.path.clone(),
             kind: plan.kind,
-            fingerprint: plan.fingerprint(),
+            fingerprint: plan.fingerprint()?,
             cache: cache.map(Path::to_path_buf),
             tasks: plan
                 .rows
@@ -64,7 +64,7 @@ impl Manifest {
                     params: r.params.clone(),
                 })
                 .collect(),
-        }
+        })
     }
 
     /// Reads `DIR/manifest.json`.
