@@ -485,14 +485,14 @@ mod tests {
         }
     }
 
-    /// The pairwise-loop kernel of session 3 (b ≥ a per Gauss point, then mirrored), its
+    /// The pairwise-loop kernel (b ≥ a per Gauss point, then mirrored), its
     /// tangent loop kept verbatim as the independent reference and the timing baseline of
     /// the dgemm form (F, S and the force by the same helpers as the kernel).
     /// Internal force and tangent of one element. `u` holds the nodal displacements;
     /// `f` (length 3·npe) and `k` (row-major (3·npe)², index `(3a+i)·n + 3b+k`) are overwritten.
     /// Returns false if a non-finite value appeared.
     #[allow(non_snake_case)]
-    fn session3_force_tangent(
+    fn pairwise_force_tangent(
         mat: &Svk,
         npe: usize,
         geo: &ElementGeometry,
@@ -599,7 +599,7 @@ mod tests {
                 Some(&mut k)
             ));
             let (mut f_ref, mut reference) = (vec![0.0; n], vec![0.0; n * n]);
-            assert!(session3_force_tangent(
+            assert!(pairwise_force_tangent(
                 &mat,
                 npe,
                 &geo,
@@ -661,7 +661,7 @@ mod tests {
         let tk = (cpu() - t) / 2000.0;
         let t = cpu();
         for _ in 0..2000 {
-            session3_force_tangent(&mat, 27, &geo, &u, &mut f, Some(&mut k), &mut scr);
+            pairwise_force_tangent(&mat, 27, &geo, &u, &mut f, Some(&mut k), &mut scr);
         }
         let tp = (cpu() - t) / 2000.0;
         let t = cpu();
@@ -670,7 +670,7 @@ mod tests {
         }
         let tf = (cpu() - t) / 100000.0;
         eprintln!(
-            "HEX27 tangent {:.1} µs (pairwise loop of session 3: {:.1} µs), residual {:.1} µs",
+            "HEX27 tangent {:.1} µs (pairwise loop: {:.1} µs), residual {:.1} µs",
             tk * 1e6,
             tp * 1e6,
             tf * 1e6
