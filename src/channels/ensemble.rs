@@ -1,6 +1,9 @@
 //! The ensemble: N realizations of the population stepped in parallel, and what is
 //! summed over channels (Eq 11, Appendix 10).
 //!
+//! Over 800 lines: set-up (`build`, `tabulate`, `mean_field`) and stepping (`Realization`)
+//! are one file while the channel speed work changes both; they are the seam to split along.
+//!
 //! Skipping what is not needed:
 //! * each channel's carried filament γ(w0) is tabulated once on a uniform depth grid
 //!   covering only the deepest depth asked for (the deformation at a channel depends on

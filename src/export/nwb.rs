@@ -1,5 +1,9 @@
 //! Recordings of one cell or one worm → one NWB file (`wormtouch export --nwb`).
 //!
+//! Over 800 lines: the streaming walk (inputs → series → sweeps, `export_recording`) and
+//! the per-sweep writing (`write_sweep`, `analyse_sweep`) are one file while the NWB export
+//! is being extended; `write_sweep` is the seam to split along.
+//!
 //! Each input (Patchmaster bundle or MCAP session) is read with its rig
 //! (`stimulus::read_recording`), written sweep by sweep and dropped before the next is read,
 //! so memory holds one input and one sweep's samples, never the output. Each cell (group)

@@ -1,5 +1,8 @@
 //! View snapshots, key handling and the scene-edit → recompute → redraw path, on
 //! synthetic recordings and a synthetic model (so they do not depend on the model stages).
+//!
+//! Over 800 lines: unit tests only (`cfg(test)`), one snapshot test per view and key path;
+//! the scene editor's are in `edit_tests.rs`.
 
 use std::collections::BTreeMap;
 use std::sync::Arc;

@@ -1,5 +1,8 @@
 //! Session file → [`Recording`], streaming in file order.
 //!
+//! Over 800 lines: the record walk (`Collector`) and the sweep extraction (`extract`) are
+//! one file while the session reader is being extended; `extract` is the seam to split along.
+//!
 //! The file is read once, record by record ([`RecordReader`]); each sample block is decoded
 //! as it arrives, so memory holds the decoded samples plus one chunk. A file cut off
 //! mid-write (or damaged after its first samples) yields everything before the break and a
