@@ -672,11 +672,32 @@ mod tests {
         let tf = (cpu() - t) / 100000.0;
         // What was timed is the same tangent both ways (to round-off of its largest entry).
         let (mut f2, mut k2) = (vec![0.0; 81], vec![0.0; 81 * 81]);
-        assert!(element_force_tangent(&mat, 27, &geo, &u, &mut f, Some(&mut k)));
-        assert!(pairwise_force_tangent(&mat, 27, &geo, &u, &mut f2, Some(&mut k2), &mut scr));
+        assert!(element_force_tangent(
+            &mat,
+            27,
+            &geo,
+            &u,
+            &mut f,
+            Some(&mut k)
+        ));
+        assert!(pairwise_force_tangent(
+            &mat,
+            27,
+            &geo,
+            &u,
+            &mut f2,
+            Some(&mut k2),
+            &mut scr
+        ));
         let scale = k.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        let diff = k.iter().zip(&k2).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
-        assert!(diff <= 1e-12 * scale, "dgemm − pairwise {diff:e} of {scale:e}");
+        let diff = k
+            .iter()
+            .zip(&k2)
+            .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+        assert!(
+            diff <= 1e-12 * scale,
+            "dgemm − pairwise {diff:e} of {scale:e}"
+        );
         eprintln!(
             "HEX27 tangent {:.1} µs (pairwise loop: {:.1} µs), residual {:.1} µs",
             tk * 1e6,

@@ -1,5 +1,7 @@
 //! A live session: what happens to the blocks the serial reader publishes.
 //!
+//! Over 800 lines only with its unit tests (about 650 lines of code).
+//!
 //! [`LiveSession`] takes each [`LiveMessage`] in order: it passes sample blocks through a
 //! pluggable [`BlockStage`] (the prediction, in `wormtouch live`) and measures the lag from
 //! the read that completed a block to the stage's result; it writes every channel to a
