@@ -746,7 +746,10 @@ mod live_view {
             text.contains("waiting for the board: serial port lost: end of file"),
             "{text}"
         );
-        assert!((app.duration_s() - 0.1).abs() < 1e-9, "the data so far stays");
+        assert!(
+            (app.duration_s() - 0.1).abs() < 1e-9,
+            "the data so far stays"
+        );
         tx.send(LiveEvent::Link(None)).expect("send");
         for ev in block(1) {
             tx.send(ev).expect("send");
