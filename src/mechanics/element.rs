@@ -485,14 +485,14 @@ mod tests {
         }
     }
 
-    /// The pairwise-loop kernel of session 3 (b ≥ a per Gauss point, then mirrored), its
+    /// The pairwise-loop kernel (b ≥ a per Gauss point, then mirrored), its
     /// tangent loop kept verbatim as the independent reference and the timing baseline of
     /// the dgemm form (F, S and the force by the same helpers as the kernel).
     /// Internal force and tangent of one element. `u` holds the nodal displacements;
     /// `f` (length 3·npe) and `k` (row-major (3·npe)², index `(3a+i)·n + 3b+k`) are overwritten.
     /// Returns false if a non-finite value appeared.
     #[allow(non_snake_case)]
-    fn session3_force_tangent(
+    fn pairwise_force_tangent(
         mat: &Svk,
         npe: usize,
         geo: &ElementGeometry,
@@ -599,7 +599,7 @@ mod tests {
                 Some(&mut k)
             ));
             let (mut f_ref, mut reference) = (vec![0.0; n], vec![0.0; n * n]);
-            assert!(session3_force_tangent(
+            assert!(pairwise_force_tangent(
                 &mat,
                 npe,
                 &geo,
@@ -631,7 +631,8 @@ mod tests {
         }
     }
 
-    /// Timing probe of the HEX27 kernel (CPU time; not a timed test).
+    /// Timing probe of the HEX27 kernel (CPU time; not a timed test), checking that the two
+    /// kernels timed give the same tangent.
     #[test]
     #[ignore]
     fn probe_kernel_speed() {
@@ -661,7 +662,7 @@ mod tests {
         let tk = (cpu() - t) / 2000.0;
         let t = cpu();
         for _ in 0..2000 {
-            session3_force_tangent(&mat, 27, &geo, &u, &mut f, Some(&mut k), &mut scr);
+            pairwise_force_tangent(&mat, 27, &geo, &u, &mut f, Some(&mut k), &mut scr);
         }
         let tp = (cpu() - t) / 2000.0;
         let t = cpu();
@@ -669,8 +670,36 @@ mod tests {
             element_force_tangent(&mat, 27, &geo, &u, &mut f, None);
         }
         let tf = (cpu() - t) / 100000.0;
+        // What was timed is the same tangent both ways (to round-off of its largest entry).
+        let (mut f2, mut k2) = (vec![0.0; 81], vec![0.0; 81 * 81]);
+        assert!(element_force_tangent(
+            &mat,
+            27,
+            &geo,
+            &u,
+            &mut f,
+            Some(&mut k)
+        ));
+        assert!(pairwise_force_tangent(
+            &mat,
+            27,
+            &geo,
+            &u,
+            &mut f2,
+            Some(&mut k2),
+            &mut scr
+        ));
+        let scale = k.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let diff = k
+            .iter()
+            .zip(&k2)
+            .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+        assert!(
+            diff <= 1e-12 * scale,
+            "dgemm − pairwise {diff:e} of {scale:e}"
+        );
         eprintln!(
-            "HEX27 tangent {:.1} µs (pairwise loop of session 3: {:.1} µs), residual {:.1} µs",
+            "HEX27 tangent {:.1} µs (pairwise loop: {:.1} µs), residual {:.1} µs",
             tk * 1e6,
             tp * 1e6,
             tf * 1e6

@@ -1,5 +1,8 @@
 //! View snapshots, key handling and the scene-edit → recompute → redraw path, on
 //! synthetic recordings and a synthetic model (so they do not depend on the model stages).
+//!
+//! Over 800 lines: unit tests only (`cfg(test)`), one snapshot test per view and key path;
+//! the scene editor's are in `edit_tests.rs`.
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -270,7 +273,10 @@ fn replay_uses_the_recordings_own_scene_and_cell_seeds() {
     );
     assert_eq!(scene.channels.g1.to_string(), rec.metadata["model.g1"]);
     // Why it matters: the default scene is another model.
-    assert_ne!(scene.mechanics_key(), Scene::default().mechanics_key());
+    assert_ne!(
+        scene.mechanics_key().unwrap(),
+        Scene::default().mechanics_key().unwrap()
+    );
     let seeds: Vec<u64> = rec
         .all_series()
         .map(|(_, s)| s.metadata[REALIZATION_SEED_KEY].parse().expect("seed"))
