@@ -607,18 +607,19 @@ mod tests {
         }
     }
 
-    /// The table of docs/channels.md: `cargo test --release --lib relaxing::tests::bound_table
-    /// -- --ignored --nocapture`.
+    /// The table of docs/channels.md: the bound holds at every order and offset (above the
+    /// measurement's own round-off floor, 1e-12 pA), and the offsets for the two allowances
+    /// `cargo test --release --lib relaxing::tests::bound_table -- --nocapture` prints.
     #[test]
-    #[ignore]
     fn bound_table() {
         for order in 0..=4 {
             let m = model(order, 1.0);
             for eps in [1e-3, 1e-2, 0.1, 0.5, 1.0, 2.0] {
-                eprintln!(
-                    "N {order} ε {eps:e}: measured {:.2e} pA, bound {:.2e} pA",
-                    measured_error(&m, -eps, 1.0),
-                    m.error_bound_pa(eps)
+                let (measured, bound) = (measured_error(&m, -eps, 1.0), m.error_bound_pa(eps));
+                eprintln!("N {order} ε {eps:e}: measured {measured:.2e} pA, bound {bound:.2e} pA");
+                assert!(
+                    measured <= bound + 1e-12,
+                    "N {order} ε {eps}: {measured:e} > {bound:e}"
                 );
             }
             for allowance in [1e-10, 2.2e-5] {

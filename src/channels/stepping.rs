@@ -568,40 +568,53 @@ mod tests {
         }
     }
 
-    /// The error table of docs/channels.md:
-    /// `cargo test --release --lib stepping::tests::error_table -- --ignored --nocapture`.
+    /// The error table of docs/channels.md, and what it shows: a tighter target costs more
+    /// propagators and does not raise the error beyond the 100× finer reference's floor
+    /// (~1e-6 at any target); at the default target the exact and tabulated steps are
+    /// within 1e-6, and forward Euler (the rates of the step's start) is worse at every
+    /// size (`cargo test --release --lib stepping::tests::error_table -- --nocapture`
+    /// prints it).
     #[test]
-    #[ignore]
     fn error_table() {
-        for tol in [1e-6, 1e-7, 1e-8, 1e-9] {
-            TOL.with(|t| t.set(tol));
-            for size in [0.005, 0.05, 0.2] {
+        for size in [0.005, 0.05, 0.2] {
+            let mut last_cost = 0.0;
+            for tol in [1e-6, 1e-7, 1e-8, 1e-9] {
+                TOL.with(|t| t.set(tol));
                 USED.with(|u| u.set(0));
                 let e = max_error(size, ChainMode::Exact, false);
-                eprintln!(
-                    "tol {tol:e} size {size}: error {e:.2e}, propagators per step {:.2}",
-                    USED.with(|u| u.get()) as f64 / 399.0
+                let cost = USED.with(|u| u.get()) as f64 / 399.0;
+                eprintln!("tol {tol:e} size {size}: error {e:.2e}, propagators per step {cost:.2}");
+                assert!(e < 1e-5, "tol {tol:e} size {size}: error {e:e}");
+                assert!(
+                    cost >= last_cost,
+                    "tol {tol:e} size {size}: {cost} < {last_cost}"
                 );
+                last_cost = cost;
             }
         }
         TOL.with(|t| t.set(DEFAULT_MAX_LOCAL_ERROR));
         for size in [0.005, 0.02, 0.05, 0.2] {
+            let exact = max_error(size, ChainMode::Exact, false);
+            let table = max_error(size, ChainMode::Tabulated, false);
+            let euler = max_error(size, ChainMode::Exact, true);
             eprintln!(
-                "size {size}: exact {:.2e}  tabulated {:.2e}  forward Euler {:.2e}",
-                max_error(size, ChainMode::Exact, false),
-                max_error(size, ChainMode::Tabulated, false),
-                max_error(size, ChainMode::Exact, true)
+                "size {size}: exact {exact:.2e}  tabulated {table:.2e}  forward Euler {euler:.2e}"
             );
+            assert!(
+                exact < 1e-6 && table < 1e-6,
+                "size {size}: {exact:e}, {table:e}"
+            );
+            assert!(!(euler <= 10.0 * exact), "size {size}: Euler {euler:e}");
         }
     }
 
     /// How conservative the sub-step count is: for every sample the default estimate
     /// sub-steps, the local error of that sample step (same start state) against the same
     /// scheme with 64× more sub-steps, relative to the target, for targets 1e-6 and 1e-8
-    /// and couplings g1 = 500 and 1500:
-    /// `cargo test --release --lib stepping::tests::substep_local_error -- --ignored --nocapture`.
+    /// and couplings g1 = 500 and 1500. The estimate keeps every sub-stepped sample within
+    /// a small factor of its target (2.3 at worst on these stimuli; asserted ≤ 4):
+    /// `cargo test --release --lib stepping::tests::substep_local_error -- --nocapture`.
     #[test]
-    #[ignore]
     fn substep_local_error() {
         for g1 in [500.0, 1500.0] {
             for tol in [1e-6, 1e-8] {
@@ -633,6 +646,7 @@ mod tests {
                          mean {:.1} sub-steps, worst local error / tol {worst:.2e}",
                         sum_n as f64 / count.max(1) as f64
                     );
+                    assert!(worst <= 4.0, "g1 {g1} tol {tol:e} size {size}: {worst}");
                 }
             }
         }

@@ -381,7 +381,7 @@ mod tests {
         }
     }
 
-    /// The fuzzer's crash (session 2): an inner record longer than what is left of its
+    /// A crash the fuzzer found: an inner record longer than what is left of its
     /// chunk. Also a record whose 9-byte frame is cut off, and one whose string field
     /// overruns the record.
     #[test]

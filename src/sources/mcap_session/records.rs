@@ -346,7 +346,7 @@ mod tests {
         assert_eq!(check_lengths(0x01, &ok), Ok(()));
     }
 
-    /// Found by `cargo fuzz run mcap_session` (session 2): an uncompressed chunk whose inner
+    /// Found by `cargo fuzz run mcap_session`: an uncompressed chunk whose inner
     /// record runs past the chunk's end overflowed a subtraction inside the `mcap` crate
     /// (a panic in debug and fuzz builds, a wrap in release). The chunk is now opened by
     /// wormtouch, which refuses the record before anything parses it: an error naming the
