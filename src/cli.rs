@@ -141,6 +141,27 @@ impl ChannelArgs {
     }
 }
 
+/// The scene a command models: one `--scene` flag for every command that takes one. What
+/// each command falls back to without it differs, so each states it in its own help
+/// (`#[command(mut_arg("scene", ...))]` on the command's arguments).
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct SceneArgs {
+    /// Scene file (TOML: the mechanics, the neuron, the channels and the rig; see
+    /// scenes/ and docs/).
+    #[arg(long = "scene", id = "scene", value_name = "SCENE.toml")]
+    pub file: Option<std::path::PathBuf>,
+}
+
+/// A second scene drawn beside the first: one `--compare` flag for the views that overlay
+/// two predictions.
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct CompareArgs {
+    /// A second scene file (TOML) whose prediction is drawn beside the first (`c` toggles
+    /// the comparison in the view).
+    #[arg(long = "compare", id = "compare", value_name = "SCENE.toml")]
+    pub file: Option<std::path::PathBuf>,
+}
+
 /// How a command reads a recording's traces: the rig profile and per-run overrides
 /// (`docs/rig.md`).
 #[derive(clap::Args, Debug, Clone, Default)]

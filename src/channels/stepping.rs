@@ -604,7 +604,10 @@ mod tests {
                 exact < 1e-6 && table < 1e-6,
                 "size {size}: {exact:e}, {table:e}"
             );
-            assert!(!(euler <= 10.0 * exact), "size {size}: Euler {euler:e}");
+            assert!(
+                euler.is_nan() || euler > 10.0 * exact,
+                "size {size}: Euler {euler:e}"
+            );
         }
     }
 

@@ -17,6 +17,7 @@ use wormtouch::scene::Scene;
 
 /// Arguments of `wormtouch export`.
 #[derive(Args, Debug)]
+#[command(mut_arg("scene", |a| a.help("Scene for --predict (and the fallback rig); without it: the scene the first input attaches (the demo's), else the paper's stiff worm.")))]
 pub struct ExportArgs {
     /// The recordings of one cell or one worm: Patchmaster bundles (`.dat`) and MCAP
     /// sessions, in time order.
@@ -33,10 +34,9 @@ pub struct ExportArgs {
     /// fields of the file. NWB archives require the subject's age and sex.
     #[arg(long, value_name = "SHEET.csv")]
     pub metadata: Option<PathBuf>,
-    /// Scene for --predict (and the fallback rig); without it: the scene the first input
-    /// attaches (the demo's), else the paper's stiff worm.
-    #[arg(long, value_name = "S.toml")]
-    pub scene: Option<PathBuf>,
+    /// The scene (`--scene`).
+    #[command(flatten)]
+    pub scene: super::SceneArgs,
     /// Store QC against the inclusion criteria (per sweep and per series).
     #[arg(long)]
     pub qc: bool,
@@ -118,18 +118,18 @@ pub fn run(args: ExportArgs) -> anyhow::Result<ExitCode> {
         .as_deref()
         .map(MetadataSheet::read)
         .transpose()?;
-    if let Some(path) = &args.scene {
+    if let Some(path) = &args.scene.file {
         Scene::from_file(path)?; // bad input before any recording is read
     }
     let mut model = if args.predict {
         let first = &args.inputs[0];
         let plain = wormtouch::sources::open_recording(first)?;
         let (mut scene, origin) =
-            super::replay::replay_scene(args.scene.as_deref(), first, &plain)?;
+            super::replay::replay_scene(args.scene.file.as_deref(), first, &plain)?;
         if args.realizations > 0 {
             scene.channels.realizations = args.realizations;
         }
-        scene.validate(if args.scene.is_some() {
+        scene.validate(if args.scene.file.is_some() {
             "--scene"
         } else {
             "<scene>"
@@ -149,7 +149,7 @@ pub fn run(args: ExportArgs) -> anyhow::Result<ExitCode> {
     } else {
         None
     };
-    let scene_rig = match (&model, &args.scene) {
+    let scene_rig = match (&model, &args.scene.file) {
         (Some(m), _) => m.scene.rig.clone(),
         (None, Some(path)) => Scene::from_file(path)?.rig,
         (None, None) => RigSettings::default(),

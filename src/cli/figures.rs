@@ -13,6 +13,7 @@ use wormtouch::scene::MeshPreset;
 
 /// Arguments of `wormtouch figures`.
 #[derive(Args, Debug)]
+#[command(mut_arg("scene", |a| a.help("Scene file every figure starts from (default: the stiff worm), e.g. scenes/soft_worm.toml; its preset and realizations are the run's.")))]
 pub struct FiguresArgs {
     /// Output directory (created if missing).
     #[arg(long)]
@@ -28,10 +29,9 @@ pub struct FiguresArgs {
     /// comparisons behind the checks are decided beyond 2 standard errors).
     #[arg(long, default_value_t = 64)]
     pub realizations: usize,
-    /// Scene file every figure starts from (default: the stiff worm), e.g.
-    /// scenes/soft_worm.toml; its preset and realizations are the run's.
-    #[arg(long)]
-    pub scene: Option<PathBuf>,
+    /// The scene (`--scene`).
+    #[command(flatten)]
+    pub scene: super::SceneArgs,
     /// The deformation library cache (`--cache DIR`).
     #[command(flatten)]
     pub cache: super::CacheArgs,
@@ -65,7 +65,7 @@ pub fn run(args: FiguresArgs) -> anyhow::Result<ExitCode> {
         preset: args.preset,
         realizations: args.realizations,
         cache_dir: cache::cache_dir(args.cache.dir()),
-        scene: match &args.scene {
+        scene: match &args.scene.file {
             Some(p) => Some(wormtouch::scene::Scene::from_file(p)?),
             None => None,
         },
@@ -150,6 +150,7 @@ pub fn run(args: FiguresArgs) -> anyhow::Result<ExitCode> {
             args.preset,
             args.realizations,
             args.scene
+                .file
                 .as_ref()
                 .map(|s| format!(" --scene {}", s.display()))
                 .unwrap_or_default(),

@@ -67,6 +67,7 @@ enum FitCommand {
 
 /// Arguments of `wormtouch fit channels`.
 #[derive(Args, Debug)]
+#[command(mut_arg("scene", |a| a.help("Scene file (TOML): the mechanics, the neuron, the population and the starting values. Default: the scene the recording attaches (the demo's model), else the default scene.")))]
 pub struct ChannelsArgs {
     /// The recording (Patchmaster bundle or MCAP session).
     pub recording: PathBuf,
@@ -80,11 +81,9 @@ pub struct ChannelsArgs {
     /// How the recording's traces are read.
     #[command(flatten)]
     pub rig: super::RigArgs,
-    /// Scene file (TOML): the mechanics, the neuron, the population and the starting
-    /// values. Default: the scene the recording attaches (the demo's model), else the
-    /// default scene.
-    #[arg(long)]
-    pub scene: Option<PathBuf>,
+    /// The scene (`--scene`).
+    #[command(flatten)]
+    pub scene: super::SceneArgs,
     /// The parameters to fit, from g0, g1, tau, r_cs, b, r_so, d, a, is_io.
     #[arg(long, default_value = "g0,g1,tau,r_cs,r_so")]
     pub free: String,
@@ -122,6 +121,7 @@ pub struct ChannelsArgs {
 
 /// Arguments of `wormtouch fit pressure`.
 #[derive(Args, Debug)]
+#[command(mut_arg("scene", |a| a.help("Scene file (TOML) for the other mechanics; default the scene a recording attaches, else the stiff-worm scene.")))]
 struct PressureArgs {
     /// Force–indentation CSV (`w_um,force_un[,sd_un]`) or a recording with a force trace.
     data: PathBuf,
@@ -140,10 +140,9 @@ struct PressureArgs {
     /// carries a fitted photodiode calibration, else the command).
     #[arg(long, value_enum)]
     drive: Option<super::predict::Drive>,
-    /// Scene file (TOML) for the other mechanics; default the scene a recording attaches,
-    /// else the stiff-worm scene.
-    #[arg(long)]
-    scene: Option<PathBuf>,
+    /// The scene (`--scene`).
+    #[command(flatten)]
+    scene: super::SceneArgs,
     /// Mesh preset (fast, standard, fine, reference); overrides the scene's.
     #[arg(long)]
     preset: Option<MeshPreset>,
@@ -216,12 +215,13 @@ fn is_recording(path: &Path) -> bool {
 /// the scene to fit it with.
 fn read_recording_data(args: &PressureArgs) -> anyhow::Result<(RecordedForce, Scene, String)> {
     let addresses = super::series_addresses(&args.series, args.cell)?;
-    if let Some(path) = &args.scene {
+    if let Some(path) = &args.scene.file {
         Scene::from_file(path)?; // bad input before the recording is read
     }
     let file = args.data.display().to_string();
     let plain = open_recording(&args.data)?;
-    let (scene, origin) = super::replay::replay_scene(args.scene.as_deref(), &args.data, &plain)?;
+    let (scene, origin) =
+        super::replay::replay_scene(args.scene.file.as_deref(), &args.data, &plain)?;
     drop(plain);
     let (recording, rig) = args.rig.read(&args.data, &scene.rig)?;
     let exclusions = Exclusions::load_for(&recording, &args.data)?;
@@ -266,7 +266,7 @@ fn run_pressure(args: PressureArgs) -> anyhow::Result<ExitCode> {
         let (r, scene, origin) = read_recording_data(&args)?;
         (r.data.clone(), Some(r), scene, Some(origin))
     } else {
-        let scene = match &args.scene {
+        let scene = match &args.scene.file {
             Some(path) => Scene::from_file(path)?,
             None => Scene::default(),
         };

@@ -32,13 +32,13 @@ pub fn run(args: ChannelsArgs) -> anyhow::Result<ExitCode> {
     if addresses.iter().any(|a| a.cell != addresses[0].cell) {
         bail!("--series: every series of one fit must belong to one cell (one population)");
     }
-    if let Some(path) = &args.scene {
+    if let Some(path) = &args.scene.file {
         wormtouch::scene::Scene::from_file(path)?; // bad input before the recording is read
     }
     let file = args.recording.display().to_string();
     let plain = open_recording(&args.recording)?;
     let (mut scene, origin) =
-        super::replay::replay_scene(args.scene.as_deref(), &args.recording, &plain)?;
+        super::replay::replay_scene(args.scene.file.as_deref(), &args.recording, &plain)?;
     drop(plain);
     let (recording, rig) = args.rig.read(&args.recording, &scene.rig)?;
     let exclusions = Exclusions::load_for(&recording, &args.recording)?;

@@ -44,6 +44,7 @@ use wormtouch::predict::live::{
 
 /// Arguments of `wormtouch live`.
 #[derive(Args, Debug)]
+#[command(mut_arg("scene", |a| a.help("Scene (TOML) for the prediction; default: the paper's stiff-worm scene.")))]
 pub struct LiveArgs {
     /// Serial port (or pseudo-terminal) the board streams on.
     #[arg(long)]
@@ -54,9 +55,9 @@ pub struct LiveArgs {
     /// Record the session to this MCAP file as it comes.
     #[arg(long)]
     pub record: Option<PathBuf>,
-    /// Scene (TOML) for the prediction; default: the paper's stiff-worm scene.
-    #[arg(long)]
-    pub scene: Option<PathBuf>,
+    /// The scene (`--scene`).
+    #[command(flatten)]
+    pub scene: super::SceneArgs,
     /// Run without the terminal view; print statistics at the end.
     #[arg(long)]
     pub headless: bool,
@@ -233,7 +234,7 @@ pub fn run(args: LiveArgs) -> anyhow::Result<ExitCode> {
     if !args.headless {
         wormtouch::tui::ensure_terminal()?;
     }
-    let scene = match &args.scene {
+    let scene = match &args.scene.file {
         Some(path) => Scene::from_file(path)?,
         None => Scene::default(),
     };
@@ -776,7 +777,7 @@ fn open_recorder(
         "recorder".into(),
         format!("wormtouch {} live", env!("CARGO_PKG_VERSION")),
     );
-    if let Some(scene) = &args.scene {
+    if let Some(scene) = &args.scene.file {
         let text = std::fs::read_to_string(scene)
             .with_context(|| format!("reading scene {}", scene.display()))?;
         info.attachments

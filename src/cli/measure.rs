@@ -36,6 +36,7 @@ use output::{print_text, write_csv, write_plots};
 
 /// Arguments of `wormtouch measure`.
 #[derive(Args, Debug)]
+#[command(mut_arg("scene", |a| a.help("Scene file (TOML): also predict every sweep from its stimulus (the same stimulus path as `predict --recording`) and measure the prediction the same way; the predicted values appear beside the recorded ones. Its `[rig]` is the rig when --rig is not given.")))]
 pub struct MeasureArgs {
     /// Recordings (Patchmaster bundles, MCAP sessions), measured one at a time.
     #[arg(required = true)]
@@ -43,11 +44,9 @@ pub struct MeasureArgs {
     /// How the recordings' traces are read.
     #[command(flatten)]
     pub rig: RigArgs,
-    /// Scene file (TOML): also predict every sweep from its stimulus (the same stimulus
-    /// path as `predict --recording`) and measure the prediction the same way; the predicted
-    /// values appear beside the recorded ones. Its `[rig]` is the rig when --rig is not given.
-    #[arg(long)]
-    pub scene: Option<PathBuf>,
+    /// The scene (`--scene`).
+    #[command(flatten)]
+    pub scene: super::SceneArgs,
     /// Realizations of the channel population for --scene predictions (default 4, with the
     /// ensemble's fast settings; the scene's own count with --realizations 0).
     #[arg(long, default_value_t = 4, value_name = "N")]
@@ -311,7 +310,7 @@ pub fn run(args: MeasureArgs) -> anyhow::Result<ExitCode> {
     // Bad rig arguments are bad input for every file: refuse them before the batch.
     args.rig.profile()?;
     args.rig.overrides()?;
-    let mut model = match &args.scene {
+    let mut model = match &args.scene.file {
         Some(path) => {
             let mut scene = Scene::from_file(path)?;
             if args.realizations > 0 {
@@ -390,6 +389,7 @@ pub fn run(args: MeasureArgs) -> anyhow::Result<ExitCode> {
         Some(m) => Some(PredictionInfo {
             scene: args
                 .scene
+                .file
                 .as_ref()
                 .map(|p| p.display().to_string())
                 .unwrap_or_default(),

@@ -1,7 +1,6 @@
 //! `wormtouch mech`: solve the mechanics of a scene and report geometry, force–indentation,
 //! profiles, bulk modulus and convergence.
 
-use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::Context;
@@ -12,10 +11,11 @@ use wormtouch::scene::{MeshPreset, Scene};
 
 /// Arguments of `wormtouch mech`.
 #[derive(Args, Debug)]
+#[command(mut_arg("scene", |a| a.help("Scene file (TOML); without it, the default stiff-worm scene")))]
 pub struct MechArgs {
-    /// Scene file (TOML); without it, the default stiff-worm scene.
-    #[arg(long)]
-    pub scene: Option<PathBuf>,
+    /// The scene.
+    #[command(flatten)]
+    pub scene: super::SceneArgs,
     /// Mesh preset (fast, standard, fine, reference); overrides the scene's.
     #[arg(long)]
     pub preset: Option<MeshPreset>,
@@ -35,7 +35,7 @@ pub struct MechArgs {
 
 /// Runs `wormtouch mech`.
 pub fn run(args: MechArgs) -> anyhow::Result<ExitCode> {
-    let scene = match &args.scene {
+    let scene = match &args.scene.file {
         Some(path) => Scene::from_file(path)?,
         None => Scene::default(),
     };
@@ -190,6 +190,7 @@ pub fn run(args: MechArgs) -> anyhow::Result<ExitCode> {
 
 fn m_name(args: &MechArgs) -> String {
     args.scene
+        .file
         .as_ref()
         .map_or("<default>".to_string(), |p| p.display().to_string())
 }

@@ -42,6 +42,7 @@ impl From<Drive> for stimulus::Drive {
 
 /// Arguments of `wormtouch predict`.
 #[derive(Args, Debug)]
+#[command(mut_arg("scene", |a| a.help("Scene file (TOML). Without it: for a recording, the scene it attaches (as the replay view does; each series then keeps the realization seed it records), else the default stiff-worm scene. The output names the scene used.")))]
 pub struct PredictArgs {
     /// Protocol file (TOML) to preview.
     #[arg(
@@ -59,11 +60,9 @@ pub struct PredictArgs {
     /// How the recording's traces are read.
     #[command(flatten)]
     pub rig: RigArgs,
-    /// Scene file (TOML). Without it: for a recording, the scene it attaches (as the replay
-    /// view does; each series then keeps the realization seed it records), else the
-    /// default stiff-worm scene. The output names the scene used.
-    #[arg(long)]
-    pub scene: Option<PathBuf>,
+    /// The scene (`--scene`).
+    #[command(flatten)]
+    pub scene: super::SceneArgs,
     /// What drives the model from a recording (default: the photodiode when the recording
     /// carries a fitted photodiode calibration, else the command).
     #[arg(long, value_enum, requires = "recording")]
@@ -166,7 +165,7 @@ struct Output {
 /// Runs `wormtouch predict`.
 pub fn run(args: PredictArgs) -> anyhow::Result<ExitCode> {
     let started = Instant::now();
-    if let Some(path) = &args.scene {
+    if let Some(path) = &args.scene.file {
         Scene::from_file(path)?; // bad input before the recording is read
     }
     let (mut scene, scene_origin, recording) = match &args.recording {
@@ -174,13 +173,14 @@ pub fn run(args: PredictArgs) -> anyhow::Result<ExitCode> {
             // The scene is chosen as the replay view chooses it; the recording is read
             // with the rig once the scene (and its [rig]) is known.
             let plain = wormtouch::sources::open_recording(path)?;
-            let (scene, origin) = super::replay::replay_scene(args.scene.as_deref(), path, &plain)?;
+            let (scene, origin) =
+                super::replay::replay_scene(args.scene.file.as_deref(), path, &plain)?;
             let (rec, rig) = args.rig.read(path, &scene.rig)?;
             (scene, origin, Some((path.clone(), rec, rig)))
         }
         None => {
-            let scene = super::replay::load_scene(args.scene.as_deref())?;
-            let origin = match &args.scene {
+            let scene = super::replay::load_scene(args.scene.file.as_deref())?;
+            let origin = match &args.scene.file {
                 Some(p) => wormtouch::tui::SceneOrigin::File(super::replay::file_name(p)),
                 None => wormtouch::tui::SceneOrigin::Default("no --scene".into()),
             };
@@ -193,7 +193,7 @@ pub fn run(args: PredictArgs) -> anyhow::Result<ExitCode> {
     if let Some(s) = args.seed {
         scene.channels.seed = s;
     }
-    scene.validate(args.scene.as_deref().map_or("<scene>", |_| "--scene"))?;
+    scene.validate(args.scene.file.as_deref().map_or("<scene>", |_| "--scene"))?;
     let cell_seeds =
         matches!(scene_origin, wormtouch::tui::SceneOrigin::Recording(_)) && args.seed.is_none();
     let (source, from_rec, stimuli) = match (&args.protocol, recording) {

@@ -12,15 +12,17 @@ use super::replay::load_scene;
 
 /// Arguments of `wormtouch preview`.
 #[derive(Args, Debug)]
+#[command(mut_arg("scene", |a| a.help("Scene (TOML) for the prediction; default: the paper's stiff-worm scene.")))]
+#[command(mut_arg("compare", |a| a.help("Second scene to compare with (`c` in the view); default: the scene at 1.6 kPa.")))]
 pub struct PreviewArgs {
     /// The protocol (TOML, see docs/protocols.md).
     pub protocol: PathBuf,
-    /// Scene (TOML) for the prediction; default: the paper's stiff-worm scene.
-    #[arg(long)]
-    pub scene: Option<PathBuf>,
-    /// Second scene to compare with (`c` in the view); default: the scene at 1.6 kPa.
-    #[arg(long)]
-    pub compare: Option<PathBuf>,
+    /// The scene (`--scene`).
+    #[command(flatten)]
+    pub scene: super::SceneArgs,
+    /// The second scene (`--compare`).
+    #[command(flatten)]
+    pub compare: super::CompareArgs,
     /// The deformation library cache (`--cache DIR`).
     #[command(flatten)]
     pub cache: super::CacheArgs,
@@ -31,15 +33,16 @@ pub struct PreviewArgs {
 
 /// Runs `wormtouch preview`.
 pub fn run(args: PreviewArgs) -> anyhow::Result<ExitCode> {
-    let scene = load_scene(args.scene.as_deref())?;
+    let scene = load_scene(args.scene.file.as_deref())?;
     let compare = args
         .compare
+        .file
         .as_deref()
         .map(|p| load_scene(Some(p)))
         .transpose()?;
     let protocol = Protocol::from_file_with_rig(&args.protocol, &scene.rig)?;
     let provider = tui::provider::default_provider(args.cache.dir(), args.channels.ensemble());
-    let origin = match &args.scene {
+    let origin = match &args.scene.file {
         Some(path) => tui::SceneOrigin::File(super::replay::file_name(path)),
         None => tui::SceneOrigin::Default(String::new()),
     };

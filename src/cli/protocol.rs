@@ -26,6 +26,7 @@ enum ProtocolCommand {
 
 /// Arguments of `wormtouch protocol show`.
 #[derive(Args, Debug)]
+#[command(mut_arg("scene", |a| a.help("Take the rig settings (travel, command filter) from this scene file's [rig] table.")))]
 struct ShowArgs {
     /// Protocol file (TOML; see docs/protocols.md).
     file: PathBuf,
@@ -36,9 +37,9 @@ struct ShowArgs {
     /// (t_ms, sweep, command, motion = command through the rig's command filter).
     #[arg(long, value_name = "OUT")]
     csv: Option<PathBuf>,
-    /// Take the rig settings (travel, command filter) from this scene file's [rig] table.
-    #[arg(long, value_name = "SCENE")]
-    scene: Option<PathBuf>,
+    /// The scene whose rig is used (`--scene`).
+    #[command(flatten)]
+    scene: super::SceneArgs,
 }
 
 /// Runs `wormtouch protocol ...`.
@@ -49,7 +50,7 @@ pub fn run(args: ProtocolArgs) -> anyhow::Result<ExitCode> {
 }
 
 fn run_show(args: ShowArgs) -> anyhow::Result<ExitCode> {
-    let rig = match &args.scene {
+    let rig = match &args.scene.file {
         Some(path) => Scene::from_file(path)?.rig,
         None => RigSettings::default(),
     };

@@ -14,6 +14,8 @@ use wormtouch::tui::SceneOrigin;
 
 /// Arguments of `wormtouch replay`.
 #[derive(Args, Debug)]
+#[command(mut_arg("scene", |a| a.help("Scene (TOML) for the prediction; default: the scene the recording attaches, else the paper's stiff-worm scene.")))]
+#[command(mut_arg("compare", |a| a.help("Second scene to compare with (`c` in the view); default: the scene at 1.6 kPa.")))]
 pub struct ReplayArgs {
     /// The recording: an MCAP session or a Patchmaster `.dat` bundle.
     pub file: PathBuf,
@@ -23,13 +25,12 @@ pub struct ReplayArgs {
     /// How the recording's traces are read.
     #[command(flatten)]
     pub rig: super::RigArgs,
-    /// Scene (TOML) for the prediction; default: the scene the recording attaches, else
-    /// the paper's stiff-worm scene.
-    #[arg(long)]
-    pub scene: Option<PathBuf>,
-    /// Second scene to compare with (`c` in the view); default: the scene at 1.6 kPa.
-    #[arg(long)]
-    pub compare: Option<PathBuf>,
+    /// The scene (`--scene`).
+    #[command(flatten)]
+    pub scene: super::SceneArgs,
+    /// The second scene (`--compare`).
+    #[command(flatten)]
+    pub compare: super::CompareArgs,
     /// The deformation library cache (`--cache DIR`).
     #[command(flatten)]
     pub cache: super::CacheArgs,
@@ -129,16 +130,17 @@ pub fn replay_scene(
 /// Runs `wormtouch replay`.
 pub fn run(args: ReplayArgs) -> anyhow::Result<ExitCode> {
     let address = args.series.address()?;
-    if let Some(path) = &args.scene {
+    if let Some(path) = &args.scene.file {
         Scene::from_file(path)?; // bad input before the recording is read
     }
     let compare = args
         .compare
+        .file
         .as_deref()
         .map(|p| load_scene(Some(p)))
         .transpose()?;
     let plain = open_recording(&args.file)?;
-    let (scene, origin) = replay_scene(args.scene.as_deref(), &args.file, &plain)?;
+    let (scene, origin) = replay_scene(args.scene.file.as_deref(), &args.file, &plain)?;
     drop(plain);
     let (recording, rig) = args.rig.read(&args.file, &scene.rig)?;
     if recording.groups.iter().all(|g| g.series.is_empty()) {
@@ -181,8 +183,8 @@ pub fn run_demo() -> anyhow::Result<ExitCode> {
         file: path,
         series: super::SeriesArgs::default(),
         rig: super::RigArgs::default(),
-        scene: None,
-        compare: None,
+        scene: super::SceneArgs::default(),
+        compare: super::CompareArgs::default(),
         // Not parsed by clap, so its environment default is read here.
         cache: super::CacheArgs {
             dir: std::env::var_os("WORMTOUCH_CACHE").map(PathBuf::from),
