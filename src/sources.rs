@@ -16,6 +16,10 @@ use serde::{Deserialize, Serialize};
 pub mod mcap_session;
 pub mod nwb;
 mod open;
+pub mod quantized;
+pub mod sweeps;
+
+pub use sweeps::RecordingIndex;
 
 pub use open::{OpenError, format_of, open_recording, sniff_format};
 

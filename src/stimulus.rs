@@ -149,6 +149,29 @@ pub fn read_recording(
     Ok((recording, rig))
 }
 
+/// Opens the recording at `path` for reading one sweep at a time
+/// ([`crate::sources::RecordingIndex`]) and resolves its rig as [`read_recording`] does. The
+/// trace layout (`rig.settings.traces`, with `trace_overrides` laid over it) is not yet
+/// applied: apply it to each sweep read (`rig::apply_layout_to_sweep`).
+pub fn read_recording_index(
+    path: &std::path::Path,
+    profile: Option<&RigSettings>,
+    trace_overrides: Option<&TraceLayout>,
+    scene: &RigSettings,
+) -> Result<(crate::sources::RecordingIndex, RecordingRig), ReadError> {
+    let index = crate::sources::RecordingIndex::open(path)?;
+    let mut rig = RecordingRig::resolve(index.recording(), profile, scene).map_err(|source| {
+        ReadError::Rig {
+            path: path.display().to_string(),
+            source,
+        }
+    })?;
+    if let Some(overrides) = trace_overrides {
+        rig.settings.traces = rig.settings.traces.overridden_by(overrides);
+    }
+    Ok((index, rig))
+}
+
 /// Which samples became the stimulus.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 #[serde(rename_all = "kebab-case", tag = "kind")]

@@ -21,7 +21,9 @@ use wormtouch::analysis::is_current_clamp;
 use wormtouch::rig::{RigCalibration, RigSettings};
 use wormtouch::scene::Scene;
 use wormtouch::sources::mcap_session::{SessionCompression, kind_name, write_recording};
-use wormtouch::sources::{Recording, SourceFormat, TraceKind, open_recording};
+use wormtouch::sources::{
+    Recording, RecordingIndex, SampleGap, SourceFormat, Sweep, TraceKind, open_recording,
+};
 use wormtouch::stimulus::{RecordingRig, read_recording};
 use wormtouch::tui::{RecordingSource, SweepSource};
 
@@ -84,6 +86,7 @@ fn assert_same_recording(orig: &Recording, back: &Recording) {
                 assert_eq!(wa.label, wb.label, "{at}");
                 assert_eq!(wa.start_s, wb.start_s, "{at}");
                 assert_eq!(wa.rebuilt, wb.rebuilt, "{at}: rebuilt outputs");
+                assert_eq!(wa.gaps, wb.gaps, "{at}: sample gaps");
                 assert_eq!(wa.traces.len(), wb.traces.len(), "{at}");
                 for (ta, tb) in wa.traces.iter().zip(&wb.traces) {
                     let at = format!("{at} {}", ta.label);
@@ -94,7 +97,11 @@ fn assert_same_recording(orig: &Recording, back: &Recording) {
                     );
                     assert_eq!(ta.sample_interval_s, tb.sample_interval_s, "{at}");
                     assert_eq!(ta.t0_s, tb.t0_s, "{at}");
-                    assert!(ta.samples == tb.samples, "{at}: samples differ");
+                    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                    assert!(
+                        bits(&ta.samples) == bits(&tb.samples),
+                        "{at}: samples differ"
+                    );
                 }
             }
         }
@@ -131,6 +138,10 @@ fn expectation(
     report: &serde_json::Value,
     dir: &Path,
 ) -> (PathBuf, PathBuf) {
+    // Patchmaster bundles store int16 samples (every trace of every bundle in tests/data:
+    // TrDataFormat 0, as pyheka reads them); the export keeps that type.
+    let dtype = (orig.format == SourceFormat::Patchmaster).then_some("int16");
+    let mut gaps = Vec::new();
     let mut samples: Vec<f64> = Vec::new();
     let mut sweeps = serde_json::Map::new();
     let mut series_list = Vec::new();
@@ -190,6 +201,7 @@ fn expectation(
                         "offset": samples.len(),
                         "unit": nwb_unit,
                         "photodiode_um": um,
+                        "dtype": dtype,
                     }));
                     samples.extend(&t.samples);
                     if Some(i) == response {
@@ -232,6 +244,17 @@ fn expectation(
                     samples.extend(&o.samples);
                 }
                 let stimulus_name = stimulus_name.or(amplifier_stimulus);
+                for g in &sweep.gaps {
+                    let start = sweep.start_s + g.start_s;
+                    gaps.push(serde_json::json!({
+                        "sweep": key,
+                        "start_time": start,
+                        "stop_time": start + g.samples as f64 * g.sample_interval_s,
+                        "lost_samples": g.samples,
+                        "start_in_sweep_s": g.start_s,
+                        "sample_interval_s": g.sample_interval_s,
+                    }));
+                }
                 let response_type = match (response, cc) {
                     (Some(_), false) => "VoltageClampSeries",
                     (Some(_), true) => "CurrentClampSeries",
@@ -277,6 +300,7 @@ fn expectation(
         "cells": cells,
         "series": series_list,
         "sweeps": sweeps,
+        "gaps": gaps,
         "analyses": report["analyses"],
     });
     let json = dir.join("expect.json");
@@ -411,6 +435,19 @@ fn public_patchmaster_bundles_export_and_read_back() {
                 .contains("the file's start time"),
             "{name}: {report}"
         );
+        // Every trace is stored as the bundle's int16 with the scale as conversion.
+        let rec = open_recording(&repo(&format!("tests/data/heka/{name}.dat"))).unwrap();
+        let traces: usize = rec
+            .groups
+            .iter()
+            .flat_map(|g| &g.series)
+            .flat_map(|s| &s.sweeps)
+            .map(|w| w.traces.len())
+            .sum();
+        assert_eq!(
+            report["written"]["stored_types"]["int16"], traces,
+            "{name}: {report}"
+        );
     }
 }
 
@@ -441,6 +478,146 @@ fn trn_fixture_exports_qc_measurements_and_predictions() {
     assert_eq!(a["predicted_sweeps"], 46, "{report}");
     // Every sweep's on and off steps (and more) are measured.
     assert!(a["measured_responses"].as_u64().unwrap() >= 92, "{report}");
+}
+
+/// The demo session with samples lost in two sweeps, as `DIR/demo.mcap`; the lost
+/// samples of each gap in order.
+fn gap_session(dir: &Path) -> (PathBuf, Vec<usize>) {
+    let mut rec = open_recording(&repo("recordings/demo.mcap")).unwrap();
+    // Lose samples in two sweeps as a live link does: the span holds the last value before
+    // it, and the sweep lists the gap (Sweep::gaps).
+    let mut lost = Vec::new();
+    for (s, w, spans) in [(0, 1, vec![(1000, 40), (3000, 7)]), (0, 4, vec![(2500, 125)])] {
+        let sweep = &mut rec.groups[0].series[s].sweeps[w];
+        let (dt, t0) = (
+            sweep.traces[0].sample_interval_s,
+            sweep.traces[0].t0_s,
+        );
+        for (at, n) in spans {
+            for t in &mut sweep.traces {
+                let hold = t.samples[at - 1];
+                t.samples[at..at + n].fill(hold);
+            }
+            sweep.gaps.push(SampleGap {
+                start_s: t0 + at as f64 * dt,
+                samples: n,
+                sample_interval_s: dt,
+            });
+            lost.push(n);
+        }
+    }
+    let input = dir.join("demo.mcap");
+    write_recording(&input, &rec, &[], SessionCompression::Zstd).unwrap();
+    (input, lost)
+}
+
+#[test]
+fn sample_gaps_are_stored_and_read_back() {
+    let dir = tempfile::tempdir().unwrap();
+    let (input, lost) = gap_session(dir.path());
+    let reread = open_recording(&input).unwrap();
+    let read_lost: Vec<usize> = reread
+        .groups
+        .iter()
+        .flat_map(|g| &g.series)
+        .flat_map(|s| &s.sweeps)
+        .flat_map(|w| w.gaps.iter().map(|g| g.samples))
+        .collect();
+    assert_eq!(read_lost, lost, "the MCAP session keeps the gaps");
+    // Read back by wormtouch (gaps equal, assert_same_recording) and by pynwb
+    // (invalid_times rows against the gaps above).
+    let report = export_and_check(
+        &input,
+        None,
+        &["--qc"],
+        subject("demo worm 1", "TU2769", "P3D", "XX"),
+    );
+    assert_eq!(report["gaps"], 3, "{report}");
+}
+
+/// `a` and `b` are the same sweep, every sample bit for bit.
+fn assert_same_sweep(a: &Sweep, b: &Sweep, at: &str) {
+    assert_eq!(a, b, "{at}");
+    let bits = |w: &Sweep| -> Vec<u64> {
+        w.traces
+            .iter()
+            .flat_map(|t| &t.samples)
+            .chain(w.rebuilt.iter().flat_map(|o| &o.samples))
+            .map(|v| v.to_bits())
+            .collect()
+    };
+    assert_eq!(bits(a), bits(b), "{at}: samples differ in their bits");
+}
+
+#[test]
+fn sweeps_read_one_at_a_time_equal_the_whole_file_reader() {
+    let dir = tempfile::tempdir().unwrap();
+    let gaps = dir.path().join("gaps");
+    std::fs::create_dir(&gaps).unwrap();
+    let mut inputs = vec![
+        (repo("recordings/demo.mcap"), true),
+        (gap_session(&gaps).0, true),
+        (cut_session(dir.path()), true),
+    ];
+    for name in [
+        "load-heka-python__1",
+        "patchview__190604s1c7r1",
+        "patchview__test_singleFP",
+        "trn_rig_le",
+        "trn_rig_be",
+    ] {
+        inputs.push((repo(&format!("tests/data/heka/{name}.dat")), false));
+    }
+    for (input, lazy) in inputs {
+        let name = input.display().to_string();
+        let whole = open_recording(&input).unwrap();
+        let mut index = RecordingIndex::open(&input).unwrap();
+        assert_eq!(index.is_lazy(), lazy, "{name}: read through the chunk index");
+        let layout = index.recording().clone();
+        assert_eq!(
+            (&layout.path, layout.format, &layout.metadata),
+            (&whole.path, whole.format, &whole.metadata),
+            "{name}"
+        );
+        assert_eq!(layout.groups.len(), whole.groups.len(), "{name}");
+        let mut sweeps = 0;
+        for (g, (lg, wg)) in layout.groups.iter().zip(&whole.groups).enumerate() {
+            assert_eq!(lg.label, wg.label, "{name}");
+            assert_eq!(lg.series.len(), wg.series.len(), "{name}");
+            for (s, (ls, ws)) in lg.series.iter().zip(&wg.series).enumerate() {
+                assert_eq!(
+                    (&ls.label, &ls.amplifier, &ls.metadata, ls.sweeps.len()),
+                    (&ws.label, &ws.amplifier, &ws.metadata, ws.sweeps.len()),
+                    "{name} {}.{}",
+                    g + 1,
+                    s + 1
+                );
+                for (k, w) in ws.sweeps.iter().enumerate() {
+                    let at = format!("{name} {}.{}.{}", g + 1, s + 1, k + 1);
+                    assert_eq!(
+                        (&ls.sweeps[k].label, ls.sweeps[k].start_s),
+                        (&w.label, w.start_s),
+                        "{at}"
+                    );
+                    assert_same_sweep(&index.load_sweep(g, s, k).unwrap(), w, &at);
+                    sweeps += 1;
+                }
+                // Out of order too (a chunk read twice, a sweep after a later one).
+                if let Some(w) = ws.sweeps.first() {
+                    assert_same_sweep(&index.load_sweep(g, s, 0).unwrap(), w, &name);
+                }
+            }
+        }
+        assert!(sweeps > 0, "{name}");
+        // The gap session's lost samples come through the lazy read.
+        if name.contains("gaps") {
+            let lost: usize = (0..layout.groups[0].series[0].sweeps.len())
+                .map(|k| index.load_sweep(0, 0, k).unwrap().lost_samples())
+                .sum();
+            assert_eq!(lost, 40 + 7 + 125, "{name}");
+        }
+    }
+    assert!(RecordingIndex::open(&dir.path().join("missing.mcap")).is_err());
 }
 
 #[test]
@@ -495,9 +672,9 @@ fn hdf5_start(file: &Path, series: &str) -> f64 {
     h5.read_f64(&format!("{series}/starting_time")).unwrap()
 }
 
-#[test]
-fn partial_sweep_is_left_out_named_and_counted() {
-    let dir = tempfile::tempdir().unwrap();
+/// The demo session with the current of sweep 1.1.3 cut to 2500 samples (a recording
+/// stopped mid-write), as `DIR/cut.mcap`.
+fn cut_session(dir: &Path) -> PathBuf {
     let mut rec = open_recording(&repo("recordings/demo.mcap")).unwrap();
     // Cut the current of cell 1 series 1 sweep 3 short, as a recording stopped mid-write.
     let sweep = &mut rec.groups[0].series[0].sweeps[2];
@@ -507,8 +684,15 @@ fn partial_sweep_is_left_out_named_and_counted() {
         .find(|t| t.kind == TraceKind::Current)
         .unwrap();
     current.samples.truncate(2500);
-    let input = dir.path().join("cut.mcap");
+    let input = dir.join("cut.mcap");
     write_recording(&input, &rec, &[], SessionCompression::Zstd).unwrap();
+    input
+}
+
+#[test]
+fn partial_sweep_is_left_out_named_and_counted() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = cut_session(dir.path());
     let reread = open_recording(&input).unwrap();
     let cut = &reread.groups[0].series[0].sweeps[2];
     assert!(

@@ -30,14 +30,16 @@ use crate::analysis::{
     measure_sweep, qc_recording,
 };
 use crate::predict::Prediction;
-use crate::rig::{RigCalibration, RigSettings, TraceLayout};
+use crate::rig::{RigCalibration, RigSettings, TraceLayout, apply_layout_to_sweep};
 use crate::sources::nwb::layout::{self, nwb_unit, uuid4};
-use crate::sources::nwb::table::{Column, ColumnData};
+use crate::sources::nwb::stored::store;
+use crate::sources::nwb::table::{Column, ColumnData, Table};
+use crate::sources::quantized::Quantization;
 use crate::sources::nwb::{
     AttrValue, DeviceInfo, ElectrodeInfo, FileInfo, NwbWriter, PatchClamp, Place, RecordingRow,
     SeriesData, SeriesKind, WriteError, WriteReport,
 };
-use crate::sources::{Recording, Series, Sweep, Trace, TraceKind};
+use crate::sources::{Recording, RecordingIndex, SourceFormat, Series, Sweep, Trace, TraceKind};
 use crate::stimulus::{self, Drive, ReadError, RecordingRig};
 
 /// Device names.
@@ -100,6 +102,8 @@ pub struct ExportReport {
     pub skipped: Vec<SkippedSweep>,
     /// Sweeps the inputs' `.exclude` sidecars set aside: written and marked, not analysed.
     pub excluded_sweeps: usize,
+    /// Sample gaps (samples lost inside a sweep) stored in `/intervals/invalid_times`.
+    pub gaps: usize,
     /// Sweeps without a stimulus the model or the measurement could use (`cell.series.sweep: why`).
     pub no_stimulus: Vec<String>,
     /// QC rows (sweeps, series), measured responses and predicted sweeps stored.
@@ -209,11 +213,14 @@ pub fn export_nwb(
         mut predictor,
     } = options;
     let profile = rig_profile.as_ref().map(|(r, _, _)| r);
-    let read =
-        |p: &Path| stimulus::read_recording(p, profile, trace_overrides.as_ref(), &scene_rig);
+    let read = |p: &Path| {
+        stimulus::read_recording_index(p, profile, trace_overrides.as_ref(), &scene_rig)
+    };
 
     let mut warnings = Vec::new();
-    let (first, first_rig) = read(first_path)?;
+    let (first_index, first_rig) = read(first_path)?;
+    // The first input's layout and metadata (its sweeps are read one at a time below).
+    let first = first_index.recording().clone();
     let (start, start_origin) = session::start_time_unix_s(&first, first_path);
     if start.is_none() {
         warnings.push(format!(
@@ -335,18 +342,20 @@ pub fn export_nwb(
         excluded: 0,
         protocols: Vec::new(),
         next_offset_s: 0.0,
+        gaps: Vec::new(),
     };
     let predicting = predictor.is_some();
     if let Some(p) = predictor.as_ref() {
         let (key, toml, origin) = p.scene();
         st.analyses.set_scene(key, toml, origin);
     }
-    let mut pending = Some((first, first_rig));
+    let mut pending = Some((first_index, first_rig));
     for (i, input) in inputs.iter().enumerate() {
-        let (rec, rig) = match pending.take() {
+        let (mut index, rig) = match pending.take() {
             Some(r) => r,
             None => read(input)?,
         };
+        let rec = index.recording().clone();
         warnings.extend(
             rec.warnings
                 .iter()
@@ -366,7 +375,7 @@ pub fn export_nwb(
             .map(|p| &mut **p as &mut dyn SweepPredictor);
         export_recording(
             &mut w,
-            &rec,
+            &mut index,
             &rig,
             input,
             offset_s,
@@ -375,6 +384,12 @@ pub fn export_nwb(
             measure,
             p,
         )?;
+        warnings.extend(
+            index
+                .sweep_warnings
+                .iter()
+                .map(|m| format!("{}: {m}", input.display())),
+        );
         st.protocols.extend(protocol_notes(&rec, input));
     }
     if st.sweeps == 0 {
@@ -451,6 +466,10 @@ pub fn export_nwb(
             w.add_table(MODULE, t)?;
         }
     }
+    let gaps = st.gaps.len();
+    if let Some(table) = gap_table(std::mem::take(&mut st.gaps)) {
+        w.add_intervals(table)?;
+    }
     let (qs, qr, m, p) = st.analyses.counts();
     let written = w.finish()?;
     Ok(ExportReport {
@@ -461,6 +480,7 @@ pub fn export_nwb(
         sweeps: st.sweeps,
         skipped: st.skipped,
         excluded_sweeps: st.excluded,
+        gaps,
         no_stimulus: st.no_stimulus,
         analyses: AnalysisCounts {
             qc_sweeps: qs,
@@ -494,6 +514,100 @@ struct State {
     excluded: usize,
     protocols: Vec<String>,
     next_offset_s: f64,
+    gaps: Vec<GapRow>,
+}
+
+/// One sample gap of a written sweep: a row of `/intervals/invalid_times`.
+struct GapRow {
+    /// Session time of the first missing sample and just past the last, s.
+    start_time_s: f64,
+    stop_time_s: f64,
+    /// The sweep's row of the SimultaneousRecordingsTable and its `cell.series.sweep`.
+    sweep_row: usize,
+    sweep: String,
+    /// The gap as the recording holds it.
+    gap: crate::sources::SampleGap,
+}
+
+/// The `invalid_times` TimeIntervals table of the gaps (ascending by start time, as NWB
+/// asks), or `None` without gaps.
+fn gap_table(mut rows: Vec<GapRow>) -> Option<Table> {
+    if rows.is_empty() {
+        return None;
+    }
+    rows.sort_by(|a, b| a.start_time_s.total_cmp(&b.start_time_s));
+    let f = |g: &dyn Fn(&GapRow) -> f64| ColumnData::F64(rows.iter().map(g).collect());
+    Some(Table::dynamic(
+        "invalid_times",
+        "Samples lost inside a sweep (a live link's lost packets): the reader filled them \
+         with the last value received before the gap (the first after it, at a sweep's \
+         start); leave these spans out of analyses",
+        vec![
+            Column::new(
+                "start_time",
+                "Session time of the first missing sample, s",
+                f(&|r| r.start_time_s),
+            ),
+            Column::new(
+                "stop_time",
+                "Session time of the first sample after the gap, s",
+                f(&|r| r.stop_time_s),
+            ),
+            Column::new(
+                layout::COL_GAP_SWEEP_ROW,
+                "The sweep: a row of /general/intracellular_ephys/simultaneous_recordings",
+                ColumnData::Region {
+                    table: crate::sources::nwb::layout::path::SIMULTANEOUS.into(),
+                    rows: rows.iter().map(|r| r.sweep_row as i64).collect(),
+                },
+            ),
+            Column::new(
+                layout::COL_GAP_SWEEP,
+                "cell.series.sweep of the sweep (the export's numbering)",
+                ColumnData::Text(rows.iter().map(|r| r.sweep.clone()).collect()),
+            ),
+            Column::new(
+                layout::COL_GAP_START_IN_SWEEP,
+                "Time of the first missing sample from the sweep's start, s",
+                f(&|r| r.gap.start_s),
+            ),
+            Column::new(
+                layout::COL_GAP_SAMPLES,
+                "Samples lost (per trace of the sweep)",
+                ColumnData::I64(rows.iter().map(|r| r.gap.samples as i64).collect()),
+            ),
+            Column::new(
+                layout::COL_GAP_INTERVAL,
+                "Sample interval of the lost samples, s",
+                f(&|r| r.gap.sample_interval_s),
+            ),
+        ],
+    ))
+}
+
+/// How each trace of a Patchmaster input stores its samples (`heka::sample_storage`),
+/// indexed like its recording; empty for other formats (their samples are f64 in the file).
+fn sample_storage(
+    rec: &Recording,
+    input: &Path,
+) -> Result<Vec<Vec<Vec<Vec<Option<Quantization>>>>>, ExportError> {
+    if rec.format != SourceFormat::Patchmaster {
+        return Ok(Vec::new());
+    }
+    let file = input.display().to_string();
+    let bytes = std::fs::read(input).map_err(|e| ExportError::Input {
+        file: file.clone(),
+        what: format!("cannot read: {e}"),
+    })?;
+    crate::sources::heka::sample_storage(
+        &bytes,
+        &file,
+        &crate::sources::heka::HekaOptions::default(),
+    )
+    .map_err(|e| ExportError::Input {
+        file,
+        what: e.to_string(),
+    })
 }
 
 /// The `rig.*` metadata that reads back as `rig` (`RigCalibration::of_recording`): its
@@ -586,7 +700,7 @@ fn protocol_notes(rec: &Recording, file: &Path) -> Vec<String> {
 #[allow(clippy::too_many_arguments)] // one recording's worth of state, passed down once
 fn export_recording(
     w: &mut NwbWriter,
-    rec: &Recording,
+    index: &mut RecordingIndex,
     rig: &RecordingRig,
     input: &Path,
     offset_s: f64,
@@ -595,23 +709,22 @@ fn export_recording(
     measure: bool,
     mut predictor: Option<&mut dyn SweepPredictor>,
 ) -> Result<(), ExportError> {
+    // The layout (labels, starts, metadata); the samples are read sweep by sweep.
+    let skeleton = index.recording().clone();
+    let rec = &skeleton;
     let file = input.display().to_string();
     let predicting = predictor.is_some();
     let exclusions = Exclusions::load_for(rec, input).map_err(|e| ExportError::Input {
         file: file.clone(),
         what: format!("sweep exclusions: {e}"),
     })?;
-    let qc_rows = qc
-        .map(|s| {
-            let settings = QcSettings {
-                volts_per_um: rig.settings.volts_per_um,
-                ..s.clone()
-            };
-            qc_recording(rec, &settings)
-        })
-        .unwrap_or_default();
+    let qc_settings = qc.map(|s| QcSettings {
+        volts_per_um: rig.settings.volts_per_um,
+        ..s.clone()
+    });
     let sources =
         serde_json::to_string(&BTreeMap::from([("file", file.clone())])).unwrap_or_default();
+    let storage = sample_storage(rec, input)?;
     let mut last_end = offset_s;
     for (g, group) in rec.groups.iter().enumerate() {
         if group.series.iter().all(|s| s.sweeps.is_empty()) {
@@ -637,7 +750,24 @@ fn export_recording(
             let cc = is_current_clamp(series);
             series_no += 1;
             let seq_index = st.seq_meta.len();
-            for (k, sweep) in series.sweeps.iter().enumerate() {
+            // QC judges a series from all its sweeps: with --qc the series is read whole
+            // (one series in memory), else sweep by sweep.
+            let (whole, qc_rows) = match &qc_settings {
+                Some(settings) => {
+                    let (whole, rows) = qc_series(index, rig, rec, g, s, settings)?;
+                    (Some(whole), rows)
+                }
+                None => (None, Vec::new()),
+            };
+            for k in 0..series.sweeps.len() {
+                let owned;
+                let sweep: &Sweep = match whole.as_ref().and_then(|w| w.sweeps.get(k)) {
+                    Some(sweep) => sweep,
+                    None => {
+                        owned = load_sweep(index, rig, rec, (g, s, k))?;
+                        &owned
+                    }
+                };
                 let input_at = format!("{}.{}.{}", g + 1, s + 1, k + 1);
                 if let Some(why) = partial_reason(sweep) {
                     st.skipped.push(SkippedSweep {
@@ -664,10 +794,26 @@ fn export_recording(
                     start_s: offset_s + sweep.start_s,
                     number: st.sweep_number,
                     current_clamp: cc,
+                    storage: storage
+                        .get(g)
+                        .and_then(|x| x.get(s))
+                        .and_then(|x| x.get(k))
+                        .map_or(&[][..], Vec::as_slice),
                 };
                 let recording = write_sweep(w, rig, &ctx)?;
                 let r = w.add_recording(recording);
-                sims.push(w.add_simultaneous(&[r])?);
+                let sweep_row = w.add_simultaneous(&[r])?;
+                sims.push(sweep_row);
+                for gap in &sweep.gaps {
+                    let start_time_s = offset_s + sweep.start_s + gap.start_s;
+                    st.gaps.push(GapRow {
+                        start_time_s,
+                        stop_time_s: start_time_s + gap.samples as f64 * gap.sample_interval_s,
+                        sweep_row,
+                        sweep: key.clone(),
+                        gap: gap.clone(),
+                    });
+                }
                 st.sim_labels.push(key.clone());
                 let excluded = exclusions.is_excluded(g + 1, s + 1, k + 1);
                 st.sim_excluded.push(excluded);
@@ -748,6 +894,71 @@ fn export_recording(
     Ok(())
 }
 
+/// Sweep `at` (cell, series, sweep from 0) of `index`, its traces tagged by the rig's
+/// layout.
+fn load_sweep(
+    index: &mut RecordingIndex,
+    rig: &RecordingRig,
+    rec: &Recording,
+    at: (usize, usize, usize),
+) -> Result<Sweep, ExportError> {
+    let (g, s, k) = at;
+    let mut sweep = index
+        .load_sweep(g, s, k)
+        .map_err(|e| ExportError::Read(ReadError::Open(e)))?;
+    let warnings = apply_layout_to_sweep(&rec.path, &rig.settings.traces, at, &mut sweep)
+        .map_err(|e| ExportError::Read(ReadError::Layout(e)))?;
+    index.sweep_warnings.extend(warnings);
+    Ok(sweep)
+}
+
+/// Series `s` of cell `g` read whole and its QC rows (`qc_recording`, numbered as in the
+/// input).
+fn qc_series(
+    index: &mut RecordingIndex,
+    rig: &RecordingRig,
+    rec: &Recording,
+    g: usize,
+    s: usize,
+    settings: &QcSettings,
+) -> Result<(Series, Vec<crate::analysis::QcRow>), ExportError> {
+    let (Some(group), Some(series)) = (
+        rec.groups.get(g),
+        rec.groups.get(g).and_then(|x| x.series.get(s)),
+    ) else {
+        return Err(ExportError::Input {
+            file: rec.path.clone(),
+            what: format!("no series {}.{}", g + 1, s + 1),
+        });
+    };
+    let mut whole = series.clone();
+    for k in 0..whole.sweeps.len() {
+        whole.sweeps[k] = load_sweep(index, rig, rec, (g, s, k))?;
+    }
+    let one = Recording {
+        path: rec.path.clone(),
+        format: rec.format,
+        groups: vec![crate::sources::Group {
+            label: group.label.clone(),
+            series: vec![whole],
+        }],
+        metadata: rec.metadata.clone(),
+        warnings: Vec::new(),
+    };
+    let mut rows = qc_recording(&one, settings);
+    for row in &mut rows {
+        row.cell = g + 1;
+        row.series = s + 1;
+    }
+    let whole = one
+        .groups
+        .into_iter()
+        .next()
+        .and_then(|c| c.series.into_iter().next())
+        .unwrap_or_else(|| series.clone());
+    Ok((whole, rows))
+}
+
 /// One sweep's names and numbers.
 struct SweepCtx<'a> {
     electrode: &'a str,
@@ -758,6 +969,8 @@ struct SweepCtx<'a> {
     start_s: f64,
     number: u32,
     current_clamp: bool,
+    /// How the input stores each trace's samples, by trace index (empty: f64).
+    storage: &'a [Option<Quantization>],
 }
 
 /// Writes one sweep's TimeSeries; returns its IntracellularRecordingsTable row.
@@ -883,15 +1096,20 @@ fn write_sweep(
                 format!("{what} (trace {:?})", t.label),
             )
         };
+        let stored = store(
+            &t.samples,
+            c.storage.get(index).and_then(Option::as_ref),
+            1.0,
+        );
         let path = w.write_series(&SeriesData {
             name,
             place,
             kind,
             patch_clamp,
-            data: &t.samples,
+            data: stored.data,
             unit: nwb_unit(&t.unit).to_string(),
-            conversion: 1.0,
-            offset: 0.0,
+            conversion: stored.conversion,
+            offset: stored.offset,
             rate_hz: t.sample_rate_hz(),
             starting_time_s: c.start_s + t.t0_s,
             description,
@@ -913,15 +1131,16 @@ fn write_sweep(
                 stimulus::sweep_stimulus(c.series, c.sweep, rig, Drive::Photodiode, &at)
             {
                 let name = name_for(format!("{}_photodiode_um_{}", c.names, sanitize(&t.label)));
+                let stored = store(&depth.depth_um, None, 1e-6);
                 w.write_series(&SeriesData {
                     name,
                     place: Place::Acquisition,
                     kind: SeriesKind::Plain,
                     patch_clamp: None,
-                    data: &depth.depth_um,
+                    data: stored.data,
                     unit: "meters".into(),
-                    conversion: 1e-6,
-                    offset: 0.0,
+                    conversion: stored.conversion,
+                    offset: stored.offset,
                     rate_hz: depth.sample_rate_hz,
                     starting_time_s: c.start_s + depth.t0_s,
                     description: format!(
@@ -980,15 +1199,16 @@ fn write_sweep(
             layout::ATTR_SWEEP_START.into(),
             AttrValue::Number(c.sweep.start_s),
         ));
+        let stored = store(&o.samples, None, 1.0);
         let path = w.write_series(&SeriesData {
             name,
             place: Place::Presentation,
             kind,
             patch_clamp: pc,
-            data: &o.samples,
+            data: stored.data,
             unit: nwb_unit(&o.unit).to_string(),
-            conversion: 1.0,
-            offset: 0.0,
+            conversion: stored.conversion,
+            offset: stored.offset,
             rate_hz: 1.0 / dt,
             starting_time_s: c.start_s,
             description: format!(
@@ -1122,15 +1342,16 @@ fn analyse_sweep(
                 }
                 let start = place.start_s + stim.t0_s;
                 let mut write = |suffix: &str, data: &[f64], what: &str| {
+                    let stored = store(data, None, 1e-12);
                     w.write_series(&SeriesData {
                         name: format!("{names}_predicted_{suffix}"),
                         place: Place::Processing(MODULE.into()),
                         kind: SeriesKind::Plain,
                         patch_clamp: None,
-                        data,
+                        data: stored.data,
                         unit: "amperes".into(),
-                        conversion: 1e-12,
-                        offset: 0.0,
+                        conversion: stored.conversion,
+                        offset: stored.offset,
                         rate_hz: pred.sample_rate_hz,
                         starting_time_s: start,
                         description: format!(

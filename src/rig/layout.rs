@@ -10,7 +10,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::sources::{Recording, TraceKind};
+use crate::sources::{Recording, Sweep, TraceKind};
 
 /// A role a trace can be given by the rig profile.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -304,15 +304,7 @@ pub fn parse_trace_overrides(text: &str) -> Result<TraceLayout, LayoutError> {
 /// stimulus): the role stays empty and a warning says why. A position a sweep does not have
 /// leaves the role empty in that sweep.
 pub fn apply_layout(recording: &mut Recording, layout: &TraceLayout) -> Result<(), LayoutError> {
-    for role in TraceRole::ALL {
-        if let Some(spec) = layout.spec(role)
-            && !spec.none
-            && spec.position.is_none()
-            && spec.label.is_none()
-        {
-            return Err(LayoutError::Empty { role: role.name() });
-        }
-    }
+    check_layout(layout)?;
     if layout.is_empty() {
         return Ok(());
     }
@@ -322,75 +314,121 @@ pub fn apply_layout(recording: &mut Recording, layout: &TraceLayout) -> Result<(
         for (s, series) in group.series.iter_mut().enumerate() {
             let mut warned = false;
             for (w, sweep) in series.sweeps.iter_mut().enumerate() {
-                let at = format!("cell {} series {} sweep {}", g + 1, s + 1, w + 1);
-                // Pick first, then re-tag, so that one role's guess does not hide another's.
-                let mut picks: Vec<(TraceRole, Option<usize>)> = Vec::new();
-                for role in TraceRole::ALL {
-                    let Some(spec) = layout.spec(role) else {
-                        continue;
-                    };
-                    let index = if spec.none {
-                        None
-                    } else if let Some(p) = spec.position {
-                        (p >= 1 && p <= sweep.traces.len()).then(|| p - 1)
-                    } else {
-                        let label = spec.label.as_deref().unwrap_or_default();
-                        sweep
-                            .traces
-                            .iter()
-                            .position(|t| t.label.eq_ignore_ascii_case(label))
-                    };
-                    let index = match index {
-                        Some(i)
-                            if spec.position.is_some()
-                                && matches!(role, TraceRole::Command | TraceRole::Photodiode)
-                                && sweep.traces[i].kind == TraceKind::Voltage =>
-                        {
-                            if !warned {
-                                warned = true;
-                                warnings.push(format!(
-                                    "{file}: {at}: trace {} {:?} is the amplifier's voltage \
-                                     monitor, not a {}: the series has no {} trace",
-                                    i + 1,
-                                    sweep.traces[i].label,
-                                    role.name(),
-                                    role.name()
-                                ));
-                            }
-                            None
-                        }
-                        other => other,
-                    };
-                    if let Some(i) = index {
-                        let trace = &sweep.traces[i];
-                        let expected = spec.unit.as_deref().unwrap_or(role.default_unit());
-                        if trace.unit != expected {
-                            return Err(LayoutError::UnitMismatch(Box::new(UnitMismatch {
-                                file,
-                                at,
-                                position: i + 1,
-                                label: trace.label.clone(),
-                                role: role.name(),
-                                found: trace.unit.clone(),
-                                expected: expected.to_string(),
-                            })));
-                        }
-                    }
-                    picks.push((role, index));
-                }
-                for (role, index) in picks {
-                    for (i, trace) in sweep.traces.iter_mut().enumerate() {
-                        if Some(i) == index {
-                            trace.kind = role.kind();
-                        } else if trace.kind == role.kind() {
-                            trace.kind = TraceKind::Other;
-                        }
-                    }
-                }
+                layout_sweep(&file, layout, (g, s, w), sweep, &mut warned, &mut warnings)?;
             }
         }
     }
     recording.warnings.extend(warnings);
+    Ok(())
+}
+
+/// Re-tags the traces of one sweep (cell `g`, series `s`, sweep `w`, from 0) of the
+/// recording `file` by `layout`, as [`apply_layout`] does for every sweep of a recording:
+/// for readers that hand out one sweep at a time. Returns the warnings.
+pub fn apply_layout_to_sweep(
+    file: &str,
+    layout: &TraceLayout,
+    at: (usize, usize, usize),
+    sweep: &mut Sweep,
+) -> Result<Vec<String>, LayoutError> {
+    check_layout(layout)?;
+    let mut warnings = Vec::new();
+    if !layout.is_empty() {
+        layout_sweep(file, layout, at, sweep, &mut false, &mut warnings)?;
+    }
+    Ok(warnings)
+}
+
+/// A layout that names a role without saying which trace is an error.
+fn check_layout(layout: &TraceLayout) -> Result<(), LayoutError> {
+    for role in TraceRole::ALL {
+        if let Some(spec) = layout.spec(role)
+            && !spec.none
+            && spec.position.is_none()
+            && spec.label.is_none()
+        {
+            return Err(LayoutError::Empty { role: role.name() });
+        }
+    }
+    Ok(())
+}
+
+/// One sweep of [`apply_layout`]; `warned`: the series' voltage-monitor warning was given.
+fn layout_sweep(
+    file: &str,
+    layout: &TraceLayout,
+    at: (usize, usize, usize),
+    sweep: &mut Sweep,
+    warned: &mut bool,
+    warnings: &mut Vec<String>,
+) -> Result<(), LayoutError> {
+    let (g, s, w) = at;
+    let at = format!("cell {} series {} sweep {}", g + 1, s + 1, w + 1);
+    let file = file.to_string();
+    // Pick first, then re-tag, so that one role's guess does not hide another's.
+    let mut picks: Vec<(TraceRole, Option<usize>)> = Vec::new();
+    for role in TraceRole::ALL {
+        let Some(spec) = layout.spec(role) else {
+            continue;
+        };
+        let index = if spec.none {
+            None
+        } else if let Some(p) = spec.position {
+            (p >= 1 && p <= sweep.traces.len()).then(|| p - 1)
+        } else {
+            let label = spec.label.as_deref().unwrap_or_default();
+            sweep
+                .traces
+                .iter()
+                .position(|t| t.label.eq_ignore_ascii_case(label))
+        };
+        let index = match index {
+            Some(i)
+                if spec.position.is_some()
+                    && matches!(role, TraceRole::Command | TraceRole::Photodiode)
+                    && sweep.traces[i].kind == TraceKind::Voltage =>
+            {
+                if !*warned {
+                    *warned = true;
+                    warnings.push(format!(
+                        "{file}: {at}: trace {} {:?} is the amplifier's voltage \
+                         monitor, not a {}: the series has no {} trace",
+                        i + 1,
+                        sweep.traces[i].label,
+                        role.name(),
+                        role.name()
+                    ));
+                }
+                None
+            }
+            other => other,
+        };
+        if let Some(i) = index {
+            let trace = &sweep.traces[i];
+            let expected = spec.unit.as_deref().unwrap_or(role.default_unit());
+            if trace.unit != expected {
+                return Err(LayoutError::UnitMismatch(Box::new(UnitMismatch {
+                    file,
+                    at,
+                    position: i + 1,
+                    label: trace.label.clone(),
+                    role: role.name(),
+                    found: trace.unit.clone(),
+                    expected: expected.to_string(),
+                })));
+            }
+        }
+        picks.push((role, index));
+    }
+    for (role, index) in picks {
+        for (i, trace) in sweep.traces.iter_mut().enumerate() {
+            if Some(i) == index {
+                trace.kind = role.kind();
+            } else if trace.kind == role.kind() {
+                trace.kind = TraceKind::Other;
+            }
+        }
+    }
     Ok(())
 }
 

@@ -25,7 +25,7 @@ use std::path::Path;
 
 pub use bytes::ByteOrder;
 pub use pgf::{RebuildError, StimChannel, StimSegment, Stimulation};
-pub use recording::{guess_trace_kind, read_bundle, stimulations};
+pub use recording::{guess_trace_kind, read_bundle, sample_storage, stimulations};
 pub use samples::DataFormat;
 
 use super::Recording;

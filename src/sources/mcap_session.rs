@@ -18,6 +18,7 @@ mod chunk;
 mod error;
 mod index;
 mod layout;
+mod lazy;
 mod reader;
 mod rebuilt;
 mod records;
@@ -27,6 +28,7 @@ mod writer;
 pub use chunk::ChunkError;
 pub use error::{SessionError, SessionErrorKind};
 pub use index::{IndexedSession, IndexedTrace};
+pub use lazy::LazySession;
 pub use layout::{
     CELL_KEY_PREFIX, CELL_RECORD, CellInfo, GAP_RECORD, GapMark, LAYOUT_VERSION,
     PROTOCOL_ATTACHMENT_PREFIX, RIG_KEY_PREFIX, RIG_RECORD, SCENE_ATTACHMENT, SERIES_RECORD,

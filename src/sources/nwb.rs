@@ -19,6 +19,7 @@
 pub mod h5;
 pub mod layout;
 mod reader;
+pub mod stored;
 pub mod table;
 mod writer;
 

@@ -20,6 +20,9 @@ Checks, each a failure when it does not hold:
   simultaneous recordings are its sweeps in order, each intracellular recording's response
   is the sweep's current (a VoltageClampSeries, or CurrentClampSeries in current clamp) on
   the cell's electrode, its stimulus the piezo command;
+* where the input stores integers (Patchmaster int16), the TimeSeries stores that type;
+* every sample gap of the input is a row of invalid_times: session start and stop, the
+  sweep (its region into the simultaneous recordings), lost samples, start in the sweep;
 * the analysis tables have the rows expected and each row's region points at the sweep
   (or series) its cell/series/sweep columns name; predicted mean/SD references resolve.
 Prints one summary line; exits 1 with the failures listed.
@@ -103,6 +106,8 @@ def main():
             data = np.asarray(ts.data[:], dtype="f8") * ts.conversion + ts.offset
             want = samples[t["offset"] : t["offset"] + t["count"]]
             check(ts.unit == t["unit"], f"{t['name']}: unit {ts.unit} != {t['unit']}")
+            if t.get("dtype"):
+                check(ts.data.dtype == np.dtype(t["dtype"]), f"{t['name']}: stored as {ts.data.dtype}, expected {t['dtype']} (the input's own sample type)")
             check(np.array_equal(data, want), f"{t['name']}: samples differ from the input's (max |d| {np.max(np.abs(data - want)) if data.shape == want.shape else 'shape ' + str(data.shape)})")
             check(ts.rate == t["rate_hz"], f"{t['name']}: rate {ts.rate} != {t['rate_hz']}")
             check(
@@ -116,7 +121,7 @@ def main():
                 um_name = t["photodiode_um"]
                 if check(um_name in nwb.acquisition, f"no calibrated photodiode series {um_name}"):
                     um = nwb.acquisition[um_name]
-                    got_um = np.asarray(um.data[:]) * um.conversion * 1e6
+                    got_um = np.asarray(um.data[:], dtype="f8") * um.conversion * 1e6
                     want_um = photodiode_um(want, ts.rate, metadata)
                     check(um.unit == "meters", f"{um_name}: unit {um.unit}")
                     check(
@@ -164,6 +169,25 @@ def main():
                 check(stim.idx_start == -1 and stim.count == -1, f"sweep {key}: a stimulus where none was recorded")
             else:
                 check(stim.timeseries.name == want["stimulus"], f"sweep {key}: stimulus {stim.timeseries.name} != {want['stimulus']}")
+
+    # --- sample gaps (samples lost inside a sweep) ----------------------------------------
+    want_gaps = sorted(expect.get("gaps", []), key=lambda g: g["start_time"])
+    gaps = nwb.invalid_times
+    if not want_gaps:
+        check(gaps is None or len(gaps) == 0, "invalid_times written without gaps")
+    elif check(gaps is not None, f"no invalid_times table ({len(want_gaps)} gaps expected)"):
+        check(len(gaps) == len(want_gaps), f"invalid_times: {len(gaps)} rows, expected {len(want_gaps)}")
+        for k, g in enumerate(want_gaps[: len(gaps)]):
+            for col in ("start_time", "stop_time"):
+                got = float(gaps[col][k])
+                check(abs(got - g[col]) <= 1e-9 * max(1.0, abs(g[col])), f"gap {k}: {col} {got} != {g[col]}")
+            check(float(gaps["stop_time"][k]) > float(gaps["start_time"][k]), f"gap {k}: stops before it starts")
+            row = int(gaps["simultaneous_recording"].data[k])
+            check(sim_sweep[row] == g["sweep"], f"gap {k}: region -> sweep {sim_sweep[row]}, expected {g['sweep']}")
+            check(gaps["sweep"][k] == g["sweep"], f"gap {k}: sweep {gaps['sweep'][k]} != {g['sweep']}")
+            check(int(gaps["lost_samples"][k]) == g["lost_samples"], f"gap {k}: lost_samples {gaps['lost_samples'][k]} != {g['lost_samples']}")
+            check(float(gaps["start_in_sweep_s"][k]) == g["start_in_sweep_s"], f"gap {k}: start_in_sweep_s {gaps['start_in_sweep_s'][k]} != {g['start_in_sweep_s']}")
+            check(float(gaps["sample_interval_s"][k]) == g["sample_interval_s"], f"gap {k}: sample_interval_s")
 
     # --- analyses -----------------------------------------------------------------------
     counts = expect["analyses"]

@@ -9,6 +9,7 @@ use super::pul::{self, GroupRec, SeriesRec, SweepRec, TraceRec};
 use super::samples::{DataFormat, SampleLayout};
 use super::tree::{Node, Tree, parse_tree};
 use super::{ByteOrder, Error, HekaError, HekaOptions, ZeroLevel};
+use crate::sources::quantized::{IntegerWidth, Quantization};
 use crate::sources::{
     AmplifierState, Group, RebuiltOutput, Recording, Series, SourceFormat, Sweep, Trace, TraceKind,
 };
@@ -237,6 +238,58 @@ pub fn read_bundle(file: &[u8], name: &str, options: &HekaOptions) -> Result<Rec
         metadata,
         warnings,
     })
+}
+
+/// How every trace of a bundle stores its samples, indexed like the [`Recording`]
+/// [`read_bundle`] makes of it (group, series, sweep, trace): the integer width, the scaler
+/// and the zero level as `options` apply it; `None` for float samples. A writer stores the
+/// integers with this scale and gives back the reader's samples bit for bit
+/// ([`Quantization::integers`] checks every sample).
+pub fn sample_storage(
+    file: &[u8],
+    name: &str,
+    options: &HekaOptions,
+) -> Result<Vec<Vec<Vec<Vec<Option<Quantization>>>>>, HekaError> {
+    let wrap = |source| HekaError {
+        path: name.to_string(),
+        source,
+    };
+    let mut warnings = Vec::new();
+    let (_, trees) = parse_trees(file, name, &mut warnings).map_err(wrap)?;
+    let storage = |t: TraceRec<'_>| -> Option<Quantization> {
+        let width = match DataFormat::from_code(t.data_format())? {
+            DataFormat::Int16 => IntegerWidth::I16,
+            DataFormat::Int32 => IntegerWidth::I32,
+            DataFormat::Real32 | DataFormat::Real64 => return None,
+        };
+        let zero = t.zero_data();
+        Some(Quantization {
+            width,
+            scale: t.data_scaler(),
+            offset: match options.zero {
+                ZeroLevel::Keep => 0.0,
+                ZeroLevel::Subtract => -zero,
+                ZeroLevel::Add => zero,
+            },
+        })
+    };
+    Ok(trees
+        .pul
+        .root
+        .children
+        .iter()
+        .map(|g| {
+            g.children
+                .iter()
+                .map(|s| {
+                    s.children
+                        .iter()
+                        .map(|w| w.children.iter().map(|t| storage(TraceRec(t.record))).collect())
+                        .collect()
+                })
+                .collect()
+        })
+        .collect())
 }
 
 /// HEKA time (TimeFormat.txt) → Unix seconds, for current files.

@@ -37,6 +37,13 @@ pub struct IndexedTrace {
     channel_id: u16,
 }
 
+impl IndexedTrace {
+    /// The topic's MCAP channel id.
+    pub fn channel_id(&self) -> u16 {
+        self.channel_id
+    }
+}
+
 /// A session opened for seeking.
 pub struct IndexedSession {
     path: PathBuf,

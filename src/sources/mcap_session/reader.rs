@@ -200,6 +200,9 @@ pub(crate) struct Collected {
     /// Rebuilt-output attachments (`rebuilt/<g>-<s>.toml`): name and bytes.
     pub(crate) rebuilt: Vec<(String, Vec<u8>)>,
     pub(crate) warnings: Vec<String>,
+    /// Some sample block's log time is not its first sample's time (the chunk index,
+    /// which is by log time, cannot then find a sweep's blocks).
+    pub(crate) log_time_differs: bool,
 }
 
 struct Collector {
@@ -212,11 +215,15 @@ struct Collector {
     samples: u64,
     min_t_ns: Option<u64>,
     max_t_ns: f64,
+    /// Keep the blocks' samples (the whole-file read) or only their times (the structure
+    /// pass of the sweep-at-a-time read).
+    keep_samples: bool,
 }
 
 impl Collector {
-    fn new() -> Self {
+    fn new(keep_samples: bool) -> Self {
         Collector {
+            keep_samples,
             schemas: HashMap::new(),
             roles: HashMap::new(),
             out: Collected::default(),
@@ -272,12 +279,16 @@ impl Collector {
                 };
                 match role {
                     ChannelRole::Trace(_) => {
-                        let block = decode_block(topic, &header, &data)?;
+                        let mut block = decode_block(topic, &header, &data)?;
                         self.blocks += 1;
                         self.samples += block.samples.len() as u64;
                         self.min_t_ns =
                             Some(self.min_t_ns.map_or(block.t0_ns, |t| t.min(block.t0_ns)));
                         self.max_t_ns = self.max_t_ns.max(block.end_ns());
+                        if !self.keep_samples {
+                            self.out.log_time_differs |= header.log_time != block.t0_ns;
+                            block.samples = Vec::new();
+                        }
                         if let Some(i) = slot {
                             self.out.traces[*i].3.push(block);
                         }
@@ -343,8 +354,18 @@ fn record_error(err: RecordError) -> SessionErrorKind {
 
 /// Reads everything from `source` (the records of one session file).
 pub(crate) fn collect<R: Read>(
+    source: R,
+    file_len: Option<u64>,
+) -> Result<Collected, SessionErrorKind> {
+    collect_with(source, file_len, true)
+}
+
+/// Reads `source`, keeping the sample blocks' samples or (`keep_samples` false: the
+/// structure pass) only their times, so memory holds one chunk.
+pub(crate) fn collect_with<R: Read>(
     mut source: R,
     file_len: Option<u64>,
+    keep_samples: bool,
 ) -> Result<Collected, SessionErrorKind> {
     let mut head = Vec::with_capacity(8);
     (&mut source)
@@ -361,7 +382,7 @@ pub(crate) fn collect<R: Read>(
     }
     let limit = record_limit(file_len);
     let mut reader = RecordReader::new(std::io::Cursor::new(head).chain(source), limit);
-    let mut c = Collector::new();
+    let mut c = Collector::new(keep_samples);
     let mut header_seen = false;
     for item in reader.by_ref() {
         match item {
@@ -591,8 +612,49 @@ fn extract(blocks: &[TimedBlock], start_ns: u64, end_ns: u64, records: &[GapMark
     x
 }
 
-/// Lays the collected records out as groups → series → sweeps → traces.
-pub(crate) fn assemble(path: &Path, mut c: Collected) -> Result<Recording, SessionErrorKind> {
+/// A series as laid out before any sample is read.
+pub(crate) struct PlannedSeries {
+    /// Its `(group, series)` in the file's numbering (from 0).
+    pub(crate) key: (u32, u32),
+    /// Its label.
+    pub(crate) label: String,
+    /// How warnings name it (`series` when the file gives no label).
+    place: String,
+    pub(crate) amplifier: AmplifierState,
+    pub(crate) metadata: BTreeMap<String, String>,
+    /// Its sweeps in order: indices into [`Plan::markers`].
+    pub(crate) sweeps: Vec<usize>,
+    /// Its rebuilt-output attachment: an index into [`Collected::rebuilt`].
+    pub(crate) rebuilt: Option<usize>,
+}
+
+/// A cell as laid out before any sample is read.
+pub(crate) struct PlannedGroup {
+    pub(crate) label: String,
+    pub(crate) series: Vec<PlannedSeries>,
+}
+
+/// The layout of a session from its metadata records and sweep markers: groups → series →
+/// sweeps (each a marker and its window on the device clock), read before any sample, so
+/// that the whole-file reader ([`assemble`]) and the sweep-at-a-time reader
+/// (`super::lazy`) cut the same sweeps ([`build_sweep`]) from the same blocks.
+pub(crate) struct Plan {
+    pub(crate) groups: Vec<PlannedGroup>,
+    /// Sweep markers, ascending by start.
+    pub(crate) markers: Vec<SweepMark>,
+    /// Each marker's window `[start, end)`, device ns.
+    pub(crate) windows: Vec<(u64, u64)>,
+    /// Gap records, ascending by start.
+    pub(crate) gap_records: Vec<GapMark>,
+    /// Warnings so far (the collector's, a missing marker).
+    pub(crate) warnings: Vec<String>,
+    /// The recording's metadata (session and `rig.*` keys).
+    pub(crate) metadata: BTreeMap<String, String>,
+}
+
+/// Lays out the collected records (sorting each topic's blocks by first-sample time);
+/// the samples are not touched.
+pub(crate) fn plan(c: &mut Collected) -> Result<Plan, SessionErrorKind> {
     let mut warnings = std::mem::take(&mut c.warnings);
     for (_, _, _, blocks) in &mut c.traces {
         blocks.sort_by_key(|b| b.t0_ns);
@@ -652,7 +714,6 @@ pub(crate) fn assemble(path: &Path, mut c: Collected) -> Result<Recording, Sessi
     for (i, m) in markers.iter().enumerate() {
         sweeps_of.entry((m.group, m.series)).or_default().push(i);
     }
-    let mut used = vec![0u64; c.traces.len()];
     let mut groups = Vec::new();
     for g in groups_idx {
         let cell_map = cells.get(&g);
@@ -693,83 +754,145 @@ pub(crate) fn assemble(path: &Path, mut c: Collected) -> Result<Recording, Sessi
                     .or(cell.as_ref().and_then(|c| c.capacitance_pf)),
                 holding_mv: amp.holding_mv.or(cell.as_ref().and_then(|c| c.holding_mv)),
             };
-            let mut rebuilt_of: Option<&(String, Vec<u8>)> = None;
-            for entry in &c.rebuilt {
+            let mut rebuilt = None;
+            for (i, entry) in c.rebuilt.iter().enumerate() {
                 if super::rebuilt::parse_name(&entry.0) == Some((kg, ks)) {
-                    rebuilt_of = Some(entry);
+                    rebuilt = Some(i);
                 }
             }
             let mut order = sweeps_of.get(&(kg, ks)).cloned().unwrap_or_default();
             order.sort_by_key(|&i| (markers[i].sweep, markers[i].start_ns));
-            let mut sweeps = Vec::new();
-            for i in order {
-                let m = &markers[i];
-                let (start, end) = windows[i];
-                let mut traces = Vec::new();
-                let mut gaps: Vec<SampleGap> = Vec::new();
-                for (ti, (_, topic, spec, blocks)) in c.traces.iter().enumerate() {
-                    let x = extract(blocks, start, end, &gap_records);
-                    used[ti] += x.used;
-                    let place = || {
-                        format!(
-                            "topic {topic}, {} / {} / {}",
-                            label,
-                            info.map(|s| s.label.as_str()).unwrap_or("series"),
-                            m.label
-                        )
-                    };
-                    if let Some(why) = &x.stopped {
-                        warnings.push(format!("{}: {why}; the trace stops there", place()));
-                    }
-                    for what in &x.unrecorded {
-                        warnings.push(format!(
-                            "{}: {what} with no gap record; filled with the last value and \
-                             marked as a gap",
-                            place()
-                        ));
-                    }
-                    let Some((t_first, interval_s, samples)) = x.piece else {
-                        continue;
-                    };
-                    for &(at_ns, n) in &x.gaps {
-                        let start_s = (at_ns - start as f64) / 1e9;
-                        let known = gaps.iter().any(|g| {
-                            g.samples == n && (g.start_s - start_s).abs() <= 0.5 * interval_s
-                        });
-                        if !known {
-                            gaps.push(SampleGap {
-                                start_s,
-                                samples: n,
-                                sample_interval_s: interval_s,
-                            });
-                        }
-                    }
-                    let t0_s = if t_first >= start as f64 && t_first.fract() == 0.0 {
-                        (t_first as u64 - start) as f64 / 1e9
-                    } else {
-                        (t_first - start as f64) / 1e9
-                    };
-                    traces.push(Trace {
-                        label: spec.label.clone(),
-                        unit: spec.unit.clone(),
-                        kind: spec.kind,
-                        sample_interval_s: interval_s,
-                        t0_s,
-                        samples,
-                    });
-                }
-                sweeps.push(Sweep {
-                    label: m.label.clone(),
-                    start_s: m.start_ns as f64 / 1e9,
-                    traces,
-                    rebuilt: vec![],
-                    gaps: {
-                        gaps.sort_by(|a, b| a.start_s.total_cmp(&b.start_s));
-                        gaps
-                    },
+            series_list.push(PlannedSeries {
+                key: (kg, ks),
+                label: info
+                    .map(|s| s.label.clone())
+                    .unwrap_or_else(|| format!("series {}", ks + 1)),
+                place: info
+                    .map(|s| s.label.clone())
+                    .unwrap_or_else(|| "series".into()),
+                amplifier,
+                metadata,
+                sweeps: order,
+                rebuilt,
+            });
+        }
+        groups.push(PlannedGroup {
+            label,
+            series: series_list,
+        });
+    }
+    let mut metadata = std::mem::take(&mut c.session);
+    metadata.remove("layout_version");
+    for (k, v) in std::mem::take(&mut c.rig) {
+        metadata.insert(format!("{RIG_KEY_PREFIX}{k}"), v);
+    }
+    Ok(Plan {
+        groups,
+        markers,
+        windows,
+        gap_records,
+        warnings,
+        metadata,
+    })
+}
+
+/// One trace topic's blocks as [`build_sweep`] reads them: topic, spec, blocks ascending
+/// by first-sample time (at least every block [`extract`] reads for the sweep's window).
+pub(crate) type TopicBlocks<'a> = (&'a str, &'a TraceSpec, &'a [TimedBlock]);
+
+/// Sweep `marker` (an index into [`Plan::markers`]) of series `series` in cell `cell`, cut
+/// from each topic's blocks; warnings are added to `warnings`, the samples used per topic
+/// to `used`.
+pub(crate) fn build_sweep(
+    plan: &Plan,
+    marker: usize,
+    cell: &str,
+    series: &PlannedSeries,
+    traces: &[TopicBlocks<'_>],
+    warnings: &mut Vec<String>,
+    used: &mut [u64],
+) -> Sweep {
+    let m = &plan.markers[marker];
+    let (start, end) = plan.windows[marker];
+    let mut out = Vec::new();
+    let mut gaps: Vec<SampleGap> = Vec::new();
+    for (ti, (topic, spec, blocks)) in traces.iter().enumerate() {
+        let x = extract(blocks, start, end, &plan.gap_records);
+        if let Some(u) = used.get_mut(ti) {
+            *u += x.used;
+        }
+        let place = || format!("topic {topic}, {} / {} / {}", cell, series.place, m.label);
+        if let Some(why) = &x.stopped {
+            warnings.push(format!("{}: {why}; the trace stops there", place()));
+        }
+        for what in &x.unrecorded {
+            warnings.push(format!(
+                "{}: {what} with no gap record; filled with the last value and \
+                 marked as a gap",
+                place()
+            ));
+        }
+        let Some((t_first, interval_s, samples)) = x.piece else {
+            continue;
+        };
+        for &(at_ns, n) in &x.gaps {
+            let start_s = (at_ns - start as f64) / 1e9;
+            let known = gaps
+                .iter()
+                .any(|g| g.samples == n && (g.start_s - start_s).abs() <= 0.5 * interval_s);
+            if !known {
+                gaps.push(SampleGap {
+                    start_s,
+                    samples: n,
+                    sample_interval_s: interval_s,
                 });
             }
-            if let Some((name, data)) = rebuilt_of {
+        }
+        let t0_s = if t_first >= start as f64 && t_first.fract() == 0.0 {
+            (t_first as u64 - start) as f64 / 1e9
+        } else {
+            (t_first - start as f64) / 1e9
+        };
+        out.push(Trace {
+            label: spec.label.clone(),
+            unit: spec.unit.clone(),
+            kind: spec.kind,
+            sample_interval_s: interval_s,
+            t0_s,
+            samples,
+        });
+    }
+    gaps.sort_by(|a, b| a.start_s.total_cmp(&b.start_s));
+    Sweep {
+        label: m.label.clone(),
+        start_s: m.start_ns as f64 / 1e9,
+        traces: out,
+        rebuilt: vec![],
+        gaps,
+    }
+}
+
+/// Lays the collected records out as groups → series → sweeps → traces.
+pub(crate) fn assemble(path: &Path, mut c: Collected) -> Result<Recording, SessionErrorKind> {
+    let mut plan = plan(&mut c)?;
+    let mut warnings = std::mem::take(&mut plan.warnings);
+    let traces: Vec<TopicBlocks<'_>> = c
+        .traces
+        .iter()
+        .map(|(_, topic, spec, blocks)| (topic.as_str(), spec, blocks.as_slice()))
+        .collect();
+    let mut used = vec![0u64; c.traces.len()];
+    let mut groups = Vec::new();
+    for pg in &plan.groups {
+        let mut series_list = Vec::new();
+        for ps in &pg.series {
+            let mut sweeps: Vec<Sweep> = ps
+                .sweeps
+                .iter()
+                .map(|&i| build_sweep(&plan, i, &pg.label, ps, &traces, &mut warnings, &mut used))
+                .collect();
+            if let Some((name, data)) = ps.rebuilt.and_then(|i| c.rebuilt.get(i)) {
+                let (kg, ks) = ps.key;
                 // No output may be longer than twice the series' longest trace.
                 let longest = sweeps
                     .iter()
@@ -793,16 +916,14 @@ pub(crate) fn assemble(path: &Path, mut c: Collected) -> Result<Recording, Sessi
                 }
             }
             series_list.push(Series {
-                label: info
-                    .map(|s| s.label.clone())
-                    .unwrap_or_else(|| format!("series {}", ks + 1)),
+                label: ps.label.clone(),
                 sweeps,
-                amplifier,
-                metadata,
+                amplifier: ps.amplifier.clone(),
+                metadata: ps.metadata.clone(),
             });
         }
         groups.push(Group {
-            label,
+            label: pg.label.clone(),
             series: series_list,
         });
     }
@@ -815,16 +936,11 @@ pub(crate) fn assemble(path: &Path, mut c: Collected) -> Result<Recording, Sessi
             ));
         }
     }
-    let mut metadata = c.session;
-    metadata.remove("layout_version");
-    for (k, v) in c.rig {
-        metadata.insert(format!("{RIG_KEY_PREFIX}{k}"), v);
-    }
     Ok(Recording {
         path: path.display().to_string(),
         format: SourceFormat::Mcap,
         groups,
-        metadata,
+        metadata: plan.metadata,
         warnings,
     })
 }

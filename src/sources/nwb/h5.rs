@@ -300,16 +300,21 @@ impl H5File {
             .map_err(|e| self.err(&at(group, name), format!("cannot write dataset: {e}")))
     }
 
-    /// Writes a 1-D f64 sample dataset, chunked ([`SAMPLE_CHUNK`]), shuffled and deflated
-    /// ([`DEFLATE_LEVEL`]).
-    pub fn dataset_samples(&self, group: &Group, name: &str, values: &[f64]) -> H5Result<Dataset> {
+    /// Writes a 1-D sample dataset (f64, f32 or integers), chunked ([`SAMPLE_CHUNK`]),
+    /// shuffled and deflated ([`DEFLATE_LEVEL`]).
+    pub fn dataset_samples<T: hdf5::H5Type>(
+        &self,
+        group: &Group,
+        name: &str,
+        values: &[T],
+    ) -> H5Result<Dataset> {
         let object = at(group, name);
         if values.is_empty() {
             return self.dataset_array(group, name, values);
         }
         let chunk = values.len().min(SAMPLE_CHUNK);
         group
-            .new_dataset::<f64>()
+            .new_dataset::<T>()
             .shape(values.len())
             .chunk(chunk)
             .shuffle()

@@ -22,7 +22,23 @@ pub mod path {
     pub const SEQUENTIAL: &str = "/general/intracellular_ephys/sequential_recordings";
     /// Processing modules.
     pub const PROCESSING: &str = "/processing";
+    /// Time intervals (TimeIntervals tables).
+    pub const INTERVALS: &str = "/intervals";
+    /// The standard TimeIntervals table of spans to leave out of analyses: wormtouch's
+    /// sample gaps (samples lost inside a sweep, filled by the reader).
+    pub const INVALID_TIMES: &str = "/intervals/invalid_times";
 }
+
+/// Gap-table column: the sweep (a row of the SimultaneousRecordingsTable).
+pub const COL_GAP_SWEEP_ROW: &str = "simultaneous_recording";
+/// Gap-table column: `cell.series.sweep` of the sweep.
+pub const COL_GAP_SWEEP: &str = "sweep";
+/// Gap-table column: the gap's first missing sample, s from the sweep start (exact).
+pub const COL_GAP_START_IN_SWEEP: &str = "start_in_sweep_s";
+/// Gap-table column: samples lost per trace.
+pub const COL_GAP_SAMPLES: &str = "lost_samples";
+/// Gap-table column: the sample interval of the lost samples, s.
+pub const COL_GAP_INTERVAL: &str = "sample_interval_s";
 
 /// Root attribute: JSON object of the recording's file-level metadata (the rig keys
 /// `rig.*` among them), so a re-read recording is read with the same rig.

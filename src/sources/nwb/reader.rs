@@ -18,8 +18,8 @@ use super::h5::{H5Error, H5File};
 use super::layout::{self, path, si_unit};
 use super::table::join;
 use crate::sources::{
-    AmplifierState, Group as Cell, RebuiltOutput, Recording, Series, SourceFormat, Sweep, Trace,
-    TraceKind,
+    AmplifierState, Group as Cell, RebuiltOutput, Recording, SampleGap, Series, SourceFormat,
+    Sweep, Trace, TraceKind,
 };
 
 /// Most elements the reader accepts in one dataset (samples or table rows).
@@ -188,6 +188,7 @@ pub fn read_nwb(file: &Path) -> Result<Recording, ReadError> {
         }
     }
 
+    let mut gaps = read_gaps(&h5, simultaneous.len(), &format)?;
     let mut cells: Vec<(String, Cell)> = Vec::new();
     for (s, sims) in sequential.iter().enumerate() {
         let first = sims
@@ -203,14 +204,16 @@ pub fn read_nwb(file: &Path) -> Result<Recording, ReadError> {
         let electrode = &electrodes[first];
         let mut sweeps = Vec::new();
         for &sim in sims {
-            sweeps.push(read_sweep(
+            let mut sweep = read_sweep(
                 &h5,
                 &simultaneous[sim],
                 &responses,
                 &stimuli,
                 &extras,
                 &format,
-            )?);
+            )?;
+            sweep.gaps = gaps.remove(&sim).unwrap_or_default();
+            sweeps.push(sweep);
         }
         let nan_none = |v: &Option<Vec<f64>>| v.as_ref().map(|v| v[s]).filter(|x| x.is_finite());
         let metadata = series_meta
@@ -251,6 +254,70 @@ pub fn read_nwb(file: &Path) -> Result<Recording, ReadError> {
         metadata,
         warnings: Vec::new(),
     })
+}
+
+/// The sample gaps of `invalid_times` (wormtouch's columns: the sweep's simultaneous
+/// recording, the start in the sweep, samples, interval) by simultaneous-recording row, in
+/// table order; empty when the file has no such table (or it is another writer's, without
+/// those columns).
+fn read_gaps(
+    h5: &H5File,
+    simultaneous_rows: usize,
+    format: &dyn Fn(String) -> ReadError,
+) -> Result<BTreeMap<usize, Vec<SampleGap>>, ReadError> {
+    let col = |c: &str| join(path::INVALID_TIMES, c);
+    let ours = [
+        layout::COL_GAP_SWEEP_ROW,
+        layout::COL_GAP_START_IN_SWEEP,
+        layout::COL_GAP_SAMPLES,
+        layout::COL_GAP_INTERVAL,
+    ];
+    let mut out: BTreeMap<usize, Vec<SampleGap>> = BTreeMap::new();
+    if !ours.iter().all(|c| h5.exists(&col(c))) {
+        return Ok(out);
+    }
+    let rows = h5.read_i64_array(&col(layout::COL_GAP_SWEEP_ROW), MAX_ELEMENTS)?;
+    let starts = h5.read_f64_array(&col(layout::COL_GAP_START_IN_SWEEP), MAX_ELEMENTS)?;
+    let samples = h5.read_i64_array(&col(layout::COL_GAP_SAMPLES), MAX_ELEMENTS)?;
+    let intervals = h5.read_f64_array(&col(layout::COL_GAP_INTERVAL), MAX_ELEMENTS)?;
+    if [starts.len(), samples.len(), intervals.len()]
+        .iter()
+        .any(|&n| n != rows.len())
+    {
+        return Err(format(format!(
+            "{}: columns of {} / {} / {} / {} rows",
+            path::INVALID_TIMES,
+            rows.len(),
+            starts.len(),
+            samples.len(),
+            intervals.len()
+        )));
+    }
+    for (i, &row) in rows.iter().enumerate() {
+        let bad = |what: String| format(format!("{} row {i}: {what}", path::INVALID_TIMES));
+        let sim = usize::try_from(row)
+            .ok()
+            .filter(|&r| r < simultaneous_rows)
+            .ok_or_else(|| {
+                bad(format!(
+                    "names simultaneous recording {row} of {simultaneous_rows}"
+                ))
+            })?;
+        let n = usize::try_from(samples[i])
+            .map_err(|_| bad(format!("{} lost samples", samples[i])))?;
+        let (start_s, dt) = (starts[i], intervals[i]);
+        if !(start_s.is_finite() && dt.is_finite() && dt > 0.0) {
+            return Err(bad(format!(
+                "gap at {start_s} s with sample interval {dt} s"
+            )));
+        }
+        out.entry(sim).or_default().push(SampleGap {
+            start_s,
+            samples: n,
+            sample_interval_s: dt,
+        });
+    }
+    Ok(out)
 }
 
 /// The value ranges of the rows of a ragged column `col` of `table` that holds `values`
@@ -468,7 +535,7 @@ fn read_samples(
     }
     if conversion != 1.0 || offset != 0.0 {
         for v in &mut samples {
-            *v = *v * conversion + offset;
+            *v = super::stored::value(*v, conversion, offset);
         }
     }
     Ok((samples, rate, starting, si_unit(&unit).to_string()))

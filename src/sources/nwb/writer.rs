@@ -10,6 +10,7 @@
 use std::path::{Path, PathBuf};
 
 use super::h5::{H5Error, H5File, H5Result};
+use super::stored::SampleData;
 use super::layout::{self, NWB_VERSION, path};
 use super::table::{Column, ColumnData, Table, join, type_attrs, write_table};
 
@@ -171,8 +172,8 @@ pub struct SeriesData<'a> {
     pub kind: SeriesKind,
     /// PatchClampSeries fields (required for every kind but `Plain`).
     pub patch_clamp: Option<PatchClamp>,
-    /// The samples as stored.
-    pub data: &'a [f64],
+    /// The samples in their stored type (`stored::store` picks it).
+    pub data: SampleData<'a>,
     /// NWB unit name (`amperes`, `volts`, `meters`).
     pub unit: String,
     /// value in `unit` = data × conversion + offset.
@@ -219,6 +220,8 @@ pub struct WriteReport {
     pub sequential: usize,
     /// Bytes of the file.
     pub bytes: u64,
+    /// TimeSeries per stored sample type (`int16`, `float32`, `float64`, …).
+    pub stored_types: std::collections::BTreeMap<String, usize>,
 }
 
 /// Why an NWB file could not be written.
@@ -266,8 +269,10 @@ pub struct NwbWriter {
     sequential_columns: Vec<Column>,
     modules: Vec<String>,
     tables: Vec<(String, Table)>,
+    intervals: Vec<Table>,
     series: usize,
     samples: u64,
+    stored_types: std::collections::BTreeMap<String, usize>,
 }
 
 impl Drop for NwbWriter {
@@ -306,8 +311,10 @@ impl NwbWriter {
             sequential_columns: Vec::new(),
             modules: Vec::new(),
             tables: Vec::new(),
+            intervals: Vec::new(),
             series: 0,
             samples: 0,
+            stored_types: std::collections::BTreeMap::new(),
         };
         w.write_file_info(info)?;
         Ok(w)
@@ -480,8 +487,8 @@ impl NwbWriter {
         if !(s.rate_hz.is_finite() && s.rate_hz > 0.0) {
             return Err(self.invalid(format!("{at}: sample rate {} Hz", s.rate_hz)));
         }
-        if let Some(i) = s.data.iter().position(|v| !v.is_finite()) {
-            return Err(self.invalid(format!("{at}: sample {i} is {}", s.data[i])));
+        if let Some((i, v)) = s.data.first_non_finite() {
+            return Err(self.invalid(format!("{at}: sample {i} is {v}")));
         }
         let h5 = self.h5()?;
         if h5.exists(&at) {
@@ -491,7 +498,12 @@ impl NwbWriter {
         type_attrs(h5, &g, s.kind.neurodata_type(), "core")?;
         h5.attr_str(&g, "description", &s.description)?;
         h5.attr_str(&g, "comments", &s.comments)?;
-        let data = h5.dataset_samples(&g, "data", s.data)?;
+        let data = match &s.data {
+            SampleData::F64(v) => h5.dataset_samples(&g, "data", v)?,
+            SampleData::F32(v) => h5.dataset_samples(&g, "data", v)?,
+            SampleData::I16(v) => h5.dataset_samples(&g, "data", v)?,
+            SampleData::I32(v) => h5.dataset_samples(&g, "data", v)?,
+        };
         h5.attr_num(&data, "conversion", s.conversion)?;
         h5.attr_num(&data, "offset", s.offset)?;
         h5.attr_num(&data, "resolution", -1.0f64)?;
@@ -542,6 +554,10 @@ impl NwbWriter {
         }
         self.series += 1;
         self.samples += s.data.len() as u64;
+        *self
+            .stored_types
+            .entry(s.data.type_name().to_string())
+            .or_default() += 1;
         Ok(at)
     }
 
@@ -608,6 +624,29 @@ impl NwbWriter {
         Ok(at)
     }
 
+    /// Adds a TimeIntervals table under `/intervals` (e.g. `invalid_times`), written by
+    /// [`NwbWriter::finish`] after the icephys tables (its regions may point into them);
+    /// returns the path it will have. Its columns must begin with `start_time` and
+    /// `stop_time`, rows ascending by `start_time`.
+    pub fn add_intervals(&mut self, table: Table) -> Result<String, WriteError> {
+        let names: Vec<&str> = table.columns.iter().map(|c| c.name.as_str()).collect();
+        if names.get(..2) != Some(&["start_time", "stop_time"][..]) {
+            return Err(self.invalid(format!(
+                "intervals {}: columns {names:?} do not begin with start_time, stop_time",
+                table.name
+            )));
+        }
+        if self.intervals.iter().any(|t| t.name == table.name) {
+            return Err(self.invalid(format!("intervals {}: added twice", table.name)));
+        }
+        let at = join(path::INTERVALS, &table.name);
+        self.intervals.push(Table {
+            neurodata_type: ("TimeIntervals", "core"),
+            ..table
+        });
+        Ok(at)
+    }
+
     /// Writes the icephys tables, closes the file and renames it over the output.
     pub fn finish(mut self) -> Result<WriteReport, WriteError> {
         self.write_icephys_tables()?;
@@ -616,6 +655,16 @@ impl NwbWriter {
             let parent_path = join(path::PROCESSING, module);
             let parent = h5.group(&parent_path)?;
             write_table(h5, &parent, &parent_path, table, 0)?;
+        }
+        if !self.intervals.is_empty() {
+            let parent = if h5.exists(path::INTERVALS) {
+                h5.group(path::INTERVALS)?
+            } else {
+                h5.create_group(path::INTERVALS)?
+            };
+            for table in &self.intervals {
+                write_table(h5, &parent, path::INTERVALS, table, 0)?;
+            }
         }
         let recordings = self.recordings.len();
         let simultaneous = self.simultaneous.len();
@@ -644,6 +693,7 @@ impl NwbWriter {
             simultaneous,
             sequential,
             bytes,
+            stored_types: self.stored_types.clone(),
         })
     }
 
