@@ -7,9 +7,12 @@
 //!
 //! Writes a synthetic session file of about MB megabytes (4 traces at 20 kHz, 2 s sweeps,
 //! 16-bit quantized noise so zstd cannot shrink it much) into a temporary directory, then
-//! exports it in a child process (this program again, `--export IN OUT`) so the child's
-//! peak resident memory (`getrusage(RUSAGE_CHILDREN)`) is the export's alone. Prints the
-//! session's size, samples, the NWB file's size, wall time and the child's peak RSS.
+//! exports it in a child process (this program again, `--export IN OUT`), which reports its
+//! own peak resident memory (`VmHWM` of `/proc/self/status`, the high-water mark of the
+//! address space the child got at exec), so the number is the export's alone. (The
+//! children's `getrusage` maximum is not: the kernel folds the spawning address space's
+//! high-water mark, the parent's while it built the session, into it at exec.) Prints
+//! the session's size, samples, the NWB file's size, wall time and the child's peak RSS.
 
 // Test, bench and probe code may panic: a failed expectation is the report.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
@@ -82,15 +85,29 @@ fn session(megabytes: f64) -> Recording {
     }
 }
 
+/// This process's peak resident memory, kB (`VmHWM`).
+fn peak_rss_kb() -> u64 {
+    let status = std::fs::read_to_string("/proc/self/status")
+        .unwrap_or_else(|e| panic!("/proc/self/status: {e}"));
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmHWM:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+        .unwrap_or_else(|| panic!("no VmHWM in /proc/self/status"))
+}
+
 fn export_child(input: &Path, out: &Path) {
     let started = Instant::now();
     match export_nwb(&[input.to_path_buf()], out, ExportOptions::default()) {
         Ok(r) => println!(
-            "child: {} sweeps, {} samples, {} bytes of NWB in {:.2} s",
+            "child: {} sweeps, {} samples, {} bytes of NWB ({:?} TimeSeries by stored type) \
+             in {:.2} s\npeak_rss_kb {}",
             r.sweeps,
             r.written.samples,
             r.written.bytes,
-            started.elapsed().as_secs_f64()
+            r.written.stored_types,
+            started.elapsed().as_secs_f64(),
+            peak_rss_kb()
         ),
         Err(e) => {
             eprintln!("export failed: {e}");
@@ -119,21 +136,30 @@ fn main() {
     println!("session: {} ({:.1} MB)", input.display(), size as f64 / 1e6);
     let exe = std::env::current_exe().unwrap_or_else(|e| panic!("current_exe: {e}"));
     let started = Instant::now();
-    let status = std::process::Command::new(exe)
+    let child = std::process::Command::new(exe)
         .arg("--export")
         .arg(&input)
         .arg(&out)
-        .status()
+        .output()
         .unwrap_or_else(|e| panic!("running the export: {e}"));
     let wall = started.elapsed().as_secs_f64();
-    assert!(status.success(), "the export failed");
-    let usage = nix::sys::resource::getrusage(nix::sys::resource::UsageWho::RUSAGE_CHILDREN)
-        .unwrap_or_else(|e| panic!("getrusage: {e}"));
+    let stdout = String::from_utf8_lossy(&child.stdout);
+    assert!(
+        child.status.success(),
+        "the export failed: {}",
+        String::from_utf8_lossy(&child.stderr)
+    );
+    print!("{stdout}");
+    let peak_kb: f64 = stdout
+        .lines()
+        .find_map(|l| l.strip_prefix("peak_rss_kb "))
+        .and_then(|v| v.trim().parse().ok())
+        .unwrap_or_else(|| panic!("the child did not report its peak RSS"));
     let nwb = std::fs::metadata(&out).map(|m| m.len()).unwrap_or(0);
     println!(
         "export: {:.2} s wall, peak RSS {:.0} MB (child), NWB {:.1} MB",
         wall,
-        usage.max_rss() as f64 / 1024.0,
+        peak_kb / 1024.0,
         nwb as f64 / 1e6
     );
     let _ = std::fs::remove_dir_all(&dir);

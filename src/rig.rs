@@ -25,8 +25,8 @@ use serde::{Deserialize, Serialize};
 pub use calibration::RigCalibration;
 pub use filter::{CommandFilter, MAX_POLES, bessel_poles};
 pub use layout::{
-    LayoutError, TraceLayout, TraceRole, TraceSpec, UnitMismatch, apply_layout, apply_layout_to_sweep,
-    parse_trace_overrides,
+    LayoutError, TraceLayout, TraceRole, TraceSpec, UnitMismatch, apply_layout,
+    apply_layout_to_sweep, parse_trace_overrides,
 };
 pub use photodiode::{
     PhotodiodeCalibration, Plateau, PlateauParams, SweepCalibrationParams, detect_plateaus,

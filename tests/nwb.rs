@@ -487,12 +487,12 @@ fn gap_session(dir: &Path) -> (PathBuf, Vec<usize>) {
     // Lose samples in two sweeps as a live link does: the span holds the last value before
     // it, and the sweep lists the gap (Sweep::gaps).
     let mut lost = Vec::new();
-    for (s, w, spans) in [(0, 1, vec![(1000, 40), (3000, 7)]), (0, 4, vec![(2500, 125)])] {
+    for (s, w, spans) in [
+        (0, 1, vec![(1000, 40), (3000, 7)]),
+        (0, 4, vec![(2500, 125)]),
+    ] {
         let sweep = &mut rec.groups[0].series[s].sweeps[w];
-        let (dt, t0) = (
-            sweep.traces[0].sample_interval_s,
-            sweep.traces[0].t0_s,
-        );
+        let (dt, t0) = (sweep.traces[0].sample_interval_s, sweep.traces[0].t0_s);
         for (at, n) in spans {
             for t in &mut sweep.traces {
                 let hold = t.samples[at - 1];
@@ -572,7 +572,11 @@ fn sweeps_read_one_at_a_time_equal_the_whole_file_reader() {
         let name = input.display().to_string();
         let whole = open_recording(&input).unwrap();
         let mut index = RecordingIndex::open(&input).unwrap();
-        assert_eq!(index.is_lazy(), lazy, "{name}: read through the chunk index");
+        assert_eq!(
+            index.is_lazy(),
+            lazy,
+            "{name}: read through the chunk index"
+        );
         let layout = index.recording().clone();
         assert_eq!(
             (&layout.path, layout.format, &layout.metadata),

@@ -123,9 +123,11 @@ pub fn run(args: ExportArgs) -> anyhow::Result<ExitCode> {
     }
     let mut model = if args.predict {
         let first = &args.inputs[0];
-        let plain = wormtouch::sources::open_recording(first)?;
+        // The scene a recording attaches is found from its metadata: its layout suffices.
+        let layout = wormtouch::sources::RecordingIndex::open(first)?;
         let (mut scene, origin) =
-            super::replay::replay_scene(args.scene.as_deref(), first, &plain)?;
+            super::replay::replay_scene(args.scene.as_deref(), first, layout.recording())?;
+        drop(layout);
         if args.realizations > 0 {
             scene.channels.realizations = args.realizations;
         }

@@ -34,12 +34,12 @@ use crate::rig::{RigCalibration, RigSettings, TraceLayout, apply_layout_to_sweep
 use crate::sources::nwb::layout::{self, nwb_unit, uuid4};
 use crate::sources::nwb::stored::store;
 use crate::sources::nwb::table::{Column, ColumnData, Table};
-use crate::sources::quantized::Quantization;
 use crate::sources::nwb::{
     AttrValue, DeviceInfo, ElectrodeInfo, FileInfo, NwbWriter, PatchClamp, Place, RecordingRow,
     SeriesData, SeriesKind, WriteError, WriteReport,
 };
-use crate::sources::{Recording, RecordingIndex, SourceFormat, Series, Sweep, Trace, TraceKind};
+use crate::sources::quantized::{Quantization, SampleStorage};
+use crate::sources::{Recording, RecordingIndex, Series, SourceFormat, Sweep, Trace, TraceKind};
 use crate::stimulus::{self, Drive, ReadError, RecordingRig};
 
 /// Device names.
@@ -213,9 +213,8 @@ pub fn export_nwb(
         mut predictor,
     } = options;
     let profile = rig_profile.as_ref().map(|(r, _, _)| r);
-    let read = |p: &Path| {
-        stimulus::read_recording_index(p, profile, trace_overrides.as_ref(), &scene_rig)
-    };
+    let read =
+        |p: &Path| stimulus::read_recording_index(p, profile, trace_overrides.as_ref(), &scene_rig);
 
     let mut warnings = Vec::new();
     let (first_index, first_rig) = read(first_path)?;
@@ -587,10 +586,7 @@ fn gap_table(mut rows: Vec<GapRow>) -> Option<Table> {
 
 /// How each trace of a Patchmaster input stores its samples (`heka::sample_storage`),
 /// indexed like its recording; empty for other formats (their samples are f64 in the file).
-fn sample_storage(
-    rec: &Recording,
-    input: &Path,
-) -> Result<Vec<Vec<Vec<Vec<Option<Quantization>>>>>, ExportError> {
+fn sample_storage(rec: &Recording, input: &Path) -> Result<SampleStorage, ExportError> {
     if rec.format != SourceFormat::Patchmaster {
         return Ok(Vec::new());
     }

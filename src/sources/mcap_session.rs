@@ -28,7 +28,6 @@ mod writer;
 pub use chunk::ChunkError;
 pub use error::{SessionError, SessionErrorKind};
 pub use index::{IndexedSession, IndexedTrace};
-pub use lazy::LazySession;
 pub use layout::{
     CELL_KEY_PREFIX, CELL_RECORD, CellInfo, GAP_RECORD, GapMark, LAYOUT_VERSION,
     PROTOCOL_ATTACHMENT_PREFIX, RIG_KEY_PREFIX, RIG_RECORD, SCENE_ATTACHMENT, SERIES_RECORD,
@@ -36,6 +35,7 @@ pub use layout::{
     SweepMark, TOML_MEDIA_TYPE, TraceSpec, default_unit, kind_name, kind_topic, parse_kind,
     rig_from_map, rig_map,
 };
+pub use lazy::LazySession;
 pub use reader::{TimedBlock, read_session, read_session_bytes};
 pub use records::{DEFAULT_RECORD_LIMIT, READ_STEP, RecordError, RecordFault, RecordReader};
 pub use schema::{

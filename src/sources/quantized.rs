@@ -27,6 +27,10 @@ pub struct Quantization {
     pub offset: f64,
 }
 
+/// How every trace of a recording stores its samples, indexed like the recording: cell,
+/// series, sweep, trace (`None`: not integers).
+pub type SampleStorage = Vec<Vec<Vec<Vec<Option<Quantization>>>>>;
+
 /// Integers of one width.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Integers {
@@ -40,7 +44,11 @@ impl Quantization {
     /// The sample value of the integer `raw`.
     pub fn value(&self, raw: f64) -> f64 {
         let v = raw * self.scale;
-        if self.offset != 0.0 { v + self.offset } else { v }
+        if self.offset != 0.0 {
+            v + self.offset
+        } else {
+            v
+        }
     }
 
     /// The integers whose [`Quantization::value`]s are `samples` bit for bit, or `None`
@@ -122,7 +130,10 @@ mod tests {
 
     #[test]
     fn f32_only_when_exact() {
-        assert_eq!(exact_f32(&[0.5, -3.0, 1e-3f32 as f64]), Some(vec![0.5, -3.0, 1e-3]));
+        assert_eq!(
+            exact_f32(&[0.5, -3.0, 1e-3f32 as f64]),
+            Some(vec![0.5, -3.0, 1e-3])
+        );
         assert_eq!(exact_f32(&[0.1]), None);
     }
 }

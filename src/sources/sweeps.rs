@@ -67,30 +67,30 @@ fn skeleton_groups(whole: &Recording) -> Vec<super::Group> {
     whole
         .groups
         .iter()
-            .map(|g| super::Group {
-                label: g.label.clone(),
-                series: g
-                    .series
-                    .iter()
-                    .map(|s| super::Series {
-                        label: s.label.clone(),
-                        sweeps: s
-                            .sweeps
-                            .iter()
-                            .map(|w| Sweep {
-                                label: w.label.clone(),
-                                start_s: w.start_s,
-                                traces: Vec::new(),
-                                rebuilt: Vec::new(),
-                                gaps: Vec::new(),
-                            })
-                            .collect(),
-                        amplifier: s.amplifier.clone(),
-                        metadata: s.metadata.clone(),
-                    })
-                    .collect(),
-            })
-            .collect()
+        .map(|g| super::Group {
+            label: g.label.clone(),
+            series: g
+                .series
+                .iter()
+                .map(|s| super::Series {
+                    label: s.label.clone(),
+                    sweeps: s
+                        .sweeps
+                        .iter()
+                        .map(|w| Sweep {
+                            label: w.label.clone(),
+                            start_s: w.start_s,
+                            traces: Vec::new(),
+                            rebuilt: Vec::new(),
+                            gaps: Vec::new(),
+                        })
+                        .collect(),
+                    amplifier: s.amplifier.clone(),
+                    metadata: s.metadata.clone(),
+                })
+                .collect(),
+        })
+        .collect()
 }
 
 impl RecordingIndex {

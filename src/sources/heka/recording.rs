@@ -9,7 +9,7 @@ use super::pul::{self, GroupRec, SeriesRec, SweepRec, TraceRec};
 use super::samples::{DataFormat, SampleLayout};
 use super::tree::{Node, Tree, parse_tree};
 use super::{ByteOrder, Error, HekaError, HekaOptions, ZeroLevel};
-use crate::sources::quantized::{IntegerWidth, Quantization};
+use crate::sources::quantized::{IntegerWidth, Quantization, SampleStorage};
 use crate::sources::{
     AmplifierState, Group, RebuiltOutput, Recording, Series, SourceFormat, Sweep, Trace, TraceKind,
 };
@@ -249,7 +249,7 @@ pub fn sample_storage(
     file: &[u8],
     name: &str,
     options: &HekaOptions,
-) -> Result<Vec<Vec<Vec<Vec<Option<Quantization>>>>>, HekaError> {
+) -> Result<SampleStorage, HekaError> {
     let wrap = |source| HekaError {
         path: name.to_string(),
         source,
@@ -284,7 +284,12 @@ pub fn sample_storage(
                 .map(|s| {
                     s.children
                         .iter()
-                        .map(|w| w.children.iter().map(|t| storage(TraceRec(t.record))).collect())
+                        .map(|w| {
+                            w.children
+                                .iter()
+                                .map(|t| storage(TraceRec(t.record)))
+                                .collect()
+                        })
                         .collect()
                 })
                 .collect()

@@ -67,11 +67,7 @@ impl LazySession {
         let plan = plan(&mut c).map_err(err)?;
         let mut topics = Vec::with_capacity(c.traces.len());
         for (id, topic, spec, blocks) in &c.traces {
-            let Some(ix) = indexed
-                .traces()
-                .iter()
-                .position(|t| t.channel_id() == *id)
-            else {
+            let Some(ix) = indexed.traces().iter().position(|t| t.channel_id() == *id) else {
                 return Ok(None);
             };
             let t0_ns: Vec<u64> = blocks.iter().map(|b| b.t0_ns).collect();
@@ -142,7 +138,8 @@ impl LazySession {
         s: usize,
         k: usize,
     ) -> Result<(Sweep, Vec<String>), SessionError> {
-        let invalid = |what: String| SessionError::new(&self.path, SessionErrorKind::InvalidInput(what));
+        let invalid =
+            |what: String| SessionError::new(&self.path, SessionErrorKind::InvalidInput(what));
         let Some((pg, ps)) = self
             .plan
             .groups

@@ -303,8 +303,8 @@ fn read_gaps(
                     "names simultaneous recording {row} of {simultaneous_rows}"
                 ))
             })?;
-        let n = usize::try_from(samples[i])
-            .map_err(|_| bad(format!("{} lost samples", samples[i])))?;
+        let n =
+            usize::try_from(samples[i]).map_err(|_| bad(format!("{} lost samples", samples[i])))?;
         let (start_s, dt) = (starts[i], intervals[i]);
         if !(start_s.is_finite() && dt.is_finite() && dt > 0.0) {
             return Err(bad(format!(

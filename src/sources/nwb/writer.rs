@@ -10,8 +10,8 @@
 use std::path::{Path, PathBuf};
 
 use super::h5::{H5Error, H5File, H5Result};
-use super::stored::SampleData;
 use super::layout::{self, NWB_VERSION, path};
+use super::stored::SampleData;
 use super::table::{Column, ColumnData, Table, join, type_attrs, write_table};
 
 /// File-level metadata of an NWBFile.
