@@ -904,7 +904,13 @@ fn load_sweep(
         .map_err(|e| ExportError::Read(ReadError::Open(e)))?;
     let warnings = apply_layout_to_sweep(&rec.path, &rig.settings.traces, at, &mut sweep)
         .map_err(|e| ExportError::Read(ReadError::Layout(e)))?;
-    index.sweep_warnings.extend(warnings);
+    // A layout warning is given once per series, as `apply_layout` gives it.
+    let series = format!("{}: cell {} series {} sweep ", rec.path, g + 1, s + 1);
+    for w in warnings {
+        if !index.sweep_warnings.iter().any(|x| x.starts_with(&series)) {
+            index.sweep_warnings.push(w);
+        }
+    }
     Ok(sweep)
 }
 

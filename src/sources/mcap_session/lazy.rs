@@ -39,7 +39,8 @@ pub struct LazySession {
 
 impl LazySession {
     /// Opens `path` (module docs). `Ok(None)` when the chunk index cannot stand in for a
-    /// whole-file read: no summary or chunk index (a file cut off mid-write), a topic the
+    /// whole-file read: no summary or chunk index (a file cut off mid-write), records that
+    /// stop at a damaged one (the whole-file read recovers what came before), a topic the
     /// summary does not list, a sample block whose log time is not its first sample's
     /// time, two blocks of one topic at the same time, or rebuilt-output attachments
     /// (their check needs every sweep's length); such a file is read whole.
@@ -61,7 +62,7 @@ impl LazySession {
             false,
         )
         .map_err(err)?;
-        if c.log_time_differs || !c.rebuilt.is_empty() {
+        if c.damaged || c.log_time_differs || !c.rebuilt.is_empty() {
             return Ok(None);
         }
         let plan = plan(&mut c).map_err(err)?;

@@ -203,6 +203,8 @@ pub(crate) struct Collected {
     /// Some sample block's log time is not its first sample's time (the chunk index,
     /// which is by log time, cannot then find a sweep's blocks).
     pub(crate) log_time_differs: bool,
+    /// The records stopped at a cut or damaged record (what came before was recovered).
+    pub(crate) damaged: bool,
 }
 
 struct Collector {
@@ -411,6 +413,7 @@ pub(crate) fn collect_with<R: Read>(
                     ),
                     None => String::new(),
                 };
+                c.out.damaged = true;
                 c.out.warnings.push(format!(
                     "{what} after {}{of} bytes ({}); recovered what came before: {} sample blocks \
                      ({} samples{span}) and {} sweep markers; the summary and index are missing",
