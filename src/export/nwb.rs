@@ -4,9 +4,12 @@
 //! the per-sweep writing (`write_sweep`, `analyse_sweep`) are one file while the NWB export
 //! is being extended; `write_sweep` is the seam to split along.
 //!
-//! Each input (Patchmaster bundle or MCAP session) is read with its rig
-//! (`stimulus::read_recording`), written sweep by sweep and dropped before the next is read,
-//! so memory holds one input and one sweep's samples, never the output. Each cell (group)
+//! Each input (Patchmaster bundle or MCAP session) is opened with its rig as a
+//! `RecordingIndex` (`stimulus::read_recording_index`: its layout and metadata) and read one
+//! sweep at a time (one series with `--qc`), each sweep written and dropped before the next,
+//! so memory holds one sweep's samples (an MCAP session with a chunk index) or one input
+//! (a file read whole), never the output. Samples are stored as the input quantized them
+//! (`sources::nwb::stored`); sample gaps go to `/intervals/invalid_times`. Each cell (group)
 //! gets an IntracellularElectrode; each series a row of the SequentialRecordingsTable (its
 //! protocol as `stimulus_type`, its amplifier state in extra columns); each sweep a row of
 //! the SimultaneousRecordingsTable with one IntracellularRecordingsTable row: the current

@@ -4,7 +4,9 @@
 //! one file while the session reader is being extended; `extract` is the seam to split along.
 //!
 //! The file is read once, record by record ([`RecordReader`]); each sample block is decoded
-//! as it arrives, so memory holds the decoded samples plus one chunk. A file cut off
+//! as it arrives, so memory holds the decoded samples plus one chunk. The layout is decided
+//! from the metadata and markers alone ([`plan`]) and each sweep cut from the blocks by
+//! [`build_sweep`]; the sweep-at-a-time reader (`super::lazy`) uses the same two. A file cut off
 //! mid-write (or damaged after its first samples) yields everything before the break and a
 //! warning in [`Recording::warnings`] that says how much was recovered.
 
