@@ -26,7 +26,7 @@ pub use calibration::RigCalibration;
 pub use filter::{CommandFilter, MAX_POLES, bessel_poles};
 pub use layout::{
     LayoutError, TraceLayout, TraceRole, TraceSpec, UnitMismatch, apply_layout,
-    parse_trace_overrides,
+    apply_layout_to_sweep, parse_trace_overrides,
 };
 pub use photodiode::{
     PhotodiodeCalibration, Plateau, PlateauParams, SweepCalibrationParams, detect_plateaus,

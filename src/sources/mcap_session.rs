@@ -18,6 +18,7 @@ mod chunk;
 mod error;
 mod index;
 mod layout;
+mod lazy;
 mod reader;
 mod rebuilt;
 mod records;
@@ -34,6 +35,7 @@ pub use layout::{
     SweepMark, TOML_MEDIA_TYPE, TraceSpec, default_unit, kind_name, kind_topic, parse_kind,
     rig_from_map, rig_map,
 };
+pub use lazy::LazySession;
 pub use reader::{TimedBlock, read_session, read_session_bytes};
 pub use records::{DEFAULT_RECORD_LIMIT, READ_STEP, RecordError, RecordFault, RecordReader};
 pub use schema::{
