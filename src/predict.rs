@@ -23,6 +23,7 @@ use crate::mechanics::{DeformationLibrary, LibraryError};
 use crate::scene::Scene;
 
 pub mod live;
+pub mod shed;
 pub mod speed;
 
 /// A prediction's peaks are measured by the analysis stage ([`crate::analysis::find_peaks`]).
@@ -144,6 +145,17 @@ impl Predictor {
     /// The ensemble (populations, reached channels, work done).
     pub fn ensemble(&self) -> &Ensemble {
         &self.ensemble
+    }
+
+    /// Predicts from the first `n` realizations only from now on (a live session shedding
+    /// load; [`Ensemble::set_active_realizations`]): the mean and SD are over those.
+    pub fn set_active_realizations(&mut self, n: usize) {
+        self.ensemble.set_active_realizations(n);
+    }
+
+    /// Realizations the prediction is made from now.
+    pub fn active_realizations(&self) -> usize {
+        self.ensemble.active_realizations()
     }
 
     /// Predicts the next block of depth samples, µm. The first sample ever pushed sets

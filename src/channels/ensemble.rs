@@ -232,6 +232,12 @@ pub struct Ensemble {
     relax: RelaxingRest,
     /// Table node of the last sample pushed (a sample at the same node moves no filament).
     last_node: Option<(usize, f64)>,
+    /// Realizations stepped: the first `active` (all unless a live session sheds load,
+    /// [`Ensemble::set_active_realizations`]); the others hold their state.
+    active: usize,
+    /// Realizations set aside and brought back since their last step: at their next
+    /// sample they compare the depth with the one they last saw, not the ensemble's.
+    resumed: Vec<bool>,
     /// What a retuning rebuilds from: the channel section and options it was built with.
     built: Built,
 }
@@ -520,6 +526,8 @@ impl Ensemble {
             rest,
             relax,
             last_node: None,
+            active: usize::MAX,
+            resumed: Vec::new(),
             built: Built {
                 channels: c.clone(),
                 options: options.clone(),
@@ -531,6 +539,33 @@ impl Ensemble {
     /// The realizations (for inspection: positions, reached channels).
     pub fn realizations(&self) -> &[Realization] {
         &self.realizations
+    }
+
+    /// Realizations stepped by [`Ensemble::step_block`] (all unless set lower).
+    pub fn active_realizations(&self) -> usize {
+        self.active.min(self.realizations.len())
+    }
+
+    /// Steps only the first `n` realizations from now on (at least 1, at most all): what
+    /// a live session does to shed load when the machine is busy. The others hold their
+    /// state while set aside; brought back, a realization goes on from that state and
+    /// takes the depth it meets then as a step from the last depth it saw (so its
+    /// dormant channels wake where they should). The stepped realizations are
+    /// unaffected: each is stepped on its own, so their currents are the ones the full
+    /// ensemble gives.
+    pub fn set_active_realizations(&mut self, n: usize) {
+        let len = self.realizations.len();
+        let n = n.clamp(1, len.max(1));
+        let now = self.active_realizations();
+        if self.resumed.len() != len {
+            self.resumed = vec![false; len];
+        }
+        if n > now {
+            for r in &mut self.resumed[now..n] {
+                *r = true;
+            }
+        }
+        self.active = n;
     }
 
     /// Deepest depth the tables cover, µm; deeper samples are clamped to it.
@@ -588,10 +623,39 @@ impl Ensemble {
             io: self.i_open_pa,
             is: self.i_sub_pa,
         };
-        self.realizations
+        let active = self.active_realizations();
+        if !self.resumed.iter().any(|&r| r) {
+            return self.realizations[..active]
+                .par_iter_mut()
+                .map(|r| r.step_block(&ctx))
+                .collect();
+        }
+        // A realization brought back last saw another depth: its first sample counts as
+        // a move (the rest of `next_move` depends only on this block's samples).
+        let mut moved = next_move.clone();
+        if let Some(m) = moved.first_mut() {
+            *m = 0;
+        }
+        let resumed_ctx = BlockContext {
+            next_move: &moved,
+            ..ctx
+        };
+        let resumed = &mut self.resumed[..active];
+        let out = self.realizations[..active]
             .par_iter_mut()
-            .map(|r| r.step_block(&ctx))
-            .collect()
+            .zip(resumed.par_iter())
+            .map(|(r, &back)| {
+                if back && !depth_um.is_empty() {
+                    r.step_block(&resumed_ctx)
+                } else {
+                    r.step_block(&ctx)
+                }
+            })
+            .collect();
+        if !depth_um.is_empty() {
+            resumed.iter_mut().for_each(|r| *r = false);
+        }
+        out
     }
 
     /// Table node and fraction of depth `w_um` (clamped to [0, max depth]).

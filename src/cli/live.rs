@@ -26,8 +26,10 @@ use clap::Args;
 use serde::Serialize;
 use wormtouch::channels::synthetic::Dimple;
 use wormtouch::predict::PredictOptions;
+use wormtouch::predict::shed::{ShedConfig, ShedStatus};
 use wormtouch::rig::RigSettings;
 use wormtouch::scene::Scene;
+use wormtouch::sources::live::resident::{peak_resident_set_mb, resident_set_mb};
 use wormtouch::sources::live::{
     LiveOptions, LiveReport, LiveSession, McapRecorder, SessionRecorder, run_session_observed,
 };
@@ -39,7 +41,8 @@ use wormtouch::tui::live::{LiveEvent, RecordRequest, RecruitmentSnapshot, Stream
 use wormtouch::tui::provider::profile_from_library;
 
 use wormtouch::predict::live::{
-    LibraryFn, PredictSetup, PredictStage, SceneChanges, SceneSink, StageEvent, ThreadedStage,
+    LibraryFn, PredictSetup, PredictStage, SceneChanges, SceneSink, ShedHandle, StageEvent,
+    ThreadedStage,
 };
 
 /// Arguments of `wormtouch live`.
@@ -107,6 +110,19 @@ pub struct LiveArgs {
     /// refused: a session in progress is never overwritten).
     #[arg(long)]
     pub force: bool,
+    /// Lag budget of the prediction, ms: when a block's prediction would come later than
+    /// this (a busy machine), it is made from fewer realizations, down to
+    /// `--min-realizations`, then blocks are left unpredicted (counted), and the full
+    /// prediction comes back when the machine keeps up again.
+    #[arg(long, default_value_t = 50.0)]
+    pub lag_budget_ms: f64,
+    /// Fewest realizations the prediction sheds down to before leaving blocks unpredicted.
+    #[arg(long, default_value_t = 4)]
+    pub min_realizations: usize,
+    /// Never shed load: every block is predicted from every realization, however late
+    /// (the prediction then queues up behind the stream on a busy machine).
+    #[arg(long)]
+    pub no_shed: bool,
 }
 
 /// The JSON document of `live --headless --json`.
@@ -123,6 +139,13 @@ struct Summary<'a> {
     prediction_filled_samples: u64,
     /// Samples clamped to the prediction's depth range.
     prediction_clamped_samples: u64,
+    /// What the load shedding did (`None` without prediction or with `--no-shed`).
+    shedding: Option<ShedStatus>,
+    /// Resident memory when the stream opened and at its end, MB, and the process's
+    /// peak (VmHWM, including the start-up), from `/proc/self/status`.
+    rss_mb_start: Option<f64>,
+    rss_mb_end: Option<f64>,
+    rss_mb_peak: Option<f64>,
     #[serde(flatten)]
     report: &'a LiveReport,
 }
@@ -168,6 +191,15 @@ fn validate(args: &LiveArgs) -> anyhow::Result<()> {
              choose another name, or add --force to replace it",
             path.display()
         );
+    }
+    if !(args.lag_budget_ms > 0.0 && args.lag_budget_ms.is_finite()) {
+        bail!(
+            "--lag-budget-ms must be a positive number of ms, found {}",
+            args.lag_budget_ms
+        );
+    }
+    if args.min_realizations == 0 {
+        bail!("--min-realizations must be at least 1");
     }
     Ok(())
 }
@@ -290,16 +322,19 @@ pub fn run(args: LiveArgs) -> anyhow::Result<ExitCode> {
     });
 
     let started = Instant::now();
+    let rss_mb_start = resident_set_mb();
+    let shed_config = shed_config(&args);
     let options = LiveOptions {
         flush_every: Duration::from_millis(args.flush_ms.max(1)),
     };
-    let report = if args.headless {
+    let (report, shedding) = if args.headless {
         let recorder_ref = recorder
             .as_deref_mut()
             .map(|r| r as &mut dyn SessionRecorder);
         // The prediction on its own thread: it never holds up the recording.
         let placeholder = PredictStage::new(rig.clone(), None);
-        let mut threaded = ThreadedStage::spawn(std::mem::replace(&mut stage, placeholder));
+        let mut threaded = spawn_stage(std::mem::replace(&mut stage, placeholder), &shed_config);
+        let shed = threaded.shed_handle();
         let mut session = LiveSession::new(&mut threaded, recorder_ref, options);
         let stopping = Some(stream.stopper().subscribe());
         let report = run_session_observed(
@@ -313,7 +348,7 @@ pub fn run(args: LiveArgs) -> anyhow::Result<ExitCode> {
         if let Some(back) = threaded.into_inner() {
             stage = back;
         }
-        report
+        (report, shed.map(|h| h.status()))
     } else {
         run_interactive(
             &args,
@@ -325,6 +360,7 @@ pub fn run(args: LiveArgs) -> anyhow::Result<ExitCode> {
             runtime.handle(),
         )?
     };
+    let rss_mb_end = resident_set_mb();
     let _ = runtime.block_on(stream.task);
     runtime.shutdown_timeout(Duration::from_millis(100));
 
@@ -338,6 +374,10 @@ pub fn run(args: LiveArgs) -> anyhow::Result<ExitCode> {
             .then(|| args.realizations.unwrap_or(scene.channels.realizations)),
         prediction_filled_samples: stage.filled_samples,
         prediction_clamped_samples: stage.clamped_samples,
+        shedding: shedding.filter(|_| prediction != "none"),
+        rss_mb_start,
+        rss_mb_end,
+        rss_mb_peak: peak_resident_set_mb(),
         report: &report,
     };
     if args.json {
@@ -379,6 +419,23 @@ pub fn run(args: LiveArgs) -> anyhow::Result<ExitCode> {
     })
 }
 
+/// The load shedding `args` ask for (`None` with `--no-shed`).
+fn shed_config(args: &LiveArgs) -> Option<ShedConfig> {
+    (!args.no_shed).then(|| ShedConfig {
+        budget_s: args.lag_budget_ms * 1e-3,
+        floor_realizations: args.min_realizations,
+        ..ShedConfig::default()
+    })
+}
+
+/// The prediction on its own thread, shedding load when `shed` is given.
+fn spawn_stage(stage: PredictStage, shed: &Option<ShedConfig>) -> ThreadedStage {
+    match shed {
+        Some(config) => ThreadedStage::spawn_shedding(stage, config.clone()),
+        None => ThreadedStage::spawn(stage),
+    }
+}
+
 /// The terminal view: the session runs on a scoped thread and feeds `tui::run_live`
 /// through a bounded channel (`try_send`: a slow screen never holds up the recording);
 /// quitting the view stops the reader, and the session then closes the recording.
@@ -390,7 +447,8 @@ fn run_interactive(
     stream: &mut LiveStream,
     options: LiveOptions,
     runtime: &tokio::runtime::Handle,
-) -> anyhow::Result<LiveReport> {
+) -> anyhow::Result<(LiveReport, Option<ShedStatus>)> {
+    let shed_config = &shed_config(args);
     let (events, view_rx) = std::sync::mpsc::sync_channel::<LiveEvent>(4096);
     // Recording started and stopped from the view (its key): the session opens and
     // closes the files, so a stop closes the file cleanly between two blocks.
@@ -475,7 +533,9 @@ fn run_interactive(
         let session_thread = s.spawn(move || {
             let recorder = recorder.map(|r| r as &mut dyn SessionRecorder);
             let placeholder = PredictStage::new(stage.rig().clone(), None);
-            let mut threaded = ThreadedStage::spawn(std::mem::replace(stage, placeholder));
+            let mut threaded = spawn_stage(std::mem::replace(stage, placeholder), shed_config);
+            let shed = threaded.shed_handle();
+            let shed_view = shed.clone();
             let mut session = LiveSession::new(&mut threaded, recorder, options);
             let mut last_stats = Instant::now();
             let rig = stage_rig;
@@ -489,14 +549,18 @@ fn run_interactive(
                     forward(&events, msg);
                     if last_stats.elapsed() >= Duration::from_millis(250) {
                         last_stats = Instant::now();
-                        let _ = events.try_send(LiveEvent::Stats(stats_lines(&session.report())));
+                        let shed_now = shed_view.as_ref().map(ShedHandle::status);
+                        let _ = events.try_send(LiveEvent::Stats(stats_lines(
+                            &session.report(),
+                            shed_now.as_ref(),
+                        )));
                     }
                 });
             drop(session);
             if let Some(back) = threaded.into_inner() {
                 *stage = back;
             }
-            report
+            (report, shed.map(|h| h.status()))
         });
         let shown = wormtouch::tui::run_live(
             &name,
@@ -507,11 +571,11 @@ fn run_interactive(
             Some(record_tx),
         );
         let _ = stopper.send(true);
-        let report = session_thread
+        let (report, shed_status) = session_thread
             .join()
             .map_err(|_| anyhow::anyhow!("the live session thread panicked"))?;
         shown?;
-        Ok(report)
+        Ok((report, shed_status))
     })
     .inspect(|_| {
         for f in &files {
@@ -676,11 +740,34 @@ fn samples_text(st: &wormtouch::sources::serial::StreamStats) -> String {
     }
 }
 
+/// The status panel's line for the load shedding: what the prediction runs from now.
+fn shedding_text(s: &ShedStatus) -> String {
+    let now = if s.skipping {
+        format!(
+            "{} of {} realizations, skipping late blocks",
+            s.realizations_now, s.realizations_full
+        )
+    } else if s.realizations_now < s.realizations_full {
+        format!(
+            "{} of {} realizations (machine busy)",
+            s.realizations_now, s.realizations_full
+        )
+    } else {
+        format!("all {} realizations", s.realizations_full)
+    };
+    format!(
+        "{now}; {} blocks unpredicted, {} changes, budget {:.0} ms",
+        s.unpredicted_blocks + s.queue_full_blocks,
+        s.changes,
+        s.lag_budget_ms
+    )
+}
+
 /// The statistics panel's lines.
-fn stats_lines(r: &LiveReport) -> Vec<(String, String)> {
+fn stats_lines(r: &LiveReport, shed: Option<&ShedStatus>) -> Vec<(String, String)> {
     let st = &r.stats.stream;
     let ms = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.2} ms"));
-    vec![
+    let mut lines = vec![
         ("frames".into(), st.frame.frames.to_string()),
         ("samples".into(), st.samples.to_string()),
         ("lost".into(), st.lost_samples.to_string()),
@@ -714,7 +801,11 @@ fn stats_lines(r: &LiveReport) -> Vec<(String, String)> {
                 None => format!("{} samples", r.recorded_samples),
             },
         ),
-    ]
+    ];
+    if let Some(s) = shed {
+        lines.push(("prediction".into(), shedding_text(s)));
+    }
+    lines
 }
 
 fn print_human(s: &Summary<'_>) {
@@ -748,6 +839,12 @@ fn print_human(s: &Summary<'_>) {
         ms(r.lag.p99_ms),
         ms(r.lag.max_ms)
     );
+    if let Some(shed) = &s.shedding {
+        println!("load shedding: {}", shedding_text(shed));
+    }
+    if let (Some(a), Some(b)) = (s.rss_mb_start, s.rss_mb_end) {
+        println!("resident memory {a:.1} MB at the start, {b:.1} MB at the end");
+    }
     if let Some(path) = &s.recording {
         println!(
             "recorded {} samples in {} blocks, {} sweeps, {} gaps ({} samples) to {path}{}",
@@ -784,4 +881,44 @@ fn open_recorder(
             .push(SessionAttachment::toml(SCENE_ATTACHMENT, &text));
     }
     Ok(Box::new(McapRecorder::create(path, &info)?))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_status_line_says_what_the_shedding_does() {
+        let mut s = ShedStatus {
+            realizations_now: 64,
+            realizations_full: 64,
+            lag_budget_ms: 50.0,
+            ..ShedStatus::default()
+        };
+        assert_eq!(
+            shedding_text(&s),
+            "all 64 realizations; 0 blocks unpredicted, 0 changes, budget 50 ms"
+        );
+        s.realizations_now = 16;
+        s.level = 2;
+        s.changes = 1;
+        s.unpredicted_blocks = 30;
+        s.queue_full_blocks = 2;
+        assert_eq!(
+            shedding_text(&s),
+            "16 of 64 realizations (machine busy); 32 blocks unpredicted, 1 changes, budget 50 ms"
+        );
+        s.skipping = true;
+        assert!(shedding_text(&s).starts_with("16 of 64 realizations, skipping late blocks"));
+        let lines = stats_lines(
+            &LiveSession::new(
+                &mut wormtouch::sources::live::NoStage,
+                None,
+                LiveOptions::default(),
+            )
+            .report(),
+            Some(&s),
+        );
+        assert_eq!(lines.last().map(|l| l.0.as_str()), Some("prediction"));
+    }
 }

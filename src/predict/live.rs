@@ -9,11 +9,13 @@
 //! which is where the time goes at small blocks). Batching does not change the numbers:
 //! the predictor gives the same samples however the stimulus is cut.
 
-use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::mpsc::{Receiver, Sender, TryRecvError};
+use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+use super::shed::{Backlog, Plan, ShedConfig, ShedPolicy, ShedStatus};
 use super::{ChannelOpen, PredictOptions, PredictionBlock, Predictor};
 use crate::mechanics::DeformationLibrary;
 use crate::rig::RigSettings;
@@ -314,6 +316,41 @@ impl PredictStage {
         }
     }
 
+    /// Realizations of the predictor built now (None before it is built, or without
+    /// prediction).
+    pub fn full_realizations(&self) -> Option<usize> {
+        self.predictor
+            .as_ref()
+            .map(|(_, p)| p.ensemble().realizations().len())
+    }
+
+    /// Predicts from the first `n` realizations from now on ([`Predictor::set_active_realizations`]).
+    pub fn set_active_realizations(&mut self, n: usize) {
+        if let Some((_, p)) = self.predictor.as_mut() {
+            p.set_active_realizations(n);
+        }
+    }
+
+    /// Leaves `blocks` unpredicted (load shedding): the predictor does not see them, and
+    /// the next block predicted follows them without filling them in (the model's time
+    /// skips the stretch).
+    pub fn skip_batch(&mut self, blocks: &[&SampleBlock]) {
+        for block in blocks {
+            if let Some(command_v) = block.channel(TraceKind::Command) {
+                self.next_t0_ns = Some(block.t0_ns + block.len() as u64 * block.dt_ns.max(1));
+                if let Some(&last) = command_v.last() {
+                    self.last_command_v = last;
+                }
+            }
+        }
+    }
+
+    /// Forgets where the stream was, so the next block is not filled back to it (blocks
+    /// between were never given to the stage).
+    pub fn resync(&mut self) {
+        self.next_t0_ns = None;
+    }
+
     /// The rig settings converting command volts to depth.
     pub fn rig(&self) -> &RigSettings {
         &self.rig
@@ -465,31 +502,89 @@ impl BlockStage for PredictStage {
 /// Most blocks pushed as one batch.
 pub const MAX_BATCH_BLOCKS: usize = 256;
 
+/// Most blocks a shedding [`ThreadedStage`] holds queued (10 s of 100-sample blocks at
+/// 10 kHz, ≈ 2 MB); a block arriving at a full queue is left unpredicted, and counted.
+pub const MAX_QUEUED_BLOCKS: usize = 1024;
+
 enum Done {
     Lags(Vec<Duration>),
     Error(LiveError),
 }
 
+/// What a shedding [`ThreadedStage`] is doing, read from any thread.
+#[derive(Clone)]
+pub struct ShedHandle {
+    status: Arc<Mutex<ShedStatus>>,
+    not_queued: Arc<AtomicU64>,
+}
+
+impl ShedHandle {
+    /// The shedding status now, with the blocks left unpredicted at a full queue.
+    pub fn status(&self) -> ShedStatus {
+        let mut s = self
+            .status
+            .lock()
+            .map(|s| s.clone())
+            .unwrap_or_else(|e| e.into_inner().clone());
+        s.queue_full_blocks = self.not_queued.load(Ordering::Relaxed);
+        s
+    }
+}
+
 /// A [`PredictStage`] on its own thread: [`BlockStage::submit`] only queues the block, the
 /// worker predicts whatever has queued up as one batch, and the lags (arrival to the end
 /// of the block's prediction) come back through [`BlockStage::take_completed`].
+///
+/// Spawned with a [`ShedConfig`] ([`ThreadedStage::spawn_shedding`]), it keeps the lag
+/// within the budget when the machine is busy ([`super::shed`]): each batch is planned
+/// from its oldest block's wait and the measured cost, predicted from fewer
+/// realizations, or left unpredicted; and the queue holds at most
+/// [`MAX_QUEUED_BLOCKS`]. Submitting never waits: the session (the recording) is never
+/// held up by the prediction.
 pub struct ThreadedStage {
     jobs: Option<Sender<(Arc<SampleBlock>, Instant)>>,
     done: Receiver<Done>,
     worker: Option<JoinHandle<PredictStage>>,
     inner: Option<PredictStage>,
+    queued: Arc<AtomicUsize>,
+    max_queued: usize,
+    shed: Option<ShedHandle>,
 }
 
 impl ThreadedStage {
-    /// Moves `stage` (with its sinks) onto a worker thread.
-    pub fn spawn(mut stage: PredictStage) -> ThreadedStage {
+    /// Moves `stage` (with its sinks) onto a worker thread; every block is predicted from
+    /// every realization, however late.
+    pub fn spawn(stage: PredictStage) -> ThreadedStage {
+        Self::spawn_with(stage, None)
+    }
+
+    /// Moves `stage` onto a worker thread that sheds load to keep within `config`'s
+    /// lag budget.
+    pub fn spawn_shedding(stage: PredictStage, config: ShedConfig) -> ThreadedStage {
+        Self::spawn_with(stage, Some(config))
+    }
+
+    fn spawn_with(mut stage: PredictStage, config: Option<ShedConfig>) -> ThreadedStage {
         let (jobs, queue) = std::sync::mpsc::channel::<(Arc<SampleBlock>, Instant)>();
         let (report, done) = std::sync::mpsc::channel();
+        let queued = Arc::new(AtomicUsize::new(0));
+        let max_queued = if config.is_some() {
+            MAX_QUEUED_BLOCKS
+        } else {
+            usize::MAX
+        };
+        let mut policy = config.map(|c| ShedPolicy::new(c, stage.full_realizations().unwrap_or(1)));
+        let shed = policy.as_ref().map(|p| ShedHandle {
+            status: Arc::new(Mutex::new(p.status())),
+            not_queued: Arc::new(AtomicU64::new(0)),
+        });
+        let (worker_queued, worker_shed) = (queued.clone(), shed.clone());
         let worker = std::thread::Builder::new()
             .name("wormtouch-predict".into())
             .spawn(move || {
                 let mut failed = false;
                 let mut batch = Vec::new();
+                let mut seen_not_queued = 0;
                 while let Ok(first) = queue.recv() {
                     batch.clear();
                     batch.push(first);
@@ -499,15 +594,69 @@ impl ThreadedStage {
                             Err(TryRecvError::Empty | TryRecvError::Disconnected) => break,
                         }
                     }
+                    worker_queued.fetch_sub(batch.len(), Ordering::Relaxed);
+                    let mut predicted = true;
                     if !failed {
                         let blocks: Vec<&SampleBlock> = batch.iter().map(|(b, _)| &**b).collect();
-                        if let Err(e) = stage.process_batch(&blocks) {
+                        if let Some(h) = &worker_shed {
+                            let n = h.not_queued.load(Ordering::Relaxed);
+                            if n != seen_not_queued {
+                                seen_not_queued = n;
+                                stage.resync();
+                            }
+                        }
+                        let plan = match (policy.as_mut(), stage.full_realizations()) {
+                            (Some(p), Some(full)) => {
+                                p.set_full(full);
+                                let samples = blocks.iter().map(|b| b.len()).sum();
+                                let span_ns: u64 =
+                                    blocks.iter().map(|b| b.len() as u64 * b.dt_ns).sum();
+                                Some(p.plan(&Backlog {
+                                    oldest_wait_s: batch[0].1.elapsed().as_secs_f64(),
+                                    samples,
+                                    blocks: blocks.len(),
+                                    span_s: span_ns as f64 * 1e-9,
+                                }))
+                            }
+                            _ => None,
+                        };
+                        let result = match plan {
+                            Some(Plan::Skip) => {
+                                stage.skip_batch(&blocks);
+                                predicted = false;
+                                Ok(())
+                            }
+                            Some(Plan::Predict { realizations }) => {
+                                stage.set_active_realizations(realizations);
+                                let started = Instant::now();
+                                let r = stage.process_batch(&blocks);
+                                if let Some(p) = policy.as_mut() {
+                                    let span_ns: u64 =
+                                        blocks.iter().map(|b| b.len() as u64 * b.dt_ns).sum();
+                                    p.measured(
+                                        realizations,
+                                        span_ns as f64 * 1e-9,
+                                        started.elapsed().as_secs_f64(),
+                                    );
+                                }
+                                r
+                            }
+                            None => stage.process_batch(&blocks),
+                        };
+                        if let (Some(p), Some(h)) = (policy.as_ref(), &worker_shed)
+                            && let Ok(mut s) = h.status.lock()
+                        {
+                            *s = p.status();
+                        }
+                        if let Err(e) = result {
                             failed = true;
                             let _ = report.send(Done::Error(e));
                         }
                     }
-                    let lags = batch.iter().map(|(_, t)| t.elapsed()).collect();
-                    let _ = report.send(Done::Lags(lags));
+                    if predicted {
+                        let lags = batch.iter().map(|(_, t)| t.elapsed()).collect();
+                        let _ = report.send(Done::Lags(lags));
+                    }
                 }
                 stage
             })
@@ -517,7 +666,15 @@ impl ThreadedStage {
             done,
             worker,
             inner: None,
+            queued,
+            max_queued,
+            shed,
         }
+    }
+
+    /// What the shedding is doing (None when spawned without it).
+    pub fn shed_handle(&self) -> Option<ShedHandle> {
+        self.shed.clone()
     }
 
     /// The stage back, once [`BlockStage::finish`] has run (joins the worker if not).
@@ -542,10 +699,18 @@ impl BlockStage for ThreadedStage {
         block: &Arc<SampleBlock>,
         arrived: Instant,
     ) -> Result<Option<Duration>, LiveError> {
-        if let Some(jobs) = &self.jobs
-            && jobs.send((block.clone(), arrived)).is_ok()
-        {
-            return Ok(None);
+        if let Some(jobs) = &self.jobs {
+            if self.queued.load(Ordering::Relaxed) >= self.max_queued {
+                if let Some(h) = &self.shed {
+                    h.not_queued.fetch_add(1, Ordering::Relaxed);
+                }
+                return Ok(None);
+            }
+            self.queued.fetch_add(1, Ordering::Relaxed);
+            if jobs.send((block.clone(), arrived)).is_ok() {
+                return Ok(None);
+            }
+            self.queued.fetch_sub(1, Ordering::Relaxed);
         }
         match self.inner.as_mut() {
             Some(s) => s.submit(block, arrived),
@@ -555,7 +720,6 @@ impl BlockStage for ThreadedStage {
             }),
         }
     }
-
     fn take_completed(&mut self, lags: &mut Vec<Duration>) -> Option<LiveError> {
         let mut error = None;
         while let Ok(d) = self.done.try_recv() {

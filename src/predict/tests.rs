@@ -475,3 +475,45 @@ fn retuned_ensemble_equals_a_new_one_and_single_realizations_match() {
         Err(crate::channels::EnsembleError::BadOption { name: "tau_ms", .. })
     ));
 }
+
+/// Shedding load: predicting from the first 2 of 6 realizations gives exactly the mean of
+/// what those 2 give in a 2-realization predictor (the same draws), and bringing the
+/// others back makes all 6 predict again, the set-aside ones resuming from the depth they
+/// last saw (their first sample back counts as a move: a set-aside realization resumed
+/// after a step differs from one that never stopped).
+#[test]
+fn active_realizations_are_the_first_ones_exactly() {
+    let lib = library();
+    let w = step_stimulus(10.0, 30.0, 10_000.0);
+    let half = w.len() / 2;
+    let options = PredictOptions::default();
+    let mut six = Predictor::new(&small_scene(6), lib.clone(), 10_000.0, options.clone()).unwrap();
+    let mut two = Predictor::new(&small_scene(2), lib.clone(), 10_000.0, options).unwrap();
+    let mut full = six.clone();
+    six.set_active_realizations(2);
+    assert_eq!(six.active_realizations(), 2);
+    let a = six.push(&w[..half]);
+    let b = two.push(&w[..half]);
+    assert_eq!(a.current_mean_pa, b.current_mean_pa);
+    assert_eq!(a.current_sd_pa, b.current_sd_pa);
+    six.set_active_realizations(usize::MAX);
+    assert_eq!(six.active_realizations(), 6);
+    let back = six.push(&w[half..]);
+    let never_stopped = {
+        let _ = full.push(&w[..half]);
+        full.push(&w[half..])
+    };
+    assert_eq!(back.current_mean_pa.len(), w.len() - half);
+    assert!(back.current_mean_pa.iter().all(|v| v.is_finite()));
+    // Set aside at rest and resumed in the step's hold, the four set-aside realizations
+    // meet the step only then: the prediction differs from one that never stopped.
+    let diff = back
+        .current_mean_pa
+        .iter()
+        .zip(&never_stopped.current_mean_pa)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0f64, f64::max);
+    assert!(diff > 0.0, "diff {diff} pA");
+    six.set_active_realizations(0);
+    assert_eq!(six.active_realizations(), 1);
+}

@@ -14,6 +14,7 @@
 use std::time::{Duration, Instant};
 
 mod mcap;
+pub mod resident;
 pub use mcap::McapRecorder;
 
 use serde::Serialize;

@@ -170,10 +170,27 @@ fn append(slot: &mut Option<TraceData>, label: &str, t0_s: f64, dt_s: f64, value
     trace.pyramid.push(values);
 }
 
-/// Drops the oldest samples of a trace longer than twice `window_s`, keeping `window_s`
-/// (rebuilding its pyramid: O(n) once per window, not per block).
+/// Most samples of history kept per trace (the window shrinks at sample rates above
+/// 1 MHz / `window_s`): with the trim's factor of two, a trace never holds more than
+/// twice this, however long the session and whatever the rate.
+pub const MAX_HISTORY_SAMPLES: usize = 1_000_000;
+
+/// Samples of history a trace at interval `dt_s` keeps for `window_s` seconds (at least
+/// one, at most [`MAX_HISTORY_SAMPLES`]).
+pub fn history_samples(window_s: f64, dt_s: f64) -> usize {
+    let n = window_s / dt_s;
+    if n.is_finite() {
+        (n.max(1.0) as usize).min(MAX_HISTORY_SAMPLES)
+    } else {
+        MAX_HISTORY_SAMPLES
+    }
+}
+
+/// Drops the oldest samples of a trace longer than twice its history
+/// ([`history_samples`]), keeping that history (rebuilding its pyramid: O(n) once per
+/// window, not per block).
 fn trim(trace: &mut TraceData, window_s: f64) {
-    let keep = (window_s / trace.dt_s).max(1.0) as usize;
+    let keep = history_samples(window_s, trace.dt_s);
     let n = trace.pyramid.len();
     if n > 2 * keep {
         let drop = n - keep;
@@ -443,6 +460,16 @@ impl LiveSource {
     pub fn snapshot_count(&self) -> usize {
         self.snapshots.len()
     }
+
+    /// Samples held in the prediction's traces (mean, −SD, +SD): bounded by
+    /// [`history_samples`] (twice it between trims).
+    pub fn prediction_samples_held(&self) -> usize {
+        [&self.mean, &self.lo, &self.hi]
+            .into_iter()
+            .flatten()
+            .map(|t| t.pyramid.len())
+            .sum()
+    }
 }
 
 impl SweepSource for LiveSource {
@@ -587,5 +614,84 @@ impl SweepSource for LiveSource {
 
     fn stream_scene_state(&self) -> Option<super::app::ModelState> {
         self.scene_state.clone()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Held samples of every trace the view keeps.
+    fn held(src: &LiveSource, sweep: &SweepData) -> Vec<usize> {
+        [&sweep.command_um, &sweep.current_pa]
+            .into_iter()
+            .flatten()
+            .map(|t| t.pyramid.len())
+            .chain([src.prediction_samples_held()])
+            .collect()
+    }
+
+    /// Ten minutes of a 10 kHz stream (command, current, prediction in 100-sample
+    /// blocks) with a 5 s window: what the view holds stays within twice the window
+    /// however long the stream runs, and the newest samples are the ones kept.
+    #[test]
+    fn history_stays_bounded_over_a_long_stream() {
+        let (tx, rx) = std::sync::mpsc::sync_channel(8192);
+        let mut src = LiveSource::new("test", rx, RigSettings::default(), None);
+        src.window_s = 5.0;
+        let mut sweep = SweepData::default();
+        let (dt, block) = (1e-4, 100usize);
+        let keep = history_samples(5.0, dt);
+        assert_eq!(keep, 50_000);
+        let mut most = vec![0usize; 3];
+        let blocks = 600 * 100; // 600 s
+        for k in 0..blocks {
+            let t0 = k as f64 * block as f64 * dt;
+            let ramp: Vec<f64> = (0..block).map(|i| (k * block + i) as f64).collect();
+            for kind in [TraceKind::Command, TraceKind::Current] {
+                tx.send(LiveEvent::Samples {
+                    kind,
+                    t0_s: t0,
+                    dt_s: dt,
+                    values: ramp.clone(),
+                })
+                .unwrap();
+            }
+            tx.send(LiveEvent::Prediction {
+                t0_s: t0,
+                dt_s: dt,
+                mean_pa: ramp.clone(),
+                sd_pa: vec![1.0; block],
+                resting_pa: None,
+            })
+            .unwrap();
+            if k % 20 == 19 {
+                src.poll(&mut sweep);
+                for (m, h) in most.iter_mut().zip(held(&src, &sweep)) {
+                    *m = (*m).max(h);
+                }
+            }
+        }
+        src.poll(&mut sweep);
+        // Two traces and the prediction's three: each within twice the history plus
+        // one poll's worth of blocks.
+        let slack = 20 * block;
+        assert!(most[0] <= 2 * keep + slack, "{most:?}");
+        assert!(most[1] <= 2 * keep + slack, "{most:?}");
+        assert!(most[2] <= 3 * (2 * keep + slack), "{most:?}");
+        // The newest sample is the last one sent, at its time.
+        let cmd = sweep.command_um.as_ref().unwrap();
+        let last = (blocks * block - 1) as f64;
+        let v = *cmd.pyramid.samples().last().unwrap();
+        assert!((v - last / RigSettings::default().volts_per_um).abs() < 1e-6);
+        assert!((cmd.end_s() - blocks as f64 * block as f64 * dt).abs() < 1e-6);
+    }
+
+    #[test]
+    fn history_is_capped_at_high_rates() {
+        assert_eq!(history_samples(60.0, 1e-4), 600_000);
+        assert_eq!(history_samples(60.0, 1e-7), MAX_HISTORY_SAMPLES);
+        assert_eq!(history_samples(60.0, 0.0), MAX_HISTORY_SAMPLES);
+        assert_eq!(history_samples(1e-9, 1.0), 1);
     }
 }
