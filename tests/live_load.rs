@@ -153,7 +153,8 @@ fn run_live(seconds: u64, extra: &[&str], every: Duration) -> Run {
         let now = start.elapsed();
         assert!(now < limit, "live did not exit within {limit:?}");
         if now >= next {
-            if let Some(mb) = rss_mb(pid) {
+            // Below 1 MB it is the child before `exec`, not yet `live`.
+            if let Some(mb) = rss_mb(pid).filter(|&mb| mb >= 1.0) {
                 rss.push((now.as_secs_f64(), mb));
             }
             next = now + every;
@@ -310,6 +311,23 @@ fn soak_keeps_memory_flat() {
             .and_then(|s| s.parse().ok())
             .unwrap_or(d)
     };
+    let figures = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/figures");
+    if std::env::var_os("WORMTOUCH_SOAK_REPLOT").is_some() {
+        // Redraw the figure from the CSV of the last soak (its title from the variable).
+        let text = std::fs::read_to_string(figures.join("live_soak_rss.csv")).unwrap();
+        let rss: Vec<(f64, f64)> = text
+            .lines()
+            .skip(1)
+            .filter_map(|l| {
+                let (t, mb) = l.split_once(',')?;
+                Some((t.parse().ok()?, mb.parse().ok()?))
+            })
+            .filter(|&(_, mb): &(f64, f64)| mb >= 1.0)
+            .collect();
+        let title = std::env::var("WORMTOUCH_SOAK_REPLOT").unwrap_or_default();
+        plot_rss(&rss, &title, &figures);
+        return;
+    }
     let seconds = env("WORMTOUCH_SOAK_S", 600);
     // device-sim plays a protocol of at most 20 000 000 samples per channel.
     assert!(
@@ -322,7 +340,6 @@ fn soak_keeps_memory_flat() {
     let args: Vec<&str> = extra.split_whitespace().collect();
     let run = run_live(seconds, &args, Duration::from_secs(every));
     let s = &run.stats;
-    let figures = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/figures");
     let mut csv = String::from("t_s,rss_mb\n");
     for (t, mb) in &run.rss {
         csv.push_str(&format!("{t:.1},{mb:.3}\n"));
@@ -338,23 +355,11 @@ fn soak_keeps_memory_flat() {
     let first = after.first().copied().unwrap_or(f64::NAN);
     let max = run.rss.iter().map(|r| r.1).fold(0.0f64, f64::max);
     let last = run.rss.last().map_or(f64::NAN, |r| r.1);
-    let panel = Panel {
-        title: format!(
-            "wormtouch live, {seconds} s at 10 kHz, line noise, {}",
-            if extra.is_empty() { "defaults" } else { &extra }
-        ),
-        x_label: "time (min)".into(),
-        y_label: "resident memory (MB)".into(),
-        series: vec![Series::new(
-            "VmRSS of live",
-            run.rss.iter().map(|r| r.0 / 60.0).collect(),
-            run.rss.iter().map(|r| r.1).collect(),
-            Mark::Line,
-            1,
-        )],
-        ..Panel::default()
-    };
-    render(&[panel], 1, &figures.join("live_soak_rss")).unwrap();
+    let title = format!(
+        "wormtouch live, {seconds} s at 10 kHz, line noise, {}",
+        if extra.is_empty() { "defaults" } else { &extra }
+    );
+    plot_rss(&run.rss, &title, &figures);
     println!(
         "{seconds} s, live {extra:?}: rss {:.1} MB at the start, {first:.1} MB after {warm_s} s, \
          {last:.1} MB at the end, max {max:.1} MB; lag p50 {} ms, p99 {} ms, max {} ms; \
@@ -378,4 +383,22 @@ fn soak_keeps_memory_flat() {
         "resident memory grew {growth:.2} MB after warm-up"
     );
     assert!(f(&s["lag"], "p99_ms") < 50.0, "lag {}", s["lag"]);
+}
+
+/// Draws resident memory over time, (s, MB), to `live_soak_rss.png` and `.svg` in `dir`.
+fn plot_rss(rss: &[(f64, f64)], title: &str, dir: &Path) {
+    let panel = Panel {
+        title: title.to_string(),
+        x_label: "time (min)".into(),
+        y_label: "resident memory (MB)".into(),
+        series: vec![Series::new(
+            "VmRSS of live",
+            rss.iter().map(|r| r.0 / 60.0).collect(),
+            rss.iter().map(|r| r.1).collect(),
+            Mark::Line,
+            1,
+        )],
+        ..Panel::default()
+    };
+    render(&[panel], 1, &dir.join("live_soak_rss")).unwrap();
 }
