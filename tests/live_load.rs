@@ -255,10 +255,19 @@ fn a_busy_core_keeps_the_lag_bounded_and_memory_flat() {
     let shed = &s["shedding"];
     let p99 = f(&s["lag"], "p99_ms");
     let (start, end) = (f(s, "rss_mb_start"), f(s, "rss_mb_end"));
-    // After a warm-up of a fifth of the run (queues, buffers, the recorder's first
-    // chunks), the resident memory sampled from outside must not climb.
-    let warm = run.rss.len() / 5;
-    let after: Vec<f64> = run.rss[warm..].iter().map(|r| r.1).collect();
+    // The stream opened `wall_s` before the process ended (start-up, the library and the
+    // ensemble, comes before it). After a warm-up of a fifth of the stream (queues,
+    // buffers, the recorder's first chunks) and before the exit, the resident memory
+    // sampled from outside must not climb.
+    let t_end = run.rss.last().map_or(0.0, |r| r.0);
+    let opened = t_end - f(s, "wall_s");
+    let after: Vec<f64> = run
+        .rss
+        .iter()
+        .filter(|r| r.0 >= opened + seconds as f64 / 5.0 && r.0 <= t_end - 1.0)
+        .map(|r| r.1)
+        .collect();
+    assert!(after.len() >= 10, "{} samples after warm-up", after.len());
     let (lo, hi) = after
         .iter()
         .fold((f64::INFINITY, 0.0f64), |(a, b), &v| (a.min(v), b.max(v)));
