@@ -1,7 +1,8 @@
 //! A sweep as a Slurm job array: `sweep --slurm` writes the array script, `sbatch --wait`
 //! runs its 4 tasks, `gather` merges them, and the table equals a local run of the same
 //! plan. Needs a Slurm controller (`.ci/slurm-up` starts a single-node one); without
-//! `sbatch` on PATH or a controller that answers, the test says so and passes.
+//! `sbatch` on PATH or a controller that answers, the test says so and passes, except under
+//! CI (`CI` set), where it fails.
 
 // Test, bench and probe code may panic: a failed expectation is the report.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
@@ -42,6 +43,11 @@ fn slurm_missing() -> Option<String> {
 #[test]
 fn a_four_task_array_gathers_to_the_local_run() {
     if let Some(why) = slurm_missing() {
+        // CI starts a controller (.ci/run calls .ci/slurm-up): there a missing one fails.
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "no Slurm under CI: {why} (bash .ci/slurm-up starts one)"
+        );
         eprintln!("skipping the Slurm array test: {why} (bash .ci/slurm-up starts one)");
         return;
     }

@@ -721,12 +721,13 @@ fn export_recording(
         volts_per_um: rig.settings.volts_per_um,
         ..s.clone()
     });
-    let sources = serde_json::to_string(&BTreeMap::from([("file", file.clone())])).map_err(|e| {
-        ExportError::Input {
-            file: file.clone(),
-            what: format!("the input's name as JSON: {e}"),
-        }
-    })?;
+    let sources =
+        serde_json::to_string(&BTreeMap::from([("file", file.clone())])).map_err(|e| {
+            ExportError::Input {
+                file: file.clone(),
+                what: format!("the input's name as JSON: {e}"),
+            }
+        })?;
     let storage = sample_storage(rec, input)?;
     let mut last_end = offset_s;
     for (g, group) in rec.groups.iter().enumerate() {
