@@ -12,6 +12,7 @@
 pub mod appendix13;
 pub(crate) mod appendix2;
 pub(crate) mod context;
+pub mod elasticity;
 pub mod fig2;
 pub mod fig3;
 pub mod fig4;
@@ -20,7 +21,9 @@ pub mod fig6;
 pub mod fig7;
 pub mod fig8;
 pub mod fig9;
+pub mod heatmap;
 pub mod plot;
+pub mod sensitivity;
 pub mod stats;
 pub mod validation;
 pub mod workprecision;
@@ -110,6 +113,29 @@ pub struct Figure {
     pub columns: usize,
     /// Numbers behind the comparison.
     pub checks: Vec<Check>,
+    /// Text files written beside the images (e.g. the figure's table as CSV).
+    pub attachments: Vec<Attachment>,
+}
+
+/// A text file written beside a figure's images.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Attachment {
+    /// File name within the output folder (e.g. `sensitivity.csv`).
+    pub file_name: String,
+    /// Its contents.
+    pub text: String,
+}
+
+impl Attachment {
+    /// Writes the attachment into `dir`; returns its path.
+    pub fn write(&self, dir: &Path) -> Result<PathBuf, FigureError> {
+        let path = dir.join(&self.file_name);
+        std::fs::write(&path, &self.text).map_err(|source| FigureError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Ok(path)
+    }
 }
 
 /// A figure group's builder.
@@ -129,17 +155,24 @@ pub const FIGURES: &[(&str, Builder)] = &[
     ("app13", appendix13::build),
 ];
 
-/// The builders for `only` (comma-separated ids; `None`: all).
+/// Figure groups made only when named in `--only`: the sensitivity map predicts the
+/// calibration stimuli for 14 parameter settings, longer than all of [`FIGURES`]
+/// together (docs/channels.md, "Calibration").
+pub const OPT_IN: &[(&str, Builder)] = &[("sensitivity", sensitivity::build)];
+
+/// The builders for `only` (comma-separated ids of [`FIGURES`] and [`OPT_IN`]; `None`:
+/// every one of [`FIGURES`]).
 pub fn select(only: Option<&str>) -> Result<Vec<(&'static str, Builder)>, FigureError> {
     let Some(only) = only else {
         return Ok(FIGURES.to_vec());
     };
-    let names: Vec<&str> = FIGURES.iter().map(|f| f.0).collect();
+    let names: Vec<&str> = FIGURES.iter().chain(OPT_IN).map(|f| f.0).collect();
     only.split(',')
         .map(|want| {
             let want = want.trim().to_ascii_lowercase();
             FIGURES
                 .iter()
+                .chain(OPT_IN)
                 .find(|f| f.0 == want)
                 .copied()
                 .ok_or_else(|| FigureError::Unknown(want, names.join(", ")))
@@ -179,8 +212,9 @@ pub fn write_captions(dir: &Path, figures: &[Figure]) -> Result<Vec<PathBuf>, Fi
     let order = |e: &serde_json::Value| {
         FIGURES
             .iter()
+            .chain(OPT_IN)
             .position(|(id, _)| e["id"] == *id)
-            .unwrap_or(FIGURES.len())
+            .unwrap_or(FIGURES.len() + OPT_IN.len())
     };
     entries.sort_by_key(order);
     let text = |v: &serde_json::Value| v.as_str().unwrap_or_default().to_string();
@@ -251,6 +285,9 @@ mod tests {
         );
         let e = select(Some("fig99")).unwrap_err().to_string();
         assert!(e.contains("fig99") && e.contains("fig7"), "{e}");
+        assert!(e.contains("sensitivity"), "{e}");
+        assert!(select(None).unwrap().iter().all(|f| f.0 != "sensitivity"));
+        assert_eq!(select(Some("sensitivity")).unwrap()[0].0, "sensitivity");
     }
 
     #[test]
@@ -259,6 +296,7 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         let fig = |id: &'static str, caption: &str| Figure {
             id,
+            attachments: Vec::new(),
             title: format!("{id} title"),
             caption: caption.into(),
             panels: Vec::new(),

@@ -90,6 +90,9 @@ pub fn run(args: FiguresArgs) -> anyhow::Result<ExitCode> {
         match build(&mut ctx) {
             Ok(fig) => {
                 files.extend(plot::render(&fig.panels, fig.columns, &args.out.join(id))?);
+                for a in &fig.attachments {
+                    files.push(a.write(&args.out)?);
+                }
                 made.push(fig);
             }
             Err(e) => {

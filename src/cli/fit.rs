@@ -576,6 +576,7 @@ fn draw(
     }
     let panel = Panel {
         title: format!("force–indentation: {}", data.source),
+        heatmap: None,
         x_label: "depth w₀ (µm)".into(),
         y_label: "force (µN)".into(),
         series,

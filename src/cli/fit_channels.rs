@@ -377,6 +377,7 @@ fn draw(
             let deepest = sweep.depth_um.iter().fold(0.0f64, |m, &w| m.max(w));
             Panel {
                 title: format!("{} (deepest {deepest:.1} µm)", sweep.label),
+                heatmap: None,
                 x_label: "time (ms)".into(),
                 y_label: "current − leak (pA)".into(),
                 series: vec![

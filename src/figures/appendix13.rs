@@ -116,6 +116,7 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
     );
     Ok(Figure {
         id: "app13",
+        attachments: Vec::new(),
         title: "Peak current and decay time against τ (Appendix 13 figure 1)".into(),
         caption,
         panels: vec![

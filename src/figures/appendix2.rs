@@ -306,6 +306,7 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
     let panels = raw;
     Ok(Figure {
         id: "app2",
+        attachments: Vec::new(),
         title: "Pressurization against Eq 21, 22 and 23 (Appendix 2 figure 1A–H)".into(),
         caption,
         panels,

@@ -130,6 +130,7 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
     );
     Ok(Figure {
         id: "fig2",
+        attachments: Vec::new(),
         title: "Deformation profiles and force–indentation (Fig 2B–C)".into(),
         caption,
         panels: vec![

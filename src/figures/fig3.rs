@@ -514,6 +514,7 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
         |sign: f64| -> Vec<f64> { amp2.iter().zip(&sd2).map(|(m, s)| m + sign * s).collect() };
     Ok(Figure {
         id: "fig3",
+        attachments: Vec::new(),
         title: "Responses to steps, ramps and sines; the frequency response (Fig 3A–C, D–E)".into(),
         caption,
         panels: vec![

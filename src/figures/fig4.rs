@@ -262,6 +262,7 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
         .collect();
     Ok(Figure {
         id: "fig4",
+        attachments: Vec::new(),
         title: "Pre-indented against standard steps (Fig 4B–E)".into(),
         caption,
         panels: vec![

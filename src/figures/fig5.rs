@@ -740,6 +740,7 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
     ];
     Ok(Figure {
         id: "fig5",
+        attachments: Vec::new(),
         title: "Soft against stiff worms (Fig 5A–D)".into(),
         caption,
         panels: vec![

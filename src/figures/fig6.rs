@@ -397,6 +397,7 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
     );
     Ok(Figure {
         id: "fig6",
+        attachments: Vec::new(),
         title: "Half-width of the dimple against p/E and p/(Et); energy balance (Fig 6A–C)".into(),
         caption,
         panels: vec![

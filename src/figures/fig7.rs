@@ -618,6 +618,7 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
     );
     Ok(Figure {
         id: "fig7",
+        attachments: Vec::new(),
         title: "Bead radius (Fig 7A–D)".into(),
         caption,
         panels: vec![

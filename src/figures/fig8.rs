@@ -458,6 +458,7 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
     });
     Ok(Figure {
         id: "fig8",
+        attachments: Vec::new(),
         title: "Stimuli on one channel (Fig 8A–D)".into(),
         caption,
         panels,

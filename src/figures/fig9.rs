@@ -405,6 +405,7 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
     );
     Ok(Figure {
         id: "fig9",
+        attachments: Vec::new(),
         title: "Symmetric against directional channels (Fig 9A, D–G)".into(),
         caption,
         panels: vec![

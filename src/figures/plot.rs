@@ -86,6 +86,8 @@ pub struct Panel {
     pub log_y: bool,
     /// Where the legend goes.
     pub legend: Legend,
+    /// A heatmap drawn instead of the axes and series (`None`: a line panel).
+    pub heatmap: Option<super::heatmap::Heatmap>,
 }
 
 /// Where a panel's legend goes.
@@ -186,6 +188,16 @@ pub fn tick_label(v: f64, digits: usize) -> String {
     }
 }
 
+/// `v` with exactly `digits` decimals and a true minus sign, never "−0.00".
+pub fn tick_label_fixed(v: f64, digits: usize) -> String {
+    let s = format!("{v:.digits$}");
+    if s.trim_start_matches('-').chars().all(|c| c == '0' || c == '.') {
+        s.trim_start_matches('-').to_string()
+    } else {
+        s.replace('-', "−")
+    }
+}
+
 /// Decimals that resolve ticks spaced about `(hi − lo)/10` apart.
 fn tick_digits(lo: f64, hi: f64) -> usize {
     let step = ((hi - lo).abs() / 10.0).max(1e-12);
@@ -227,6 +239,9 @@ fn draw_legend_below<DB: DrawingBackend>(
 }
 
 fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> Result<(), String> {
+    if let Some(map) = &p.heatmap {
+        return super::heatmap::draw(area, &p.title, map);
+    }
     let rows = legend_rows(p) as u32;
     if rows > 0 {
         let (_, h) = area.dim_in_pixel();
@@ -457,5 +472,7 @@ mod tests {
         assert_eq!(tick_label(-2.5, 1), "−2.5");
         assert_eq!(tick_digits(0.0, 10.0), 0);
         assert_eq!(tick_digits(0.0, 0.5), 2);
+        assert_eq!(tick_label_fixed(-0.001, 2), "0.00");
+        assert_eq!(tick_label_fixed(-1.5, 2), "−1.50");
     }
 }

@@ -189,6 +189,7 @@ mod tests {
         };
         let fig = Figure {
             id: "fig9",
+            attachments: Vec::new(),
             title: "t".into(),
             caption: "c".into(),
             panels: Vec::new(),
