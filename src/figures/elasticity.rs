@@ -23,14 +23,10 @@ impl Estimate {
         self.value.abs() > k * self.se
     }
 
-    /// Decimals that show this estimate: 2, or 3 when it and its error are below 0.05
-    /// and 0.005 (so a small decided value does not read "0.00 ± 0.00").
+    /// Decimals that show this estimate's error with at least one significant digit:
+    /// 2 to 4 ([`digits_for`]).
     pub fn digits(&self) -> usize {
-        if self.value.abs() < 0.05 && self.se < 0.005 {
-            3
-        } else {
-            2
-        }
+        digits_for(self.se)
     }
 
     /// `value ± se` with `digits` decimals and a true minus sign.
@@ -40,6 +36,15 @@ impl Estimate {
             super::plot::tick_label_fixed(self.value, digits),
             self.se
         )
+    }
+}
+
+/// Decimals (2 to 4) that show a standard error `se` with at least one significant digit.
+pub fn digits_for(se: f64) -> usize {
+    if se > 0.0 && se.is_finite() {
+        (-se.log10().floor()).clamp(2.0, 4.0) as usize
+    } else {
+        2
     }
 }
 
@@ -175,7 +180,12 @@ mod tests {
         });
         let e = loo.estimate().unwrap();
         assert!((e.value - mean).abs() < 1e-12);
-        assert!((e.se - sd / n.sqrt()).abs() < 1e-12, "{} vs {}", e.se, sd / n.sqrt());
+        assert!(
+            (e.se - sd / n.sqrt()).abs() < 1e-12,
+            "{} vs {}",
+            e.se,
+            sd / n.sqrt()
+        );
     }
 
     /// A metric that is c_k θ^α per realization, averaged: its elasticity is α exactly at
@@ -247,6 +257,16 @@ mod tests {
         let e = elasticity(&noisy(0.0), &noisy(1.3), ln_step(0.1)).unwrap();
         assert!(e.se > 0.1, "{e:?}");
         assert!(!e.decided(2.0), "{e:?}");
+    }
+
+    #[test]
+    fn errors_keep_a_significant_digit() {
+        assert_eq!(digits_for(0.04), 2);
+        assert_eq!(digits_for(0.002), 3);
+        assert_eq!(digits_for(0.0002), 4);
+        assert_eq!(digits_for(1e-9), 4);
+        assert_eq!(digits_for(0.0), 2);
+        assert_eq!(digits_for(3.0), 2);
     }
 
     #[test]

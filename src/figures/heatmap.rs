@@ -1,8 +1,8 @@
 //! A heatmap panel: a grid of values with standard errors, coloured on a diverging scale
 //! (blue negative, white zero, red positive, saturating at ± a limit) and written in each
 //! cell; values not decided (within the given number of standard errors of zero) are
-//! written in grey. Values have 2 decimals, 3 where the value is below 0.05 and its error
-//! below 0.005.
+//! written in grey. Each cell has the decimals that show its error with one significant
+//! digit (2 to 4).
 
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -65,12 +65,7 @@ pub fn draw<DB: DrawingBackend>(
     let cw = ((w - left - right) / ncol).max(1);
     let ch = ((h - top - bottom) / nrow).max(1);
     let font = |px: f64, c: RGBColor| ("sans-serif", px).into_font().color(&c);
-    let centred = |px: f64, c: RGBColor| {
-        font(px, c).pos(Pos::new(
-            HPos::Center,
-            VPos::Center,
-        ))
-    };
+    let centred = |px: f64, c: RGBColor| font(px, c).pos(Pos::new(HPos::Center, VPos::Center));
     area.draw(&Text::new(
         title.to_string(),
         (w / 2, top / 2),
@@ -82,10 +77,7 @@ pub fn draw<DB: DrawingBackend>(
         area.draw(&Text::new(
             label.clone(),
             (8, y),
-            font(LABEL_PX, BLACK).pos(Pos::new(
-                HPos::Left,
-                VPos::Center,
-            )),
+            font(LABEL_PX, BLACK).pos(Pos::new(HPos::Left, VPos::Center)),
         ))
         .map_err(e)?;
     }
@@ -102,8 +94,11 @@ pub fn draw<DB: DrawingBackend>(
         for (c, cell) in row.iter().enumerate() {
             let (x0, y0) = (left + c as i32 * cw, top + r as i32 * ch);
             let fill = cell.map_or(RGBColor(235, 235, 235), |(v, _)| cell_color(v, map.limit));
-            area.draw(&Rectangle::new([(x0, y0), (x0 + cw, y0 + ch)], fill.filled()))
-                .map_err(e)?;
+            area.draw(&Rectangle::new(
+                [(x0, y0), (x0 + cw, y0 + ch)],
+                fill.filled(),
+            ))
+            .map_err(e)?;
             area.draw(&Rectangle::new(
                 [(x0, y0), (x0 + cw, y0 + ch)],
                 RGBColor(255, 255, 255).stroke_width(1),
@@ -117,7 +112,7 @@ pub fn draw<DB: DrawingBackend>(
                     } else {
                         RGBColor(120, 120, 120)
                     };
-                    let digits = if v.abs() < 0.05 && *se < 0.005 { 3 } else { 2 };
+                    let digits = super::elasticity::digits_for(*se);
                     area.draw(&Text::new(
                         tick_label_fixed(*v, digits),
                         (cx, cy - 8),
@@ -200,7 +195,7 @@ mod tests {
         let svg = std::fs::read_to_string(&files[1]).unwrap();
         // Values as written: true minus, three decimals for the small one, the dash for
         // the undefined cell.
-        for text in ["1.00", "−0.50", "0.001", "± 0.000", "3.00", "—"] {
+        for text in ["1.00", "−0.50", "0.0010", "± 0.0001", "3.00", "—"] {
             assert!(svg.contains(text), "{text} missing");
         }
         assert!(!svg.contains("-0.50"));

@@ -191,7 +191,10 @@ pub fn tick_label(v: f64, digits: usize) -> String {
 /// `v` with exactly `digits` decimals and a true minus sign, never "−0.00".
 pub fn tick_label_fixed(v: f64, digits: usize) -> String {
     let s = format!("{v:.digits$}");
-    if s.trim_start_matches('-').chars().all(|c| c == '0' || c == '.') {
+    if s.trim_start_matches('-')
+        .chars()
+        .all(|c| c == '0' || c == '.')
+    {
         s.trim_start_matches('-').to_string()
     } else {
         s.replace('-', "−")

@@ -115,7 +115,7 @@ pub enum Metric {
     OnPeak,
     /// Off-peak over on-peak of the 10 µm step.
     OffOn,
-    /// Half-decay time of the on-current from its peak, ms.
+    /// Half-decay time of the on-current, from the step's onset, ms ([`half_decay_ms`]).
     HalfMs,
     /// Pre-indentation gain: on-peak of 5 → 10 µm over that of 0 → 5 µm.
     Gain,
@@ -144,6 +144,19 @@ impl Metric {
         }
     }
 
+    /// The paper's claim that rests on this metric.
+    pub fn claim(self) -> &'static str {
+        match self {
+            Metric::OnPeak => "the size of Fig 3's step currents (the calibration's on-current)",
+            Metric::OffOn => "the onset–offset symmetry of the response (Fig 3)",
+            Metric::HalfMs => {
+                "the rapid adaptation, its decay time rising with τ (Fig 3, Appendix 13)"
+            }
+            Metric::Gain => "the stronger response to pre-indented steps (Fig 4D)",
+            Metric::Slope5d => "the peak rising with p under displacement clamp (Fig 5D)",
+        }
+    }
+
     /// Short name for the CSV.
     pub fn key(self) -> &'static str {
         match self {
@@ -156,9 +169,12 @@ impl Metric {
     }
 }
 
-/// The time from the inward peak of `current_pa` in [`on_ms`, `off_ms`) until its
-/// deviation from the 5 ms baseline before `on_ms` first falls to half, ms (linear
-/// between samples); `None` if it never does within the window.
+/// The time from the step's onset `on_ms` until the deviation of `current_pa` from the
+/// 5 ms baseline before `on_ms`, past its largest value in [`on_ms`, `off_ms`), first
+/// falls to half of that value, ms (linear between samples); `None` if it never does
+/// within the window. Counted from the onset rather than from the peak (as Appendix 13
+/// does), so a broad peak whose sample of largest value moves between two realizations'
+/// subsets does not move the time.
 pub fn half_decay_ms(current_pa: &[f64], rate_hz: f64, on_ms: f64, off_ms: f64) -> Option<f64> {
     let per_ms = rate_hz * 1e-3;
     let n = current_pa.len();
@@ -177,7 +193,7 @@ pub fn half_decay_ms(current_pa: &[f64], rate_hz: f64, on_ms: f64, off_ms: f64) 
     let k = (peak + 1..b).find(|&k| dev(k) / dp <= 0.5)?;
     let (f0, f1) = (dev(k - 1) / dp, dev(k) / dp);
     let frac = if f0 > f1 { (f0 - 0.5) / (f0 - f1) } else { 1.0 };
-    Some(((k - 1 - peak) as f64 + frac) / per_ms)
+    Some(((k - 1 - a) as f64 + frac) / per_ms)
 }
 
 /// Every realization's current of the map's five stimuli for one parameter setting.
@@ -194,8 +210,10 @@ struct Setting {
     rates_hz: [f64; 4],
 }
 
-/// The metrics of one setting from its mean traces.
-fn metrics_of(means: &[Vec<f64>; 5], rates: [f64; 4]) -> [Option<f64>; 5] {
+/// The metrics of one setting from its mean traces, in the order of [`Metric::ALL`],
+/// then the 8 µm clamp's on-peaks at the two pressures of [`SLOPE_PRESSURES_KPA`] (the
+/// parts of the Fig 5D slope).
+fn metrics_of(means: &[Vec<f64>; 5], rates: [f64; 4]) -> [Option<f64>; 7] {
     let pos = |v: f64| Some(v).filter(|x| *x > 0.0 && x.is_finite());
     let on = pos(window_peak_of(&means[0], rates[0], 100.0, 400.0));
     let off = pos(window_peak_of(&means[0], rates[0], 400.0, 600.0));
@@ -211,6 +229,8 @@ fn metrics_of(means: &[Vec<f64>; 5], rates: [f64; 4]) -> [Option<f64>; 5] {
         half,
         pre.zip(nopre).map(|(a, b)| a / b),
         soft.zip(stiff).map(|(a, b)| (b / a).ln() / (p1 / p0).ln()),
+        soft,
+        stiff,
     ]
 }
 
@@ -248,7 +268,7 @@ impl Setting {
         })
     }
 
-    /// Each metric on every leave-one-out subset of the realizations.
+    /// Each value of [`metrics_of`] on every leave-one-out subset of the realizations.
     fn leave_one_out(&self) -> Vec<LeaveOneOut> {
         let all: [&Vec<Vec<f64>>; 5] = [
             &self.step10,
@@ -265,8 +285,8 @@ impl Setting {
             metrics_of(&means, self.rates_hz)
         };
         let full = eval(None);
-        let loo: Vec<[Option<f64>; 5]> = (0..n).map(|k| eval(Some(k))).collect();
-        (0..5)
+        let loo: Vec<[Option<f64>; 7]> = (0..n).map(|k| eval(Some(k))).collect();
+        (0..7)
             .map(|m| LeaveOneOut {
                 all: full[m],
                 without: loo.iter().map(|v| v[m]).collect(),
@@ -285,6 +305,9 @@ pub struct Map {
     /// One-sided elasticities (+ side, − side) of the scaled knobs, same layout (`None`
     /// for the preset): how far the central difference is from linear.
     pub one_sided: Vec<Vec<Option<(f64, f64)>>>,
+    /// ln(standard / fast) of the 8 µm clamp's on-peak at each pressure of
+    /// [`SLOPE_PRESSURES_KPA`]: where the preset's effect on the Fig 5D slope comes from.
+    pub preset_clamp: [Option<Estimate>; 2],
 }
 
 /// Computes the map around `scene` (the context's preset is the base; the preset column
@@ -294,6 +317,7 @@ pub fn map(ctx: &mut FigureContext, scene: &Scene) -> Result<Map, FigureError> {
     let nm = Metric::ALL.len();
     let mut el = vec![Vec::new(); nm];
     let mut sided = vec![Vec::new(); nm];
+    let mut preset_clamp = [None, None];
     for knob in Knob::ALL {
         let (plus, minus, step) = if knob == Knob::Preset {
             let keep = ctx.options.preset;
@@ -318,6 +342,11 @@ pub fn map(ctx: &mut FigureContext, scene: &Scene) -> Result<Map, FigureError> {
             let m = Setting::run(ctx, &knob.scaled(scene, 1.0 - STEP_H), &format!("{tag} −"))?;
             (p.leave_one_out(), m.leave_one_out(), ln_step(STEP_H))
         };
+        if knob == Knob::Preset {
+            for (k, c) in preset_clamp.iter_mut().enumerate() {
+                *c = elasticity(&plus[nm + k], &minus[nm + k], 1.0);
+            }
+        }
         for m in 0..nm {
             el[m].push(elasticity(&plus[m], &minus[m], step));
             let one = |a: &LeaveOneOut, b: &LeaveOneOut, s: f64| {
@@ -327,13 +356,17 @@ pub fn map(ctx: &mut FigureContext, scene: &Scene) -> Result<Map, FigureError> {
             sided[m].push(if knob == Knob::Preset {
                 None
             } else {
-                one(&plus[m], &base[m], (1.0 + STEP_H).ln())
-                    .zip(one(&base[m], &minus[m], -(1.0 - STEP_H).ln()))
+                one(&plus[m], &base[m], (1.0 + STEP_H).ln()).zip(one(
+                    &base[m],
+                    &minus[m],
+                    -(1.0 - STEP_H).ln(),
+                ))
             });
         }
     }
     Ok(Map {
-        base: base.iter().map(LeaveOneOut::estimate).collect(),
+        base: base.iter().take(nm).map(LeaveOneOut::estimate).collect(),
+        preset_clamp,
         elasticity: el,
         one_sided: sided,
     })
@@ -399,14 +432,24 @@ pub fn csv(m: &Map) -> String {
     t
 }
 
-/// The knob with the largest decided |elasticity| of `metric`, other than the preset.
-fn strongest(m: &Map, metric: usize) -> Option<(Knob, Estimate)> {
-    Knob::ALL
+/// |elasticity| from which a decided dependence is said to constrain a parameter.
+pub const CONSTRAINS: f64 = 0.1;
+
+/// The parameters (not the preset) whose decided |elasticity| of `metric` reaches
+/// [`CONSTRAINS`], largest first, as "g1 0.85 ± 0.07, g0 …".
+fn constraints(m: &Map, metric: usize) -> String {
+    let mut v: Vec<(Knob, Estimate)> = Knob::ALL
         .iter()
         .zip(&m.elasticity[metric])
         .filter(|(k, _)| **k != Knob::Preset)
         .filter_map(|(k, e)| e.filter(|e| e.decided(DECIDED_SE)).map(|e| (*k, e)))
-        .max_by(|a, b| a.1.value.abs().total_cmp(&b.1.value.abs()))
+        .filter(|(_, e)| e.value.abs() >= CONSTRAINS)
+        .collect();
+    v.sort_by(|a, b| b.1.value.abs().total_cmp(&a.1.value.abs()));
+    v.iter()
+        .map(|(k, e)| format!("{} {}", k.label(), text_of(Some(*e))))
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 fn at(m: &Map, metric: Metric, knob: Knob) -> Option<Estimate> {
@@ -418,9 +461,6 @@ fn at(m: &Map, metric: Metric, knob: Knob) -> Option<Estimate> {
 fn text_of(e: Option<Estimate>) -> String {
     e.map_or("undefined".into(), |e| e.text(e.digits()))
 }
-
-/// |elasticity| below which a metric is called insensitive to every parameter.
-pub const INSENSITIVE: f64 = 0.05;
 
 /// Builds the sensitivity map.
 pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
@@ -442,10 +482,7 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
         let st = stretch_along_neuron(&lib, depth, threshold);
         regime.push((p, depth, st.peak, g0 - g1 * st.peak));
     }
-    let worst = regime
-        .iter()
-        .map(|r| r.3)
-        .fold(f64::INFINITY, f64::min);
+    let worst = regime.iter().map(|r| r.3).fold(f64::INFINITY, f64::min);
     let regime_text = regime
         .iter()
         .map(|(p, d, s, b)| format!("{d} µm at {p} kPa: s = {s:.4}, βΔG = {}", signed(*b, 0)))
@@ -533,20 +570,30 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
     let base_text = Metric::ALL
         .iter()
         .zip(&m.base)
-        .map(|(x, e)| format!("{} {}", x.label(), e.map_or("undefined".into(), |e| e.text(3))))
+        .map(|(x, e)| {
+            format!(
+                "{} {}",
+                x.label(),
+                e.map_or("undefined".into(), |e| e.text(3))
+            )
+        })
         .collect::<Vec<_>>()
         .join(", ");
-    let strongest_text = Metric::ALL
+    let constraint_text = Metric::ALL
         .iter()
         .enumerate()
-        .map(|(r, x)| match strongest(&m, r) {
-            Some((k, e)) if e.value.abs() >= INSENSITIVE => {
-                format!("{} → {} ({})", x.label(), k.label(), text_of(Some(e)))
-            }
-            _ => format!(
-                "{} → none (no decided |elasticity| reaches {INSENSITIVE})",
-                x.label()
-            ),
+        .map(|(r, x)| {
+            let listed = constraints(&m, r);
+            format!(
+                "{}, behind {}: {}",
+                x.label(),
+                x.claim(),
+                if listed.is_empty() {
+                    format!("no parameter (no decided |elasticity| reaches {CONSTRAINS})")
+                } else {
+                    listed
+                }
+            )
         })
         .collect::<Vec<_>>()
         .join("; ");
@@ -557,16 +604,19 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
             Knob::ALL
                 .iter()
                 .zip(&m.one_sided[r])
-                .filter_map(move |(k, s)| s.map(|s| (x, k, s)))
+                .zip(&m.elasticity[r])
+                .filter(|(_, e)| e.is_some_and(|e| e.decided(DECIDED_SE)))
+                .filter_map(move |((k, s), _)| s.map(|s| (x, k, s)))
         })
         .max_by(|a, b| (a.2.0 - a.2.1).abs().total_cmp(&(b.2.0 - b.2.1).abs()))
         .map_or(String::new(), |(x, k, s)| {
             format!(
-                " The largest one-sided difference is {} against {}: + side {}, − side {}.",
+                " Of the decided elasticities, the one furthest from linear over ±{h:.0} % is {} against {}: one-sided + side {}, − side {}.",
                 x.label(),
                 k.label(),
                 signed(s.0, 2),
-                signed(s.1, 2)
+                signed(s.1, 2),
+                h = STEP_H * 100.0
             )
         });
     let c = &scene.channels;
@@ -580,17 +630,17 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
          the inter-punctum intervals by its inverse. The last column is ln(metric_standard / \
          metric_fast), the mesh preset's effect. Metrics, from the mean current: the inward \
          on-peak of a 10 µm step (100–400 ms), its off/on peak ratio, the time from the \
-         on-peak to half of it (t½), the pre-indentation gain (the on-peak of 5 → 10 µm over \
+         step's onset until the current has fallen past its peak to half of it (t½), the pre-indentation gain (the on-peak of 5 → 10 µm over \
          that of 0 → 5 µm, Fig 4D at Δ = 5 µm) and the Fig 5D slope d ln(peak)/d ln p of an \
          8 µm displacement clamp between p = {p0} and {p1} kPa. Base values (± SE): \
-         {base_text}.\n\n{table}\nWhat constrains what: the strongest decided dependence of \
-         each metric is {strongest_text}. The paper's claims that use these metrics: \
-         \"tens of pA\" for a large step (Fig 3, the on-peak), the onset–offset symmetry of \
-         the response (Fig 3, off/on), the decay time that rises with τ (Appendix 13, t½), \
-         the stronger response to pre-indented steps (Fig 4D, the gain) and the peak rising \
-         with p under displacement clamp (Fig 5D, the slope). τ: d ln(on)/d ln τ = {t_on}, \
+         {base_text}.\n\n{table}\nWhich paper claim constrains which parameter (the decided \
+         elasticities of its metric with |E| ≥ {CONSTRAINS}, largest first): \
+         {constraint_text}. τ: d ln(on)/d ln τ = {t_on}, \
          d ln t½/d ln τ = {t_half}. Density: d ln(on)/d ln ρ = {d_on} (independent \
-         channels give 1). Mesh preset: {preset_text}.{nonlinear} Gating regime: with \
+         channels give 1). Mesh preset (ln standard/fast): {preset_text}; of the 8 µm clamp's peaks, {pc0} \
+         at {p0} kPa and {pc1} at {p1} kPa, so the slope's preset effect is the difference \
+         of two peaks' few-per-cent mesh errors divided by ln({p1}/{p0}) and by the small \
+         slope itself.{nonlinear} Gating regime: with \
          βΔG = g0 − g1 s for the largest tangential strain s on the top generatrix, \
          {regime_text}; the largest |βΔG| is {worst_abs:.0} k_BT, against a half-activation \
          strain g0/g1 = {threshold:.4}. Such energies are beyond any physical gate; the model \
@@ -613,6 +663,8 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
         t_half = text_of(tau_half),
         d_on = text_of(dens_on),
         worst_abs = worst.abs(),
+        pc0 = text_of(m.preset_clamp[0]),
+        pc1 = text_of(m.preset_clamp[1]),
     );
     Ok(Figure {
         id: "sensitivity",
@@ -651,8 +703,15 @@ mod tests {
                 }
             })
             .collect();
+        // The peak is at the onset here, so the time is τ ln 2.
         let t = half_decay_ms(&i, rate, 100.0, 400.0).unwrap();
         assert!((t - tau_ms * std::f64::consts::LN_2).abs() < 0.01, "{t}");
+        // Delayed by 2 ms (a rise before the peak), the time from the onset grows by 2 ms.
+        let late: Vec<f64> = (0..6000)
+            .map(|k| if k < on + 20 { -3.0 } else { i[k - 20] })
+            .collect();
+        let t2 = half_decay_ms(&late, rate, 100.0, 400.0).unwrap();
+        assert!((t2 - t - 2.0).abs() < 0.01, "{t2}");
         // A current that never halves within the window has no t½.
         let flat: Vec<f64> = (0..6000).map(|k| if k < on { 0.0 } else { -1.0 }).collect();
         assert_eq!(half_decay_ms(&flat, rate, 100.0, 400.0), None);
