@@ -501,7 +501,8 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
                     .collect()
             })
             .collect(),
-        limit: 2.0,
+        // Colour saturates at |E| = 1 (proportionality).
+        limit: 1.0,
         decided_se: DECIDED_SE,
     };
     let panel = Panel {
@@ -626,7 +627,8 @@ pub fn build(ctx: &mut FigureContext) -> Result<Figure, FigureError> {
          ipi log-mean {ipi}, p = {p} kPa; preset {preset}, {n_real} realizations). Each cell \
          is the elasticity d ln(metric)/d ln(parameter) from a ±{h:.0} % central difference on \
          the same populations, ± its paired jackknife standard error over the realizations; \
-         grey values lie within {DECIDED_SE} SE of zero (bold in the table). Density scales \
+         grey values lie within {DECIDED_SE} SE of zero (bold in the table: decided); the colour \
+         saturates at |E| = 1. Density scales \
          the inter-punctum intervals by its inverse. The last column is ln(metric_standard / \
          metric_fast), the mesh preset's effect. Metrics, from the mean current: the inward \
          on-peak of a 10 µm step (100–400 ms), its off/on peak ratio, the time from the \
