@@ -43,7 +43,8 @@ pub struct FiguresArgs {
     pub json: bool,
     /// Rewrite the generated `figures` region of this Markdown file (between the lines
     /// `<!-- generated:figures begin -->` and `<!-- generated:figures end -->`) with every
-    /// check this run measured: docs/VALIDATION.md.
+    /// check this run measured: docs/VALIDATION.md. A run of opt-in figures alone
+    /// (`--only sensitivity`) rewrites its own region, `figures-sensitivity`.
     #[arg(long)]
     pub validation: Option<PathBuf>,
     /// Exit 1 when any reproduction check differs from the paper (without it, the
@@ -164,12 +165,17 @@ pub fn run(args: FiguresArgs) -> anyhow::Result<ExitCode> {
             doc.display()
         );
         let body = figures::validation::figures_section(&made, &command);
-        let new = figures::validation::replace_region(
-            &text,
-            "figures",
-            &body,
-            &doc.display().to_string(),
-        )?;
+        // The default set writes the region `figures`; a run of opt-in figures alone (the
+        // sensitivity map) writes its own, `figures-<id>…`, so neither overwrites the other.
+        let opt_in = |id: &str| figures::OPT_IN.iter().any(|(name, _)| *name == id);
+        let region = if !made.is_empty() && made.iter().all(|f| opt_in(f.id)) {
+            let ids: Vec<&str> = made.iter().map(|f| f.id).collect();
+            format!("figures-{}", ids.join("-"))
+        } else {
+            "figures".to_string()
+        };
+        let new =
+            figures::validation::replace_region(&text, &region, &body, &doc.display().to_string())?;
         std::fs::write(doc, new).with_context(|| format!("writing {}", doc.display()))?;
     }
     let checks: usize = made.iter().map(|f| f.checks.len()).sum();
