@@ -10,8 +10,11 @@ use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
+#[path = "support/long_protocol.rs"]
+mod long_protocol;
 #[path = "support/tmux.rs"]
 mod tmux;
+use long_protocol::write_long_protocol;
 use tmux::{Tmux, assert_exited_and_restored};
 use wormtouch::protocol::Protocol;
 use wormtouch::rig::RigSettings;
@@ -277,36 +280,6 @@ fn unplugged_port_is_reported() {
     assert_eq!(check_recording_against_protocol(&rec, &protocol, 1), got);
     let index = wormtouch::sources::mcap_session::IndexedSession::open(&mcap).unwrap();
     assert!(index.is_indexed());
-}
-
-/// A protocol of `sweeps` one-second sweeps (a 0.5 s step to 5 µm) every second.
-fn write_long_protocol(dir: &Path, sweeps: u64) -> PathBuf {
-    let path = dir.join("long.toml");
-    std::fs::write(
-        &path,
-        format!(
-            r#"name = "long run"
-sample_rate_hz = 10000
-[[segment]]
-kind = "hold"
-depth_um = 0.0
-duration_ms = 250.0
-[[segment]]
-kind = "step"
-to_um = 5.0
-duration_ms = 500.0
-[[segment]]
-kind = "step"
-to_um = 0.0
-duration_ms = 250.0
-[sweeps]
-count = {sweeps}
-interval_ms = 1000.0
-"#
-        ),
-    )
-    .unwrap();
-    path
 }
 
 /// Long run at 10 kHz: no sample dropped, lag percentiles printed. Not in CI (it runs in

@@ -17,37 +17,11 @@ use wormtouch::sources::live::resident::parse_kb;
 use wormtouch::sources::mcap_session::read_session;
 use wormtouch::sources::{Recording, TraceKind};
 
-const BIN: &str = env!("CARGO_BIN_EXE_wormtouch");
+#[path = "support/long_protocol.rs"]
+mod long_protocol;
+use long_protocol::write_long_protocol;
 
-/// A protocol of `sweeps` one-second sweeps (a 0.5 s step to 5 µm) every second.
-fn write_protocol(dir: &Path, sweeps: u64) -> PathBuf {
-    let path = dir.join("long.toml");
-    std::fs::write(
-        &path,
-        format!(
-            r#"name = "long run"
-sample_rate_hz = 10000
-[[segment]]
-kind = "hold"
-depth_um = 0.0
-duration_ms = 250.0
-[[segment]]
-kind = "step"
-to_um = 5.0
-duration_ms = 500.0
-[[segment]]
-kind = "step"
-to_um = 0.0
-duration_ms = 250.0
-[sweeps]
-count = {sweeps}
-interval_ms = 1000.0
-"#
-        ),
-    )
-    .unwrap();
-    path
-}
+const BIN: &str = env!("CARGO_BIN_EXE_wormtouch");
 
 /// Starts `device-sim --pty` with line noise (photodiode noise, random garbage bursts
 /// between frames); returns it and the terminal's path.
@@ -122,7 +96,7 @@ struct Run {
 /// with `extra` arguments, sampling its resident memory every `every`.
 fn run_live(seconds: u64, extra: &[&str], every: Duration) -> Run {
     let dir = tempfile::tempdir().unwrap();
-    let protocol = write_protocol(dir.path(), seconds);
+    let protocol = write_long_protocol(dir.path(), seconds);
     let report = dir.path().join("sim.json");
     let recording = dir.path().join("session.mcap");
     let (mut sim, port) = spawn_sim(&protocol, &report);
