@@ -147,6 +147,18 @@ impl SampleGap {
 }
 
 impl Sweep {
+    /// A sweep's place in a recording's layout, without its samples (what
+    /// [`RecordingIndex`] lists before a sweep is loaded).
+    pub fn layout_only(label: String, start_s: f64) -> Sweep {
+        Sweep {
+            label,
+            start_s,
+            traces: Vec::new(),
+            rebuilt: Vec::new(),
+            gaps: Vec::new(),
+        }
+    }
+
     /// The first trace of a kind, if any.
     pub fn trace(&self, kind: TraceKind) -> Option<&Trace> {
         self.traces.iter().find(|t| t.kind == kind)

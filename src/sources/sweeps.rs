@@ -77,13 +77,7 @@ fn skeleton_groups(whole: &Recording) -> Vec<super::Group> {
                     sweeps: s
                         .sweeps
                         .iter()
-                        .map(|w| Sweep {
-                            label: w.label.clone(),
-                            start_s: w.start_s,
-                            traces: Vec::new(),
-                            rebuilt: Vec::new(),
-                            gaps: Vec::new(),
-                        })
+                        .map(|w| Sweep::layout_only(w.label.clone(), w.start_s))
                         .collect(),
                     amplifier: s.amplifier.clone(),
                     metadata: s.metadata.clone(),

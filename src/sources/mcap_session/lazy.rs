@@ -98,12 +98,11 @@ impl LazySession {
                             sweeps: s
                                 .sweeps
                                 .iter()
-                                .map(|&i| Sweep {
-                                    label: plan.markers[i].label.clone(),
-                                    start_s: plan.markers[i].start_ns as f64 / 1e9,
-                                    traces: Vec::new(),
-                                    rebuilt: Vec::new(),
-                                    gaps: Vec::new(),
+                                .map(|&i| {
+                                    Sweep::layout_only(
+                                        plan.markers[i].label.clone(),
+                                        plan.markers[i].start_ns as f64 / 1e9,
+                                    )
                                 })
                                 .collect(),
                             amplifier: s.amplifier.clone(),
