@@ -4,17 +4,16 @@
 // Test, bench and probe code may panic: a failed expectation is the report.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
-#[path = "support/long_protocol.rs"]
-mod long_protocol;
+#[path = "support/live_sim.rs"]
+mod live_sim;
 #[path = "support/tmux.rs"]
 mod tmux;
-use long_protocol::write_long_protocol;
+use live_sim::{spawn_sim, write_long_protocol};
 use tmux::{Tmux, assert_exited_and_restored};
 use wormtouch::protocol::Protocol;
 use wormtouch::rig::RigSettings;
@@ -49,28 +48,6 @@ interval_ms = 400.0
     )
     .unwrap();
     path
-}
-
-/// Starts `device-sim --pty` with extra arguments; returns it and the terminal's path.
-fn spawn_sim(protocol: &Path, extra: &[&str]) -> (Child, String) {
-    let mut child = Command::new(BIN)
-        .arg("device-sim")
-        .arg("--protocol")
-        .arg(protocol)
-        .arg("--pty")
-        .args(extra)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawn device-sim");
-    let stdout = child.stdout.take().expect("stdout");
-    let mut line = String::new();
-    BufReader::new(stdout)
-        .read_line(&mut line)
-        .expect("pty path");
-    let path = line.trim().to_string();
-    assert!(path.starts_with('/'), "device-sim printed {line:?}");
-    (child, path)
 }
 
 fn wait_with_timeout(child: &mut Child, limit: Duration) -> std::process::ExitStatus {

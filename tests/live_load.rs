@@ -6,7 +6,6 @@
 // Test, bench and probe code may panic: a failed expectation is the report.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -17,42 +16,33 @@ use wormtouch::sources::live::resident::parse_kb;
 use wormtouch::sources::mcap_session::read_session;
 use wormtouch::sources::{Recording, TraceKind};
 
-#[path = "support/long_protocol.rs"]
-mod long_protocol;
-use long_protocol::write_long_protocol;
+#[path = "support/live_sim.rs"]
+mod live_sim;
+use live_sim::{spawn_sim, write_long_protocol};
 
 const BIN: &str = env!("CARGO_BIN_EXE_wormtouch");
 
 /// Starts `device-sim --pty` with line noise (photodiode noise, random garbage bursts
 /// between frames); returns it and the terminal's path.
-fn spawn_sim(protocol: &Path, report: &Path) -> (Child, String) {
-    let mut child = Command::new(BIN)
-        .arg("device-sim")
-        .arg("--protocol")
-        .arg(protocol)
-        .arg("--pty")
-        .args(["--noise", "0.002", "--garbage", "0.01", "--seed", "11"])
-        .args(["--linger", "0.2", "--hold-open", "30", "--report"])
-        .arg(report)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawn device-sim");
-    let stdout = child.stdout.take().expect("stdout");
-    let mut line = String::new();
-    BufReader::new(stdout)
-        .read_line(&mut line)
-        .expect("pty path");
-    let path = line.trim().to_string();
-    if !path.starts_with("/dev/") {
-        let _ = child.kill();
-        let err = child
-            .wait_with_output()
-            .map(|o| String::from_utf8_lossy(&o.stderr).into_owned())
-            .unwrap_or_default();
-        panic!("device-sim printed {line:?}; stderr: {err}");
-    }
-    (child, path)
+fn spawn_noisy_sim(protocol: &Path, report: &Path) -> (Child, String) {
+    let report = report.to_str().expect("utf-8 path");
+    spawn_sim(
+        protocol,
+        &[
+            "--noise",
+            "0.002",
+            "--garbage",
+            "0.01",
+            "--seed",
+            "11",
+            "--linger",
+            "0.2",
+            "--hold-open",
+            "30",
+            "--report",
+            report,
+        ],
+    )
 }
 
 /// A process that keeps one core busy until dropped.
@@ -99,7 +89,7 @@ fn run_live(seconds: u64, extra: &[&str], every: Duration) -> Run {
     let protocol = write_long_protocol(dir.path(), seconds);
     let report = dir.path().join("sim.json");
     let recording = dir.path().join("session.mcap");
-    let (mut sim, port) = spawn_sim(&protocol, &report);
+    let (mut sim, port) = spawn_noisy_sim(&protocol, &report);
     let duration = (seconds as f64 + 1.5).to_string();
     let mut live = Command::new(BIN)
         .arg("live")

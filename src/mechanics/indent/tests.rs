@@ -291,35 +291,29 @@ fn probe_factorization() {
         }
         eprintln!("  kept by the workspace: {:?}", m.ws.factor_info());
         let reps = 10;
-        let (t, c) = (Instant::now(), cpu());
-        for _ in 0..reps {
+        // Wall and CPU time per repetition of `f`, printed under `label`.
+        let timed = |label: &str, f: &mut dyn FnMut()| {
+            let (t, c) = (Instant::now(), cpu());
+            for _ in 0..reps {
+                f();
+            }
+            eprintln!(
+                "  {label}: {:.2} ms wall / {:.2} ms cpu",
+                t.elapsed().as_secs_f64() / reps as f64 * 1e3,
+                (cpu() - c) / reps as f64 * 1e3
+            );
+        };
+        timed("tangent assembly", &mut || {
             m.ws.assemble(&m.model, &s, &mut r, true);
-        }
-        eprintln!(
-            "  tangent assembly: {:.2} ms wall / {:.2} ms cpu",
-            t.elapsed().as_secs_f64() / reps as f64 * 1e3,
-            (cpu() - c) / reps as f64 * 1e3
-        );
-        let (t, c) = (Instant::now(), cpu());
-        for _ in 0..reps {
+        });
+        timed("residual assembly", &mut || {
             m.ws.assemble(&m.model, &s, &mut r, false);
-        }
-        eprintln!(
-            "  residual assembly: {:.2} ms wall / {:.2} ms cpu",
-            t.elapsed().as_secs_f64() / reps as f64 * 1e3,
-            (cpu() - c) / reps as f64 * 1e3
-        );
+        });
         // the production path (Workspace::solve): symmetrize, factor, solve
-        let (t, c) = (Instant::now(), cpu());
-        for _ in 0..reps {
+        timed("workspace solve (factor + solve)", &mut || {
             let mut x = r.clone();
             m.ws.solve(&mut x).unwrap();
-        }
-        eprintln!(
-            "  workspace solve: {:.2} ms wall / {:.2} ms cpu per factor+solve",
-            t.elapsed().as_secs_f64() / reps as f64 * 1e3,
-            (cpu() - c) / reps as f64 * 1e3
-        );
+        });
     }
 }
 

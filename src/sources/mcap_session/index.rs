@@ -55,7 +55,8 @@ pub struct IndexedSession {
     summary_problem: Option<String>,
 }
 
-fn io_err<'a>(
+/// The error of an I/O step `what` on `path`, for `map_err`.
+pub(super) fn io_err<'a>(
     path: &'a Path,
     what: &'static str,
 ) -> impl FnOnce(std::io::Error) -> SessionError + 'a {

@@ -14,7 +14,7 @@ use std::io::BufReader;
 use std::path::{Path, PathBuf};
 
 use super::error::{SessionError, SessionErrorKind};
-use super::index::IndexedSession;
+use super::index::{IndexedSession, io_err};
 use super::layout::TraceSpec;
 use super::reader::{Plan, TimedBlock, TopicBlocks, build_sweep, collect_with, plan};
 use crate::sources::{Group, Recording, Series, SourceFormat, Sweep};
@@ -50,12 +50,7 @@ impl LazySession {
             return Ok(None);
         }
         let err = |kind| SessionError::new(path, kind);
-        let file = File::open(path).map_err(|source| {
-            err(SessionErrorKind::Io {
-                what: "cannot open",
-                source,
-            })
-        })?;
+        let file = File::open(path).map_err(io_err(path, "cannot open"))?;
         let mut c = collect_with(
             BufReader::with_capacity(1 << 16, file),
             Some(indexed.file_len()),

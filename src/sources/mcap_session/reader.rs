@@ -458,12 +458,7 @@ pub(crate) fn collect_with<R: Read>(
 /// Reads a session file into a [`Recording`].
 pub fn read_session(path: &Path) -> Result<Recording, SessionError> {
     let err = |kind| SessionError::new(path, kind);
-    let file = File::open(path).map_err(|source| {
-        err(SessionErrorKind::Io {
-            what: "cannot open",
-            source,
-        })
-    })?;
+    let file = File::open(path).map_err(super::index::io_err(path, "cannot open"))?;
     let len = file.metadata().ok().map(|m| m.len());
     let collected = collect(BufReader::with_capacity(1 << 16, file), len).map_err(err)?;
     assemble(path, collected).map_err(err)
